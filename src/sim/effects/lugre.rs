@@ -1,0 +1,117 @@
+//! `lugre`: dynamic seal friction with a presliding (bristle) state z (eq. 3.37–3.39).
+//!
+//!   ż = v − |v|·z / g(v),   g(v) = Fc/σ0 + (Fs − Fc)/σ0 · e^(−|v/vs|)      (eq. 3.38, 3.39)
+//!   F = σ0·z + σ1·ż                                                          (eq. 3.37)
+//!
+//! v = stroke rate (extending +); F opposes v and enters the crown-block balance as −F. The
+//! σ2·v term of eq. 3.37 is `viscous_friction`, kp·p2 is `pressure_friction`. `lugre`
+//! supersedes `coulomb_friction` and `stribeck` (it contains the Stribeck curve). For a
+//! constant v over a step the bristle equation is linear in z and is integrated exactly.
+
+use super::{EffectId, EffectSpec};
+use crate::sim::params::{Dim, ParamSpec};
+
+/// Parameters, in order.
+pub const PARAMS: &[ParamSpec] = &[
+    ParamSpec {
+        key: "sigma0",
+        dim: Dim::Stiffness,
+        min: 1e3,
+        max: 1e8,
+        default: 1.5e6,
+        source: "not in the thesis; a presliding range of ≈0.3 mm for ≈500 N, read off the reversals",
+        description: "bristle stiffness σ0",
+    },
+    ParamSpec {
+        key: "sigma1",
+        dim: Dim::Damping,
+        min: 0.0,
+        max: 1e6,
+        default: 1.0e4,
+        source: "not in the thesis; near-critical for σ0 and the moving mass",
+        description: "bristle damping σ1",
+    },
+    ParamSpec {
+        key: "fc",
+        dim: Dim::Force,
+        min: 0.0,
+        max: 3000.0,
+        default: 350.0,
+        source: "Table 3.2 (Fc)",
+        description: "Coulomb friction level",
+    },
+    ParamSpec {
+        key: "fs",
+        dim: Dim::Force,
+        min: 0.0,
+        max: 4000.0,
+        default: 500.0,
+        source: "Table 3.2 (Fs)",
+        description: "static (breakaway) friction level",
+    },
+    ParamSpec {
+        key: "vs",
+        dim: Dim::Velocity,
+        min: 1e-5,
+        max: 0.1,
+        default: 0.002,
+        source: "Table 3.2 (vL)",
+        description: "Stribeck velocity",
+    },
+];
+
+/// Registry entry.
+pub static SPEC: EffectSpec = EffectSpec {
+    id: EffectId::Lugre,
+    physics: "dynamic friction with a presliding (bristle) state; includes the Stribeck curve",
+    signature: "a lag/loop in friction-versus-velocity near zero speed; timing error at reversals",
+    params: PARAMS,
+    states: &["lugre.z"],
+    supersedes: &[EffectId::CoulombFriction, EffectId::Stribeck],
+};
+
+/// The LuGre law.
+#[derive(Debug, Clone, Copy)]
+pub struct Lugre {
+    /// σ0, N/m.
+    pub sigma0: f64,
+    /// σ1, N·s/m.
+    pub sigma1: f64,
+    /// Fc, N.
+    pub fc: f64,
+    /// Fs, N.
+    pub fs: f64,
+    /// vs, m/s.
+    pub vs: f64,
+}
+
+impl Lugre {
+    /// Reads the parameters in `PARAMS` order.
+    pub fn new(v: &[f64]) -> Self {
+        Lugre { sigma0: v[0], sigma1: v[1], fc: v[2], fs: v[3], vs: v[4] }
+    }
+
+    /// σ0·g(v) of eq. 3.39 in newtons, with `extra` (pressure, drift) added to both levels.
+    #[inline]
+    pub fn level(&self, v: f64, extra: f64) -> f64 {
+        let fc = (self.fc + extra).max(1e-3);
+        let fs = (self.fs + extra).max(fc);
+        fc + (fs - fc) * (-(v / self.vs).abs()).exp()
+    }
+
+    /// Advances z over `h` at constant v; returns (z', ż) with ż the mean rate over the step.
+    ///
+    /// ż = v − a·z with a = |v|·σ0/level: z' = z∞ + (z − z∞)·e^(−a·h), z∞ = sign(v)·level/σ0.
+    #[inline]
+    pub fn advance(&self, z: f64, v: f64, extra: f64, h: f64) -> (f64, f64) {
+        let lvl = self.level(v, extra);
+        let a = v.abs() * self.sigma0 / lvl;
+        let z_new = if a * h < 1e-9 {
+            z + v * h
+        } else {
+            let z_inf = v.signum() * lvl / self.sigma0;
+            z_inf + (z - z_inf) * (-a * h).exp()
+        };
+        (z_new, (z_new - z) / h)
+    }
+}

@@ -1,0 +1,11 @@
+//! The plant model: pure, deterministic, no GUI. See [`plant`] for the equations and the
+//! integration scheme, [`effects`] for the effect vocabulary.
+
+pub mod drive;
+pub mod effects;
+pub mod model;
+pub mod params;
+pub mod plant;
+pub mod rng;
+pub mod sensors;
+pub mod waves;

@@ -1,0 +1,443 @@
+//! A model = core + a set of effect ids + parameters, read from and written to TOML.
+//!
+//! ```toml
+//! [model]
+//! name = "thesis"
+//! effects = ["lugre", "viscous_friction", "orifice", "equalizer", "string_compliance"]
+//!
+//! [core]
+//! mass = 220.0            # SI unit of the parameter (kg) ...
+//!
+//! [lugre]
+//! fc = "350 N"            # ... or a string with a unit
+//! ```
+//! Unknown sections, effect ids or keys, bad units and out-of-bound values are errors that
+//! name the file, the key and the allowed range.
+
+use crate::sim::effects::EffectId;
+use crate::sim::params::{Dim, ParamSpec};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Standard atmosphere, Pa: gauge + this = absolute (the gas law needs absolute pressure).
+pub const P_ATM_PA: f64 = 1.01325e5;
+/// Gravity, m/s².
+pub const GRAVITY: f64 = 9.81;
+
+/// Core parameters (always present, RIG.md §3), in the order `Core` reads them.
+pub const CORE_PARAMS: &[ParamSpec] = &[
+    ParamSpec {
+        key: "mass",
+        dim: Dim::Mass,
+        min: 10.0,
+        max: 2000.0,
+        default: 220.0,
+        source: "not in the thesis; the mean hookload against pressure gives the weight (≈2.16 kN)",
+        description: "moving mass: crown block, rods, travelling block and hook (its weight is m·g)",
+    },
+    ParamSpec {
+        key: "drive_inertia",
+        dim: Dim::Mass,
+        min: 0.0,
+        max: 1000.0,
+        default: 108.0,
+        source: "RIG.md §3: (0.21e-4 + 0.06e-4) kg·m² · 50² / 0.025² m²",
+        description: "inertia of motor and gear reflected through gear 50 and the pinion onto the stroke",
+    },
+    ParamSpec {
+        key: "area_main",
+        dim: Dim::Area,
+        min: 1e-4,
+        max: 0.05,
+        default: 0.0056549,
+        source: "RIG.md §1: A1 = 2·π·0.03² (both plunger cylinders)",
+        description: "plunger area of the two main cylinders together",
+    },
+    ParamSpec {
+        key: "bulk_modulus",
+        dim: Dim::Pressure,
+        min: 1e8,
+        max: 1e10,
+        default: 3.3e9,
+        source: "Fig. 3.10 (β)",
+        description: "effective bulk modulus of the fluid",
+    },
+    ParamSpec {
+        key: "cyl_volume",
+        dim: Dim::Volume,
+        min: 1e-4,
+        max: 0.2,
+        default: 0.007,
+        source: "Fig. 3.10 (V20)",
+        description: "fluid volume of the cylinder node at zero stroke",
+    },
+    ParamSpec {
+        key: "acc_fluid_volume",
+        dim: Dim::Volume,
+        min: 1e-4,
+        max: 0.2,
+        default: 0.050,
+        source: "Fig. 3.10 (V10)",
+        description: "fluid volume of the accumulator node",
+    },
+    ParamSpec {
+        key: "gas_volume",
+        dim: Dim::Volume,
+        min: 0.005,
+        max: 0.5,
+        default: 0.045,
+        source: "Fig. 3.10 (V0); the air vessels hold ≈0.048 m³ (§2.1)",
+        description: "air volume at the start of a run (set pressure, starting stroke)",
+    },
+    ParamSpec {
+        key: "polytropic_n",
+        dim: Dim::One,
+        min: 1.0,
+        max: 1.67,
+        default: 1.4,
+        source: "§3.3: n = 1.4 adiabatic",
+        description: "polytropic exponent of the air (the adiabatic exponent when gas_heat_transfer is on)",
+    },
+];
+
+/// Index of each core parameter in [`CORE_PARAMS`].
+pub mod core_ix {
+    /// mass
+    pub const MASS: usize = 0;
+    /// drive_inertia
+    pub const DRIVE_INERTIA: usize = 1;
+    /// area_main
+    pub const AREA_MAIN: usize = 2;
+    /// bulk_modulus
+    pub const BULK: usize = 3;
+    /// cyl_volume
+    pub const CYL_VOLUME: usize = 4;
+    /// acc_fluid_volume
+    pub const ACC_FLUID_VOLUME: usize = 5;
+    /// gas_volume
+    pub const GAS_VOLUME: usize = 6;
+    /// polytropic_n
+    pub const POLY_N: usize = 7;
+}
+
+/// Errors reading or editing a model.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    /// The file could not be read.
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        /// The file.
+        file: String,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The TOML does not parse.
+    #[error("{file}: not valid TOML: {message}")]
+    Toml {
+        /// The file.
+        file: String,
+        /// Parser message (with line and column).
+        message: String,
+    },
+    /// A key is wrong: unknown, bad unit, out of range, wrong type.
+    #[error("{file}: {key}: {message}")]
+    Key {
+        /// The file.
+        file: String,
+        /// Dotted key (`lugre.sigma0`).
+        key: String,
+        /// What is wrong, with the allowed range where there is one.
+        message: String,
+    },
+}
+
+/// Where a fitted or edited parameter lives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Section {
+    /// A core parameter.
+    Core,
+    /// A parameter of an effect.
+    Effect(EffectId),
+}
+
+/// A parameter address: section and index, printed as `core.mass` or `lugre.sigma0`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct ParamRef {
+    /// The section.
+    pub section: Section,
+    /// Index into the section's spec list.
+    pub index: usize,
+}
+
+impl ParamRef {
+    /// The parameter's spec.
+    pub fn spec(&self) -> &'static ParamSpec {
+        match self.section {
+            Section::Core => &CORE_PARAMS[self.index],
+            Section::Effect(e) => &e.spec().params[self.index],
+        }
+    }
+
+    /// Dotted name.
+    pub fn name(&self) -> String {
+        match self.section {
+            Section::Core => format!("core.{}", self.spec().key),
+            Section::Effect(e) => format!("{}.{}", e.as_str(), self.spec().key),
+        }
+    }
+
+    /// Parses `core.mass`, `lugre.sigma0`.
+    pub fn parse(s: &str) -> Result<ParamRef, String> {
+        let (sec, key) = s.split_once('.').ok_or_else(|| format!("'{s}': expected section.key, e.g. lugre.fc"))?;
+        let (section, specs): (Section, &[ParamSpec]) = if sec == "core" {
+            (Section::Core, CORE_PARAMS)
+        } else {
+            let e: EffectId = sec.parse()?;
+            (Section::Effect(e), e.spec().params)
+        };
+        let index = specs.iter().position(|p| p.key == key).ok_or_else(|| {
+            let keys: Vec<&str> = specs.iter().map(|p| p.key).collect();
+            format!("'{s}': no parameter '{key}' in [{sec}] (known: {})", keys.join(", "))
+        })?;
+        Ok(ParamRef { section, index })
+    }
+}
+
+/// A model of the rig: the core's parameters and a set of effects with theirs (SI values).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Model {
+    /// Short name.
+    pub name: String,
+    /// Free text.
+    pub description: String,
+    /// Core values, in [`CORE_PARAMS`] order.
+    pub core: Vec<f64>,
+    /// Effects in the model with their values, in each spec's order.
+    pub effects: BTreeMap<EffectId, Vec<f64>>,
+}
+
+impl Default for Model {
+    fn default() -> Self {
+        Model::new("core", &[]).expect("the empty effect set is valid")
+    }
+}
+
+impl Model {
+    /// The core with the given effects, every parameter at its default.
+    pub fn new(name: &str, effects: &[EffectId]) -> Result<Model, String> {
+        let mut m = Model {
+            name: name.to_string(),
+            description: String::new(),
+            core: CORE_PARAMS.iter().map(|p| p.default).collect(),
+            effects: BTreeMap::new(),
+        };
+        for &e in effects {
+            m.add_effect(e)?;
+        }
+        Ok(m)
+    }
+
+    /// The model's effect ids in registry order.
+    pub fn effect_ids(&self) -> Vec<EffectId> {
+        self.effects.keys().copied().collect()
+    }
+
+    /// Whether the model holds an effect.
+    pub fn has(&self, e: EffectId) -> bool {
+        self.effects.contains_key(&e)
+    }
+
+    /// Adds an effect at its defaults; refuses one that a present effect supersedes.
+    pub fn add_effect(&mut self, e: EffectId) -> Result<(), String> {
+        if let Some(other) = self.effects.keys().find(|&&o| !o.compatible_with(e)) {
+            return Err(format!("'{}' cannot be combined with '{}' (lugre supersedes coulomb_friction and stribeck)", e, other));
+        }
+        self.effects.entry(e).or_insert_with(|| e.spec().defaults());
+        Ok(())
+    }
+
+    /// Removes an effect.
+    pub fn remove_effect(&mut self, e: EffectId) {
+        self.effects.remove(&e);
+    }
+
+    /// Value of a parameter (None if its effect is not in the model).
+    pub fn get(&self, r: ParamRef) -> Option<f64> {
+        match r.section {
+            Section::Core => self.core.get(r.index).copied(),
+            Section::Effect(e) => self.effects.get(&e).and_then(|v| v.get(r.index).copied()),
+        }
+    }
+
+    /// Sets a parameter, checking its bounds.
+    pub fn set(&mut self, r: ParamRef, v: f64) -> Result<(), String> {
+        r.spec().check(v).map_err(|m| format!("{}: {m}", r.name()))?;
+        let slot = match r.section {
+            Section::Core => self.core.get_mut(r.index),
+            Section::Effect(e) => self.effects.get_mut(&e).and_then(|vals| vals.get_mut(r.index)),
+        };
+        match slot {
+            Some(s) => {
+                *s = v;
+                Ok(())
+            }
+            None => Err(format!("{}: the model has no effect '{}'", r.name(), r.name().split('.').next().unwrap_or(""))),
+        }
+    }
+
+    /// Every parameter of the model.
+    pub fn params(&self) -> Vec<ParamRef> {
+        let mut v: Vec<ParamRef> = (0..CORE_PARAMS.len()).map(|index| ParamRef { section: Section::Core, index }).collect();
+        for &e in self.effects.keys() {
+            v.extend((0..e.spec().params.len()).map(|index| ParamRef { section: Section::Effect(e), index }));
+        }
+        v
+    }
+
+    /// Reads a model file.
+    pub fn load(path: &Path) -> Result<Model, ModelError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io { file: file.clone(), source })?;
+        Model::parse(&text, &file)
+    }
+
+    /// Parses model TOML; `file` names the source in errors.
+    pub fn parse(text: &str, file: &str) -> Result<Model, ModelError> {
+        let table: toml::Table =
+            text.parse().map_err(|e: toml::de::Error| ModelError::Toml { file: file.to_string(), message: e.to_string() })?;
+        let key_err = |key: &str, message: String| ModelError::Key { file: file.to_string(), key: key.to_string(), message };
+
+        let header = match table.get("model") {
+            Some(toml::Value::Table(t)) => t.clone(),
+            Some(_) => return Err(key_err("model", "must be a table".into())),
+            None => return Err(key_err("model", "missing [model] table with name and effects".into())),
+        };
+        let mut name = "model".to_string();
+        let mut description = String::new();
+        let mut effects = Vec::new();
+        for (k, v) in &header {
+            match (k.as_str(), v) {
+                ("name", toml::Value::String(s)) => name = s.clone(),
+                ("description", toml::Value::String(s)) => description = s.clone(),
+                ("effects", toml::Value::Array(a)) => {
+                    for item in a {
+                        let s = item.as_str().ok_or_else(|| key_err("model.effects", "must be a list of effect id strings".into()))?;
+                        effects.push(s.parse::<EffectId>().map_err(|m| key_err("model.effects", m))?);
+                    }
+                }
+                _ => return Err(key_err(&format!("model.{k}"), "unknown key or wrong type (expected name, description, effects)".into())),
+            }
+        }
+        effects.sort();
+        effects.dedup();
+        let mut model = Model::new(&name, &[]).map_err(|m| key_err("model.effects", m))?;
+        model.description = description;
+        for &e in &effects {
+            model.add_effect(e).map_err(|m| key_err("model.effects", m))?;
+        }
+
+        for (section, value) in &table {
+            if section == "model" {
+                continue;
+            }
+            let toml::Value::Table(t) = value else {
+                return Err(key_err(section, "must be a table of parameters".into()));
+            };
+            let (sec, specs): (Section, &[ParamSpec]) = if section == "core" {
+                (Section::Core, CORE_PARAMS)
+            } else {
+                let e: EffectId = section.parse().map_err(|m| key_err(section, m))?;
+                if !model.has(e) {
+                    return Err(key_err(section, format!("parameters for '{e}', which is not in model.effects")));
+                }
+                (Section::Effect(e), e.spec().params)
+            };
+            for (k, v) in t {
+                let dotted = format!("{section}.{k}");
+                let index = specs.iter().position(|p| p.key == k).ok_or_else(|| {
+                    let keys: Vec<&str> = specs.iter().map(|p| p.key).collect();
+                    key_err(&dotted, format!("unknown parameter (known in [{section}]: {})", keys.join(", ")))
+                })?;
+                let spec = &specs[index];
+                let si = value_to_si(v, spec).map_err(|m| key_err(&dotted, m))?;
+                spec.check(si).map_err(|m| key_err(&dotted, m))?;
+                model.set(ParamRef { section: sec, index }, si).map_err(|m| key_err(&dotted, m))?;
+            }
+        }
+        Ok(model)
+    }
+
+    /// Writes the model as TOML with every parameter, its unit and range as comments.
+    pub fn to_toml(&self) -> String {
+        let mut s = String::new();
+        s.push_str("# crowntwin model file: core + effects (RIG.md §3, §6). Values in SI units unless a unit string is given.\n");
+        s.push_str("[model]\n");
+        s.push_str(&format!("name = {}\n", toml_str(&self.name)));
+        if !self.description.is_empty() {
+            s.push_str(&format!("description = {}\n", toml_str(&self.description)));
+        }
+        let ids: Vec<String> = self.effects.keys().map(|e| format!("\"{}\"", e.as_str())).collect();
+        s.push_str(&format!("effects = [{}]\n", ids.join(", ")));
+        let mut section = |title: &str, specs: &[ParamSpec], vals: &[f64]| {
+            s.push_str(&format!("\n[{title}]\n"));
+            for (p, v) in specs.iter().zip(vals) {
+                s.push_str(&format!("{} = {:e}  # {} in [{:e}, {:e}]: {}\n", p.key, v, p.unit(), p.min, p.max, p.description));
+            }
+        };
+        section("core", CORE_PARAMS, &self.core);
+        for (e, vals) in &self.effects {
+            section(e.as_str(), e.spec().params, vals);
+        }
+        s
+    }
+
+    /// Writes the model file.
+    pub fn save(&self, path: &Path) -> std::io::Result<()> {
+        std::fs::write(path, self.to_toml())
+    }
+}
+
+fn toml_str(s: &str) -> String {
+    toml::Value::String(s.to_string()).to_string()
+}
+
+/// Converts a TOML value (number, or "number unit" string) to SI for a spec.
+pub fn value_to_si(v: &toml::Value, spec: &ParamSpec) -> Result<f64, String> {
+    match v {
+        toml::Value::Float(f) => Ok(*f),
+        toml::Value::Integer(i) => Ok(*i as f64),
+        toml::Value::String(s) => {
+            let s = s.trim();
+            let split = s.find(|c: char| !(c.is_ascii_digit() || "+-.eE".contains(c))).unwrap_or(s.len());
+            let (num, unit) = s.split_at(split);
+            let x: f64 = num.trim().parse().map_err(|_| format!("'{s}' is not a number with a unit (e.g. \"6 bar\")"))?;
+            spec.dim.to_si(x, unit).map_err(|m| format!("'{s}': {m}; SI unit is {}", spec.unit()))
+        }
+        _ => Err(format!("expected a number in {} or a string with a unit", spec.unit())),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip_and_errors() {
+        let m = Model::new("t", &[EffectId::Lugre, EffectId::Orifice]).unwrap();
+        let back = Model::parse(&m.to_toml(), "mem").unwrap();
+        assert_eq!(m, back);
+        let bad = "[model]\neffects=[\"lugre\"]\n[lugre]\nfc = \"3 kg\"\n";
+        let e = Model::parse(bad, "f.toml").unwrap_err().to_string();
+        assert!(e.contains("f.toml") && e.contains("lugre.fc") && e.contains("kg"), "{e}");
+        let bad = "[model]\neffects=[\"lugre\"]\n[lugre]\nfc = 1e9\n";
+        let e = Model::parse(bad, "f.toml").unwrap_err().to_string();
+        assert!(e.contains("lugre.fc") && e.contains("[0, 3000]"), "{e}");
+        let bad = "[model]\neffects=[\"lugre\", \"coulomb_friction\"]\n";
+        assert!(Model::parse(bad, "f.toml").unwrap_err().to_string().contains("supersedes"));
+        let bad = "[model]\neffects=[\"magic\"]\n";
+        assert!(Model::parse(bad, "f.toml").unwrap_err().to_string().contains("unknown effect id 'magic'"));
+        let ok = "[model]\neffects=[\"orifice\"]\n[core]\ngas_volume = \"48 L\"\n";
+        let m = Model::parse(ok, "f.toml").unwrap();
+        assert!((m.core[core_ix::GAS_VOLUME] - 0.048).abs() < 1e-12);
+    }
+}

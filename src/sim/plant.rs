@@ -1,0 +1,581 @@
+//! The reduced plant: the compensator of RIG.md §3 with the effects of §6, stepped at a fixed
+//! step by the caller (`Plant::step`).
+//!
+//! # Sign convention (RIG.md §3)
+//! Platform heave z_p (up +, input), crown block z_c in the lab frame (up +, from its start),
+//! main stroke s = s0 + z_c − (z_p − z_p0), stroke rate v = ż_c − ż_p (extending +). Gauge
+//! pressures for forces, absolute for the gas law. Friction F opposes v; rack force F_rack up
+//! + on the crown block; hook tension T +.
+//!
+//!   m_e·z̈_c = p2·A1 + f_eq − F_fric − m·g − T + F_rack                  (eq. 3.56)
+//!
+//! m_e = m + the drive's reflected inertia. With a rigid string (`string_compliance` absent)
+//! z_c ≡ 0 and T is the algebraic balance of the block.
+//!
+//! # Integration: why this scheme
+//! The state splits into a slow mechanical/gas part and fast fluid nodes. The cylinder node
+//! (V2/β ≈ 2e-12 m³/Pa) behind the orifice relaxes in ≈ 1e-5 s: explicit schemes would need a
+//! step below that. Each step therefore:
+//! 1. advances the crown block by linearly-implicit Euler — forces at the start of the step,
+//!    linear damping (string kd, viscous kv, bristle σ1) implicit, so damping cannot
+//!    destabilise the step; static friction maps are set-valued (stick/slip solved exactly
+//!    for the step, no chattering); LuGre's bristle state is integrated exactly for the
+//!    step's constant stroke rate (its equation is linear in z);
+//! 2. solves the fluid nodes by implicit (backward) Euler — L-stable, so the fast node
+//!    settles on its quasi-static value at any step — with a bracketed Newton solve;
+//! 3. moves the gas by the flow just found: volume exactly, pressure from its equation of
+//!    state (polytropic, or ideal gas with the heat-transfer temperature).
+//!
+//! The scheme is first order; `tests/integration.rs` shows the error halving with the step
+//! and the energy balance. At the default 1 ms (half the PLC's 2 ms cycle) the slowest
+//! well-resolved mode is the string's 9–10 Hz ringing (ω·h ≈ 0.06), and the error against a
+//! step-halved reference is a few newtons of hookload, below the load cells' noise.
+//! Deterministic: no randomness, no clocks, fixed operation order.
+
+use crate::sim::effects::accumulator_friction::AccumulatorFriction;
+use crate::sim::effects::lugre::Lugre;
+use crate::sim::effects::orifice::Orifice;
+use crate::sim::effects::stribeck::Stribeck;
+use crate::sim::effects::{EffectId, equalizer, smooth_sign};
+use crate::sim::model::{GRAVITY, Model, P_ATM_PA, core_ix};
+
+/// Default integration step, s (half the PLC's OB34 cycle of 2 ms).
+pub const DEFAULT_STEP_S: f64 = 1e-3;
+/// Smoothing speed of static friction maps when the stroke rate is prescribed, m/s.
+const SIGN_EPS: f64 = 1e-4;
+/// Conductance standing for hard piping where a model has no orifice, m³/(s·Pa).
+const HARD_PIPE: f64 = 1e-4;
+/// Ambient temperature, K.
+const T_AMBIENT: f64 = 293.15;
+/// Stroke end stops, m, and their contact stiffness (N/m) and damping (N·s/m).
+const STROKE_MIN: f64 = 0.0;
+const STROKE_MAX: f64 = 1.27;
+const END_STIFFNESS: f64 = 2e7;
+const END_DAMPING: f64 = 2e4;
+
+/// How the rig is set up at the start of a run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RigSetup {
+    /// Air pressure at the start (gauge), Pa: the pressure setting of the run.
+    pub air_pressure_pa: f64,
+    /// Stroke at the start, m.
+    pub stroke_m: f64,
+    /// Platform heave at the start, m.
+    pub heave_m: f64,
+    /// Rack force at the start, N.
+    pub rack_force_n: f64,
+}
+
+impl Default for RigSetup {
+    fn default() -> Self {
+        RigSetup { air_pressure_pa: 6e5, stroke_m: 0.5, heave_m: 0.0, rack_force_n: 0.0 }
+    }
+}
+
+/// Inputs at the end of a step.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Inputs {
+    /// Platform heave z_p, m (up +).
+    pub heave_m: f64,
+    /// Platform heave velocity ż_p, m/s.
+    pub heave_vel_mps: f64,
+    /// Rack force on the crown block, N (up +), held over the step.
+    pub rack_force_n: f64,
+}
+
+/// Everything the plant can tell about its present state (SI, gauge pressures).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Outputs {
+    /// Simulated time, s.
+    pub t_s: f64,
+    /// Hook tension (WT002), N.
+    pub hook_n: f64,
+    /// Force at the floor (WT003), N; equals the tension of the massless string.
+    pub wob_n: f64,
+    /// Air pressure (PT001), Pa gauge.
+    pub p_air_pa: f64,
+    /// Fluid pressure at the cylinders (PT002), Pa gauge.
+    pub p_fluid_pa: f64,
+    /// Accumulator fluid-side pressure, Pa gauge.
+    pub p_acc_pa: f64,
+    /// Main stroke, m.
+    pub stroke_m: f64,
+    /// Stroke rate, m/s (extending +).
+    pub stroke_rate_mps: f64,
+    /// Crown block displacement from its start, m.
+    pub crown_m: f64,
+    /// Crown block velocity, m/s.
+    pub crown_vel_mps: f64,
+    /// Platform heave, m.
+    pub heave_m: f64,
+    /// Seal friction force (opposing the stroke rate), N.
+    pub friction_n: f64,
+    /// Lift of main and equalizing cylinders, N.
+    pub lift_n: f64,
+    /// Equalizer share of the lift, N.
+    pub eq_force_n: f64,
+    /// Rack force applied, N.
+    pub rack_force_n: f64,
+    /// Gas volume, m³.
+    pub gas_volume_m3: f64,
+    /// Gas temperature, K.
+    pub gas_temp_k: f64,
+    /// LuGre bristle deflection, m (0 without LuGre).
+    pub bristle_m: f64,
+    /// Whether the seals are stuck (no sliding).
+    pub stuck: bool,
+    /// Whether an end stop is in contact.
+    pub end_stop: bool,
+}
+
+/// Discontinuities met during the last step.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Events {
+    /// The seals broke away (stuck → sliding).
+    pub slip: bool,
+    /// The seals stuck (sliding → stuck).
+    pub stick: bool,
+    /// An end stop came into contact.
+    pub end_stop: bool,
+}
+
+/// The compiled plant.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    h: f64,
+    // core
+    mass: f64,
+    mass_eff: f64,
+    a1: f64,
+    beta: f64,
+    v20: f64,
+    v10: f64,
+    n: f64,
+    // effects
+    coulomb_fc: Option<f64>,
+    stribeck: Option<Stribeck>,
+    lugre: Option<Lugre>,
+    kv: f64,
+    kp: Option<f64>,
+    drift_rate: Option<f64>,
+    acc: Option<AccumulatorFriction>,
+    orifice: Option<Orifice>,
+    heat_tau: Option<f64>,
+    a2: f64,
+    string: Option<(f64, f64)>,
+    // set-up constants
+    s0: f64,
+    zp0: f64,
+    t_pre: f64,
+    pg_ref_abs: f64,
+    vg_ref: f64,
+    // state
+    st: State,
+    out: Outputs,
+    events: Events,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct State {
+    t: f64,
+    zc: f64,
+    vc: f64,
+    p2: f64,
+    p1: f64,
+    vg: f64,
+    temp: f64,
+    z: f64,
+    stuck: bool,
+    s: f64,
+    v: f64,
+    friction: f64,
+}
+
+impl Plant {
+    /// Compiles a model for a rig set-up, at rest in equilibrium, with step `h` seconds.
+    pub fn new(model: &Model, setup: &RigSetup, h: f64) -> Plant {
+        let c = &model.core;
+        let eff = |e: EffectId| model.effects.get(&e).map(|v| v.as_slice());
+        let mass = c[core_ix::MASS];
+        let mut p = Plant {
+            h,
+            mass,
+            mass_eff: mass + c[core_ix::DRIVE_INERTIA],
+            a1: c[core_ix::AREA_MAIN],
+            beta: c[core_ix::BULK],
+            v20: c[core_ix::CYL_VOLUME],
+            v10: c[core_ix::ACC_FLUID_VOLUME],
+            n: c[core_ix::POLY_N],
+            coulomb_fc: eff(EffectId::CoulombFriction).map(|v| v[0]),
+            stribeck: eff(EffectId::Stribeck).map(Stribeck::new),
+            lugre: eff(EffectId::Lugre).map(Lugre::new),
+            kv: eff(EffectId::ViscousFriction).map_or(0.0, |v| v[0]),
+            kp: eff(EffectId::PressureFriction).map(|v| v[0]),
+            drift_rate: eff(EffectId::FrictionDrift).map(|v| v[0]),
+            acc: eff(EffectId::AccumulatorFriction).map(|v| AccumulatorFriction { dp_pa: v[0] }),
+            orifice: eff(EffectId::Orifice).map(|v| Orifice { ko: v[0] }),
+            heat_tau: eff(EffectId::GasHeatTransfer).map(|v| v[0]),
+            a2: eff(EffectId::Equalizer).map_or(0.0, |v| v[0]),
+            string: eff(EffectId::StringCompliance).map(|v| (v[0], v[1])),
+            s0: setup.stroke_m,
+            zp0: setup.heave_m,
+            t_pre: 0.0,
+            pg_ref_abs: setup.air_pressure_pa + P_ATM_PA,
+            vg_ref: c[core_ix::GAS_VOLUME],
+            st: State {
+                t: 0.0,
+                zc: 0.0,
+                vc: 0.0,
+                p2: setup.air_pressure_pa,
+                p1: setup.air_pressure_pa,
+                vg: c[core_ix::GAS_VOLUME],
+                temp: T_AMBIENT,
+                z: 0.0,
+                stuck: true,
+                s: setup.stroke_m,
+                v: 0.0,
+                friction: 0.0,
+            },
+            out: Outputs::default(),
+            events: Events::default(),
+        };
+        // Equilibrium at rest: no flow, no friction, T = lift − m·g + F_rack.
+        p.t_pre = p.lift(setup.air_pressure_pa, setup.stroke_m) - mass * GRAVITY + setup.rack_force_n;
+        p.out = p.outputs_now(setup.heave_m, setup.air_pressure_pa, setup.rack_force_n);
+        p
+    }
+
+    /// Integration step, s.
+    pub fn step_size(&self) -> f64 {
+        self.h
+    }
+
+    /// Present outputs.
+    pub fn outputs(&self) -> &Outputs {
+        &self.out
+    }
+
+    /// Events of the last step.
+    pub fn events(&self) -> Events {
+        self.events
+    }
+
+    /// Weight of the moving mass, N.
+    pub fn weight_n(&self) -> f64 {
+        self.mass * GRAVITY
+    }
+
+    /// Lift of main and equalizing cylinders at cylinder pressure `p2` (gauge) and stroke s:
+    /// p2·(A1 + A2·k(s)) (eq. 3.36, 3.42).
+    #[inline]
+    pub fn lift(&self, p2: f64, s: f64) -> f64 {
+        p2 * (self.a1 + self.a2 * equalizer::gearing(s))
+    }
+
+    /// Fluid volume the cylinders hold beyond V20 at stroke s: A1·s + A2·x_eq(s) (eq. 3.46).
+    #[inline]
+    fn cyl_volume(&self, s: f64) -> f64 {
+        self.a1 * s + if self.a2 > 0.0 { self.a2 * equalizer::stroke(s) } else { 0.0 }
+    }
+
+    /// Gas pressure (gauge) from volume and temperature: p·V^n = const (eq. 3.26), or the
+    /// ideal gas p·V/T = const with `gas_heat_transfer`.
+    #[inline]
+    fn gas_pressure(&self, vg: f64, temp: f64) -> f64 {
+        let abs = if self.heat_tau.is_some() {
+            self.pg_ref_abs * (self.vg_ref / vg) * (temp / T_AMBIENT)
+        } else {
+            self.pg_ref_abs * (self.vg_ref / vg).powf(self.n)
+        };
+        abs - P_ATM_PA
+    }
+
+    /// Seal friction level added by `pressure_friction` and `friction_drift`, N.
+    #[inline]
+    fn level_extra(&self, p2: f64, t: f64) -> f64 {
+        self.kp.map_or(0.0, |kp| kp * p2.max(0.0)) + self.drift_rate.map_or(0.0, |r| r * t)
+    }
+
+    /// Kinetic friction level of the static maps at speed |v| (Coulomb + Stribeck + extras),
+    /// or None when the model has no static seal law at all.
+    #[inline]
+    fn static_level(&self, speed: f64, extra: f64) -> Option<(f64, f64)> {
+        if self.lugre.is_some() {
+            return None;
+        }
+        let has_static = self.coulomb_fc.is_some() || self.stribeck.is_some() || self.kp.is_some() || self.drift_rate.is_some();
+        if !has_static {
+            return None;
+        }
+        let fc = (self.coulomb_fc.unwrap_or(0.0) + extra).max(0.0);
+        let (kinetic_excess, breakaway_excess) =
+            self.stribeck.map_or((0.0, 0.0), |s| (s.excess_at(speed), s.excess_n));
+        Some((fc + kinetic_excess, fc + breakaway_excess))
+    }
+
+    /// Advances the plant by one step to the inputs `inp` (taken at the end of the step).
+    pub fn step(&mut self, inp: &Inputs) {
+        let h = self.h;
+        let st = self.st;
+        let extra = self.level_extra(st.p2, st.t);
+        let mut events = Events::default();
+
+        // ---- 1. mechanics: crown block and seal friction ----
+        let (zc, vc, s, v, friction, stuck, end_stop) = match self.string {
+            None => {
+                // Rigid string: the crown block stays put, the stroke follows the platform.
+                let v = -inp.heave_vel_mps;
+                let s = self.s0 - (inp.heave_m - self.zp0);
+                let (z, fr) = self.friction_prescribed(st.z, v, extra, h);
+                self.st.z = z;
+                let stuck = v.abs() < SIGN_EPS;
+                (0.0, 0.0, s, v, fr, stuck, !(STROKE_MIN..=STROKE_MAX).contains(&s))
+            }
+            Some((ks, kd)) => {
+                let lift = self.lift(st.p2, st.s);
+                let tension = self.t_pre + ks * st.zc + kd * st.vc;
+                let (f_end, c_end, end_stop) = end_stop_force(st.s, st.v);
+                // Forces at the start of the step; friction handled below.
+                let f_nf = lift - self.mass * GRAVITY - tension + inp.rack_force_n + f_end - self.kv * st.v;
+                let vp_new = inp.heave_vel_mps;
+                // Linear damping treated implicitly: d(force)/d(vc) = −c.
+                let mut c = kd + self.kv.max(0.0) + c_end;
+                let m_h = self.mass_eff / h;
+                let (vc_new, friction, stuck) = if let Some(lu) = self.lugre {
+                    // Bristle force from the start of the step; σ1 damping implicit.
+                    let lvl = lu.level(st.v, extra);
+                    let zdot = st.v - st.v.abs() * st.z * lu.sigma0 / lvl;
+                    let f_br = lu.sigma0 * st.z + lu.sigma1 * zdot;
+                    c += lu.sigma1;
+                    let vc_new = st.vc + (f_nf - f_br) / (m_h + c);
+                    let v_new = vc_new - vp_new;
+                    let (z, zd) = lu.advance(st.z, v_new, extra, h);
+                    self.st.z = z;
+                    let stuck = v_new.abs() < SIGN_EPS;
+                    (vc_new, lu.sigma0 * z + lu.sigma1 * zd, stuck)
+                } else if let Some((kinetic, breakaway)) = self.static_level(st.v.abs(), extra) {
+                    // Set-valued Coulomb/Stribeck: the friction that would make v' = 0,
+                    // F_req = f_nf − (m/h + c)·(ż_p' − ż_c); stuck if within the breakaway level.
+                    let f_req = f_nf - (m_h + c) * (vp_new - st.vc);
+                    let limit = if st.stuck { breakaway } else { kinetic };
+                    if f_req.abs() <= limit {
+                        (vp_new, f_req, true)
+                    } else {
+                        // Sliding: the kinetic level at the last speed (= breakaway at v = 0).
+                        let f = f_req.signum() * kinetic;
+                        (st.vc + (f_nf - f) / (m_h + c), f, false)
+                    }
+                } else {
+                    let vc_new = st.vc + f_nf / (m_h + c);
+                    (vc_new, 0.0, false)
+                };
+                let zc_new = st.zc + h * vc_new;
+                let s_new = self.s0 + zc_new - (inp.heave_m - self.zp0);
+                let v_new = vc_new - vp_new;
+                (zc_new, vc_new, s_new, v_new, friction + self.kv * v_new, stuck, end_stop)
+            }
+        };
+        if stuck && !st.stuck {
+            events.stick = true;
+        }
+        if !stuck && st.stuck {
+            events.slip = true;
+        }
+        if end_stop && !self.out.end_stop {
+            events.end_stop = true;
+        }
+
+        // ---- 2. fluid nodes: implicit Euler ----
+        let q_cyl = (self.cyl_volume(s) - self.cyl_volume(st.s)) / h; // fluid the cylinders take, m³/s
+        let c2 = (self.v20 + self.cyl_volume(s)) / self.beta;
+        let c1f = self.v10 / self.beta;
+        let pg_old = self.gas_pressure(st.vg, st.temp);
+        let c_gas = st.vg / (self.n * (pg_old + P_ATM_PA).max(0.1 * P_ATM_PA));
+        let (p2, p1, q_gas) = self.solve_nodes(st.p2, st.p1, pg_old, q_cyl, c2, c1f, c_gas);
+
+        // ---- 3. gas: volume from the flow, pressure from the equation of state ----
+        let vg = (st.vg - h * q_gas).max(1e-6);
+        let temp = match self.heat_tau {
+            Some(tau) => {
+                // Adiabatic compression over the step, then exact relaxation to ambient.
+                let t_ad = st.temp * (st.vg / vg).powf(self.n - 1.0);
+                T_AMBIENT + (t_ad - T_AMBIENT) * (-h / tau).exp()
+            }
+            None => st.temp,
+        };
+        let pg = self.gas_pressure(vg, temp);
+        let (p2, p1) = if self.acc.is_none() {
+            // The free piston makes node 1 the gas: anchor to the exact equation of state.
+            (pg + (p2 - p1), pg)
+        } else {
+            (p2, p1)
+        };
+
+        self.st = State { t: st.t + h, zc, vc, p2, p1, vg, temp, z: self.st.z, stuck, s, v, friction };
+        self.events = events;
+        self.out = self.outputs_now(inp.heave_m, pg, inp.rack_force_n);
+        self.out.end_stop = end_stop;
+    }
+
+    /// Friction with the stroke rate prescribed (rigid string): returns (z', F).
+    #[inline]
+    fn friction_prescribed(&self, z: f64, v: f64, extra: f64, h: f64) -> (f64, f64) {
+        if let Some(lu) = self.lugre {
+            let (z_new, zd) = lu.advance(z, v, extra, h);
+            return (z_new, lu.sigma0 * z_new + lu.sigma1 * zd + self.kv * v);
+        }
+        let fr = self.static_level(v.abs(), extra).map_or(0.0, |(kinetic, _)| kinetic * smooth_sign(v, SIGN_EPS));
+        (z, fr + self.kv * v)
+    }
+
+    /// Backward-Euler solve of the fluid chain cylinders —(orifice)— accumulator fluid
+    /// —(piston)— gas for the step. Returns (p2', p1', flow into the gas side).
+    ///
+    /// Nodes: C2·ṗ2 = −Qa − Q_cyl (eq. 3.45), C1·ṗ1 = Qa − Q_p (eq. 3.34), gas volume
+    /// V̇_g = −Q_p, gas linearised over the step with its compliance V_g/(n·p). With a free
+    /// piston (no accumulator friction) node 1 and the gas are one node (C1 + C_gas).
+    #[allow(clippy::too_many_arguments)]
+    fn solve_nodes(&self, p2: f64, p1: f64, pg: f64, q_cyl: f64, c2: f64, c1f: f64, c_gas: f64) -> (f64, f64, f64) {
+        let h = self.h;
+        let link_a = |d: f64| -> (f64, f64) {
+            match self.orifice {
+                Some(o) => o.flow(d),
+                None => (HARD_PIPE * d, HARD_PIPE),
+            }
+        };
+        match self.acc {
+            None => {
+                // One link: Δ' = p2' − p1' with p2' = p2 − h(Qa+Q)/C2, p1' = p1 + h·Qa/C1:
+                // f(Δ') = Δ' − (p2 − p1) + h·Q/C2 + h·(1/C2 + 1/C1)·Qa(Δ') = 0, monotone.
+                let c1 = c1f + c_gas;
+                let k = h * (1.0 / c2 + 1.0 / c1);
+                let b = (p2 - p1) - h * q_cyl / c2;
+                let d = solve_monotone(|d| {
+                    let (q, dq) = link_a(d);
+                    (d - b + k * q, 1.0 + k * dq)
+                }, b);
+                let (qa, _) = link_a(d);
+                let p2n = p2 - h * (qa + q_cyl) / c2;
+                let p1n = p1 + h * qa / c1;
+                // The gas takes what the node-1 fluid does not store.
+                let q_gas = qa - c1f * (p1n - p1) / h;
+                (p2n, p1n, q_gas)
+            }
+            Some(acc) => {
+                // Two links (Qa, Q_p); unknowns Δa = p2' − p1', Δp = p1' − pg'.
+                let ka2 = h / c2;
+                let k1 = h / c1f;
+                let kg = h / c_gas;
+                let ba = (p2 - p1) - ka2 * q_cyl;
+                let bp = p1 - pg;
+                let (mut da, mut dp) = (p2 - p1, p1 - pg);
+                let resid = |da: f64, dp: f64| {
+                    let (qa, dqa) = link_a(da);
+                    let (qp, dqp) = acc.flow(dp);
+                    let ra = da - ba + (ka2 + k1) * qa - k1 * qp;
+                    let rp = dp - bp - k1 * qa + (k1 + kg) * qp;
+                    (ra, rp, dqa, dqp, qa, qp)
+                };
+                for _ in 0..30 {
+                    let (ra, rp, dqa, dqp, _, _) = resid(da, dp);
+                    let j11 = 1.0 + (ka2 + k1) * dqa;
+                    let j12 = -k1 * dqp;
+                    let j21 = -k1 * dqa;
+                    let j22 = 1.0 + (k1 + kg) * dqp;
+                    let det = j11 * j22 - j12 * j21;
+                    let sa = (ra * j22 - rp * j12) / det;
+                    let sp = (j11 * rp - j21 * ra) / det;
+                    // Damped Newton: halve the step until the residual falls.
+                    let norm0 = ra.abs() + rp.abs();
+                    let mut lam = 1.0;
+                    loop {
+                        let (na, np_) = (da - lam * sa, dp - lam * sp);
+                        let (ra2, rp2, ..) = resid(na, np_);
+                        if ra2.abs() + rp2.abs() < norm0 || lam < 1e-3 {
+                            da = na;
+                            dp = np_;
+                            break;
+                        }
+                        lam *= 0.5;
+                    }
+                    if sa.abs() + sp.abs() < 1e-9 * (1.0 + da.abs() + dp.abs()) {
+                        break;
+                    }
+                }
+                let (_, _, _, _, qa, qp) = resid(da, dp);
+                let p2n = p2 - h * (qa + q_cyl) / c2;
+                let p1n = p1 + h * (qa - qp) / c1f;
+                (p2n, p1n, qp)
+            }
+        }
+    }
+
+    fn outputs_now(&self, heave: f64, pg: f64, rack: f64) -> Outputs {
+        let st = &self.st;
+        let lift = self.lift(st.p2, st.s);
+        let hook = match self.string {
+            Some((ks, kd)) => self.t_pre + ks * st.zc + kd * st.vc,
+            // Rigid string: quasi-static balance of the block (z̈_c = 0).
+            None => lift - st.friction - self.mass * GRAVITY + rack,
+        };
+        Outputs {
+            t_s: st.t,
+            hook_n: hook,
+            wob_n: hook,
+            p_air_pa: pg,
+            p_fluid_pa: st.p2,
+            p_acc_pa: st.p1,
+            stroke_m: st.s,
+            stroke_rate_mps: st.v,
+            crown_m: st.zc,
+            crown_vel_mps: st.vc,
+            heave_m: heave,
+            friction_n: st.friction,
+            lift_n: lift,
+            eq_force_n: st.p2 * self.a2 * equalizer::gearing(st.s),
+            rack_force_n: rack,
+            gas_volume_m3: st.vg,
+            gas_temp_k: st.temp,
+            bristle_m: st.z,
+            stuck: st.stuck,
+            end_stop: false,
+        }
+    }
+}
+
+/// One-sided end stops at the stroke limits: (force, damping coefficient, in contact).
+#[inline]
+fn end_stop_force(s: f64, v: f64) -> (f64, f64, bool) {
+    if s < STROKE_MIN {
+        (END_STIFFNESS * (STROKE_MIN - s) - END_DAMPING * v.min(0.0), END_DAMPING, true)
+    } else if s > STROKE_MAX {
+        (-END_STIFFNESS * (s - STROKE_MAX) - END_DAMPING * v.max(0.0), END_DAMPING, true)
+    } else {
+        (0.0, 0.0, false)
+    }
+}
+
+/// Root of an increasing function f(x) = x − b + k·q(x) (q increasing, q(0) = 0), whose root
+/// lies between 0 and b: Newton, falling back to bisection inside that bracket.
+#[inline]
+fn solve_monotone(f: impl Fn(f64) -> (f64, f64), b: f64) -> f64 {
+    let (mut lo, mut hi) = if b >= 0.0 { (0.0, b) } else { (b, 0.0) };
+    let mut x = 0.5 * (lo + hi);
+    for _ in 0..60 {
+        let (fx, dfx) = f(x);
+        if fx > 0.0 {
+            hi = x;
+        } else {
+            lo = x;
+        }
+        let mut xn = x - fx / dfx;
+        if !(xn > lo && xn < hi) {
+            xn = 0.5 * (lo + hi);
+        }
+        if (xn - x).abs() <= 1e-10 * (1.0 + x.abs()) || hi - lo < 1e-9 {
+            return xn;
+        }
+        x = xn;
+    }
+    x
+}
