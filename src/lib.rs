@@ -9,6 +9,7 @@
 //! - [`headless`]: scenario → simulation → CSV/MCAP/JSON/plots.
 
 pub mod data;
+pub mod dsp;
 pub mod headless;
 pub mod plots;
 pub mod scene;

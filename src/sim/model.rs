@@ -36,15 +36,6 @@ pub const CORE_PARAMS: &[ParamSpec] = &[
         description: "moving mass: crown block, rods, travelling block and hook (its weight is m·g)",
     },
     ParamSpec {
-        key: "drive_inertia",
-        dim: Dim::Mass,
-        min: 0.0,
-        max: 1000.0,
-        default: 108.0,
-        source: "RIG.md §3: (0.21e-4 + 0.06e-4) kg·m² · 50² / 0.025² m²",
-        description: "inertia of motor and gear reflected through gear 50 and the pinion onto the stroke",
-    },
-    ParamSpec {
         key: "area_main",
         dim: Dim::Area,
         min: 1e-4,
@@ -104,20 +95,18 @@ pub const CORE_PARAMS: &[ParamSpec] = &[
 pub mod core_ix {
     /// mass
     pub const MASS: usize = 0;
-    /// drive_inertia
-    pub const DRIVE_INERTIA: usize = 1;
     /// area_main
-    pub const AREA_MAIN: usize = 2;
+    pub const AREA_MAIN: usize = 1;
     /// bulk_modulus
-    pub const BULK: usize = 3;
+    pub const BULK: usize = 2;
     /// cyl_volume
-    pub const CYL_VOLUME: usize = 4;
+    pub const CYL_VOLUME: usize = 3;
     /// acc_fluid_volume
-    pub const ACC_FLUID_VOLUME: usize = 5;
+    pub const ACC_FLUID_VOLUME: usize = 4;
     /// gas_volume
-    pub const GAS_VOLUME: usize = 6;
+    pub const GAS_VOLUME: usize = 5;
     /// polytropic_n
-    pub const POLY_N: usize = 7;
+    pub const POLY_N: usize = 6;
 }
 
 /// Errors reading or editing a model.

@@ -64,11 +64,17 @@ pub struct RigSetup {
     pub heave_m: f64,
     /// Rack force at the start, N.
     pub rack_force_n: f64,
+    /// Inertia of the drive reflected onto the stroke, kg. Zero when the rack force input is
+    /// the one measured at WT001 (the drive's inertia is then on the far side of the load
+    /// cell); the drive's reflected inertia when the input is the drive's force (see
+    /// [`crate::sim::drive`]), and WT001 then reads that force less the drive's inertial
+    /// reaction to the stroke acceleration.
+    pub drive_inertia_kg: f64,
 }
 
 impl Default for RigSetup {
     fn default() -> Self {
-        RigSetup { air_pressure_pa: 6e5, stroke_m: 0.5, heave_m: 0.0, rack_force_n: 0.0 }
+        RigSetup { air_pressure_pa: 6e5, stroke_m: 0.5, heave_m: 0.0, rack_force_n: 0.0, drive_inertia_kg: 0.0 }
     }
 }
 
@@ -79,7 +85,8 @@ pub struct Inputs {
     pub heave_m: f64,
     /// Platform heave velocity ż_p, m/s.
     pub heave_vel_mps: f64,
-    /// Rack force on the crown block, N (up +), held over the step.
+    /// Rack force on the crown block, N (up +), held over the step: at WT001, or the drive's
+    /// force before its inertia when [`RigSetup::drive_inertia_kg`] is set.
     pub rack_force_n: f64,
 }
 
@@ -145,6 +152,7 @@ pub struct Plant {
     h: f64,
     // core
     mass: f64,
+    drive_inertia: f64,
     mass_eff: f64,
     a1: f64,
     beta: f64,
@@ -188,6 +196,7 @@ struct State {
     stuck: bool,
     s: f64,
     v: f64,
+    vp: f64,
     friction: f64,
 }
 
@@ -200,7 +209,8 @@ impl Plant {
         let mut p = Plant {
             h,
             mass,
-            mass_eff: mass + c[core_ix::DRIVE_INERTIA],
+            drive_inertia: setup.drive_inertia_kg,
+            mass_eff: mass + setup.drive_inertia_kg,
             a1: c[core_ix::AREA_MAIN],
             beta: c[core_ix::BULK],
             v20: c[core_ix::CYL_VOLUME],
@@ -234,6 +244,7 @@ impl Plant {
                 stuck: true,
                 s: setup.stroke_m,
                 v: 0.0,
+                vp: 0.0,
                 friction: 0.0,
             },
             out: Outputs::default(),
@@ -336,8 +347,12 @@ impl Plant {
                 let tension = self.t_pre + ks * st.zc + kd * st.vc;
                 let (f_end, c_end, end_stop) = end_stop_force(st.s, st.v);
                 // Forces at the start of the step; friction handled below.
-                let f_nf = lift - self.mass * GRAVITY - tension + inp.rack_force_n + f_end - self.kv * st.v;
                 let vp_new = inp.heave_vel_mps;
+                // The drive's inertia reacts to the stroke acceleration z̈_c − z̈_p: its z̈_p part
+                // is a force on the block, its z̈_c part sits in m_e.
+                let f_drive_platform = self.drive_inertia * (vp_new - st.vp) / h;
+                let f_nf = lift - self.mass * GRAVITY - tension + inp.rack_force_n + f_drive_platform + f_end
+                    - self.kv * st.v;
                 // Linear damping treated implicitly: d(force)/d(vc) = −c.
                 let mut c = kd + self.kv.max(0.0) + c_end;
                 let m_h = self.mass_eff / h;
@@ -411,9 +426,12 @@ impl Plant {
             (p2, p1)
         };
 
-        self.st = State { t: st.t + h, zc, vc, p2, p1, vg, temp, z: self.st.z, stuck, s, v, friction };
+        self.st = State { t: st.t + h, zc, vc, p2, p1, vg, temp, z: self.st.z, stuck, s, v, vp: inp.heave_vel_mps, friction };
         self.events = events;
-        self.out = self.outputs_now(inp.heave_m, pg, inp.rack_force_n);
+        // WT001 sits between rack and crown block: it reads the drive's force less the
+        // inertial reaction of the drive to the stroke acceleration.
+        let rack_sensor = inp.rack_force_n - self.drive_inertia * (v - st.v) / h;
+        self.out = self.outputs_now(inp.heave_m, pg, rack_sensor);
         self.out.end_stop = end_stop;
     }
 

@@ -1,0 +1,317 @@
+//! Rig-log CSV (PLC Log export, `../shared/data/README.md`): reading with errors that name
+//! file and line, and writing in the same format.
+//!
+//! Format: `# key: value` metadata comments, one header line of column names, one
+//! `# units: ...` comment line, then comma-separated rows. Sampling is irregular (≈15 ms) with
+//! occasional gaps; time must increase strictly.
+
+use crate::data::channels::{CHANNELS, N, Sample, TIME, index_of};
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// Columns a rig log must have: time, the model's inputs and the main outputs.
+pub const REQUIRED: [&str; 7] =
+    ["t_s", "heave_cmd_m", "gt001_stroke_m", "pt001_air_bar", "pt002_fluid_bar", "wt001_rack_N", "wt002_hook_N"];
+
+/// A problem in a log file, with where it is.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{file}:{line}: {message}")]
+pub struct LogError {
+    /// The file.
+    pub file: String,
+    /// Line number, 1-based (0 when the problem is the whole file).
+    pub line: usize,
+    /// What is wrong.
+    pub message: String,
+}
+
+/// A rig log in memory.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Log {
+    /// Where it came from.
+    pub source: String,
+    /// Metadata comments (`# key: value`) in file order.
+    pub meta: Vec<(String, String)>,
+    /// Sample times, s, strictly increasing.
+    pub t: Vec<f64>,
+    /// Channel columns (units of the log); None where the file has no such column.
+    pub cols: [Option<Vec<f64>>; N],
+}
+
+impl Log {
+    /// An empty log with every channel present.
+    pub fn new(source: &str) -> Log {
+        Log { source: source.to_string(), meta: Vec::new(), t: Vec::new(), cols: std::array::from_fn(|_| Some(Vec::new())) }
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    /// Whether there are no samples.
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+
+    /// A channel's column by index.
+    pub fn col(&self, i: usize) -> Option<&[f64]> {
+        self.cols[i].as_deref()
+    }
+
+    /// A channel's column by index, or an error naming the log and the channel.
+    pub fn require(&self, i: usize) -> Result<&[f64], LogError> {
+        self.col(i).ok_or_else(|| LogError {
+            file: self.source.clone(),
+            line: 0,
+            message: format!("missing column '{}'", CHANNELS[i].name),
+        })
+    }
+
+    /// A metadata value.
+    pub fn meta_value(&self, key: &str) -> Option<&str> {
+        self.meta.iter().find(|(k, _)| k == key).map(|(_, v)| v.as_str())
+    }
+
+    /// Appends a sample (every channel present).
+    pub fn push(&mut self, s: &Sample) {
+        self.t.push(s.t_s);
+        for (c, v) in self.cols.iter_mut().zip(s.v) {
+            if let Some(c) = c {
+                c.push(v);
+            }
+        }
+    }
+
+    /// Number of gaps: intervals longer than 1.8× the median interval.
+    pub fn gaps(&self) -> usize {
+        let mut d: Vec<f64> = self.t.windows(2).map(|w| w[1] - w[0]).collect();
+        if d.is_empty() {
+            return 0;
+        }
+        d.sort_by(f64::total_cmp);
+        let med = d[d.len() / 2];
+        d.iter().filter(|&&x| x > 1.8 * med).count()
+    }
+
+    /// Reads a rig-log CSV file.
+    pub fn read_csv(path: &Path) -> Result<Log, LogError> {
+        let file = path.display().to_string();
+        let bytes = std::fs::read(path).map_err(|e| LogError { file: file.clone(), line: 0, message: format!("cannot read: {e}") })?;
+        let text = String::from_utf8(bytes).map_err(|e| LogError {
+            file: file.clone(),
+            line: 0,
+            message: format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to()),
+        })?;
+        Log::parse_csv(&text, &file)
+    }
+
+    /// Parses rig-log CSV text; `file` names it in errors.
+    pub fn parse_csv(text: &str, file: &str) -> Result<Log, LogError> {
+        let err = |line: usize, message: String| LogError { file: file.to_string(), line, message };
+        let mut log = Log { source: file.to_string(), meta: Vec::new(), t: Vec::new(), cols: std::array::from_fn(|_| None) };
+        // Column position → channel index (None for time, Some(i) for channels, usize::MAX for extra columns).
+        let mut layout: Option<Vec<Option<usize>>> = None;
+        let mut header_line = 0;
+        let mut units_seen = false;
+        let mut last_t = f64::NEG_INFINITY;
+        let mut any_line = false;
+        for (no, raw) in text.lines().enumerate() {
+            let line_no = no + 1;
+            let line = raw.trim_end_matches('\r');
+            if line.trim().is_empty() {
+                continue;
+            }
+            any_line = true;
+            if let Some(comment) = line.strip_prefix('#') {
+                let comment = comment.trim();
+                if let Some(units) = comment.strip_prefix("units:") {
+                    let Some(lay) = &layout else {
+                        return Err(err(line_no, "units line before the header".into()));
+                    };
+                    let units: Vec<&str> = units.split(',').map(str::trim).collect();
+                    if units.len() != lay.len() {
+                        return Err(err(line_no, format!("units line has {} entries, header has {} columns", units.len(), lay.len())));
+                    }
+                    for (u, slot) in units.iter().zip(lay) {
+                        let (name, expected) = match slot {
+                            None => (TIME.name, TIME.unit),
+                            Some(i) if *i < N => (CHANNELS[*i].name, CHANNELS[*i].unit),
+                            _ => continue,
+                        };
+                        if *u != expected {
+                            return Err(err(line_no, format!("unit of '{name}' is '{u}', expected '{expected}'")));
+                        }
+                    }
+                    units_seen = true;
+                } else if layout.is_none() {
+                    if let Some((k, v)) = comment.split_once(':') {
+                        log.meta.push((k.trim().to_string(), v.trim().to_string()));
+                    }
+                }
+                continue;
+            }
+            match &layout {
+                None => {
+                    // Header.
+                    let names: Vec<&str> = line.split(',').map(str::trim).collect();
+                    let mut lay = Vec::with_capacity(names.len());
+                    let mut seen = BTreeMap::new();
+                    for (col, name) in names.iter().enumerate() {
+                        if name.is_empty() {
+                            return Err(err(line_no, format!("empty column name at column {}", col + 1)));
+                        }
+                        if let Some(prev) = seen.insert(*name, col) {
+                            return Err(err(line_no, format!("duplicate column '{name}' (columns {} and {})", prev + 1, col + 1)));
+                        }
+                        if *name == TIME.name {
+                            lay.push(None);
+                        } else {
+                            lay.push(Some(index_of(name).unwrap_or(usize::MAX)));
+                        }
+                    }
+                    for req in REQUIRED {
+                        if !names.contains(&req) {
+                            return Err(err(line_no, format!("missing required column '{req}'")));
+                        }
+                    }
+                    for slot in lay.iter().flatten() {
+                        if *slot < N {
+                            log.cols[*slot] = Some(Vec::new());
+                        }
+                    }
+                    header_line = line_no;
+                    layout = Some(lay);
+                }
+                Some(lay) => {
+                    let fields: Vec<&str> = line.split(',').collect();
+                    if fields.len() != lay.len() {
+                        return Err(err(
+                            line_no,
+                            format!("row has {} fields, header has {} (truncated or malformed row)", fields.len(), lay.len()),
+                        ));
+                    }
+                    for (f, slot) in fields.iter().zip(lay) {
+                        let name = match slot {
+                            None => TIME.name,
+                            Some(i) if *i < N => CHANNELS[*i].name,
+                            _ => continue,
+                        };
+                        let x: f64 = f.trim().parse().map_err(|_| err(line_no, format!("'{}' in column '{name}' is not a number", f.trim())))?;
+                        if !x.is_finite() {
+                            return Err(err(line_no, format!("{x} in column '{name}' is not a finite number")));
+                        }
+                        match slot {
+                            None => {
+                                if x <= last_t {
+                                    return Err(err(line_no, format!("time goes backwards or repeats: {x} s after {last_t} s")));
+                                }
+                                last_t = x;
+                                log.t.push(x);
+                            }
+                            Some(i) => {
+                                if let Some(c) = log.cols[*i].as_mut() {
+                                    c.push(x);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        if !any_line {
+            return Err(err(0, "empty file".into()));
+        }
+        if layout.is_none() {
+            return Err(err(0, "no header line (expected a line of column names starting with t_s)".into()));
+        }
+        if !units_seen && header_line > 0 && log.t.is_empty() {
+            return Err(err(header_line, "header but no data rows".into()));
+        }
+        if log.t.is_empty() {
+            return Err(err(header_line, "no data rows".into()));
+        }
+        Ok(log)
+    }
+
+    /// Writes the log as rig-log CSV text.
+    pub fn to_csv(&self) -> String {
+        let present: Vec<usize> = (0..N).filter(|&i| self.cols[i].is_some()).collect();
+        let mut s = String::with_capacity(64 * (self.t.len() + 16));
+        for (k, v) in &self.meta {
+            let _ = writeln!(s, "# {k}: {v}");
+        }
+        s.push_str(TIME.name);
+        for &i in &present {
+            s.push(',');
+            s.push_str(CHANNELS[i].name);
+        }
+        s.push('\n');
+        s.push_str("# units: ");
+        s.push_str(TIME.unit);
+        for &i in &present {
+            s.push(',');
+            s.push_str(CHANNELS[i].unit);
+        }
+        s.push('\n');
+        for (r, t) in self.t.iter().enumerate() {
+            let _ = write!(s, "{:.*}", TIME.decimals, t);
+            for &i in &present {
+                let v = self.cols[i].as_ref().map_or(f64::NAN, |c| c[r]);
+                let _ = write!(s, ",{:.*}", CHANNELS[i].decimals, v);
+            }
+            s.push('\n');
+        }
+        s
+    }
+
+    /// Writes the log to a CSV file.
+    pub fn write_csv(&self, path: &Path) -> std::io::Result<()> {
+        std::fs::write(path, self.to_csv())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn head() -> String {
+        let names: Vec<&str> = CHANNELS.iter().map(|c| c.name).collect();
+        let units: Vec<&str> = CHANNELS.iter().map(|c| c.unit).collect();
+        format!("# wave: wave2\nt_s,{}\n# units: s,{}\n", names.join(","), units.join(","))
+    }
+
+    const ROW: &str = "0.00000,0.00000,0.00000,0.50001,6.0013,5.9952,0.6,1904.9,1906.7,-0.3,0.0000";
+
+    #[test]
+    fn round_trip() {
+        let text = format!("{}0.0168,{ROW}\n0.0347,{ROW}\n", head());
+        let log = Log::parse_csv(&text, "a.csv").unwrap();
+        assert_eq!(log.len(), 2);
+        assert_eq!(log.meta_value("wave"), Some("wave2"));
+        let back = Log::parse_csv(&log.to_csv(), "b.csv").unwrap();
+        assert_eq!(back.t, log.t);
+        assert_eq!(back.cols, log.cols);
+    }
+
+    #[test]
+    fn malformed_inputs_name_file_and_line() {
+        let cases = [
+            (String::new(), 0, "empty"),
+            (format!("{}0.01,{ROW}\n0.02,0.0,0.0", head()), 5, "truncated"),
+            (format!("{}0.01,{}\n", head(), ROW.replacen("6.0013", "NaN", 1)), 4, "finite"),
+            (format!("{}0.01,{}\n", head(), ROW.replacen("6.0013", "abc", 1)), 4, "not a number"),
+            (format!("{}0.02,{ROW}\n0.01,{ROW}\n", head()), 5, "backwards"),
+            (head().replace(",wt002_hook_N", ",wt002_hook"), 2, "missing required column 'wt002_hook_N'"),
+            (head().replace(",wt003_wob_N", ",wt002_hook_N"), 2, "duplicate column"),
+            (head().replace("s,m,m", "s,mm,m"), 3, "unit of 'heave_cmd_m' is 'mm'"),
+        ];
+        for (text, line, what) in cases {
+            let e = Log::parse_csv(&text, "x.csv").unwrap_err();
+            assert_eq!(e.line, line, "{what}: {e}");
+            assert!(e.to_string().starts_with("x.csv:"), "{e}");
+            assert!(e.message.contains(what), "{what}: {e}");
+        }
+    }
+}

@@ -1,0 +1,313 @@
+//! Scenario files (`scenes/*.toml`): the rig (air pressure, drill string), the model file, the
+//! wave, the duration, the control mode, sensors and outputs.
+//!
+//! ```toml
+//! [scene]
+//! name = "follow_wave3_6bar_steel"
+//! duration_s = 300.0
+//! model = "../models/thesis.toml"   # relative to this file, or "thesis" for the embedded one
+//! [rig]
+//! air_pressure_bar = 6.0
+//! drill_string = "steel"            # steel | rubber | rigid
+//! [wave]
+//! kind = "wave3"                    # still | wave1 | wave2 | wave3 | sine | jonswap | log
+//! [control]
+//! mode = "follow"
+//! ```
+
+use crate::sim::effects::EffectId;
+use crate::sim::model::{Model, ParamRef, Section};
+use crate::sim::sensors::SensorConfig;
+use crate::sim::waves::{Irregular, Wave};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The thesis's model, embedded.
+pub const THESIS_MODEL: &str = include_str!("../scenes/models/thesis.toml");
+/// The default scene, embedded (what `crowntwin` runs without a scene).
+pub const DEFAULT_SCENE: &str = include_str!("../scenes/default.toml");
+
+/// Problems with a scene file.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: {message}")]
+pub struct SceneError {
+    /// The file.
+    pub file: String,
+    /// What is wrong (TOML errors carry line and column).
+    pub message: String,
+}
+
+/// `[scene]`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneHeader {
+    /// Name, used for output file titles.
+    pub name: String,
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// Simulated time, s.
+    pub duration_s: f64,
+    /// Model file (relative to the scene file) or `thesis` for the embedded one.
+    #[serde(default = "default_model")]
+    pub model: String,
+    /// Integration step, s.
+    #[serde(default = "default_step")]
+    pub step_s: f64,
+}
+
+fn default_model() -> String {
+    "thesis".into()
+}
+fn default_step() -> f64 {
+    crate::sim::plant::DEFAULT_STEP_S
+}
+
+/// Drill string presets (§7.2).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DrillString {
+    /// Steel rod and wires, ≈ 1.3e6 N/m.
+    Steel,
+    /// Fibre-reinforced rubber hose, ≈ 8e4 N/m.
+    Rubber,
+    /// Keep the model's own string parameters.
+    Model,
+}
+
+impl DrillString {
+    /// (stiffness N/m, damping N·s/m) of the preset; damping argued for ζ ≈ 0.04 (steel) and
+    /// ζ ≈ 0.1 (rubber, a lossier material) with ≈ 220 kg moving.
+    pub fn params(self) -> Option<(f64, f64)> {
+        match self {
+            DrillString::Steel => Some((1.3e6, 1500.0)),
+            DrillString::Rubber => Some((8.0e4, 900.0)),
+            DrillString::Model => None,
+        }
+    }
+}
+
+/// `[rig]`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigSection {
+    /// Air pressure setting (gauge), bar.
+    pub air_pressure_bar: f64,
+    /// Drill string.
+    #[serde(default = "default_string")]
+    pub drill_string: DrillString,
+    /// Stroke at the start, m.
+    #[serde(default = "default_stroke")]
+    pub stroke_m: f64,
+}
+
+fn default_string() -> DrillString {
+    DrillString::Steel
+}
+fn default_stroke() -> f64 {
+    0.5
+}
+
+/// `[wave]`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, tag = "kind", rename_all = "lowercase")]
+pub enum WaveSection {
+    /// No motion.
+    Still,
+    /// Thesis wave 1.
+    Wave1 {
+        /// Start-up ramp, s.
+        #[serde(default = "default_ramp")]
+        ramp_s: f64,
+    },
+    /// Thesis wave 2.
+    Wave2 {
+        /// Start-up ramp, s.
+        #[serde(default = "default_ramp")]
+        ramp_s: f64,
+    },
+    /// Thesis wave 3.
+    Wave3 {
+        /// Start-up ramp, s.
+        #[serde(default = "default_ramp")]
+        ramp_s: f64,
+    },
+    /// A sine.
+    Sine {
+        /// Amplitude, m (model scale).
+        amplitude_m: f64,
+        /// Frequency, Hz.
+        freq_hz: f64,
+        /// Start-up ramp, s.
+        #[serde(default = "default_ramp")]
+        ramp_s: f64,
+    },
+    /// JONSWAP irregular sea, amplitudes scaled 1:7 as the thesis did.
+    Jonswap {
+        /// Significant heave at full scale, m (0.2–2 m is the thesis's range).
+        hs_full_m: f64,
+        /// Peak period, s (5–15 s).
+        tp_s: f64,
+        /// Peak enhancement.
+        #[serde(default = "default_gamma")]
+        gamma: f64,
+        /// Seed of the phases.
+        #[serde(default)]
+        seed: u64,
+        /// Number of components.
+        #[serde(default = "default_components")]
+        components: usize,
+        /// Start-up ramp, s.
+        #[serde(default = "default_ramp")]
+        ramp_s: f64,
+    },
+    /// Heave taken from a rig log's `heave_cmd_m`.
+    Log {
+        /// Log file (relative to the scene file).
+        path: String,
+    },
+}
+
+fn default_ramp() -> f64 {
+    10.0
+}
+fn default_gamma() -> f64 {
+    3.3
+}
+fn default_components() -> usize {
+    200
+}
+
+/// Control modes. Until the control issue lands only `follow` runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// Passive: constant-tension setpoint 0, the drive only cancels its own friction.
+    Follow,
+}
+
+/// `[control]`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlSection {
+    /// Mode.
+    pub mode: Mode,
+}
+
+/// `[output]`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputSection {
+    /// Write run.csv.
+    pub csv: bool,
+    /// Write run.mcap.
+    pub mcap: bool,
+    /// Write the PNG figures.
+    pub plots: bool,
+}
+
+impl Default for OutputSection {
+    fn default() -> Self {
+        OutputSection { csv: true, mcap: true, plots: false }
+    }
+}
+
+/// A scene file.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneFile {
+    /// `[scene]`.
+    pub scene: SceneHeader,
+    /// `[rig]`.
+    pub rig: RigSection,
+    /// `[wave]`.
+    pub wave: WaveSection,
+    /// `[control]`.
+    pub control: ControlSection,
+    /// `[sensors]`.
+    #[serde(default)]
+    pub sensors: SensorConfig,
+    /// `[output]`.
+    #[serde(default)]
+    pub output: OutputSection,
+}
+
+/// A scene ready to run: the file plus its resolved model and wave.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    /// The parsed file.
+    pub file: SceneFile,
+    /// Where it came from.
+    pub source: String,
+    /// The model, with the drill-string preset applied.
+    pub model: Model,
+    /// The heave input.
+    pub wave: Wave,
+    /// Start-up ramp, s (RMS figures are taken after it).
+    pub ramp_s: f64,
+}
+
+impl Scene {
+    /// Loads a scene file.
+    pub fn load(path: &Path) -> Result<Scene, SceneError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| SceneError { file: file.clone(), message: format!("cannot read: {e}") })?;
+        Scene::parse(&text, &file, path.parent())
+    }
+
+    /// The embedded default scene.
+    pub fn default_scene() -> Result<Scene, SceneError> {
+        Scene::parse(DEFAULT_SCENE, "<embedded default scene>", None)
+    }
+
+    /// Parses scene TOML; relative paths resolve against `dir`.
+    pub fn parse(text: &str, file: &str, dir: Option<&Path>) -> Result<Scene, SceneError> {
+        let err = |message: String| SceneError { file: file.to_string(), message };
+        let sf: SceneFile = toml::from_str(text).map_err(|e| err(e.to_string()))?;
+        let resolve = |p: &str| -> PathBuf { dir.map_or_else(|| PathBuf::from(p), |d| d.join(p)) };
+        if !(sf.scene.duration_s > 0.0 && sf.scene.duration_s.is_finite()) {
+            return Err(err(format!("scene.duration_s = {} must be a positive number of seconds", sf.scene.duration_s)));
+        }
+        if !(sf.scene.step_s > 0.0 && sf.scene.step_s <= 0.01) {
+            return Err(err(format!("scene.step_s = {} must be in (0, 0.01] s", sf.scene.step_s)));
+        }
+        if !(0.0..=25.0).contains(&sf.rig.air_pressure_bar) {
+            return Err(err(format!("rig.air_pressure_bar = {} is outside [0, 25] bar (the transmitters' range)", sf.rig.air_pressure_bar)));
+        }
+        if !(0.0..=1.27).contains(&sf.rig.stroke_m) {
+            return Err(err(format!("rig.stroke_m = {} is outside the stroke [0, 1.27] m", sf.rig.stroke_m)));
+        }
+        let mut model = if sf.scene.model == "thesis" {
+            Model::parse(THESIS_MODEL, "<embedded thesis model>").map_err(|e| err(e.to_string()))?
+        } else {
+            Model::load(&resolve(&sf.scene.model)).map_err(|e| err(format!("model: {e}")))?
+        };
+        if let Some((k, d)) = sf.rig.drill_string.params() {
+            if model.has(EffectId::StringCompliance) {
+                let sec = Section::Effect(EffectId::StringCompliance);
+                model.set(ParamRef { section: sec, index: 0 }, k).map_err(err)?;
+                model.set(ParamRef { section: sec, index: 1 }, d).map_err(err)?;
+            }
+        }
+        let (wave, ramp_s) = match &sf.wave {
+            WaveSection::Still => (Wave::Still, 0.0),
+            WaveSection::Wave1 { ramp_s } => (Wave::Wave1, *ramp_s),
+            WaveSection::Wave2 { ramp_s } => (Wave::Wave2, *ramp_s),
+            WaveSection::Wave3 { ramp_s } => (Wave::Wave3, *ramp_s),
+            WaveSection::Sine { amplitude_m, freq_hz, ramp_s } => (Wave::Sine { amplitude_m: *amplitude_m, freq_hz: *freq_hz }, *ramp_s),
+            WaveSection::Jonswap { hs_full_m, tp_s, gamma, seed, components, ramp_s } => {
+                if !(*hs_full_m > 0.0 && *tp_s > 0.0) {
+                    return Err(err("wave: hs_full_m and tp_s must be positive".into()));
+                }
+                (Wave::Irregular(Irregular::jonswap(*hs_full_m, *tp_s, *gamma, *components, *seed)), *ramp_s)
+            }
+            WaveSection::Log { path } => {
+                let p = resolve(path);
+                let log = crate::data::load_log(&p).map_err(|e| err(format!("wave log: {e}")))?;
+                let z = log.require(crate::data::channels::ix::HEAVE).map_err(|e| err(e.to_string()))?.to_vec();
+                (Wave::Log { t: log.t.clone(), z }, 10.0)
+            }
+        };
+        Ok(Scene { file: sf, source: file.to_string(), model, wave, ramp_s })
+    }
+}

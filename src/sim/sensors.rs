@@ -1,0 +1,228 @@
+//! Sensor models producing the rig-log channels (`data::channels`) from the plant's state, and
+//! the PLC Log sampler (§5, §7.1).
+//!
+//! - Load cells WT001–WT003: ±5 kN on a 14-bit 4–20 mA input (0.61 N steps), noise 4.5 N RMS
+//!   (the logs at rest).
+//! - Pressure transmitters PT001/PT002: 0–25 bar on 14 bits (1.5 mbar steps), noise 2.8 mbar.
+//! - Wire encoder GT001: 12 bits per 334.1 mm drum turn (0.082 mm steps, §5.5), noise 0.02 mm.
+//! - MRU: a heave filter (second-order high-pass on the double-integrated acceleration, period
+//!   100 s, ζ = 1/√2). On wave 3 its error is 15 mm RMS, the 15.2 mm §7.2 measured, with the
+//!   phase lead and overshoot at reversals of Fig. 7.2; noise 0.02 mm, 0.03 mm/s.
+//! - Drive speed (0.1 rpm, noise 2 rpm) and the torque setpoint as the PLC sends it.
+//! Noise and quantisation are switchable; noise is seeded.
+
+use crate::data::channels::{N, Sample, ix};
+use crate::sim::rng::Rng;
+use std::f64::consts::{FRAC_1_SQRT_2, TAU};
+
+/// What sensors see of the rig at one PLC cycle.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Truth {
+    /// Time, s.
+    pub t_s: f64,
+    /// Platform heave, m.
+    pub heave_m: f64,
+    /// Platform heave velocity, m/s.
+    pub heave_vel_mps: f64,
+    /// Stroke, m.
+    pub stroke_m: f64,
+    /// Stroke rate, m/s.
+    pub stroke_rate_mps: f64,
+    /// Air pressure (gauge), Pa.
+    pub p_air_pa: f64,
+    /// Fluid pressure at the cylinders (gauge), Pa.
+    pub p_fluid_pa: f64,
+    /// Rack force at WT001, N.
+    pub rack_n: f64,
+    /// Hook tension, N.
+    pub hook_n: f64,
+    /// Force at the floor, N.
+    pub wob_n: f64,
+    /// Motor speed, rpm.
+    pub motor_rpm: f64,
+    /// Torque setpoint, Nm.
+    pub torque_sp_nm: f64,
+}
+
+/// Sensor options.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorConfig {
+    /// Add measurement noise.
+    pub noise: bool,
+    /// Quantise to the 14-bit inputs and the encoder's steps.
+    pub quantize: bool,
+    /// Seed of the noise.
+    pub seed: u64,
+    /// MRU heave-filter period, s.
+    pub mru_period_s: f64,
+}
+
+impl Default for SensorConfig {
+    fn default() -> Self {
+        SensorConfig { noise: true, quantize: true, seed: 1, mru_period_s: 100.0 }
+    }
+}
+
+const LOAD_LSB_N: f64 = 10_000.0 / 16384.0;
+const PRESSURE_LSB_BAR: f64 = 25.0 / 16384.0;
+const ENCODER_LSB_M: f64 = 0.3341 / 4096.0;
+
+/// The MRU's heave filter: y = z − G(s)·z with G = (2ζω0 s + ω0²)/(s² + 2ζω0 s + ω0²), i.e.
+/// the high-pass H(s) = s²/(s² + 2ζω0 s + ω0²) applied to the true heave.
+#[derive(Debug, Clone, Copy)]
+pub struct Mru {
+    w0: f64,
+    zeta: f64,
+    x1: f64,
+    x2: f64,
+}
+
+impl Mru {
+    /// A filter of period `period_s` at rest.
+    pub fn new(period_s: f64) -> Mru {
+        Mru { w0: TAU / period_s, zeta: FRAC_1_SQRT_2, x1: 0.0, x2: 0.0 }
+    }
+
+    /// Advances by dt with true heave z and velocity v; returns (heave, velocity) estimates.
+    pub fn update(&mut self, z: f64, v: f64, dt: f64) -> (f64, f64) {
+        let (w0, zeta) = (self.w0, self.zeta);
+        let x2dot = -w0 * w0 * self.x1 - 2.0 * zeta * w0 * self.x2 + z;
+        self.x2 += dt * x2dot;
+        self.x1 += dt * self.x2;
+        let low = w0 * w0 * self.x1 + 2.0 * zeta * w0 * self.x2;
+        let low_dot = w0 * w0 * self.x2 + 2.0 * zeta * w0 * x2dot;
+        (z - low, v - low_dot)
+    }
+}
+
+/// The sensors of the rig.
+#[derive(Debug, Clone)]
+pub struct Sensors {
+    cfg: SensorConfig,
+    rng: Rng,
+    mru: Mru,
+    last_t: Option<f64>,
+}
+
+impl Sensors {
+    /// Sensors with options.
+    pub fn new(cfg: SensorConfig) -> Sensors {
+        Sensors { cfg, rng: Rng::new(cfg.seed), mru: Mru::new(cfg.mru_period_s), last_t: None }
+    }
+
+    fn noise(&mut self, sigma: f64) -> f64 {
+        if self.cfg.noise { sigma * self.rng.gauss() } else { 0.0 }
+    }
+
+    fn q(&self, x: f64, lsb: f64, lo: f64, hi: f64) -> f64 {
+        if self.cfg.quantize { ((x / lsb).round() * lsb).clamp(lo, hi) } else { x }
+    }
+
+    /// Reads every channel (log units) at one PLC cycle.
+    pub fn read(&mut self, tr: &Truth) -> Sample {
+        let dt = self.last_t.map_or(0.0, |t0| (tr.t_s - t0).max(0.0));
+        self.last_t = Some(tr.t_s);
+        let (mh, mv) = self.mru.update(tr.heave_m, tr.heave_vel_mps, dt);
+        let mut v = [0.0; N];
+        v[ix::HEAVE] = tr.heave_m;
+        v[ix::MRU_HEAVE] = mh + self.noise(2e-5);
+        v[ix::MRU_VEL] = mv + self.noise(3e-5);
+        let s = tr.stroke_m + self.noise(2e-5);
+        v[ix::STROKE] = self.q(s, ENCODER_LSB_M, 0.0, 5.0);
+        let pa = tr.p_air_pa * 1e-5 + self.noise(0.0028);
+        let pf = tr.p_fluid_pa * 1e-5 + self.noise(0.0028);
+        v[ix::P_AIR] = self.q(pa, PRESSURE_LSB_BAR, 0.0, 25.0);
+        v[ix::P_FLUID] = self.q(pf, PRESSURE_LSB_BAR, 0.0, 25.0);
+        let (r, hk, wb) = (tr.rack_n + self.noise(4.5), tr.hook_n + self.noise(4.5), tr.wob_n + self.noise(4.5));
+        v[ix::RACK] = self.q(r, LOAD_LSB_N, -5000.0, 5000.0);
+        v[ix::HOOK] = self.q(hk, LOAD_LSB_N, -5000.0, 5000.0);
+        v[ix::WOB] = self.q(wb, LOAD_LSB_N, -5000.0, 5000.0);
+        v[ix::SPEED] = tr.motor_rpm + self.noise(2.0);
+        v[ix::TORQUE_SP] = tr.torque_sp_nm;
+        Sample { t_s: tr.t_s, v }
+    }
+}
+
+/// PLC Log's sampler: about every 15 ms, irregular (12–18 ms), now and then a sample missing
+/// (§7.1, the rig logs). Values are held from the PLC's cycle.
+#[derive(Debug, Clone)]
+pub struct Logger {
+    rng: Rng,
+    next_t: f64,
+}
+
+impl Logger {
+    /// A logger whose first sample falls in the first 20 ms.
+    pub fn new(seed: u64) -> Logger {
+        let mut rng = Rng::new(seed ^ 0x5EED_1065);
+        let next_t = 0.012 + 0.008 * rng.uniform();
+        Logger { rng, next_t }
+    }
+
+    /// Whether a sample is due at time `t`; if so, returns its timestamp (0.1 ms resolution)
+    /// and schedules the next.
+    pub fn due(&mut self, t: f64) -> Option<f64> {
+        if t + 1e-12 < self.next_t {
+            return None;
+        }
+        let stamp = (self.next_t * 1e4).round() * 1e-4;
+        loop {
+            self.next_t += 0.012 + 0.006 * self.rng.uniform();
+            // About one sample in 600 is lost by the logger.
+            if self.rng.uniform() > 1.0 / 600.0 {
+                break;
+            }
+        }
+        Some(stamp)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::waves::Wave;
+
+    #[test]
+    fn mru_error_on_wave3_is_what_the_thesis_measured() {
+        // §7.2: MRU RMS error 15.2 mm on wave 3.
+        let mut mru = Mru::new(100.0);
+        let dt = 0.002;
+        let (mut se, mut n) = (0.0, 0);
+        for i in 0..(300.0 / dt) as usize {
+            let t = i as f64 * dt;
+            let (z, v) = Wave::Wave3.at(t, 10.0);
+            let (zh, _) = mru.update(z, v, dt);
+            if t > 10.0 {
+                se += (zh - z).powi(2);
+                n += 1;
+            }
+        }
+        let rms_mm = 1000.0 * (se / n as f64).sqrt();
+        assert!((rms_mm - 15.2).abs() < 1.5, "MRU error {rms_mm} mm");
+    }
+
+    #[test]
+    fn quantisation_steps_are_the_14_bit_ones() {
+        let mut s = Sensors::new(SensorConfig { noise: false, quantize: true, seed: 0, mru_period_s: 100.0 });
+        let r = s.read(&Truth { hook_n: 1904.9, p_air_pa: 6.0059e5, stroke_m: 0.5, ..Default::default() });
+        let k = r.v[ix::HOOK] / LOAD_LSB_N;
+        assert!((k - k.round()).abs() < 1e-9);
+        assert!((LOAD_LSB_N - 0.6104).abs() < 1e-3 && (PRESSURE_LSB_BAR - 0.001526).abs() < 1e-5);
+    }
+
+    #[test]
+    fn logger_samples_about_every_15_ms() {
+        let mut lg = Logger::new(3);
+        let mut stamps = Vec::new();
+        for i in 0..60_000 {
+            if let Some(t) = lg.due(i as f64 * 0.002) {
+                stamps.push(t);
+            }
+        }
+        let dts: Vec<f64> = stamps.windows(2).map(|w| w[1] - w[0]).collect();
+        let mean = dts.iter().sum::<f64>() / dts.len() as f64;
+        assert!((mean - 0.015).abs() < 0.001, "mean {mean}");
+        assert!(dts.iter().all(|&d| d > 0.0));
+    }
+}

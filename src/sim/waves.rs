@@ -1,0 +1,184 @@
+//! Heave input (§2.2): the thesis's waves 1–3, a seeded irregular sea (JONSWAP), a plain sine,
+//! and heave taken from a log. Heave z_p up +, m; all start through the Stewart platform's
+//! start-up ramp (smootherstep over `ramp_s`, as the rig logs show: half amplitude at half
+//! the ramp).
+
+use crate::sim::rng::Rng;
+use std::f64::consts::TAU;
+
+/// Full-scale to model scale (the rig is 1:7; amplitudes scale, periods are kept, §2.2).
+pub const SCALE: f64 = 1.0 / 7.0;
+
+/// A heave signal.
+#[derive(Debug, Clone)]
+pub enum Wave {
+    /// No motion.
+    Still,
+    /// Wave 1: z = 0.1·sin(2π·0.1·t) (eq. 2.3).
+    Wave1,
+    /// Wave 2: z = 0.26·sin(2π·0.08·t) (eq. 2.4).
+    Wave2,
+    /// Wave 3: z = sin(2πt/600)·(0.15·sin(2π·0.08t) + 0.1·sin(2π·0.11t)) (eq. 2.5).
+    Wave3,
+    /// A sine of given amplitude (m) and frequency (Hz).
+    Sine {
+        /// Amplitude, m.
+        amplitude_m: f64,
+        /// Frequency, Hz.
+        freq_hz: f64,
+    },
+    /// Irregular sea: a sum of sines with JONSWAP amplitudes and seeded random phases.
+    Irregular(Irregular),
+    /// Heave from a log: linear interpolation between samples.
+    Log {
+        /// Sample times, s (increasing).
+        t: Vec<f64>,
+        /// Heave, m.
+        z: Vec<f64>,
+    },
+}
+
+/// A JONSWAP sea scaled to the model.
+#[derive(Debug, Clone)]
+pub struct Irregular {
+    amp: Vec<f64>,
+    omega: Vec<f64>,
+    phase: Vec<f64>,
+}
+
+impl Irregular {
+    /// A JONSWAP sea of significant heave `hs_full_m` (full scale, scaled by 1/7 here), peak
+    /// period `tp_s` (kept), peak enhancement `gamma` (3.3 is the North Sea's), `n` components,
+    /// phases and frequency jitter from `seed`.
+    ///
+    /// S(ω) = α·g²·ω⁻⁵·exp(−5/4·(ωp/ω)⁴)·γ^r, r = exp(−(ω−ωp)²/(2σ²ωp²)), σ = 0.07 below ωp and
+    /// 0.09 above; α is set so that 4·√m0 = Hs. Components from 0.5ωp to 3ωp.
+    pub fn jonswap(hs_full_m: f64, tp_s: f64, gamma: f64, n: usize, seed: u64) -> Irregular {
+        let n = n.max(8);
+        let mut rng = Rng::new(seed);
+        let wp = TAU / tp_s;
+        let (w0, w1) = (0.5 * wp, 3.0 * wp);
+        let dw = (w1 - w0) / n as f64;
+        let shape = |w: f64| {
+            let sigma = if w <= wp { 0.07 } else { 0.09 };
+            let r = (-(w - wp).powi(2) / (2.0 * sigma * sigma * wp * wp)).exp();
+            w.powi(-5) * (-1.25 * (wp / w).powi(4)).exp() * gamma.powf(r)
+        };
+        let mut omega = Vec::with_capacity(n);
+        let mut phase = Vec::with_capacity(n);
+        let mut s = Vec::with_capacity(n);
+        for i in 0..n {
+            let w = w0 + (i as f64 + rng.uniform()) * dw;
+            omega.push(w);
+            phase.push(TAU * rng.uniform());
+            s.push(shape(w));
+        }
+        let m0: f64 = s.iter().map(|v| v * dw).sum();
+        let target_m0 = (hs_full_m / 4.0).powi(2);
+        let amp = s.iter().map(|v| (2.0 * v * dw * target_m0 / m0).sqrt() * SCALE).collect();
+        Irregular { amp, omega, phase }
+    }
+
+    fn eval(&self, t: f64) -> (f64, f64) {
+        let mut z = 0.0;
+        let mut v = 0.0;
+        for ((a, w), p) in self.amp.iter().zip(&self.omega).zip(&self.phase) {
+            let (s, c) = (w * t + p).sin_cos();
+            z += a * s;
+            v += a * w * c;
+        }
+        (z, v)
+    }
+}
+
+impl Wave {
+    /// Heave and heave velocity at t without the ramp.
+    fn raw(&self, t: f64) -> (f64, f64) {
+        match self {
+            Wave::Still => (0.0, 0.0),
+            Wave::Wave1 => sine(0.1, 0.1, t),
+            Wave::Wave2 => sine(0.26, 0.08, t),
+            Wave::Wave3 => {
+                let (e, de) = sine(1.0, 1.0 / 600.0, t);
+                let (a, da) = sine(0.15, 0.08, t);
+                let (b, db) = sine(0.1, 0.11, t);
+                (e * (a + b), de * (a + b) + e * (da + db))
+            }
+            Wave::Sine { amplitude_m, freq_hz } => sine(*amplitude_m, *freq_hz, t),
+            Wave::Irregular(sea) => sea.eval(t),
+            Wave::Log { t: ts, z } => interp_with_slope(ts, z, t),
+        }
+    }
+
+    /// Heave (m) and heave velocity (m/s) at t, through a start-up ramp of `ramp_s` seconds
+    /// (none for logs: they carry their own).
+    pub fn at(&self, t: f64, ramp_s: f64) -> (f64, f64) {
+        let (z, v) = self.raw(t);
+        if matches!(self, Wave::Log { .. }) || ramp_s <= 0.0 || t >= ramp_s {
+            return (z, v);
+        }
+        let x = (t / ramp_s).max(0.0);
+        let r = x * x * x * (10.0 + x * (-15.0 + 6.0 * x));
+        let dr = 30.0 * x * x * (1.0 - x) * (1.0 - x) / ramp_s;
+        (r * z, r * v + dr * z)
+    }
+}
+
+fn sine(a: f64, f: f64, t: f64) -> (f64, f64) {
+    let w = TAU * f;
+    let (s, c) = (w * t).sin_cos();
+    (a * s, a * w * c)
+}
+
+/// Linear interpolation of (ts, ys) at t, with the slope of the segment; held at the ends.
+pub fn interp_with_slope(ts: &[f64], ys: &[f64], t: f64) -> (f64, f64) {
+    match ts.len() {
+        0 => (0.0, 0.0),
+        1 => (ys[0], 0.0),
+        n => {
+            if t <= ts[0] {
+                return (ys[0], 0.0);
+            }
+            if t >= ts[n - 1] {
+                return (ys[n - 1], 0.0);
+            }
+            let i = ts.partition_point(|&x| x <= t).clamp(1, n - 1);
+            let (t0, t1, y0, y1) = (ts[i - 1], ts[i], ys[i - 1], ys[i]);
+            let slope = if t1 > t0 { (y1 - y0) / (t1 - t0) } else { 0.0 };
+            (y0 + slope * (t - t0), slope)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn thesis_waves_match_section_2_2() {
+        // Past the ramp, exactly the equations of §2.2.
+        let t = 37.3;
+        assert!((Wave::Wave1.at(t, 10.0).0 - 0.1 * (TAU * 0.1 * t).sin()).abs() < 1e-15);
+        assert!((Wave::Wave2.at(t, 10.0).0 - 0.26 * (TAU * 0.08 * t).sin()).abs() < 1e-15);
+        let w3 = (TAU * t / 600.0).sin() * (0.15 * (TAU * 0.08 * t).sin() + 0.1 * (TAU * 0.11 * t).sin());
+        assert!((Wave::Wave3.at(t, 10.0).0 - w3).abs() < 1e-15);
+        // Velocity is the derivative.
+        for w in [Wave::Wave1, Wave::Wave2, Wave::Wave3] {
+            for t in [3.0, 12.0, 150.0] {
+                let d = 1e-6;
+                let num = (w.at(t + d, 10.0).0 - w.at(t - d, 10.0).0) / (2.0 * d);
+                assert!((num - w.at(t, 10.0).1).abs() < 1e-7, "{w:?} at {t}");
+            }
+        }
+    }
+
+    #[test]
+    fn jonswap_has_the_significant_height_it_was_asked_for() {
+        let sea = Wave::Irregular(Irregular::jonswap(1.4, 10.0, 3.3, 300, 7));
+        let n = 200_000;
+        let dt = 0.05;
+        let var: f64 = (0..n).map(|i| sea.at(100.0 + i as f64 * dt, 0.0).0.powi(2)).sum::<f64>() / n as f64;
+        let hs_model = 4.0 * var.sqrt();
+        assert!((hs_model - 1.4 / 7.0).abs() < 0.02, "Hs at model scale {hs_model}");
+    }
+}
