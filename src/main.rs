@@ -51,6 +51,14 @@ enum Cmd {
     },
 }
 
+/// Prints a line to stdout, ignoring a closed pipe (`crowntwin ... | head` must not panic).
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
 fn main() {
     if let Err(e) = real_main() {
         eprintln!("error: {e:#}");
@@ -102,12 +110,12 @@ fn cmd_run(scene_path: Option<&Path>, out: &Path, plots: bool) -> Result<()> {
         written.extend(files);
     }
     let s = &result.summary;
-    println!(
+    say!(
         "{}: hookload mean {:.0} N, RMS {:.1} N, min {:.0} N, max {:.0} N; {:.0} s simulated in {:.2} s ({:.0}x real time)",
         s.scene, s.hookload_mean_n, s.hookload_rms_n, s.hookload_min_n, s.hookload_max_n, s.sim_seconds, s.wall_seconds, s.realtime_factor
     );
     for w in written {
-        println!("wrote {w}");
+        say!("wrote {w}");
     }
     Ok(())
 }
@@ -119,7 +127,7 @@ fn cmd_convert(input: &Path, output: &Path) -> Result<()> {
         Some("csv") => log.write_csv(output).with_context(|| format!("{}", output.display()))?,
         _ => bail!("{}: output must end in .mcap or .csv", output.display()),
     }
-    println!("{} samples, {} gaps: {} -> {}", log.len(), log.gaps(), input.display(), output.display());
+    say!("{} samples, {} gaps: {} -> {}", log.len(), log.gaps(), input.display(), output.display());
     Ok(())
 }
 
@@ -133,7 +141,7 @@ fn cmd_bench(what: &str, seconds: f64, repeat: usize) -> Result<()> {
                 .collect();
             rtf.sort_by(f64::total_cmp);
             let med = rtf[rtf.len() / 2];
-            println!(
+            say!(
                 "plant (thesis model: {}), wave 3, {seconds} s at 6 bar, step {} ms: {:.0}x real time (median of {}; min {:.0}x, max {:.0}x), one core",
                 model.effect_ids().iter().map(|e| e.as_str()).collect::<Vec<_>>().join(","),
                 h * 1e3,

@@ -80,7 +80,7 @@ impl DrillString {
     /// ζ ≈ 0.1 (rubber, a lossier material) with ≈ 220 kg moving.
     pub fn params(self) -> Option<(f64, f64)> {
         match self {
-            DrillString::Steel => Some((1.3e6, 1500.0)),
+            DrillString::Steel => Some((1.3e6, 800.0)),
             DrillString::Rubber => Some((8.0e4, 900.0)),
             DrillString::Model => None,
         }

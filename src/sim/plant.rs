@@ -198,6 +198,7 @@ struct State {
     v: f64,
     vp: f64,
     friction: f64,
+    vcyl: f64,
 }
 
 impl Plant {
@@ -246,11 +247,13 @@ impl Plant {
                 v: 0.0,
                 vp: 0.0,
                 friction: 0.0,
+                vcyl: 0.0,
             },
             out: Outputs::default(),
             events: Events::default(),
         };
         // Equilibrium at rest: no flow, no friction, T = lift − m·g + F_rack.
+        p.st.vcyl = p.cyl_volume(setup.stroke_m);
         p.t_pre = p.lift(setup.air_pressure_pa, setup.stroke_m) - mass * GRAVITY + setup.rack_force_n;
         p.out = p.outputs_now(setup.heave_m, setup.air_pressure_pa, setup.rack_force_n);
         p
@@ -401,8 +404,9 @@ impl Plant {
         }
 
         // ---- 2. fluid nodes: implicit Euler ----
-        let q_cyl = (self.cyl_volume(s) - self.cyl_volume(st.s)) / h; // fluid the cylinders take, m³/s
-        let c2 = (self.v20 + self.cyl_volume(s)) / self.beta;
+        let vcyl = self.cyl_volume(s);
+        let q_cyl = (vcyl - st.vcyl) / h; // fluid the cylinders take, m³/s
+        let c2 = (self.v20 + vcyl) / self.beta;
         let c1f = self.v10 / self.beta;
         let pg_old = self.gas_pressure(st.vg, st.temp);
         let c_gas = st.vg / (self.n * (pg_old + P_ATM_PA).max(0.1 * P_ATM_PA));
@@ -426,7 +430,7 @@ impl Plant {
             (p2, p1)
         };
 
-        self.st = State { t: st.t + h, zc, vc, p2, p1, vg, temp, z: self.st.z, stuck, s, v, vp: inp.heave_vel_mps, friction };
+        self.st = State { t: st.t + h, zc, vc, p2, p1, vg, temp, z: self.st.z, stuck, s, v, vp: inp.heave_vel_mps, friction, vcyl };
         self.events = events;
         // WT001 sits between rack and crown block: it reads the drive's force less the
         // inertial reaction of the drive to the stroke acceleration.
@@ -468,10 +472,23 @@ impl Plant {
                 let c1 = c1f + c_gas;
                 let k = h * (1.0 / c2 + 1.0 / c1);
                 let b = (p2 - p1) - h * q_cyl / c2;
-                let d = solve_monotone(|d| {
-                    let (q, dq) = link_a(d);
-                    (d - b + k * q, 1.0 + k * dq)
-                }, b);
+                // Start from the quasi-static drop for the flow b/k (the node's compliance is
+                // tiny next to the step): Newton then needs one to three iterations.
+                let guess = match self.orifice {
+                    Some(o) => {
+                        let q = b / k;
+                        q * q.abs() / (o.ko * o.ko)
+                    }
+                    None => b / (1.0 + k * HARD_PIPE),
+                };
+                let d = solve_monotone(
+                    |d| {
+                        let (q, dq) = link_a(d);
+                        (d - b + k * q, 1.0 + k * dq)
+                    },
+                    b,
+                    guess,
+                );
                 let (qa, _) = link_a(d);
                 let p2n = p2 - h * (qa + q_cyl) / c2;
                 let p1n = p1 + h * qa / c1;
@@ -574,11 +591,11 @@ fn end_stop_force(s: f64, v: f64) -> (f64, f64, bool) {
 }
 
 /// Root of an increasing function f(x) = x − b + k·q(x) (q increasing, q(0) = 0), whose root
-/// lies between 0 and b: Newton, falling back to bisection inside that bracket.
+/// lies between 0 and b: Newton from `guess`, falling back to bisection inside that bracket.
 #[inline]
-fn solve_monotone(f: impl Fn(f64) -> (f64, f64), b: f64) -> f64 {
+fn solve_monotone(f: impl Fn(f64) -> (f64, f64), b: f64, guess: f64) -> f64 {
     let (mut lo, mut hi) = if b >= 0.0 { (0.0, b) } else { (b, 0.0) };
-    let mut x = 0.5 * (lo + hi);
+    let mut x = if guess > lo && guess < hi { guess } else { 0.5 * (lo + hi) };
     for _ in 0..60 {
         let (fx, dfx) = f(x);
         if fx > 0.0 {
