@@ -4,7 +4,7 @@
 //! sensors and commands the drive with zero-order hold; PLC Log samples ≈ every 15 ms,
 //! irregular, holding the PLC's latest values.
 
-use crate::data::channels::{Sample, ix};
+use crate::data::channels::{CHANNELS, Sample, ix};
 use crate::data::csvlog::Log;
 use crate::data::mcap_io::{self, ExtraTopic};
 use crate::dsp;
@@ -112,21 +112,46 @@ pub fn run(scene: &Scene, mut progress: impl FnMut(f64)) -> RunOutput {
         drive_inertia_kg: drive_params.reflected_inertia_kg(),
     };
     let mut plant = Plant::new(&scene.model, &setup, h);
-    let mut drive = Drive::new(drive_params, (f.sensors.seed as f64 * 0.618_034).fract() * std::f64::consts::TAU);
+    let mut drive = Drive::new(
+        drive_params,
+        (f.sensors.seed as f64 * 0.618_034).fract() * std::f64::consts::TAU,
+    );
     let mut sensors = Sensors::new(f.sensors);
     let mut logger = Logger::new(f.sensors.seed);
     let mut log = Log::new(&scene.source);
     log.meta = vec![
-        ("rig".into(), "crowntwin simulation of the scaled CMC 1:7 on Stewart platform".into()),
+        (
+            "rig".into(),
+            "crowntwin simulation of the scaled CMC 1:7 on Stewart platform".into(),
+        ),
         ("scene".into(), f.scene.name.clone()),
         ("wave".into(), format!("{:?}", f.wave).to_lowercase()),
         ("air_pressure_set_bar".into(), format!("{}", f.rig.air_pressure_bar)),
-        ("drill_string".into(), format!("{:?}", f.rig.drill_string).to_lowercase()),
+        (
+            "drill_string".into(),
+            format!("{:?}", f.rig.drill_string).to_lowercase(),
+        ),
         ("control_mode".into(), format!("{:?}", f.control.mode).to_lowercase()),
-        ("model_effects".into(), scene.model.effect_ids().iter().map(|e| e.as_str()).collect::<Vec<_>>().join(", ")),
+        (
+            "model_effects".into(),
+            scene
+                .model
+                .effect_ids()
+                .iter()
+                .map(|e| e.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
+        ),
         ("sampling".into(), "PLC log, about 15 ms, irregular".into()),
     ];
-    let mut truth = ExtraTopic { topic: "/sim/truth".into(), fields: TRUTH_FIELDS.iter().map(|(a, b)| (a.to_string(), b.to_string())).collect(), rows: Vec::new() };
+    let mut truth = ExtraTopic {
+        topic: "/sim/truth".into(),
+        fields: TRUTH_FIELDS
+            .iter()
+            .map(|(a, b)| (a.to_string(), b.to_string()))
+            .collect(),
+        rows: Vec::new(),
+    };
 
     let steps = (f.scene.duration_s / h).round() as usize;
     let plc_every = ((PLC_CYCLE_S / h).round() as usize).max(1);
@@ -139,7 +164,11 @@ pub fn run(scene: &Scene, mut progress: impl FnMut(f64)) -> RunOutput {
         let t = k as f64 * h;
         let (z, zd) = scene.wave.at(t, scene.ramp_s);
         let drive_out = drive.step(torque_sp, measured_rpm, plant.outputs().stroke_rate_mps, t, h);
-        plant.step(&Inputs { heave_m: z, heave_vel_mps: zd, rack_force_n: drive_out.force_n });
+        plant.step(&Inputs {
+            heave_m: z,
+            heave_vel_mps: zd,
+            rack_force_n: drive_out.force_n,
+        });
         if k % plc_every == 0 {
             let o = plant.outputs();
             let sample = sensors.read(&Truth {
@@ -167,7 +196,13 @@ pub fn run(scene: &Scene, mut progress: impl FnMut(f64)) -> RunOutput {
                     Some((ps, pr)) if stamp < t - 1e-9 => (*ps, pr.clone()),
                     _ => (sample, row.clone()),
                 };
-                log.push(&Sample { t_s: stamp, v: s.v });
+                // PLC Log writes each channel at its own resolution.
+                let mut v = s.v;
+                for (x, c) in v.iter_mut().zip(CHANNELS.iter()) {
+                    let scale = 10f64.powi(c.decimals as i32);
+                    *x = (*x * scale).round() / scale;
+                }
+                log.push(&Sample { t_s: stamp, v });
                 truth.rows.push((stamp, r));
             }
             prev = Some((sample, row));
@@ -184,12 +219,20 @@ pub fn run(scene: &Scene, mut progress: impl FnMut(f64)) -> RunOutput {
 fn summarize(scene: &Scene, log: &Log, wall_s: f64) -> Summary {
     let f = &scene.file;
     let after: Vec<usize> = (0..log.len()).filter(|&i| log.t[i] >= scene.ramp_s).collect();
-    let pick = |c: usize| -> Vec<f64> { log.col(c).map_or_else(Vec::new, |col| after.iter().map(|&i| col[i]).collect()) };
+    let pick = |c: usize| -> Vec<f64> {
+        log.col(c)
+            .map_or_else(Vec::new, |col| after.iter().map(|&i| col[i]).collect())
+    };
     let (mean, rms, min, max) = dsp::stats(&pick(ix::HOOK));
     let (p_mean, ..) = dsp::stats(&pick(ix::P_AIR));
     Summary {
         scene: f.scene.name.clone(),
-        effects: scene.model.effect_ids().iter().map(|e| e.as_str().to_string()).collect(),
+        effects: scene
+            .model
+            .effect_ids()
+            .iter()
+            .map(|e| e.as_str().to_string())
+            .collect(),
         controller: format!("{:?}", f.control.mode).to_lowercase(),
         hookload_mean_n: mean,
         hookload_rms_n: rms,
@@ -228,8 +271,17 @@ pub fn write_outputs(scene: &Scene, out: &RunOutput, dir: &Path) -> Result<Vec<S
 
 /// Real-time factor of the bare reduced model (no sensors, no logger) on a wave: simulated
 /// seconds per wall second, and the steps taken.
-pub fn bench_plant(model: &crate::sim::model::Model, wave: &crate::sim::waves::Wave, pressure_bar: f64, duration_s: f64, h: f64) -> (f64, usize, f64) {
-    let setup = RigSetup { air_pressure_pa: pressure_bar * 1e5, ..Default::default() };
+pub fn bench_plant(
+    model: &crate::sim::model::Model,
+    wave: &crate::sim::waves::Wave,
+    pressure_bar: f64,
+    duration_s: f64,
+    h: f64,
+) -> (f64, usize, f64) {
+    let setup = RigSetup {
+        air_pressure_pa: pressure_bar * 1e5,
+        ..Default::default()
+    };
     let mut plant = Plant::new(model, &setup, h);
     let steps = (duration_s / h).round() as usize;
     let wall = Instant::now();
@@ -237,7 +289,11 @@ pub fn bench_plant(model: &crate::sim::model::Model, wave: &crate::sim::waves::W
     for k in 1..=steps {
         let t = k as f64 * h;
         let (z, zd) = wave.at(t, 10.0);
-        plant.step(&Inputs { heave_m: z, heave_vel_mps: zd, rack_force_n: 0.0 });
+        plant.step(&Inputs {
+            heave_m: z,
+            heave_vel_mps: zd,
+            rack_force_n: 0.0,
+        });
         acc += plant.outputs().hook_n;
     }
     let wall_s = wall.elapsed().as_secs_f64();

@@ -11,7 +11,11 @@ use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 #[derive(Parser)]
-#[command(name = "crowntwin", version, about = "Digital twin of the 1:7 scale crown-mounted heave compensator")]
+#[command(
+    name = "crowntwin",
+    version,
+    about = "Digital twin of the 1:7 scale crown-mounted heave compensator"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Option<Cmd>,
@@ -106,13 +110,21 @@ fn cmd_run(scene_path: Option<&Path>, out: &Path, plots: bool) -> Result<()> {
     }
     let mut written = headless::write_outputs(&scene, &result, out).map_err(anyhow::Error::msg)?;
     if plots || scene.file.output.plots {
-        let files = crowntwin::plots::run_figures(&result.log, out, &scene.file.scene.name, scene.ramp_s).map_err(anyhow::Error::msg)?;
+        let files = crowntwin::plots::run_figures(&result.log, out, &scene.file.scene.name, scene.ramp_s)
+            .map_err(anyhow::Error::msg)?;
         written.extend(files);
     }
     let s = &result.summary;
     say!(
         "{}: hookload mean {:.0} N, RMS {:.1} N, min {:.0} N, max {:.0} N; {:.0} s simulated in {:.2} s ({:.0}x real time)",
-        s.scene, s.hookload_mean_n, s.hookload_rms_n, s.hookload_min_n, s.hookload_max_n, s.sim_seconds, s.wall_seconds, s.realtime_factor
+        s.scene,
+        s.hookload_mean_n,
+        s.hookload_rms_n,
+        s.hookload_min_n,
+        s.hookload_max_n,
+        s.sim_seconds,
+        s.wall_seconds,
+        s.realtime_factor
     );
     for w in written {
         say!("wrote {w}");
@@ -127,7 +139,13 @@ fn cmd_convert(input: &Path, output: &Path) -> Result<()> {
         Some("csv") => log.write_csv(output).with_context(|| format!("{}", output.display()))?,
         _ => bail!("{}: output must end in .mcap or .csv", output.display()),
     }
-    say!("{} samples, {} gaps: {} -> {}", log.len(), log.gaps(), input.display(), output.display());
+    say!(
+        "{} samples, {} gaps: {} -> {}",
+        log.len(),
+        log.gaps(),
+        input.display(),
+        output.display()
+    );
     Ok(())
 }
 
@@ -143,7 +161,12 @@ fn cmd_bench(what: &str, seconds: f64, repeat: usize) -> Result<()> {
             let med = rtf[rtf.len() / 2];
             say!(
                 "plant (thesis model: {}), wave 3, {seconds} s at 6 bar, step {} ms: {:.0}x real time (median of {}; min {:.0}x, max {:.0}x), one core",
-                model.effect_ids().iter().map(|e| e.as_str()).collect::<Vec<_>>().join(","),
+                model
+                    .effect_ids()
+                    .iter()
+                    .map(|e| e.as_str())
+                    .collect::<Vec<_>>()
+                    .join(","),
                 h * 1e3,
                 med,
                 rtf.len(),

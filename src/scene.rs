@@ -80,7 +80,7 @@ impl DrillString {
     /// ζ ≈ 0.1 (rubber, a lossier material) with ≈ 220 kg moving.
     pub fn params(self) -> Option<(f64, f64)> {
         match self {
-            DrillString::Steel => Some((1.3e6, 800.0)),
+            DrillString::Steel => Some((1.3e6, 200.0)),
             DrillString::Rubber => Some((8.0e4, 900.0)),
             DrillString::Model => None,
         }
@@ -208,7 +208,11 @@ pub struct OutputSection {
 
 impl Default for OutputSection {
     fn default() -> Self {
-        OutputSection { csv: true, mcap: true, plots: false }
+        OutputSection {
+            csv: true,
+            mcap: true,
+            plots: false,
+        }
     }
 }
 
@@ -251,7 +255,10 @@ impl Scene {
     /// Loads a scene file.
     pub fn load(path: &Path) -> Result<Scene, SceneError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| SceneError { file: file.clone(), message: format!("cannot read: {e}") })?;
+        let text = std::fs::read_to_string(path).map_err(|e| SceneError {
+            file: file.clone(),
+            message: format!("cannot read: {e}"),
+        })?;
         Scene::parse(&text, &file, path.parent())
     }
 
@@ -262,52 +269,96 @@ impl Scene {
 
     /// Parses scene TOML; relative paths resolve against `dir`.
     pub fn parse(text: &str, file: &str, dir: Option<&Path>) -> Result<Scene, SceneError> {
-        let err = |message: String| SceneError { file: file.to_string(), message };
+        let err = |message: String| SceneError {
+            file: file.to_string(),
+            message,
+        };
         let sf: SceneFile = toml::from_str(text).map_err(|e| err(e.to_string()))?;
         let resolve = |p: &str| -> PathBuf { dir.map_or_else(|| PathBuf::from(p), |d| d.join(p)) };
         if !(sf.scene.duration_s > 0.0 && sf.scene.duration_s.is_finite()) {
-            return Err(err(format!("scene.duration_s = {} must be a positive number of seconds", sf.scene.duration_s)));
+            return Err(err(format!(
+                "scene.duration_s = {} must be a positive number of seconds",
+                sf.scene.duration_s
+            )));
         }
         if !(sf.scene.step_s > 0.0 && sf.scene.step_s <= 0.01) {
-            return Err(err(format!("scene.step_s = {} must be in (0, 0.01] s", sf.scene.step_s)));
+            return Err(err(format!(
+                "scene.step_s = {} must be in (0, 0.01] s",
+                sf.scene.step_s
+            )));
         }
         if !(0.0..=25.0).contains(&sf.rig.air_pressure_bar) {
-            return Err(err(format!("rig.air_pressure_bar = {} is outside [0, 25] bar (the transmitters' range)", sf.rig.air_pressure_bar)));
+            return Err(err(format!(
+                "rig.air_pressure_bar = {} is outside [0, 25] bar (the transmitters' range)",
+                sf.rig.air_pressure_bar
+            )));
         }
         if !(0.0..=1.27).contains(&sf.rig.stroke_m) {
-            return Err(err(format!("rig.stroke_m = {} is outside the stroke [0, 1.27] m", sf.rig.stroke_m)));
+            return Err(err(format!(
+                "rig.stroke_m = {} is outside the stroke [0, 1.27] m",
+                sf.rig.stroke_m
+            )));
         }
         let mut model = if sf.scene.model == "thesis" {
             Model::parse(THESIS_MODEL, "<embedded thesis model>").map_err(|e| err(e.to_string()))?
         } else {
             Model::load(&resolve(&sf.scene.model)).map_err(|e| err(format!("model: {e}")))?
         };
-        if let Some((k, d)) = sf.rig.drill_string.params() {
-            if model.has(EffectId::StringCompliance) {
-                let sec = Section::Effect(EffectId::StringCompliance);
-                model.set(ParamRef { section: sec, index: 0 }, k).map_err(err)?;
-                model.set(ParamRef { section: sec, index: 1 }, d).map_err(err)?;
-            }
+        if let Some((k, d)) = sf.rig.drill_string.params()
+            && model.has(EffectId::StringCompliance)
+        {
+            let sec = Section::Effect(EffectId::StringCompliance);
+            model.set(ParamRef { section: sec, index: 0 }, k).map_err(err)?;
+            model.set(ParamRef { section: sec, index: 1 }, d).map_err(err)?;
         }
         let (wave, ramp_s) = match &sf.wave {
             WaveSection::Still => (Wave::Still, 0.0),
             WaveSection::Wave1 { ramp_s } => (Wave::Wave1, *ramp_s),
             WaveSection::Wave2 { ramp_s } => (Wave::Wave2, *ramp_s),
             WaveSection::Wave3 { ramp_s } => (Wave::Wave3, *ramp_s),
-            WaveSection::Sine { amplitude_m, freq_hz, ramp_s } => (Wave::Sine { amplitude_m: *amplitude_m, freq_hz: *freq_hz }, *ramp_s),
-            WaveSection::Jonswap { hs_full_m, tp_s, gamma, seed, components, ramp_s } => {
+            WaveSection::Sine {
+                amplitude_m,
+                freq_hz,
+                ramp_s,
+            } => (
+                Wave::Sine {
+                    amplitude_m: *amplitude_m,
+                    freq_hz: *freq_hz,
+                },
+                *ramp_s,
+            ),
+            WaveSection::Jonswap {
+                hs_full_m,
+                tp_s,
+                gamma,
+                seed,
+                components,
+                ramp_s,
+            } => {
                 if !(*hs_full_m > 0.0 && *tp_s > 0.0) {
                     return Err(err("wave: hs_full_m and tp_s must be positive".into()));
                 }
-                (Wave::Irregular(Irregular::jonswap(*hs_full_m, *tp_s, *gamma, *components, *seed)), *ramp_s)
+                (
+                    Wave::Irregular(Irregular::jonswap(*hs_full_m, *tp_s, *gamma, *components, *seed)),
+                    *ramp_s,
+                )
             }
             WaveSection::Log { path } => {
                 let p = resolve(path);
                 let log = crate::data::load_log(&p).map_err(|e| err(format!("wave log: {e}")))?;
-                let z = log.require(crate::data::channels::ix::HEAVE).map_err(|e| err(e.to_string()))?.to_vec();
+                let z = log
+                    .require(crate::data::channels::ix::HEAVE)
+                    .map_err(|e| err(e.to_string()))?
+                    .to_vec();
                 (Wave::Log { t: log.t.clone(), z }, 10.0)
             }
         };
-        Ok(Scene { file: sf, source: file.to_string(), model, wave, ramp_s })
+        Ok(Scene {
+            file: sf,
+            source: file.to_string(),
+            model,
+            wave,
+            ramp_s,
+        })
     }
 }

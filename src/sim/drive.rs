@@ -6,9 +6,9 @@
 //!
 //! - Torque setpoint → motor torque through the drive's inner torque loop (125 µs cycle),
 //!   modelled as a first-order lag; limited to the gearbox's maximum (40 Nm out → 1.6 kN).
-//! - Gear friction at the motor (eq. 6.1): T_f(ω) = 3.615e-12ω³ − 1.972e-8ω² + 4.704e-5ω
-//!   + 0.08957 Nm (ω in rpm, |ω|, opposing the speed), with a slow drift of ±0.025 Nm (±50 N
-//!   at the rack) that the thesis saw with running conditions (§6.4).
+//! - Gear friction at the motor (eq. 6.1): T_f(ω) = 3.615e-12ω³ − 1.972e-8ω² + 4.704e-5ω +
+//!   0.08957 Nm (ω in rpm, |ω|, opposing the speed), with a slow drift of ±0.025 Nm (±50 N at
+//!   the rack) that the thesis saw with running conditions (§6.4).
 //! - The PLC adds the nominal T_f from a lookup on the measured speed, zero inside ±5 rpm.
 //! - Rack force (before the drive's own inertia): F = (η·τ_m − T_f)·gear/r_p. The drive's
 //!   inertia (motor + gear, reflected: (J_m + J_g)·(gear/r_p)² ≈ 108 kg) is handed to the
@@ -111,7 +111,11 @@ pub struct DriveOutput {
 impl Drive {
     /// A drive at rest; `phase` sets where the friction drift starts.
     pub fn new(p: DriveParams, phase: f64) -> Drive {
-        Drive { p, torque_nm: 0.0, phase }
+        Drive {
+            p,
+            torque_nm: 0.0,
+            phase,
+        }
     }
 
     /// The PLC's compensation lookup for a measured speed (zero inside the dead band), Nm.
@@ -132,12 +136,19 @@ impl Drive {
         let a = 1.0 - (-h / self.p.torque_lag_s).exp();
         self.torque_nm += a * (limited - self.torque_nm);
         let rpm = stroke_rate_mps * rpm_per_mps(&self.p);
-        let drift = self.p.friction_drift_nm * (std::f64::consts::TAU * t / self.p.friction_drift_period_s + self.phase).sin();
+        let drift =
+            self.p.friction_drift_nm * (std::f64::consts::TAU * t / self.p.friction_drift_period_s + self.phase).sin();
         // Friction opposes the speed; smooth over 1 rpm at standstill.
         let dir = rpm / (rpm * rpm + 1.0).sqrt();
         let friction = dir * (gear_friction_nm(rpm.abs()) + drift);
         let force = (self.p.efficiency * self.torque_nm - friction) * self.p.force_per_torque();
-        DriveOutput { force_n: force, motor_torque_nm: self.torque_nm, speed_rpm: rpm, compensation_nm: comp, saturated: limited != cmd }
+        DriveOutput {
+            force_n: force,
+            motor_torque_nm: self.torque_nm,
+            speed_rpm: rpm,
+            compensation_nm: comp,
+            saturated: limited != cmd,
+        }
     }
 }
 
@@ -159,7 +170,13 @@ mod tests {
 
     #[test]
     fn follow_mode_leaves_only_the_drift_outside_the_dead_band() {
-        let mut d = Drive::new(DriveParams { friction_drift_nm: 0.0, ..Default::default() }, 0.0);
+        let mut d = Drive::new(
+            DriveParams {
+                friction_drift_nm: 0.0,
+                ..Default::default()
+            },
+            0.0,
+        );
         let v = 0.1;
         let rpm = v * rpm_per_mps(&d.p);
         let mut out = DriveOutput::default();

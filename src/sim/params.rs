@@ -94,7 +94,10 @@ impl Dim {
             }
         }
         let accepted: Vec<&str> = self.units().iter().map(|(u, _)| *u).filter(|u| !u.is_empty()).collect();
-        Err(format!("unit '{unit}' is not a unit of this parameter (accepted: {})", accepted.join(", ")))
+        Err(format!(
+            "unit '{unit}' is not a unit of this parameter (accepted: {})",
+            accepted.join(", ")
+        ))
     }
 }
 
@@ -156,4 +159,3 @@ impl fmt::Display for ParamSpec {
         )
     }
 }
-

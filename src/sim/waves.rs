@@ -75,7 +75,10 @@ impl Irregular {
         }
         let m0: f64 = s.iter().map(|v| v * dw).sum();
         let target_m0 = (hs_full_m / 4.0).powi(2);
-        let amp = s.iter().map(|v| (2.0 * v * dw * target_m0 / m0).sqrt() * SCALE).collect();
+        let amp = s
+            .iter()
+            .map(|v| (2.0 * v * dw * target_m0 / m0).sqrt() * SCALE)
+            .collect();
         Irregular { amp, omega, phase }
     }
 
@@ -177,7 +180,10 @@ mod tests {
         let sea = Wave::Irregular(Irregular::jonswap(1.4, 10.0, 3.3, 300, 7));
         let n = 200_000;
         let dt = 0.05;
-        let var: f64 = (0..n).map(|i| sea.at(100.0 + i as f64 * dt, 0.0).0.powi(2)).sum::<f64>() / n as f64;
+        let var: f64 = (0..n)
+            .map(|i| sea.at(100.0 + i as f64 * dt, 0.0).0.powi(2))
+            .sum::<f64>()
+            / n as f64;
         let hs_model = 4.0 * var.sqrt();
         assert!((hs_model - 1.4 / 7.0).abs() < 0.02, "Hs at model scale {hs_model}");
     }

@@ -49,9 +49,7 @@ pub fn gearing(s: f64) -> f64 {
 #[inline]
 pub fn stroke(s: f64) -> f64 {
     let sc = s.clamp(0.0, S_MAX);
-    let x = ((((-0.4380 / 5.0 * sc + 1.4809 / 4.0) * sc - 2.0204 / 3.0) * sc + 1.3912 / 2.0) * sc
-        + 0.1385)
-        * sc
-        + 0.0005;
+    let x =
+        ((((-0.4380 / 5.0 * sc + 1.4809 / 4.0) * sc - 2.0204 / 3.0) * sc + 1.3912 / 2.0) * sc + 0.1385) * sc + 0.0005;
     x + gearing(sc) * (s - sc)
 }

@@ -14,8 +14,8 @@ pub mod gas_heat_transfer;
 pub mod lugre;
 pub mod orifice;
 pub mod pressure_friction;
-pub mod string_compliance;
 pub mod stribeck;
+pub mod string_compliance;
 pub mod viscous_friction;
 
 use crate::sim::params::ParamSpec;

@@ -62,7 +62,11 @@ pub struct Stribeck {
 impl Stribeck {
     /// Reads the parameters in `PARAMS` order.
     pub fn new(v: &[f64]) -> Self {
-        Stribeck { excess_n: v[0], vl_mps: v[1], exponent: v[2] }
+        Stribeck {
+            excess_n: v[0],
+            vl_mps: v[1],
+            exponent: v[2],
+        }
     }
 
     /// Magnitude of the excess at speed |v|: (Fs − Fc)·exp(−(|v|/vL)^a) (eq. 3.19).

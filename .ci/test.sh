@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# The README's test command: installs what the tests need on a fresh machine, then runs them.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+export CARGO_INCREMENTAL=0
+# The official MCAP reader (Python) checks the files crowntwin writes.
+python3 -m pip install --quiet --disable-pip-version-check mcap >/dev/null 2>&1 || python3 -m pip install --quiet --break-system-packages mcap
+cargo test --release --all-targets
+# Official-reader check of a run's MCAP file.
+out=$(mktemp -d)
+cargo run --release --quiet -- run scenes/thesis/follow_wave1_6bar_steel.toml --out "$out" >/dev/null
+python3 .ci/check_mcap.py "$out/run.mcap"

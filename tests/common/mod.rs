@@ -1,0 +1,43 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use crowntwin::sim::model::Model;
+use crowntwin::sim::plant::{Inputs, Outputs, Plant, RigSetup};
+use crowntwin::sim::waves::Wave;
+use std::path::PathBuf;
+
+/// The crate root.
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// `../shared/data` beside the checkout (tests read the rig logs from there, never a copy).
+pub fn shared_data() -> PathBuf {
+    root().join("../shared/data")
+}
+
+/// The thesis model.
+pub fn thesis() -> Model {
+    Model::load(&root().join("scenes/models/thesis.toml")).expect("thesis model loads")
+}
+
+/// Runs a plant on a wave (rack force 0) for `secs` at step `h`, recording outputs every `every` s.
+pub fn simulate(model: &Model, setup: &RigSetup, wave: &Wave, secs: f64, h: f64, every: f64) -> Vec<Outputs> {
+    let mut p = Plant::new(model, setup, h);
+    let steps = (secs / h).round() as usize;
+    let rec = (every / h).round() as usize;
+    let mut out = Vec::new();
+    for k in 1..=steps {
+        let t = k as f64 * h;
+        let (z, v) = wave.at(t, 10.0);
+        p.step(&Inputs {
+            heave_m: z,
+            heave_vel_mps: v,
+            rack_force_n: 0.0,
+        });
+        if k % rec == 0 {
+            out.push(*p.outputs());
+        }
+    }
+    out
+}
