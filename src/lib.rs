@@ -11,6 +11,7 @@
 pub mod data;
 pub mod dsp;
 pub mod headless;
+pub mod identify;
 pub mod plots;
 pub mod scene;
 pub mod sim;

@@ -41,6 +41,40 @@ enum Cmd {
         /// Output (.mcap or .csv).
         output: PathBuf,
     },
+    /// Fit parameters of a model to logs (bounded Levenberg–Marquardt, held-out validation).
+    Fit {
+        /// Rig logs (CSV or MCAP), fitted jointly.
+        #[arg(required = true)]
+        logs: Vec<PathBuf>,
+        /// Model file.
+        #[arg(long)]
+        model: PathBuf,
+        /// Parameters to fit (`core.mass,lugre.fc`); the model's identifiable ones if omitted.
+        #[arg(long, value_delimiter = ',')]
+        params: Vec<String>,
+        /// Where to write the fitted model.
+        #[arg(long)]
+        out: PathBuf,
+        /// Print the result as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Find the physical effect a model is missing: fit, try each effect it lacks, rank by
+    /// held-out error, add the best while the improvement is real.
+    Diagnose {
+        /// Rig logs (CSV or MCAP), fitted jointly.
+        #[arg(required = true)]
+        logs: Vec<PathBuf>,
+        /// Starting effects (RIG.md §6 ids), comma-separated.
+        #[arg(long, default_value = "")]
+        effects: String,
+        /// Print one JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+        /// Write report.html with PNG figures into this folder.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Benchmarks.
     Bench {
         /// What to measure: `plant` (reduced model, wave 3, 300 s, 6 bar, thesis model).
@@ -77,6 +111,8 @@ fn real_main() -> Result<()> {
         Some(Cmd::Run { scene, out, plots }) => cmd_run(scene.as_deref(), &out, plots),
         Some(Cmd::Convert { input, output }) => cmd_convert(&input, &output),
         Some(Cmd::Bench { what, seconds, repeat }) => cmd_bench(&what, seconds, repeat),
+        Some(Cmd::Fit { logs, model, params, out, json }) => cmd_fit(&logs, &model, &params, &out, json),
+        Some(Cmd::Diagnose { logs, effects, json, out }) => cmd_diagnose(&logs, &effects, json, out.as_deref()),
     }
 }
 
@@ -147,6 +183,112 @@ fn cmd_convert(input: &Path, output: &Path) -> Result<()> {
         output.display()
     );
     Ok(())
+}
+
+fn cmd_fit(logs: &[PathBuf], model_path: &Path, params: &[String], out: &Path, json: bool) -> Result<()> {
+    use crowntwin::identify::{fit, init, load_experiments};
+    let exps = load_experiments(logs).map_err(anyhow::Error::msg)?;
+    let mut model = Model::load(model_path)?;
+    let mut opts = fit::FitOptions::for_model(&model);
+    if !params.is_empty() {
+        opts.params = params
+            .iter()
+            .map(|p| crowntwin::sim::model::ParamRef::parse(p))
+            .collect::<Result<_, _>>()
+            .map_err(anyhow::Error::msg)?;
+    } else {
+        init::initial_guess(&mut model, &exps);
+    }
+    let pb = progress_bar(opts.max_iter as u64);
+    let t0 = std::time::Instant::now();
+    let res = fit::fit(&model, &exps, &opts, |it, c| {
+        if let Some(pb) = &pb {
+            pb.set_position(it as u64);
+            pb.set_message(format!("cost {c:.4}"));
+        }
+    });
+    if let Some(pb) = &pb {
+        pb.finish_and_clear();
+    }
+    let preds = fit::predict_all(&res.model, &exps, &opts);
+    let (rms, norm) = fit::heldout_rms(&exps, &preds, &opts);
+    res.model.save(out).with_context(|| format!("{}", out.display()))?;
+    if json {
+        let heldout: serde_json::Map<String, serde_json::Value> =
+            (0..5).map(|k| (crowntwin::identify::replay::out_name(k).to_string(), serde_json::json!(rms[k]))).collect();
+        let v = serde_json::json!({"fit": res, "heldout_rms": heldout, "heldout_normalised_mse": norm, "wall_seconds": t0.elapsed().as_secs_f64()});
+        say!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        for e in &res.estimates {
+            say!("{:<32} {:>12.5e} ± {:<10.2e} {}", e.name, e.value, e.std_err, e.unit);
+        }
+        for w in &res.warnings {
+            say!("warning: {w}");
+        }
+        for k in 0..5 {
+            say!("held-out RMS {:<18} {:.4}", crowntwin::identify::replay::out_name(k), rms[k]);
+        }
+        say!("{} iterations, {:.1} s; wrote {}", res.iterations, t0.elapsed().as_secs_f64(), out.display());
+    }
+    Ok(())
+}
+
+fn cmd_diagnose(logs: &[PathBuf], effects: &str, json: bool, out: Option<&Path>) -> Result<()> {
+    use crowntwin::identify::{diagnose, load_experiments};
+    let start = crowntwin::sim::effects::parse_list(effects).map_err(anyhow::Error::msg)?;
+    let exps = load_experiments(logs).map_err(anyhow::Error::msg)?;
+    let pb = progress_bar(0);
+    let report = |m: &str| {
+        if let Some(pb) = &pb {
+            pb.set_message(m.to_string());
+            pb.tick();
+        }
+    };
+    let d = diagnose::diagnose(&exps, &start, &report).map_err(anyhow::Error::msg)?;
+    if let Some(pb) = &pb {
+        pb.finish_and_clear();
+    }
+    if let Some(dir) = out {
+        let files = crowntwin::identify::report::diagnosis_report(&d, &exps, dir).map_err(anyhow::Error::msg)?;
+        if !json {
+            say!("wrote {}", files);
+        }
+    }
+    if json {
+        say!("{}", serde_json::to_string_pretty(&d)?);
+        return Ok(());
+    }
+    let names = |v: &[crowntwin::sim::effects::EffectId]| v.iter().map(|e| e.as_str()).collect::<Vec<_>>().join(", ");
+    say!("start: {}", names(&d.start_effects));
+    say!("baseline held-out RMS: {}", fmt_rms(&d.baseline.heldout_rms));
+    for (i, r) in d.rounds.iter().enumerate() {
+        say!("round {}: model [{}], held-out cost {:.3}", i + 1, names(&r.effects), r.heldout_cost);
+        for c in &r.candidates {
+            say!(
+                "  {:<22} cost {:>8.3}  gain {:>6.1} %  t {:>6.1}  {}  {}",
+                c.effect.as_str(),
+                c.heldout_cost,
+                100.0 * c.gain,
+                c.t_stat,
+                if c.significant { "real" } else { "-" },
+                fmt_rms(&c.heldout_rms)
+            );
+        }
+    }
+    for ev in &d.evidence {
+        say!("evidence for {} ({}):", ev.effect, ev.signature);
+        for m in ev.metrics.iter().take(3) {
+            say!("  {:<60} {:>10.4} -> {:>10.4} ({:.0} % removed)", m.name, m.before, m.after, 100.0 * m.removed);
+        }
+    }
+    say!("missing: [{}]", names(&d.verdict.missing));
+    say!("final model: [{}], held-out RMS: {}", names(&d.verdict.final_effects), fmt_rms(&d.verdict.final_heldout_rms));
+    say!("wall time {:.1} s", d.wall_seconds);
+    Ok(())
+}
+
+fn fmt_rms(m: &std::collections::BTreeMap<String, f64>) -> String {
+    m.iter().map(|(k, v)| format!("{k} {v:.4}")).collect::<Vec<_>>().join(", ")
 }
 
 fn cmd_bench(what: &str, seconds: f64, repeat: usize) -> Result<()> {

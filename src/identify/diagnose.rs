@@ -1,0 +1,397 @@
+//! Which effect is missing: start from core + given effects, fit, try each effect of the
+//! vocabulary the model lacks (refit), rank the candidates by held-out error over every
+//! measured output, add the best when its improvement is real, repeat until nothing helps.
+//!
+//! # When is an improvement real?
+//! Held-out data already guards against fitting noise, but residuals are strongly
+//! autocorrelated (friction makes them come in runs over a wave period), so a small drop of
+//! the held-out error can be chance or a parameter that merely bends to compensate. The test
+//! is a Diebold–Mariano comparison on blocks: the held-out period is cut into 5 s blocks
+//! (longer than the residuals' correlation time at these waves' 8–12 s periods half-cycles),
+//! and for each block d_b = mean(e_base²) − mean(e_cand²) over every normalised output
+//! channel. The candidate is accepted when (a) the mean of d_b is at least
+//! `MIN_RELATIVE_GAIN` of the baseline's held-out cost — a practical effect size: a physical
+//! effect that matters removes a visible share of the error — and (b) its t-statistic over
+//! blocks exceeds `T_CRIT` (≈ 3: a one-sided p < 0.005 even with few blocks). Both guard
+//! against overfitting; (a) also makes "nothing is missing" the answer when the model is
+//! already complete and every candidate only shaves the noise.
+
+use crate::identify::fit::{self, FitOptions, FitResult, split_of};
+use crate::identify::init::{initial_guess, stroke_rate};
+use crate::identify::replay::{Experiment, Prediction, SENSOR_SCALE, out_name};
+use crate::sim::effects::EffectId;
+use crate::sim::model::Model;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// Smallest held-out improvement worth an effect, as a fraction of the baseline's cost.
+pub const MIN_RELATIVE_GAIN: f64 = 0.10;
+/// Critical t-statistic of the block test.
+pub const T_CRIT: f64 = 3.0;
+/// Block length of the test, s.
+pub const BLOCK_S: f64 = 5.0;
+/// Most effects added in one diagnosis.
+pub const MAX_ADDED: usize = 4;
+
+/// Held-out RMS per output channel, keyed by channel name (log units).
+pub type ChannelRms = BTreeMap<String, f64>;
+
+/// One candidate tried.
+#[derive(Debug, Clone, Serialize)]
+pub struct Candidate {
+    /// Effect id.
+    pub effect: EffectId,
+    /// Effects it replaced (lugre replaces coulomb_friction and stribeck).
+    pub replaces: Vec<EffectId>,
+    /// Held-out RMS per channel.
+    pub heldout_rms: ChannelRms,
+    /// Normalised held-out cost (mean squared normalised residual over channels).
+    pub heldout_cost: f64,
+    /// Relative improvement over the baseline of its round.
+    pub gain: f64,
+    /// Block t-statistic of the improvement.
+    pub t_stat: f64,
+    /// Whether the improvement is real (both criteria).
+    pub significant: bool,
+    /// Fitted parameters of the effect.
+    pub params: BTreeMap<String, f64>,
+}
+
+/// The evidence for an effect that was added: residual signatures before and after.
+#[derive(Debug, Clone, Serialize)]
+pub struct Evidence {
+    /// Effect id.
+    pub effect: EffectId,
+    /// What the effect leaves in data when missing (RIG.md §6).
+    pub signature: String,
+    /// Each signature metric: name, value before, value after, share removed.
+    pub metrics: Vec<SignatureMetric>,
+}
+
+/// A residual signature measured before and after adding an effect.
+#[derive(Debug, Clone, Serialize)]
+pub struct SignatureMetric {
+    /// What is measured.
+    pub name: String,
+    /// Before.
+    pub before: f64,
+    /// After.
+    pub after: f64,
+    /// 1 − after/before.
+    pub removed: f64,
+}
+
+/// One round of the search.
+#[derive(Debug, Clone, Serialize)]
+pub struct Round {
+    /// Effects of the model at the start of the round.
+    pub effects: Vec<EffectId>,
+    /// Held-out RMS of that model.
+    pub heldout_rms: ChannelRms,
+    /// Its normalised held-out cost.
+    pub heldout_cost: f64,
+    /// Candidates, best first.
+    pub candidates: Vec<Candidate>,
+}
+
+/// `{"heldout_rms": {...}}`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Baseline {
+    /// Held-out RMS per channel.
+    pub heldout_rms: ChannelRms,
+    /// Normalised held-out cost.
+    pub heldout_cost: f64,
+}
+
+/// The verdict.
+#[derive(Debug, Clone, Serialize)]
+pub struct Verdict {
+    /// Effects found missing, in the order added; empty if none.
+    pub missing: Vec<EffectId>,
+    /// Effects of the final model.
+    pub final_effects: Vec<EffectId>,
+    /// Held-out RMS of the final model.
+    pub final_heldout_rms: ChannelRms,
+    /// Its normalised held-out cost.
+    pub final_heldout_cost: f64,
+}
+
+/// The whole diagnosis (the `--json` output).
+#[derive(Debug, Clone, Serialize)]
+pub struct Diagnosis {
+    /// Effects the diagnosis started from.
+    pub start_effects: Vec<EffectId>,
+    /// The fitted starting model's held-out error.
+    pub baseline: Baseline,
+    /// Candidates of the first round, best first.
+    pub candidates: Vec<Candidate>,
+    /// Every round.
+    pub rounds: Vec<Round>,
+    /// For each effect added, the residual signatures it removed.
+    pub evidence: Vec<Evidence>,
+    /// The verdict.
+    pub verdict: Verdict,
+    /// Parameters of the final model with standard errors.
+    pub final_fit: FitResult,
+    /// Wall time, s.
+    pub wall_seconds: f64,
+    /// The fitted starting model and the final model, for reports.
+    #[serde(skip)]
+    pub models: (Model, Model),
+}
+
+fn rms_map(rms: &[f64; 5], exps: &[Experiment]) -> ChannelRms {
+    (0..5).filter(|&k| exps.iter().any(|e| e.measured[k].is_some())).map(|k| (out_name(k).to_string(), rms[k])).collect()
+}
+
+/// Candidates for a model: effects it lacks, with lugre replacing coulomb_friction/stribeck
+/// and coulomb_friction/stribeck not offered beside lugre.
+pub fn candidates_for(model: &Model) -> Vec<(EffectId, Vec<EffectId>)> {
+    let mut v = Vec::new();
+    for e in EffectId::ALL {
+        if model.has(e) {
+            continue;
+        }
+        if e == EffectId::Lugre {
+            let replaces: Vec<EffectId> =
+                [EffectId::CoulombFriction, EffectId::Stribeck].into_iter().filter(|r| model.has(*r)).collect();
+            v.push((e, replaces));
+        } else if model.effects.keys().all(|&o| o.compatible_with(e)) {
+            v.push((e, Vec::new()));
+        }
+    }
+    v
+}
+
+/// Held-out squared normalised residuals summed over channels, per 5 s block.
+fn block_costs(exps: &[Experiment], preds: &[Prediction], opts: &FitOptions) -> Vec<f64> {
+    let mut blocks = Vec::new();
+    for (exp, pred) in exps.iter().zip(preds) {
+        let sp = split_of(exp, opts);
+        let mut i = sp.split;
+        while i < sp.end {
+            let t_end = exp.t[i] + BLOCK_S;
+            let j = exp.t.partition_point(|&t| t < t_end).min(sp.end);
+            if j - i < 20 {
+                break;
+            }
+            let (mut s, mut n) = (0.0, 0usize);
+            for (k, meas) in exp.measured.iter().enumerate() {
+                let Some(meas) = meas else { continue };
+                for q in i..j {
+                    let e = if q < pred.len { (pred.out[k][q] - meas[q]) / SENSOR_SCALE[k] } else { 1e3 };
+                    s += e * e;
+                    n += 1;
+                }
+            }
+            blocks.push(s / n.max(1) as f64);
+            i = j;
+        }
+    }
+    blocks
+}
+
+fn t_stat(base: &[f64], cand: &[f64]) -> (f64, f64) {
+    let d: Vec<f64> = base.iter().zip(cand).map(|(a, b)| a - b).collect();
+    let n = d.len() as f64;
+    if n < 2.0 {
+        return (0.0, 0.0);
+    }
+    let mean = d.iter().sum::<f64>() / n;
+    let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    (mean, if var > 0.0 { mean / (var / n).sqrt() } else if mean > 0.0 { f64::INFINITY } else { 0.0 })
+}
+
+struct Fitted {
+    fit: FitResult,
+    preds: Vec<Prediction>,
+    rms: [f64; 5],
+    cost: f64,
+    blocks: Vec<f64>,
+}
+
+fn fit_and_score(model: &Model, exps: &[Experiment], opts: &FitOptions) -> Fitted {
+    let fit = fit::fit(model, exps, opts, |_, _| {});
+    let preds = fit::predict_all(&fit.model, exps, opts);
+    let (rms, cost) = fit::heldout_rms(exps, &preds, opts);
+    let blocks = block_costs(exps, &preds, opts);
+    Fitted { fit, preds, rms, cost, blocks }
+}
+
+/// Runs the diagnosis from `start` effects on the experiments; `progress(message)` reports.
+pub fn diagnose(exps: &[Experiment], start: &[EffectId], progress: &(dyn Fn(&str) + Sync)) -> Result<Diagnosis, String> {
+    let wall = std::time::Instant::now();
+    let mut model = Model::new("diagnosis", start)?;
+    initial_guess(&mut model, exps);
+    progress("fitting the starting model");
+    let opts = FitOptions::for_model(&model);
+    let mut cur = fit_and_score(&model, exps, &opts);
+    let baseline = Baseline { heldout_rms: rms_map(&cur.rms, exps), heldout_cost: cur.cost };
+    let fitted_start = cur.fit.model.clone();
+    let mut rounds = Vec::new();
+    let mut missing = Vec::new();
+    let mut evidence = Vec::new();
+    while missing.len() < MAX_ADDED {
+        let base_model = cur.fit.model.clone();
+        let cands = candidates_for(&base_model);
+        if cands.is_empty() {
+            break;
+        }
+        progress(&format!("trying {} candidates", cands.len()));
+        let mut tried: Vec<(Candidate, Fitted)> = cands
+            .par_iter()
+            .map(|(e, replaces)| {
+                let mut m = base_model.clone();
+                for r in replaces {
+                    m.remove_effect(*r);
+                }
+                // Adding the effect cannot fail: incompatible ones were removed above.
+                let _ = m.add_effect(*e);
+                let mut fresh = m.clone();
+                initial_guess(&mut fresh, exps);
+                // Keep the baseline's fitted values; take the new effect's starting values
+                // from the measurements where they read off (e.g. lugre's levels).
+                if let Some(v) = fresh.effects.get(e) {
+                    m.effects.insert(*e, v.clone());
+                }
+                let mut o = FitOptions::for_model(&m);
+                o.max_iter = 12;
+                let f = fit_and_score(&m, exps, &o);
+                let (mean_d, t) = t_stat(&cur.blocks, &f.blocks);
+                let gain = mean_d / cur.cost.max(1e-300);
+                let params = fit::effect_params(*e)
+                    .into_iter()
+                    .filter_map(|p| f.fit.model.get(p).map(|v| (p.name(), v)))
+                    .collect();
+                let c = Candidate {
+                    effect: *e,
+                    replaces: replaces.clone(),
+                    heldout_rms: rms_map(&f.rms, exps),
+                    heldout_cost: f.cost,
+                    gain,
+                    t_stat: t,
+                    significant: gain >= MIN_RELATIVE_GAIN && t >= T_CRIT,
+                    params,
+                };
+                (c, f)
+            })
+            .collect();
+        tried.sort_by(|a, b| a.0.heldout_cost.total_cmp(&b.0.heldout_cost));
+        let round = Round {
+            effects: base_model.effect_ids(),
+            heldout_rms: rms_map(&cur.rms, exps),
+            heldout_cost: cur.cost,
+            candidates: tried.iter().map(|(c, _)| c.clone()).collect(),
+        };
+        rounds.push(round);
+        let Some((best, best_fit)) = tried.into_iter().next() else { break };
+        if !best.significant {
+            break;
+        }
+        progress(&format!("adding {}", best.effect));
+        evidence.push(signatures(best.effect, exps, &cur.preds, &best_fit.preds, &opts));
+        missing.push(best.effect);
+        cur = best_fit;
+    }
+    let final_effects = cur.fit.model.effect_ids();
+    let verdict = Verdict {
+        missing,
+        final_effects,
+        final_heldout_rms: rms_map(&cur.rms, exps),
+        final_heldout_cost: cur.cost,
+    };
+    let candidates = rounds.first().map(|r| r.candidates.clone()).unwrap_or_default();
+    Ok(Diagnosis {
+        start_effects: start.to_vec(),
+        baseline,
+        candidates,
+        rounds,
+        evidence,
+        verdict,
+        models: (fitted_start, cur.fit.model.clone()),
+        final_fit: cur.fit,
+        wall_seconds: wall.elapsed().as_secs_f64(),
+    })
+}
+
+/// Residual signatures (RIG.md §6) on the held-out samples of every log, before and after.
+fn signatures(effect: EffectId, exps: &[Experiment], before: &[Prediction], after: &[Prediction], opts: &FitOptions) -> Evidence {
+    let measure = |preds: &[Prediction]| -> Vec<(String, f64)> { signature_values(exps, preds, opts) };
+    let b = measure(before);
+    let a = measure(after);
+    let metrics = b
+        .into_iter()
+        .zip(a)
+        .map(|((name, before), (_, after))| SignatureMetric {
+            removed: if before > 0.0 { 1.0 - after / before } else { 0.0 },
+            name,
+            before,
+            after,
+        })
+        .collect::<Vec<_>>();
+    // Most removed first: the signature this effect explains.
+    let mut metrics = metrics;
+    metrics.sort_by(|x, y| y.removed.total_cmp(&x.removed));
+    Evidence { effect, signature: effect.spec().signature.to_string(), metrics }
+}
+
+/// The residual signatures of RIG.md §6, each as one number (larger = more of it).
+pub fn signature_values(exps: &[Experiment], preds: &[Prediction], opts: &FitOptions) -> Vec<(String, f64)> {
+    let mut acc: BTreeMap<&str, (f64, f64)> = BTreeMap::new();
+    let mut add = |k: &'static str, v: f64, w: f64| {
+        let e = acc.entry(k).or_insert((0.0, 0.0));
+        e.0 += v * w;
+        e.1 += w;
+    };
+    for (exp, pred) in exps.iter().zip(preds) {
+        let sp = split_of(exp, opts);
+        let v = stroke_rate(exp);
+        let (Some(hook), Some(pa), Some(pf)) = (&exp.measured[0], &exp.measured[1], &exp.measured[2]) else { continue };
+        let idx: Vec<usize> = (sp.split..sp.end.min(pred.len)).collect();
+        if idx.len() < 50 {
+            continue;
+        }
+        let rh: Vec<f64> = idx.iter().map(|&i| pred.out[0][i] - hook[i]).collect();
+        let n = idx.len() as f64;
+        // Velocity-reversal loop: hookload residual RMS where |v| < 2 cm/s.
+        let near: Vec<f64> = idx.iter().zip(&rh).filter(|(i, _)| v[**i].abs() < 0.02).map(|(_, r)| *r).collect();
+        if !near.is_empty() {
+            add("hookload residual near reversal (|v| < 2 cm/s), RMS N", rms(&near), near.len() as f64);
+        }
+        // Residual proportional to velocity: the least-squares slope times velocity RMS.
+        let vv: Vec<f64> = idx.iter().map(|&i| v[i]).collect();
+        let slope = dot(&vv, &rh) / dot(&vv, &vv).max(1e-12);
+        add("hookload residual ∝ velocity, N", (slope * rms(&vv)).abs(), n);
+        // PT001/PT002 split: residual of the measured split.
+        let split_res: Vec<f64> =
+            idx.iter().map(|&i| (pred.out[2][i] - pred.out[1][i]) - (pf[i] - pa[i])).collect();
+        add("PT002 − PT001 split residual, RMS bar", rms(&split_res), n);
+        // Air pressure residual (the gas law, heat transfer).
+        let pres: Vec<f64> = idx.iter().map(|&i| pred.out[1][i] - pa[i]).collect();
+        add("PT001 residual, RMS bar", rms(&pres), n);
+        // Ringing: hookload residual power above 5 Hz (first differences emphasise it).
+        let d: Vec<f64> = rh.windows(2).map(|w| w[1] - w[0]).collect();
+        add("hookload residual first differences (ringing), RMS N", rms(&d), n);
+        // Friction level by direction: residual times sign(v), its trend over time (drift).
+        let sr: Vec<(f64, f64)> =
+            idx.iter().zip(&rh).filter(|(i, _)| v[**i].abs() > 0.02).map(|(i, r)| (exp.t[*i], r * v[*i].signum())).collect();
+        if sr.len() > 10 {
+            let mt = sr.iter().map(|p| p.0).sum::<f64>() / sr.len() as f64;
+            let mr = sr.iter().map(|p| p.1).sum::<f64>() / sr.len() as f64;
+            add("friction-level residual (residual·sign v), mean |N|", mr.abs(), sr.len() as f64);
+            let sl = sr.iter().map(|p| (p.0 - mt) * (p.1 - mr)).sum::<f64>() / sr.iter().map(|p| (p.0 - mt).powi(2)).sum::<f64>().max(1e-12);
+            add("friction-level drift over the held-out part, |N/s|·60 s", (sl * 60.0).abs(), sr.len() as f64);
+        }
+        add("hookload residual, RMS N", rms(&rh), n);
+    }
+    acc.into_iter().map(|(k, (s, w))| (k.to_string(), if w > 0.0 { s / w } else { 0.0 })).collect()
+}
+
+fn rms(x: &[f64]) -> f64 {
+    if x.is_empty() { 0.0 } else { (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt() }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}

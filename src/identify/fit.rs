@@ -1,0 +1,455 @@
+//! Parameter estimation: bounded nonlinear least squares (Levenberg–Marquardt) over chosen
+//! parameters of any model, on several logs jointly, with a time-based training/validation
+//! split.
+//!
+//! Why not the `levenberg-marquardt` crate: it has no box constraints, and its Jacobian is a
+//! user callback evaluated serially; here every Jacobian column is a full simulation of every
+//! log, so the columns run in parallel (rayon) and bounds are handled by the parameter map
+//! (log-scale for positive parameters spanning decades) plus projection of each step.
+//!
+//! Residuals: (model − measured)/scale for every output channel, with the fixed sensor scales
+//! of [`SENSOR_SCALE`] (10 N, 0.05 bar, 0.5 mm), on the training part of each log (after its
+//! first `skip_s` seconds). Standard errors come from (JᵀJ)⁻¹·σ², inflated for the residuals'
+//! autocorrelation (effective sample size), and a warning is raised for parameters that the
+//! data cannot identify (correlation above 0.95, relative standard error above 50 %, or at a
+//! bound).
+
+use crate::identify::replay::{Experiment, OUT_CHANNELS, Prediction, REPLAY_STEP_S, SENSOR_SCALE, simulate};
+use crate::sim::effects::EffectId;
+use crate::sim::model::{Model, ParamRef, Section, core_ix};
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// Options of a fit.
+#[derive(Debug, Clone)]
+pub struct FitOptions {
+    /// Parameters to estimate.
+    pub params: Vec<ParamRef>,
+    /// Fraction of each log (by time) used for training; the rest is held out.
+    pub train_fraction: f64,
+    /// Seconds at the start of each log left out of the objective.
+    pub skip_s: f64,
+    /// Maximum Levenberg–Marquardt iterations.
+    pub max_iter: usize,
+    /// Integration step, s.
+    pub step_s: f64,
+}
+
+impl FitOptions {
+    /// Defaults for a model: its identifiable parameters (see [`default_params`]).
+    pub fn for_model(model: &Model) -> FitOptions {
+        FitOptions { params: default_params(model), train_fraction: 0.7, skip_s: 2.0, max_iter: 25, step_s: REPLAY_STEP_S }
+    }
+}
+
+/// The parameters worth fitting for each part of a model (the ones the data can carry).
+pub fn default_params(model: &Model) -> Vec<ParamRef> {
+    let mut v = vec![
+        ParamRef { section: Section::Core, index: core_ix::MASS },
+        ParamRef { section: Section::Core, index: core_ix::GAS_VOLUME },
+    ];
+    for &e in model.effects.keys() {
+        v.extend(effect_params(e));
+    }
+    v
+}
+
+/// The fitted parameters of one effect.
+pub fn effect_params(e: EffectId) -> Vec<ParamRef> {
+    let keys: &[&str] = match e {
+        EffectId::CoulombFriction => &["fc"],
+        EffectId::Stribeck => &["excess", "vl"],
+        EffectId::Lugre => &["sigma0", "fc", "fs", "vs"],
+        EffectId::ViscousFriction => &["kv"],
+        EffectId::PressureFriction => &["kp"],
+        EffectId::AccumulatorFriction => &["dp"],
+        EffectId::Orifice => &["ko"],
+        EffectId::GasHeatTransfer => &["tau"],
+        // The hub geometry is measured (§2.2); its area would only trade off against the mass.
+        EffectId::Equalizer => &[],
+        EffectId::StringCompliance => &["stiffness", "damping"],
+        EffectId::FrictionDrift => &["rate"],
+    };
+    keys.iter()
+        .filter_map(|k| e.spec().param_index(k).map(|index| ParamRef { section: Section::Effect(e), index }))
+        .collect()
+}
+
+/// One estimated parameter.
+#[derive(Debug, Clone, Serialize)]
+pub struct Estimate {
+    /// Dotted name.
+    pub name: String,
+    /// Value, SI.
+    pub value: f64,
+    /// Standard error, SI.
+    pub std_err: f64,
+    /// SI unit.
+    pub unit: String,
+    /// Whether it ended on a bound.
+    pub at_bound: bool,
+}
+
+/// Result of a fit.
+#[derive(Debug, Clone, Serialize)]
+pub struct FitResult {
+    /// The model with the estimates.
+    #[serde(skip)]
+    pub model: Model,
+    /// Estimates.
+    pub estimates: Vec<Estimate>,
+    /// Correlation matrix of the estimates.
+    pub correlation: Vec<Vec<f64>>,
+    /// Final training cost ½‖r‖² per residual.
+    pub train_cost: f64,
+    /// Levenberg–Marquardt iterations taken.
+    pub iterations: usize,
+    /// Identifiability and convergence warnings.
+    pub warnings: Vec<String>,
+}
+
+/// Where a log splits into training and held-out samples.
+#[derive(Debug, Clone, Copy)]
+pub struct Split {
+    /// First sample of the objective.
+    pub start: usize,
+    /// First held-out sample.
+    pub split: usize,
+    /// One past the last sample.
+    pub end: usize,
+}
+
+/// The split of an experiment.
+pub fn split_of(exp: &Experiment, opts: &FitOptions) -> Split {
+    let t0 = exp.t[0];
+    let t1 = exp.t[exp.t.len() - 1];
+    Split {
+        start: exp.index_at(t0 + opts.skip_s),
+        split: exp.index_at(t0 + opts.train_fraction * (t1 - t0)),
+        end: exp.t.len(),
+    }
+}
+
+/// Normalised residuals of a prediction over samples [a, b), appended to `r`. Samples the
+/// prediction does not reach (divergence) count as a large residual.
+pub fn residuals_into(exp: &Experiment, pred: &Prediction, a: usize, b: usize, r: &mut Vec<f64>) {
+    for (k, meas) in exp.measured.iter().enumerate() {
+        let Some(meas) = meas else { continue };
+        let scale = SENSOR_SCALE[k];
+        for i in a..b {
+            let e = if i < pred.len { (pred.out[k][i] - meas[i]) / scale } else { 1e3 };
+            r.push(e);
+        }
+    }
+}
+
+/// Parameter map between SI values and the optimiser's coordinates.
+#[derive(Debug, Clone, Copy)]
+struct Coord {
+    log: bool,
+    scale: f64,
+    lo: f64,
+    hi: f64,
+}
+
+impl Coord {
+    fn new(r: ParamRef, x0: f64) -> Coord {
+        let s = r.spec();
+        let log = s.min > 0.0 && s.max / s.min > 20.0;
+        if log {
+            Coord { log, scale: 1.0, lo: s.min.ln(), hi: s.max.ln() }
+        } else {
+            let scale = (x0.abs()).max((s.max - s.min) * 0.01).max(1e-12);
+            Coord { log, scale, lo: s.min / scale, hi: s.max / scale }
+        }
+    }
+    fn to_theta(&self, x: f64) -> f64 {
+        if self.log { x.max(1e-300).ln() } else { x / self.scale }
+    }
+    fn to_x(&self, th: f64) -> f64 {
+        let th = th.clamp(self.lo, self.hi);
+        if self.log { th.exp() } else { th * self.scale }
+    }
+    fn dx_dtheta(&self, x: f64) -> f64 {
+        if self.log { x } else { self.scale }
+    }
+}
+
+/// The objective: residual vector of `model` on the training parts of `exps`.
+pub fn training_residuals(model: &Model, exps: &[Experiment], opts: &FitOptions) -> Vec<f64> {
+    let parts: Vec<Vec<f64>> = exps
+        .par_iter()
+        .map(|exp| {
+            let sp = split_of(exp, opts);
+            let pred = simulate(model, exp, sp.split, opts.step_s);
+            let mut r = Vec::new();
+            residuals_into(exp, &pred, sp.start, sp.split, &mut r);
+            r
+        })
+        .collect();
+    parts.concat()
+}
+
+fn cost(r: &[f64]) -> f64 {
+    0.5 * r.iter().map(|x| x * x).sum::<f64>()
+}
+
+fn apply(model: &Model, params: &[ParamRef], coords: &[Coord], theta: &[f64]) -> Model {
+    let mut m = model.clone();
+    for ((p, c), th) in params.iter().zip(coords).zip(theta) {
+        let x = c.to_x(*th);
+        let s = p.spec();
+        let _ = m.set(*p, x.clamp(s.min, s.max));
+    }
+    m
+}
+
+/// Fits `opts.params` of `model` to the experiments; `progress(iter, cost)` after each iteration.
+pub fn fit(model: &Model, exps: &[Experiment], opts: &FitOptions, mut progress: impl FnMut(usize, f64)) -> FitResult {
+    let params: Vec<ParamRef> = opts.params.iter().copied().filter(|p| model.get(*p).is_some()).collect();
+    let np = params.len();
+    let coords: Vec<Coord> = params.iter().map(|p| Coord::new(*p, model.get(*p).unwrap_or(0.0))).collect();
+    let mut theta: Vec<f64> = params.iter().zip(&coords).map(|(p, c)| c.to_theta(model.get(*p).unwrap_or(0.0))).collect();
+    let mut cur = apply(model, &params, &coords, &theta);
+    let mut r = training_residuals(&cur, exps, opts);
+    let nr = r.len().max(1);
+    let mut c0 = cost(&r);
+    let mut lambda = 1e-2;
+    let mut iterations = 0;
+    let mut jac: Vec<Vec<f64>> = Vec::new();
+    let mut stall = 0;
+    let mut warnings = Vec::new();
+    if np == 0 {
+        return finish(cur, &params, &coords, &theta, &[], &r, 0, warnings);
+    }
+    for it in 0..opts.max_iter {
+        iterations = it + 1;
+        // Forward-difference Jacobian, columns in parallel.
+        jac = (0..np)
+            .into_par_iter()
+            .map(|j| {
+                let mut th = theta.clone();
+                let step = if coords[j].log { 0.01 } else { 1e-3 * th[j].abs().max(1.0) };
+                let dir = if th[j] + step > coords[j].hi { -1.0 } else { 1.0 };
+                th[j] += dir * step;
+                let m = apply(model, &params, &coords, &th);
+                let rj = training_residuals(&m, exps, opts);
+                r.iter().zip(&rj).map(|(a, b)| (b - a) / (dir * step)).collect::<Vec<f64>>()
+            })
+            .collect();
+        let (jtj, jtr) = normal_equations(&jac, &r);
+        let mut improved = false;
+        for _ in 0..8 {
+            let mut a = jtj.clone();
+            for i in 0..np {
+                a[i][i] += lambda * jtj[i][i].max(1e-9);
+            }
+            let neg: Vec<f64> = jtr.iter().map(|x| -x).collect();
+            let Some(delta) = solve_spd(&a, &neg) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let trial: Vec<f64> =
+                theta.iter().zip(&delta).zip(&coords).map(|((t, d), c)| (t + d).clamp(c.lo, c.hi)).collect();
+            let m = apply(model, &params, &coords, &trial);
+            let rt = training_residuals(&m, exps, opts);
+            let ct = cost(&rt);
+            if ct.is_finite() && ct < c0 {
+                let rel = (c0 - ct) / c0.max(1e-300);
+                theta = trial;
+                cur = m;
+                r = rt;
+                c0 = ct;
+                lambda = (lambda / 3.0).max(1e-7);
+                improved = true;
+                stall = if rel < 1e-4 { stall + 1 } else { 0 };
+                break;
+            }
+            lambda *= 4.0;
+        }
+        progress(iterations, c0 / nr as f64);
+        if !improved || stall >= 2 {
+            break;
+        }
+    }
+    if iterations >= opts.max_iter {
+        warnings.push(format!("stopped at the iteration limit ({})", opts.max_iter));
+    }
+    finish(cur, &params, &coords, &theta, &jac, &r, iterations, warnings)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn finish(
+    model: Model,
+    params: &[ParamRef],
+    coords: &[Coord],
+    theta: &[f64],
+    jac: &[Vec<f64>],
+    r: &[f64],
+    iterations: usize,
+    mut warnings: Vec<String>,
+) -> FitResult {
+    let np = params.len();
+    let nr = r.len();
+    let mut std_err = vec![f64::NAN; np];
+    let mut corr = vec![vec![f64::NAN; np]; np];
+    if np > 0 && jac.len() == np && nr > np {
+        let (jtj, _) = normal_equations(jac, r);
+        if let Some(inv) = invert_spd(&jtj) {
+            // σ² from the residuals, inflated by the autocorrelation time of the residuals.
+            let sigma2 = 2.0 * cost(r) / (nr - np) as f64;
+            let inflate = autocorrelation_inflation(r);
+            for i in 0..np {
+                let x = coords[i].to_x(theta[i]);
+                std_err[i] = (inv[i][i] * sigma2 * inflate).sqrt() * coords[i].dx_dtheta(x);
+                for j in 0..np {
+                    corr[i][j] = inv[i][j] / (inv[i][i] * inv[j][j]).sqrt();
+                }
+            }
+        } else {
+            warnings.push("JᵀJ is singular: some parameters do not affect the outputs at all".into());
+        }
+    }
+    let mut estimates = Vec::new();
+    for i in 0..np {
+        let s = params[i].spec();
+        let value = model.get(params[i]).unwrap_or(f64::NAN);
+        let span = s.max - s.min;
+        let at_bound = (value - s.min).abs() < 1e-6 * span || (s.max - value).abs() < 1e-6 * span;
+        let name = params[i].name();
+        if at_bound {
+            warnings.push(format!("{name} = {value:e} is at a bound of [{:e}, {:e}]", s.min, s.max));
+        }
+        if std_err[i].is_finite() && value != 0.0 && std_err[i] > 0.5 * value.abs() {
+            warnings.push(format!("{name} is poorly identified: standard error {:.2e} vs value {value:.3e}", std_err[i]));
+        }
+        estimates.push(Estimate { name, value, std_err: std_err[i], unit: s.unit().to_string(), at_bound });
+    }
+    for i in 0..np {
+        for j in i + 1..np {
+            if corr[i][j].abs() > 0.95 {
+                warnings.push(format!(
+                    "{} and {} are {:.2} correlated: the data cannot tell them apart",
+                    params[i].name(),
+                    params[j].name(),
+                    corr[i][j]
+                ));
+            }
+        }
+    }
+    FitResult { model, estimates, correlation: corr, train_cost: cost(r) / nr.max(1) as f64, iterations, warnings }
+}
+
+/// N / N_eff for autocorrelated residuals: 1 + 2·Σρ_k summed while ρ_k > 0.05 (up to lag 200).
+fn autocorrelation_inflation(r: &[f64]) -> f64 {
+    let n = r.len();
+    if n < 10 {
+        return 1.0;
+    }
+    let mean = r.iter().sum::<f64>() / n as f64;
+    let var = r.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64;
+    if var <= 0.0 {
+        return 1.0;
+    }
+    let mut s = 0.0;
+    for k in 1..200.min(n / 2) {
+        let rho = (0..n - k).map(|i| (r[i] - mean) * (r[i + k] - mean)).sum::<f64>() / (n as f64 * var);
+        if rho < 0.05 {
+            break;
+        }
+        s += rho;
+    }
+    1.0 + 2.0 * s
+}
+
+fn normal_equations(jac: &[Vec<f64>], r: &[f64]) -> (Vec<Vec<f64>>, Vec<f64>) {
+    let np = jac.len();
+    let mut jtj = vec![vec![0.0; np]; np];
+    let mut jtr = vec![0.0; np];
+    for i in 0..np {
+        jtr[i] = jac[i].iter().zip(r).map(|(a, b)| a * b).sum();
+        for j in 0..=i {
+            let v: f64 = jac[i].iter().zip(&jac[j]).map(|(a, b)| a * b).sum();
+            jtj[i][j] = v;
+            jtj[j][i] = v;
+        }
+    }
+    (jtj, jtr)
+}
+
+/// Cholesky solve of a symmetric positive definite system.
+fn solve_spd(a: &[Vec<f64>], b: &[f64]) -> Option<Vec<f64>> {
+    let l = cholesky(a)?;
+    let n = b.len();
+    let mut y = vec![0.0; n];
+    for i in 0..n {
+        y[i] = (b[i] - (0..i).map(|k| l[i][k] * y[k]).sum::<f64>()) / l[i][i];
+    }
+    let mut x = vec![0.0; n];
+    for i in (0..n).rev() {
+        x[i] = (y[i] - (i + 1..n).map(|k| l[k][i] * x[k]).sum::<f64>()) / l[i][i];
+    }
+    Some(x)
+}
+
+fn cholesky(a: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
+    let n = a.len();
+    let mut l = vec![vec![0.0; n]; n];
+    for i in 0..n {
+        for j in 0..=i {
+            let s = a[i][j] - (0..j).map(|k| l[i][k] * l[j][k]).sum::<f64>();
+            if i == j {
+                if s <= 0.0 || !s.is_finite() {
+                    return None;
+                }
+                l[i][i] = s.sqrt();
+            } else {
+                l[i][j] = s / l[j][j];
+            }
+        }
+    }
+    Some(l)
+}
+
+fn invert_spd(a: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
+    let n = a.len();
+    let mut inv = vec![vec![0.0; n]; n];
+    for j in 0..n {
+        let mut e = vec![0.0; n];
+        e[j] = 1.0;
+        let col = solve_spd(a, &e)?;
+        for i in 0..n {
+            inv[i][j] = col[i];
+        }
+    }
+    Some(inv)
+}
+
+/// Outputs of the model on the held-out parts, for reports: per experiment, the prediction
+/// over the whole log.
+pub fn predict_all(model: &Model, exps: &[Experiment], opts: &FitOptions) -> Vec<Prediction> {
+    exps.par_iter().map(|e| simulate(model, e, e.t.len(), opts.step_s)).collect()
+}
+
+/// Held-out RMS per output channel (log units) and the normalised held-out cost (mean of
+/// squared normalised residuals over every channel), from whole-log predictions.
+pub fn heldout_rms(exps: &[Experiment], preds: &[Prediction], opts: &FitOptions) -> ([f64; 5], f64) {
+    let mut se = [0.0; 5];
+    let mut n = [0usize; 5];
+    for (exp, pred) in exps.iter().zip(preds) {
+        let sp = split_of(exp, opts);
+        for (k, meas) in exp.measured.iter().enumerate() {
+            let Some(meas) = meas else { continue };
+            for i in sp.split..sp.end {
+                let e = if i < pred.len { pred.out[k][i] - meas[i] } else { 1e3 * SENSOR_SCALE[k] };
+                se[k] += e * e;
+                n[k] += 1;
+            }
+        }
+    }
+    let rms: [f64; 5] = std::array::from_fn(|k| if n[k] > 0 { (se[k] / n[k] as f64).sqrt() } else { f64::NAN });
+    let present: Vec<usize> = (0..5).filter(|&k| n[k] > 0).collect();
+    let norm = present.iter().map(|&k| (rms[k] / SENSOR_SCALE[k]).powi(2)).sum::<f64>() / present.len().max(1) as f64;
+    let _ = OUT_CHANNELS;
+    (rms, norm)
+}

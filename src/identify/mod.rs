@@ -1,0 +1,23 @@
+//! Model versus measurement: replay a log through a model, measure where it fails, estimate
+//! parameters, and find the physical effect a model is missing. No GUI.
+
+pub mod diagnose;
+pub mod fit;
+pub mod init;
+pub mod replay;
+pub mod report;
+
+use crate::data::load_log;
+use replay::Experiment;
+use std::path::Path;
+
+/// Loads logs and prepares them for replay.
+pub fn load_experiments(paths: &[impl AsRef<Path>]) -> Result<Vec<Experiment>, String> {
+    paths
+        .iter()
+        .map(|p| {
+            let log = load_log(p.as_ref())?;
+            Experiment::from_log(&log).map_err(|e| e.to_string())
+        })
+        .collect()
+}
