@@ -7,9 +7,6 @@
 //! - [`data`]: channels, rig-log CSV reading/writing, MCAP recording.
 //! - [`scene`]: scenario files (`scenes/*.toml`).
 //! - [`headless`]: scenario → simulation → CSV/MCAP/JSON/plots.
+//! - [`render`]: wgpu 3D view of the rig, drawn into any texture view (window or off-screen).
 
-pub mod data;
-pub mod headless;
-pub mod plots;
-pub mod scene;
-pub mod sim;
+pub mod render;

@@ -1,0 +1,170 @@
+//! 3D view of the rig, drawn with wgpu (no egui, no winit).
+//!
+//! The renderer draws into any [`wgpu::TextureView`]: the GUI hands it the texture of its 3D
+//! viewport, the headless path ([`headless::OffscreenRenderer`]) hands it an off-screen texture
+//! and reads the pixels back. Both go through the same [`RigRenderer::render`] (the pattern of the
+//! wgpu examples' `render(&view, &device, &queue)`), so what the tests check is what users see.
+//!
+//! # What is drawn
+//!
+//! The 1:7 scale test rig of RIG.md §1: the Stewart platform (base plate, six legs, top plate),
+//! the crown-mounted compensator on its deck (two main plunger cylinders with their piston rods,
+//! guide posts and a top frame), the crown block riding in the guides, two pairs of eccentric hubs
+//! on the top frame with chains to the crown block and to the two equalizing cylinders, the rack on
+//! top of the crown block with the drive pinion, the travelling block hanging under the crown block
+//! and the drill string from the hook to the anchor on the lab floor. Force arrows show the lift,
+//! the seal friction, the rack force and the hookload; the rod seals are tinted by the friction
+//! state; a small head-up display prints the readouts and draws pressure/stroke bars.
+//!
+//! # Geometry convention
+//!
+//! - Lab frame, metres, **z up**; x is across the rig (the line through the two main cylinders),
+//!   y is depth. The lab floor ("seabed") is the plane z = [`rig::FLOOR_Z`].
+//! - The Stewart platform's **top plate surface is at z = `heave_m`** when roll and pitch are zero.
+//!   Everything on the CMC moves with the top plate: the platform pose is
+//!   `T = translate(0, 0, heave) · Rx(roll) · Ry(pitch)` (roll about the lab x axis, pitch about the
+//!   lab y axis, right-handed, applied to points in the platform frame).
+//! - **Main stroke** `stroke_m` = s is the crown block position along the CMC axis relative to its
+//!   fully retracted position (s = 0: crown block resting on the rods, 1.27 m: full stroke; RIG.md
+//!   §1, GT001). The crown block's underside is at height
+//!   [`rig::CROWN_BASE_Z`] + s above the top plate, in the platform frame.
+//!   The operating point is s = 0.5 m ([`RigView::default`]).
+//! - `crown_m` is the crown block height in the lab frame (z_c of RIG.md §3); it is shown as a
+//!   readout only: the drawing places the crown block from the platform pose and the stroke so the
+//!   picture cannot disagree with the encoder reading.
+//! - Forces use the signs of the crown-block equation of RIG.md §3,
+//!   `m·z̈_c = p2·A1 + f_eq − F_fric − m·g − T + F_rack`:
+//!   `lift_n` = p2·A1 + f_eq (up when positive), `friction_n` = F_fric (positive opposes a
+//!   positive stroke rate, so its arrow points down), `rack_n` = F_rack (up when positive),
+//!   `hook_n` = T (tension when positive; its arrow at the hook points along the string towards the
+//!   floor anchor). Arrow lengths are force × scale ([`RenderOptions`]).
+//!
+//! # Use
+//!
+//! ```no_run
+//! use crowntwin::render::{OrbitCamera, RigView, headless::OffscreenRenderer};
+//! # fn main() -> Result<(), crowntwin::render::RenderError> {
+//! let mut r = OffscreenRenderer::new()?;
+//! let png = r.render_png(&RigView::default(), &OrbitCamera::default(), 640, 480)?;
+//! std::fs::write("rig.png", png).ok();
+//! # Ok(()) }
+//! ```
+
+pub mod camera;
+pub mod font;
+pub mod headless;
+pub mod hud;
+pub mod mesh;
+pub mod renderer;
+pub mod rig;
+
+pub use camera::OrbitCamera;
+pub use headless::{BenchResult, OffscreenRenderer, RgbaImage, bench, render_png};
+pub use renderer::{DEPTH_FORMAT, RenderOptions, RigRenderer};
+
+/// Everything the renderer needs to know about the rig for one frame: plain data, SI units.
+///
+/// See the module docs for the geometry and sign conventions.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RigView {
+    /// Platform heave: height of the Stewart platform's top plate surface in the lab frame, m.
+    pub heave_m: f64,
+    /// Platform roll about the lab x axis, rad.
+    pub roll_rad: f64,
+    /// Platform pitch about the lab y axis, rad.
+    pub pitch_rad: f64,
+    /// Main stroke s (GT001): crown block position above its fully retracted position, m.
+    pub stroke_m: f64,
+    /// Crown block height in the lab frame (z_c), m. Readout only.
+    pub crown_m: f64,
+    /// Rotation angle θ of the eccentric hubs of the equalizing system, rad (RIG.md §3, θ0 = 1.65).
+    pub hub_angle_rad: f64,
+    /// Rotation angle of the drive pinion, rad.
+    pub pinion_angle_rad: f64,
+    /// Lift on the crown block, p2·A1 + f_eq, N (positive up).
+    pub lift_n: f64,
+    /// Seal friction F_fric, N (positive opposes a positive stroke rate: force on the crown block
+    /// is −`friction_n` along the stroke axis).
+    pub friction_n: f64,
+    /// Rack force F_rack on the crown block (WT001), N (positive up).
+    pub rack_n: f64,
+    /// Hookload T (WT002), N (positive = tension in the drill string).
+    pub hook_n: f64,
+    /// Air pressure at the top of the accumulator (PT001), gauge, Pa.
+    pub p_air_pa: f64,
+    /// Fluid pressure at the cylinders (PT002), gauge, Pa.
+    pub p_fluid_pa: f64,
+    /// Whether the seals are stuck (presliding) rather than sliding.
+    pub stuck: bool,
+    /// Simulation or log time, s.
+    pub time_s: f64,
+}
+
+impl Default for RigView {
+    /// The rig at rest at the operating point: heave 0, stroke 0.5 m, 7.07 bar (RIG.md §3 initial
+    /// oil pressure), hook tension balancing a plausible lift, no friction, no rack force.
+    fn default() -> Self {
+        let p_fluid_pa = 7.07e5;
+        // Lift of the two plungers alone (A1 = 0.0056549 m², RIG.md §1).
+        let lift_n = p_fluid_pa * 0.005_654_9;
+        Self {
+            heave_m: 0.0,
+            roll_rad: 0.0,
+            pitch_rad: 0.0,
+            stroke_m: 0.5,
+            crown_m: rig::CROWN_BASE_Z as f64 + 0.5,
+            hub_angle_rad: 1.65,
+            pinion_angle_rad: 0.0,
+            lift_n,
+            friction_n: 0.0,
+            rack_n: 0.0,
+            hook_n: 2600.0,
+            p_air_pa: p_fluid_pa,
+            p_fluid_pa,
+            stuck: false,
+            time_s: 0.0,
+        }
+    }
+}
+
+/// Why a frame could not be rendered. Nothing here panics: a machine without a GPU or a
+/// software rasterizer gets [`RenderError::NoAdapter`].
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    /// No graphics adapter could be created (no GPU, no Mesa llvmpipe/lavapipe, or the backend
+    /// chosen by `WGPU_BACKEND` is absent).
+    #[error("no graphics adapter available (WGPU_BACKEND={backend_env:?}): {reason}")]
+    NoAdapter {
+        /// Value of the `WGPU_BACKEND` environment variable, if set.
+        backend_env: Option<String>,
+        /// What wgpu said.
+        reason: String,
+    },
+    /// The adapter refused to create a device.
+    #[error("could not create a device on adapter {adapter}: {reason}")]
+    NoDevice {
+        /// Adapter name and backend.
+        adapter: String,
+        /// What wgpu said.
+        reason: String,
+    },
+    /// The requested image size is zero or larger than the device allows.
+    #[error("image size {width}×{height} is not supported (max {max} per side)")]
+    BadSize {
+        /// Requested width, px.
+        width: u32,
+        /// Requested height, px.
+        height: u32,
+        /// Largest texture side the device supports, px.
+        max: u32,
+    },
+    /// A wgpu validation or out-of-memory error reported by the device.
+    #[error("GPU error: {0}")]
+    Gpu(String),
+    /// Reading the rendered image back from the GPU failed.
+    #[error("reading the frame back failed: {0}")]
+    Readback(String),
+    /// PNG encoding failed.
+    #[error("PNG encoding failed: {0}")]
+    Png(#[from] png::EncodingError),
+}
