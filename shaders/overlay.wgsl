@@ -1,5 +1,7 @@
 // crowntwin screen-space overlay: background gradient and head-up display. Vertices are in
-// pixels (origin top-left, y down) with sRGB colours and straight alpha.
+// pixels (origin top-left, y down) with straight alpha; their colours are already encoded for the
+// target (linear for an sRGB target, sRGB otherwise), so the fragment stage is a pass-through
+// (transcendentals per pixel are what costs most on a software rasterizer).
 
 struct Globals {
     view_proj: mat4x4<f32>,
@@ -9,8 +11,7 @@ struct Globals {
     sky: vec4<f32>,
     ground: vec4<f32>,
     fog: vec4<f32>,
-    // Viewport width, height (px); z = 1 if the target is not sRGB (colours pass through),
-    // 0 if it is (colours are converted to linear and the hardware encodes them).
+    // Viewport width, height (px); z = 1 if the target is not sRGB; w unused.
     viewport: vec4<f32>,
 };
 
@@ -26,8 +27,7 @@ struct VsOut {
     @location(0) color: vec4<f32>,
 };
 
-@vertex
-fn vs_main(v: VsIn) -> VsOut {
+fn to_clip(v: VsIn) -> VsOut {
     let size = max(g.viewport.xy, vec2<f32>(1.0, 1.0));
     let ndc = vec2<f32>(v.pos.x / size.x * 2.0 - 1.0, 1.0 - v.pos.y / size.y * 2.0);
     var out: VsOut;
@@ -36,17 +36,22 @@ fn vs_main(v: VsIn) -> VsOut {
     return out;
 }
 
-fn srgb_to_linear(c: vec3<f32>) -> vec3<f32> {
-    let lo = c / 12.92;
-    let hi = pow((max(c, vec3<f32>(0.0)) + 0.055) / 1.055, vec3<f32>(2.4));
-    return select(hi, lo, c <= vec3<f32>(0.04045));
+@vertex
+fn vs_main(v: VsIn) -> VsOut {
+    return to_clip(v);
+}
+
+// The background gradient is drawn after the opaque scene at the far plane (depth 1) with a
+// less-or-equal depth test, so only pixels the scene left empty are shaded.
+@vertex
+fn vs_background(v: VsIn) -> VsOut {
+    var out = to_clip(v);
+    out.clip.z = 1.0;
+    return out;
 }
 
 @fragment
 fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
-    var c = in.color.rgb;
-    if (g.viewport.z < 0.5) {
-        c = srgb_to_linear(c);
-    }
-    return vec4<f32>(c, in.color.a);
+    // Colours arrive already in the target's encoding (the renderer converts them on the CPU).
+    return in.color;
 }

@@ -8,13 +8,13 @@ struct Globals {
     eye: vec4<f32>,
     // Unit vector towards the key light (xyz), w unused.
     light_dir: vec4<f32>,
-    // Key light colour × intensity (rgb), w: specular exponent.
+    // Key light colour × intensity (rgb), w unused (the specular exponent is 32).
     light_color: vec4<f32>,
     // Hemisphere ambient: sky colour (rgb), w unused.
     sky: vec4<f32>,
     // Hemisphere ambient: ground colour (rgb), w unused.
     ground: vec4<f32>,
-    // Fog / horizon colour (rgb), w: fog density per metre.
+    // Fog / horizon colour (rgb), w: fog density per metre (floor only).
     fog: vec4<f32>,
     // Viewport width, height (px); z = 1 if this shader must encode sRGB; w unused.
     viewport: vec4<f32>,
@@ -91,22 +91,32 @@ fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
     let v = to_eye / max(dist, 1e-6);
 
     var base = in.color;
+    // Distance fade of grid and fog: a rational stand-in for exp(-k·d) (cheaper on software
+    // rasterizers, same look).
+    let fog_k = dist * g.fog.w;
+    let fade = 1.0 / (1.0 + fog_k + 0.5 * fog_k * fog_k);
     if (is_floor) {
-        let fade = exp(-dist * 0.04);
-        base = base + vec3<f32>(0.03) * minor * fade + vec3<f32>(0.09) * major * fade;
-        // Soft contact shadow under the platform.
-        let r = length(in.world.xy);
-        base = base * (1.0 - 0.5 * exp(-(r * r) / 2.2));
+        base = base + (vec3<f32>(0.03) * minor + vec3<f32>(0.09) * major) * fade;
+        // Soft contact shadow under the platform, ≈ 0.5·exp(−r²/2.2).
+        let r2 = dot(in.world.xy, in.world.xy) / 2.2;
+        base = base * (1.0 - 0.5 / (1.0 + r2 + 0.5 * r2 * r2));
     }
 
     let ndl = max(dot(n, l), 0.0);
     let hemi = mix(g.ground.rgb, g.sky.rgb, 0.5 + 0.5 * n.z);
     let fill = max(dot(n, normalize(vec3<f32>(0.6, 0.8, 0.2))), 0.0) * 0.15;
     let h = normalize(l + v);
-    let spec = pow(max(dot(n, h), 0.0), g.light_color.w) * in.params.y * select(0.0, 1.0, ndl > 0.0);
+    // Blinn-Phong lobe (n·h)^32 by repeated squaring.
+    var s1 = max(dot(n, h), 0.0);
+    s1 = s1 * s1;
+    s1 = s1 * s1;
+    s1 = s1 * s1;
+    s1 = s1 * s1;
+    s1 = s1 * s1;
+    let spec = s1 * in.params.y * select(0.0, 1.0, ndl > 0.0);
     var c = base * (hemi + g.light_color.rgb * ndl + vec3<f32>(fill)) + g.light_color.rgb * spec + base * in.params.z;
     if (is_floor) {
-        c = mix(c, g.fog.rgb, 1.0 - exp(-dist * g.fog.w));
+        c = mix(c, g.fog.rgb, 1.0 - fade);
     }
     if (g.viewport.z > 0.5) {
         c = linear_to_srgb(c);

@@ -29,7 +29,7 @@ fn every_wgsl_shader_parses_and_validates() {
             failures.push(format!("{}: validation error:\n{}", path.display(), e.emit_to_string(&src)));
             continue;
         }
-        // The renderer binds `vs_main` and `fs_main` of every shader.
+        // The renderer binds `vs_main` and `fs_main` of every shader (and `vs_background`).
         for (stage, name) in [(naga::ShaderStage::Vertex, "vs_main"), (naga::ShaderStage::Fragment, "fs_main")] {
             if !module.entry_points.iter().any(|ep| ep.stage == stage && ep.name == name) {
                 failures.push(format!("{}: no {stage:?} entry point `{name}`", path.display()));

@@ -195,7 +195,13 @@ impl MeshSet {
                 let b = a + 1;
                 let c = a + row;
                 let d = c + 1;
-                self.indices.extend_from_slice(&[a, b, d, a, d, c]);
+                // Skip the zero-area triangles at the poles.
+                if r > 0 {
+                    self.indices.extend_from_slice(&[a, b, d]);
+                }
+                if r + 1 < rings {
+                    self.indices.extend_from_slice(&[a, d, c]);
+                }
             }
         }
     }

@@ -88,6 +88,7 @@ pub struct RigRenderer {
     options: RenderOptions,
     scene_pipeline: wgpu::RenderPipeline,
     overlay_pipeline: wgpu::RenderPipeline,
+    background_pipeline: wgpu::RenderPipeline,
     globals: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
     mesh_vertices: wgpu::Buffer,
@@ -106,6 +107,54 @@ pub struct RigRenderer {
 
 fn create_buffer(device: &wgpu::Device, label: &str, size: u64, usage: wgpu::BufferUsages) -> wgpu::Buffer {
     device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage, mapped_at_creation: false })
+}
+
+/// Pipeline for screen-space triangles: the HUD (blended, on top of everything) or the
+/// background (opaque, at the far plane behind the scene).
+fn make_overlay_pipeline(
+    device: &wgpu::Device,
+    layout: &wgpu::PipelineLayout,
+    shader: &wgpu::ShaderModule,
+    format: wgpu::TextureFormat,
+    multisample: wgpu::MultisampleState,
+    background: bool,
+) -> wgpu::RenderPipeline {
+    let attrs = wgpu::vertex_attr_array![0 => Float32x2, 1 => Float32x4];
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some(if background { "crowntwin background" } else { "crowntwin hud" }),
+        layout: Some(layout),
+        vertex: wgpu::VertexState {
+            module: shader,
+            entry_point: Some(if background { "vs_background" } else { "vs_main" }),
+            compilation_options: Default::default(),
+            buffers: &[Some(wgpu::VertexBufferLayout {
+                array_stride: std::mem::size_of::<OverlayVertex>() as u64,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: &attrs,
+            })],
+        },
+        primitive: wgpu::PrimitiveState { topology: wgpu::PrimitiveTopology::TriangleList, ..Default::default() },
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: DEPTH_FORMAT,
+            depth_write_enabled: Some(false),
+            depth_compare: Some(if background { wgpu::CompareFunction::LessEqual } else { wgpu::CompareFunction::Always }),
+            stencil: Default::default(),
+            bias: Default::default(),
+        }),
+        multisample,
+        fragment: Some(wgpu::FragmentState {
+            module: shader,
+            entry_point: Some("fs_main"),
+            compilation_options: Default::default(),
+            targets: &[Some(wgpu::ColorTargetState {
+                format,
+                blend: if background { None } else { Some(wgpu::BlendState::ALPHA_BLENDING) },
+                write_mask: wgpu::ColorWrites::ALL,
+            })],
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
 }
 
 fn create_init(device: &wgpu::Device, label: &str, data: &[u8], usage: wgpu::BufferUsages) -> wgpu::Buffer {
@@ -210,42 +259,8 @@ impl RigRenderer {
             multiview_mask: None,
             cache: None,
         });
-        let overlay_attrs = wgpu::vertex_attr_array![0 => Float32x2, 1 => Float32x4];
-        let overlay_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("crowntwin overlay"),
-            layout: Some(&layout),
-            vertex: wgpu::VertexState {
-                module: &overlay_shader,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[Some(wgpu::VertexBufferLayout {
-                    array_stride: std::mem::size_of::<OverlayVertex>() as u64,
-                    step_mode: wgpu::VertexStepMode::Vertex,
-                    attributes: &overlay_attrs,
-                })],
-            },
-            primitive: wgpu::PrimitiveState { topology: wgpu::PrimitiveTopology::TriangleList, ..Default::default() },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(false),
-                depth_compare: Some(wgpu::CompareFunction::Always),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample,
-            fragment: Some(wgpu::FragmentState {
-                module: &overlay_shader,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format,
-                    blend: Some(wgpu::BlendState::ALPHA_BLENDING),
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        let overlay_pipeline = make_overlay_pipeline(device, &layout, &overlay_shader, format, multisample, false);
+        let background_pipeline = make_overlay_pipeline(device, &layout, &overlay_shader, format, multisample, true);
 
         let meshes = MeshSet::build();
         let mesh_vertices =
@@ -272,6 +287,7 @@ impl RigRenderer {
             options: RenderOptions::default(),
             scene_pipeline,
             overlay_pipeline,
+            background_pipeline,
             globals,
             bind_group,
             mesh_vertices,
@@ -362,7 +378,7 @@ impl RigRenderer {
             queue.write_buffer(&self.instances, 0, bytemuck::cast_slice(&raw));
         }
 
-        // Overlay: background first, HUD after the scene.
+        // Overlay: background (drawn behind the scene) then HUD (on top).
         let mut overlay = Vec::new();
         if self.options.show_background {
             overlay.extend(hud::background(width, height));
@@ -382,6 +398,13 @@ impl RigRenderer {
                 wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
             );
         }
+        if self.format.is_srgb() {
+            // The overlay shader passes colours through; the hardware encodes to sRGB.
+            for v in &mut overlay {
+                let lin = rig::palette::srgb_to_linear(Vec3::new(v.color[0], v.color[1], v.color[2]));
+                v.color = [lin.x, lin.y, lin.z, v.color[3]];
+            }
+        }
         if !overlay.is_empty() {
             queue.write_buffer(&self.overlay, 0, bytemuck::cast_slice(&overlay));
         }
@@ -391,7 +414,7 @@ impl RigRenderer {
             view_proj: camera.view_proj(width as f32 / height as f32).to_cols_array_2d(),
             eye: camera.eye().extend(1.0).into(),
             light_dir: light.extend(0.0).into(),
-            light_color: [1.55, 1.5, 1.42, 40.0],
+            light_color: [1.55, 1.5, 1.42, 0.0],
             sky: [0.30, 0.34, 0.40, 0.0],
             ground: [0.10, 0.095, 0.09, 0.0],
             fog: [0.020, 0.030, 0.041, 0.045],
@@ -476,17 +499,18 @@ impl RigRenderer {
     /// [`DEPTH_FORMAT`] cleared to 1.
     pub fn draw(&self, pass: &mut wgpu::RenderPass<'_>) {
         pass.set_bind_group(0, &self.bind_group, &[]);
-        if !self.background_range.is_empty() {
-            pass.set_pipeline(&self.overlay_pipeline);
-            pass.set_vertex_buffer(0, self.overlay.slice(..));
-            pass.draw(self.background_range.clone(), 0..1);
-        }
         pass.set_pipeline(&self.scene_pipeline);
         pass.set_vertex_buffer(0, self.mesh_vertices.slice(..));
         pass.set_vertex_buffer(1, self.instances.slice(..));
         pass.set_index_buffer(self.mesh_indices.slice(..), wgpu::IndexFormat::Uint32);
         for (kind, instances) in &self.draws {
             pass.draw_indexed(self.mesh_ranges[kind.index()].clone(), 0, instances.clone());
+        }
+        // Background after the opaque scene: the depth test leaves only the empty pixels.
+        if !self.background_range.is_empty() {
+            pass.set_pipeline(&self.background_pipeline);
+            pass.set_vertex_buffer(0, self.overlay.slice(..));
+            pass.draw(self.background_range.clone(), 0..1);
         }
         if !self.hud_range.is_empty() {
             pass.set_pipeline(&self.overlay_pipeline);

@@ -130,11 +130,14 @@ pub mod palette {
 
     /// sRGB 0xRRGGBB → linear RGB.
     pub fn srgb(hex: u32) -> Vec3 {
-        let c = |v: u32| {
-            let x = v as f32 / 255.0;
-            if x <= 0.04045 { x / 12.92 } else { ((x + 0.055) / 1.055).powf(2.4) }
-        };
-        Vec3::new(c((hex >> 16) & 0xff), c((hex >> 8) & 0xff), c(hex & 0xff))
+        let c = |v: u32| v as f32 / 255.0;
+        srgb_to_linear(Vec3::new(c((hex >> 16) & 0xff), c((hex >> 8) & 0xff), c(hex & 0xff)))
+    }
+
+    /// sRGB-encoded 0..1 components → linear.
+    pub fn srgb_to_linear(c: Vec3) -> Vec3 {
+        let f = |x: f32| if x <= 0.04045 { x / 12.92 } else { ((x + 0.055) / 1.055).powf(2.4) };
+        Vec3::new(f(c.x), f(c.y), f(c.z))
     }
 
     /// The crown block's colour (unique in the scene: tests look for it).
