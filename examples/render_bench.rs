@@ -15,9 +15,29 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut r = OffscreenRenderer::with_sample_count(samples)?;
         for (name, opts) in [
             ("all", RenderOptions::default()),
-            ("no hud", RenderOptions { show_hud: false, ..RenderOptions::default() }),
-            ("no hud, no background", RenderOptions { show_hud: false, show_background: false, ..RenderOptions::default() }),
-            ("empty view (clear+readback)", RenderOptions { show_hud: false, show_background: false, ..RenderOptions::default() }),
+            (
+                "no hud",
+                RenderOptions {
+                    show_hud: false,
+                    ..RenderOptions::default()
+                },
+            ),
+            (
+                "no hud, no background",
+                RenderOptions {
+                    show_hud: false,
+                    show_background: false,
+                    ..RenderOptions::default()
+                },
+            ),
+            (
+                "empty view (clear+readback)",
+                RenderOptions {
+                    show_hud: false,
+                    show_background: false,
+                    ..RenderOptions::default()
+                },
+            ),
         ] {
             r.set_options(opts);
             let mut cam = OrbitCamera::default();
@@ -27,11 +47,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             r.render_rgba(&RigView::default(), &cam, w, h)?;
             let t = Instant::now();
             for i in 0..frames {
-                let view = RigView { time_s: i as f64 * 0.02, heave_m: 0.001 * i as f64, ..RigView::default() };
+                let view = RigView {
+                    time_s: i as f64 * 0.02,
+                    heave_m: 0.001 * i as f64,
+                    ..RigView::default()
+                };
                 r.render_rgba(&view, &cam, w, h)?;
             }
             let ms = t.elapsed().as_secs_f64() * 1e3 / frames as f64;
-            println!("{:?} x{} {name:<24} {ms:7.2} ms/frame", r.adapter_info().backend, r.sample_count());
+            println!(
+                "{:?} x{} {name:<24} {ms:7.2} ms/frame",
+                r.adapter_info().backend,
+                r.sample_count()
+            );
         }
     }
     Ok(())
@@ -43,7 +71,10 @@ fn cpu_only(frames: u32) -> f64 {
     let t = Instant::now();
     let mut n = 0;
     for i in 0..frames {
-        let view = RigView { time_s: i as f64 * 0.02, ..RigView::default() };
+        let view = RigView {
+            time_s: i as f64 * 0.02,
+            ..RigView::default()
+        };
         n += crowntwin::render::rig::build_scene(&view).len();
         n += crowntwin::render::hud::build_hud(&view, 1280, 720).len();
     }

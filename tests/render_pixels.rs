@@ -9,7 +9,9 @@
 //! Without any adapter these tests FAIL, unless `CROWNTWIN_SKIP_GPU_TESTS=1` is set.
 
 use crowntwin::render::hud::hud_panel_rect;
-use crowntwin::render::rig::{BIG_FORCE_M_PER_N, CROWN_BASE_Z, CROWN_HALF, CROWN_HEIGHT, hook_point_local};
+use crowntwin::render::rig::{
+    BIG_FORCE_M_PER_N, CROWN_BASE_Z, CROWN_HALF, CROWN_HEIGHT, hook_point_local,
+};
 use crowntwin::render::{OffscreenRenderer, OrbitCamera, RgbaImage, RigView};
 use glam::Vec3;
 
@@ -19,7 +21,11 @@ const H: u32 = 240;
 fn renderer() -> Option<OffscreenRenderer> {
     match OffscreenRenderer::new() {
         Ok(r) => {
-            eprintln!("render test adapter: {} ({:?})", r.adapter_info().name, r.adapter_info().backend);
+            eprintln!(
+                "render test adapter: {} ({:?})",
+                r.adapter_info().name,
+                r.adapter_info().backend
+            );
             Some(r)
         }
         Err(e) if std::env::var("CROWNTWIN_SKIP_GPU_TESTS").is_ok_and(|v| v == "1") => {
@@ -35,7 +41,8 @@ fn renderer() -> Option<OffscreenRenderer> {
 }
 
 fn render(r: &mut OffscreenRenderer, view: &RigView, cam: &OrbitCamera) -> RgbaImage {
-    r.render_rgba(view, cam, W, H).unwrap_or_else(|e| panic!("render failed: {e}"))
+    r.render_rgba(view, cam, W, H)
+        .unwrap_or_else(|e| panic!("render failed: {e}"))
 }
 
 /// Pixels outside the head-up display panel for which `pred(r, g, b)` holds.
@@ -106,20 +113,38 @@ fn crown_block_is_where_the_stroke_says() {
     let depth = cam.distance_m - CROWN_HALF.1;
     let mut rows = Vec::new();
     for s in [0.3f32, 0.7] {
-        let view = RigView { stroke_m: s as f64, lift_n: 4000.0, rack_n: 500.0, ..RigView::default() };
+        let view = RigView {
+            stroke_m: s as f64,
+            lift_n: 4000.0,
+            rack_n: 500.0,
+            ..RigView::default()
+        };
         let img = render(&mut r, &view, &cam);
         let px = find(&img, is_crown_yellow);
         // The face is 0.8 m × 0.26 m: about 39 × 12 px at this distance.
-        assert!(px.len() > 250, "crown block not found at stroke {s}: {} px", px.len());
+        assert!(
+            px.len() > 250,
+            "crown block not found at stroke {s}: {} px",
+            px.len()
+        );
         let (cx, cy) = centroid(&px);
         // Heave 0: the crown block's centre is at CROWN_BASE_Z + s + h/2 in the lab frame.
         let expect_row = pinhole_row(&cam, CROWN_BASE_Z + s + 0.5 * CROWN_HEIGHT, depth);
-        assert!((cy - expect_row).abs() < 1.5, "stroke {s}: centroid row {cy:.2}, pinhole says {expect_row:.2}");
+        assert!(
+            (cy - expect_row).abs() < 1.5,
+            "stroke {s}: centroid row {cy:.2}, pinhole says {expect_row:.2}"
+        );
         // Its centre line x = 0 sits target.x to the right of the image centre.
         let f_px = (H as f64 / 2.0) / (cam.fov_y_rad as f64 / 2.0).tan();
         let expect_col = W as f64 / 2.0 + f_px * (0.0 - cam.target.x) as f64 / depth as f64;
-        assert!((cx - expect_col).abs() < 1.5, "stroke {s}: centroid column {cx:.2}, expected {expect_col:.2}");
-        eprintln!("stroke {s}: {} px, centroid ({cx:.2}, {cy:.2}), pinhole ({expect_col:.2}, {expect_row:.2})", px.len());
+        assert!(
+            (cx - expect_col).abs() < 1.5,
+            "stroke {s}: centroid column {cx:.2}, expected {expect_col:.2}"
+        );
+        eprintln!(
+            "stroke {s}: {} px, centroid ({cx:.2}, {cy:.2}), pinhole ({expect_col:.2}, {expect_row:.2})",
+            px.len()
+        );
         rows.push(cy);
     }
     // 0.4 m of stroke moves the block up by f·0.4/depth pixels.
@@ -127,7 +152,10 @@ fn crown_block_is_where_the_stroke_says() {
     let expect_shift = f_px * 0.4 / depth as f64;
     let shift = rows[0] - rows[1];
     eprintln!("stroke 0.3 → 0.7: moved up {shift:.3} px, expected {expect_shift:.3} px");
-    assert!((shift - expect_shift).abs() < 1.0, "moved up {shift:.2} px, expected {expect_shift:.2} px");
+    assert!(
+        (shift - expect_shift).abs() < 1.0,
+        "moved up {shift:.2} px, expected {expect_shift:.2} px"
+    );
 }
 
 #[test]
@@ -135,7 +163,12 @@ fn picture_follows_time_and_heave_and_is_deterministic() {
     let Some(mut r) = renderer() else { return };
     let cam = side_camera(2.2, 8.0);
     let a = RigView::default();
-    let b = RigView { heave_m: 0.15, time_s: 2.5, stroke_m: 0.42, ..RigView::default() };
+    let b = RigView {
+        heave_m: 0.15,
+        time_s: 2.5,
+        stroke_m: 0.42,
+        ..RigView::default()
+    };
     let img_a = render(&mut r, &a, &cam);
     let img_a2 = render(&mut r, &a, &cam);
     let img_b = render(&mut r, &b, &cam);
@@ -146,15 +179,25 @@ fn picture_follows_time_and_heave_and_is_deterministic() {
         .zip(img_b.pixels.chunks_exact(4))
         .filter(|(p, q)| p.iter().zip(q.iter()).any(|(x, y)| x.abs_diff(*y) > 8))
         .count();
-    assert!(differing > (W * H / 50) as usize, "only {differing} pixels changed");
+    assert!(
+        differing > (W * H / 50) as usize,
+        "only {differing} pixels changed"
+    );
     // The crown block moves with the platform: up by heave + Δstroke = 0.15 − 0.08 m.
     let ya = centroid(&find(&img_a, is_crown_yellow)).1;
     let yb = centroid(&find(&img_b, is_crown_yellow)).1;
     let depth = cam.distance_m - CROWN_HALF.1;
     let f_px = (H as f64 / 2.0) / (cam.fov_y_rad as f64 / 2.0).tan();
     let expect = f_px * 0.07 / depth as f64;
-    eprintln!("{differing} px changed; crown block moved {:.3} px, expected {expect:.3}", ya - yb);
-    assert!(((ya - yb) - expect).abs() < 1.0, "moved {:.2} px, expected {expect:.2}", ya - yb);
+    eprintln!(
+        "{differing} px changed; crown block moved {:.3} px, expected {expect:.3}",
+        ya - yb
+    );
+    assert!(
+        ((ya - yb) - expect).abs() < 1.0,
+        "moved {:.2} px, expected {expect:.2}",
+        ya - yb
+    );
 }
 
 #[test]
@@ -164,7 +207,10 @@ fn force_arrow_length_is_proportional_to_force() {
     let cam = side_camera(hook_z - 0.4, 4.5);
     let mut extents = Vec::new();
     for hook_n in [1500.0f64, 3000.0] {
-        let view = RigView { hook_n, ..RigView::default() };
+        let view = RigView {
+            hook_n,
+            ..RigView::default()
+        };
         let img = render(&mut r, &view, &cam);
         let px = find(&img, is_hook_magenta);
         assert!(!px.is_empty(), "no hookload arrow at {hook_n} N");
@@ -176,25 +222,44 @@ fn force_arrow_length_is_proportional_to_force() {
         let len = (hook_n as f32 * BIG_FORCE_M_PER_N) as f64;
         let f_px = (H as f64 / 2.0) / (cam.fov_y_rad as f64 / 2.0).tan();
         let expect = f_px * len / cam.distance_m as f64;
-        assert!((extent - expect).abs() < 0.08 * expect + 2.0, "{hook_n} N: arrow {extent} px, expected {expect:.1} px");
+        assert!(
+            (extent - expect).abs() < 0.08 * expect + 2.0,
+            "{hook_n} N: arrow {extent} px, expected {expect:.1} px"
+        );
         eprintln!("{hook_n} N: arrow {extent} px, expected {expect:.2} px");
         extents.push(extent);
     }
     // Doubling the force doubles the length; the difference of the two extents is free of the
     // constant loss at the thin cone tip and must be the 1500 N step exactly.
     let ratio = extents[1] / extents[0];
-    assert!((ratio - 2.0).abs() < 0.2, "doubling the force scaled the arrow by {ratio:.3}");
+    assert!(
+        (ratio - 2.0).abs() < 0.2,
+        "doubling the force scaled the arrow by {ratio:.3}"
+    );
     let f_px = (H as f64 / 2.0) / (cam.fov_y_rad as f64 / 2.0).tan();
     let step = f_px * (1500.0 * BIG_FORCE_M_PER_N) as f64 / cam.distance_m as f64;
     let grew = extents[1] - extents[0];
-    assert!((grew - step).abs() < 1.5, "arrow grew by {grew} px, expected {step:.2} px");
+    assert!(
+        (grew - step).abs() < 1.5,
+        "arrow grew by {grew} px, expected {step:.2} px"
+    );
 
     // A negative hookload (compression) flips the arrow above the hook.
-    let img = render(&mut r, &RigView { hook_n: -1500.0, ..RigView::default() }, &cam);
+    let img = render(
+        &mut r,
+        &RigView {
+            hook_n: -1500.0,
+            ..RigView::default()
+        },
+        &cam,
+    );
     let px = find(&img, is_hook_magenta);
     let hook_row = pinhole_row(&cam, hook_z, cam.distance_m);
     let below = px.iter().filter(|p| p.1 as f64 > hook_row + 2.0).count();
-    assert!(!px.is_empty() && below * 10 < px.len(), "compression arrow should point up from the hook");
+    assert!(
+        !px.is_empty() && below * 10 < px.len(),
+        "compression arrow should point up from the hook"
+    );
 }
 
 #[test]
@@ -202,14 +267,47 @@ fn seal_tint_shows_the_friction_state() {
     let Some(mut r) = renderer() else { return };
     // Close to the glands on top of the main cylinders; no friction arrow (it is red too).
     let cam = OrbitCamera::side_view(Vec3::new(-0.6, 0.0, 2.0), 3.0);
-    let base = RigView { friction_n: 0.0, lift_n: 0.0, rack_n: 0.0, ..RigView::default() };
-    let stuck = render(&mut r, &RigView { stuck: true, ..base }, &cam);
-    let sliding = render(&mut r, &RigView { stuck: false, ..base }, &cam);
-    let (red_stuck, green_stuck) = (find(&stuck, is_seal_red).len(), find(&stuck, is_seal_green).len());
-    let (red_slide, green_slide) = (find(&sliding, is_seal_red).len(), find(&sliding, is_seal_green).len());
-    eprintln!("stuck: {red_stuck} red / {green_stuck} green px; sliding: {red_slide} red / {green_slide} green px");
-    assert!(red_stuck > 40 && red_stuck > 10 * red_slide.max(1), "stuck: {red_stuck} red px, sliding: {red_slide}");
-    assert!(green_slide > 40 && green_slide > 10 * green_stuck.max(1), "sliding: {green_slide} green px, stuck: {green_stuck}");
+    let base = RigView {
+        friction_n: 0.0,
+        lift_n: 0.0,
+        rack_n: 0.0,
+        ..RigView::default()
+    };
+    let stuck = render(
+        &mut r,
+        &RigView {
+            stuck: true,
+            ..base
+        },
+        &cam,
+    );
+    let sliding = render(
+        &mut r,
+        &RigView {
+            stuck: false,
+            ..base
+        },
+        &cam,
+    );
+    let (red_stuck, green_stuck) = (
+        find(&stuck, is_seal_red).len(),
+        find(&stuck, is_seal_green).len(),
+    );
+    let (red_slide, green_slide) = (
+        find(&sliding, is_seal_red).len(),
+        find(&sliding, is_seal_green).len(),
+    );
+    eprintln!(
+        "stuck: {red_stuck} red / {green_stuck} green px; sliding: {red_slide} red / {green_slide} green px"
+    );
+    assert!(
+        red_stuck > 40 && red_stuck > 10 * red_slide.max(1),
+        "stuck: {red_stuck} red px, sliding: {red_slide}"
+    );
+    assert!(
+        green_slide > 40 && green_slide > 10 * green_stuck.max(1),
+        "sliding: {green_slide} green px, stuck: {green_stuck}"
+    );
 }
 
 /// Frame time at 1280×720 with readback: `cargo test --test render_pixels -- --ignored --nocapture`.

@@ -12,27 +12,52 @@ fn every_wgsl_shader_parses_and_validates() {
         .filter(|p| p.extension().is_some_and(|x| x == "wgsl"))
         .collect();
     entries.sort();
-    assert!(entries.len() >= 2, "expected the scene and overlay shaders in {}", dir.display());
+    assert!(
+        entries.len() >= 2,
+        "expected the scene and overlay shaders in {}",
+        dir.display()
+    );
     let mut failures = Vec::new();
     for path in &entries {
-        let src = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let src =
+            std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let module = match naga::front::wgsl::parse_str(&src) {
             Ok(m) => m,
             Err(e) => {
-                failures.push(format!("{}: parse error:\n{}", path.display(), e.emit_to_string(&src)));
+                failures.push(format!(
+                    "{}: parse error:\n{}",
+                    path.display(),
+                    e.emit_to_string(&src)
+                ));
                 continue;
             }
         };
-        let mut validator =
-            naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::default());
+        let mut validator = naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::default(),
+        );
         if let Err(e) = validator.validate(&module) {
-            failures.push(format!("{}: validation error:\n{}", path.display(), e.emit_to_string(&src)));
+            failures.push(format!(
+                "{}: validation error:\n{}",
+                path.display(),
+                e.emit_to_string(&src)
+            ));
             continue;
         }
         // The renderer binds `vs_main` and `fs_main` of every shader (and `vs_background`).
-        for (stage, name) in [(naga::ShaderStage::Vertex, "vs_main"), (naga::ShaderStage::Fragment, "fs_main")] {
-            if !module.entry_points.iter().any(|ep| ep.stage == stage && ep.name == name) {
-                failures.push(format!("{}: no {stage:?} entry point `{name}`", path.display()));
+        for (stage, name) in [
+            (naga::ShaderStage::Vertex, "vs_main"),
+            (naga::ShaderStage::Fragment, "fs_main"),
+        ] {
+            if !module
+                .entry_points
+                .iter()
+                .any(|ep| ep.stage == stage && ep.name == name)
+            {
+                failures.push(format!(
+                    "{}: no {stage:?} entry point `{name}`",
+                    path.display()
+                ));
             }
         }
     }

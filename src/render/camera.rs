@@ -32,7 +32,7 @@ impl Default for OrbitCamera {
         Self {
             yaw_rad: -0.6,
             pitch_rad: 0.22,
-            distance_m: 11.5,
+            distance_m: 10.0,
             target: Vec3::new(0.0, 0.0, 1.9),
             fov_y_rad: 40f32.to_radians(),
             near_m: 0.05,
@@ -93,8 +93,8 @@ impl OrbitCamera {
         if self.yaw_rad > std::f32::consts::PI {
             self.yaw_rad -= std::f32::consts::TAU;
         }
-        self.pitch_rad =
-            (self.pitch_rad + delta_px.y * Self::ORBIT_RAD_PER_PX).clamp(-Self::MAX_PITCH, Self::MAX_PITCH);
+        self.pitch_rad = (self.pitch_rad + delta_px.y * Self::ORBIT_RAD_PER_PX)
+            .clamp(-Self::MAX_PITCH, Self::MAX_PITCH);
     }
 
     /// Pan by a mouse drag of `(dx, dy)` pixels in a viewport `viewport_height_px` tall: the point
@@ -120,10 +120,26 @@ impl OrbitCamera {
     /// Perspective projection for a viewport aspect ratio (width / height), depth 0..1 as wgpu
     /// expects.
     pub fn projection_matrix(&self, aspect: f32) -> Mat4 {
-        let aspect = if aspect.is_finite() && aspect > 0.0 { aspect } else { 1.0 };
-        let fov = if self.fov_y_rad.is_finite() { self.fov_y_rad.clamp(0.01, 3.0) } else { 0.7 };
-        let near = if self.near_m.is_finite() { self.near_m.max(1e-4) } else { 0.05 };
-        let far = if self.far_m.is_finite() && self.far_m > near * 1.001 { self.far_m } else { near * 1e4 };
+        let aspect = if aspect.is_finite() && aspect > 0.0 {
+            aspect
+        } else {
+            1.0
+        };
+        let fov = if self.fov_y_rad.is_finite() {
+            self.fov_y_rad.clamp(0.01, 3.0)
+        } else {
+            0.7
+        };
+        let near = if self.near_m.is_finite() {
+            self.near_m.max(1e-4)
+        } else {
+            0.05
+        };
+        let far = if self.far_m.is_finite() && self.far_m > near * 1.001 {
+            self.far_m
+        } else {
+            near * 1e4
+        };
         glam::camera::rh::proj::directx::perspective(fov, aspect, near, far)
     }
 
@@ -156,9 +172,13 @@ mod tests {
         // The target projects to the image centre; +x goes right, +z goes up (smaller row).
         let c = cam.project(cam.target, 200, 100).unwrap_or(Vec2::NAN);
         assert!((c - Vec2::new(100.0, 50.0)).length() < 1e-3);
-        let r = cam.project(cam.target + Vec3::X, 200, 100).unwrap_or(Vec2::NAN);
+        let r = cam
+            .project(cam.target + Vec3::X, 200, 100)
+            .unwrap_or(Vec2::NAN);
         assert!(r.x > c.x && (r.y - c.y).abs() < 1e-3);
-        let u = cam.project(cam.target + Vec3::Z, 200, 100).unwrap_or(Vec2::NAN);
+        let u = cam
+            .project(cam.target + Vec3::Z, 200, 100)
+            .unwrap_or(Vec2::NAN);
         assert!(u.y < c.y);
         // Pinhole: 1 m at 5 m distance spans (h/2)/tan(fov/2)/5 pixels.
         let expect = 50.0 / (0.5 * cam.fov_y_rad).tan() / 5.0;
@@ -172,7 +192,10 @@ mod tests {
         let before = cam.project(p, 640, 480).unwrap_or(Vec2::NAN);
         cam.pan(Vec2::new(30.0, -12.0), 480.0);
         let after = cam.project(p, 640, 480).unwrap_or(Vec2::NAN);
-        assert!((after - before - Vec2::new(30.0, -12.0)).length() < 0.05, "{before} {after}");
+        assert!(
+            (after - before - Vec2::new(30.0, -12.0)).length() < 0.05,
+            "{before} {after}"
+        );
     }
 
     #[test]

@@ -37,7 +37,11 @@ impl RgbaImage {
         let mut enc = png::Encoder::new(&mut out, self.width, self.height);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
-        let rgb: Vec<u8> = self.pixels.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
+        let rgb: Vec<u8> = self
+            .pixels
+            .chunks_exact(4)
+            .flat_map(|p| [p[0], p[1], p[2]])
+            .collect();
         let mut writer = enc.write_header()?;
         writer.write_image_data(&rgb)?;
         writer.finish()?;
@@ -83,28 +87,44 @@ impl OffscreenRenderer {
 
     /// As [`Self::new`] with at most `sample_count` samples per pixel (1 = no MSAA).
     pub fn with_sample_count(sample_count: u32) -> Result<Self, RenderError> {
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let instance =
+            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
         let backend_env = std::env::var("WGPU_BACKEND").ok();
-        let adapter = pollster::block_on(pick_adapter(&instance)).map_err(|reason| RenderError::NoAdapter {
-            backend_env: backend_env.clone(),
-            reason,
+        let adapter = pollster::block_on(pick_adapter(&instance)).map_err(|reason| {
+            RenderError::NoAdapter {
+                backend_env: backend_env.clone(),
+                reason,
+            }
         })?;
         let info = adapter.get_info();
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("crowntwin offscreen"),
             required_features: wgpu::Features::empty(),
-            required_limits: wgpu::Limits::downlevel_webgl2_defaults().using_resolution(adapter.limits()),
+            required_limits:
+                wgpu::Limits::downlevel_webgl2_defaults().using_resolution(adapter.limits()),
             ..Default::default()
         }))
-        .map_err(|e| RenderError::NoDevice { adapter: format!("{} ({:?})", info.name, info.backend), reason: e.to_string() })?;
+        .map_err(|e| RenderError::NoDevice {
+            adapter: format!("{} ({:?})", info.name, info.backend),
+            reason: e.to_string(),
+        })?;
         let errors = Arc::new(Mutex::new(Vec::new()));
         let sink = errors.clone();
         device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
-            sink.lock().unwrap_or_else(|p| p.into_inner()).push(e.to_string());
+            sink.lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .push(e.to_string());
         }));
         let samples = RigRenderer::pick_sample_count(&adapter, OFFSCREEN_FORMAT, sample_count);
         let renderer = RigRenderer::new(&device, OFFSCREEN_FORMAT, samples);
-        let this = Self { device, queue, info, renderer, target: None, errors };
+        let this = Self {
+            device,
+            queue,
+            info,
+            renderer,
+            target: None,
+            errors,
+        };
         this.take_errors()?;
         Ok(this)
     }
@@ -155,12 +175,20 @@ impl OffscreenRenderer {
         if width == 0 || height == 0 || width > max || height > max {
             return Err(RenderError::BadSize { width, height, max });
         }
-        if self.target.as_ref().is_some_and(|t| t.width == width && t.height == height) {
+        if self
+            .target
+            .as_ref()
+            .is_some_and(|t| t.width == width && t.height == height)
+        {
             return Ok(());
         }
         let texture = self.device.create_texture(&wgpu::TextureDescriptor {
             label: Some("crowntwin offscreen target"),
-            size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
+            size: wgpu::Extent3d {
+                width,
+                height,
+                depth_or_array_layers: 1,
+            },
             mip_level_count: 1,
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
@@ -170,14 +198,22 @@ impl OffscreenRenderer {
         });
         let view = texture.create_view(&Default::default());
         // Rows of a texture-to-buffer copy must be padded to 256 bytes.
-        let padded_bytes_per_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let padded_bytes_per_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+            * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
         let readback = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("crowntwin readback"),
             size: padded_bytes_per_row as u64 * height as u64,
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        self.target = Some(Target { width, height, padded_bytes_per_row, texture, view, readback });
+        self.target = Some(Target {
+            width,
+            height,
+            padded_bytes_per_row,
+            texture,
+            view,
+            readback,
+        });
         Ok(())
     }
 
@@ -194,10 +230,14 @@ impl OffscreenRenderer {
             return Err(RenderError::Readback("no target".into()));
         };
         // The same path the window uses: prepare + encode into a texture view.
-        self.renderer.prepare(&self.device, &self.queue, view, camera, width, height);
-        let mut encoder =
-            self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("crowntwin offscreen") });
-        self.renderer.encode(&mut encoder, &t.view);
+        self.renderer
+            .prepare(&self.device, &self.queue, view, camera, width, height);
+        let mut encoder = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("crowntwin offscreen"),
+            });
+        self.renderer.encode(&self.device, &mut encoder, &t.view);
         encoder.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo {
                 texture: &t.texture,
@@ -213,7 +253,11 @@ impl OffscreenRenderer {
                     rows_per_image: Some(height),
                 },
             },
-            wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
+            wgpu::Extent3d {
+                width,
+                height,
+                depth_or_array_layers: 1,
+            },
         );
         self.queue.submit(Some(encoder.finish()));
         self.take_errors()?;
@@ -230,14 +274,24 @@ impl OffscreenRenderer {
             .map_err(|e| RenderError::Readback(e.to_string()))?;
         let mut pixels = Vec::with_capacity((width * height * 4) as usize);
         {
-            let data = t.readback.get_mapped_range(..).map_err(|e| RenderError::Readback(e.to_string()))?;
-            for row in data.chunks_exact(t.padded_bytes_per_row as usize).take(height as usize) {
+            let data = t
+                .readback
+                .get_mapped_range(..)
+                .map_err(|e| RenderError::Readback(e.to_string()))?;
+            for row in data
+                .chunks_exact(t.padded_bytes_per_row as usize)
+                .take(height as usize)
+            {
                 pixels.extend_from_slice(&row[..(width * 4) as usize]);
             }
         }
         t.readback.unmap();
         self.take_errors()?;
-        Ok(RgbaImage { width, height, pixels })
+        Ok(RgbaImage {
+            width,
+            height,
+            pixels,
+        })
     }
 
     /// Renders one frame and encodes it as PNG.
@@ -262,7 +316,9 @@ async fn pick_adapter(instance: &wgpu::Instance) -> Result<wgpu::Adapter, String
                 return Ok(a);
             }
         }
-        return Err(format!("no adapter name contains WGPU_ADAPTER_NAME={name:?}"));
+        return Err(format!(
+            "no adapter name contains WGPU_ADAPTER_NAME={name:?}"
+        ));
     }
     instance
         .request_adapter(&wgpu::RequestAdapterOptions {
@@ -277,7 +333,12 @@ async fn pick_adapter(instance: &wgpu::Instance) -> Result<wgpu::Adapter, String
 
 /// One-shot: creates an [`OffscreenRenderer`], renders one frame, returns the PNG bytes. For
 /// more than one frame keep an [`OffscreenRenderer`].
-pub fn render_png(view: &RigView, camera: &OrbitCamera, width: u32, height: u32) -> Result<Vec<u8>, RenderError> {
+pub fn render_png(
+    view: &RigView,
+    camera: &OrbitCamera,
+    width: u32,
+    height: u32,
+) -> Result<Vec<u8>, RenderError> {
     OffscreenRenderer::new()?.render_png(view, camera, width, height)
 }
 

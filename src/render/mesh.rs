@@ -76,7 +76,15 @@ impl MeshSet {
                 MeshKind::Cylinder => m.cylinder(),
                 MeshKind::Cone => m.cone(),
                 MeshKind::Sphere => m.sphere(),
-                MeshKind::Plane => m.quad([[-0.5, -0.5, 0.0], [0.5, -0.5, 0.0], [0.5, 0.5, 0.0], [-0.5, 0.5, 0.0]], [0.0, 0.0, 1.0]),
+                MeshKind::Plane => m.quad(
+                    [
+                        [-0.5, -0.5, 0.0],
+                        [0.5, -0.5, 0.0],
+                        [0.5, 0.5, 0.0],
+                        [-0.5, 0.5, 0.0],
+                    ],
+                    [0.0, 0.0, 1.0],
+                ),
             }
             m.ranges[kind.index()] = start..m.indices.len() as u32;
         }
@@ -96,18 +104,37 @@ impl MeshSet {
     /// A quad from four corners in counter-clockwise order seen from the side `normal` points to.
     fn quad(&mut self, c: [[f32; 3]; 4], normal: [f32; 3]) {
         let i: Vec<u32> = c.iter().map(|p| self.push(*p, normal)).collect();
-        self.indices.extend_from_slice(&[i[0], i[1], i[2], i[0], i[2], i[3]]);
+        self.indices
+            .extend_from_slice(&[i[0], i[1], i[2], i[0], i[2], i[3]]);
     }
 
     fn cube(&mut self) {
         let h = 0.5;
         // +x, −x, +y, −y, +z, −z faces; corners counter-clockwise seen from outside.
-        self.quad([[h, -h, -h], [h, h, -h], [h, h, h], [h, -h, h]], [1.0, 0.0, 0.0]);
-        self.quad([[-h, h, -h], [-h, -h, -h], [-h, -h, h], [-h, h, h]], [-1.0, 0.0, 0.0]);
-        self.quad([[h, h, -h], [-h, h, -h], [-h, h, h], [h, h, h]], [0.0, 1.0, 0.0]);
-        self.quad([[-h, -h, -h], [h, -h, -h], [h, -h, h], [-h, -h, h]], [0.0, -1.0, 0.0]);
-        self.quad([[-h, -h, h], [h, -h, h], [h, h, h], [-h, h, h]], [0.0, 0.0, 1.0]);
-        self.quad([[-h, h, -h], [h, h, -h], [h, -h, -h], [-h, -h, -h]], [0.0, 0.0, -1.0]);
+        self.quad(
+            [[h, -h, -h], [h, h, -h], [h, h, h], [h, -h, h]],
+            [1.0, 0.0, 0.0],
+        );
+        self.quad(
+            [[-h, h, -h], [-h, -h, -h], [-h, -h, h], [-h, h, h]],
+            [-1.0, 0.0, 0.0],
+        );
+        self.quad(
+            [[h, h, -h], [-h, h, -h], [-h, h, h], [h, h, h]],
+            [0.0, 1.0, 0.0],
+        );
+        self.quad(
+            [[-h, -h, -h], [h, -h, -h], [h, -h, h], [-h, -h, h]],
+            [0.0, -1.0, 0.0],
+        );
+        self.quad(
+            [[-h, -h, h], [h, -h, h], [h, h, h], [-h, h, h]],
+            [0.0, 0.0, 1.0],
+        );
+        self.quad(
+            [[-h, h, -h], [h, h, -h], [h, -h, -h], [-h, -h, -h]],
+            [0.0, 0.0, -1.0],
+        );
     }
 
     fn ring(i: u32) -> (f32, f32) {
@@ -177,20 +204,23 @@ impl MeshSet {
     }
 
     fn sphere(&mut self) {
-        let rings = SEGMENTS / 2;
+        // Spheres are small (joints, vessel ends): a coarser tessellation is enough.
+        let segs = SEGMENTS / 2;
+        let rings = segs / 2;
         let first = self.vertices.len() as u32;
         for r in 0..=rings {
             let phi = r as f32 / rings as f32 * std::f32::consts::PI;
             let (sp, cp) = phi.sin_cos();
-            for i in 0..=SEGMENTS {
-                let (c, s) = Self::ring(i);
+            for i in 0..=segs {
+                let a = i as f32 / segs as f32 * std::f32::consts::TAU;
+                let (s, c) = a.sin_cos();
                 let p = [sp * c, sp * s, -cp];
                 self.push(p, p);
             }
         }
-        let row = SEGMENTS + 1;
+        let row = segs + 1;
         for r in 0..rings {
-            for i in 0..SEGMENTS {
+            for i in 0..segs {
                 let a = first + r * row + i;
                 let b = a + 1;
                 let c = a + row;
@@ -221,8 +251,14 @@ mod tests {
             let r = m.range(kind);
             assert!(!r.is_empty(), "{kind:?} is empty");
             for t in m.indices[r.start as usize..r.end as usize].chunks(3) {
-                let p: Vec<Vec3> = t.iter().map(|&i| Vec3::from(m.vertices[i as usize].pos)).collect();
-                let n: Vec3 = t.iter().map(|&i| Vec3::from(m.vertices[i as usize].normal)).sum();
+                let p: Vec<Vec3> = t
+                    .iter()
+                    .map(|&i| Vec3::from(m.vertices[i as usize].pos))
+                    .collect();
+                let n: Vec3 = t
+                    .iter()
+                    .map(|&i| Vec3::from(m.vertices[i as usize].normal))
+                    .sum();
                 let face = (p[1] - p[0]).cross(p[2] - p[0]);
                 if face.length() > 1e-9 {
                     assert!(face.dot(n) > 0.0, "{kind:?} triangle {t:?} faces inwards");
@@ -248,7 +284,9 @@ mod tests {
         let (lo, hi) = extent(MeshKind::Cube);
         assert!((lo + Vec3::splat(0.5)).length() < 1e-6 && (hi - Vec3::splat(0.5)).length() < 1e-6);
         let (lo, hi) = extent(MeshKind::Cylinder);
-        assert!((lo - Vec3::new(-1.0, -1.0, 0.0)).length() < 1e-5 && (hi - Vec3::ONE).length() < 1e-5);
+        assert!(
+            (lo - Vec3::new(-1.0, -1.0, 0.0)).length() < 1e-5 && (hi - Vec3::ONE).length() < 1e-5
+        );
         let (lo, hi) = extent(MeshKind::Sphere);
         assert!((lo + Vec3::ONE).length() < 1e-5 && (hi - Vec3::ONE).length() < 1e-5);
     }

@@ -1,10 +1,10 @@
 //! GPU side: pipelines, buffers and the one render path shared by the window and headless.
 
+use super::RigView;
 use super::camera::OrbitCamera;
 use super::hud::{self, OverlayVertex};
 use super::mesh::{MeshKind, MeshSet, Vertex};
 use super::rig::{self, Material, Part, Role};
-use super::RigView;
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 use std::ops::Range;
@@ -26,7 +26,11 @@ pub struct RenderOptions {
 
 impl Default for RenderOptions {
     fn default() -> Self {
-        Self { show_hud: true, show_forces: true, show_background: true }
+        Self {
+            show_hud: true,
+            show_forces: true,
+            show_background: true,
+        }
     }
 }
 
@@ -63,14 +67,23 @@ impl InstanceRaw {
         };
         Self {
             model: p.model.to_cols_array_2d(),
-            normal: [n.x_axis.extend(0.0).into(), n.y_axis.extend(0.0).into(), n.z_axis.extend(0.0).into()],
+            normal: [
+                n.x_axis.extend(0.0).into(),
+                n.y_axis.extend(0.0).into(),
+                n.z_axis.extend(0.0).into(),
+            ],
             color: p.color.extend(1.0).into(),
             params: [kind, specular, emissive, 0.0],
         }
     }
 }
 
-const CLEAR: wgpu::Color = wgpu::Color { r: 0.012, g: 0.016, b: 0.022, a: 1.0 };
+const CLEAR: wgpu::Color = wgpu::Color {
+    r: 0.012,
+    g: 0.016,
+    b: 0.022,
+    a: 1.0,
+};
 
 /// Colour + depth (and MSAA) attachments sized to the target.
 struct Attachments {
@@ -103,10 +116,22 @@ pub struct RigRenderer {
     background_range: Range<u32>,
     hud_range: Range<u32>,
     attachments: Option<Attachments>,
+    /// Viewport size of the last [`Self::prepare`].
+    prepared_size: (u32, u32),
 }
 
-fn create_buffer(device: &wgpu::Device, label: &str, size: u64, usage: wgpu::BufferUsages) -> wgpu::Buffer {
-    device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage, mapped_at_creation: false })
+fn create_buffer(
+    device: &wgpu::Device,
+    label: &str,
+    size: u64,
+    usage: wgpu::BufferUsages,
+) -> wgpu::Buffer {
+    device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size,
+        usage,
+        mapped_at_creation: false,
+    })
 }
 
 /// Pipeline for screen-space triangles: the HUD (blended, on top of everything) or the
@@ -121,11 +146,19 @@ fn make_overlay_pipeline(
 ) -> wgpu::RenderPipeline {
     let attrs = wgpu::vertex_attr_array![0 => Float32x2, 1 => Float32x4];
     device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-        label: Some(if background { "crowntwin background" } else { "crowntwin hud" }),
+        label: Some(if background {
+            "crowntwin background"
+        } else {
+            "crowntwin hud"
+        }),
         layout: Some(layout),
         vertex: wgpu::VertexState {
             module: shader,
-            entry_point: Some(if background { "vs_background" } else { "vs_main" }),
+            entry_point: Some(if background {
+                "vs_background"
+            } else {
+                "vs_main"
+            }),
             compilation_options: Default::default(),
             buffers: &[Some(wgpu::VertexBufferLayout {
                 array_stride: std::mem::size_of::<OverlayVertex>() as u64,
@@ -133,11 +166,18 @@ fn make_overlay_pipeline(
                 attributes: &attrs,
             })],
         },
-        primitive: wgpu::PrimitiveState { topology: wgpu::PrimitiveTopology::TriangleList, ..Default::default() },
+        primitive: wgpu::PrimitiveState {
+            topology: wgpu::PrimitiveTopology::TriangleList,
+            ..Default::default()
+        },
         depth_stencil: Some(wgpu::DepthStencilState {
             format: DEPTH_FORMAT,
             depth_write_enabled: Some(false),
-            depth_compare: Some(if background { wgpu::CompareFunction::LessEqual } else { wgpu::CompareFunction::Always }),
+            depth_compare: Some(if background {
+                wgpu::CompareFunction::LessEqual
+            } else {
+                wgpu::CompareFunction::Always
+            }),
             stencil: Default::default(),
             bias: Default::default(),
         }),
@@ -148,7 +188,11 @@ fn make_overlay_pipeline(
             compilation_options: Default::default(),
             targets: &[Some(wgpu::ColorTargetState {
                 format,
-                blend: if background { None } else { Some(wgpu::BlendState::ALPHA_BLENDING) },
+                blend: if background {
+                    None
+                } else {
+                    Some(wgpu::BlendState::ALPHA_BLENDING)
+                },
                 write_mask: wgpu::ColorWrites::ALL,
             })],
         }),
@@ -157,9 +201,18 @@ fn make_overlay_pipeline(
     })
 }
 
-fn create_init(device: &wgpu::Device, label: &str, data: &[u8], usage: wgpu::BufferUsages) -> wgpu::Buffer {
+fn create_init(
+    device: &wgpu::Device,
+    label: &str,
+    data: &[u8],
+    usage: wgpu::BufferUsages,
+) -> wgpu::Buffer {
     use wgpu::util::DeviceExt;
-    device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: data, usage })
+    device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some(label),
+        contents: data,
+        usage,
+    })
 }
 
 impl RigRenderer {
@@ -197,7 +250,10 @@ impl RigRenderer {
         let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("crowntwin globals"),
             layout: &bgl,
-            entries: &[wgpu::BindGroupEntry { binding: 0, resource: globals.as_entire_binding() }],
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: globals.as_entire_binding(),
+            }],
         });
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("crowntwin layout"),
@@ -211,7 +267,11 @@ impl RigRenderer {
             6 => Float32x4, 7 => Float32x4, 8 => Float32x4,
             9 => Float32x4, 10 => Float32x4
         ];
-        let multisample = wgpu::MultisampleState { count: sample_count, mask: !0, alpha_to_coverage_enabled: false };
+        let multisample = wgpu::MultisampleState {
+            count: sample_count,
+            mask: !0,
+            alpha_to_coverage_enabled: false,
+        };
         let scene_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("crowntwin scene"),
             layout: Some(&layout),
@@ -259,14 +319,24 @@ impl RigRenderer {
             multiview_mask: None,
             cache: None,
         });
-        let overlay_pipeline = make_overlay_pipeline(device, &layout, &overlay_shader, format, multisample, false);
-        let background_pipeline = make_overlay_pipeline(device, &layout, &overlay_shader, format, multisample, true);
+        let overlay_pipeline =
+            make_overlay_pipeline(device, &layout, &overlay_shader, format, multisample, false);
+        let background_pipeline =
+            make_overlay_pipeline(device, &layout, &overlay_shader, format, multisample, true);
 
         let meshes = MeshSet::build();
-        let mesh_vertices =
-            create_init(device, "crowntwin mesh vertices", bytemuck::cast_slice(&meshes.vertices), wgpu::BufferUsages::VERTEX);
-        let mesh_indices =
-            create_init(device, "crowntwin mesh indices", bytemuck::cast_slice(&meshes.indices), wgpu::BufferUsages::INDEX);
+        let mesh_vertices = create_init(
+            device,
+            "crowntwin mesh vertices",
+            bytemuck::cast_slice(&meshes.vertices),
+            wgpu::BufferUsages::VERTEX,
+        );
+        let mesh_indices = create_init(
+            device,
+            "crowntwin mesh indices",
+            bytemuck::cast_slice(&meshes.indices),
+            wgpu::BufferUsages::INDEX,
+        );
         let instance_capacity = 512;
         let overlay_capacity = 16 * 1024;
         let instances = create_buffer(
@@ -301,17 +371,31 @@ impl RigRenderer {
             background_range: 0..0,
             hud_range: 0..0,
             attachments: None,
+            prepared_size: (1, 1),
         }
     }
 
     /// The largest of `desired`, 4 or 1 samples per pixel that the adapter supports for both
     /// `format` and [`DEPTH_FORMAT`].
-    pub fn pick_sample_count(adapter: &wgpu::Adapter, format: wgpu::TextureFormat, desired: u32) -> u32 {
+    pub fn pick_sample_count(
+        adapter: &wgpu::Adapter,
+        format: wgpu::TextureFormat,
+        desired: u32,
+    ) -> u32 {
         let ok = |n: u32| {
-            adapter.get_texture_format_features(format).flags.sample_count_supported(n)
-                && adapter.get_texture_format_features(DEPTH_FORMAT).flags.sample_count_supported(n)
+            adapter
+                .get_texture_format_features(format)
+                .flags
+                .sample_count_supported(n)
+                && adapter
+                    .get_texture_format_features(DEPTH_FORMAT)
+                    .flags
+                    .sample_count_supported(n)
         };
-        [desired, 4, 1].into_iter().find(|&n| n <= desired.max(1) && ok(n)).unwrap_or(1)
+        [desired, 4, 1]
+            .into_iter()
+            .find(|&n| n <= desired.max(1) && ok(n))
+            .unwrap_or(1)
     }
 
     /// Target colour format the pipelines were made for.
@@ -335,7 +419,8 @@ impl RigRenderer {
     }
 
     /// Uploads one frame: the rig geometry for `view`, the camera and the overlay for a
-    /// `width × height` target, and (re)creates the depth/MSAA attachments if the size changed.
+    /// `width × height` viewport. Follow with [`Self::encode`] (own render pass) or
+    /// [`Self::draw`] (a pass the caller began, e.g. an egui-wgpu paint callback).
     pub fn prepare(
         &mut self,
         device: &wgpu::Device,
@@ -346,13 +431,16 @@ impl RigRenderer {
         height: u32,
     ) {
         let (width, height) = (width.max(1), height.max(1));
-        self.ensure_attachments(device, width, height);
+        self.prepared_size = (width, height);
 
         // Scene instances grouped by mesh kind (one draw call per kind).
         let mut parts = rig::build_scene(view);
         if !self.options.show_forces {
             parts.retain(|p| {
-                !matches!(p.role, Role::LiftArrow | Role::FrictionArrow | Role::RackArrow | Role::HookArrow)
+                !matches!(
+                    p.role,
+                    Role::LiftArrow | Role::FrictionArrow | Role::RackArrow | Role::HookArrow
+                )
             });
         }
         parts.sort_by_key(|p| p.mesh);
@@ -401,7 +489,8 @@ impl RigRenderer {
         if self.format.is_srgb() {
             // The overlay shader passes colours through; the hardware encodes to sRGB.
             for v in &mut overlay {
-                let lin = rig::palette::srgb_to_linear(Vec3::new(v.color[0], v.color[1], v.color[2]));
+                let lin =
+                    rig::palette::srgb_to_linear(Vec3::new(v.color[0], v.color[1], v.color[2]));
                 v.color = [lin.x, lin.y, lin.z, v.color[3]];
             }
         }
@@ -411,23 +500,38 @@ impl RigRenderer {
 
         let light = Vec3::new(-0.45, -0.75, 0.9).normalize();
         let globals = Globals {
-            view_proj: camera.view_proj(width as f32 / height as f32).to_cols_array_2d(),
+            view_proj: camera
+                .view_proj(width as f32 / height as f32)
+                .to_cols_array_2d(),
             eye: camera.eye().extend(1.0).into(),
             light_dir: light.extend(0.0).into(),
             light_color: [1.55, 1.5, 1.42, 0.0],
             sky: [0.30, 0.34, 0.40, 0.0],
             ground: [0.10, 0.095, 0.09, 0.0],
             fog: [0.020, 0.030, 0.041, 0.045],
-            viewport: [width as f32, height as f32, if self.format.is_srgb() { 0.0 } else { 1.0 }, 0.0],
+            viewport: [
+                width as f32,
+                height as f32,
+                if self.format.is_srgb() { 0.0 } else { 1.0 },
+                0.0,
+            ],
         };
         queue.write_buffer(&self.globals, 0, bytemuck::bytes_of(&globals));
     }
 
     fn ensure_attachments(&mut self, device: &wgpu::Device, width: u32, height: u32) {
-        if self.attachments.as_ref().is_some_and(|a| a.width == width && a.height == height) {
+        if self
+            .attachments
+            .as_ref()
+            .is_some_and(|a| a.width == width && a.height == height)
+        {
             return;
         }
-        let size = wgpu::Extent3d { width, height, depth_or_array_layers: 1 };
+        let size = wgpu::Extent3d {
+            width,
+            height,
+            depth_or_array_layers: 1,
+        };
         let depth = device.create_texture(&wgpu::TextureDescriptor {
             label: Some("crowntwin depth"),
             size,
@@ -462,8 +566,16 @@ impl RigRenderer {
 
     /// Records the frame prepared by [`Self::prepare`] into `encoder` as one render pass that
     /// clears and draws into `target` (a single-sampled view of the format given to
-    /// [`Self::new`], of the size given to `prepare`).
-    pub fn encode(&self, encoder: &mut wgpu::CommandEncoder, target: &wgpu::TextureView) {
+    /// [`Self::new`], of the size given to `prepare`). Creates the depth (and MSAA) attachments
+    /// when the size changes.
+    pub fn encode(
+        &mut self,
+        device: &wgpu::Device,
+        encoder: &mut wgpu::CommandEncoder,
+        target: &wgpu::TextureView,
+    ) {
+        let (width, height) = self.prepared_size;
+        self.ensure_attachments(device, width, height);
         let Some(att) = &self.attachments else {
             return;
         };
@@ -479,12 +591,19 @@ impl RigRenderer {
                 resolve_target,
                 ops: wgpu::Operations {
                     load: wgpu::LoadOp::Clear(CLEAR),
-                    store: if resolve_target.is_some() { wgpu::StoreOp::Discard } else { wgpu::StoreOp::Store },
+                    store: if resolve_target.is_some() {
+                        wgpu::StoreOp::Discard
+                    } else {
+                        wgpu::StoreOp::Store
+                    },
                 },
             })],
             depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                 view: &att.depth,
-                depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Discard }),
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Discard,
+                }),
                 stencil_ops: None,
             }),
             timestamp_writes: None,
@@ -533,9 +652,31 @@ impl RigRenderer {
         camera: &OrbitCamera,
     ) -> wgpu::SubmissionIndex {
         self.prepare(device, queue, view, camera, width, height);
-        let mut encoder =
-            device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("crowntwin frame") });
-        self.encode(&mut encoder, target);
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("crowntwin frame"),
+        });
+        self.encode(device, &mut encoder, target);
         queue.submit(Some(encoder.finish()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// egui-wgpu keeps callback resources in a type map that needs `Send + Sync + 'static`.
+    #[test]
+    fn renderer_can_live_in_egui_callback_resources() {
+        fn assert_send_sync<T: Send + Sync + 'static>() {}
+        assert_send_sync::<RigRenderer>();
+    }
+
+    /// The uniform and instance layouts must match `shaders/scene.wgsl` (std140-like: 16-byte
+    /// aligned vec4 fields only).
+    #[test]
+    fn gpu_struct_sizes() {
+        assert_eq!(std::mem::size_of::<Globals>(), 64 + 7 * 16);
+        assert_eq!(std::mem::size_of::<InstanceRaw>(), 9 * 16);
+        assert_eq!(std::mem::size_of::<OverlayVertex>(), 24);
     }
 }

@@ -131,12 +131,22 @@ pub mod palette {
     /// sRGB 0xRRGGBB → linear RGB.
     pub fn srgb(hex: u32) -> Vec3 {
         let c = |v: u32| v as f32 / 255.0;
-        srgb_to_linear(Vec3::new(c((hex >> 16) & 0xff), c((hex >> 8) & 0xff), c(hex & 0xff)))
+        srgb_to_linear(Vec3::new(
+            c((hex >> 16) & 0xff),
+            c((hex >> 8) & 0xff),
+            c(hex & 0xff),
+        ))
     }
 
     /// sRGB-encoded 0..1 components → linear.
     pub fn srgb_to_linear(c: Vec3) -> Vec3 {
-        let f = |x: f32| if x <= 0.04045 { x / 12.92 } else { ((x + 0.055) / 1.055).powf(2.4) };
+        let f = |x: f32| {
+            if x <= 0.04045 {
+                x / 12.92
+            } else {
+                ((x + 0.055) / 1.055).powf(2.4)
+            }
+        };
         Vec3::new(f(c.x), f(c.y), f(c.z))
     }
 
@@ -182,7 +192,10 @@ pub mod palette {
 pub fn hub_radii(theta: f64) -> (f64, f64) {
     let t = theta;
     let r1 = 0.0003 * t * t - 0.0137 * t + 0.3143;
-    let r2 = -0.0003 * t.powi(5) + 0.0036 * t.powi(4) - 0.017 * t.powi(3) + 0.0362 * t * t + 0.0131 * t + 0.0673;
+    let r2 = -0.0003 * t.powi(5) + 0.0036 * t.powi(4) - 0.017 * t.powi(3)
+        + 0.0362 * t * t
+        + 0.0131 * t
+        + 0.0673;
     (r1, r2)
 }
 
@@ -237,7 +250,11 @@ pub fn crown_block_centre(view: &RigView) -> Vec3 {
 
 /// Bottom of the hook load cell (where the drill string starts), platform frame.
 pub fn hook_point_local(stroke_m: f32) -> Vec3 {
-    Vec3::new(0.0, 0.0, CROWN_BASE_Z + stroke_m - TB_HANG - TB_HEIGHT - 0.22)
+    Vec3::new(
+        0.0,
+        0.0,
+        CROWN_BASE_Z + stroke_m - TB_HANG - TB_HEIGHT - 0.22,
+    )
 }
 
 /// Drill string anchor on the lab floor.
@@ -252,7 +269,10 @@ struct Builder {
 }
 
 const fn lit(specular: f32) -> Material {
-    Material::Lit { specular, emissive: 0.0 }
+    Material::Lit {
+        specular,
+        emissive: 0.0,
+    }
 }
 
 /// Rotation taking +z to `dir` (unit), choosing a stable twist.
@@ -265,13 +285,32 @@ impl Builder {
         self.add_linear(mesh, local, palette::srgb(hex), material, role);
     }
 
-    fn add_linear(&mut self, mesh: MeshKind, local: Mat4, color: Vec3, material: Material, role: Role) {
-        self.parts.push(Part { mesh, model: self.frame * local, color, material, role });
+    fn add_linear(
+        &mut self,
+        mesh: MeshKind,
+        local: Mat4,
+        color: Vec3,
+        material: Material,
+        role: Role,
+    ) {
+        self.parts.push(Part {
+            mesh,
+            model: self.frame * local,
+            color,
+            material,
+            role,
+        });
     }
 
     /// Box centred at `c` with full size `size`, rotated by `rot` about its centre.
     fn cuboid(&mut self, c: Vec3, size: Vec3, rot: Quat, hex: u32, role: Role) {
-        self.add(MeshKind::Cube, Mat4::from_scale_rotation_translation(size, rot, c), hex, lit(0.15), role);
+        self.add(
+            MeshKind::Cube,
+            Mat4::from_scale_rotation_translation(size, rot, c),
+            hex,
+            lit(0.15),
+            role,
+        );
     }
 
     /// Axis-aligned box from corner `lo` to corner `hi`.
@@ -290,17 +329,27 @@ impl Builder {
         self.add(MeshKind::Cylinder, m, hex, material, role);
     }
 
-    #[allow(clippy::too_many_arguments)]
     /// Disc of radius `r` and thickness `t` centred at `c` with axis `axis`, turned by `angle`
     /// about its axis.
+    #[allow(clippy::too_many_arguments)]
     fn disc(&mut self, c: Vec3, axis: Vec3, r: f32, t: f32, angle: f32, hex: u32, role: Role) {
         let q = rot_z_to(axis) * Quat::from_rotation_z(angle);
-        let m = Mat4::from_scale_rotation_translation(Vec3::new(r, r, t), q, c - 0.5 * t * axis.normalize_or(Vec3::Z));
+        let m = Mat4::from_scale_rotation_translation(
+            Vec3::new(r, r, t),
+            q,
+            c - 0.5 * t * axis.normalize_or(Vec3::Z),
+        );
         self.add(MeshKind::Cylinder, m, hex, lit(0.3), role);
     }
 
     fn sphere(&mut self, c: Vec3, r: f32, hex: u32, role: Role) {
-        self.add(MeshKind::Sphere, Mat4::from_scale_rotation_translation(Vec3::splat(r), Quat::IDENTITY, c), hex, lit(0.4), role);
+        self.add(
+            MeshKind::Sphere,
+            Mat4::from_scale_rotation_translation(Vec3::splat(r), Quat::IDENTITY, c),
+            hex,
+            lit(0.4),
+            role,
+        );
     }
 
     /// Force arrow from `tail` along `dir` (unit) of length `len` (shaft + cone).
@@ -311,12 +360,23 @@ impl Builder {
         let dir = dir.normalize_or(Vec3::Z);
         let head = (0.4 * len).min(0.14);
         let shaft = len - head;
-        let mat = Material::Lit { specular: 0.35, emissive: 0.35 };
+        let mat = Material::Lit {
+            specular: 0.35,
+            emissive: 0.35,
+        };
         if shaft > 0.0 {
-            let m = Mat4::from_scale_rotation_translation(Vec3::new(0.022, 0.022, shaft), rot_z_to(dir), tail);
+            let m = Mat4::from_scale_rotation_translation(
+                Vec3::new(0.022, 0.022, shaft),
+                rot_z_to(dir),
+                tail,
+            );
             self.add(MeshKind::Cylinder, m, hex, mat, role);
         }
-        let m = Mat4::from_scale_rotation_translation(Vec3::new(0.06, 0.06, head), rot_z_to(dir), tail + shaft * dir);
+        let m = Mat4::from_scale_rotation_translation(
+            Vec3::new(0.06, 0.06, head),
+            rot_z_to(dir),
+            tail + shaft * dir,
+        );
         self.add(MeshKind::Cone, m, hex, mat, role);
     }
 }
@@ -324,19 +384,34 @@ impl Builder {
 /// Builds every part of the rig for one frame.
 pub fn build_scene(view: &RigView) -> Vec<Part> {
     let s = (view.stroke_m as f32).clamp(0.0, STROKE_MAX + 0.05);
-    let mut b = Builder { parts: Vec::with_capacity(256), frame: Mat4::IDENTITY };
+    let mut b = Builder {
+        parts: Vec::with_capacity(256),
+        frame: Mat4::IDENTITY,
+    };
     let pose = platform_pose(view);
 
     // ---- Lab frame: floor, base plate, legs, string anchor --------------------------------
     b.add(
         MeshKind::Plane,
-        Mat4::from_scale_rotation_translation(Vec3::new(40.0, 40.0, 1.0), Quat::IDENTITY, Vec3::new(0.0, 0.0, FLOOR_Z)),
+        Mat4::from_scale_rotation_translation(
+            Vec3::new(40.0, 40.0, 1.0),
+            Quat::IDENTITY,
+            Vec3::new(0.0, 0.0, FLOOR_Z),
+        ),
         palette::FLOOR,
         Material::FloorGrid,
         Role::Floor,
     );
     let (rb, tb) = BASE_PLATE;
-    b.disc(Vec3::new(0.0, 0.0, FLOOR_Z + 0.5 * tb), Vec3::Z, rb, tb, 0.0, palette::DARK, Role::Platform);
+    b.disc(
+        Vec3::new(0.0, 0.0, FLOOR_Z + 0.5 * tb),
+        Vec3::Z,
+        rb,
+        tb,
+        0.0,
+        palette::DARK,
+        Role::Platform,
+    );
     for (base, top) in leg_endpoints(view) {
         let d = (top - base).normalize_or(Vec3::Z);
         // Clevis blocks under the base joints.
@@ -344,36 +419,100 @@ pub fn build_scene(view: &RigView) -> Vec<Part> {
         b.sphere(top, 0.045, palette::BLACK, Role::Platform);
         // Actuator: fixed-length body from the base joint, rod out to the top joint.
         let body_len = 0.42f32.min((top - base).length() * 0.8);
-        b.rod(base, base + body_len * d, 0.048, palette::LEG_BODY, lit(0.35), Role::Platform);
-        b.rod(base + body_len * d, top, 0.024, palette::CHROME, lit(0.8), Role::Platform);
+        b.rod(
+            base,
+            base + body_len * d,
+            0.048,
+            palette::LEG_BODY,
+            lit(0.35),
+            Role::Platform,
+        );
+        b.rod(
+            base + body_len * d,
+            top,
+            0.024,
+            palette::CHROME,
+            lit(0.8),
+            Role::Platform,
+        );
     }
     // Anchor block and WT003 load cell on the floor.
     let anchor = anchor_point();
-    b.aabb(Vec3::new(-0.12, -0.12, FLOOR_Z), Vec3::new(0.12, 0.12, FLOOR_Z + 0.08), palette::DARK, Role::Floor);
-    b.rod(Vec3::new(0.0, 0.0, FLOOR_Z + 0.08), anchor, 0.035, palette::MACHINED, lit(0.4), Role::Floor);
+    b.aabb(
+        Vec3::new(-0.12, -0.12, FLOOR_Z),
+        Vec3::new(0.12, 0.12, FLOOR_Z + 0.08),
+        palette::DARK,
+        Role::Floor,
+    );
+    b.rod(
+        Vec3::new(0.0, 0.0, FLOOR_Z + 0.08),
+        anchor,
+        0.035,
+        palette::MACHINED,
+        lit(0.4),
+        Role::Floor,
+    );
     // Drill string: hook (on the platform) to anchor (lab).
     let hook = pose.transform_point3(hook_point_local(s));
     b.rod(hook, anchor, 0.012, palette::STRING, lit(0.6), Role::String);
     // Hookload arrow: force of the string on the hook, along the string towards the anchor.
     let to_anchor = (anchor - hook).normalize_or(-Vec3::Z);
     let hook_n = view.hook_n as f32;
-    b.arrow(hook, to_anchor * hook_n.signum(), hook_n.abs() * BIG_FORCE_M_PER_N, palette::HOOK, Role::HookArrow);
+    b.arrow(
+        hook,
+        to_anchor * hook_n.signum(),
+        hook_n.abs() * BIG_FORCE_M_PER_N,
+        palette::HOOK,
+        Role::HookArrow,
+    );
 
     // ---- Platform frame: everything on the top plate ----------------------------------------
     b.frame = pose;
     let (rt, tt) = TOP_PLATE;
-    b.disc(Vec3::new(0.0, 0.0, -0.5 * tt), Vec3::Z, rt, tt, 0.0, palette::TOP_PLATE, Role::Platform);
+    b.disc(
+        Vec3::new(0.0, 0.0, -0.5 * tt),
+        Vec3::Z,
+        rt,
+        tt,
+        0.0,
+        palette::TOP_PLATE,
+        Role::Platform,
+    );
     // Deck.
-    b.aabb(Vec3::new(-0.88, -0.30, 0.0), Vec3::new(0.88, 0.30, DECK_TOP), palette::STEEL, Role::Frame);
+    b.aabb(
+        Vec3::new(-0.88, -0.30, 0.0),
+        Vec3::new(0.88, 0.30, DECK_TOP),
+        palette::STEEL,
+        Role::Frame,
+    );
 
     let crown_bottom = CROWN_BASE_Z + s;
     let crown_top = crown_bottom + CROWN_HEIGHT;
     for sx in [-1.0f32, 1.0] {
         let x = sx * MAIN_CYL_X;
         // Main plunger cylinder: barrel, gland (seal), rod.
-        b.rod(Vec3::new(x, 0.0, DECK_TOP), Vec3::new(x, 0.0, BARREL_TOP), BARREL_R, palette::BARREL, lit(0.3), Role::Frame);
-        b.disc(Vec3::new(x, 0.0, DECK_TOP + 0.03), Vec3::Z, BARREL_R + 0.02, 0.06, 0.0, palette::STEEL, Role::Frame);
-        let seal = if view.stuck { palette::SEAL_STUCK } else { palette::SEAL_SLIDING };
+        b.rod(
+            Vec3::new(x, 0.0, DECK_TOP),
+            Vec3::new(x, 0.0, BARREL_TOP),
+            BARREL_R,
+            palette::BARREL,
+            lit(0.3),
+            Role::Frame,
+        );
+        b.disc(
+            Vec3::new(x, 0.0, DECK_TOP + 0.03),
+            Vec3::Z,
+            BARREL_R + 0.02,
+            0.06,
+            0.0,
+            palette::STEEL,
+            Role::Frame,
+        );
+        let seal = if view.stuck {
+            palette::SEAL_STUCK
+        } else {
+            palette::SEAL_SLIDING
+        };
         b.add(
             MeshKind::Cylinder,
             Mat4::from_scale_rotation_translation(
@@ -382,14 +521,29 @@ pub fn build_scene(view: &RigView) -> Vec<Part> {
                 Vec3::new(x, 0.0, BARREL_TOP),
             ),
             seal,
-            Material::Lit { specular: 0.3, emissive: 0.25 },
+            Material::Lit {
+                specular: 0.3,
+                emissive: 0.25,
+            },
             Role::Seal,
         );
-        b.rod(Vec3::new(x, 0.0, BARREL_TOP + GLAND_H), Vec3::new(x, 0.0, crown_bottom), ROD_R, palette::CHROME, lit(0.9), Role::Rod);
+        b.rod(
+            Vec3::new(x, 0.0, BARREL_TOP + GLAND_H),
+            Vec3::new(x, 0.0, crown_bottom),
+            ROD_R,
+            palette::CHROME,
+            lit(0.9),
+            Role::Rod,
+        );
 
         // Guide posts (the crown block rides between them) and guide shoes on the block.
         let gx = sx * 0.50;
-        b.aabb(Vec3::new(gx - 0.03, -0.06, DECK_TOP), Vec3::new(gx + 0.03, 0.06, TOP_FRAME_Z), palette::STEEL, Role::Frame);
+        b.aabb(
+            Vec3::new(gx - 0.03, -0.06, DECK_TOP),
+            Vec3::new(gx + 0.03, 0.06, TOP_FRAME_Z),
+            palette::STEEL,
+            Role::Frame,
+        );
         b.aabb(
             Vec3::new(sx * 0.40 - 0.03 * (1.0 - sx), -0.09, crown_bottom + 0.03),
             Vec3::new(sx * 0.40 + 0.03 * (1.0 + sx), 0.09, crown_top - 0.03),
@@ -405,40 +559,113 @@ pub fn build_scene(view: &RigView) -> Vec<Part> {
         // Both hub pairs turn the same way as the crown block rises (chains wind on the inner side).
         let angle = -sx * view.hub_angle_rad as f32;
         for py in [-0.28f32, 0.28] {
-            b.aabb(Vec3::new(hx - 0.05, py - 0.04, TOP_FRAME_Z + 0.12), Vec3::new(hx + 0.05, py + 0.04, HUB_Z + 0.05), palette::STEEL, Role::Frame);
+            b.aabb(
+                Vec3::new(hx - 0.05, py - 0.04, TOP_FRAME_Z + 0.12),
+                Vec3::new(hx + 0.05, py + 0.04, HUB_Z + 0.05),
+                palette::STEEL,
+                Role::Frame,
+            );
         }
-        b.rod(Vec3::new(hx, -0.33, HUB_Z), Vec3::new(hx, 0.33, HUB_Z), 0.025, palette::MACHINED, lit(0.5), Role::Equalizer);
+        b.rod(
+            Vec3::new(hx, -0.33, HUB_Z),
+            Vec3::new(hx, 0.33, HUB_Z),
+            0.025,
+            palette::MACHINED,
+            lit(0.5),
+            Role::Equalizer,
+        );
         let large_y = -0.05;
         let small_y = 0.15;
-        b.disc(Vec3::new(hx, large_y, HUB_Z), Vec3::Y, r1, 0.05, angle, palette::MACHINED, Role::Equalizer);
-        b.disc(Vec3::new(hx, small_y, HUB_Z), Vec3::Y, r2, 0.05, angle, palette::MACHINED, Role::Equalizer);
+        b.disc(
+            Vec3::new(hx, large_y, HUB_Z),
+            Vec3::Y,
+            r1,
+            0.05,
+            angle,
+            palette::MACHINED,
+            Role::Equalizer,
+        );
+        b.disc(
+            Vec3::new(hx, small_y, HUB_Z),
+            Vec3::Y,
+            r2,
+            0.05,
+            angle,
+            palette::MACHINED,
+            Role::Equalizer,
+        );
         // Marks on the hub faces (radial bars) so the rotation shows.
         for (y, r) in [(large_y - 0.028, r1), (small_y - 0.028, r2)] {
             let rot = Quat::from_rotation_y(angle);
             let c = Vec3::new(hx, y, HUB_Z) + rot * Vec3::new(0.5 * r, 0.0, 0.0);
-            b.cuboid(c, Vec3::new(0.9 * r, 0.01, 0.03), rot, palette::BLACK, Role::Equalizer);
+            b.cuboid(
+                c,
+                Vec3::new(0.9 * r, 0.01, 0.03),
+                rot,
+                palette::BLACK,
+                Role::Equalizer,
+            );
         }
         // Chain from the large hub's inner tangent to the crown block.
         let cx = hx - sx * r1;
-        b.aabb(Vec3::new(cx - 0.012, large_y - 0.012, crown_top), Vec3::new(cx + 0.012, large_y + 0.012, HUB_Z), palette::BLACK, Role::Equalizer);
+        b.aabb(
+            Vec3::new(cx - 0.012, large_y - 0.012, crown_top),
+            Vec3::new(cx + 0.012, large_y + 0.012, HUB_Z),
+            palette::BLACK,
+            Role::Equalizer,
+        );
         // Equalizing cylinder (pull cylinder standing on the deck): its rod retracts by x_eq(s)
         // while the chain from the small hub's outer tangent pays out.
         let ex = hx + sx * r2;
         let eq_barrel_top = DECK_TOP + 1.6;
         let eq_rod_top = DECK_TOP + 2.4 - x_eq(s as f64) as f32;
-        b.rod(Vec3::new(ex, small_y, DECK_TOP), Vec3::new(ex, small_y, eq_barrel_top), 0.045, palette::BARREL, lit(0.3), Role::EqualizingCylinder);
-        b.rod(Vec3::new(ex, small_y, eq_barrel_top), Vec3::new(ex, small_y, eq_rod_top), 0.018, palette::CHROME, lit(0.9), Role::EqualizingCylinder);
-        b.aabb(Vec3::new(ex - 0.012, small_y - 0.012, eq_rod_top), Vec3::new(ex + 0.012, small_y + 0.012, HUB_Z), palette::BLACK, Role::Equalizer);
+        b.rod(
+            Vec3::new(ex, small_y, DECK_TOP),
+            Vec3::new(ex, small_y, eq_barrel_top),
+            0.045,
+            palette::BARREL,
+            lit(0.3),
+            Role::EqualizingCylinder,
+        );
+        b.rod(
+            Vec3::new(ex, small_y, eq_barrel_top),
+            Vec3::new(ex, small_y, eq_rod_top),
+            0.018,
+            palette::CHROME,
+            lit(0.9),
+            Role::EqualizingCylinder,
+        );
+        b.aabb(
+            Vec3::new(ex - 0.012, small_y - 0.012, eq_rod_top),
+            Vec3::new(ex + 0.012, small_y + 0.012, HUB_Z),
+            palette::BLACK,
+            Role::Equalizer,
+        );
         // Bracket tying the equalizing cylinder to the guide post.
-        b.aabb(Vec3::new(gx.min(ex), 0.0, eq_barrel_top - 0.1), Vec3::new(gx.max(ex), small_y, eq_barrel_top - 0.05), palette::STEEL, Role::Frame);
+        b.aabb(
+            Vec3::new(gx.min(ex), 0.0, eq_barrel_top - 0.1),
+            Vec3::new(gx.max(ex), small_y, eq_barrel_top - 0.05),
+            palette::STEEL,
+            Role::Frame,
+        );
     }
 
     // Top frame: two long beams along x and two cross beams over the guide posts.
     for y in [-0.28f32, 0.28] {
-        b.aabb(Vec3::new(-0.95, y - 0.04, TOP_FRAME_Z), Vec3::new(0.95, y + 0.04, TOP_FRAME_Z + 0.12), palette::STEEL, Role::Frame);
+        b.aabb(
+            Vec3::new(-0.95, y - 0.04, TOP_FRAME_Z),
+            Vec3::new(0.95, y + 0.04, TOP_FRAME_Z + 0.12),
+            palette::STEEL,
+            Role::Frame,
+        );
     }
     for x in [-0.50f32, 0.50] {
-        b.aabb(Vec3::new(x - 0.04, -0.24, TOP_FRAME_Z), Vec3::new(x + 0.04, 0.24, TOP_FRAME_Z + 0.12), palette::STEEL, Role::Frame);
+        b.aabb(
+            Vec3::new(x - 0.04, -0.24, TOP_FRAME_Z),
+            Vec3::new(x + 0.04, 0.24, TOP_FRAME_Z + 0.12),
+            palette::STEEL,
+            Role::Frame,
+        );
     }
 
     // Crown block (its unique colour marks where the stroke puts it).
@@ -457,58 +684,192 @@ pub fn build_scene(view: &RigView) -> Vec<Part> {
 
     // Rack on top of the crown block (moves with it), teeth on its +x face, pinion and motor on
     // a bracket on the top frame.
-    b.aabb(Vec3::new(-0.025, -0.025, crown_top), Vec3::new(0.025, 0.025, crown_top + RACK_LEN), palette::MACHINED, Role::Drive);
+    b.aabb(
+        Vec3::new(-0.025, -0.025, crown_top),
+        Vec3::new(0.025, 0.025, crown_top + RACK_LEN),
+        palette::MACHINED,
+        Role::Drive,
+    );
     let pitch = 0.04;
     let n_teeth = (RACK_LEN / pitch) as usize;
     for i in 0..n_teeth {
         let z = crown_top + 0.03 + i as f32 * pitch;
-        b.aabb(Vec3::new(0.025, -0.02, z), Vec3::new(0.038, 0.02, z + 0.5 * pitch), palette::STEEL, Role::Drive);
+        b.aabb(
+            Vec3::new(0.025, -0.02, z),
+            Vec3::new(0.038, 0.02, z + 0.5 * pitch),
+            palette::STEEL,
+            Role::Drive,
+        );
     }
     let px = 0.038 + PINION_R;
     let pa = view.pinion_angle_rad as f32;
-    b.disc(Vec3::new(px, 0.0, PINION_Z), Vec3::Y, PINION_R, 0.04, pa, palette::MACHINED, Role::Drive);
+    b.disc(
+        Vec3::new(px, 0.0, PINION_Z),
+        Vec3::Y,
+        PINION_R,
+        0.04,
+        pa,
+        palette::MACHINED,
+        Role::Drive,
+    );
     for k in 0..10 {
         let a = pa + k as f32 * std::f32::consts::TAU / 10.0;
         let rot = Quat::from_rotation_y(-a);
         let c = Vec3::new(px, 0.0, PINION_Z) + rot * Vec3::new(PINION_R + 0.006, 0.0, 0.0);
-        b.cuboid(c, Vec3::new(0.014, 0.038, 0.014), rot, palette::STEEL, Role::Drive);
+        b.cuboid(
+            c,
+            Vec3::new(0.014, 0.038, 0.014),
+            rot,
+            palette::STEEL,
+            Role::Drive,
+        );
     }
-    b.cuboid(Vec3::new(px, -0.03, PINION_Z) + Quat::from_rotation_y(-pa) * Vec3::new(0.5 * PINION_R, 0.0, 0.0), Vec3::new(0.8 * PINION_R, 0.01, 0.012), Quat::from_rotation_y(-pa), palette::BLACK, Role::Drive);
-    b.rod(Vec3::new(px, 0.02, PINION_Z), Vec3::new(px, 0.12, PINION_Z), 0.04, palette::DARK, lit(0.3), Role::Drive);
-    b.rod(Vec3::new(px, 0.12, PINION_Z), Vec3::new(px, 0.32, PINION_Z), 0.06, palette::MOTOR, lit(0.4), Role::Drive);
-    b.aabb(Vec3::new(px - 0.07, 0.10, TOP_FRAME_Z + 0.12), Vec3::new(px + 0.07, 0.32, PINION_Z - 0.06), palette::STEEL, Role::Frame);
-    b.aabb(Vec3::new(px - 0.05, 0.22, TOP_FRAME_Z + 0.12), Vec3::new(px + 0.05, 0.32, PINION_Z), palette::STEEL, Role::Frame);
+    b.cuboid(
+        Vec3::new(px, -0.03, PINION_Z)
+            + Quat::from_rotation_y(-pa) * Vec3::new(0.5 * PINION_R, 0.0, 0.0),
+        Vec3::new(0.8 * PINION_R, 0.01, 0.012),
+        Quat::from_rotation_y(-pa),
+        palette::BLACK,
+        Role::Drive,
+    );
+    b.rod(
+        Vec3::new(px, 0.02, PINION_Z),
+        Vec3::new(px, 0.12, PINION_Z),
+        0.04,
+        palette::DARK,
+        lit(0.3),
+        Role::Drive,
+    );
+    b.rod(
+        Vec3::new(px, 0.12, PINION_Z),
+        Vec3::new(px, 0.32, PINION_Z),
+        0.06,
+        palette::MOTOR,
+        lit(0.4),
+        Role::Drive,
+    );
+    b.aabb(
+        Vec3::new(px - 0.07, 0.10, TOP_FRAME_Z + 0.12),
+        Vec3::new(px + 0.07, 0.32, PINION_Z - 0.06),
+        palette::STEEL,
+        Role::Frame,
+    );
+    b.aabb(
+        Vec3::new(px - 0.05, 0.22, TOP_FRAME_Z + 0.12),
+        Vec3::new(px + 0.05, 0.32, PINION_Z),
+        palette::STEEL,
+        Role::Frame,
+    );
 
     // Travelling block on four wire falls, hook and WT002 load cell.
     let tb_top = crown_bottom - TB_HANG;
-    for (wx, wy) in [(-0.07f32, -0.05f32), (0.07, -0.05), (-0.07, 0.05), (0.07, 0.05)] {
-        b.rod(Vec3::new(wx, wy, tb_top), Vec3::new(wx, wy, crown_bottom), 0.006, palette::BLACK, lit(0.2), Role::TravellingBlock);
+    for (wx, wy) in [
+        (-0.07f32, -0.05f32),
+        (0.07, -0.05),
+        (-0.07, 0.05),
+        (0.07, 0.05),
+    ] {
+        b.rod(
+            Vec3::new(wx, wy, tb_top),
+            Vec3::new(wx, wy, crown_bottom),
+            0.006,
+            palette::BLACK,
+            lit(0.2),
+            Role::TravellingBlock,
+        );
     }
-    b.aabb(Vec3::new(-0.12, -0.09, tb_top - TB_HEIGHT), Vec3::new(0.12, 0.09, tb_top), palette::DARK, Role::TravellingBlock);
+    b.aabb(
+        Vec3::new(-0.12, -0.09, tb_top - TB_HEIGHT),
+        Vec3::new(0.12, 0.09, tb_top),
+        palette::DARK,
+        Role::TravellingBlock,
+    );
     for y in [-0.095f32, 0.095] {
-        b.disc(Vec3::new(0.0, y, tb_top - 0.5 * TB_HEIGHT), Vec3::Y, 0.1, 0.015, 0.0, palette::MACHINED, Role::TravellingBlock);
+        b.disc(
+            Vec3::new(0.0, y, tb_top - 0.5 * TB_HEIGHT),
+            Vec3::Y,
+            0.1,
+            0.015,
+            0.0,
+            palette::MACHINED,
+            Role::TravellingBlock,
+        );
     }
     let tb_bottom = tb_top - TB_HEIGHT;
-    b.rod(Vec3::new(0.0, 0.0, tb_bottom - 0.12), Vec3::new(0.0, 0.0, tb_bottom), 0.03, palette::DARK, lit(0.3), Role::TravellingBlock);
-    b.rod(hook_point_local(s), Vec3::new(0.0, 0.0, tb_bottom - 0.12), 0.035, palette::MACHINED, lit(0.4), Role::TravellingBlock);
+    b.rod(
+        Vec3::new(0.0, 0.0, tb_bottom - 0.12),
+        Vec3::new(0.0, 0.0, tb_bottom),
+        0.03,
+        palette::DARK,
+        lit(0.3),
+        Role::TravellingBlock,
+    );
+    b.rod(
+        hook_point_local(s),
+        Vec3::new(0.0, 0.0, tb_bottom - 0.12),
+        0.035,
+        palette::MACHINED,
+        lit(0.4),
+        Role::TravellingBlock,
+    );
 
     // Accumulator, air pressure vessels and the hard pipe to the cylinders, behind the deck.
-    b.rod(Vec3::new(0.0, 0.55, 0.0), Vec3::new(0.0, 0.55, 1.0), 0.06, palette::BARREL, lit(0.4), Role::Frame);
+    b.rod(
+        Vec3::new(0.0, 0.55, 0.0),
+        Vec3::new(0.0, 0.55, 1.0),
+        0.06,
+        palette::BARREL,
+        lit(0.4),
+        Role::Frame,
+    );
     for x in [-0.22f32, 0.22] {
-        b.rod(Vec3::new(x, 0.55, 0.08), Vec3::new(x, 0.55, 0.78), 0.09, palette::BARREL, lit(0.4), Role::Frame);
+        b.rod(
+            Vec3::new(x, 0.55, 0.08),
+            Vec3::new(x, 0.55, 0.78),
+            0.09,
+            palette::BARREL,
+            lit(0.4),
+            Role::Frame,
+        );
         b.sphere(Vec3::new(x, 0.55, 0.78), 0.09, palette::BARREL, Role::Frame);
         b.sphere(Vec3::new(x, 0.55, 0.08), 0.09, palette::BARREL, Role::Frame);
-        b.rod(Vec3::new(x, 0.55, 0.85), Vec3::new(0.0, 0.55, 0.95), 0.012, palette::STEEL, lit(0.3), Role::Frame);
+        b.rod(
+            Vec3::new(x, 0.55, 0.85),
+            Vec3::new(0.0, 0.55, 0.95),
+            0.012,
+            palette::STEEL,
+            lit(0.3),
+            Role::Frame,
+        );
     }
     for x in [-MAIN_CYL_X, MAIN_CYL_X] {
-        b.rod(Vec3::new(0.0, 0.55, 0.06), Vec3::new(x, 0.0, DECK_TOP + 0.09), 0.018, palette::STEEL, lit(0.3), Role::Frame);
+        b.rod(
+            Vec3::new(0.0, 0.55, 0.06),
+            Vec3::new(x, 0.0, DECK_TOP + 0.09),
+            0.018,
+            palette::STEEL,
+            lit(0.3),
+            Role::Frame,
+        );
     }
 
     // ---- Force arrows on the crown block and at the seals -----------------------------------
     let lift = view.lift_n as f32;
-    b.arrow(Vec3::new(0.22, -0.1, crown_top), Vec3::Z * lift.signum(), lift.abs() * BIG_FORCE_M_PER_N, palette::LIFT, Role::LiftArrow);
+    b.arrow(
+        Vec3::new(0.22, -0.1, crown_top),
+        Vec3::Z * lift.signum(),
+        lift.abs() * BIG_FORCE_M_PER_N,
+        palette::LIFT,
+        Role::LiftArrow,
+    );
     let rack = view.rack_n as f32;
-    b.arrow(Vec3::new(-0.14, -0.1, crown_top), Vec3::Z * rack.signum(), rack.abs() * SMALL_FORCE_M_PER_N, palette::RACK, Role::RackArrow);
+    b.arrow(
+        Vec3::new(-0.14, -0.1, crown_top),
+        Vec3::Z * rack.signum(),
+        rack.abs() * SMALL_FORCE_M_PER_N,
+        palette::RACK,
+        Role::RackArrow,
+    );
     // Friction on the rods is −F_fric along the stroke axis.
     let fric = view.friction_n as f32;
     b.arrow(
@@ -524,7 +885,11 @@ pub fn build_scene(view: &RigView) -> Vec<Part> {
 /// The normal matrix (inverse transpose of the upper 3×3) of a model matrix.
 pub fn normal_matrix(model: &Mat4) -> Mat3 {
     let m = Mat3::from_mat4(*model);
-    if m.determinant().abs() < 1e-12 { m } else { m.inverse().transpose() }
+    if m.determinant().abs() < 1e-12 {
+        m
+    } else {
+        m.inverse().transpose()
+    }
 }
 
 #[cfg(test)]
@@ -538,7 +903,11 @@ mod tests {
     #[test]
     fn crown_block_sits_at_base_plus_stroke_above_the_platform() {
         for (heave, s) in [(0.0, 0.5), (0.2, 0.3), (-0.15, 1.0)] {
-            let view = RigView { heave_m: heave, stroke_m: s, ..RigView::default() };
+            let view = RigView {
+                heave_m: heave,
+                stroke_m: s,
+                ..RigView::default()
+            };
             let cb = parts_of(&build_scene(&view), Role::CrownBlock);
             assert_eq!(cb.len(), 1);
             let c = cb[0].model.transform_point3(Vec3::ZERO);
@@ -555,18 +924,27 @@ mod tests {
     fn stewart_inverse_kinematics() {
         let len = |v: &RigView| leg_endpoints(v).map(|(b, t)| (t - b).length());
         let rest = len(&RigView::default());
-        let up = len(&RigView { heave_m: 0.1, ..RigView::default() });
+        let up = len(&RigView {
+            heave_m: 0.1,
+            ..RigView::default()
+        });
         for i in 0..6 {
             assert!((rest[i] - rest[0]).abs() < 1e-5, "symmetric at rest");
             assert!(up[i] > rest[i]);
         }
         // Vertical leg extent grows by exactly the heave.
         let e0 = leg_endpoints(&RigView::default());
-        let e1 = leg_endpoints(&RigView { heave_m: 0.1, ..RigView::default() });
+        let e1 = leg_endpoints(&RigView {
+            heave_m: 0.1,
+            ..RigView::default()
+        });
         for i in 0..6 {
             assert!(((e1[i].1.z - e0[i].1.z) - 0.1).abs() < 1e-5);
         }
-        let rolled = RigView { roll_rad: 0.05, ..RigView::default() };
+        let rolled = RigView {
+            roll_rad: 0.05,
+            ..RigView::default()
+        };
         let lr = len(&rolled);
         let ends = leg_endpoints(&rolled);
         for i in 0..6 {
@@ -592,8 +970,16 @@ mod tests {
                 .find(|p| p.mesh == MeshKind::Cone)
                 .map(|c| c.model.transform_point3(Vec3::Z))
         };
-        let v1 = RigView { hook_n: 2000.0, lift_n: 3000.0, ..RigView::default() };
-        let v2 = RigView { hook_n: 4000.0, lift_n: -3000.0, ..RigView::default() };
+        let v1 = RigView {
+            hook_n: 2000.0,
+            lift_n: 3000.0,
+            ..RigView::default()
+        };
+        let v2 = RigView {
+            hook_n: 4000.0,
+            lift_n: -3000.0,
+            ..RigView::default()
+        };
         let hook = hook_point_local(0.5);
         let t1 = arrow_tip(&build_scene(&v1), Role::HookArrow).unwrap_or(Vec3::NAN);
         let t2 = arrow_tip(&build_scene(&v2), Role::HookArrow).unwrap_or(Vec3::NAN);
@@ -605,18 +991,36 @@ mod tests {
         let l2 = arrow_tip(&build_scene(&v2), Role::LiftArrow).unwrap_or(Vec3::NAN);
         assert!((l1.z - (top + 0.6)).abs() < 1e-4 && (l2.z - (top - 0.6)).abs() < 1e-4);
         // Friction opposing an upward stroke rate (F_fric > 0) pushes the rods down.
-        let vf = RigView { friction_n: 400.0, ..RigView::default() };
+        let vf = RigView {
+            friction_n: 400.0,
+            ..RigView::default()
+        };
         let f = arrow_tip(&build_scene(&vf), Role::FrictionArrow).unwrap_or(Vec3::NAN);
         assert!((f.z - (BARREL_TOP + 0.5 * GLAND_H - 0.4)).abs() < 1e-4);
         // No force, no arrow.
-        let v0 = RigView { rack_n: 0.0, ..RigView::default() };
+        let v0 = RigView {
+            rack_n: 0.0,
+            ..RigView::default()
+        };
         assert!(parts_of(&build_scene(&v0), Role::RackArrow).is_empty());
     }
 
     #[test]
     fn seals_show_the_friction_state() {
-        let stuck = parts_of(&build_scene(&RigView { stuck: true, ..RigView::default() }), Role::Seal);
-        let slide = parts_of(&build_scene(&RigView { stuck: false, ..RigView::default() }), Role::Seal);
+        let stuck = parts_of(
+            &build_scene(&RigView {
+                stuck: true,
+                ..RigView::default()
+            }),
+            Role::Seal,
+        );
+        let slide = parts_of(
+            &build_scene(&RigView {
+                stuck: false,
+                ..RigView::default()
+            }),
+            Role::Seal,
+        );
         assert_eq!(stuck.len(), 2);
         assert!(stuck[0].color.x > stuck[0].color.y && slide[0].color.y > slide[0].color.x);
     }
@@ -629,7 +1033,9 @@ mod tests {
         let (r1, r2) = hub_radii(1.65);
         assert!((r1 - 0.29251).abs() < 1e-4, "{r1}");
         assert!((r2 - 0.13412).abs() < 1e-4, "{r2}");
-        let k = |s: f64| -0.4380 * s.powi(4) + 1.4809 * s.powi(3) - 2.0204 * s * s + 1.3912 * s + 0.1385;
+        let k = |s: f64| {
+            -0.4380 * s.powi(4) + 1.4809 * s.powi(3) - 2.0204 * s * s + 1.3912 * s + 0.1385
+        };
         // dx_eq/ds = k(s) (eq. 3.14 is the integral of eq. 3.16).
         let s = 0.5;
         let h = 1e-4;
