@@ -55,6 +55,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ..OrbitCamera::default()
     };
     std::fs::write(out.join("rig_top.png"), r.render_png(&view, &top, w, h)?)?;
+    // Platform at its extremes (heave ±0.26 m of wave 2, with roll and pitch) to check the legs.
+    for (name, heave, roll, pitch) in [("low", -0.26, 0.08, -0.06), ("high", 0.26, -0.08, 0.06)] {
+        let v = RigView {
+            heave_m: heave,
+            roll_rad: roll,
+            pitch_rad: pitch,
+            ..view
+        };
+        let cam = OrbitCamera {
+            target: Vec3::new(0.0, 0.0, 0.3),
+            distance_m: 5.5,
+            pitch_rad: 0.12,
+            ..OrbitCamera::default()
+        };
+        std::fs::write(
+            out.join(format!("rig_platform_{name}.png")),
+            r.render_png(&v, &cam, w, h)?,
+        )?;
+    }
     println!("wrote {}", out.display());
     Ok(())
 }

@@ -310,6 +310,32 @@ fn seal_tint_shows_the_friction_state() {
     );
 }
 
+#[test]
+fn non_finite_input_renders_without_panic() {
+    let Some(mut r) = renderer() else { return };
+    let cam = OrbitCamera::default();
+    for x in [f64::NAN, f64::INFINITY, 1e30] {
+        let v = RigView {
+            heave_m: x,
+            stroke_m: x,
+            hook_n: x,
+            lift_n: x,
+            roll_rad: x,
+            ..RigView::default()
+        };
+        // Either a picture or an error, never a panic; the next frame must be fine again.
+        let _ = r.render_rgba(&v, &cam, 64, 48);
+        let ok = r.render_rgba(&RigView::default(), &cam, 64, 48);
+        assert!(ok.is_ok(), "renderer broken after non-finite input: {ok:?}");
+    }
+    // Zero and absurd sizes are errors, not panics.
+    assert!(r.render_rgba(&RigView::default(), &cam, 0, 10).is_err());
+    assert!(
+        r.render_rgba(&RigView::default(), &cam, 1 << 20, 10)
+            .is_err()
+    );
+}
+
 /// Frame time at 1280×720 with readback: `cargo test --test render_pixels -- --ignored --nocapture`.
 #[test]
 #[ignore = "benchmark; run explicitly"]

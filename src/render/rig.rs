@@ -10,7 +10,7 @@ use super::mesh::MeshKind;
 use glam::{Mat3, Mat4, Quat, Vec3};
 
 /// Lab floor ("seabed") height, m.
-pub const FLOOR_Z: f32 = -1.0;
+pub const FLOOR_Z: f32 = -1.3;
 /// Full main stroke, m (RIG.md §1).
 pub const STROKE_MAX: f32 = 1.27;
 /// Height of the crown block's underside above the top plate at zero stroke, m (platform frame).
@@ -418,7 +418,7 @@ pub fn build_scene(view: &RigView) -> Vec<Part> {
         b.sphere(base, 0.05, palette::BLACK, Role::Platform);
         b.sphere(top, 0.045, palette::BLACK, Role::Platform);
         // Actuator: fixed-length body from the base joint, rod out to the top joint.
-        let body_len = 0.42f32.min((top - base).length() * 0.8);
+        let body_len = 0.55f32.min((top - base).length() * 0.75);
         b.rod(
             base,
             base + body_len * d,
@@ -1003,6 +1003,33 @@ mod tests {
             ..RigView::default()
         };
         assert!(parts_of(&build_scene(&v0), Role::RackArrow).is_empty());
+    }
+
+    /// Whatever a log or a diverging simulation hands the renderer, building a frame must not
+    /// panic.
+    #[test]
+    fn non_finite_input_does_not_panic() {
+        for x in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 1e30, -1e30] {
+            let v = RigView {
+                heave_m: x,
+                roll_rad: x,
+                pitch_rad: x,
+                stroke_m: x,
+                crown_m: x,
+                hub_angle_rad: x,
+                pinion_angle_rad: x,
+                lift_n: x,
+                friction_n: x,
+                rack_n: x,
+                hook_n: x,
+                p_air_pa: x,
+                p_fluid_pa: x,
+                stuck: true,
+                time_s: x,
+            };
+            assert!(!build_scene(&v).is_empty());
+            assert!(!crate::render::hud::build_hud(&v, 640, 480).is_empty());
+        }
     }
 
     #[test]
