@@ -32,8 +32,8 @@ impl Default for OrbitCamera {
         Self {
             yaw_rad: -0.6,
             pitch_rad: 0.22,
-            distance_m: 10.0,
-            target: Vec3::new(0.0, 0.0, 1.9),
+            distance_m: 10.5,
+            target: Vec3::new(0.0, 0.0, 1.75),
             fov_y_rad: 40f32.to_radians(),
             near_m: 0.05,
             far_m: 100.0,

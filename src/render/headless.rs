@@ -342,7 +342,7 @@ pub fn render_png(
     OffscreenRenderer::new()?.render_png(view, camera, width, height)
 }
 
-/// Frame time measured by [`bench`].
+/// Frame time measured by [`bench()`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct BenchResult {
     /// Frames timed (after warm-up).

@@ -1,4 +1,26 @@
 //! GPU side: pipelines, buffers and the one render path shared by the window and headless.
+//!
+//! Per frame: [`RigRenderer::prepare`] uploads the rig, camera and HUD (a few hundred instances,
+//! a few thousand overlay vertices); then either [`RigRenderer::encode`] records a render pass of
+//! its own into a target view (window texture, egui-registered texture, off-screen texture), or
+//! [`RigRenderer::draw`] draws into a pass someone else began. [`RigRenderer::render`] does
+//! prepare + encode + submit.
+//!
+//! # In an egui app (eframe 0.37, `egui_wgpu`)
+//!
+//! Two ways, both without egui types in this module:
+//!
+//! - **Own texture** (simplest, any egui settings): create a texture of the viewport's pixel size
+//!   (`RENDER_ATTACHMENT | TEXTURE_BINDING`), `RigRenderer::new(device, format, 4)`, call
+//!   [`RigRenderer::render`] each frame and show the texture with
+//!   `egui_wgpu::Renderer::register_native_texture` / `update_egui_texture_from_wgpu_texture`.
+//! - **Paint callback** (the `custom3d_wgpu` pattern): insert a `RigRenderer` made with
+//!   `render_state.target_format` and the app's MSAA count into `callback_resources` (it is
+//!   `Send + Sync`); in `CallbackTrait::prepare` call [`RigRenderer::prepare`] with the
+//!   callback rect's pixel size; in `paint` call [`RigRenderer::draw`]. This needs
+//!   `NativeOptions { depth_buffer: 32, .. }` so egui's pass has a [`DEPTH_FORMAT`] attachment.
+//!
+//! One `RigRenderer` holds one prepared frame: use one per viewport.
 
 use super::RigView;
 use super::camera::OrbitCamera;
