@@ -11,11 +11,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let w: u32 = args.next().and_then(|s| s.parse().ok()).unwrap_or(1280);
     let h: u32 = args.next().and_then(|s| s.parse().ok()).unwrap_or(720);
     let mut r = OffscreenRenderer::new()?;
-    println!(
-        "adapter: {:?}, samples {}",
-        r.adapter_info(),
-        r.sample_count()
-    );
+    println!("adapter: {:?}, samples {}", r.adapter_info(), r.sample_count());
     let view = RigView {
         heave_m: 0.12,
         roll_rad: 0.02,
@@ -37,15 +33,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let side = OrbitCamera::side_view(Vec3::new(0.0, 0.0, 1.6), 9.5);
     std::fs::write(
         out.join("rig_side.png"),
-        r.render_png(
-            &RigView {
-                stuck: true,
-                ..view
-            },
-            &side,
-            w,
-            h,
-        )?,
+        r.render_png(&RigView { stuck: true, ..view }, &side, w, h)?,
     )?;
     let top = OrbitCamera {
         yaw_rad: 0.5,

@@ -9,9 +9,7 @@
 //! Without any adapter these tests FAIL, unless `CROWNTWIN_SKIP_GPU_TESTS=1` is set.
 
 use crowntwin::render::hud::hud_panel_rect;
-use crowntwin::render::rig::{
-    BIG_FORCE_M_PER_N, CROWN_BASE_Z, CROWN_HALF, CROWN_HEIGHT, hook_point_local,
-};
+use crowntwin::render::rig::{BIG_FORCE_M_PER_N, CROWN_BASE_Z, CROWN_HALF, CROWN_HEIGHT, hook_point_local};
 use crowntwin::render::{OffscreenRenderer, OrbitCamera, RgbaImage, RigView};
 use glam::Vec3;
 
@@ -122,11 +120,7 @@ fn crown_block_is_where_the_stroke_says() {
         let img = render(&mut r, &view, &cam);
         let px = find(&img, is_crown_yellow);
         // The face is 0.8 m × 0.26 m: about 39 × 12 px at this distance.
-        assert!(
-            px.len() > 250,
-            "crown block not found at stroke {s}: {} px",
-            px.len()
-        );
+        assert!(px.len() > 250, "crown block not found at stroke {s}: {} px", px.len());
         let (cx, cy) = centroid(&px);
         // Heave 0: the crown block's centre is at CROWN_BASE_Z + s + h/2 in the lab frame.
         let expect_row = pinhole_row(&cam, CROWN_BASE_Z + s + 0.5 * CROWN_HEIGHT, depth);
@@ -179,10 +173,7 @@ fn picture_follows_time_and_heave_and_is_deterministic() {
         .zip(img_b.pixels.chunks_exact(4))
         .filter(|(p, q)| p.iter().zip(q.iter()).any(|(x, y)| x.abs_diff(*y) > 8))
         .count();
-    assert!(
-        differing > (W * H / 50) as usize,
-        "only {differing} pixels changed"
-    );
+    assert!(differing > (W * H / 50) as usize, "only {differing} pixels changed");
     // The crown block moves with the platform: up by heave + Δstroke = 0.15 − 0.08 m.
     let ya = centroid(&find(&img_a, is_crown_yellow)).1;
     let yb = centroid(&find(&img_b, is_crown_yellow)).1;
@@ -273,33 +264,11 @@ fn seal_tint_shows_the_friction_state() {
         rack_n: 0.0,
         ..RigView::default()
     };
-    let stuck = render(
-        &mut r,
-        &RigView {
-            stuck: true,
-            ..base
-        },
-        &cam,
-    );
-    let sliding = render(
-        &mut r,
-        &RigView {
-            stuck: false,
-            ..base
-        },
-        &cam,
-    );
-    let (red_stuck, green_stuck) = (
-        find(&stuck, is_seal_red).len(),
-        find(&stuck, is_seal_green).len(),
-    );
-    let (red_slide, green_slide) = (
-        find(&sliding, is_seal_red).len(),
-        find(&sliding, is_seal_green).len(),
-    );
-    eprintln!(
-        "stuck: {red_stuck} red / {green_stuck} green px; sliding: {red_slide} red / {green_slide} green px"
-    );
+    let stuck = render(&mut r, &RigView { stuck: true, ..base }, &cam);
+    let sliding = render(&mut r, &RigView { stuck: false, ..base }, &cam);
+    let (red_stuck, green_stuck) = (find(&stuck, is_seal_red).len(), find(&stuck, is_seal_green).len());
+    let (red_slide, green_slide) = (find(&sliding, is_seal_red).len(), find(&sliding, is_seal_green).len());
+    eprintln!("stuck: {red_stuck} red / {green_stuck} green px; sliding: {red_slide} red / {green_slide} green px");
     assert!(
         red_stuck > 40 && red_stuck > 10 * red_slide.max(1),
         "stuck: {red_stuck} red px, sliding: {red_slide}"
@@ -330,10 +299,7 @@ fn non_finite_input_renders_without_panic() {
     }
     // Zero and absurd sizes are errors, not panics.
     assert!(r.render_rgba(&RigView::default(), &cam, 0, 10).is_err());
-    assert!(
-        r.render_rgba(&RigView::default(), &cam, 1 << 20, 10)
-            .is_err()
-    );
+    assert!(r.render_rgba(&RigView::default(), &cam, 1 << 20, 10).is_err());
 }
 
 /// Frame time at 1280×720 with readback: `cargo test --test render_pixels -- --ignored --nocapture`.
@@ -343,10 +309,13 @@ fn bench_1280x720_with_readback() {
     if renderer().is_none() {
         return;
     }
-    let r = crowntwin::render::bench(60, 1280, 720).unwrap_or_else(|e| panic!("bench failed: {e}"));
-    eprintln!(
-        "render bench: {:.2} ms/frame at {}x{} with readback, {} samples, {} ({} frames)",
-        r.ms_per_frame, r.width, r.height, r.sample_count, r.adapter, r.frames
-    );
-    assert!(r.ms_per_frame.is_finite() && r.ms_per_frame > 0.0);
+    for samples in [4, 1] {
+        let r = crowntwin::render::bench_with_samples(60, 1280, 720, samples)
+            .unwrap_or_else(|e| panic!("bench failed: {e}"));
+        eprintln!(
+            "render bench: {:.2} ms/frame at {}x{} with readback, {} samples, {} ({} frames)",
+            r.ms_per_frame, r.width, r.height, r.sample_count, r.adapter, r.frames
+        );
+        assert!(r.ms_per_frame.is_finite() && r.ms_per_frame > 0.0);
+    }
 }

@@ -19,16 +19,11 @@ fn every_wgsl_shader_parses_and_validates() {
     );
     let mut failures = Vec::new();
     for path in &entries {
-        let src =
-            std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let src = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let module = match naga::front::wgsl::parse_str(&src) {
             Ok(m) => m,
             Err(e) => {
-                failures.push(format!(
-                    "{}: parse error:\n{}",
-                    path.display(),
-                    e.emit_to_string(&src)
-                ));
+                failures.push(format!("{}: parse error:\n{}", path.display(), e.emit_to_string(&src)));
                 continue;
             }
         };
@@ -54,10 +49,7 @@ fn every_wgsl_shader_parses_and_validates() {
                 .iter()
                 .any(|ep| ep.stage == stage && ep.name == name)
             {
-                failures.push(format!(
-                    "{}: no {stage:?} entry point `{name}`",
-                    path.display()
-                ));
+                failures.push(format!("{}: no {stage:?} entry point `{name}`", path.display()));
             }
         }
     }

@@ -93,8 +93,8 @@ impl OrbitCamera {
         if self.yaw_rad > std::f32::consts::PI {
             self.yaw_rad -= std::f32::consts::TAU;
         }
-        self.pitch_rad = (self.pitch_rad + delta_px.y * Self::ORBIT_RAD_PER_PX)
-            .clamp(-Self::MAX_PITCH, Self::MAX_PITCH);
+        self.pitch_rad =
+            (self.pitch_rad + delta_px.y * Self::ORBIT_RAD_PER_PX).clamp(-Self::MAX_PITCH, Self::MAX_PITCH);
     }
 
     /// Pan by a mouse drag of `(dx, dy)` pixels in a viewport `viewport_height_px` tall: the point
@@ -172,13 +172,9 @@ mod tests {
         // The target projects to the image centre; +x goes right, +z goes up (smaller row).
         let c = cam.project(cam.target, 200, 100).unwrap_or(Vec2::NAN);
         assert!((c - Vec2::new(100.0, 50.0)).length() < 1e-3);
-        let r = cam
-            .project(cam.target + Vec3::X, 200, 100)
-            .unwrap_or(Vec2::NAN);
+        let r = cam.project(cam.target + Vec3::X, 200, 100).unwrap_or(Vec2::NAN);
         assert!(r.x > c.x && (r.y - c.y).abs() < 1e-3);
-        let u = cam
-            .project(cam.target + Vec3::Z, 200, 100)
-            .unwrap_or(Vec2::NAN);
+        let u = cam.project(cam.target + Vec3::Z, 200, 100).unwrap_or(Vec2::NAN);
         assert!(u.y < c.y);
         // Pinhole: 1 m at 5 m distance spans (h/2)/tan(fov/2)/5 pixels.
         let expect = 50.0 / (0.5 * cam.fov_y_rad).tan() / 5.0;

@@ -37,11 +37,7 @@ impl RgbaImage {
         let mut enc = png::Encoder::new(&mut out, self.width, self.height);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
-        let rgb: Vec<u8> = self
-            .pixels
-            .chunks_exact(4)
-            .flat_map(|p| [p[0], p[1], p[2]])
-            .collect();
+        let rgb: Vec<u8> = self.pixels.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
         let mut writer = enc.write_header()?;
         writer.write_image_data(&rgb)?;
         writer.finish()?;
@@ -87,21 +83,17 @@ impl OffscreenRenderer {
 
     /// As [`Self::new`] with at most `sample_count` samples per pixel (1 = no MSAA).
     pub fn with_sample_count(sample_count: u32) -> Result<Self, RenderError> {
-        let instance =
-            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
         let backend_env = std::env::var("WGPU_BACKEND").ok();
-        let adapter = pollster::block_on(pick_adapter(&instance)).map_err(|reason| {
-            RenderError::NoAdapter {
-                backend_env: backend_env.clone(),
-                reason,
-            }
+        let adapter = pollster::block_on(pick_adapter(&instance)).map_err(|reason| RenderError::NoAdapter {
+            backend_env: backend_env.clone(),
+            reason,
         })?;
         let info = adapter.get_info();
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("crowntwin offscreen"),
             required_features: wgpu::Features::empty(),
-            required_limits:
-                wgpu::Limits::downlevel_webgl2_defaults().using_resolution(adapter.limits()),
+            required_limits: wgpu::Limits::downlevel_webgl2_defaults().using_resolution(adapter.limits()),
             ..Default::default()
         }))
         .map_err(|e| RenderError::NoDevice {
@@ -111,9 +103,7 @@ impl OffscreenRenderer {
         let errors = Arc::new(Mutex::new(Vec::new()));
         let sink = errors.clone();
         device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
-            sink.lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .push(e.to_string());
+            sink.lock().unwrap_or_else(|p| p.into_inner()).push(e.to_string());
         }));
         let samples = RigRenderer::pick_sample_count(&adapter, OFFSCREEN_FORMAT, sample_count);
         let renderer = RigRenderer::new(&device, OFFSCREEN_FORMAT, samples);
@@ -198,8 +188,8 @@ impl OffscreenRenderer {
         });
         let view = texture.create_view(&Default::default());
         // Rows of a texture-to-buffer copy must be padded to 256 bytes.
-        let padded_bytes_per_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
-            * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let padded_bytes_per_row =
+            (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
         let readback = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("crowntwin readback"),
             size: padded_bytes_per_row as u64 * height as u64,
@@ -232,11 +222,9 @@ impl OffscreenRenderer {
         // The same path the window uses: prepare + encode into a texture view.
         self.renderer
             .prepare(&self.device, &self.queue, view, camera, width, height);
-        let mut encoder = self
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("crowntwin offscreen"),
-            });
+        let mut encoder = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("crowntwin offscreen"),
+        });
         self.renderer.encode(&self.device, &mut encoder, &t.view);
         encoder.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo {
@@ -278,20 +266,13 @@ impl OffscreenRenderer {
                 .readback
                 .get_mapped_range(..)
                 .map_err(|e| RenderError::Readback(e.to_string()))?;
-            for row in data
-                .chunks_exact(t.padded_bytes_per_row as usize)
-                .take(height as usize)
-            {
+            for row in data.chunks_exact(t.padded_bytes_per_row as usize).take(height as usize) {
                 pixels.extend_from_slice(&row[..(width * 4) as usize]);
             }
         }
         t.readback.unmap();
         self.take_errors()?;
-        Ok(RgbaImage {
-            width,
-            height,
-            pixels,
-        })
+        Ok(RgbaImage { width, height, pixels })
     }
 
     /// Renders one frame and encodes it as PNG.
@@ -316,9 +297,7 @@ async fn pick_adapter(instance: &wgpu::Instance) -> Result<wgpu::Adapter, String
                 return Ok(a);
             }
         }
-        return Err(format!(
-            "no adapter name contains WGPU_ADAPTER_NAME={name:?}"
-        ));
+        return Err(format!("no adapter name contains WGPU_ADAPTER_NAME={name:?}"));
     }
     instance
         .request_adapter(&wgpu::RequestAdapterOptions {
@@ -333,12 +312,7 @@ async fn pick_adapter(instance: &wgpu::Instance) -> Result<wgpu::Adapter, String
 
 /// One-shot: creates an [`OffscreenRenderer`], renders one frame, returns the PNG bytes. For
 /// more than one frame keep an [`OffscreenRenderer`].
-pub fn render_png(
-    view: &RigView,
-    camera: &OrbitCamera,
-    width: u32,
-    height: u32,
-) -> Result<Vec<u8>, RenderError> {
+pub fn render_png(view: &RigView, camera: &OrbitCamera, width: u32, height: u32) -> Result<Vec<u8>, RenderError> {
     OffscreenRenderer::new()?.render_png(view, camera, width, height)
 }
 
@@ -359,10 +333,16 @@ pub struct BenchResult {
     pub sample_count: u32,
 }
 
-/// Renders `frames` frames of a heaving rig at `width × height` with readback and returns the
-/// mean frame time (three untimed warm-up frames first).
+/// Renders `frames` frames of a heaving rig at `width × height` with readback, with the
+/// default [`OffscreenRenderer::new`] settings (4× MSAA where supported), and returns the mean
+/// frame time (three untimed warm-up frames first).
 pub fn bench(frames: u32, width: u32, height: u32) -> Result<BenchResult, RenderError> {
-    let mut r = OffscreenRenderer::new()?;
+    bench_with_samples(frames, width, height, 4)
+}
+
+/// As [`bench()`] with at most `sample_count` samples per pixel (1 = no MSAA).
+pub fn bench_with_samples(frames: u32, width: u32, height: u32, sample_count: u32) -> Result<BenchResult, RenderError> {
+    let mut r = OffscreenRenderer::with_sample_count(sample_count)?;
     let cam = OrbitCamera::default();
     let frame = |i: u32| {
         let t = i as f64 * 0.02;

@@ -39,10 +39,7 @@ pub struct Overlay {
 impl Overlay {
     /// A rectangle with one colour per corner (top-left, top-right, bottom-right, bottom-left).
     pub fn rect4(&mut self, x: f32, y: f32, w: f32, h: f32, c: [[f32; 4]; 4]) {
-        let v = |px: f32, py: f32, color: [f32; 4]| OverlayVertex {
-            pos: [px, py],
-            color,
-        };
+        let v = |px: f32, py: f32, color: [f32; 4]| OverlayVertex { pos: [px, py], color };
         let (tl, tr, br, bl) = (
             v(x, y, c[0]),
             v(x + w, y, c[1]),
@@ -73,11 +70,7 @@ impl Overlay {
     /// A horizontal bar: frame, filled fraction `frac` (clamped to 0..1).
     pub fn bar(&mut self, x: f32, y: f32, w: f32, h: f32, frac: f32, color: [f32; 4]) {
         self.rect(x, y, w, h, rgba(0x0d1014, 0.85));
-        let f = if frac.is_finite() {
-            frac.clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
+        let f = if frac.is_finite() { frac.clamp(0.0, 1.0) } else { 0.0 };
         self.rect(x + 1.0, y + 1.0, (w - 2.0) * f, h - 2.0, color);
     }
 }
@@ -136,10 +129,7 @@ impl Layout {
 
     /// `(x, y, w, h)` of the panel.
     fn panel(&self) -> (f32, f32, f32, f32) {
-        let w = self.pad * 3.0
-            + 9.0 * self.sc
-            + self.text_cols * font::ADVANCE as f32 * self.sc
-            + self.bar_w;
+        let w = self.pad * 3.0 + 9.0 * self.sc + self.text_cols * font::ADVANCE as f32 * self.sc + self.bar_w;
         let h = self.pad * 2.0 + self.rows as f32 * self.line - 3.0 * self.sc;
         (self.pad, self.pad, w, h)
     }
@@ -168,11 +158,7 @@ fn rows(view: &RigView, compact: bool) -> Vec<Row> {
         None,
         Some((p_frac(view.p_fluid_pa), rgba(0xe69138, 1.0))),
     );
-    let hook = (
-        format!("HOOK {}", kn(view.hook_n)),
-        Some(palette::HOOK),
-        None,
-    );
+    let hook = (format!("HOOK {}", kn(view.hook_n)), Some(palette::HOOK), None);
     let seal = (format!("SEAL {}", seal.0), Some(seal.1), None);
     if compact {
         return vec![time, stroke, p_oil, hook, seal];
@@ -197,22 +183,10 @@ fn rows(view: &RigView, compact: bool) -> Vec<Row> {
             Some((p_frac(view.p_air_pa), rgba(0x6fa8dc, 1.0))),
         ),
         p_oil,
-        (
-            format!("LIFT {}", kn(view.lift_n)),
-            Some(palette::LIFT),
-            None,
-        ),
-        (
-            format!("FRIC {}", kn(view.friction_n)),
-            Some(palette::FRICTION),
-            None,
-        ),
+        (format!("LIFT {}", kn(view.lift_n)), Some(palette::LIFT), None),
+        (format!("FRIC {}", kn(view.friction_n)), Some(palette::FRICTION), None),
         seal,
-        (
-            format!("RACK {}", kn(view.rack_n)),
-            Some(palette::RACK),
-            None,
-        ),
+        (format!("RACK {}", kn(view.rack_n)), Some(palette::RACK), None),
         hook,
     ]
 }
@@ -248,13 +222,7 @@ pub fn build_hud(view: &RigView, width: u32, height: u32) -> Vec<OverlayVertex> 
     let lw = font::text_width(&legend) as f32 * sc;
     let ly = height as f32 - pad - 7.0 * sc;
     if lw + 2.0 * pad <= width as f32 {
-        o.rect(
-            0.0,
-            ly - pad,
-            lw + 2.0 * pad,
-            7.0 * sc + 2.0 * pad,
-            rgba(0x0d1014, 0.5),
-        );
+        o.rect(0.0, ly - pad, lw + 2.0 * pad, 7.0 * sc + 2.0 * pad, rgba(0x0d1014, 0.5));
         o.text(pad, ly, sc, &legend, dim);
     }
     o.vertices

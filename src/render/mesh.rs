@@ -77,12 +77,7 @@ impl MeshSet {
                 MeshKind::Cone => m.cone(),
                 MeshKind::Sphere => m.sphere(),
                 MeshKind::Plane => m.quad(
-                    [
-                        [-0.5, -0.5, 0.0],
-                        [0.5, -0.5, 0.0],
-                        [0.5, 0.5, 0.0],
-                        [-0.5, 0.5, 0.0],
-                    ],
+                    [[-0.5, -0.5, 0.0], [0.5, -0.5, 0.0], [0.5, 0.5, 0.0], [-0.5, 0.5, 0.0]],
                     [0.0, 0.0, 1.0],
                 ),
             }
@@ -104,37 +99,18 @@ impl MeshSet {
     /// A quad from four corners in counter-clockwise order seen from the side `normal` points to.
     fn quad(&mut self, c: [[f32; 3]; 4], normal: [f32; 3]) {
         let i: Vec<u32> = c.iter().map(|p| self.push(*p, normal)).collect();
-        self.indices
-            .extend_from_slice(&[i[0], i[1], i[2], i[0], i[2], i[3]]);
+        self.indices.extend_from_slice(&[i[0], i[1], i[2], i[0], i[2], i[3]]);
     }
 
     fn cube(&mut self) {
         let h = 0.5;
         // +x, −x, +y, −y, +z, −z faces; corners counter-clockwise seen from outside.
-        self.quad(
-            [[h, -h, -h], [h, h, -h], [h, h, h], [h, -h, h]],
-            [1.0, 0.0, 0.0],
-        );
-        self.quad(
-            [[-h, h, -h], [-h, -h, -h], [-h, -h, h], [-h, h, h]],
-            [-1.0, 0.0, 0.0],
-        );
-        self.quad(
-            [[h, h, -h], [-h, h, -h], [-h, h, h], [h, h, h]],
-            [0.0, 1.0, 0.0],
-        );
-        self.quad(
-            [[-h, -h, -h], [h, -h, -h], [h, -h, h], [-h, -h, h]],
-            [0.0, -1.0, 0.0],
-        );
-        self.quad(
-            [[-h, -h, h], [h, -h, h], [h, h, h], [-h, h, h]],
-            [0.0, 0.0, 1.0],
-        );
-        self.quad(
-            [[-h, h, -h], [h, h, -h], [h, -h, -h], [-h, -h, -h]],
-            [0.0, 0.0, -1.0],
-        );
+        self.quad([[h, -h, -h], [h, h, -h], [h, h, h], [h, -h, h]], [1.0, 0.0, 0.0]);
+        self.quad([[-h, h, -h], [-h, -h, -h], [-h, -h, h], [-h, h, h]], [-1.0, 0.0, 0.0]);
+        self.quad([[h, h, -h], [-h, h, -h], [-h, h, h], [h, h, h]], [0.0, 1.0, 0.0]);
+        self.quad([[-h, -h, -h], [h, -h, -h], [h, -h, h], [-h, -h, h]], [0.0, -1.0, 0.0]);
+        self.quad([[-h, -h, h], [h, -h, h], [h, h, h], [-h, h, h]], [0.0, 0.0, 1.0]);
+        self.quad([[-h, h, -h], [h, h, -h], [h, -h, -h], [-h, -h, -h]], [0.0, 0.0, -1.0]);
     }
 
     fn ring(i: u32) -> (f32, f32) {
@@ -251,14 +227,8 @@ mod tests {
             let r = m.range(kind);
             assert!(!r.is_empty(), "{kind:?} is empty");
             for t in m.indices[r.start as usize..r.end as usize].chunks(3) {
-                let p: Vec<Vec3> = t
-                    .iter()
-                    .map(|&i| Vec3::from(m.vertices[i as usize].pos))
-                    .collect();
-                let n: Vec3 = t
-                    .iter()
-                    .map(|&i| Vec3::from(m.vertices[i as usize].normal))
-                    .sum();
+                let p: Vec<Vec3> = t.iter().map(|&i| Vec3::from(m.vertices[i as usize].pos)).collect();
+                let n: Vec3 = t.iter().map(|&i| Vec3::from(m.vertices[i as usize].normal)).sum();
                 let face = (p[1] - p[0]).cross(p[2] - p[0]);
                 if face.length() > 1e-9 {
                     assert!(face.dot(n) > 0.0, "{kind:?} triangle {t:?} faces inwards");
@@ -284,9 +254,7 @@ mod tests {
         let (lo, hi) = extent(MeshKind::Cube);
         assert!((lo + Vec3::splat(0.5)).length() < 1e-6 && (hi - Vec3::splat(0.5)).length() < 1e-6);
         let (lo, hi) = extent(MeshKind::Cylinder);
-        assert!(
-            (lo - Vec3::new(-1.0, -1.0, 0.0)).length() < 1e-5 && (hi - Vec3::ONE).length() < 1e-5
-        );
+        assert!((lo - Vec3::new(-1.0, -1.0, 0.0)).length() < 1e-5 && (hi - Vec3::ONE).length() < 1e-5);
         let (lo, hi) = extent(MeshKind::Sphere);
         assert!((lo + Vec3::ONE).length() < 1e-5 && (hi - Vec3::ONE).length() < 1e-5);
     }

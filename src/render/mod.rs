@@ -61,7 +61,7 @@ pub mod renderer;
 pub mod rig;
 
 pub use camera::OrbitCamera;
-pub use headless::{BenchResult, OffscreenRenderer, RgbaImage, bench, render_png};
+pub use headless::{BenchResult, OffscreenRenderer, RgbaImage, bench, bench_with_samples, render_png};
 pub use renderer::{DEPTH_FORMAT, RenderOptions, RigRenderer};
 
 /// Everything the renderer needs to know about the rig for one frame: plain data, SI units.

@@ -142,12 +142,7 @@ pub struct RigRenderer {
     prepared_size: (u32, u32),
 }
 
-fn create_buffer(
-    device: &wgpu::Device,
-    label: &str,
-    size: u64,
-    usage: wgpu::BufferUsages,
-) -> wgpu::Buffer {
+fn create_buffer(device: &wgpu::Device, label: &str, size: u64, usage: wgpu::BufferUsages) -> wgpu::Buffer {
     device.create_buffer(&wgpu::BufferDescriptor {
         label: Some(label),
         size,
@@ -176,11 +171,7 @@ fn make_overlay_pipeline(
         layout: Some(layout),
         vertex: wgpu::VertexState {
             module: shader,
-            entry_point: Some(if background {
-                "vs_background"
-            } else {
-                "vs_main"
-            }),
+            entry_point: Some(if background { "vs_background" } else { "vs_main" }),
             compilation_options: Default::default(),
             buffers: &[Some(wgpu::VertexBufferLayout {
                 array_stride: std::mem::size_of::<OverlayVertex>() as u64,
@@ -223,12 +214,7 @@ fn make_overlay_pipeline(
     })
 }
 
-fn create_init(
-    device: &wgpu::Device,
-    label: &str,
-    data: &[u8],
-    usage: wgpu::BufferUsages,
-) -> wgpu::Buffer {
+fn create_init(device: &wgpu::Device, label: &str, data: &[u8], usage: wgpu::BufferUsages) -> wgpu::Buffer {
     use wgpu::util::DeviceExt;
     device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
         label: Some(label),
@@ -341,10 +327,8 @@ impl RigRenderer {
             multiview_mask: None,
             cache: None,
         });
-        let overlay_pipeline =
-            make_overlay_pipeline(device, &layout, &overlay_shader, format, multisample, false);
-        let background_pipeline =
-            make_overlay_pipeline(device, &layout, &overlay_shader, format, multisample, true);
+        let overlay_pipeline = make_overlay_pipeline(device, &layout, &overlay_shader, format, multisample, false);
+        let background_pipeline = make_overlay_pipeline(device, &layout, &overlay_shader, format, multisample, true);
 
         let meshes = MeshSet::build();
         let mesh_vertices = create_init(
@@ -399,11 +383,7 @@ impl RigRenderer {
 
     /// The largest of `desired`, 4 or 1 samples per pixel that the adapter supports for both
     /// `format` and [`DEPTH_FORMAT`].
-    pub fn pick_sample_count(
-        adapter: &wgpu::Adapter,
-        format: wgpu::TextureFormat,
-        desired: u32,
-    ) -> u32 {
+    pub fn pick_sample_count(adapter: &wgpu::Adapter, format: wgpu::TextureFormat, desired: u32) -> u32 {
         let ok = |n: u32| {
             adapter
                 .get_texture_format_features(format)
@@ -511,8 +491,7 @@ impl RigRenderer {
         if self.format.is_srgb() {
             // The overlay shader passes colours through; the hardware encodes to sRGB.
             for v in &mut overlay {
-                let lin =
-                    rig::palette::srgb_to_linear(Vec3::new(v.color[0], v.color[1], v.color[2]));
+                let lin = rig::palette::srgb_to_linear(Vec3::new(v.color[0], v.color[1], v.color[2]));
                 v.color = [lin.x, lin.y, lin.z, v.color[3]];
             }
         }
@@ -522,9 +501,7 @@ impl RigRenderer {
 
         let light = Vec3::new(-0.45, -0.75, 0.9).normalize();
         let globals = Globals {
-            view_proj: camera
-                .view_proj(width as f32 / height as f32)
-                .to_cols_array_2d(),
+            view_proj: camera.view_proj(width as f32 / height as f32).to_cols_array_2d(),
             eye: camera.eye().extend(1.0).into(),
             light_dir: light.extend(0.0).into(),
             light_color: [1.55, 1.5, 1.42, 0.0],
@@ -590,12 +567,7 @@ impl RigRenderer {
     /// clears and draws into `target` (a single-sampled view of the format given to
     /// [`Self::new`], of the size given to `prepare`). Creates the depth (and MSAA) attachments
     /// when the size changes.
-    pub fn encode(
-        &mut self,
-        device: &wgpu::Device,
-        encoder: &mut wgpu::CommandEncoder,
-        target: &wgpu::TextureView,
-    ) {
+    pub fn encode(&mut self, device: &wgpu::Device, encoder: &mut wgpu::CommandEncoder, target: &wgpu::TextureView) {
         let (width, height) = self.prepared_size;
         self.ensure_attachments(device, width, height);
         let Some(att) = &self.attachments else {

@@ -131,11 +131,7 @@ pub mod palette {
     /// sRGB 0xRRGGBB → linear RGB.
     pub fn srgb(hex: u32) -> Vec3 {
         let c = |v: u32| v as f32 / 255.0;
-        srgb_to_linear(Vec3::new(
-            c((hex >> 16) & 0xff),
-            c((hex >> 8) & 0xff),
-            c(hex & 0xff),
-        ))
+        srgb_to_linear(Vec3::new(c((hex >> 16) & 0xff), c((hex >> 8) & 0xff), c(hex & 0xff)))
     }
 
     /// sRGB-encoded 0..1 components → linear.
@@ -192,10 +188,7 @@ pub mod palette {
 pub fn hub_radii(theta: f64) -> (f64, f64) {
     let t = theta;
     let r1 = 0.0003 * t * t - 0.0137 * t + 0.3143;
-    let r2 = -0.0003 * t.powi(5) + 0.0036 * t.powi(4) - 0.017 * t.powi(3)
-        + 0.0362 * t * t
-        + 0.0131 * t
-        + 0.0673;
+    let r2 = -0.0003 * t.powi(5) + 0.0036 * t.powi(4) - 0.017 * t.powi(3) + 0.0362 * t * t + 0.0131 * t + 0.0673;
     (r1, r2)
 }
 
@@ -250,11 +243,7 @@ pub fn crown_block_centre(view: &RigView) -> Vec3 {
 
 /// Bottom of the hook load cell (where the drill string starts), platform frame.
 pub fn hook_point_local(stroke_m: f32) -> Vec3 {
-    Vec3::new(
-        0.0,
-        0.0,
-        CROWN_BASE_Z + stroke_m - TB_HANG - TB_HEIGHT - 0.22,
-    )
+    Vec3::new(0.0, 0.0, CROWN_BASE_Z + stroke_m - TB_HANG - TB_HEIGHT - 0.22)
 }
 
 /// Drill string anchor on the lab floor.
@@ -285,14 +274,7 @@ impl Builder {
         self.add_linear(mesh, local, palette::srgb(hex), material, role);
     }
 
-    fn add_linear(
-        &mut self,
-        mesh: MeshKind,
-        local: Mat4,
-        color: Vec3,
-        material: Material,
-        role: Role,
-    ) {
+    fn add_linear(&mut self, mesh: MeshKind, local: Mat4, color: Vec3, material: Material, role: Role) {
         self.parts.push(Part {
             mesh,
             model: self.frame * local,
@@ -334,11 +316,7 @@ impl Builder {
     #[allow(clippy::too_many_arguments)]
     fn disc(&mut self, c: Vec3, axis: Vec3, r: f32, t: f32, angle: f32, hex: u32, role: Role) {
         let q = rot_z_to(axis) * Quat::from_rotation_z(angle);
-        let m = Mat4::from_scale_rotation_translation(
-            Vec3::new(r, r, t),
-            q,
-            c - 0.5 * t * axis.normalize_or(Vec3::Z),
-        );
+        let m = Mat4::from_scale_rotation_translation(Vec3::new(r, r, t), q, c - 0.5 * t * axis.normalize_or(Vec3::Z));
         self.add(MeshKind::Cylinder, m, hex, lit(0.3), role);
     }
 
@@ -365,18 +343,10 @@ impl Builder {
             emissive: 0.35,
         };
         if shaft > 0.0 {
-            let m = Mat4::from_scale_rotation_translation(
-                Vec3::new(0.022, 0.022, shaft),
-                rot_z_to(dir),
-                tail,
-            );
+            let m = Mat4::from_scale_rotation_translation(Vec3::new(0.022, 0.022, shaft), rot_z_to(dir), tail);
             self.add(MeshKind::Cylinder, m, hex, mat, role);
         }
-        let m = Mat4::from_scale_rotation_translation(
-            Vec3::new(0.06, 0.06, head),
-            rot_z_to(dir),
-            tail + shaft * dir,
-        );
+        let m = Mat4::from_scale_rotation_translation(Vec3::new(0.06, 0.06, head), rot_z_to(dir), tail + shaft * dir);
         self.add(MeshKind::Cone, m, hex, mat, role);
     }
 }
@@ -393,11 +363,7 @@ pub fn build_scene(view: &RigView) -> Vec<Part> {
     // ---- Lab frame: floor, base plate, legs, string anchor --------------------------------
     b.add(
         MeshKind::Plane,
-        Mat4::from_scale_rotation_translation(
-            Vec3::new(40.0, 40.0, 1.0),
-            Quat::IDENTITY,
-            Vec3::new(0.0, 0.0, FLOOR_Z),
-        ),
+        Mat4::from_scale_rotation_translation(Vec3::new(40.0, 40.0, 1.0), Quat::IDENTITY, Vec3::new(0.0, 0.0, FLOOR_Z)),
         palette::FLOOR,
         Material::FloorGrid,
         Role::Floor,
@@ -598,13 +564,7 @@ pub fn build_scene(view: &RigView) -> Vec<Part> {
         for (y, r) in [(large_y - 0.028, r1), (small_y - 0.028, r2)] {
             let rot = Quat::from_rotation_y(angle);
             let c = Vec3::new(hx, y, HUB_Z) + rot * Vec3::new(0.5 * r, 0.0, 0.0);
-            b.cuboid(
-                c,
-                Vec3::new(0.9 * r, 0.01, 0.03),
-                rot,
-                palette::BLACK,
-                Role::Equalizer,
-            );
+            b.cuboid(c, Vec3::new(0.9 * r, 0.01, 0.03), rot, palette::BLACK, Role::Equalizer);
         }
         // Chain from the large hub's inner tangent to the crown block.
         let cx = hx - sx * r1;
@@ -716,17 +676,10 @@ pub fn build_scene(view: &RigView) -> Vec<Part> {
         let a = pa + k as f32 * std::f32::consts::TAU / 10.0;
         let rot = Quat::from_rotation_y(-a);
         let c = Vec3::new(px, 0.0, PINION_Z) + rot * Vec3::new(PINION_R + 0.006, 0.0, 0.0);
-        b.cuboid(
-            c,
-            Vec3::new(0.014, 0.038, 0.014),
-            rot,
-            palette::STEEL,
-            Role::Drive,
-        );
+        b.cuboid(c, Vec3::new(0.014, 0.038, 0.014), rot, palette::STEEL, Role::Drive);
     }
     b.cuboid(
-        Vec3::new(px, -0.03, PINION_Z)
-            + Quat::from_rotation_y(-pa) * Vec3::new(0.5 * PINION_R, 0.0, 0.0),
+        Vec3::new(px, -0.03, PINION_Z) + Quat::from_rotation_y(-pa) * Vec3::new(0.5 * PINION_R, 0.0, 0.0),
         Vec3::new(0.8 * PINION_R, 0.01, 0.012),
         Quat::from_rotation_y(-pa),
         palette::BLACK,
@@ -763,12 +716,7 @@ pub fn build_scene(view: &RigView) -> Vec<Part> {
 
     // Travelling block on four wire falls, hook and WT002 load cell.
     let tb_top = crown_bottom - TB_HANG;
-    for (wx, wy) in [
-        (-0.07f32, -0.05f32),
-        (0.07, -0.05),
-        (-0.07, 0.05),
-        (0.07, 0.05),
-    ] {
+    for (wx, wy) in [(-0.07f32, -0.05f32), (0.07, -0.05), (-0.07, 0.05), (0.07, 0.05)] {
         b.rod(
             Vec3::new(wx, wy, tb_top),
             Vec3::new(wx, wy, crown_bottom),
@@ -1060,9 +1008,7 @@ mod tests {
         let (r1, r2) = hub_radii(1.65);
         assert!((r1 - 0.29251).abs() < 1e-4, "{r1}");
         assert!((r2 - 0.13412).abs() < 1e-4, "{r2}");
-        let k = |s: f64| {
-            -0.4380 * s.powi(4) + 1.4809 * s.powi(3) - 2.0204 * s * s + 1.3912 * s + 0.1385
-        };
+        let k = |s: f64| -0.4380 * s.powi(4) + 1.4809 * s.powi(3) - 2.0204 * s * s + 1.3912 * s + 0.1385;
         // dx_eq/ds = k(s) (eq. 3.14 is the integral of eq. 3.16).
         let s = 0.5;
         let h = 1e-4;
