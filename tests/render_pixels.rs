@@ -319,3 +319,78 @@ fn bench_1280x720_with_readback() {
         assert!(r.ms_per_frame.is_finite() && r.ms_per_frame > 0.0);
     }
 }
+
+/// Writes preview PNGs (three-quarter view, side view, close-up of the top, platform extremes) to
+/// `$CROWNTWIN_PREVIEW_DIR` (default: a `crowntwin-preview` folder in the temp dir), to look at:
+/// `cargo test --test render_pixels preview -- --ignored --nocapture`.
+#[test]
+#[ignore = "writes files; run explicitly"]
+fn write_preview_pngs() {
+    let Some(mut r) = renderer() else { return };
+    let out = std::env::var_os("CROWNTWIN_PREVIEW_DIR")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| std::env::temp_dir().join("crowntwin-preview"));
+    std::fs::create_dir_all(&out).unwrap_or_else(|e| panic!("{}: {e}", out.display()));
+    let view = RigView {
+        heave_m: 0.12,
+        roll_rad: 0.02,
+        pitch_rad: -0.015,
+        stroke_m: 0.62,
+        lift_n: 4200.0,
+        friction_n: 350.0,
+        rack_n: 560.0,
+        hook_n: 2600.0,
+        time_s: 12.5,
+        ..RigView::default()
+    };
+    let top = OrbitCamera {
+        yaw_rad: 0.5,
+        pitch_rad: 0.5,
+        distance_m: 4.0,
+        target: Vec3::new(0.0, 0.0, 3.6),
+        ..OrbitCamera::default()
+    };
+    let platform = OrbitCamera {
+        target: Vec3::new(0.0, 0.0, 0.1),
+        distance_m: 5.5,
+        pitch_rad: 0.12,
+        ..OrbitCamera::default()
+    };
+    let shots = [
+        ("rig_default", view, OrbitCamera::default()),
+        (
+            "rig_side_stuck",
+            RigView { stuck: true, ..view },
+            OrbitCamera::side_view(Vec3::new(0.0, 0.0, 1.6), 10.5),
+        ),
+        ("rig_top", view, top),
+        (
+            "rig_platform_low",
+            RigView {
+                heave_m: -0.26,
+                roll_rad: 0.08,
+                pitch_rad: -0.06,
+                ..view
+            },
+            platform,
+        ),
+        (
+            "rig_platform_high",
+            RigView {
+                heave_m: 0.26,
+                roll_rad: -0.08,
+                pitch_rad: 0.06,
+                ..view
+            },
+            platform,
+        ),
+    ];
+    for (name, v, cam) in shots {
+        let png = r
+            .render_png(&v, &cam, 1280, 720)
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        let path = out.join(format!("{name}.png"));
+        std::fs::write(&path, png).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        eprintln!("wrote {}", path.display());
+    }
+}
