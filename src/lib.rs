@@ -9,4 +9,9 @@
 //! - [`headless`]: scenario → simulation → CSV/MCAP/JSON/plots.
 //! - [`render`]: wgpu 3D view of the rig, drawn into any texture view (window or off-screen).
 
+pub mod data;
+pub mod headless;
+pub mod plots;
 pub mod render;
+pub mod scene;
+pub mod sim;
