@@ -265,10 +265,11 @@ fn cmd_diagnose(logs: &[PathBuf], effects: &str, json: bool, out: Option<&Path>)
         say!("round {}: model [{}], held-out cost {:.3}", i + 1, names(&r.effects), r.heldout_cost);
         for c in &r.candidates {
             say!(
-                "  {:<22} cost {:>8.3}  gain {:>6.1} %  t {:>6.1}  {}  {}",
+                "  {:<22} cost {:>8.3}  gain {:>6.1} %  per channel {:>6.1} %  t {:>6.1}  {}  {}",
                 c.effect.as_str(),
                 c.heldout_cost,
                 100.0 * c.gain,
+                100.0 * c.channel_gain,
                 c.t_stat,
                 if c.significant { "real" } else { "-" },
                 fmt_rms(&c.heldout_rms)

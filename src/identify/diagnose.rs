@@ -9,12 +9,15 @@
 //! is a Diebold–Mariano comparison on blocks: the held-out period is cut into 5 s blocks
 //! (longer than the residuals' correlation time at these waves' 8–12 s periods half-cycles),
 //! and for each block d_b = mean(e_base²) − mean(e_cand²) over every normalised output
-//! channel. The candidate is accepted when (a) the mean of d_b is at least
-//! `MIN_RELATIVE_GAIN` of the baseline's held-out cost — a practical effect size: a physical
-//! effect that matters removes a visible share of the error — and (b) its t-statistic over
-//! blocks exceeds `T_CRIT` (≈ 3: a one-sided p < 0.005 even with few blocks). Both guard
-//! against overfitting; (a) also makes "nothing is missing" the answer when the model is
-//! already complete and every candidate only shaves the noise.
+//! channel. The best-ranked candidate is accepted when (a) its t-statistic over blocks
+//! exceeds `T_CRIT` (≈ 3: a one-sided p < 0.005 even with few blocks), and (b) the held-out
+//! mean-squared error it removes, averaged over the output channels each relative to the
+//! baseline's own error in that channel, is at least `MIN_RELATIVE_GAIN` — a practical
+//! effect size that no single channel can reach alone: a missing physical effect leaves its
+//! signature in the channels its physics touches (the pressures, or hookload and WOB, or the
+//! stroke), while a spurious one bends a parameter to shave one channel's structural
+//! mismatch. Both guard against overfitting; (b) also makes "nothing is missing" the answer
+//! when the model is complete and every candidate only shaves the noise.
 
 use crate::identify::fit::{self, FitOptions, FitResult, split_of};
 use crate::identify::init::{initial_guess, stroke_rate};
@@ -26,7 +29,7 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 
 /// Smallest held-out improvement worth an effect, as a fraction of the baseline's cost.
-pub const MIN_RELATIVE_GAIN: f64 = 0.10;
+pub const MIN_RELATIVE_GAIN: f64 = 0.15;
 /// Critical t-statistic of the block test.
 pub const T_CRIT: f64 = 3.0;
 /// Block length of the test, s.
@@ -48,8 +51,10 @@ pub struct Candidate {
     pub heldout_rms: ChannelRms,
     /// Normalised held-out cost (mean squared normalised residual over channels).
     pub heldout_cost: f64,
-    /// Relative improvement over the baseline of its round.
+    /// Relative improvement of the normalised held-out cost over the baseline of its round.
     pub gain: f64,
+    /// Held-out MSE removed per channel relative to the baseline's, averaged over channels.
+    pub channel_gain: f64,
     /// Block t-statistic of the improvement.
     pub t_stat: f64,
     /// Whether the improvement is real (both criteria).
@@ -260,6 +265,9 @@ pub fn diagnose(exps: &[Experiment], start: &[EffectId], progress: &(dyn Fn(&str
                 let f = fit_and_score(&m, exps, &o);
                 let (mean_d, t) = t_stat(&cur.blocks, &f.blocks);
                 let gain = mean_d / cur.cost.max(1e-300);
+                let present: Vec<usize> = (0..5).filter(|&k| cur.rms[k].is_finite() && cur.rms[k] > 0.0).collect();
+                let channel_gain = present.iter().map(|&k| 1.0 - (f.rms[k] / cur.rms[k]).powi(2)).sum::<f64>()
+                    / present.len().max(1) as f64;
                 let params = fit::effect_params(*e)
                     .into_iter()
                     .filter_map(|p| f.fit.model.get(p).map(|v| (p.name(), v)))
@@ -270,8 +278,9 @@ pub fn diagnose(exps: &[Experiment], start: &[EffectId], progress: &(dyn Fn(&str
                     heldout_rms: rms_map(&f.rms, exps),
                     heldout_cost: f.cost,
                     gain,
+                    channel_gain,
                     t_stat: t,
-                    significant: gain >= MIN_RELATIVE_GAIN && t >= T_CRIT,
+                    significant: channel_gain >= MIN_RELATIVE_GAIN && t >= T_CRIT,
                     params,
                 };
                 (c, f)

@@ -11,10 +11,14 @@ use crate::sim::waves::interp_with_slope;
 /// Output channels compared with the model, in this order.
 pub const OUT_CHANNELS: [usize; 5] = [ix::HOOK, ix::P_AIR, ix::P_FLUID, ix::STROKE, ix::WOB];
 
-/// Fixed scale of each output's sensor, in log units (the normalisation of residuals):
-/// load cells 0.2 % of 5 kN = 10 N, pressure transmitters 0.2 % of 25 bar = 0.05 bar (§5.4),
-/// wire encoder 0.5 mm (the 0.54 mm RMS measured in §7.2).
-pub const SENSOR_SCALE: [f64; 5] = [10.0, 0.05, 0.05, 0.0005, 10.0];
+/// Fixed scale of each output's sensor, in log units (the normalisation of residuals): the
+/// sensor's noise floor, what it can tell apart. Load cells 5 N (4.6 N RMS at rest in the
+/// rig logs), pressure transmitters 5 mbar (3 mbar RMS at rest, 1.5 mbar steps of the 14-bit
+/// input), wire encoder 0.2 mm (2.5 steps of its 12-bit drum). With these, a residual of the
+/// sensor's noise weighs the same in every channel, so effects that show mainly in the
+/// pressures (accumulator friction, heat transfer, the orifice) or in the stroke (string
+/// compliance) are not drowned by the hookload.
+pub const SENSOR_SCALE: [f64; 5] = [5.0, 0.005, 0.005, 0.0002, 5.0];
 
 /// Integration step used for replay and fitting, s: 2 ms keeps the hookload within 1 N of a
 /// step-halved reference (tests/integration.rs) at half the cost of 1 ms.

@@ -1,0 +1,152 @@
+//! Diagnosis on logs made with crowntwin's own plant (issue 3, item 5): every effect of the
+//! vocabulary hidden in turn, irregular seas, and logs where nothing is missing.
+//!
+//! The truth is the thesis model plus the hidden effect at a level the rig could have; the
+//! logs go through the full sensor chain (MRU, 14-bit inputs, noise, PLC Log sampling) and
+//! the drive in follow mode, as the rig's logs do.
+
+mod common;
+use common::root;
+use crowntwin::data::csvlog::Log;
+use crowntwin::identify::diagnose::diagnose;
+use crowntwin::identify::replay::Experiment;
+use crowntwin::scene::Scene;
+use crowntwin::sim::effects::EffectId;
+use crowntwin::sim::model::{Model, ParamRef};
+
+/// A log of `secs` seconds made by the plant `truth` on `wave` (scene TOML) at `bar`.
+pub fn make_log(truth: &Model, wave: &str, bar: f64, secs: f64, seed: u64) -> Log {
+    let text = format!(
+        "[scene]\nname = 'synthetic'\nduration_s = {secs}\n[rig]\nair_pressure_bar = {bar}\ndrill_string = 'model'\n[wave]\n{wave}\n[control]\nmode = 'follow'\n[sensors]\nseed = {seed}\n"
+    );
+    let mut scene = Scene::parse(&text, "synthetic", Some(&root().join("scenes"))).unwrap();
+    scene.model = truth.clone();
+    crowntwin::headless::run(&scene, |_| {}).log
+}
+
+fn set(m: &mut Model, name: &str, v: f64) {
+    m.set(ParamRef::parse(name).unwrap(), v).unwrap();
+}
+
+fn thesis() -> Model {
+    Model::load(&root().join("scenes/models/thesis.toml")).unwrap()
+}
+
+/// The truth for a hidden effect, and the start (truth minus the effect).
+pub fn case(hidden: EffectId) -> (Model, Vec<EffectId>) {
+    let mut truth = thesis();
+    match hidden {
+        EffectId::CoulombFriction | EffectId::Stribeck => {
+            truth.remove_effect(EffectId::Lugre);
+            truth.add_effect(EffectId::CoulombFriction).unwrap();
+            set(&mut truth, "coulomb_friction.fc", 260.0);
+            if hidden == EffectId::Stribeck {
+                truth.add_effect(EffectId::Stribeck).unwrap();
+                set(&mut truth, "stribeck.excess", 150.0);
+                set(&mut truth, "stribeck.vl", 0.004);
+            }
+        }
+        EffectId::PressureFriction => {
+            truth.add_effect(hidden).unwrap();
+            set(&mut truth, "pressure_friction.kp", 3e-4);
+            set(&mut truth, "lugre.fc", 80.0);
+            set(&mut truth, "lugre.fs", 110.0);
+        }
+        EffectId::AccumulatorFriction => {
+            truth.add_effect(hidden).unwrap();
+            set(&mut truth, "accumulator_friction.dp", 4000.0);
+        }
+        EffectId::GasHeatTransfer => {
+            truth.add_effect(hidden).unwrap();
+            set(&mut truth, "gas_heat_transfer.tau", 15.0);
+        }
+        EffectId::FrictionDrift => {
+            truth.add_effect(hidden).unwrap();
+            set(&mut truth, "friction_drift.rate", -0.4);
+        }
+        _ => {}
+    }
+    let start: Vec<EffectId> = truth.effect_ids().into_iter().filter(|&e| e != hidden).collect();
+    (truth, start)
+}
+
+fn run_case(hidden: Option<EffectId>, waves: &[(&str, f64, f64)]) -> (Vec<EffectId>, f64, f64) {
+    let (truth, start) = match hidden {
+        Some(h) => case(h),
+        None => (thesis(), thesis().effect_ids()),
+    };
+    let exps: Vec<Experiment> = waves
+        .iter()
+        .enumerate()
+        .map(|(i, (w, bar, secs))| Experiment::from_log(&make_log(&truth, w, *bar, *secs, 11 + i as u64)).unwrap())
+        .collect();
+    let d = diagnose(&exps, &start, &|_| {}).unwrap();
+    eprintln!(
+        "hidden {:?}: missing {:?}; hookload held-out {:.1} -> {:.1} N; candidates {:?}; {:.1} s",
+        hidden,
+        d.verdict.missing,
+        d.baseline.heldout_rms["wt002_hook_N"],
+        d.verdict.final_heldout_rms["wt002_hook_N"],
+        d.candidates.iter().map(|c| (c.effect.as_str(), (c.gain * 1000.0).round() / 10.0, (c.t_stat * 10.0).round() / 10.0)).collect::<Vec<_>>(),
+        d.wall_seconds
+    );
+    (d.verdict.missing, d.baseline.heldout_rms["wt002_hook_N"], d.verdict.final_heldout_rms["wt002_hook_N"])
+}
+
+const W2: &str = "kind = 'wave2'";
+const W3: &str = "kind = 'wave3'";
+const SEA: &str = "kind = 'jonswap'\nhs_full_m = 1.6\ntp_s = 11.0\nseed = 4";
+
+/// Every effect hidden in turn (the full sweep; `cargo test --release -- --ignored sweep`).
+#[test]
+#[ignore]
+fn sweep_every_effect() {
+    let mut failures = Vec::new();
+    for hidden in EffectId::ALL {
+        let waves: Vec<(&str, f64, f64)> = if hidden == EffectId::PressureFriction {
+            vec![(W2, 4.0, 120.0), (W2, 8.0, 120.0)]
+        } else {
+            vec![(W2, 6.0, 120.0), (SEA, 7.0, 150.0)]
+        };
+        let (missing, ..) = run_case(Some(hidden), &waves);
+        let ok = missing.first() == Some(&hidden)
+            || (hidden == EffectId::CoulombFriction && missing.first() == Some(&EffectId::Lugre));
+        if !ok {
+            failures.push((hidden, missing));
+        }
+    }
+    let (missing, ..) = run_case(None, &[(W2, 6.0, 120.0), (SEA, 7.0, 150.0)]);
+    if !missing.is_empty() {
+        failures.push((EffectId::Lugre, missing));
+    }
+    assert!(failures.is_empty(), "{failures:?}");
+}
+
+/// Nothing missing: the verdict must be empty.
+#[test]
+fn nothing_missing_gives_an_empty_verdict() {
+    let (missing, ..) = run_case(None, &[(W2, 6.0, 90.0), (W3, 7.0, 120.0)]);
+    assert!(missing.is_empty(), "{missing:?}");
+}
+
+/// A hidden orifice on an irregular sea: found, and the error falls.
+#[test]
+fn hidden_orifice_on_an_irregular_sea() {
+    let (missing, before, after) = run_case(Some(EffectId::Orifice), &[(SEA, 6.0, 120.0), (W2, 7.0, 90.0)]);
+    assert_eq!(missing.first(), Some(&EffectId::Orifice), "{missing:?}");
+    assert!(after < before, "{before} -> {after}");
+}
+
+/// A hidden accumulator friction shows mainly in the pressures: found.
+#[test]
+fn hidden_accumulator_friction_is_found_from_the_pressures() {
+    let (missing, ..) = run_case(Some(EffectId::AccumulatorFriction), &[(W2, 6.0, 90.0), (W3, 7.0, 120.0)]);
+    assert_eq!(missing.first(), Some(&EffectId::AccumulatorFriction), "{missing:?}");
+}
+
+/// A hidden string compliance (the start has a rigid string): found.
+#[test]
+fn hidden_string_compliance_is_found() {
+    let (missing, ..) = run_case(Some(EffectId::StringCompliance), &[(W2, 6.0, 90.0), (SEA, 6.0, 120.0)]);
+    assert_eq!(missing.first(), Some(&EffectId::StringCompliance), "{missing:?}");
+}
