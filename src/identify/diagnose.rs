@@ -169,6 +169,22 @@ pub fn candidates_for(model: &Model) -> Vec<(EffectId, Vec<EffectId>)> {
     v
 }
 
+/// The parameters refitted with a candidate effect `e` in model `m`.
+fn candidate_params(m: &Model, e: EffectId) -> Vec<crate::sim::model::ParamRef> {
+    use crate::sim::model::{ParamRef, Section, core_ix};
+    let mut v = fit::effect_params(e);
+    v.push(ParamRef { section: Section::Core, index: core_ix::MASS });
+    v.push(ParamRef { section: Section::Core, index: core_ix::GAS_VOLUME });
+    for other in [EffectId::Lugre, EffectId::CoulombFriction, EffectId::Stribeck, EffectId::ViscousFriction, EffectId::Orifice] {
+        if other != e && m.has(other) {
+            v.extend(fit::effect_params(other).into_iter().filter(|p| !matches!(p.name().as_str(), "lugre.sigma0" | "lugre.vs" | "stribeck.vl")));
+        }
+    }
+    v.sort();
+    v.dedup();
+    v
+}
+
 /// Held-out squared normalised residuals summed over channels, per 5 s block.
 fn block_costs(exps: &[Experiment], preds: &[Prediction], opts: &FitOptions) -> Vec<f64> {
     let mut blocks = Vec::new();
@@ -231,6 +247,7 @@ pub fn diagnose(exps: &[Experiment], start: &[EffectId], progress: &(dyn Fn(&str
     initial_guess(&mut model, exps);
     progress("fitting the starting model");
     let opts = FitOptions::for_model(&model);
+    let model = fit::scan_start(&model, exps, &opts, &opts.params);
     let mut cur = fit_and_score(&model, exps, &opts);
     let baseline = Baseline { heldout_rms: rms_map(&cur.rms, exps), heldout_cost: cur.cost };
     let fitted_start = cur.fit.model.clone();
@@ -260,8 +277,13 @@ pub fn diagnose(exps: &[Experiment], start: &[EffectId], progress: &(dyn Fn(&str
                 if let Some(v) = fresh.effects.get(e) {
                     m.effects.insert(*e, v.clone());
                 }
+                // Refit the new effect with the parameters it trades off against (levels of
+                // the seal law, viscous slope, mass, gas volume, orifice); the accepted
+                // candidate is refitted in full as the next round's baseline.
                 let mut o = FitOptions::for_model(&m);
-                o.max_iter = 12;
+                o.params = candidate_params(&m, *e);
+                o.max_iter = 15;
+                let m = fit::scan_start(&m, exps, &o, &fit::effect_params(*e));
                 let f = fit_and_score(&m, exps, &o);
                 let (mean_d, t) = t_stat(&cur.blocks, &f.blocks);
                 let gain = mean_d / cur.cost.max(1e-300);
@@ -299,9 +321,13 @@ pub fn diagnose(exps: &[Experiment], start: &[EffectId], progress: &(dyn Fn(&str
             break;
         }
         progress(&format!("adding {}", best.effect));
-        evidence.push(signatures(best.effect, exps, &cur.preds, &best_fit.preds, &opts));
+        // Full refit of the accepted model from the candidate's estimates.
+        let full = FitOptions::for_model(&best_fit.fit.model);
+        let refit = fit_and_score(&best_fit.fit.model, exps, &full);
+        let refit = if refit.cost <= best_fit.cost { refit } else { best_fit };
+        evidence.push(signatures(best.effect, exps, &cur.preds, &refit.preds, &opts));
         missing.push(best.effect);
-        cur = best_fit;
+        cur = refit;
     }
     let final_effects = cur.fit.model.effect_ids();
     let verdict = Verdict {

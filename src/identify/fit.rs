@@ -20,6 +20,9 @@ use crate::sim::model::{Model, ParamRef, Section, core_ix};
 use rayon::prelude::*;
 use serde::Serialize;
 
+/// Largest move of one optimiser coordinate per iteration.
+const MAX_STEP: f64 = 0.7;
+
 /// Options of a fit.
 #[derive(Debug, Clone)]
 pub struct FitOptions {
@@ -73,6 +76,48 @@ pub fn effect_params(e: EffectId) -> Vec<ParamRef> {
     keys.iter()
         .filter_map(|k| e.spec().param_index(k).map(|index| ParamRef { section: Section::Effect(e), index }))
         .collect()
+}
+
+/// Parameters whose cost is far from quadratic over their range (a sliding/presliding
+/// switch, a time constant): before Levenberg–Marquardt each is scanned coarsely.
+pub fn scanned(r: ParamRef) -> bool {
+    let name = r.name();
+    matches!(
+        name.as_str(),
+        "lugre.sigma0" | "lugre.vs" | "stribeck.vl" | "gas_heat_transfer.tau" | "string_compliance.damping" | "accumulator_friction.dp"
+    )
+}
+
+/// Coarse start: for each scanned parameter among `params` present in the model, evaluates
+/// the training cost at values ×10^{−1.5…+1.5} (half decades, within bounds) and keeps the
+/// best, one parameter after another. Returns the improved model.
+pub fn scan_start(model: &Model, exps: &[Experiment], opts: &FitOptions, params: &[ParamRef]) -> Model {
+    let mut best = model.clone();
+    let mut best_cost = cost(&training_residuals(&best, exps, opts));
+    for &p in params.iter().filter(|p| scanned(**p)) {
+        let Some(x0) = best.get(p) else { continue };
+        let s = p.spec();
+        let trials: Vec<f64> = [-1.5f64, -1.0, -0.5, 0.5, 1.0, 1.5]
+            .iter()
+            .map(|k| (x0.max(s.min.max(1e-12)) * 10f64.powf(*k)).clamp(s.min, s.max))
+            .filter(|v| (v - x0).abs() > 1e-12 * x0.abs().max(1e-12))
+            .collect();
+        let results: Vec<(f64, Model)> = trials
+            .par_iter()
+            .map(|&v| {
+                let mut m = best.clone();
+                let _ = m.set(p, v);
+                (cost(&training_residuals(&m, exps, opts)), m)
+            })
+            .collect();
+        for (c, m) in results {
+            if c.is_finite() && c < best_cost {
+                best_cost = c;
+                best = m;
+            }
+        }
+    }
+    best
 }
 
 /// One estimated parameter.
@@ -214,7 +259,7 @@ pub fn fit(model: &Model, exps: &[Experiment], opts: &FitOptions, mut progress: 
     let mut r = training_residuals(&cur, exps, opts);
     let nr = r.len().max(1);
     let mut c0 = cost(&r);
-    let mut lambda = 1e-2;
+    let mut lambda = 0.1;
     let mut iterations = 0;
     let mut jac: Vec<Vec<f64>> = Vec::new();
     let mut stall = 0;
@@ -249,8 +294,17 @@ pub fn fit(model: &Model, exps: &[Experiment], opts: &FitOptions, mut progress: 
                 lambda *= 10.0;
                 continue;
             };
-            let trial: Vec<f64> =
-                theta.iter().zip(&delta).zip(&coords).map(|((t, d), c)| (t + d).clamp(c.lo, c.hi)).collect();
+            // Trust region: no coordinate moves more than MAX_STEP per iteration (a factor
+            // e^0.7 ≈ 2 for log-scaled parameters, 70 % of the starting value otherwise), so
+            // a poorly determined direction cannot throw the fit into a degenerate corner.
+            let biggest = delta.iter().fold(0.0f64, |m, d| m.max(d.abs()));
+            let shrink = if biggest > MAX_STEP { MAX_STEP / biggest } else { 1.0 };
+            let trial: Vec<f64> = theta
+                .iter()
+                .zip(&delta)
+                .zip(&coords)
+                .map(|((t, d), c)| (t + shrink * d).clamp(c.lo, c.hi))
+                .collect();
             let m = apply(model, &params, &coords, &trial);
             let rt = training_residuals(&m, exps, opts);
             let ct = cost(&rt);

@@ -6,7 +6,6 @@ use crate::data::channels::{CHANNELS, ix};
 use crate::data::csvlog::{Log, LogError};
 use crate::sim::model::Model;
 use crate::sim::plant::{Inputs, Plant, RigSetup};
-use crate::sim::waves::interp_with_slope;
 
 /// Output channels compared with the model, in this order.
 pub const OUT_CHANNELS: [usize; 5] = [ix::HOOK, ix::P_AIR, ix::P_FLUID, ix::STROKE, ix::WOB];
@@ -36,8 +35,10 @@ pub struct Experiment {
     pub name: String,
     /// Sample times, s.
     pub t: Vec<f64>,
-    /// Heave command, m.
+    /// Heave command, m, smoothed (see [`smooth_quadratic`]).
     pub heave: Vec<f64>,
+    /// Heave velocity at the samples, m/s, from the same local fits.
+    pub heave_vel: Vec<f64>,
     /// Rack force, N.
     pub rack: Vec<f64>,
     /// Measured outputs (log units) in [`OUT_CHANNELS`] order; None where the log lacks one.
@@ -49,7 +50,10 @@ pub struct Experiment {
 impl Experiment {
     /// Prepares a log. Needs heave, rack force, air pressure and stroke.
     pub fn from_log(log: &Log) -> Result<Experiment, LogError> {
-        let heave = log.require(ix::HEAVE)?.to_vec();
+        let (heave, heave_vel) = smooth_quadratic(&log.t, log.require(ix::HEAVE)?, 0.05);
+        // WT001 as logged. Its spikes at reversals are real forces on the crown block (the
+        // drive's uncompensated friction inside the PLC's ±5 rpm dead band, §6.4): filtering
+        // them out made the April and demo replays worse.
         let rack = log.require(ix::RACK)?.to_vec();
         let p_air = log.require(ix::P_AIR)?;
         let stroke = log.require(ix::STROKE)?;
@@ -67,7 +71,7 @@ impl Experiment {
             drive_inertia_kg: 0.0,
         };
         let measured = std::array::from_fn(|k| log.col(OUT_CHANNELS[k]).map(|c| c.to_vec()));
-        Ok(Experiment { name: log.source.clone(), t: log.t.clone(), heave, rack, measured, setup })
+        Ok(Experiment { name: log.source.clone(), t: log.t.clone(), heave, heave_vel, rack, measured, setup })
     }
 
     /// Index of the first sample at or after time `t`.
@@ -107,6 +111,7 @@ pub fn simulate(model: &Model, exp: &Experiment, until: usize, h: f64) -> Predic
     let mut t_prev = t0;
     let mut i = 0;
     let mut k = 0usize;
+    let mut seg = 0usize;
     // The first sample is the equilibrium itself.
     while i < until && exp.t[i] <= t0 {
         push(&mut pred, &prev, &prev, 0.0);
@@ -115,10 +120,20 @@ pub fn simulate(model: &Model, exp: &Experiment, until: usize, h: f64) -> Predic
     while i < until {
         k += 1;
         let t = t0 + k as f64 * h;
-        let (z, zd) = interp_with_slope(&exp.t, &exp.heave, t);
-        // The rack force is held between samples (the PLC's values are held).
-        let j = exp.t.partition_point(|&x| x <= t).saturating_sub(1);
-        plant.step(&Inputs { heave_m: z, heave_vel_mps: zd, rack_force_n: exp.rack[j] });
+        while seg + 1 < exp.t.len() && exp.t[seg + 1] <= t {
+            seg += 1;
+        }
+        let (z, zd) = hermite_at(&exp.t, &exp.heave, &exp.heave_vel, seg, t);
+        // Between log samples the rack force is interpolated linearly: the logger holds the
+        // PLC's latest value, so the sample is the force at its timestamp and a hold would
+        // add half a sampling interval of lag (7.5 ms: 27° at the string's 10 Hz).
+        let rack = if seg + 1 < exp.t.len() {
+            let (t0, t1) = (exp.t[seg], exp.t[seg + 1]);
+            exp.rack[seg] + (exp.rack[seg + 1] - exp.rack[seg]) * ((t - t0) / (t1 - t0)).clamp(0.0, 1.0)
+        } else {
+            exp.rack[exp.t.len() - 1]
+        };
+        plant.step(&Inputs { heave_m: z, heave_vel_mps: zd, rack_force_n: rack });
         let cur = *plant.outputs();
         if !(cur.hook_n.is_finite() && cur.p_fluid_pa.is_finite() && cur.stroke_m.is_finite()) {
             pred.diverged = true;
@@ -134,6 +149,100 @@ pub fn simulate(model: &Model, exp: &Experiment, until: usize, h: f64) -> Predic
     }
     pred.len = pred.out[0].len();
     pred
+}
+
+/// Local quadratic least-squares fits over ±`half_s` seconds (Savitzky–Golay on an irregular
+/// grid): smoothed values and derivatives. The logged heave command carries 10 µm steps (five
+/// decimals), which as finite differences over 15 ms are ±0.7 mm/s of velocity noise — a
+/// third of the seals' Stribeck velocity; the platform's motion itself is smooth.
+pub fn smooth_quadratic(t: &[f64], y: &[f64], half_s: f64) -> (Vec<f64>, Vec<f64>) {
+    let n = t.len();
+    let mut ys = vec![0.0; n];
+    let mut ds = vec![0.0; n];
+    let (mut lo, mut hi) = (0usize, 0usize);
+    for i in 0..n {
+        while t[lo] < t[i] - half_s {
+            lo += 1;
+        }
+        while hi + 1 < n && t[hi + 1] <= t[i] + half_s {
+            hi += 1;
+        }
+        // Normal equations of y ≈ a + b·x + c·x², x = t − t_i.
+        let mut m = [[0.0f64; 3]; 3];
+        let mut r = [0.0f64; 3];
+        for j in lo..=hi {
+            let x = t[j] - t[i];
+            let p = [1.0, x, x * x];
+            for a in 0..3 {
+                r[a] += p[a] * y[j];
+                for b in 0..3 {
+                    m[a][b] += p[a] * p[b];
+                }
+            }
+        }
+        match solve3(m, r) {
+            Some(c) if hi - lo >= 3 => {
+                ys[i] = c[0];
+                ds[i] = c[1];
+            }
+            _ => {
+                ys[i] = y[i];
+                let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
+                ds[i] = if t[b] > t[a] { (y[b] - y[a]) / (t[b] - t[a]) } else { 0.0 };
+            }
+        }
+    }
+    (ys, ds)
+}
+
+fn solve3(m: [[f64; 3]; 3], r: [f64; 3]) -> Option<[f64; 3]> {
+    let det = |a: [[f64; 3]; 3]| {
+        a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1]) - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
+            + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0])
+    };
+    let d = det(m);
+    if d.abs() < 1e-300 {
+        return None;
+    }
+    let mut out = [0.0; 3];
+    for (k, o) in out.iter_mut().enumerate() {
+        let mut a = m;
+        for row in 0..3 {
+            a[row][k] = r[row];
+        }
+        *o = det(a) / d;
+    }
+    Some(out)
+}
+
+/// Cubic Hermite interpolation of (t, y, dy/dt) at `x` in the segment starting at sample
+/// `seg` (t[seg] ≤ x): value and derivative, held after the last sample.
+#[inline]
+pub fn hermite_at(t: &[f64], y: &[f64], d: &[f64], seg: usize, x: f64) -> (f64, f64) {
+    let n = t.len();
+    if n == 0 {
+        return (0.0, 0.0);
+    }
+    if seg + 1 >= n || x >= t[n - 1] {
+        return (y[n - 1], 0.0);
+    }
+    let i = seg + 1;
+    let (t0, t1) = (t[i - 1], t[i]);
+    let hh = t1 - t0;
+    if hh <= 0.0 {
+        return (y[i], d[i]);
+    }
+    let s = (x - t0) / hh;
+    let (s2, s3) = (s * s, s * s * s);
+    let h00 = 2.0 * s3 - 3.0 * s2 + 1.0;
+    let h10 = s3 - 2.0 * s2 + s;
+    let h01 = -2.0 * s3 + 3.0 * s2;
+    let h11 = s3 - s2;
+    let v = h00 * y[i - 1] + h10 * hh * d[i - 1] + h01 * y[i] + h11 * hh * d[i];
+    let dv = ((6.0 * s2 - 6.0 * s) * y[i - 1] + (3.0 * s2 - 4.0 * s + 1.0) * hh * d[i - 1] + (-6.0 * s2 + 6.0 * s) * y[i]
+        + (3.0 * s2 - 2.0 * s) * hh * d[i])
+        / hh;
+    (v, dv)
 }
 
 fn push(pred: &mut Prediction, a: &crate::sim::plant::Outputs, b: &crate::sim::plant::Outputs, w: f64) {

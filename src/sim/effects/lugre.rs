@@ -98,11 +98,13 @@ impl Lugre {
     }
 
     /// σ0·g(v) of eq. 3.39 in newtons, with `extra` (pressure, drift) added to both levels.
+    /// Fs below Fc is allowed (friction rising towards the sliding level): it keeps the law
+    /// smooth in its parameters, which fitting needs; the level stays above 1 N.
     #[inline]
     pub fn level(&self, v: f64, extra: f64) -> f64 {
-        let fc = (self.fc + extra).max(1e-3);
-        let fs = (self.fs + extra).max(fc);
-        fc + (fs - fc) * (-(v / self.vs).abs()).exp()
+        let fc = self.fc + extra;
+        let fs = self.fs + extra;
+        (fc + (fs - fc) * (-(v / self.vs).abs()).exp()).max(1.0)
     }
 
     /// Advances z over `h` at constant v; returns (z', ż) with ż the mean rate over the step.
