@@ -77,7 +77,8 @@ enum Cmd {
     },
     /// Benchmarks.
     Bench {
-        /// What to measure: `plant` (reduced model, wave 3, 300 s, 6 bar, thesis model).
+        /// What to measure: `plant` (reduced model, wave 3, 300 s, 6 bar, thesis model) or
+        /// `diagnose` (two April logs, thesis model as start).
         #[arg(default_value = "plant")]
         what: String,
         /// Simulated seconds.
@@ -318,6 +319,30 @@ fn cmd_bench(what: &str, seconds: f64, repeat: usize) -> Result<()> {
             );
             Ok(())
         }
-        other => bail!("unknown benchmark '{other}' (known: plant)"),
+        "diagnose" => {
+            // Two April logs (120 s and 300 s), the thesis model as the start.
+            use crowntwin::identify::{diagnose, load_experiments};
+            let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/rig/april");
+            let logs = [data.join("passive_wave2_6bar.csv"), data.join("passive_wave3_6bar.csv")];
+            let exps = load_experiments(&logs).map_err(anyhow::Error::msg)?;
+            let start = Model::parse(crowntwin::scene::THESIS_MODEL, "thesis")?.effect_ids();
+            let mut walls: Vec<f64> = Vec::new();
+            let mut verdict = Vec::new();
+            for _ in 0..repeat.max(1) {
+                let d = diagnose::diagnose(&exps, &start, &|_| {}).map_err(anyhow::Error::msg)?;
+                walls.push(d.wall_seconds);
+                verdict = d.verdict.missing.clone();
+            }
+            walls.sort_by(f64::total_cmp);
+            say!(
+                "diagnose, thesis model as start, april passive_wave2_6bar (120 s) + passive_wave3_6bar (300 s), {} threads: {:.1} s wall (median of {}); verdict {:?}",
+                rayon::current_num_threads(),
+                walls[walls.len() / 2],
+                walls.len(),
+                verdict
+            );
+            Ok(())
+        }
+        other => bail!("unknown benchmark '{other}' (known: plant, diagnose)"),
     }
 }
