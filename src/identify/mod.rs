@@ -4,6 +4,7 @@
 pub mod diagnose;
 pub mod fit;
 pub mod init;
+pub mod metrics;
 pub mod replay;
 pub mod report;
 
