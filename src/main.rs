@@ -75,6 +75,22 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Replay logs through a model (no fitting) and measure where it fails: per output channel
+    /// RMS, NRMSE fit %, bias and max error on the held-out part, by regime, whiteness, spectra.
+    Compare {
+        /// Rig logs (CSV or MCAP).
+        #[arg(required = true)]
+        logs: Vec<PathBuf>,
+        /// Model file.
+        #[arg(long)]
+        model: PathBuf,
+        /// Print one JSON object with every metric on stdout.
+        #[arg(long)]
+        json: bool,
+        /// Write report.html with PNG figures into this folder.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Benchmarks.
     Bench {
         /// What to measure: `plant` (reduced model, wave 3, 300 s, 6 bar, thesis model).
@@ -113,6 +129,7 @@ fn real_main() -> Result<()> {
         Some(Cmd::Bench { what, seconds, repeat }) => cmd_bench(&what, seconds, repeat),
         Some(Cmd::Fit { logs, model, params, out, json }) => cmd_fit(&logs, &model, &params, &out, json),
         Some(Cmd::Diagnose { logs, effects, json, out }) => cmd_diagnose(&logs, &effects, json, out.as_deref()),
+        Some(Cmd::Compare { logs, model, json, out }) => cmd_compare(&logs, &model, json, out.as_deref()),
     }
 }
 
@@ -285,6 +302,88 @@ fn cmd_diagnose(logs: &[PathBuf], effects: &str, json: bool, out: Option<&Path>)
     say!("missing: [{}]", names(&d.verdict.missing));
     say!("final model: [{}], held-out RMS: {}", names(&d.verdict.final_effects), fmt_rms(&d.verdict.final_heldout_rms));
     say!("wall time {:.1} s", d.wall_seconds);
+    Ok(())
+}
+
+fn cmd_compare(logs: &[PathBuf], model_path: &Path, json: bool, out: Option<&Path>) -> Result<()> {
+    use crowntwin::identify::metrics::{self, MetricsOptions, SegmentMetrics};
+    use crowntwin::identify::replay::out_name;
+    use crowntwin::identify::{fit, load_experiments, report};
+    let model = Model::load(model_path).with_context(|| "cannot use the model".to_string())?;
+    let exps = load_experiments(logs).map_err(anyhow::Error::msg)?;
+    let opts = fit::FitOptions::for_model(&model);
+    let preds = fit::predict_all(&model, &exps, &opts);
+    let m = metrics::analyse(&exps, &preds, &opts, &MetricsOptions::default());
+    for e in &m.experiments {
+        if e.diverged {
+            eprintln!(
+                "warning: the model diverged on {} after {} of {} samples; metrics use the samples before",
+                e.name, e.predicted, e.samples
+            );
+        }
+    }
+    let effects: Vec<&str> = model.effect_ids().iter().map(|e| e.as_str()).collect();
+    if json {
+        let v = serde_json::json!({
+            "model": { "name": model.name, "file": model_path.display().to_string(), "effects": effects },
+            "logs": exps.iter().map(|e| e.name.clone()).collect::<Vec<_>>(),
+            "metrics": m,
+        });
+        if let Some(dir) = out {
+            report::write_compare_report(&model, &exps, preds, m, dir).map_err(anyhow::Error::msg)?;
+        }
+        say!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    say!("model {} [{}], {} log(s), replayed without fitting", model.name, effects.join(", "), exps.len());
+    let table = |s: &SegmentMetrics| {
+        say!("{} ({} samples, {:.1} s):", s.segment, s.samples, s.duration_s);
+        say!("  {:<18} {:>12} {:>8} {:>12} {:>12}", "channel", "RMS", "fit %", "bias", "max |e|");
+        for ch in (0..5).map(out_name) {
+            if let Some(e) = s.channels.get(ch) {
+                say!("  {:<18} {:>12.5} {:>8.1} {:>12.5} {:>12.5}", ch, e.rms, e.fit_pct, e.bias, e.max_abs);
+            }
+        }
+    };
+    for seg in ["heldout", "training"] {
+        if let Some(s) = m.pooled_segment(seg) {
+            table(s);
+        }
+    }
+    if let Some(h) = m.pooled_segment("heldout") {
+        say!("held-out by regime, RMS (fit %):");
+        let chans: Vec<&str> = (0..5).map(out_name).filter(|c| h.channels.contains_key(*c)).collect();
+        let mut head = format!("  {:<30} {:>7}", "regime", "samples");
+        for ch in &chans {
+            head.push_str(&format!(" {ch:>22}"));
+        }
+        say!("{head}");
+        for r in &h.regimes {
+            let mut line = format!("  {:<30} {:>7}", r.name, r.samples);
+            for ch in &chans {
+                let cell = r.channels.get(*ch).map_or("-".to_string(), |e| format!("{:.4} ({:.0})", e.rms, e.fit_pct));
+                line.push_str(&format!(" {cell:>22}"));
+            }
+            say!("{line}");
+        }
+    }
+    for e in &m.experiments {
+        let Some(r) = &e.residuals else { continue };
+        say!("whiteness (held-out) of {}:", e.name);
+        for c in &r.channels {
+            let peak = c.spectrum.peaks.first().map_or("-".to_string(), |p| format!("{:.2} Hz", p.freq_hz));
+            say!(
+                "  {:<18} ACF outside 99 % band {:>5.1} %, top residual peak {}",
+                c.channel,
+                100.0 * c.autocorrelation.outside_fraction,
+                peak
+            );
+        }
+    }
+    if let Some(dir) = out {
+        let file = report::write_compare_report(&model, &exps, preds, m, dir).map_err(anyhow::Error::msg)?;
+        say!("wrote {file}");
+    }
     Ok(())
 }
 

@@ -160,3 +160,123 @@ pub fn run_figures(log: &Log, dir: &Path, title: &str, t_from: f64) -> Result<Ve
     files.push(p.display().to_string());
     Ok(files)
 }
+
+/// One panel of a [`stacked`] figure: its y label and series.
+pub struct Panel<'a> {
+    /// Y-axis label.
+    pub ylabel: String,
+    /// Series drawn in the panel.
+    pub series: Vec<Series<'a>>,
+}
+
+fn finite_range<'a>(pairs: impl Iterator<Item = (&'a f64, &'a f64)>) -> (f64, f64, f64, f64) {
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for (&x, &y) in pairs {
+        if x.is_finite() && y.is_finite() {
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+            y0 = y0.min(y);
+            y1 = y1.max(y);
+        }
+    }
+    if x0.partial_cmp(&x1) != Some(std::cmp::Ordering::Less) {
+        x0 = if x0.is_finite() { x0 } else { 0.0 };
+        x1 = x0 + 1.0;
+    }
+    if y0.partial_cmp(&y1) != Some(std::cmp::Ordering::Less) {
+        y0 = if y0.is_finite() { y0 - 0.5 } else { 0.0 };
+        y1 = y0 + 1.0;
+    }
+    (x0, x1, y0, y1)
+}
+
+/// Panels stacked vertically on one shared x range (e.g. one per output channel), each
+/// `panel_h` pixels high; points are drawn half transparent so dense clouds stay readable.
+/// The legend is drawn in the top panel only; a series with an empty name has no entry.
+/// The PNG is compressed (plotters' own encoder writes it nearly raw).
+pub fn stacked(path: &Path, title: &str, xlabel: &str, panels: &[Panel], panel_h: u32) -> Result<(), String> {
+    register_font();
+    let n = panels.len().max(1) as u32;
+    let (w, h) = (960u32, 44 + panel_h * n);
+    let mut buf = vec![0u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(err(path))?;
+        let body = root.titled(title, ("sans-serif", 22)).map_err(err(path))?;
+        let areas = body.split_evenly((n as usize, 1));
+        let (x0, x1, _, _) = finite_range(
+            panels.iter().flat_map(|p| p.series.iter()).flat_map(|(_, xs, ys, _, _)| xs.iter().zip(ys.iter())),
+        );
+        for (pi, (panel, area)) in panels.iter().zip(areas.iter()).enumerate() {
+            let (_, _, y0, y1) =
+                finite_range(panel.series.iter().flat_map(|(_, xs, ys, _, _)| xs.iter().zip(ys.iter())));
+            let pad = 0.05 * (y1 - y0);
+            let mut chart = ChartBuilder::on(area)
+                .margin(8)
+                .x_label_area_size(34)
+                .y_label_area_size(72)
+                .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))
+                .map_err(err(path))?;
+            chart
+                .configure_mesh()
+                .x_desc(xlabel)
+                .y_desc(panel.ylabel.as_str())
+                .label_style(("sans-serif", 13))
+                .light_line_style(RGBColor(240, 240, 240))
+                .bold_line_style(RGBColor(215, 215, 215))
+                .draw()
+                .map_err(err(path))?;
+            let mut labelled = false;
+            for (name, xs, ys, color, as_points) in &panel.series {
+                let c = *color;
+                let pts: Vec<(f64, f64)> = xs
+                    .iter()
+                    .zip(ys.iter())
+                    .map(|(&a, &b)| (a, b))
+                    .filter(|(a, b)| a.is_finite() && b.is_finite())
+                    .collect();
+                let label = pi == 0 && !name.is_empty();
+                labelled |= label;
+                if *as_points {
+                    let a = chart
+                        .draw_series(pts.iter().map(|&p| Circle::new(p, 1, c.mix(0.55).filled())))
+                        .map_err(err(path))?;
+                    if label {
+                        a.label(*name).legend(move |(x, y)| Circle::new((x + 8, y), 3, c.filled()));
+                    }
+                } else {
+                    let a = chart.draw_series(LineSeries::new(pts, c.stroke_width(1))).map_err(err(path))?;
+                    if label {
+                        a.label(*name)
+                            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2)));
+                    }
+                }
+            }
+            if labelled {
+                chart
+                    .configure_series_labels()
+                    .position(SeriesLabelPosition::UpperRight)
+                    .background_style(WHITE.mix(0.7))
+                    .border_style(RGBColor(160, 160, 160))
+                    .label_font(("sans-serif", 12))
+                    .draw()
+                    .map_err(err(path))?;
+            }
+        }
+        root.present().map_err(err(path))?;
+    }
+    write_png(path, w, h, &buf)
+}
+
+/// Writes an RGB buffer as a compressed PNG.
+pub fn write_png(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<(), String> {
+    let file = std::fs::File::create(path).map_err(err(path))?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.set_compression(png::Compression::Balanced);
+    let mut writer = enc.write_header().map_err(err(path))?;
+    writer.write_image_data(rgb).map_err(err(path))?;
+    writer.finish().map_err(err(path))?;
+    Ok(())
+}
