@@ -335,13 +335,32 @@ fn cmd_compare(logs: &[PathBuf], model_path: &Path, json: bool, out: Option<&Pat
         say!("{}", serde_json::to_string_pretty(&v)?);
         return Ok(());
     }
-    say!("model {} [{}], {} log(s), replayed without fitting", model.name, effects.join(", "), exps.len());
+    say!(
+        "model {} [{}], {} log(s), replayed without fitting",
+        model.name,
+        effects.join(", "),
+        exps.len()
+    );
     let table = |s: &SegmentMetrics| {
         say!("{} ({} samples, {:.1} s):", s.segment, s.samples, s.duration_s);
-        say!("  {:<18} {:>12} {:>8} {:>12} {:>12}", "channel", "RMS", "fit %", "bias", "max |e|");
+        say!(
+            "  {:<18} {:>12} {:>8} {:>12} {:>12}",
+            "channel",
+            "RMS",
+            "fit %",
+            "bias",
+            "max |e|"
+        );
         for ch in (0..5).map(out_name) {
             if let Some(e) = s.channels.get(ch) {
-                say!("  {:<18} {:>12.5} {:>8.1} {:>12.5} {:>12.5}", ch, e.rms, e.fit_pct, e.bias, e.max_abs);
+                say!(
+                    "  {:<18} {:>12.5} {:>8.1} {:>12.5} {:>12.5}",
+                    ch,
+                    e.rms,
+                    e.fit_pct,
+                    e.bias,
+                    e.max_abs
+                );
             }
         }
     };
@@ -361,7 +380,10 @@ fn cmd_compare(logs: &[PathBuf], model_path: &Path, json: bool, out: Option<&Pat
         for r in &h.regimes {
             let mut line = format!("  {:<30} {:>7}", r.name, r.samples);
             for ch in &chans {
-                let cell = r.channels.get(*ch).map_or("-".to_string(), |e| format!("{:.4} ({:.0})", e.rms, e.fit_pct));
+                let cell = r
+                    .channels
+                    .get(*ch)
+                    .map_or("-".to_string(), |e| format!("{:.4} ({:.0})", e.rms, e.fit_pct));
                 line.push_str(&format!(" {cell:>22}"));
             }
             say!("{line}");
@@ -371,7 +393,11 @@ fn cmd_compare(logs: &[PathBuf], model_path: &Path, json: bool, out: Option<&Pat
         let Some(r) = &e.residuals else { continue };
         say!("whiteness (held-out) of {}:", e.name);
         for c in &r.channels {
-            let peak = c.spectrum.peaks.first().map_or("-".to_string(), |p| format!("{:.2} Hz", p.freq_hz));
+            let peak = c
+                .spectrum
+                .peaks
+                .first()
+                .map_or("-".to_string(), |p| format!("{:.2} Hz", p.freq_hz));
             say!(
                 "  {:<18} ACF outside 99 % band {:>5.1} %, top residual peak {}",
                 c.channel,

@@ -205,11 +205,18 @@ pub fn stacked(path: &Path, title: &str, xlabel: &str, panels: &[Panel], panel_h
         let body = root.titled(title, ("sans-serif", 22)).map_err(err(path))?;
         let areas = body.split_evenly((n as usize, 1));
         let (x0, x1, _, _) = finite_range(
-            panels.iter().flat_map(|p| p.series.iter()).flat_map(|(_, xs, ys, _, _)| xs.iter().zip(ys.iter())),
+            panels
+                .iter()
+                .flat_map(|p| p.series.iter())
+                .flat_map(|(_, xs, ys, _, _)| xs.iter().zip(ys.iter())),
         );
         for (pi, (panel, area)) in panels.iter().zip(areas.iter()).enumerate() {
-            let (_, _, y0, y1) =
-                finite_range(panel.series.iter().flat_map(|(_, xs, ys, _, _)| xs.iter().zip(ys.iter())));
+            let (_, _, y0, y1) = finite_range(
+                panel
+                    .series
+                    .iter()
+                    .flat_map(|(_, xs, ys, _, _)| xs.iter().zip(ys.iter())),
+            );
             let pad = 0.05 * (y1 - y0);
             let mut chart = ChartBuilder::on(area)
                 .margin(8)
@@ -242,10 +249,13 @@ pub fn stacked(path: &Path, title: &str, xlabel: &str, panels: &[Panel], panel_h
                         .draw_series(pts.iter().map(|&p| Circle::new(p, 1, c.mix(0.55).filled())))
                         .map_err(err(path))?;
                     if label {
-                        a.label(*name).legend(move |(x, y)| Circle::new((x + 8, y), 3, c.filled()));
+                        a.label(*name)
+                            .legend(move |(x, y)| Circle::new((x + 8, y), 3, c.filled()));
                     }
                 } else {
-                    let a = chart.draw_series(LineSeries::new(pts, c.stroke_width(1))).map_err(err(path))?;
+                    let a = chart
+                        .draw_series(LineSeries::new(pts, c.stroke_width(1)))
+                        .map_err(err(path))?;
                     if label {
                         a.label(*name)
                             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2)));

@@ -68,7 +68,12 @@ fn pooled_fit_uses_each_logs_own_mean() {
     let bh: Vec<f64> = b.iter().map(|v| v - 0.01).collect();
     let pooled = error_stats_pooled(&[(&a, &ah), (&b, &bh)]);
     let one = error_stats(&a, &ah);
-    assert!((pooled.fit_pct - one.fit_pct).abs() < 0.5, "{} vs {}", pooled.fit_pct, one.fit_pct);
+    assert!(
+        (pooled.fit_pct - one.fit_pct).abs() < 0.5,
+        "{} vs {}",
+        pooled.fit_pct,
+        one.fit_pct
+    );
     assert!(pooled.bias.abs() < 1e-12);
     assert!((pooled.rms - 0.01).abs() < 1e-12);
     assert_eq!(pooled.n, 400);
@@ -138,7 +143,12 @@ fn binned_means_follow_a_linear_residual() {
     assert_eq!(b.centers.len(), 10);
     assert_eq!(b.count.iter().sum::<usize>(), 1000);
     for j in 0..10 {
-        assert!((b.mean[j] - 500.0 * b.centers[j]).abs() < 0.5, "bin {j}: {} vs {}", b.mean[j], b.centers[j]);
+        assert!(
+            (b.mean[j] - 500.0 * b.centers[j]).abs() < 0.5,
+            "bin {j}: {} vs {}",
+            b.mean[j],
+            b.centers[j]
+        );
         assert!(b.std[j] < 6.0);
     }
     // A gap leaves an empty bin: NaN mean (null in JSON), count 0.
@@ -170,8 +180,20 @@ fn synthetic() -> (Experiment, Prediction) {
         t: t.clone(),
         heave,
         rack: vec![0.0; n],
-        measured: [Some(hook.clone()), Some(p.clone()), Some(p.clone()), Some(stroke.clone()), None],
-        setup: RigSetup { air_pressure_pa: 6e5, stroke_m: 0.5, heave_m: 0.0, rack_force_n: 0.0, drive_inertia_kg: 0.0 },
+        measured: [
+            Some(hook.clone()),
+            Some(p.clone()),
+            Some(p.clone()),
+            Some(stroke.clone()),
+            None,
+        ],
+        setup: RigSetup {
+            air_pressure_pa: 6e5,
+            stroke_m: 0.5,
+            heave_m: 0.0,
+            rack_force_n: 0.0,
+            drive_inertia_kg: 0.0,
+        },
     };
     let ring: Vec<f64> = t.iter().map(|&t| 20.0 * (TAU * 9.0 * t).sin()).collect();
     let pred = Prediction {
@@ -206,9 +228,18 @@ fn analysis_of_a_synthetic_log() {
     assert!(hk.fit_pct > 90.0 && hk.fit_pct < 100.0);
     assert!((h.channels["pt001_air_bar"].fit_pct - 100.0).abs() < 1e-9);
     assert!((h.channels["pt002_fluid_bar"].bias + 0.01).abs() < 1e-9);
-    assert!(!h.channels.contains_key("wt003_wob_N"), "a channel the log lacks is left out");
+    assert!(
+        !h.channels.contains_key("wt003_wob_N"),
+        "a channel the log lacks is left out"
+    );
     // Regimes partition the segment.
-    let sum = |kind: &str| h.regimes.iter().filter(|r| r.kind == kind).map(|r| r.samples).sum::<usize>();
+    let sum = |kind: &str| {
+        h.regimes
+            .iter()
+            .filter(|r| r.kind == kind)
+            .map(|r| r.samples)
+            .sum::<usize>()
+    };
     assert_eq!(sum("speed"), h.samples);
     assert_eq!(sum("stroke"), h.samples);
     assert_eq!(sum("time"), h.samples);
@@ -216,7 +247,11 @@ fn analysis_of_a_synthetic_log() {
     assert_eq!(h.regimes.iter().filter(|r| r.kind == "stroke").count(), 5);
     // The wave's peak stroke rate is 2π·0.1·0.1 = 6.3 cm/s: some samples near zero, most sliding.
     let near = h.regimes.iter().find(|r| r.name.starts_with("near zero")).unwrap();
-    assert!(near.samples > h.samples / 10 && near.samples < h.samples / 2, "{}", near.samples);
+    assert!(
+        near.samples > h.samples / 10 && near.samples < h.samples / 2,
+        "{}",
+        near.samples
+    );
     // Training and whole segments too.
     assert_eq!(m.pooled_segment("training").unwrap().samples, sp.split - sp.start);
     assert_eq!(m.pooled_segment("whole").unwrap().samples, sp.end - sp.start);
@@ -224,7 +259,11 @@ fn analysis_of_a_synthetic_log() {
     let r = m.experiments[0].residuals.as_ref().unwrap();
     assert!((r.dt_s - 0.017).abs() < 0.002, "{}", r.dt_s);
     let c = r.channels.iter().find(|c| c.channel == "wt002_hook_N").unwrap();
-    assert!((c.spectrum.peaks[0].freq_hz - 9.0).abs() < 0.1, "{:?}", c.spectrum.peaks);
+    assert!(
+        (c.spectrum.peaks[0].freq_hz - 9.0).abs() < 0.1,
+        "{:?}",
+        c.spectrum.peaks
+    );
     assert!(c.autocorrelation.outside_fraction > 0.5, "a sine is not white");
     assert_eq!(c.cross.len(), 4);
     assert_eq!(c.binned.len(), 4);
@@ -244,7 +283,12 @@ fn a_diverged_prediction_is_measured_on_the_samples_it_reached() {
     pred.len = keep;
     pred.diverged = true;
     let opts = FitOptions::for_model(&Model::default());
-    let m = analyse(std::slice::from_ref(&exp), std::slice::from_ref(&pred), &opts, &MetricsOptions::default());
+    let m = analyse(
+        std::slice::from_ref(&exp),
+        std::slice::from_ref(&pred),
+        &opts,
+        &MetricsOptions::default(),
+    );
     let e = &m.experiments[0];
     assert!(e.diverged);
     assert_eq!(e.predicted, keep);
@@ -252,7 +296,12 @@ fn a_diverged_prediction_is_measured_on_the_samples_it_reached() {
     assert_eq!(h.samples, keep - split_of(&exp, &opts).split);
     // An empty prediction gives empty segments, not a panic.
     let empty = Prediction::default();
-    let m = analyse(std::slice::from_ref(&exp), std::slice::from_ref(&empty), &opts, &MetricsOptions::default());
+    let m = analyse(
+        std::slice::from_ref(&exp),
+        std::slice::from_ref(&empty),
+        &opts,
+        &MetricsOptions::default(),
+    );
     assert_eq!(m.pooled_segment("heldout").unwrap().samples, 0);
     assert!(m.experiments[0].residuals.is_none());
 }

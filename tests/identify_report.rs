@@ -20,7 +20,11 @@ fn log() -> PathBuf {
 }
 
 fn compare(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_crowntwin")).arg("compare").args(args).output().unwrap()
+    Command::new(env!("CARGO_BIN_EXE_crowntwin"))
+        .arg("compare")
+        .args(args)
+        .output()
+        .unwrap()
 }
 
 /// Every `<img src="...">` of a report exists beside it and is a PNG.
@@ -30,14 +34,23 @@ fn check_images(html_path: &Path) -> usize {
     let mut n = 0;
     for part in html.split("<img src=\"").skip(1) {
         let src = &part[..part.find('"').unwrap()];
-        assert!(!src.contains('/') && src.ends_with(".png"), "relative PNG beside the report: {src}");
+        assert!(
+            !src.contains('/') && src.ends_with(".png"),
+            "relative PNG beside the report: {src}"
+        );
         let bytes = std::fs::read(dir.join(src)).unwrap_or_else(|e| panic!("{src}: {e}"));
         assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{src} is a PNG");
         assert!(bytes.len() > 5_000, "{src} has a figure in it");
         n += 1;
     }
-    assert!(html.starts_with("<!doctype html>") && html.contains("<style>"), "self-contained, inline CSS");
-    assert!(!html.contains("http://") && !html.contains("https://"), "no network references");
+    assert!(
+        html.starts_with("<!doctype html>") && html.contains("<style>"),
+        "self-contained, inline CSS"
+    );
+    assert!(
+        !html.contains("http://") && !html.contains("https://"),
+        "no network references"
+    );
     n
 }
 
@@ -45,7 +58,14 @@ fn check_images(html_path: &Path) -> usize {
 fn compare_prints_json_and_writes_the_report() {
     let dir = tempfile::tempdir().unwrap();
     let out_dir = dir.path().join("report");
-    let out = compare(&[log().to_str().unwrap(), "--model", MODEL, "--json", "--out", out_dir.to_str().unwrap()]);
+    let out = compare(&[
+        log().to_str().unwrap(),
+        "--model",
+        MODEL,
+        "--json",
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("stdout is one JSON object");
     assert_eq!(v["model"]["name"], "thesis");
@@ -56,7 +76,13 @@ fn compare_prints_json_and_writes_the_report() {
     let fit = hook["fit_pct"].as_f64().unwrap();
     assert!(fit > 50.0 && fit <= 100.0, "hookload fit {fit} %");
     assert!(hook["rms"].as_f64().unwrap() > 0.0);
-    for ch in ["wt002_hook_N", "pt001_air_bar", "pt002_fluid_bar", "gt001_stroke_m", "wt003_wob_N"] {
+    for ch in [
+        "wt002_hook_N",
+        "pt001_air_bar",
+        "pt002_fluid_bar",
+        "gt001_stroke_m",
+        "wt003_wob_N",
+    ] {
         let s = &held["channels"][ch];
         for k in ["rms", "fit_pct", "bias", "max_abs", "n"] {
             assert!(s[k].is_number(), "{ch}.{k}");
@@ -79,7 +105,8 @@ fn compare_prints_json_and_writes_the_report() {
     assert!(n >= 10, "{n} figures");
     let text = std::fs::read_to_string(&html).unwrap();
     assert!(text.contains("wt002_hook_N") && text.contains("fit %") && text.contains("near zero"));
-    let mj: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out_dir.join("metrics.json")).unwrap()).unwrap();
+    let mj: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("metrics.json")).unwrap()).unwrap();
     assert!(mj["metrics"]["pooled"].is_array());
 }
 
@@ -88,7 +115,16 @@ fn compare_prints_a_table() {
     let out = compare(&[log().to_str().unwrap(), "--model", MODEL]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let s = String::from_utf8_lossy(&out.stdout);
-    for want in ["heldout", "training", "wt002_hook_N", "fit %", "near zero", "stroke 0.", "second half", "ACF"] {
+    for want in [
+        "heldout",
+        "training",
+        "wt002_hook_N",
+        "fit %",
+        "near zero",
+        "stroke 0.",
+        "second half",
+        "ACF",
+    ] {
         assert!(s.contains(want), "missing {want:?} in\n{s}");
     }
 }
@@ -101,9 +137,11 @@ fn compare_reports_bad_inputs_without_panicking() {
     let bad_log = dir.path().join("bad.csv");
     std::fs::write(&bad_log, "t_s,heave_cmd_m\n0.0,abc\n").unwrap();
     let missing = dir.path().join("missing.toml");
+    let good_log = log();
+    let good = good_log.to_str().unwrap();
     let cases: Vec<(Vec<&str>, &str)> = vec![
-        (vec![log().to_str().unwrap(), "--model", missing.to_str().unwrap()], "missing.toml"),
-        (vec![log().to_str().unwrap(), "--model", bad_model.to_str().unwrap()], "bad.toml"),
+        (vec![good, "--model", missing.to_str().unwrap()], "missing.toml"),
+        (vec![good, "--model", bad_model.to_str().unwrap()], "bad.toml"),
         (vec![bad_log.to_str().unwrap(), "--model", MODEL], "bad.csv"),
         (vec!["/nonexistent/log.csv", "--model", MODEL], "log.csv"),
     ];
@@ -130,16 +168,26 @@ fn short_experiment(secs: f64) -> Experiment {
 }
 
 fn rms(h: f64) -> BTreeMap<String, f64> {
-    [("wt002_hook_N", h), ("pt001_air_bar", 0.003), ("pt002_fluid_bar", 0.014), ("gt001_stroke_m", 6e-5), ("wt003_wob_N", h)]
-        .into_iter()
-        .map(|(k, v)| (k.to_string(), v))
-        .collect()
+    [
+        ("wt002_hook_N", h),
+        ("pt001_air_bar", 0.003),
+        ("pt002_fluid_bar", 0.014),
+        ("gt001_stroke_m", 6e-5),
+        ("wt003_wob_N", h),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect()
 }
 
 fn candidate(effect: EffectId, h: f64, significant: bool) -> Candidate {
     Candidate {
         effect,
-        replaces: if effect == EffectId::Lugre { vec![EffectId::CoulombFriction] } else { vec![] },
+        replaces: if effect == EffectId::Lugre {
+            vec![EffectId::CoulombFriction]
+        } else {
+            vec![]
+        },
         heldout_rms: rms(h),
         heldout_cost: h,
         gain: 0.5,
@@ -162,7 +210,10 @@ fn diagnosis_report_shows_ranking_evidence_and_parameters() {
         effects: start.clone(),
         heldout_rms: rms(60.0),
         heldout_cost: 60.0,
-        candidates: vec![candidate(EffectId::Lugre, 26.0, true), candidate(EffectId::GasHeatTransfer, 58.0, false)],
+        candidates: vec![
+            candidate(EffectId::Lugre, 26.0, true),
+            candidate(EffectId::GasHeatTransfer, 58.0, false),
+        ],
     };
     let round2 = Round {
         effects: after.effect_ids(),
@@ -172,7 +223,10 @@ fn diagnosis_report_shows_ranking_evidence_and_parameters() {
     };
     let d = Diagnosis {
         start_effects: start,
-        baseline: Baseline { heldout_rms: rms(60.0), heldout_cost: 60.0 },
+        baseline: Baseline {
+            heldout_rms: rms(60.0),
+            heldout_cost: 60.0,
+        },
         candidates: round1.candidates.clone(),
         rounds: vec![round1, round2],
         evidence: vec![Evidence {
@@ -194,9 +248,27 @@ fn diagnosis_report_shows_ranking_evidence_and_parameters() {
         final_fit: FitResult {
             model: after.clone(),
             estimates: vec![
-                Estimate { name: "core.mass".into(), value: 220.0, std_err: 0.5, unit: "kg".into(), at_bound: false },
-                Estimate { name: "lugre.fc".into(), value: 265.0, std_err: 3.0, unit: "N".into(), at_bound: false },
-                Estimate { name: "lugre.fs".into(), value: 295.0, std_err: 200.0, unit: "N".into(), at_bound: true },
+                Estimate {
+                    name: "core.mass".into(),
+                    value: 220.0,
+                    std_err: 0.5,
+                    unit: "kg".into(),
+                    at_bound: false,
+                },
+                Estimate {
+                    name: "lugre.fc".into(),
+                    value: 265.0,
+                    std_err: 3.0,
+                    unit: "N".into(),
+                    at_bound: false,
+                },
+                Estimate {
+                    name: "lugre.fs".into(),
+                    value: 295.0,
+                    std_err: 200.0,
+                    unit: "N".into(),
+                    at_bound: true,
+                },
             ],
             correlation: vec![vec![1.0, 0.1, 0.2], vec![0.1, 1.0, 0.97], vec![0.2, 0.97, 1.0]],
             train_cost: 1.5,

@@ -102,8 +102,12 @@ pub fn error_stats(y: &[f64], yhat: &[f64]) -> ErrorStats {
 pub fn error_stats_pooled(groups: &[(&[f64], &[f64])]) -> ErrorStats {
     let (mut n, mut se, mut sum_e, mut sd, mut max_abs) = (0usize, 0.0, 0.0, 0.0, 0.0f64);
     for (y, yhat) in groups {
-        let pairs: Vec<(f64, f64)> =
-            y.iter().zip(yhat.iter()).map(|(a, b)| (*a, *b)).filter(|(a, b)| a.is_finite() && b.is_finite()).collect();
+        let pairs: Vec<(f64, f64)> = y
+            .iter()
+            .zip(yhat.iter())
+            .map(|(a, b)| (*a, *b))
+            .filter(|(a, b)| a.is_finite() && b.is_finite())
+            .collect();
         if pairs.is_empty() {
             continue;
         }
@@ -118,10 +122,26 @@ pub fn error_stats_pooled(groups: &[(&[f64], &[f64])]) -> ErrorStats {
         }
     }
     if n == 0 {
-        return ErrorStats { n, rms: f64::NAN, fit_pct: f64::NAN, bias: f64::NAN, max_abs: f64::NAN };
+        return ErrorStats {
+            n,
+            rms: f64::NAN,
+            fit_pct: f64::NAN,
+            bias: f64::NAN,
+            max_abs: f64::NAN,
+        };
     }
-    let fit_pct = if sd > 0.0 { 100.0 * (1.0 - se.sqrt() / sd.sqrt()) } else { f64::NAN };
-    ErrorStats { n, rms: (se / n as f64).sqrt(), fit_pct, bias: sum_e / n as f64, max_abs }
+    let fit_pct = if sd > 0.0 {
+        100.0 * (1.0 - se.sqrt() / sd.sqrt())
+    } else {
+        f64::NAN
+    };
+    ErrorStats {
+        n,
+        rms: (se / n as f64).sqrt(),
+        fit_pct,
+        bias: sum_e / n as f64,
+        max_abs,
+    }
 }
 
 /// NRMSE fit % of ŷ against y (MATLAB `compare`).
@@ -304,7 +324,10 @@ struct Ctx<'a> {
 
 impl<'a> Ctx<'a> {
     fn new(exp: &'a Experiment, pred: &'a Prediction) -> Ctx<'a> {
-        let usable = pred.len.min(exp.t.len()).min(pred.out.iter().map(|o| o.len()).min().unwrap_or(0));
+        let usable = pred
+            .len
+            .min(exp.t.len())
+            .min(pred.out.iter().map(|o| o.len()).min().unwrap_or(0));
         let pick = |k: usize| -> Vec<f64> {
             match &exp.measured[k] {
                 Some(m) => m.clone(),
@@ -315,7 +338,14 @@ impl<'a> Ctx<'a> {
                 }
             }
         };
-        Ctx { exp, pred, v: stroke_rate(exp), stroke: pick(K_STROKE), pressure: pick(K_FLUID), usable }
+        Ctx {
+            exp,
+            pred,
+            v: stroke_rate(exp),
+            stroke: pick(K_STROKE),
+            pressure: pick(K_FLUID),
+            usable,
+        }
     }
 
     fn residual(&self, k: usize, i: usize) -> Option<f64> {
@@ -340,6 +370,9 @@ fn segment_range(exp: &Experiment, sp: crate::identify::fit::Split, segment: &st
 /// Samples of each log selected by a predicate on the sample index.
 type Selection = Vec<Vec<usize>>;
 
+/// Whether sample i of a log (whose segment is the index range r) belongs to a regime.
+type InRegime<'p> = &'p dyn Fn(&Ctx, usize, (usize, usize)) -> bool;
+
 fn stats_of(ctxs: &[Ctx], sel: &Selection) -> BTreeMap<String, ErrorStats> {
     let mut out = BTreeMap::new();
     for k in 0..5 {
@@ -352,7 +385,10 @@ fn stats_of(ctxs: &[Ctx], sel: &Selection) -> BTreeMap<String, ErrorStats> {
             .filter_map(|(c, idx)| {
                 let m = c.exp.measured[k].as_ref()?;
                 let idx: Vec<usize> = idx.iter().copied().filter(|&i| i < c.usable).collect();
-                Some((idx.iter().map(|&i| m[i]).collect(), idx.iter().map(|&i| c.pred.out[k][i]).collect()))
+                Some((
+                    idx.iter().map(|&i| m[i]).collect(),
+                    idx.iter().map(|&i| c.pred.out[k][i]).collect(),
+                ))
             })
             .collect();
         let refs: Vec<(&[f64], &[f64])> = groups.iter().map(|(a, b)| (a.as_slice(), b.as_slice())).collect();
@@ -362,8 +398,10 @@ fn stats_of(ctxs: &[Ctx], sel: &Selection) -> BTreeMap<String, ErrorStats> {
 }
 
 fn segment_metrics(ctxs: &[Ctx], opts: &FitOptions, mo: &MetricsOptions, segment: &str) -> SegmentMetrics {
-    let ranges: Vec<(usize, usize)> =
-        ctxs.iter().map(|c| segment_range(c.exp, split_of(c.exp, opts), segment, c.usable)).collect();
+    let ranges: Vec<(usize, usize)> = ctxs
+        .iter()
+        .map(|c| segment_range(c.exp, split_of(c.exp, opts), segment, c.usable))
+        .collect();
     let all: Selection = ranges.iter().map(|&(a, b)| (a..b).collect()).collect();
     let samples = all.iter().map(|v| v.len()).sum();
     let duration_s = ctxs
@@ -373,18 +411,27 @@ fn segment_metrics(ctxs: &[Ctx], opts: &FitOptions, mo: &MetricsOptions, segment
         .sum();
     let channels = stats_of(ctxs, &all);
     let mut regimes = Vec::new();
-    let mut add = |name: String, kind: &str, pred: &dyn Fn(&Ctx, usize, (usize, usize)) -> bool| {
+    let mut add = |name: String, kind: &str, pred: InRegime| {
         let sel: Selection = ctxs
             .iter()
             .zip(&ranges)
             .map(|(c, &r)| (r.0..r.1).filter(|&i| pred(c, i, r)).collect())
             .collect();
         let samples = sel.iter().map(|v| v.len()).sum();
-        regimes.push(Regime { name, kind: kind.to_string(), samples, channels: stats_of(ctxs, &sel) });
+        regimes.push(Regime {
+            name,
+            kind: kind.to_string(),
+            samples,
+            channels: stats_of(ctxs, &sel),
+        });
     };
     let vz = mo.near_zero_mps;
-    add(format!("near zero |v| < {vz} m/s"), "speed", &|c, i, _| c.v[i].abs() < vz);
-    add(format!("sliding |v| ≥ {vz} m/s"), "speed", &|c, i, _| c.v[i].abs() >= vz);
+    add(format!("near zero |v| < {vz} m/s"), "speed", &|c, i, _| {
+        c.v[i].abs() < vz
+    });
+    add(format!("sliding |v| ≥ {vz} m/s"), "speed", &|c, i, _| {
+        c.v[i].abs() >= vz
+    });
     add("extending v > 0".into(), "direction", &|c, i, _| c.v[i] > 0.0);
     add("retracting v < 0".into(), "direction", &|c, i, _| c.v[i] < 0.0);
     let (mut s0, mut s1) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -409,10 +456,22 @@ fn segment_metrics(ctxs: &[Ctx], opts: &FitOptions, mo: &MetricsOptions, segment
             });
         }
     }
-    let mid = |c: &Ctx, r: (usize, usize)| if r.1 > r.0 { 0.5 * (c.exp.t[r.0] + c.exp.t[r.1 - 1]) } else { 0.0 };
+    let mid = |c: &Ctx, r: (usize, usize)| {
+        if r.1 > r.0 {
+            0.5 * (c.exp.t[r.0] + c.exp.t[r.1 - 1])
+        } else {
+            0.0
+        }
+    };
     add("first half".into(), "time", &|c, i, r| c.exp.t[i] < mid(c, r));
     add("second half".into(), "time", &|c, i, r| c.exp.t[i] >= mid(c, r));
-    SegmentMetrics { segment: segment.to_string(), samples, duration_s, channels, regimes }
+    SegmentMetrics {
+        segment: segment.to_string(),
+        samples,
+        duration_s,
+        channels,
+        regimes,
+    }
 }
 
 /// Normalised autocorrelation of a uniformly sampled residual at lags 0..=max_lag (mean
@@ -465,17 +524,28 @@ pub fn confidence_band_99(n: usize) -> f64 {
 
 fn correlation(with: &str, lags: Vec<isize>, r: Vec<f64>, n: usize, dt: f64) -> Correlation {
     let band = confidence_band_99(n);
-    let judged: Vec<(isize, f64)> =
-        lags.iter().zip(&r).filter(|(l, _)| !(with == "residual" && **l == 0)).map(|(l, v)| (*l, *v)).collect();
+    let judged: Vec<(isize, f64)> = lags
+        .iter()
+        .zip(&r)
+        .filter(|(l, _)| !(with == "residual" && **l == 0))
+        .map(|(l, v)| (*l, *v))
+        .collect();
     let outside = judged.iter().filter(|(_, v)| v.abs() > band).count();
-    let (lag_max, max_abs) = judged.iter().fold((0isize, 0.0f64), |acc, &(l, v)| if v.abs() > acc.1 { (l, v.abs()) } else { acc });
+    let (lag_max, max_abs) = judged.iter().fold(
+        (0isize, 0.0f64),
+        |acc, &(l, v)| if v.abs() > acc.1 { (l, v.abs()) } else { acc },
+    );
     Correlation {
         with: with.to_string(),
         lags_s: lags.iter().map(|&l| l as f64 * dt).collect(),
         r,
         band,
         n,
-        outside_fraction: if judged.is_empty() { 0.0 } else { outside as f64 / judged.len() as f64 },
+        outside_fraction: if judged.is_empty() {
+            0.0
+        } else {
+            outside as f64 / judged.len() as f64
+        },
         max_abs,
         lag_of_max_s: lag_max as f64 * dt,
     }
@@ -484,7 +554,13 @@ fn correlation(with: &str, lags: Vec<isize>, r: Vec<f64>, n: usize, dt: f64) -> 
 /// Autocorrelation of a uniform residual with its band, lags 0..=max_lag at step dt.
 pub fn whiteness(e: &[f64], max_lag: usize, dt: f64) -> Correlation {
     let max_lag = max_lag.min(e.len().saturating_sub(1));
-    correlation("residual", (0..=max_lag as isize).collect(), autocorrelation(e, max_lag), e.len(), dt)
+    correlation(
+        "residual",
+        (0..=max_lag as isize).collect(),
+        autocorrelation(e, max_lag),
+        e.len(),
+        dt,
+    )
 }
 
 /// Cross-correlation of a uniform residual with signal `u` (named `with`) and its band.
@@ -503,7 +579,10 @@ pub fn residual_spectrum(e: &[f64], dt: f64, max_hz: f64, n_peaks: usize) -> Spe
     let (freqs_hz, amps) = (f[..keep].to_vec(), a[..keep].to_vec());
     let mut peaks: Vec<Peak> = (1..keep.saturating_sub(1))
         .filter(|&i| amps[i] >= amps[i - 1] && amps[i] > amps[i + 1])
-        .map(|i| Peak { freq_hz: freqs_hz[i], amp: amps[i] })
+        .map(|i| Peak {
+            freq_hz: freqs_hz[i],
+            amp: amps[i],
+        })
         .collect();
     peaks.sort_by(|x, y| y.amp.total_cmp(&x.amp));
     peaks.truncate(n_peaks);
@@ -513,8 +592,12 @@ pub fn residual_spectrum(e: &[f64], dt: f64, max_hz: f64, n_peaks: usize) -> Spe
 /// Mean ± std of `e` in `bins` equal-width bins of `x` over its finite range.
 pub fn binned(variable: &str, x: &[f64], e: &[f64], bins: usize) -> Binned {
     let bins = bins.max(1);
-    let pairs: Vec<(f64, f64)> =
-        x.iter().zip(e).map(|(a, b)| (*a, *b)).filter(|(a, b)| a.is_finite() && b.is_finite()).collect();
+    let pairs: Vec<(f64, f64)> = x
+        .iter()
+        .zip(e)
+        .map(|(a, b)| (*a, *b))
+        .filter(|(a, b)| a.is_finite() && b.is_finite())
+        .collect();
     let x0 = pairs.iter().map(|p| p.0).fold(f64::INFINITY, f64::min);
     let x1 = pairs.iter().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max);
     let mut out = Binned {
@@ -554,7 +637,11 @@ pub fn binned(variable: &str, x: &[f64], e: &[f64], bins: usize) -> Binned {
 
 /// Median step of a time vector, s.
 pub fn median_step(t: &[f64]) -> f64 {
-    let mut d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).filter(|x| x.is_finite() && *x > 0.0).collect();
+    let mut d: Vec<f64> = t
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|x| x.is_finite() && *x > 0.0)
+        .collect();
     if d.is_empty() {
         return f64::NAN;
     }
@@ -590,7 +677,10 @@ fn residual_analysis(c: &Ctx, opts: &FitOptions, mo: &MetricsOptions) -> Option<
         let eu = uni(&e);
         n_uni = eu.len();
         let ml = max_lag.min(eu.len() / 4);
-        let cross = others.iter().map(|(name, u)| cross_whiteness(name, &eu, u, ml, dt)).collect();
+        let cross = others
+            .iter()
+            .map(|(name, u)| cross_whiteness(name, &eu, u, ml, dt))
+            .collect();
         let binned = vec![
             binned("stroke_rate_mps", &c.v[a..b], &e, mo.residual_bins),
             binned("stroke_m", &c.stroke[a..b], &e, mo.residual_bins),
@@ -606,7 +696,12 @@ fn residual_analysis(c: &Ctx, opts: &FitOptions, mo: &MetricsOptions) -> Option<
             binned,
         });
     }
-    Some(ResidualAnalysis { segment: "heldout".into(), dt_s: dt, n: n_uni, channels })
+    Some(ResidualAnalysis {
+        segment: "heldout".into(),
+        dt_s: dt,
+        n: n_uni,
+        channels,
+    })
 }
 
 /// Every metric of the predictions `preds` (one per experiment, e.g. from
@@ -631,7 +726,11 @@ pub fn analyse(exps: &[Experiment], preds: &[Prediction], opts: &FitOptions, mo:
             }
         })
         .collect();
-    Metrics { options: mo.clone(), pooled, experiments }
+    Metrics {
+        options: mo.clone(),
+        pooled,
+        experiments,
+    }
 }
 
 #[cfg(test)]

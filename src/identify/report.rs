@@ -44,7 +44,13 @@ impl<'a> Variant<'a> {
         let opts = FitOptions::for_model(model);
         let preds = fit::predict_all(model, exps, &opts);
         let metrics = metrics::analyse(exps, &preds, &opts, &MetricsOptions::default());
-        Variant { label, color, model, preds, metrics }
+        Variant {
+            label,
+            color,
+            model,
+            preds,
+            metrics,
+        }
     }
 }
 
@@ -56,7 +62,14 @@ pub fn diagnosis_report(d: &Diagnosis, exps: &[Experiment], dir: &Path) -> Resul
     } else {
         let (a, b) = rayon::join(
             || Variant::new("before (start, fitted)".into(), BEFORE, &d.models.0, exps),
-            || Variant::new(format!("after (+ {})", names(&d.verdict.missing)), AFTER, &d.models.1, exps),
+            || {
+                Variant::new(
+                    format!("after (+ {})", names(&d.verdict.missing)),
+                    AFTER,
+                    &d.models.1,
+                    exps,
+                )
+            },
         );
         vec![a, b]
     };
@@ -81,7 +94,14 @@ pub fn diagnosis_report(d: &Diagnosis, exps: &[Experiment], dir: &Path) -> Resul
     body.push_str(&evidence_html(d));
     body.push_str("<h2>Final parameters</h2>");
     body.push_str(&fit_html(&d.final_fit));
-    finish(&variants, exps, dir, "crowntwin diagnosis", body, serde_json::json!({ "diagnosis": d }))
+    finish(
+        &variants,
+        exps,
+        dir,
+        "crowntwin diagnosis",
+        body,
+        serde_json::json!({ "diagnosis": d }),
+    )
 }
 
 /// Replays the logs through `model` (no fitting) and writes its `report.html` into `dir`;
@@ -100,7 +120,13 @@ pub fn write_compare_report(
     metrics: Metrics,
     dir: &Path,
 ) -> Result<String, String> {
-    let v = Variant { label: "model".into(), color: AFTER, model, preds, metrics };
+    let v = Variant {
+        label: "model".into(),
+        color: AFTER,
+        model,
+        preds,
+        metrics,
+    };
     compare_body(vec![v], exps, dir)
 }
 
@@ -112,7 +138,11 @@ fn model_label(model: &Model) -> String {
 fn compare_body(variants: Vec<Variant>, exps: &[Experiment], dir: &Path) -> Result<String, String> {
     let mut body = String::new();
     let _ = write!(body, "<h1>crowntwin compare</h1>{}", logs_html(exps));
-    let _ = write!(body, "<p><b>Model:</b> {} (replayed, not fitted).</p>", esc(&model_label(variants[0].model)));
+    let _ = write!(
+        body,
+        "<p><b>Model:</b> {} (replayed, not fitted).</p>",
+        esc(&model_label(variants[0].model))
+    );
     body.push_str(&split_html());
     body.push_str(&errors_html(&variants));
     body.push_str("<h2>Model parameters</h2>");
@@ -140,7 +170,11 @@ fn finish(
                 .iter()
                 .map(|op| Panel {
                     ylabel: op.ylabel.clone(),
-                    series: op.series.iter().map(|s| (s.name.as_str(), s.x.as_slice(), s.y.as_slice(), s.color, s.points)).collect(),
+                    series: op
+                        .series
+                        .iter()
+                        .map(|s| (s.name.as_str(), s.x.as_slice(), s.y.as_slice(), s.color, s.points))
+                        .collect(),
                 })
                 .collect();
             plots::stacked(&p, &j.title, &j.xlabel, &panels, j.panel_h)
@@ -188,11 +222,17 @@ figure{margin:1em 0}img{max-width:100%;border:1px solid #ddd}figcaption{font-siz
 .warn{color:#a11}footer{margin-top:3em;font-size:0.8em;color:#777}";
 
 fn esc(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
 }
 
 fn short(name: &str) -> String {
-    Path::new(name).file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_else(|| name.to_string())
+    Path::new(name)
+        .file_name()
+        .map(|f| f.to_string_lossy().into_owned())
+        .unwrap_or_else(|| name.to_string())
 }
 
 /// A number with about four significant digits; "–" when not finite.
@@ -215,7 +255,14 @@ fn logs_html(exps: &[Experiment]) -> String {
     let mut s = String::from("<p><b>Logs:</b></p><ul>");
     for (i, e) in exps.iter().enumerate() {
         let dur = e.t.last().copied().unwrap_or(0.0) - e.t.first().copied().unwrap_or(0.0);
-        let _ = write!(s, "<li>{}: {} ({} samples, {:.1} s)</li>", i + 1, esc(&e.name), e.t.len(), dur);
+        let _ = write!(
+            s,
+            "<li>{}: {} ({} samples, {:.1} s)</li>",
+            i + 1,
+            esc(&e.name),
+            e.t.len(),
+            dur
+        );
     }
     s.push_str("</ul>");
     s
@@ -235,7 +282,11 @@ fn split_html() -> String {
 
 /// The keys of a per-channel map in output-channel order (hookload first).
 fn ordered<V>(m: &std::collections::BTreeMap<String, V>) -> Vec<String> {
-    (0..5).map(out_name).filter(|n| m.contains_key(*n)).map(String::from).collect()
+    (0..5)
+        .map(out_name)
+        .filter(|n| m.contains_key(*n))
+        .map(String::from)
+        .collect()
 }
 
 fn table(head: &[String], rows: &[Vec<String>]) -> String {
@@ -256,30 +307,40 @@ fn table(head: &[String], rows: &[Vec<String>]) -> String {
 }
 
 fn seg_table(variants: &[Variant], seg: impl Fn(&Metrics) -> Option<&SegmentMetrics>) -> String {
-    let mut head = vec!["channel".to_string()];
+    let Some(first) = seg(&variants[0].metrics) else {
+        return String::new();
+    };
+    let cols = ["RMS", "fit %", "bias", "max |e|"];
+    let mut s = format!(
+        "<p>{} samples, {:.1} s.</p><table><tr><th class=\"l\" rowspan=\"2\">channel</th>",
+        first.samples, first.duration_s
+    );
     for v in variants {
-        for c in ["RMS", "fit %", "bias", "max |e|"] {
-            head.push(if variants.len() > 1 { format!("{}<br>{}", c, esc(&v.label)) } else { c.to_string() });
+        let _ = write!(s, "<th colspan=\"4\">{}</th>", esc(&v.label));
+    }
+    s.push_str("</tr><tr>");
+    for _ in variants {
+        for c in cols {
+            let _ = write!(s, "<th>{c}</th>");
         }
     }
-    let Some(first) = seg(&variants[0].metrics) else { return String::new() };
-    let mut rows = Vec::new();
+    s.push_str("</tr>");
     for ch in &ordered(&first.channels) {
-        let mut r = vec![esc(ch)];
+        let _ = write!(s, "<tr><td class=\"l\">{}</td>", esc(ch));
         for v in variants {
             match seg(&v.metrics).and_then(|s| s.channels.get(ch)) {
-                Some(e) => r.extend([num(e.rms), num(e.fit_pct), num(e.bias), num(e.max_abs)]),
-                None => r.extend(std::iter::repeat_n("–".to_string(), 4)),
+                Some(e) => {
+                    for x in [e.rms, e.fit_pct, e.bias, e.max_abs] {
+                        let _ = write!(s, "<td>{}</td>", num(x));
+                    }
+                }
+                None => s.push_str(&"<td>–</td>".repeat(4)),
             }
         }
-        rows.push(r);
+        s.push_str("</tr>");
     }
-    format!(
-        "<p>{} samples, {:.1} s.</p>{}",
-        first.samples,
-        first.duration_s,
-        table(&head, &rows)
-    )
+    s.push_str("</table>");
+    s
 }
 
 fn errors_html(variants: &[Variant]) -> String {
@@ -317,8 +378,15 @@ fn errors_html(variants: &[Variant]) -> String {
     let n_logs = variants[0].metrics.experiments.len();
     if n_logs > 1 {
         for li in 0..n_logs {
-            let _ = write!(s, "<h3>Held-out, log {}: {}</h3>", li + 1, esc(&short(&variants[0].metrics.experiments[li].name)));
-            s.push_str(&seg_table(variants, |m| m.experiments.get(li).and_then(|e| e.segment("heldout"))));
+            let _ = write!(
+                s,
+                "<h3>Held-out, log {}: {}</h3>",
+                li + 1,
+                esc(&short(&variants[0].metrics.experiments[li].name))
+            );
+            s.push_str(&seg_table(variants, |m| {
+                m.experiments.get(li).and_then(|e| e.segment("heldout"))
+            }));
         }
     }
     // Whiteness summary.
@@ -327,14 +395,24 @@ fn errors_html(variants: &[Variant]) -> String {
          residual has about 1 %), the largest cross-correlation with each input or state, and the largest residual \
          spectral peak.</p>",
     );
-    let mut head = vec!["log / channel".to_string(), "model".to_string(), "ACF outside band".to_string()];
+    let mut head = vec![
+        "log / channel".to_string(),
+        "model".to_string(),
+        "ACF outside band".to_string(),
+    ];
     let mut have_head = false;
     let mut rows = Vec::new();
     for (li, e0) in variants[0].metrics.experiments.iter().enumerate() {
         let Some(r0) = &e0.residuals else { continue };
         for (ci, ch) in r0.channels.iter().enumerate() {
             for v in variants {
-                let Some(ca) = v.metrics.experiments.get(li).and_then(|e| e.residuals.as_ref()).and_then(|r| r.channels.get(ci)) else {
+                let Some(ca) = v
+                    .metrics
+                    .experiments
+                    .get(li)
+                    .and_then(|e| e.residuals.as_ref())
+                    .and_then(|r| r.channels.get(ci))
+                else {
                     continue;
                 };
                 if !have_head {
@@ -348,9 +426,15 @@ fn errors_html(variants: &[Variant]) -> String {
                     esc(&v.label),
                     format!("{:.0} %", 100.0 * ca.autocorrelation.outside_fraction),
                 ];
-                r.extend(ca.cross.iter().map(|c| format!("{:.2} at {:.2} s", c.max_abs, c.lag_of_max_s)));
+                r.extend(
+                    ca.cross
+                        .iter()
+                        .map(|c| format!("{:.2} at {:.2} s", c.max_abs, c.lag_of_max_s)),
+                );
                 r.push(format!("±{:.3}", ca.autocorrelation.band));
-                r.push(ca.spectrum.peaks.first().map_or("–".into(), |p| format!("{:.2} Hz, {} {}", p.freq_hz, num(p.amp), esc(&ca.unit))));
+                r.push(ca.spectrum.peaks.first().map_or("–".into(), |p| {
+                    format!("{:.2} Hz, {} {}", p.freq_hz, num(p.amp), esc(&ca.unit))
+                }));
                 rows.push(r);
             }
         }
@@ -383,13 +467,26 @@ fn candidate_row(c: &Candidate, channels: &[String], added: bool) -> (Vec<String
             esc(&c.replaces.iter().map(|e| e.as_str()).collect::<Vec<_>>().join(", "))
         )
     }];
-    r.extend(channels.iter().map(|ch| c.heldout_rms.get(ch).map_or("–".into(), |v| num(*v))));
+    r.extend(
+        channels
+            .iter()
+            .map(|ch| c.heldout_rms.get(ch).map_or("–".into(), |v| num(*v))),
+    );
     r.push(num(c.heldout_cost));
     r.push(format!("{:.1}", 100.0 * c.gain));
     r.push(format!("{:.1}", 100.0 * c.channel_gain));
     r.push(num(c.t_stat));
-    r.push(if c.significant { "<span class=\"ok\">yes</span>".into() } else { "no".into() });
-    r.push(esc(&c.params.iter().map(|(k, v)| format!("{k} = {}", num(*v))).collect::<Vec<_>>().join(", ")));
+    r.push(if c.significant {
+        "<span class=\"ok\">yes</span>".into()
+    } else {
+        "no".into()
+    });
+    r.push(esc(&c
+        .params
+        .iter()
+        .map(|(k, v)| format!("{k} = {}", num(*v)))
+        .collect::<Vec<_>>()
+        .join(", ")));
     (r, added)
 }
 
@@ -401,7 +498,7 @@ fn rounds_html(d: &Diagnosis) -> String {
          (green) when significant and best.</p>",
     );
     for (ri, round) in d.rounds.iter().enumerate() {
-        let channels: Vec<String> = round.heldout_rms.keys().cloned().collect();
+        let channels = ordered(&round.heldout_rms);
         let _ = write!(
             s,
             "<h3>Round {}: model [{}], held-out cost {}</h3>",
@@ -411,9 +508,23 @@ fn rounds_html(d: &Diagnosis) -> String {
         );
         let mut head = vec!["effect".to_string()];
         head.extend(channels.iter().map(|c| format!("RMS {}", esc(c))));
-        head.extend(["cost", "gain %", "per channel %", "t", "significant", "fitted parameters"].map(String::from));
+        head.extend(
+            [
+                "cost",
+                "gain %",
+                "per channel %",
+                "t",
+                "significant",
+                "fitted parameters",
+            ]
+            .map(String::from),
+        );
         let mut base = vec!["<i>baseline (this round's model)</i>".to_string()];
-        base.extend(channels.iter().map(|ch| round.heldout_rms.get(ch).map_or("–".into(), |v| num(*v))));
+        base.extend(
+            channels
+                .iter()
+                .map(|ch| round.heldout_rms.get(ch).map_or("–".into(), |v| num(*v))),
+        );
         base.push(num(round.heldout_cost));
         base.extend(std::iter::repeat_n(String::new(), 5));
         let added = d.verdict.missing.get(ri).copied();
@@ -445,14 +556,30 @@ fn evidence_html(d: &Diagnosis) -> String {
     }
     let mut s = String::from("<h2>Evidence for each effect added</h2>");
     for ev in &d.evidence {
-        let _ = write!(s, "<h3>{}</h3><p>Signature when missing (RIG.md §6): {}</p>", esc(ev.effect.as_str()), esc(&ev.signature));
+        let _ = write!(
+            s,
+            "<h3>{}</h3><p>Signature when missing (RIG.md §6): {}</p>",
+            esc(ev.effect.as_str()),
+            esc(&ev.signature)
+        );
         let head = ["signature metric (held-out)", "before", "after", "removed"].map(String::from);
         let rows: Vec<Vec<String>> = ev
             .metrics
             .iter()
             .map(|m| {
-                let cls = if m.removed > 0.2 { "ok" } else if m.removed < -0.2 { "bad" } else { "" };
-                vec![esc(&m.name), num(m.before), num(m.after), format!("<span class=\"{cls}\">{:.0} %</span>", 100.0 * m.removed)]
+                let cls = if m.removed > 0.2 {
+                    "ok"
+                } else if m.removed < -0.2 {
+                    "bad"
+                } else {
+                    ""
+                };
+                vec![
+                    esc(&m.name),
+                    num(m.before),
+                    num(m.after),
+                    format!("<span class=\"{cls}\">{:.0} %</span>", 100.0 * m.removed),
+                ]
             })
             .collect();
         s.push_str(&table(&head, &rows));
@@ -469,19 +596,36 @@ fn fit_html(f: &FitResult) -> String {
         .iter()
         .enumerate()
         .map(|(i, e)| {
-            let rel = if e.value != 0.0 { e.std_err / e.value.abs() } else { f64::NAN };
+            let rel = if e.value != 0.0 {
+                e.std_err / e.value.abs()
+            } else {
+                f64::NAN
+            };
             vec![
                 format!("{} {}", i + 1, esc(&e.name)),
                 num(e.value),
                 num(e.std_err),
-                if rel.is_finite() { format!("{:.1} %", 100.0 * rel) } else { "–".into() },
+                if rel.is_finite() {
+                    format!("{:.1} %", 100.0 * rel)
+                } else {
+                    "–".into()
+                },
                 esc(&e.unit),
-                if e.at_bound { "<span class=\"bad\">yes</span>".into() } else { "no".into() },
+                if e.at_bound {
+                    "<span class=\"bad\">yes</span>".into()
+                } else {
+                    "no".into()
+                },
             ]
         })
         .collect();
     let mut s = table(&head, &rows);
-    let _ = write!(s, "<p>{} Levenberg–Marquardt iterations; training cost {}.</p>", f.iterations, num(f.train_cost));
+    let _ = write!(
+        s,
+        "<p>{} Levenberg–Marquardt iterations; training cost {}.</p>",
+        f.iterations,
+        num(f.train_cost)
+    );
     let n = f.correlation.len();
     if n > 0 {
         s.push_str("<h3>Correlation of the estimates</h3><p>|r| &gt; 0.95 highlighted: the data cannot tell those parameters apart.</p><table><tr><th></th>");
@@ -494,7 +638,12 @@ fn fit_html(f: &FitResult) -> String {
             let _ = write!(s, "<tr><th class=\"l\">{} {}</th>", i + 1, esc(&name));
             for (j, r) in row.iter().enumerate() {
                 let hi = i != j && r.abs() > 0.95;
-                let _ = write!(s, "<td{}>{}</td>", if hi { " class=\"hi\"" } else { "" }, if r.is_finite() { format!("{r:.2}") } else { "–".into() });
+                let _ = write!(
+                    s,
+                    "<td{}>{}</td>",
+                    if hi { " class=\"hi\"" } else { "" },
+                    if r.is_finite() { format!("{r:.2}") } else { "–".into() }
+                );
             }
             s.push_str("</tr>");
         }
@@ -549,7 +698,13 @@ struct Job {
 }
 
 fn line(name: &str, x: Vec<f64>, y: Vec<f64>, color: RGBColor, points: bool) -> Line {
-    Line { name: name.to_string(), x, y, color, points }
+    Line {
+        name: name.to_string(),
+        x,
+        y,
+        color,
+        points,
+    }
 }
 
 /// A vertical marker from the panel's lowest to its highest value at x.
@@ -579,15 +734,30 @@ fn figure_jobs(variants: &[Variant], exps: &[Experiment]) -> Vec<Job> {
                 .iter()
                 .map(|&k| {
                     let meas = exp.measured[k].as_deref().unwrap_or(&[]);
-                    let mut series = vec![line("measured", exp.t[a..b].to_vec(), meas[a..b].to_vec(), BLACK, false)];
+                    let mut series = vec![line(
+                        "measured",
+                        exp.t[a..b].to_vec(),
+                        meas[a..b].to_vec(),
+                        BLACK,
+                        false,
+                    )];
                     for v in variants {
                         let u = usable(v).min(b);
                         if let Some(p) = v.preds.get(li) {
                             let lo = a.min(u);
-                            series.push(line(&v.label, exp.t[lo..u].to_vec(), p.out[k][lo..u].to_vec(), v.color, false));
+                            series.push(line(
+                                &v.label,
+                                exp.t[lo..u].to_vec(),
+                                p.out[k][lo..u].to_vec(),
+                                v.color,
+                                false,
+                            ));
                         }
                     }
-                    OwnedPanel { ylabel: ylabel(k), series }
+                    OwnedPanel {
+                        ylabel: ylabel(k),
+                        series,
+                    }
                 })
                 .collect();
             Job {
@@ -601,7 +771,12 @@ fn figure_jobs(variants: &[Variant], exps: &[Experiment]) -> Vec<Job> {
             }
         };
         let w_end = exp.index_at(t_split + WINDOW_S).min(sp.end);
-        jobs.push(overlay(sp.split, w_end, "overlay_heldout", &format!("first {WINDOW_S:.0} s of the held-out part")));
+        jobs.push(overlay(
+            sp.split,
+            w_end,
+            "overlay_heldout",
+            &format!("first {WINDOW_S:.0} s of the held-out part"),
+        ));
         jobs.push(overlay(0, exp.t.len(), "overlay_whole", "whole log"));
 
         // Residual against time, the whole log, split marked.
@@ -609,7 +784,9 @@ fn figure_jobs(variants: &[Variant], exps: &[Experiment]) -> Vec<Job> {
             let meas = exp.measured[k].as_deref().unwrap_or(&[]);
             let u = usable(v).min(b);
             match v.preds.get(li) {
-                Some(p) => (a..b).map(|i| if i < u { meas[i] - p.out[k][i] } else { f64::NAN }).collect(),
+                Some(p) => (a..b)
+                    .map(|i| if i < u { meas[i] - p.out[k][i] } else { f64::NAN })
+                    .collect(),
                 None => vec![f64::NAN; b.saturating_sub(a)],
             }
         };
@@ -621,7 +798,10 @@ fn figure_jobs(variants: &[Variant], exps: &[Experiment]) -> Vec<Job> {
                     .map(|v| line(&v.label, exp.t.clone(), residual(v, k, 0, exp.t.len()), v.color, false))
                     .collect();
                 series.push(marker("training | held-out", t_split, &series));
-                OwnedPanel { ylabel: rlabel(k), series }
+                OwnedPanel {
+                    ylabel: rlabel(k),
+                    series,
+                }
             })
             .collect();
         jobs.push(Job {
@@ -646,7 +826,7 @@ fn figure_jobs(variants: &[Variant], exps: &[Experiment]) -> Vec<Job> {
                         let e = residual(v, k, sp.split, sp.end);
                         series.push(line(&v.label, x[sp.split..sp.end].to_vec(), e, v.color, true));
                     }
-                    for v in variants {
+                    for (vi, v) in variants.iter().enumerate() {
                         let ca = v
                             .metrics
                             .experiments
@@ -657,9 +837,20 @@ fn figure_jobs(variants: &[Variant], exps: &[Experiment]) -> Vec<Job> {
                             let dark = RGBColor(v.color.0 / 2, v.color.1 / 2, v.color.2 / 2);
                             let name = format!("binned mean, {}", v.label);
                             series.push(line(&name, b.centers.clone(), b.mean.clone(), dark, false));
+                            // ± one standard deviation for the last model (the final one).
+                            if vi + 1 == variants.len() {
+                                for sign in [-1.0, 1.0] {
+                                    let y = b.mean.iter().zip(&b.std).map(|(m, s)| m + sign * s).collect();
+                                    let name = if sign > 0.0 { "± std" } else { "" };
+                                    series.push(line(name, b.centers.clone(), y, GREY, false));
+                                }
+                            }
                         }
                     }
-                    OwnedPanel { ylabel: rlabel(k), series }
+                    OwnedPanel {
+                        ylabel: rlabel(k),
+                        series,
+                    }
                 })
                 .collect();
             Job {
@@ -677,7 +868,7 @@ fn figure_jobs(variants: &[Variant], exps: &[Experiment]) -> Vec<Job> {
             0,
             "residual_velocity",
             "stroke rate [m/s]",
-            "Held-out residual against stroke rate (from the heave command), with binned means (dark lines). A jump at v = 0 \
+            "Held-out residual against stroke rate (from the heave command), with binned means (dark lines) ± one standard deviation (grey, final model). A jump at v = 0 \
              is missing Coulomb friction; a loop near v = 0 is presliding hysteresis (LuGre); a straight slope is viscous \
              friction; a parabola-like v·|v| shape is the orifice.",
         ));
@@ -717,13 +908,21 @@ fn figure_jobs(variants: &[Variant], exps: &[Experiment]) -> Vec<Job> {
                     .iter()
                     .filter_map(|v| {
                         let c = analysis(v, k)?;
-                        let keep: Vec<usize> = (0..c.spectrum.freqs_hz.len()).filter(|&i| c.spectrum.freqs_hz[i] > 0.0).collect();
+                        let keep: Vec<usize> = (0..c.spectrum.freqs_hz.len())
+                            .filter(|&i| c.spectrum.freqs_hz[i] > 0.0)
+                            .collect();
                         let f = keep.iter().map(|&i| c.spectrum.freqs_hz[i]).collect();
-                        let db = keep.iter().map(|&i| 20.0 * c.spectrum.amps[i].max(1e-12).log10()).collect();
+                        let db = keep
+                            .iter()
+                            .map(|&i| 20.0 * c.spectrum.amps[i].max(1e-12).log10())
+                            .collect();
                         Some(line(&v.label, f, db, v.color, false))
                     })
                     .collect();
-                OwnedPanel { ylabel: format!("{} [dB {}]", out_name(k), metrics::out_unit(k)), series }
+                OwnedPanel {
+                    ylabel: format!("{} [dB {}]", out_name(k), metrics::out_unit(k)),
+                    series,
+                }
             })
             .collect();
         jobs.push(Job {
@@ -737,31 +936,40 @@ fn figure_jobs(variants: &[Variant], exps: &[Experiment]) -> Vec<Job> {
             panels,
             panel_h: 170,
         });
-        let corr_panels = |pick: &dyn Fn(&metrics::ChannelAnalysis) -> Option<metrics::Correlation>| -> Vec<OwnedPanel> {
-            ks.iter()
-                .map(|&k| {
-                    let mut series = Vec::new();
-                    let mut band = None;
-                    for v in variants {
-                        if let Some(c) = analysis(v, k).and_then(|a| pick(&a)) {
-                            band = Some((c.band, c.lags_s.first().copied().unwrap_or(0.0), c.lags_s.last().copied().unwrap_or(1.0)));
-                            series.push(line(&v.label, c.lags_s, c.r, v.color, false));
+        let corr_panels =
+            |pick: &dyn Fn(&metrics::ChannelAnalysis) -> Option<metrics::Correlation>| -> Vec<OwnedPanel> {
+                ks.iter()
+                    .map(|&k| {
+                        let mut series = Vec::new();
+                        let mut band = None;
+                        for v in variants {
+                            if let Some(c) = analysis(v, k).and_then(|a| pick(&a)) {
+                                band = Some((
+                                    c.band,
+                                    c.lags_s.first().copied().unwrap_or(0.0),
+                                    c.lags_s.last().copied().unwrap_or(1.0),
+                                ));
+                                series.push(line(&v.label, c.lags_s, c.r, v.color, false));
+                            }
                         }
-                    }
-                    if let Some((b, l0, l1)) = band {
-                        series.push(line("99 % band", vec![l0, l1], vec![b, b], GREY, false));
-                        series.push(line("", vec![l0, l1], vec![-b, -b], GREY, false));
-                    }
-                    OwnedPanel { ylabel: format!("r, {}", out_name(k)), series }
-                })
-                .collect()
-        };
+                        if let Some((b, l0, l1)) = band {
+                            series.push(line("99 % band", vec![l0, l1], vec![b, b], GREY, false));
+                            series.push(line("", vec![l0, l1], vec![-b, -b], GREY, false));
+                        }
+                        OwnedPanel {
+                            ylabel: format!("r, {}", out_name(k)),
+                            series,
+                        }
+                    })
+                    .collect()
+            };
         jobs.push(Job {
             log: li,
             file: format!("{tag}_whiteness.png"),
             title: format!("{nm}: residual autocorrelation (held-out) with the 99 % band"),
-            caption: "Whiteness test as MATLAB resid: a white residual stays inside ±2.58/√N at about 99 % of the lags."
-                .into(),
+            caption:
+                "Whiteness test as MATLAB resid: a white residual stays inside ±2.58/√N at about 99 % of the lags."
+                    .into(),
             xlabel: "lag [s]".into(),
             panels: corr_panels(&|a| Some(a.autocorrelation.clone())),
             panel_h: 160,
