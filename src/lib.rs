@@ -9,6 +9,10 @@
 //! - [`headless`]: scenario → simulation → CSV/MCAP/JSON/plots.
 //! - [`render`]: wgpu 3D view of the rig, drawn into any texture view (window or off-screen).
 
+// Numerical code walks several parallel arrays by one index; iterator chains over zipped
+// slices would be harder to check against the equations.
+#![allow(clippy::needless_range_loop)]
+
 pub mod data;
 pub mod dsp;
 pub mod headless;

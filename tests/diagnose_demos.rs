@@ -14,20 +14,44 @@ fn check(folder: &str, start: &str, expected: EffectId) {
     logs.sort();
     let exps = load_experiments(&logs).unwrap();
     let d = diagnose(&exps, &parse_list(start).unwrap(), &|_| {}).unwrap();
-    assert_eq!(d.candidates[0].effect, expected, "ranking: {:?}", d.candidates.iter().map(|c| c.effect).collect::<Vec<_>>());
-    assert_eq!(d.verdict.missing.first(), Some(&expected), "verdict {:?}", d.verdict.missing);
+    assert_eq!(
+        d.candidates[0].effect,
+        expected,
+        "ranking: {:?}",
+        d.candidates.iter().map(|c| c.effect).collect::<Vec<_>>()
+    );
+    assert_eq!(
+        d.verdict.missing.first(),
+        Some(&expected),
+        "verdict {:?}",
+        d.verdict.missing
+    );
     let before = d.baseline.heldout_rms["wt002_hook_N"];
     let after = d.candidates[0].heldout_rms["wt002_hook_N"];
-    assert!(after <= 0.6 * before, "held-out hookload RMS {before:.1} N -> {after:.1} N");
-    eprintln!("{folder}: {expected} first; hookload held-out {before:.1} -> {after:.1} N; verdict {:?}; {:.1} s", d.verdict.missing, d.wall_seconds);
+    assert!(
+        after <= 0.6 * before,
+        "held-out hookload RMS {before:.1} N -> {after:.1} N"
+    );
+    eprintln!(
+        "{folder}: {expected} first; hookload held-out {before:.1} -> {after:.1} N; verdict {:?}; {:.1} s",
+        d.verdict.missing, d.wall_seconds
+    );
 }
 
 #[test]
 fn demo_hysteresis_finds_lugre() {
-    check("demo_hysteresis", "coulomb_friction,viscous_friction,orifice,equalizer,string_compliance", EffectId::Lugre);
+    check(
+        "demo_hysteresis",
+        "coulomb_friction,viscous_friction,orifice,equalizer,string_compliance",
+        EffectId::Lugre,
+    );
 }
 
 #[test]
 fn demo_pressure_friction_finds_pressure_friction() {
-    check("demo_pressure_friction", "lugre,viscous_friction,orifice,equalizer,string_compliance", EffectId::PressureFriction);
+    check(
+        "demo_pressure_friction",
+        "lugre,viscous_friction,orifice,equalizer,string_compliance",
+        EffectId::PressureFriction,
+    );
 }

@@ -87,10 +87,21 @@ fn run_case(hidden: Option<EffectId>, waves: &[(&str, f64, f64)]) -> (Vec<Effect
         d.verdict.missing,
         d.baseline.heldout_rms["wt002_hook_N"],
         d.verdict.final_heldout_rms["wt002_hook_N"],
-        d.candidates.iter().map(|c| (c.effect.as_str(), (c.gain * 1000.0).round() / 10.0, (c.t_stat * 10.0).round() / 10.0)).collect::<Vec<_>>(),
+        d.candidates
+            .iter()
+            .map(|c| (
+                c.effect.as_str(),
+                (c.gain * 1000.0).round() / 10.0,
+                (c.t_stat * 10.0).round() / 10.0
+            ))
+            .collect::<Vec<_>>(),
         d.wall_seconds
     );
-    (d.verdict.missing, d.baseline.heldout_rms["wt002_hook_N"], d.verdict.final_heldout_rms["wt002_hook_N"])
+    (
+        d.verdict.missing,
+        d.baseline.heldout_rms["wt002_hook_N"],
+        d.verdict.final_heldout_rms["wt002_hook_N"],
+    )
 }
 
 const W2: &str = "kind = 'wave2'";
@@ -140,7 +151,10 @@ fn hidden_orifice_on_an_irregular_sea() {
 /// A hidden accumulator friction shows mainly in the pressures: found.
 #[test]
 fn hidden_accumulator_friction_is_found_from_the_pressures() {
-    let (missing, ..) = run_case(Some(EffectId::AccumulatorFriction), &[(W2, 6.0, 90.0), (W3, 7.0, 120.0)]);
+    let (missing, ..) = run_case(
+        Some(EffectId::AccumulatorFriction),
+        &[(W2, 6.0, 90.0), (W3, 7.0, 120.0)],
+    );
     assert_eq!(missing.first(), Some(&EffectId::AccumulatorFriction), "{missing:?}");
 }
 

@@ -147,7 +147,10 @@ pub struct Diagnosis {
 }
 
 fn rms_map(rms: &[f64; 5], exps: &[Experiment]) -> ChannelRms {
-    (0..5).filter(|&k| exps.iter().any(|e| e.measured[k].is_some())).map(|k| (out_name(k).to_string(), rms[k])).collect()
+    (0..5)
+        .filter(|&k| exps.iter().any(|e| e.measured[k].is_some()))
+        .map(|k| (out_name(k).to_string(), rms[k]))
+        .collect()
 }
 
 /// Candidates for a model: effects it lacks, with lugre replacing coulomb_friction/stribeck
@@ -159,8 +162,10 @@ pub fn candidates_for(model: &Model) -> Vec<(EffectId, Vec<EffectId>)> {
             continue;
         }
         if e == EffectId::Lugre {
-            let replaces: Vec<EffectId> =
-                [EffectId::CoulombFriction, EffectId::Stribeck].into_iter().filter(|r| model.has(*r)).collect();
+            let replaces: Vec<EffectId> = [EffectId::CoulombFriction, EffectId::Stribeck]
+                .into_iter()
+                .filter(|r| model.has(*r))
+                .collect();
             v.push((e, replaces));
         } else if model.effects.keys().all(|&o| o.compatible_with(e)) {
             v.push((e, Vec::new()));
@@ -173,11 +178,27 @@ pub fn candidates_for(model: &Model) -> Vec<(EffectId, Vec<EffectId>)> {
 fn candidate_params(m: &Model, e: EffectId) -> Vec<crate::sim::model::ParamRef> {
     use crate::sim::model::{ParamRef, Section, core_ix};
     let mut v = fit::effect_params(e);
-    v.push(ParamRef { section: Section::Core, index: core_ix::MASS });
-    v.push(ParamRef { section: Section::Core, index: core_ix::GAS_VOLUME });
-    for other in [EffectId::Lugre, EffectId::CoulombFriction, EffectId::Stribeck, EffectId::ViscousFriction, EffectId::Orifice] {
+    v.push(ParamRef {
+        section: Section::Core,
+        index: core_ix::MASS,
+    });
+    v.push(ParamRef {
+        section: Section::Core,
+        index: core_ix::GAS_VOLUME,
+    });
+    for other in [
+        EffectId::Lugre,
+        EffectId::CoulombFriction,
+        EffectId::Stribeck,
+        EffectId::ViscousFriction,
+        EffectId::Orifice,
+    ] {
         if other != e && m.has(other) {
-            v.extend(fit::effect_params(other).into_iter().filter(|p| !matches!(p.name().as_str(), "lugre.sigma0" | "lugre.vs" | "stribeck.vl")));
+            v.extend(
+                fit::effect_params(other)
+                    .into_iter()
+                    .filter(|p| !matches!(p.name().as_str(), "lugre.sigma0" | "lugre.vs" | "stribeck.vl")),
+            );
         }
     }
     v.sort();
@@ -201,7 +222,11 @@ fn block_costs(exps: &[Experiment], preds: &[Prediction], opts: &FitOptions) -> 
             for (k, meas) in exp.measured.iter().enumerate() {
                 let Some(meas) = meas else { continue };
                 for q in i..j {
-                    let e = if q < pred.len { (pred.out[k][q] - meas[q]) / SENSOR_SCALE[k] } else { 1e3 };
+                    let e = if q < pred.len {
+                        (pred.out[k][q] - meas[q]) / SENSOR_SCALE[k]
+                    } else {
+                        1e3
+                    };
                     s += e * e;
                     n += 1;
                 }
@@ -221,7 +246,16 @@ fn t_stat(base: &[f64], cand: &[f64]) -> (f64, f64) {
     }
     let mean = d.iter().sum::<f64>() / n;
     let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
-    (mean, if var > 0.0 { mean / (var / n).sqrt() } else if mean > 0.0 { f64::INFINITY } else { 0.0 })
+    (
+        mean,
+        if var > 0.0 {
+            mean / (var / n).sqrt()
+        } else if mean > 0.0 {
+            f64::INFINITY
+        } else {
+            0.0
+        },
+    )
 }
 
 struct Fitted {
@@ -237,11 +271,21 @@ fn fit_and_score(model: &Model, exps: &[Experiment], opts: &FitOptions) -> Fitte
     let preds = fit::predict_all(&fit.model, exps, opts);
     let (rms, cost) = fit::heldout_rms(exps, &preds, opts);
     let blocks = block_costs(exps, &preds, opts);
-    Fitted { fit, preds, rms, cost, blocks }
+    Fitted {
+        fit,
+        preds,
+        rms,
+        cost,
+        blocks,
+    }
 }
 
 /// Runs the diagnosis from `start` effects on the experiments; `progress(message)` reports.
-pub fn diagnose(exps: &[Experiment], start: &[EffectId], progress: &(dyn Fn(&str) + Sync)) -> Result<Diagnosis, String> {
+pub fn diagnose(
+    exps: &[Experiment],
+    start: &[EffectId],
+    progress: &(dyn Fn(&str) + Sync),
+) -> Result<Diagnosis, String> {
     let wall = std::time::Instant::now();
     let mut model = Model::new("diagnosis", start)?;
     initial_guess(&mut model, exps);
@@ -249,7 +293,10 @@ pub fn diagnose(exps: &[Experiment], start: &[EffectId], progress: &(dyn Fn(&str
     let opts = FitOptions::for_model(&model);
     let model = fit::scan_start(&model, exps, &opts, &opts.params);
     let mut cur = fit_and_score(&model, exps, &opts);
-    let baseline = Baseline { heldout_rms: rms_map(&cur.rms, exps), heldout_cost: cur.cost };
+    let baseline = Baseline {
+        heldout_rms: rms_map(&cur.rms, exps),
+        heldout_cost: cur.cost,
+    };
     let fitted_start = cur.fit.model.clone();
     let mut rounds = Vec::new();
     let mut missing = Vec::new();
@@ -288,7 +335,10 @@ pub fn diagnose(exps: &[Experiment], start: &[EffectId], progress: &(dyn Fn(&str
                 let (mean_d, t) = t_stat(&cur.blocks, &f.blocks);
                 let gain = mean_d / cur.cost.max(1e-300);
                 let present: Vec<usize> = (0..5).filter(|&k| cur.rms[k].is_finite() && cur.rms[k] > 0.0).collect();
-                let channel_gain = present.iter().map(|&k| 1.0 - (f.rms[k] / cur.rms[k]).powi(2)).sum::<f64>()
+                let channel_gain = present
+                    .iter()
+                    .map(|&k| 1.0 - (f.rms[k] / cur.rms[k]).powi(2))
+                    .sum::<f64>()
                     / present.len().max(1) as f64;
                 let params = fit::effect_params(*e)
                     .into_iter()
@@ -316,7 +366,9 @@ pub fn diagnose(exps: &[Experiment], start: &[EffectId], progress: &(dyn Fn(&str
             candidates: tried.iter().map(|(c, _)| c.clone()).collect(),
         };
         rounds.push(round);
-        let Some((best, best_fit)) = tried.into_iter().next() else { break };
+        let Some((best, best_fit)) = tried.into_iter().next() else {
+            break;
+        };
         if !best.significant {
             break;
         }
@@ -351,7 +403,13 @@ pub fn diagnose(exps: &[Experiment], start: &[EffectId], progress: &(dyn Fn(&str
 }
 
 /// Residual signatures (RIG.md §6) on the held-out samples of every log, before and after.
-fn signatures(effect: EffectId, exps: &[Experiment], before: &[Prediction], after: &[Prediction], opts: &FitOptions) -> Evidence {
+fn signatures(
+    effect: EffectId,
+    exps: &[Experiment],
+    before: &[Prediction],
+    after: &[Prediction],
+    opts: &FitOptions,
+) -> Evidence {
     let measure = |preds: &[Prediction]| -> Vec<(String, f64)> { signature_values(exps, preds, opts) };
     let b = measure(before);
     let a = measure(after);
@@ -368,7 +426,11 @@ fn signatures(effect: EffectId, exps: &[Experiment], before: &[Prediction], afte
     // Most removed first: the signature this effect explains.
     let mut metrics = metrics;
     metrics.sort_by(|x, y| y.removed.total_cmp(&x.removed));
-    Evidence { effect, signature: effect.spec().signature.to_string(), metrics }
+    Evidence {
+        effect,
+        signature: effect.spec().signature.to_string(),
+        metrics,
+    }
 }
 
 /// The residual signatures of RIG.md §6, each as one number (larger = more of it).
@@ -382,7 +444,9 @@ pub fn signature_values(exps: &[Experiment], preds: &[Prediction], opts: &FitOpt
     for (exp, pred) in exps.iter().zip(preds) {
         let sp = split_of(exp, opts);
         let v = stroke_rate(exp);
-        let (Some(hook), Some(pa), Some(pf)) = (&exp.measured[0], &exp.measured[1], &exp.measured[2]) else { continue };
+        let (Some(hook), Some(pa), Some(pf)) = (&exp.measured[0], &exp.measured[1], &exp.measured[2]) else {
+            continue;
+        };
         let idx: Vec<usize> = (sp.split..sp.end.min(pred.len)).collect();
         if idx.len() < 50 {
             continue;
@@ -390,17 +454,28 @@ pub fn signature_values(exps: &[Experiment], preds: &[Prediction], opts: &FitOpt
         let rh: Vec<f64> = idx.iter().map(|&i| pred.out[0][i] - hook[i]).collect();
         let n = idx.len() as f64;
         // Velocity-reversal loop: hookload residual RMS where |v| < 2 cm/s.
-        let near: Vec<f64> = idx.iter().zip(&rh).filter(|(i, _)| v[**i].abs() < 0.02).map(|(_, r)| *r).collect();
+        let near: Vec<f64> = idx
+            .iter()
+            .zip(&rh)
+            .filter(|(i, _)| v[**i].abs() < 0.02)
+            .map(|(_, r)| *r)
+            .collect();
         if !near.is_empty() {
-            add("hookload residual near reversal (|v| < 2 cm/s), RMS N", rms(&near), near.len() as f64);
+            add(
+                "hookload residual near reversal (|v| < 2 cm/s), RMS N",
+                rms(&near),
+                near.len() as f64,
+            );
         }
         // Residual proportional to velocity: the least-squares slope times velocity RMS.
         let vv: Vec<f64> = idx.iter().map(|&i| v[i]).collect();
         let slope = dot(&vv, &rh) / dot(&vv, &vv).max(1e-12);
         add("hookload residual ∝ velocity, N", (slope * rms(&vv)).abs(), n);
         // PT001/PT002 split: residual of the measured split.
-        let split_res: Vec<f64> =
-            idx.iter().map(|&i| (pred.out[2][i] - pred.out[1][i]) - (pf[i] - pa[i])).collect();
+        let split_res: Vec<f64> = idx
+            .iter()
+            .map(|&i| (pred.out[2][i] - pred.out[1][i]) - (pf[i] - pa[i]))
+            .collect();
         add("PT002 − PT001 split residual, RMS bar", rms(&split_res), n);
         // Air pressure residual (the gas law, heat transfer).
         let pres: Vec<f64> = idx.iter().map(|&i| pred.out[1][i] - pa[i]).collect();
@@ -409,22 +484,41 @@ pub fn signature_values(exps: &[Experiment], preds: &[Prediction], opts: &FitOpt
         let d: Vec<f64> = rh.windows(2).map(|w| w[1] - w[0]).collect();
         add("hookload residual first differences (ringing), RMS N", rms(&d), n);
         // Friction level by direction: residual times sign(v), its trend over time (drift).
-        let sr: Vec<(f64, f64)> =
-            idx.iter().zip(&rh).filter(|(i, _)| v[**i].abs() > 0.02).map(|(i, r)| (exp.t[*i], r * v[*i].signum())).collect();
+        let sr: Vec<(f64, f64)> = idx
+            .iter()
+            .zip(&rh)
+            .filter(|(i, _)| v[**i].abs() > 0.02)
+            .map(|(i, r)| (exp.t[*i], r * v[*i].signum()))
+            .collect();
         if sr.len() > 10 {
             let mt = sr.iter().map(|p| p.0).sum::<f64>() / sr.len() as f64;
             let mr = sr.iter().map(|p| p.1).sum::<f64>() / sr.len() as f64;
-            add("friction-level residual (residual·sign v), mean |N|", mr.abs(), sr.len() as f64);
-            let sl = sr.iter().map(|p| (p.0 - mt) * (p.1 - mr)).sum::<f64>() / sr.iter().map(|p| (p.0 - mt).powi(2)).sum::<f64>().max(1e-12);
-            add("friction-level drift over the held-out part, |N/s|·60 s", (sl * 60.0).abs(), sr.len() as f64);
+            add(
+                "friction-level residual (residual·sign v), mean |N|",
+                mr.abs(),
+                sr.len() as f64,
+            );
+            let sl = sr.iter().map(|p| (p.0 - mt) * (p.1 - mr)).sum::<f64>()
+                / sr.iter().map(|p| (p.0 - mt).powi(2)).sum::<f64>().max(1e-12);
+            add(
+                "friction-level drift over the held-out part, |N/s|·60 s",
+                (sl * 60.0).abs(),
+                sr.len() as f64,
+            );
         }
         add("hookload residual, RMS N", rms(&rh), n);
     }
-    acc.into_iter().map(|(k, (s, w))| (k.to_string(), if w > 0.0 { s / w } else { 0.0 })).collect()
+    acc.into_iter()
+        .map(|(k, (s, w))| (k.to_string(), if w > 0.0 { s / w } else { 0.0 }))
+        .collect()
 }
 
 fn rms(x: &[f64]) -> f64 {
-    if x.is_empty() { 0.0 } else { (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt() }
+    if x.is_empty() {
+        0.0
+    } else {
+        (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt()
+    }
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {

@@ -41,15 +41,27 @@ pub struct FitOptions {
 impl FitOptions {
     /// Defaults for a model: its identifiable parameters (see [`default_params`]).
     pub fn for_model(model: &Model) -> FitOptions {
-        FitOptions { params: default_params(model), train_fraction: 0.7, skip_s: 2.0, max_iter: 25, step_s: REPLAY_STEP_S }
+        FitOptions {
+            params: default_params(model),
+            train_fraction: 0.7,
+            skip_s: 2.0,
+            max_iter: 25,
+            step_s: REPLAY_STEP_S,
+        }
     }
 }
 
 /// The parameters worth fitting for each part of a model (the ones the data can carry).
 pub fn default_params(model: &Model) -> Vec<ParamRef> {
     let mut v = vec![
-        ParamRef { section: Section::Core, index: core_ix::MASS },
-        ParamRef { section: Section::Core, index: core_ix::GAS_VOLUME },
+        ParamRef {
+            section: Section::Core,
+            index: core_ix::MASS,
+        },
+        ParamRef {
+            section: Section::Core,
+            index: core_ix::GAS_VOLUME,
+        },
     ];
     for &e in model.effects.keys() {
         v.extend(effect_params(e));
@@ -74,7 +86,12 @@ pub fn effect_params(e: EffectId) -> Vec<ParamRef> {
         EffectId::FrictionDrift => &["rate"],
     };
     keys.iter()
-        .filter_map(|k| e.spec().param_index(k).map(|index| ParamRef { section: Section::Effect(e), index }))
+        .filter_map(|k| {
+            e.spec().param_index(k).map(|index| ParamRef {
+                section: Section::Effect(e),
+                index,
+            })
+        })
         .collect()
 }
 
@@ -84,7 +101,12 @@ pub fn scanned(r: ParamRef) -> bool {
     let name = r.name();
     matches!(
         name.as_str(),
-        "lugre.sigma0" | "lugre.vs" | "stribeck.vl" | "gas_heat_transfer.tau" | "string_compliance.damping" | "accumulator_friction.dp"
+        "lugre.sigma0"
+            | "lugre.vs"
+            | "stribeck.vl"
+            | "gas_heat_transfer.tau"
+            | "string_compliance.damping"
+            | "accumulator_friction.dp"
     )
 }
 
@@ -182,7 +204,11 @@ pub fn residuals_into(exp: &Experiment, pred: &Prediction, a: usize, b: usize, r
         let Some(meas) = meas else { continue };
         let scale = SENSOR_SCALE[k];
         for i in a..b {
-            let e = if i < pred.len { (pred.out[k][i] - meas[i]) / scale } else { 1e3 };
+            let e = if i < pred.len {
+                (pred.out[k][i] - meas[i]) / scale
+            } else {
+                1e3
+            };
             r.push(e);
         }
     }
@@ -202,20 +228,30 @@ impl Coord {
         let s = r.spec();
         let log = s.min > 0.0 && s.max / s.min > 20.0;
         if log {
-            Coord { log, scale: 1.0, lo: s.min.ln(), hi: s.max.ln() }
+            Coord {
+                log,
+                scale: 1.0,
+                lo: s.min.ln(),
+                hi: s.max.ln(),
+            }
         } else {
             let scale = (x0.abs()).max((s.max - s.min) * 0.01).max(1e-12);
-            Coord { log, scale, lo: s.min / scale, hi: s.max / scale }
+            Coord {
+                log,
+                scale,
+                lo: s.min / scale,
+                hi: s.max / scale,
+            }
         }
     }
-    fn to_theta(&self, x: f64) -> f64 {
+    fn to_theta(self, x: f64) -> f64 {
         if self.log { x.max(1e-300).ln() } else { x / self.scale }
     }
-    fn to_x(&self, th: f64) -> f64 {
+    fn to_x(self, th: f64) -> f64 {
         let th = th.clamp(self.lo, self.hi);
         if self.log { th.exp() } else { th * self.scale }
     }
-    fn dx_dtheta(&self, x: f64) -> f64 {
+    fn dx_dtheta(self, x: f64) -> f64 {
         if self.log { x } else { self.scale }
     }
 }
@@ -251,10 +287,22 @@ fn apply(model: &Model, params: &[ParamRef], coords: &[Coord], theta: &[f64]) ->
 
 /// Fits `opts.params` of `model` to the experiments; `progress(iter, cost)` after each iteration.
 pub fn fit(model: &Model, exps: &[Experiment], opts: &FitOptions, mut progress: impl FnMut(usize, f64)) -> FitResult {
-    let params: Vec<ParamRef> = opts.params.iter().copied().filter(|p| model.get(*p).is_some()).collect();
+    let params: Vec<ParamRef> = opts
+        .params
+        .iter()
+        .copied()
+        .filter(|p| model.get(*p).is_some())
+        .collect();
     let np = params.len();
-    let coords: Vec<Coord> = params.iter().map(|p| Coord::new(*p, model.get(*p).unwrap_or(0.0))).collect();
-    let mut theta: Vec<f64> = params.iter().zip(&coords).map(|(p, c)| c.to_theta(model.get(*p).unwrap_or(0.0))).collect();
+    let coords: Vec<Coord> = params
+        .iter()
+        .map(|p| Coord::new(*p, model.get(*p).unwrap_or(0.0)))
+        .collect();
+    let mut theta: Vec<f64> = params
+        .iter()
+        .zip(&coords)
+        .map(|(p, c)| c.to_theta(model.get(*p).unwrap_or(0.0)))
+        .collect();
     let mut cur = apply(model, &params, &coords, &theta);
     let mut r = training_residuals(&cur, exps, opts);
     let nr = r.len().max(1);
@@ -274,12 +322,19 @@ pub fn fit(model: &Model, exps: &[Experiment], opts: &FitOptions, mut progress: 
             .into_par_iter()
             .map(|j| {
                 let mut th = theta.clone();
-                let step = if coords[j].log { 0.01 } else { 1e-3 * th[j].abs().max(1.0) };
+                let step = if coords[j].log {
+                    0.01
+                } else {
+                    1e-3 * th[j].abs().max(1.0)
+                };
                 let dir = if th[j] + step > coords[j].hi { -1.0 } else { 1.0 };
                 th[j] += dir * step;
                 let m = apply(model, &params, &coords, &th);
                 let rj = training_residuals(&m, exps, opts);
-                r.iter().zip(&rj).map(|(a, b)| (b - a) / (dir * step)).collect::<Vec<f64>>()
+                r.iter()
+                    .zip(&rj)
+                    .map(|(a, b)| (b - a) / (dir * step))
+                    .collect::<Vec<f64>>()
             })
             .collect();
         let (jtj, jtr) = normal_equations(&jac, &r);
@@ -372,12 +427,24 @@ fn finish(
         let at_bound = (value - s.min).abs() < 1e-6 * span || (s.max - value).abs() < 1e-6 * span;
         let name = params[i].name();
         if at_bound {
-            warnings.push(format!("{name} = {value:e} is at a bound of [{:e}, {:e}]", s.min, s.max));
+            warnings.push(format!(
+                "{name} = {value:e} is at a bound of [{:e}, {:e}]",
+                s.min, s.max
+            ));
         }
         if std_err[i].is_finite() && value != 0.0 && std_err[i] > 0.5 * value.abs() {
-            warnings.push(format!("{name} is poorly identified: standard error {:.2e} vs value {value:.3e}", std_err[i]));
+            warnings.push(format!(
+                "{name} is poorly identified: standard error {:.2e} vs value {value:.3e}",
+                std_err[i]
+            ));
         }
-        estimates.push(Estimate { name, value, std_err: std_err[i], unit: s.unit().to_string(), at_bound });
+        estimates.push(Estimate {
+            name,
+            value,
+            std_err: std_err[i],
+            unit: s.unit().to_string(),
+            at_bound,
+        });
     }
     for i in 0..np {
         for j in i + 1..np {
@@ -391,7 +458,14 @@ fn finish(
             }
         }
     }
-    FitResult { model, estimates, correlation: corr, train_cost: cost(r) / nr.max(1) as f64, iterations, warnings }
+    FitResult {
+        model,
+        estimates,
+        correlation: corr,
+        train_cost: cost(r) / nr.max(1) as f64,
+        iterations,
+        warnings,
+    }
 }
 
 /// N / N_eff for autocorrelated residuals: 1 + 2·Σρ_k summed while ρ_k > 0.05 (up to lag 200).
@@ -482,7 +556,9 @@ fn invert_spd(a: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
 /// Outputs of the model on the held-out parts, for reports: per experiment, the prediction
 /// over the whole log.
 pub fn predict_all(model: &Model, exps: &[Experiment], opts: &FitOptions) -> Vec<Prediction> {
-    exps.par_iter().map(|e| simulate(model, e, e.t.len(), opts.step_s)).collect()
+    exps.par_iter()
+        .map(|e| simulate(model, e, e.t.len(), opts.step_s))
+        .collect()
 }
 
 /// Held-out RMS per output channel (log units) and the normalised held-out cost (mean of
@@ -495,13 +571,23 @@ pub fn heldout_rms(exps: &[Experiment], preds: &[Prediction], opts: &FitOptions)
         for (k, meas) in exp.measured.iter().enumerate() {
             let Some(meas) = meas else { continue };
             for i in sp.split..sp.end {
-                let e = if i < pred.len { pred.out[k][i] - meas[i] } else { 1e3 * SENSOR_SCALE[k] };
+                let e = if i < pred.len {
+                    pred.out[k][i] - meas[i]
+                } else {
+                    1e3 * SENSOR_SCALE[k]
+                };
                 se[k] += e * e;
                 n[k] += 1;
             }
         }
     }
-    let rms: [f64; 5] = std::array::from_fn(|k| if n[k] > 0 { (se[k] / n[k] as f64).sqrt() } else { f64::NAN });
+    let rms: [f64; 5] = std::array::from_fn(|k| {
+        if n[k] > 0 {
+            (se[k] / n[k] as f64).sqrt()
+        } else {
+            f64::NAN
+        }
+    });
     let present: Vec<usize> = (0..5).filter(|&k| n[k] > 0).collect();
     let norm = present.iter().map(|&k| (rms[k] / SENSOR_SCALE[k]).powi(2)).sum::<f64>() / present.len().max(1) as f64;
     let _ = OUT_CHANNELS;

@@ -45,7 +45,9 @@ pub fn initial_guess(model: &mut Model, exps: &[Experiment]) {
     // Mass from the mean balance (friction averages out over cycles).
     let mut masses = Vec::new();
     for e in exps {
-        let (Some(hook), Some(p2), Some(s)) = (&e.measured[0], &e.measured[2], &e.measured[3]) else { continue };
+        let (Some(hook), Some(p2), Some(s)) = (&e.measured[0], &e.measured[2], &e.measured[3]) else {
+            continue;
+        };
         let n = hook.len() as f64;
         let lift: f64 = p2.iter().zip(s).map(|(p, s)| p * 1e5 * lift_area(*s)).sum::<f64>() / n;
         let rack = e.rack.iter().sum::<f64>() / n;
@@ -53,7 +55,12 @@ pub fn initial_guess(model: &mut Model, exps: &[Experiment]) {
         masses.push((lift + rack - h) / GRAVITY);
     }
     if !masses.is_empty() {
-        set(model, Section::Core, "mass", masses.iter().sum::<f64>() / masses.len() as f64);
+        set(
+            model,
+            Section::Core,
+            "mass",
+            masses.iter().sum::<f64>() / masses.len() as f64,
+        );
     }
     let mass = model.core[core_ix::MASS];
 
@@ -62,7 +69,9 @@ pub fn initial_guess(model: &mut Model, exps: &[Experiment]) {
     let sse = |v0: f64| -> f64 {
         let mut acc = 0.0;
         for e in exps {
-            let (Some(pa), Some(s)) = (&e.measured[1], &e.measured[3]) else { continue };
+            let (Some(pa), Some(s)) = (&e.measured[1], &e.measured[3]) else {
+                continue;
+            };
             let p0 = e.setup.air_pressure_pa + P_ATM_PA;
             let c0 = vcyl(e.setup.stroke_m);
             for i in (0..pa.len()).step_by(4) {
@@ -89,7 +98,9 @@ pub fn initial_guess(model: &mut Model, exps: &[Experiment]) {
     let (mut s11, mut s12, mut s22, mut b1, mut b2) = (0.0, 0.0, 0.0, 0.0, 0.0);
     let (mut sdp, mut sq) = (0.0, 0.0);
     for e in exps {
-        let (Some(hook), Some(pa), Some(p2), Some(s)) = (&e.measured[0], &e.measured[1], &e.measured[2], &e.measured[3]) else {
+        let (Some(hook), Some(pa), Some(p2), Some(s)) =
+            (&e.measured[0], &e.measured[1], &e.measured[2], &e.measured[3])
+        else {
             continue;
         };
         let v = stroke_rate(e);

@@ -58,10 +58,20 @@ impl Experiment {
         let p_air = log.require(ix::P_AIR)?;
         let stroke = log.require(ix::STROKE)?;
         if log.len() < 10 {
-            return Err(LogError { file: log.source.clone(), line: 0, message: format!("{} samples is too short to replay", log.len()) });
+            return Err(LogError {
+                file: log.source.clone(),
+                line: 0,
+                message: format!("{} samples is too short to replay", log.len()),
+            });
         }
         // Equilibrium from the first 0.3 s (at least 5 samples): the rig is at rest before the ramp.
-        let n0 = log.t.iter().take_while(|&&t| t < log.t[0] + 0.3).count().max(5).min(log.len());
+        let n0 = log
+            .t
+            .iter()
+            .take_while(|&&t| t < log.t[0] + 0.3)
+            .count()
+            .max(5)
+            .min(log.len());
         let mean = |x: &[f64]| x[..n0].iter().sum::<f64>() / n0 as f64;
         let setup = RigSetup {
             air_pressure_pa: mean(p_air) * 1e5,
@@ -71,7 +81,15 @@ impl Experiment {
             drive_inertia_kg: 0.0,
         };
         let measured = std::array::from_fn(|k| log.col(OUT_CHANNELS[k]).map(|c| c.to_vec()));
-        Ok(Experiment { name: log.source.clone(), t: log.t.clone(), heave, heave_vel, rack, measured, setup })
+        Ok(Experiment {
+            name: log.source.clone(),
+            t: log.t.clone(),
+            heave,
+            heave_vel,
+            rack,
+            measured,
+            setup,
+        })
     }
 
     /// Index of the first sample at or after time `t`.
@@ -133,7 +151,11 @@ pub fn simulate(model: &Model, exp: &Experiment, until: usize, h: f64) -> Predic
         } else {
             exp.rack[exp.t.len() - 1]
         };
-        plant.step(&Inputs { heave_m: z, heave_vel_mps: zd, rack_force_n: rack });
+        plant.step(&Inputs {
+            heave_m: z,
+            heave_vel_mps: zd,
+            rack_force_n: rack,
+        });
         let cur = *plant.outputs();
         if !(cur.hook_n.is_finite() && cur.p_fluid_pa.is_finite() && cur.stroke_m.is_finite()) {
             pred.diverged = true;
@@ -188,7 +210,11 @@ pub fn smooth_quadratic(t: &[f64], y: &[f64], half_s: f64) -> (Vec<f64>, Vec<f64
             _ => {
                 ys[i] = y[i];
                 let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
-                ds[i] = if t[b] > t[a] { (y[b] - y[a]) / (t[b] - t[a]) } else { 0.0 };
+                ds[i] = if t[b] > t[a] {
+                    (y[b] - y[a]) / (t[b] - t[a])
+                } else {
+                    0.0
+                };
             }
         }
     }
@@ -239,7 +265,9 @@ pub fn hermite_at(t: &[f64], y: &[f64], d: &[f64], seg: usize, x: f64) -> (f64, 
     let h01 = -2.0 * s3 + 3.0 * s2;
     let h11 = s3 - s2;
     let v = h00 * y[i - 1] + h10 * hh * d[i - 1] + h01 * y[i] + h11 * hh * d[i];
-    let dv = ((6.0 * s2 - 6.0 * s) * y[i - 1] + (3.0 * s2 - 4.0 * s + 1.0) * hh * d[i - 1] + (-6.0 * s2 + 6.0 * s) * y[i]
+    let dv = ((6.0 * s2 - 6.0 * s) * y[i - 1]
+        + (3.0 * s2 - 4.0 * s + 1.0) * hh * d[i - 1]
+        + (-6.0 * s2 + 6.0 * s) * y[i]
         + (3.0 * s2 - 2.0 * s) * hh * d[i])
         / hh;
     (v, dv)
