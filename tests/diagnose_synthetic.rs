@@ -113,15 +113,20 @@ const SEA: &str = "kind = 'jonswap'\nhs_full_m = 1.6\ntp_s = 11.0\nseed = 4";
 #[ignore]
 fn sweep_every_effect() {
     let mut failures = Vec::new();
-    for hidden in EffectId::ALL {
+    let only: Vec<String> = std::env::var("SWEEP")
+        .map(|s| s.split(',').map(String::from).collect())
+        .unwrap_or_default();
+    for hidden in EffectId::ALL
+        .into_iter()
+        .filter(|e| only.is_empty() || only.iter().any(|o| o == e.as_str()))
+    {
         let waves: Vec<(&str, f64, f64)> = if hidden == EffectId::PressureFriction {
             vec![(W2, 4.0, 120.0), (W2, 8.0, 120.0)]
         } else {
             vec![(W2, 6.0, 120.0), (SEA, 7.0, 150.0)]
         };
         let (missing, ..) = run_case(Some(hidden), &waves);
-        let ok = missing.first() == Some(&hidden)
-            || (hidden == EffectId::CoulombFriction && missing.first() == Some(&EffectId::Lugre));
+        let ok = missing.first() == Some(&hidden);
         if !ok {
             failures.push((hidden, missing));
         }

@@ -178,6 +178,7 @@ fn synthetic() -> (Experiment, Prediction) {
     let exp = Experiment {
         name: "synthetic.csv".into(),
         t: t.clone(),
+        heave_vel: t.iter().map(|&t| 0.1 * TAU * 0.1 * (TAU * 0.1 * t).cos()).collect(),
         heave,
         rack: vec![0.0; n],
         measured: [

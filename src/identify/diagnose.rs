@@ -10,14 +10,15 @@
 //! (longer than the residuals' correlation time at these waves' 8–12 s periods half-cycles),
 //! and for each block d_b = mean(e_base²) − mean(e_cand²) over every normalised output
 //! channel. The best-ranked candidate is accepted when (a) its t-statistic over blocks
-//! exceeds `T_CRIT` (≈ 3: a one-sided p < 0.005 even with few blocks), and (b) the held-out
-//! mean-squared error it removes, averaged over the output channels each relative to the
-//! baseline's own error in that channel, is at least `MIN_RELATIVE_GAIN` — a practical
-//! effect size that no single channel can reach alone: a missing physical effect leaves its
-//! signature in the channels its physics touches (the pressures, or hookload and WOB, or the
-//! stroke), while a spurious one bends a parameter to shave one channel's structural
-//! mismatch. Both guard against overfitting; (b) also makes "nothing is missing" the answer
-//! when the model is complete and every candidate only shaves the noise.
+//! exceeds `T_CRIT` (≈ 3: a one-sided p < 0.005 even with few blocks), and (b) it removes at
+//! least `MIN_RELATIVE_GAIN` of the normalised held-out cost, or of the held-out MSE averaged
+//! over the channels each relative to the baseline's own error in that channel — a practical
+//! effect size: a missing physical effect removes a visible share of the error in the
+//! channels its physics touches (the pressures, or hookload and WOB, or the stroke), while a
+//! spurious one bends a parameter to shave a little structural mismatch. Both guard against
+//! overfitting; (b) also makes "nothing is missing" the answer when the model is complete and
+//! every candidate only shaves the noise. Among significant candidates the simplest one that
+//! the best does not beat significantly is taken (parsimony).
 
 use crate::identify::fit::{self, FitOptions, FitResult, split_of};
 use crate::identify::init::{initial_guess, stroke_rate};
@@ -352,13 +353,31 @@ pub fn diagnose(
                     gain,
                     channel_gain,
                     t_stat: t,
-                    significant: channel_gain >= MIN_RELATIVE_GAIN && t >= T_CRIT,
+                    significant: t >= T_CRIT && (gain >= MIN_RELATIVE_GAIN || channel_gain >= MIN_RELATIVE_GAIN),
                     params,
                 };
                 (c, f)
             })
             .collect();
         tried.sort_by(|a, b| a.0.heldout_cost.total_cmp(&b.0.heldout_cost));
+        // Parsimony: a simpler significant candidate (fewer fitted parameters) goes first
+        // when the best is not significantly better than it on the same blocks (e.g.
+        // coulomb_friction before lugre when the data show no presliding).
+        if let Some(best) = tried.first().filter(|b| b.0.significant) {
+            let n_best = fit::effect_params(best.0.effect).len();
+            let simpler = tried
+                .iter()
+                .enumerate()
+                .skip(1)
+                .filter(|(_, c)| c.0.significant && fit::effect_params(c.0.effect).len() < n_best)
+                .filter(|(_, c)| t_stat(&c.1.blocks, &best.1.blocks).1 < T_CRIT)
+                .min_by_key(|(_, c)| fit::effect_params(c.0.effect).len())
+                .map(|(i, _)| i);
+            if let Some(i) = simpler {
+                let c = tried.remove(i);
+                tried.insert(0, c);
+            }
+        }
         let round = Round {
             effects: base_model.effect_ids(),
             heldout_rms: rms_map(&cur.rms, exps),

@@ -98,13 +98,15 @@ impl Lugre {
     }
 
     /// σ0·g(v) of eq. 3.39 in newtons, with `extra` (pressure, drift) added to both levels.
-    /// Fs below Fc is allowed (friction rising towards the sliding level): it keeps the law
-    /// smooth in its parameters, which fitting needs; the level stays above 1 N.
+    /// The breakaway excess Fs − Fc is taken through a smooth max with 0 (width 5 N): the
+    /// level never rises with speed (that is `viscous_friction`'s job), and a fit that tries
+    /// Fs just below Fc still sees a gradient.
     #[inline]
     pub fn level(&self, v: f64, extra: f64) -> f64 {
-        let fc = self.fc + extra;
-        let fs = self.fs + extra;
-        (fc + (fs - fc) * (-(v / self.vs).abs()).exp()).max(1.0)
+        let fc = (self.fc + extra).max(1.0);
+        let d = self.fs - self.fc;
+        let excess = 0.5 * (d + (d * d + 25.0).sqrt());
+        fc + excess * (-(v / self.vs).abs()).exp()
     }
 
     /// Advances z over `h` at constant v; returns (z', ż) with ż the mean rate over the step.
