@@ -27,7 +27,11 @@ fn check(folder: &str, start: &str, expected: EffectId) {
         d.verdict.missing
     );
     let before = d.baseline.heldout_rms["wt002_hook_N"];
-    let after = d.candidates[0].heldout_rms["wt002_hook_N"];
+    // Once it is added: the refitted model of the next round (or the final one).
+    let after = d.rounds.get(1).map_or(
+        d.verdict.final_heldout_rms["wt002_hook_N"],
+        |r| r.heldout_rms["wt002_hook_N"],
+    );
     assert!(
         after <= 0.6 * before,
         "held-out hookload RMS {before:.1} N -> {after:.1} N"
