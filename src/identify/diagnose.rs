@@ -175,6 +175,57 @@ pub fn candidates_for(model: &Model) -> Vec<(EffectId, Vec<EffectId>)> {
     v
 }
 
+/// Sets a new effect's parameters to values at which the model behaves as `base` did:
+/// no viscous slope, no pressure or drift term, no piston split, an orifice wide open, an
+/// adiabatic gas, a near-rigid string, stiff bristles at the Coulomb level it replaces.
+fn neutral_start(m: &mut Model, base: &Model, e: EffectId, exps: &[Experiment]) {
+    let set = |m: &mut Model, name: &str, v: f64| {
+        if let Ok(r) = crate::sim::model::ParamRef::parse(name) {
+            let s = r.spec();
+            let _ = m.set(r, v.clamp(s.min, s.max));
+        }
+    };
+    let base_get = |name: &str| crate::sim::model::ParamRef::parse(name).ok().and_then(|r| base.get(r));
+    match e {
+        EffectId::ViscousFriction => set(m, "viscous_friction.kv", 0.0),
+        EffectId::PressureFriction => set(m, "pressure_friction.kp", 0.0),
+        EffectId::FrictionDrift => set(m, "friction_drift.rate", 0.0),
+        EffectId::AccumulatorFriction => set(m, "accumulator_friction.dp", 0.0),
+        EffectId::Stribeck => set(m, "stribeck.excess", 0.0),
+        EffectId::Orifice => set(m, "orifice.ko", 3e-4),
+        EffectId::GasHeatTransfer => set(m, "gas_heat_transfer.tau", 1e4),
+        EffectId::StringCompliance => {
+            set(m, "string_compliance.stiffness", 1e7);
+            set(m, "string_compliance.damping", 2e3);
+        }
+        EffectId::CoulombFriction => seal_from_data(m, exps, e),
+        EffectId::Lugre => {
+            if let Some(fc) = base_get("coulomb_friction.fc") {
+                let excess = base_get("stribeck.excess").unwrap_or(0.0);
+                set(m, "lugre.fc", fc);
+                set(m, "lugre.fs", fc + excess);
+                set(m, "lugre.sigma0", 1e7);
+                if let Some(vl) = base_get("stribeck.vl") {
+                    set(m, "lugre.vs", vl);
+                }
+            } else {
+                seal_from_data(m, exps, e);
+            }
+        }
+        EffectId::Equalizer => {}
+    }
+}
+
+/// A seal law added where the model has none starts from the friction level read off the
+/// measurements (the quasi-static balance of `init`).
+fn seal_from_data(m: &mut Model, exps: &[Experiment], e: EffectId) {
+    let mut fresh = m.clone();
+    initial_guess(&mut fresh, exps);
+    if let Some(v) = fresh.effects.get(&e) {
+        m.effects.insert(e, v.clone());
+    }
+}
+
 /// The parameters refitted with a candidate effect `e` in model `m`.
 fn candidate_params(m: &Model, e: EffectId) -> Vec<crate::sim::model::ParamRef> {
     use crate::sim::model::{ParamRef, Section, core_ix};
@@ -316,15 +367,11 @@ pub fn diagnose(
                 for r in replaces {
                     m.remove_effect(*r);
                 }
-                // Adding the effect cannot fail: incompatible ones were removed above.
+                // Adding the effect cannot fail: incompatible ones were removed above. It starts
+                // from its neutral values (the baseline's behaviour), so the refit can only
+                // improve on the baseline; scans then look for its level.
                 let _ = m.add_effect(*e);
-                let mut fresh = m.clone();
-                initial_guess(&mut fresh, exps);
-                // Keep the baseline's fitted values; take the new effect's starting values
-                // from the measurements where they read off (e.g. lugre's levels).
-                if let Some(v) = fresh.effects.get(e) {
-                    m.effects.insert(*e, v.clone());
-                }
+                neutral_start(&mut m, &base_model, *e, exps);
                 // Refit the new effect with the parameters it trades off against (levels of
                 // the seal law, viscous slope, mass, gas volume, orifice); the accepted
                 // candidate is refitted in full as the next round's baseline.

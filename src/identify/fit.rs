@@ -106,24 +106,31 @@ pub fn scanned(r: ParamRef) -> bool {
             | "stribeck.vl"
             | "gas_heat_transfer.tau"
             | "string_compliance.damping"
+            | "string_compliance.stiffness"
+            | "orifice.ko"
             | "accumulator_friction.dp"
     )
 }
 
 /// Coarse start: for each scanned parameter among `params` present in the model, evaluates
-/// the training cost at values ×10^{−1.5…+1.5} (half decades, within bounds) and keeps the
-/// best, one parameter after another. Returns the improved model.
+/// the training cost at values ×10^{−2…+1} (half decades, within bounds; for a parameter at
+/// zero, 0.3 % to 30 % of its upper bound) and keeps the best, one parameter after another.
+/// Returns the improved model.
 pub fn scan_start(model: &Model, exps: &[Experiment], opts: &FitOptions, params: &[ParamRef]) -> Model {
     let mut best = model.clone();
     let mut best_cost = cost(&training_residuals(&best, exps, opts));
     for &p in params.iter().filter(|p| scanned(**p)) {
         let Some(x0) = best.get(p) else { continue };
         let s = p.spec();
-        let trials: Vec<f64> = [-1.5f64, -1.0, -0.5, 0.5, 1.0, 1.5]
-            .iter()
-            .map(|k| (x0.max(s.min.max(1e-12)) * 10f64.powf(*k)).clamp(s.min, s.max))
-            .filter(|v| (v - x0).abs() > 1e-12 * x0.abs().max(1e-12))
-            .collect();
+        let trials: Vec<f64> = if x0 <= 0.0 {
+            [0.003, 0.01, 0.03, 0.1, 0.3].iter().map(|f| f * s.max).collect()
+        } else {
+            [-2.0f64, -1.5, -1.0, -0.5, 0.5, 1.0]
+                .iter()
+                .map(|k| (x0 * 10f64.powf(*k)).clamp(s.min, s.max))
+                .filter(|v| (v - x0).abs() > 1e-12 * x0.abs())
+                .collect()
+        };
         let results: Vec<(f64, Model)> = trials
             .par_iter()
             .map(|&v| {
