@@ -109,6 +109,10 @@ pub fn scanned(r: ParamRef) -> bool {
             | "string_compliance.stiffness"
             | "orifice.ko"
             | "accumulator_friction.dp"
+            | "viscous_friction.kv"
+            | "pressure_friction.kp"
+            | "friction_drift.rate"
+            | "stribeck.excess"
     )
 }
 
@@ -122,8 +126,14 @@ pub fn scan_start(model: &Model, exps: &[Experiment], opts: &FitOptions, params:
     for &p in params.iter().filter(|p| scanned(**p)) {
         let Some(x0) = best.get(p) else { continue };
         let s = p.spec();
-        let trials: Vec<f64> = if x0 <= 0.0 {
-            [0.003, 0.01, 0.03, 0.1, 0.3].iter().map(|f| f * s.max).collect()
+        let trials: Vec<f64> = if x0 == 0.0 || x0 <= s.min {
+            // At a neutral zero: a log grid towards the upper bound, and the lower one if
+            // negative values are allowed (a drift may go either way).
+            let mut v: Vec<f64> = [0.003, 0.01, 0.03, 0.1, 0.3].iter().map(|f| f * s.max).collect();
+            if s.min < 0.0 {
+                v.extend([0.003, 0.01, 0.03, 0.1, 0.3].iter().map(|f| f * s.min));
+            }
+            v
         } else {
             [-2.0f64, -1.5, -1.0, -0.5, 0.5, 1.0]
                 .iter()
@@ -378,13 +388,13 @@ pub fn fit(model: &Model, exps: &[Experiment], opts: &FitOptions, mut progress: 
                 c0 = ct;
                 lambda = (lambda / 3.0).max(1e-7);
                 improved = true;
-                stall = if rel < 1e-4 { stall + 1 } else { 0 };
+                stall = if rel < 1e-5 { stall + 1 } else { 0 };
                 break;
             }
             lambda *= 4.0;
         }
         progress(iterations, c0 / nr as f64);
-        if !improved || stall >= 2 {
+        if !improved || stall >= 3 {
             break;
         }
     }
