@@ -1,15 +1,2 @@
-//! crowntwin: a digital twin of the 1:7 scale crown-mounted compensator (CMC) with an active
-//! rack-and-pinion drive on a Stewart platform (Aalerud & Klevmo, UiA 2013).
-//!
-//! Layers (lower never imports higher; `sim`, `control`, `data`, `identify` never touch a GUI):
-//! - [`sim`]: the pure, deterministic plant: core hydraulics and mechanics, the effect
-//!   vocabulary of RIG.md §6 as plug-ins, waves, sensors, the drive.
-//! - [`data`]: channels, rig-log CSV reading/writing, MCAP recording.
-//! - [`scene`]: scenario files (`scenes/*.toml`).
-//! - [`headless`]: scenario → simulation → CSV/MCAP/JSON/plots.
-
-pub mod data;
-pub mod headless;
-pub mod plots;
-pub mod scene;
-pub mod sim;
+//! TEMP (bridge branch): only the bridge module; the lead merges `src/bridge/` into main's lib.rs.
+pub mod bridge;

@@ -1,0 +1,58 @@
+//! Bridge benchmarks: the datagram codec (criterion) and the live paths on loopback.
+//!
+//! `cargo bench --bench bridge_udp` runs the codec micro-benchmarks, then the UDP path at
+//! 500 Hz and the OPC UA path at its subscription rate for `CROWNTWIN_BENCH_SECS` seconds
+//! (default 10; the README figure uses 600), printing loss and latency p50/p99.
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use criterion::Criterion;
+use crowntwin::bridge::bench::{bench_udp, synthetic_frame};
+use crowntwin::bridge::datagram::{Datagram, decode, encode};
+
+fn codec(c: &mut Criterion) {
+    let d = Datagram {
+        session: 1,
+        seq: 2,
+        sent_unix_ns: 3,
+        frame: synthetic_frame(7, 500.0),
+    };
+    let b = encode(&d);
+    c.bench_function("datagram_encode", |bn| bn.iter(|| encode(black_box(&d))));
+    c.bench_function("datagram_decode", |bn| bn.iter(|| decode(black_box(&b))));
+}
+
+fn main() {
+    let mut c = Criterion::default()
+        .configure_from_args()
+        .measurement_time(Duration::from_secs(2));
+    codec(&mut c);
+    c.final_summary();
+
+    let secs: f64 = std::env::var("CROWNTWIN_BENCH_SECS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(10.0);
+    match bench_udp(500.0, Duration::from_secs_f64(secs)) {
+        Ok(r) => println!("{r}"),
+        Err(e) => eprintln!("udp bench failed: {e}"),
+    }
+    #[cfg(feature = "bridge")]
+    {
+        let dir = std::env::temp_dir().join(format!("crowntwin-bench-pki-{}", std::process::id()));
+        for atomic in [true, false] {
+            match crowntwin::bridge::bench::bench_opcua(
+                500.0,
+                Duration::from_secs_f64(secs),
+                20,
+                atomic,
+                &dir,
+            ) {
+                Ok(r) => println!("{r}"),
+                Err(e) => eprintln!("opc ua bench failed: {e}"),
+            }
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

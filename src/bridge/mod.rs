@@ -1,0 +1,358 @@
+//! Hardware bridge (issue 6): mirror live rig data into the twin, record it, never lose it.
+//!
+//! # Pieces
+//! - [`Frame`] and [`CHANNELS`]: one sample of the rig, the 11 channels of the rig log in
+//!   log order and units (`/work/shared/data/README.md`).
+//! - [`FrameSource`]: the one trait every source implements — the UDP stream
+//!   ([`udp::UdpSource`]), the OPC UA client ([`opcua::OpcUaSource`], feature `bridge`),
+//!   rig-log CSV and MCAP replay ([`replay`]) and, on main, the plant.
+//! - [`datagram`]: the binary 2 ms datagram (layout documented there).
+//! - [`record`]: crash-tolerant MCAP recording and recovery of truncated files.
+//! - [`tagmap`]: the OPC UA tag map (node ids, scale/offset, units, modes).
+//! - [`clock`]: mockable clocks and the rig↔PC clock-offset estimator.
+//! - [`run`]: the entry points [`run_bridge`] and [`run_rig_sim`] and the arming guard.
+//! - [`bench`]: loss/latency measurement of the UDP and OPC UA paths.
+//!
+//! # Why a blocking pull trait
+//! `FrameSource::next` blocks until the next frame (or end of stream) and returns it by value.
+//! The consumers — the simulation loop, the recorder, a GUI worker thread — own their loops
+//! (the "caller owns the loop" rule of the architecture), and a pull API gives them
+//! back-pressure and a deterministic order for free. Replay and the plant are naturally
+//! synchronous; the UDP path is a plain `std::net` socket with a read timeout (no runtime, lowest
+//! latency); only the OPC UA client is async, and it runs on its own tokio runtime behind a
+//! bounded channel, so async never leaks into the rest of the twin and `--no-default-features`
+//! builds the bridge minus OPC UA without tokio. A live source never returns `Ok(None)` on a
+//! quiet peer: it reconnects with backoff and keeps waiting until its [`StopFlag`] is raised.
+//!
+//! # Safety
+//! Everything is read-only unless a [`run::ArmGuard`] is armed (`--arm`) *and* the latest frame
+//! shows no alarm. Servers and senders bind to loopback unless configured otherwise.
+
+pub mod bench;
+pub mod clock;
+pub mod config;
+pub mod datagram;
+#[cfg(feature = "bridge")]
+pub mod opcua;
+pub mod record;
+pub mod replay;
+pub mod run;
+pub mod tagmap;
+pub mod udp;
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+
+pub use config::{BridgeConfig, RigSimConfig, SourceConfig};
+pub use run::{ArmGuard, BridgeSummary, RigSimSummary, run_bridge, run_rig_sim};
+
+/// Number of measured channels in a frame.
+pub const N_CHANNELS: usize = 11;
+
+/// The 11 channels of the rig log, in log order, with their units (`data/README.md`).
+pub const CHANNELS: [(&str, &str); N_CHANNELS] = [
+    ("heave_cmd_m", "m"),
+    ("mru_heave_m", "m"),
+    ("mru_vel_mps", "m/s"),
+    ("gt001_stroke_m", "m"),
+    ("pt001_air_bar", "bar"),
+    ("pt002_fluid_bar", "bar"),
+    ("wt001_rack_N", "N"),
+    ("wt002_hook_N", "N"),
+    ("wt003_wob_N", "N"),
+    ("drive_speed_rpm", "rpm"),
+    ("drive_torque_sp_Nm", "Nm"),
+];
+
+/// Index of a channel name in [`CHANNELS`], if it is one.
+pub fn channel_index(name: &str) -> Option<usize> {
+    CHANNELS.iter().position(|(n, _)| *n == name)
+}
+
+/// Control mode of the PLC (RIG.md §4, data README `control_mode`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+#[repr(u8)]
+pub enum Mode {
+    /// Passive: constant-tension setpoint 0, the drive only cancels its own friction.
+    #[default]
+    Follow = 0,
+    /// PI feedback on hookload only.
+    Fb = 1,
+    /// LuGre feed-forward only.
+    Ff = 2,
+    /// Feedback and feed-forward combined.
+    Ffb = 3,
+}
+
+impl Mode {
+    /// Decode the wire value; `None` for anything else.
+    pub fn from_u8(v: u8) -> Option<Mode> {
+        match v {
+            0 => Some(Mode::Follow),
+            1 => Some(Mode::Fb),
+            2 => Some(Mode::Ff),
+            3 => Some(Mode::Ffb),
+            _ => None,
+        }
+    }
+
+    /// The log's spelling (`follow`, `fb`, `ff`, `ffb`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Mode::Follow => "follow",
+            Mode::Fb => "fb",
+            Mode::Ff => "ff",
+            Mode::Ffb => "ffb",
+        }
+    }
+
+    /// Parse the log's spelling.
+    pub fn parse(s: &str) -> Option<Mode> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "follow" | "passive" => Some(Mode::Follow),
+            "fb" => Some(Mode::Fb),
+            "ff" => Some(Mode::Ff),
+            "ffb" => Some(Mode::Ffb),
+            _ => None,
+        }
+    }
+}
+
+/// One sample of the rig: rig-clock time, the 11 channels in [`CHANNELS`] order and units,
+/// the control mode and the PLC alarm word.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct Frame {
+    /// Rig clock [s] (time since the PLC logger started).
+    pub t_s: f64,
+    /// Channel values in [`CHANNELS`] order and units.
+    pub values: [f64; N_CHANNELS],
+    /// Control mode.
+    pub mode: Mode,
+    /// PLC alarm bits; 0 = no alarm.
+    pub alarms: u32,
+}
+
+impl Frame {
+    /// Value of a channel by name.
+    pub fn get(&self, name: &str) -> Option<f64> {
+        channel_index(name).map(|i| self.values[i])
+    }
+
+    /// True when any alarm bit is set.
+    pub fn alarm_active(&self) -> bool {
+        self.alarms != 0
+    }
+}
+
+/// Errors of the bridge. Network and file problems come back as values, never as panics.
+#[derive(Debug, thiserror::Error)]
+pub enum BridgeError {
+    /// An I/O operation failed.
+    #[error("{context}: {source}")]
+    Io {
+        /// What was being done.
+        context: String,
+        /// The underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A configuration or tag-map file is invalid.
+    #[error("config {path}: {message}")]
+    Config {
+        /// File (or `<inline>`).
+        path: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A rig-log CSV file is malformed.
+    #[error("{path}:{line}: {message}")]
+    Csv {
+        /// File.
+        path: String,
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// A datagram could not be decoded.
+    #[error("datagram: {0}")]
+    Datagram(#[from] datagram::DecodeError),
+    /// An MCAP file could not be written or read.
+    #[error("mcap {context}: {message}")]
+    Mcap {
+        /// What was being done.
+        context: String,
+        /// The mcap crate's message.
+        message: String,
+    },
+    /// OPC UA failure (connect, subscribe, serve).
+    #[error("opc ua: {0}")]
+    OpcUa(String),
+    /// A write to the rig was refused by the arming guard.
+    #[error("write refused: {0}")]
+    Refused(String),
+    /// A feature is not compiled in.
+    #[error("{0} is not available: crowntwin was built without the `bridge` feature")]
+    Unavailable(&'static str),
+    /// The peer stayed away longer than the configured limit.
+    #[error("peer gone: {0}")]
+    PeerGone(String),
+}
+
+impl BridgeError {
+    /// Shorthand for an [`BridgeError::Io`] with context.
+    pub fn io(context: impl Into<String>, source: std::io::Error) -> Self {
+        BridgeError::Io {
+            context: context.into(),
+            source,
+        }
+    }
+}
+
+/// A pull source of frames: live (UDP, OPC UA), replayed (CSV, MCAP) or simulated.
+///
+/// `next` blocks until the next frame is available and returns `Ok(None)` at the end of the
+/// stream (end of file, or the source's [`StopFlag`] was raised). Live sources handle peer loss
+/// themselves (reconnect with backoff) and keep counting in [`BridgeStats`].
+pub trait FrameSource: Send {
+    /// The next frame, or `None` at end of stream.
+    fn next(&mut self) -> Result<Option<Frame>, BridgeError>;
+
+    /// A snapshot of the source's counters.
+    fn stats(&self) -> BridgeStats {
+        BridgeStats::default()
+    }
+
+    /// Human-readable description (`udp 127.0.0.1:40000`, `csv run.csv`, ...).
+    fn describe(&self) -> String;
+}
+
+impl FrameSource for Box<dyn FrameSource> {
+    fn next(&mut self) -> Result<Option<Frame>, BridgeError> {
+        (**self).next()
+    }
+    fn stats(&self) -> BridgeStats {
+        (**self).stats()
+    }
+    fn describe(&self) -> String {
+        (**self).describe()
+    }
+}
+
+/// A frame source over an in-memory list (tests, and a handy adapter).
+#[derive(Debug, Clone, Default)]
+pub struct VecSource {
+    frames: std::collections::VecDeque<Frame>,
+}
+
+impl VecSource {
+    /// A source that yields `frames` in order, then ends.
+    pub fn new(frames: Vec<Frame>) -> Self {
+        VecSource {
+            frames: frames.into(),
+        }
+    }
+}
+
+impl FrameSource for VecSource {
+    fn next(&mut self) -> Result<Option<Frame>, BridgeError> {
+        Ok(self.frames.pop_front())
+    }
+    fn describe(&self) -> String {
+        format!("memory ({} frames left)", self.frames.len())
+    }
+}
+
+/// A cloneable stop request shared between a source and whoever runs it (Ctrl-C, a test).
+#[derive(Debug, Clone, Default)]
+pub struct StopFlag(Arc<AtomicBool>);
+
+impl StopFlag {
+    /// A new, lowered flag.
+    pub fn new() -> Self {
+        StopFlag::default()
+    }
+    /// Raise the flag: sources return `Ok(None)` soon after.
+    pub fn stop(&self) {
+        self.0.store(true, Ordering::SeqCst);
+    }
+    /// Whether the flag is raised.
+    pub fn is_stopped(&self) -> bool {
+        self.0.load(Ordering::SeqCst)
+    }
+}
+
+/// Snapshot of a source's counters (the "visible counter" of the HMI).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub struct BridgeStats {
+    /// Datagrams / notifications / rows read from the peer or file.
+    pub received: u64,
+    /// Frames handed to the consumer.
+    pub delivered: u64,
+    /// Inputs that failed to decode (length, magic, version, CRC, mode, NaN time, bad value type).
+    pub malformed: u64,
+    /// Datagrams whose sequence number had already been delivered.
+    pub duplicates: u64,
+    /// Datagrams that arrived after a newer one; dropped so rig time stays monotonic.
+    pub out_of_order: u64,
+    /// Datagrams delivered in order but older than the late threshold (latency above limit).
+    pub late: u64,
+    /// Sequence numbers never received (gaps), net of out-of-order arrivals that filled them.
+    pub missing: u64,
+    /// Times the peer went quiet longer than the peer timeout.
+    pub peer_timeouts: u64,
+    /// Successful (re)connections after the first, or new sender sessions on UDP.
+    pub reconnects: u64,
+    /// Latest rig→PC clock offset estimate, PC time minus rig time, in microseconds.
+    pub clock_offset_us: i64,
+}
+
+/// Shared atomic counters behind [`BridgeStats`], cheap to update from any thread.
+#[derive(Debug, Default)]
+pub struct StatsCounters {
+    /// See [`BridgeStats::received`].
+    pub received: AtomicU64,
+    /// See [`BridgeStats::delivered`].
+    pub delivered: AtomicU64,
+    /// See [`BridgeStats::malformed`].
+    pub malformed: AtomicU64,
+    /// See [`BridgeStats::duplicates`].
+    pub duplicates: AtomicU64,
+    /// See [`BridgeStats::out_of_order`].
+    pub out_of_order: AtomicU64,
+    /// See [`BridgeStats::late`].
+    pub late: AtomicU64,
+    /// See [`BridgeStats::missing`].
+    pub missing: AtomicU64,
+    /// See [`BridgeStats::peer_timeouts`].
+    pub peer_timeouts: AtomicU64,
+    /// See [`BridgeStats::reconnects`].
+    pub reconnects: AtomicU64,
+    /// See [`BridgeStats::clock_offset_us`] (stored as the i64's bits).
+    pub clock_offset_us: AtomicU64,
+}
+
+impl StatsCounters {
+    /// Add one to a counter.
+    pub fn bump(c: &AtomicU64) {
+        c.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// Take a snapshot.
+    pub fn snapshot(&self) -> BridgeStats {
+        let l = |c: &AtomicU64| c.load(Ordering::Relaxed);
+        BridgeStats {
+            received: l(&self.received),
+            delivered: l(&self.delivered),
+            malformed: l(&self.malformed),
+            duplicates: l(&self.duplicates),
+            out_of_order: l(&self.out_of_order),
+            late: l(&self.late),
+            missing: l(&self.missing),
+            peer_timeouts: l(&self.peer_timeouts),
+            reconnects: l(&self.reconnects),
+            clock_offset_us: l(&self.clock_offset_us) as i64,
+        }
+    }
+}

@@ -1,0 +1,1098 @@
+//! OPC UA (async-opcua 0.19): the client [`OpcUaSource`] and the rig simulator's
+//! [`OpcUaRigServer`].
+//!
+//! # Client
+//! Runs on its own tokio runtime (one worker thread) and hands frames to the blocking
+//! [`FrameSource::next`] through a bounded channel. It reads the server's endpoints, picks the
+//! strongest one it supports for its identity (policy rank Aes256Sha256RsaPss > Aes128Sha256RsaOaep
+//! > Basic256Sha256 > Basic256 > Basic128Rsa15 > None, then SignAndEncrypt > Sign > None; the
+//! server's `security_level` breaks ties), refuses anything under `min_security`, and subscribes
+//! to the tag map's nodes. Reconnection: async-opcua's session loop retries with exponential
+//! backoff (`retry_initial_ms` doubling to `retry_max_ms`) and re-creates the subscription; if the
+//! loop gives up, or the first connection fails, the bridge's own loop backs off the same way and
+//! starts a fresh session. Every reconnect is counted.
+//!
+//! # Frames from tags
+//! With a `[frame]` node the frame arrives atomically as `Double[14]` =
+//! `[t_s, 11 channels, mode, alarms]`. With per-channel tags, the values of one notification are
+//! grouped by source timestamp (the rig simulator stamps all tags of one frame with one time,
+//! as a PLC does per scan); each group updates the latest values (sample and hold — OPC UA only
+//! reports changes) and gives one frame. Values with a bad status become NaN, never an old value.
+
+use std::collections::{BTreeMap, HashMap};
+use std::net::SocketAddr;
+use std::str::FromStr;
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use opcua::client::{
+    ClientBuilder, IdentityToken, MonitoredItemMap, OnSubscriptionNotificationCore, Session,
+};
+use opcua::crypto::SecurityPolicy;
+use opcua::server::address_space::{AccessLevel, VariableBuilder};
+use opcua::server::node_manager::memory::{
+    InMemoryNodeManager, NamespaceMetadata, SimpleNodeManager, SimpleNodeManagerImpl,
+    simple_node_manager,
+};
+use opcua::server::{ANONYMOUS_USER_TOKEN_ID, ServerBuilder, ServerHandle, ServerUserToken};
+use opcua::types::{
+    AttributeId, DataChangeNotification, DataTypeId, DataValue, DateTime, EndpointDescription,
+    MessageSecurityMode, MonitoredItemCreateRequest, MonitoringMode, MonitoringParameters, NodeId,
+    NotificationMessage, ObjectId, ReadValueId, StatusCode, TimestampsToReturn, UserTokenType,
+    Variant, WriteValue,
+};
+
+use super::clock::{ClockOffsetEstimator, unix_now_ns};
+use super::config::{OpcUaClientConfig, OpcUaServerConfig};
+use super::tagmap::{NodeRef, TagMap};
+use super::{BridgeError, BridgeStats, CHANNELS, Frame, FrameSource, Mode, N_CHANNELS};
+use super::{StatsCounters, StopFlag};
+
+/// Length of the atomic frame array: t_s, 11 channels, mode, alarms.
+pub const FRAME_ARRAY_LEN: usize = N_CHANNELS + 3;
+
+fn ua_err(context: &str, e: impl std::fmt::Display) -> BridgeError {
+    BridgeError::OpcUa(format!("{context}: {e}"))
+}
+
+/// Convert a tag-map node reference to an OPC UA node id.
+pub fn node_id(n: &NodeRef) -> Result<NodeId, BridgeError> {
+    NodeId::from_str(&n.to_string()).map_err(|e| ua_err(&format!("node id {n}"), format!("{e:?}")))
+}
+
+/// DateTime (100 ns ticks since 1601) to ns since the UNIX epoch.
+pub fn datetime_to_unix_ns(d: &DateTime) -> i64 {
+    const EPOCH_DIFF_TICKS: i64 = 116_444_736_000_000_000;
+    (d.ticks() - EPOCH_DIFF_TICKS).saturating_mul(100)
+}
+
+fn variant_f64(v: &Variant) -> Option<f64> {
+    Some(match v {
+        Variant::Double(x) => *x,
+        Variant::Float(x) => *x as f64,
+        Variant::Int16(x) => *x as f64,
+        Variant::Int32(x) => *x as f64,
+        Variant::Int64(x) => *x as f64,
+        Variant::UInt16(x) => *x as f64,
+        Variant::UInt32(x) => *x as f64,
+        Variant::UInt64(x) => *x as f64,
+        Variant::Byte(x) => *x as f64,
+        Variant::SByte(x) => *x as f64,
+        Variant::Boolean(x) => f64::from(u8::from(*x)),
+        _ => return None,
+    })
+}
+
+fn policy_rank(p: SecurityPolicy) -> u8 {
+    match p {
+        SecurityPolicy::Aes256Sha256RsaPss => 5,
+        SecurityPolicy::Aes128Sha256RsaOaep => 4,
+        SecurityPolicy::Basic256Sha256 => 3,
+        SecurityPolicy::Basic256 => 2,
+        SecurityPolicy::Basic128Rsa15 => 1,
+        _ => 0,
+    }
+}
+
+fn mode_rank(m: MessageSecurityMode) -> u8 {
+    match m {
+        MessageSecurityMode::SignAndEncrypt => 2,
+        MessageSecurityMode::Sign => 1,
+        _ => 0,
+    }
+}
+
+fn min_mode_rank(s: &str) -> Result<u8, BridgeError> {
+    match s.to_ascii_lowercase().as_str() {
+        "none" | "" => Ok(0),
+        "sign" => Ok(1),
+        "sign_and_encrypt" | "signandencrypt" => Ok(2),
+        other => Err(BridgeError::Config {
+            path: "[opcua]".into(),
+            message: format!("min_security {other:?}: use none, sign or sign_and_encrypt"),
+        }),
+    }
+}
+
+/// Pick the endpoint to use: the strongest supported one that offers our identity type.
+/// `security` = `"best"`, `"none"` or `"<policy>:<mode>"`.
+pub fn choose_endpoint(
+    endpoints: &[EndpointDescription],
+    security: &str,
+    min_security: &str,
+    token: UserTokenType,
+) -> Result<EndpointDescription, BridgeError> {
+    let min = min_mode_rank(min_security)?;
+    let offers_token = |e: &EndpointDescription| {
+        e.user_identity_tokens
+            .as_ref()
+            .is_some_and(|ts| ts.iter().any(|t| t.token_type == token))
+    };
+    let want: Option<(SecurityPolicy, MessageSecurityMode)> = match security {
+        "best" => None,
+        "none" => Some((SecurityPolicy::None, MessageSecurityMode::None)),
+        s => {
+            let (p, m) = s.split_once(':').ok_or_else(|| BridgeError::Config {
+                path: "[opcua]".into(),
+                message: format!("security {s:?}: use best, none or <policy>:<mode>"),
+            })?;
+            let p = SecurityPolicy::from_str(p)
+                .ok()
+                .filter(|p| *p != SecurityPolicy::Unknown)
+                .ok_or_else(|| BridgeError::Config {
+                    path: "[opcua]".into(),
+                    message: format!("unknown security policy {p:?}"),
+                })?;
+            let m = match m {
+                "None" => MessageSecurityMode::None,
+                "Sign" => MessageSecurityMode::Sign,
+                "SignAndEncrypt" => MessageSecurityMode::SignAndEncrypt,
+                _ => {
+                    return Err(BridgeError::Config {
+                        path: "[opcua]".into(),
+                        message: format!("mode {m:?}: use None, Sign or SignAndEncrypt"),
+                    });
+                }
+            };
+            Some((p, m))
+        }
+    };
+    endpoints
+        .iter()
+        .filter(|e| {
+            let p = SecurityPolicy::from_uri(e.security_policy_uri.as_ref());
+            p != SecurityPolicy::Unknown
+                && offers_token(e)
+                && mode_rank(e.security_mode) >= min
+                && want.is_none_or(|(wp, wm)| wp == p && wm == e.security_mode)
+        })
+        .max_by_key(|e| {
+            let p = SecurityPolicy::from_uri(e.security_policy_uri.as_ref());
+            (mode_rank(e.security_mode), policy_rank(p), e.security_level)
+        })
+        .cloned()
+        .ok_or_else(|| {
+            let offered: Vec<String> = endpoints
+                .iter()
+                .map(|e| format!("{}:{:?}", e.security_policy_uri, e.security_mode))
+                .collect();
+            BridgeError::OpcUa(format!(
+                "no endpoint matches security={security} min={min_security} for a {token:?} identity; server offers {offered:?}"
+            ))
+        })
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Role {
+    Channel(usize),
+    Time,
+    Mode,
+    Alarms,
+    FrameArray,
+}
+
+/// A frame with its OPC UA timing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TimedFrame {
+    /// The frame.
+    pub frame: Frame,
+    /// Source timestamp of its values, ns since the UNIX epoch (0 if absent).
+    pub source_unix_ns: i64,
+    /// PC receive time, ns since the UNIX epoch.
+    pub rx_unix_ns: i64,
+}
+
+struct Assembler {
+    roles: HashMap<NodeId, Role>,
+    map: Arc<TagMap>,
+    current: Frame,
+    last_ts: i64,
+    tx: SyncSender<TimedFrame>,
+    stats: Arc<StatsCounters>,
+    missing: Arc<std::sync::atomic::AtomicU64>,
+    offset: ClockOffsetEstimator,
+}
+
+impl Assembler {
+    fn emit(&mut self, f: Frame, ts: i64, rx: i64) {
+        if self.map.time.is_some() || self.map.frame.is_some() {
+            let off = self.offset.update(f.t_s, rx as f64 * 1e-9);
+            self.stats
+                .clock_offset_us
+                .store((off * 1e6) as i64 as u64, std::sync::atomic::Ordering::Relaxed);
+        }
+        match self.tx.try_send(TimedFrame {
+            frame: f,
+            source_unix_ns: ts,
+            rx_unix_ns: rx,
+        }) {
+            Ok(()) => {}
+            // Consumer too slow: the frame is lost, and counted.
+            Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
+                self.missing
+                    .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            }
+        }
+    }
+
+    fn apply(&mut self, role: Role, dv: &DataValue) -> bool {
+        let good = dv.status.is_none_or(|s| s.is_good());
+        if role == Role::FrameArray {
+            return false;
+        }
+        let v = if good {
+            dv.value.as_ref().and_then(variant_f64)
+        } else {
+            None
+        };
+        if good && v.is_none() {
+            StatsCounters::bump(&self.stats.malformed);
+        }
+        match role {
+            Role::Channel(i) => {
+                let tag = self.map.channels.iter().find(|c| c.channel == i);
+                self.current.values[i] = match (v, tag) {
+                    (Some(raw), Some(t)) => t.convert(raw),
+                    _ => f64::NAN,
+                };
+            }
+            Role::Time => {
+                if let Some(t) = v.filter(|t| t.is_finite()) {
+                    self.current.t_s = t;
+                }
+            }
+            Role::Mode => {
+                if let Some(m) = v.and_then(|m| Mode::from_u8(m as u8).filter(|_| m >= 0.0)) {
+                    self.current.mode = m;
+                } else {
+                    StatsCounters::bump(&self.stats.malformed);
+                }
+            }
+            Role::Alarms => {
+                if let Some(a) = v.filter(|a| *a >= 0.0 && *a <= u32::MAX as f64) {
+                    self.current.alarms = a as u32;
+                }
+            }
+            Role::FrameArray => {}
+        }
+        true
+    }
+
+    fn frame_from_array(dv: &DataValue) -> Option<Frame> {
+        let Some(Variant::Array(a)) = dv.value.as_ref() else {
+            return None;
+        };
+        if a.values.len() != FRAME_ARRAY_LEN {
+            return None;
+        }
+        let x: Vec<f64> = a.values.iter().filter_map(variant_f64).collect();
+        if x.len() != FRAME_ARRAY_LEN || !x[0].is_finite() {
+            return None;
+        }
+        let mut values = [0.0; N_CHANNELS];
+        values.copy_from_slice(&x[1..=N_CHANNELS]);
+        let mode = Mode::from_u8(x[N_CHANNELS + 1] as u8)?;
+        let alarms = x[N_CHANNELS + 2];
+        if !(0.0..=u32::MAX as f64).contains(&alarms) {
+            return None;
+        }
+        Some(Frame {
+            t_s: x[0],
+            values,
+            mode,
+            alarms: alarms as u32,
+        })
+    }
+}
+
+impl OnSubscriptionNotificationCore for Assembler {
+    fn on_subscription_notification(
+        &mut self,
+        notification: NotificationMessage,
+        monitored_items: MonitoredItemMap<'_>,
+    ) {
+        let rx = unix_now_ns();
+        let Some(data) = notification.notification_data else {
+            return;
+        };
+        // Group by source timestamp (ticks), in time order.
+        let mut groups: BTreeMap<i64, Vec<(Role, DataValue)>> = BTreeMap::new();
+        for obj in data {
+            let Some(dcn) = obj.into_inner_as::<DataChangeNotification>() else {
+                continue;
+            };
+            for item in dcn.monitored_items.into_iter().flatten() {
+                StatsCounters::bump(&self.stats.received);
+                let Some(mi) = monitored_items.get(item.client_handle) else {
+                    StatsCounters::bump(&self.stats.malformed);
+                    continue;
+                };
+                let Some(role) = self.roles.get(&mi.item_to_monitor().node_id).copied() else {
+                    continue;
+                };
+                let ts = item
+                    .value
+                    .source_timestamp
+                    .as_ref()
+                    .map(datetime_to_unix_ns)
+                    .unwrap_or(0);
+                groups.entry(ts).or_default().push((role, item.value));
+            }
+        }
+        for (ts, vals) in groups {
+            if ts != 0 && ts <= self.last_ts {
+                // A group split across notifications, or a replayed value: apply, do not
+                // emit a second frame with the same time.
+                for (role, dv) in &vals {
+                    self.apply(*role, dv);
+                }
+                StatsCounters::bump(&self.stats.duplicates);
+                continue;
+            }
+            let mut emitted_array = false;
+            for (role, dv) in &vals {
+                if *role == Role::FrameArray {
+                    match Self::frame_from_array(dv) {
+                        Some(f) => {
+                            self.current = f;
+                            self.emit(f, ts, rx);
+                            StatsCounters::bump(&self.stats.delivered);
+                            emitted_array = true;
+                        }
+                        None => StatsCounters::bump(&self.stats.malformed),
+                    }
+                } else {
+                    self.apply(*role, dv);
+                }
+            }
+            if !emitted_array {
+                let mut f = self.current;
+                if self.map.time.is_none() {
+                    f.t_s = ts as f64 * 1e-9;
+                }
+                self.emit(f, ts, rx);
+                StatsCounters::bump(&self.stats.delivered);
+            }
+            if ts != 0 {
+                self.last_ts = ts;
+            }
+        }
+    }
+}
+
+struct Shared {
+    session: Mutex<Option<Arc<Session>>>,
+    error: Mutex<Option<String>>,
+    chosen: Mutex<Option<String>>,
+}
+
+/// OPC UA client source: subscribes to the tag map and yields frames.
+pub struct OpcUaSource {
+    rt: tokio::runtime::Runtime,
+    rx: Receiver<TimedFrame>,
+    shared: Arc<Shared>,
+    stats: Arc<StatsCounters>,
+    missing: Arc<std::sync::atomic::AtomicU64>,
+    map: Arc<TagMap>,
+    endpoint: String,
+    stop: StopFlag,
+}
+
+fn identity(cfg: &OpcUaClientConfig) -> Result<IdentityToken, BridgeError> {
+    if let (Some(c), Some(k)) = (&cfg.user_cert, &cfg.user_key) {
+        return IdentityToken::new_x509_path(c, k)
+            .map_err(|e| ua_err("user certificate", format!("{e:?}")));
+    }
+    if let Some(u) = &cfg.user {
+        let pw = match (&cfg.password_env, &cfg.password) {
+            (Some(var), _) => std::env::var(var).map_err(|_| BridgeError::Config {
+                path: "[opcua]".into(),
+                message: format!("password_env {var} is not set"),
+            })?,
+            (None, Some(p)) => p.clone(),
+            (None, None) => {
+                return Err(BridgeError::Config {
+                    path: "[opcua]".into(),
+                    message: "user without password or password_env".into(),
+                });
+            }
+        };
+        return Ok(IdentityToken::new_user_name(u.clone(), pw));
+    }
+    Ok(IdentityToken::Anonymous)
+}
+
+fn token_type(t: &IdentityToken) -> UserTokenType {
+    match t {
+        IdentityToken::Anonymous => UserTokenType::Anonymous,
+        IdentityToken::UserName(..) => UserTokenType::UserName,
+        IdentityToken::X509(..) => UserTokenType::Certificate,
+        IdentityToken::IssuedToken(..) => UserTokenType::IssuedToken,
+    }
+}
+
+impl OpcUaSource {
+    /// Start the client: it connects (and reconnects) in the background.
+    pub fn connect(
+        cfg: OpcUaClientConfig,
+        map: TagMap,
+        stop: StopFlag,
+    ) -> Result<Self, BridgeError> {
+        // Validate before anything can panic inside the library.
+        min_mode_rank(&cfg.min_security)?;
+        let id = identity(&cfg)?;
+        if cfg.publish_interval_ms == 0 || cfg.queue_size == 0 || cfg.retry_initial_ms == 0 {
+            return Err(BridgeError::Config {
+                path: "[opcua]".into(),
+                message: "publish_interval_ms, queue_size and retry_initial_ms must be > 0".into(),
+            });
+        }
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
+            .thread_name("crowntwin-opcua")
+            .enable_all()
+            .build()
+            .map_err(|e| BridgeError::io("tokio runtime", e))?;
+        let (tx, rx) = std::sync::mpsc::sync_channel(8192);
+        let shared = Arc::new(Shared {
+            session: Mutex::new(None),
+            error: Mutex::new(None),
+            chosen: Mutex::new(None),
+        });
+        let stats = Arc::new(StatsCounters::default());
+        let missing = Arc::new(std::sync::atomic::AtomicU64::new(0));
+        let map = Arc::new(map);
+        let endpoint = cfg.endpoint.clone();
+        let task = ClientTask {
+            cfg,
+            id,
+            map: map.clone(),
+            tx,
+            shared: shared.clone(),
+            stats: stats.clone(),
+            missing: missing.clone(),
+            stop: stop.clone(),
+        };
+        rt.spawn(async move {
+            let shared = task.shared.clone();
+            if let Err(e) = task.run().await
+                && let Ok(mut g) = shared.error.lock()
+            {
+                *g = Some(e.to_string());
+            }
+        });
+        Ok(OpcUaSource {
+            rt,
+            rx,
+            shared,
+            stats,
+            missing,
+            map,
+            endpoint,
+            stop,
+        })
+    }
+
+    /// The next frame with its timing; `None` when stopped.
+    pub fn next_timed(&mut self) -> Result<Option<TimedFrame>, BridgeError> {
+        loop {
+            if self.stop.is_stopped() {
+                return Ok(None);
+            }
+            match self.rx.recv_timeout(Duration::from_millis(50)) {
+                Ok(f) => return Ok(Some(f)),
+                Err(RecvTimeoutError::Timeout) => continue,
+                Err(RecvTimeoutError::Disconnected) => {
+                    let e = self
+                        .shared
+                        .error
+                        .lock()
+                        .ok()
+                        .and_then(|g| g.clone())
+                        .unwrap_or_else(|| "client task ended".into());
+                    return Err(BridgeError::OpcUa(e));
+                }
+            }
+        }
+    }
+
+    /// Whether a session is currently established.
+    pub fn connected(&self) -> bool {
+        self.shared.session.lock().map(|s| s.is_some()).unwrap_or(false)
+    }
+
+    /// Write values to nodes (used by [`super::run::ArmGuard`]; not guarded here).
+    pub fn write_raw(&self, writes: &[(NodeRef, Variant)]) -> Result<(), BridgeError> {
+        let session = self
+            .shared
+            .session
+            .lock()
+            .ok()
+            .and_then(|s| s.clone())
+            .ok_or_else(|| BridgeError::OpcUa("not connected".into()))?;
+        let mut wv = Vec::new();
+        for (n, v) in writes {
+            wv.push(WriteValue {
+                node_id: node_id(n)?,
+                attribute_id: AttributeId::Value as u32,
+                index_range: Default::default(),
+                value: DataValue::new_now(v.clone()),
+            });
+        }
+        let res = self
+            .rt
+            .block_on(async { tokio::time::timeout(Duration::from_secs(5), session.write(&wv)).await })
+            .map_err(|_| BridgeError::OpcUa("write timed out".into()))?
+            .map_err(|e| ua_err("write", format!("{e:?}")))?;
+        for (s, (n, _)) in res.iter().zip(writes) {
+            if !s.is_good() {
+                return Err(BridgeError::OpcUa(format!("write {n}: {s}")));
+            }
+        }
+        Ok(())
+    }
+
+    /// The endpoint security in use, `"<policy uri>:<mode>"`, once connected.
+    pub fn security(&self) -> Option<String> {
+        self.shared.chosen.lock().ok().and_then(|c| c.clone())
+    }
+
+    /// The last connection error, if the client is not connected.
+    pub fn last_error(&self) -> Option<String> {
+        self.shared.error.lock().ok().and_then(|c| c.clone())
+    }
+
+    /// The tag map in use.
+    pub fn tag_map(&self) -> &TagMap {
+        &self.map
+    }
+}
+
+impl super::run::RigWriter for OpcUaSource {
+    fn write_setpoint(&mut self, torque_nm: f64) -> Result<(), BridgeError> {
+        let n = self
+            .map
+            .setpoint
+            .clone()
+            .ok_or_else(|| BridgeError::Refused("tag map has no [setpoint] node".into()))?;
+        self.write_raw(&[(n, Variant::Double(torque_nm))])
+    }
+    fn write_mode(&mut self, mode: Mode) -> Result<(), BridgeError> {
+        let n = self
+            .map
+            .mode_write
+            .clone()
+            .ok_or_else(|| BridgeError::Refused("tag map has no [mode] write_node".into()))?;
+        self.write_raw(&[(n, Variant::Byte(mode as u8))])
+    }
+}
+
+impl FrameSource for OpcUaSource {
+    fn next(&mut self) -> Result<Option<Frame>, BridgeError> {
+        Ok(self.next_timed()?.map(|t| t.frame))
+    }
+    fn stats(&self) -> BridgeStats {
+        let mut s = self.stats.snapshot();
+        s.missing = self.missing.load(std::sync::atomic::Ordering::Relaxed);
+        s
+    }
+    fn describe(&self) -> String {
+        format!("opc ua {}", self.endpoint)
+    }
+}
+
+struct ClientTask {
+    cfg: OpcUaClientConfig,
+    id: IdentityToken,
+    map: Arc<TagMap>,
+    tx: SyncSender<TimedFrame>,
+    shared: Arc<Shared>,
+    stats: Arc<StatsCounters>,
+    missing: Arc<std::sync::atomic::AtomicU64>,
+    stop: StopFlag,
+}
+
+impl ClientTask {
+    async fn run(self) -> Result<(), BridgeError> {
+        let mut delay = Duration::from_millis(self.cfg.retry_initial_ms);
+        let max = Duration::from_millis(self.cfg.retry_max_ms.max(self.cfg.retry_initial_ms));
+        let mut sessions = 0u64;
+        while !self.stop.is_stopped() {
+            match self.session_once(&mut sessions).await {
+                Ok(()) => delay = Duration::from_millis(self.cfg.retry_initial_ms),
+                Err(e @ BridgeError::Config { .. }) => return Err(e),
+                Err(e) => {
+                    if let Ok(mut g) = self.shared.error.lock() {
+                        *g = Some(e.to_string());
+                    }
+                }
+            }
+            if let Ok(mut s) = self.shared.session.lock() {
+                *s = None;
+            }
+            if self.stop.is_stopped() {
+                break;
+            }
+            tokio::time::sleep(delay).await;
+            delay = (delay * 2).min(max);
+        }
+        Ok(())
+    }
+
+    /// One session: connect, subscribe, run until the session loop ends or stop.
+    async fn session_once(&self, sessions: &mut u64) -> Result<(), BridgeError> {
+        let cfg = &self.cfg;
+        let mut client = ClientBuilder::new()
+            .application_name("crowntwin bridge")
+            .application_uri("urn:crowntwin:bridge")
+            .product_uri("urn:crowntwin")
+            .pki_dir(cfg.pki_dir.clone())
+            .create_sample_keypair(cfg.create_keypair)
+            .trust_server_certs(cfg.trust_server_certs)
+            .session_retry_initial(Duration::from_millis(cfg.retry_initial_ms))
+            .session_retry_max(Duration::from_millis(cfg.retry_max_ms.max(cfg.retry_initial_ms)))
+            .session_retry_limit(-1)
+            .keep_alive_interval(Duration::from_millis(500))
+            .session_timeout(10_000)
+            .client()
+            .map_err(|e| BridgeError::Config {
+                path: "[opcua]".into(),
+                message: e.join("; "),
+            })?;
+        let endpoints = tokio::time::timeout(
+            Duration::from_secs(5),
+            client.get_server_endpoints_from_url(cfg.endpoint.as_str()),
+        )
+        .await
+        .map_err(|_| BridgeError::OpcUa(format!("{}: get endpoints timed out", cfg.endpoint)))?
+        .map_err(|e| ua_err(&format!("get endpoints {}", cfg.endpoint), format!("{e:?}")))?;
+        let mut ep = choose_endpoint(
+            &endpoints,
+            &cfg.security,
+            &cfg.min_security,
+            token_type(&self.id),
+        )?;
+        // The server may advertise a host name we cannot reach; keep the URL we were given
+        // (and so stay on loopback when we were told loopback).
+        ep.endpoint_url = cfg.endpoint.as_str().into();
+        if let Ok(mut c) = self.shared.chosen.lock() {
+            *c = Some(format!("{}:{:?}", ep.security_policy_uri, ep.security_mode));
+        }
+        let (session, event_loop) = client
+            .connect_to_endpoint_directly(ep, self.id.clone())
+            .map_err(|e| ua_err("connect", format!("{e:?}")))?;
+        let stop = self.stop.clone();
+        let stats = self.stats.clone();
+        let loop_task = tokio::spawn(async move {
+            use futures::StreamExt;
+            let stream = event_loop.enter();
+            futures::pin_mut!(stream);
+            while let Some(r) = stream.next().await {
+                if stop.is_stopped() {
+                    break;
+                }
+                match r {
+                    Ok(opcua::client::SessionPollResult::Reconnected(_)) => {
+                        StatsCounters::bump(&stats.reconnects)
+                    }
+                    Ok(opcua::client::SessionPollResult::ConnectionLost(_)) => {
+                        StatsCounters::bump(&stats.peer_timeouts)
+                    }
+                    Ok(_) => {}
+                    Err(_) => break,
+                }
+            }
+        });
+        let connected = tokio::time::timeout(Duration::from_secs(10), session.wait_for_connection())
+            .await
+            .unwrap_or(false);
+        if !connected {
+            loop_task.abort();
+            return Err(BridgeError::OpcUa(format!("{}: could not connect", cfg.endpoint)));
+        }
+        if *sessions > 0 {
+            StatsCounters::bump(&self.stats.reconnects);
+        }
+        *sessions += 1;
+        if let Ok(mut s) = self.shared.session.lock() {
+            *s = Some(session.clone());
+        }
+        if let Ok(mut g) = self.shared.error.lock() {
+            *g = None;
+        }
+        let res = self.subscribe(&session).await;
+        if let Err(e) = res {
+            let _ = session.disconnect().await;
+            loop_task.abort();
+            return Err(e);
+        }
+        // Run until stopped or the session loop ends (gave up reconnecting).
+        let mut loop_task = loop_task;
+        loop {
+            if self.stop.is_stopped() {
+                let _ = tokio::time::timeout(Duration::from_secs(2), session.disconnect()).await;
+                loop_task.abort();
+                return Ok(());
+            }
+            match tokio::time::timeout(Duration::from_millis(100), &mut loop_task).await {
+                Ok(_) => {
+                    return Err(BridgeError::OpcUa("session loop ended".into()));
+                }
+                Err(_) => continue,
+            }
+        }
+    }
+
+    async fn subscribe(&self, session: &Arc<Session>) -> Result<(), BridgeError> {
+        let map = &self.map;
+        let mut roles = HashMap::new();
+        if let Some(n) = &map.frame {
+            roles.insert(node_id(n)?, Role::FrameArray);
+        } else {
+            for c in &map.channels {
+                roles.insert(node_id(&c.node)?, Role::Channel(c.channel));
+            }
+            if let Some(n) = &map.time {
+                roles.insert(node_id(n)?, Role::Time);
+            }
+            if let Some(n) = &map.mode {
+                roles.insert(node_id(n)?, Role::Mode);
+            }
+            if let Some(n) = &map.alarms {
+                roles.insert(node_id(n)?, Role::Alarms);
+            }
+        }
+        let mut current = Frame::default();
+        current.values = [f64::NAN; N_CHANNELS];
+        let asm = Assembler {
+            roles: roles.clone(),
+            map: map.clone(),
+            current,
+            last_ts: 0,
+            tx: self.tx.clone(),
+            stats: self.stats.clone(),
+            missing: self.missing.clone(),
+            offset: ClockOffsetEstimator::new(10.0),
+        };
+        let sub = session
+            .create_subscription(
+                Duration::from_millis(self.cfg.publish_interval_ms),
+                60,
+                10,
+                0,
+                0,
+                true,
+                asm,
+            )
+            .await
+            .map_err(|e| ua_err("create subscription", format!("{e:?}")))?;
+        let mut items: Vec<(NodeId, Role)> = roles.into_iter().collect();
+        items.sort_by_key(|(_, r)| format!("{r:?}"));
+        let reqs: Vec<MonitoredItemCreateRequest> = items
+            .iter()
+            .map(|(id, _)| MonitoredItemCreateRequest {
+                item_to_monitor: ReadValueId {
+                    node_id: id.clone(),
+                    attribute_id: AttributeId::Value as u32,
+                    ..Default::default()
+                },
+                monitoring_mode: MonitoringMode::Reporting,
+                requested_parameters: MonitoringParameters {
+                    sampling_interval: self.cfg.sampling_interval_ms,
+                    queue_size: self.cfg.queue_size,
+                    discard_oldest: true,
+                    ..Default::default()
+                },
+            })
+            .collect();
+        let res = session
+            .create_monitored_items(sub, TimestampsToReturn::Both, reqs)
+            .await
+            .map_err(|e| ua_err("create monitored items", format!("{e:?}")))?;
+        for (r, (id, _)) in res.iter().zip(&items) {
+            if !r.result.status_code.is_good() {
+                return Err(BridgeError::OpcUa(format!(
+                    "monitor {id}: {}",
+                    r.result.status_code
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Raw values the rig simulator received from clients (for the arming tests).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ReceivedWrites {
+    /// Torque setpoints written [Nm], in order.
+    pub setpoints: Vec<f64>,
+    /// Modes written, in order.
+    pub modes: Vec<u8>,
+}
+
+/// The rig simulator's OPC UA server: serves frames on the default tag map
+/// ([`TagMap::default_for_namespace`]) plus the atomic `Rig.frame` array.
+pub struct OpcUaRigServer {
+    handle: ServerHandle,
+    nm: Arc<InMemoryNodeManager<SimpleNodeManagerImpl>>,
+    map: TagMap,
+    frame_node: NodeId,
+    ids: Vec<NodeId>,
+    addr: SocketAddr,
+    namespace: u16,
+    writes: Arc<Mutex<ReceivedWrites>>,
+}
+
+fn offered_policies(
+    names: &[String],
+) -> Result<Vec<(String, SecurityPolicy, MessageSecurityMode)>, BridgeError> {
+    let mut out = Vec::new();
+    for n in names {
+        let p = match n.to_ascii_lowercase().as_str() {
+            "none" => {
+                out.push(("none".into(), SecurityPolicy::None, MessageSecurityMode::None));
+                continue;
+            }
+            "basic256sha256" => SecurityPolicy::Basic256Sha256,
+            "aes128sha256rsaoaep" => SecurityPolicy::Aes128Sha256RsaOaep,
+            "aes256sha256rsapss" => SecurityPolicy::Aes256Sha256RsaPss,
+            other => {
+                return Err(BridgeError::Config {
+                    path: "[opcua]".into(),
+                    message: format!("security {other:?} is not offered by the simulator"),
+                });
+            }
+        };
+        out.push((format!("{n}_sign"), p, MessageSecurityMode::Sign));
+        out.push((format!("{n}_sign_encrypt"), p, MessageSecurityMode::SignAndEncrypt));
+    }
+    if out.is_empty() {
+        return Err(BridgeError::Config {
+            path: "[opcua]".into(),
+            message: "security: offer at least one policy".into(),
+        });
+    }
+    Ok(out)
+}
+
+impl OpcUaRigServer {
+    /// Bind and start the server on the current tokio runtime.
+    pub async fn start(cfg: &OpcUaServerConfig) -> Result<Self, BridgeError> {
+        let listener = tokio::net::TcpListener::bind(&cfg.bind)
+            .await
+            .map_err(|e| BridgeError::io(format!("bind opc ua {}", cfg.bind), e))?;
+        let addr = listener
+            .local_addr()
+            .map_err(|e| BridgeError::io("opc ua local_addr", e))?;
+        let host = addr.ip().to_string();
+        let mut token_ids: Vec<String> = Vec::new();
+        if cfg.anonymous {
+            token_ids.push(ANONYMOUS_USER_TOKEN_ID.to_string());
+        }
+        let mut b = ServerBuilder::new()
+            .application_name("crowntwin rig simulator")
+            .application_uri("urn:crowntwin:rig-sim")
+            .product_uri("urn:crowntwin")
+            .create_sample_keypair(true)
+            .pki_dir(cfg.pki_dir.clone())
+            .trust_client_certs(cfg.trust_client_certs)
+            .host(host.clone())
+            .port(addr.port())
+            .discovery_urls(vec![format!("opc.tcp://{host}:{}/", addr.port())])
+            .subscription_poll_interval_ms(cfg.min_publish_interval_ms.max(1))
+            .diagnostics_enabled(false)
+            .with_node_manager(simple_node_manager(
+                NamespaceMetadata {
+                    namespace_uri: cfg.namespace_uri.clone(),
+                    ..Default::default()
+                },
+                "crowntwin",
+            ));
+        for (i, u) in cfg.users.iter().enumerate() {
+            let id = format!("user{i}");
+            b = b.add_user_token(&id, ServerUserToken::user_pass(u.user.as_str(), u.password.as_str()));
+            token_ids.push(id);
+        }
+        if token_ids.is_empty() {
+            return Err(BridgeError::Config {
+                path: "[opcua]".into(),
+                message: "no identity offered: enable anonymous or add users".into(),
+            });
+        }
+        let ids_ref: Vec<&str> = token_ids.iter().map(String::as_str).collect();
+        for (name, p, m) in offered_policies(&cfg.security)? {
+            b = b.add_endpoint(name, ("/", p, m, &ids_ref as &[&str]));
+        }
+        {
+            let l = b.limits_mut();
+            l.subscriptions.min_publishing_interval_ms = cfg.min_publish_interval_ms.max(1) as f64;
+            l.subscriptions.min_sampling_interval_ms = 0.0;
+            l.subscriptions.max_monitored_item_queue_size = cfg.max_queue_size.max(1);
+            l.subscriptions.max_queued_notifications = 1000;
+        }
+        let (server, handle) = b.build().map_err(|e| ua_err("build server", e))?;
+        let nm = handle
+            .node_managers()
+            .get_of_type::<SimpleNodeManager>()
+            .ok_or_else(|| BridgeError::OpcUa("simple node manager missing".into()))?;
+        let ns = handle
+            .get_namespace_index(&cfg.namespace_uri)
+            .ok_or_else(|| BridgeError::OpcUa("namespace not registered".into()))?;
+        let map = TagMap::default_for_namespace(ns);
+        let writes = Arc::new(Mutex::new(ReceivedWrites::default()));
+        let folder = NodeId::new(ns, "Rig");
+        let frame_node = NodeId::new(ns, "Rig.frame");
+        let mut ids = Vec::new();
+        {
+            let mut space = nm.address_space().write();
+            space.add_folder(&folder, "Rig", "Rig", &ObjectId::ObjectsFolder.into());
+            let mut vars = Vec::new();
+            let ro = AccessLevel::CURRENT_READ;
+            let rw = AccessLevel::CURRENT_READ | AccessLevel::CURRENT_WRITE;
+            let mut add = |id: &NodeId, name: &str, v: Variant, ty: DataTypeId, al: AccessLevel| {
+                vars.push(
+                    VariableBuilder::new(id, name, name)
+                        .value(v)
+                        .data_type(ty)
+                        .access_level(al)
+                        .user_access_level(al)
+                        .build(),
+                );
+            };
+            for c in &map.channels {
+                let id = node_id(&c.node)?;
+                add(&id, CHANNELS[c.channel].0, Variant::Double(0.0), DataTypeId::Double, ro);
+                ids.push(id);
+            }
+            let t = NodeId::new(ns, "Rig.t_s");
+            add(&t, "t_s", Variant::Double(0.0), DataTypeId::Double, ro);
+            add(&NodeId::new(ns, "Rig.mode"), "mode", Variant::Byte(0), DataTypeId::Byte, ro);
+            add(&NodeId::new(ns, "Rig.alarms"), "alarms", Variant::UInt32(0), DataTypeId::UInt32, ro);
+            add(
+                &NodeId::new(ns, "Rig.torque_sp_cmd"),
+                "torque_sp_cmd",
+                Variant::Double(0.0),
+                DataTypeId::Double,
+                rw,
+            );
+            add(&NodeId::new(ns, "Rig.mode_cmd"), "mode_cmd", Variant::Byte(0), DataTypeId::Byte, rw);
+            add(
+                &frame_node,
+                "frame",
+                Variant::from(vec![0.0f64; FRAME_ARRAY_LEN]),
+                DataTypeId::Double,
+                ro,
+            );
+            let _ = space.add_variables(vars, &folder);
+        }
+        {
+            let w = writes.clone();
+            nm.inner().add_write_callback(NodeId::new(ns, "Rig.torque_sp_cmd"), move |dv, _| {
+                match dv.value.as_ref().and_then(variant_f64) {
+                    Some(x) => {
+                        if let Ok(mut g) = w.lock() {
+                            g.setpoints.push(x);
+                        }
+                        StatusCode::Good
+                    }
+                    None => StatusCode::BadTypeMismatch,
+                }
+            });
+            let w = writes.clone();
+            nm.inner().add_write_callback(NodeId::new(ns, "Rig.mode_cmd"), move |dv, _| {
+                match dv.value.as_ref().and_then(variant_f64) {
+                    Some(x) if (0.0..=3.0).contains(&x) => {
+                        if let Ok(mut g) = w.lock() {
+                            g.modes.push(x as u8);
+                        }
+                        StatusCode::Good
+                    }
+                    _ => StatusCode::BadOutOfRange,
+                }
+            });
+        }
+        tokio::spawn(server.run_with(listener));
+        Ok(OpcUaRigServer {
+            handle,
+            nm,
+            map,
+            frame_node,
+            ids,
+            addr,
+            namespace: ns,
+            writes,
+        })
+    }
+
+    /// The bound address.
+    pub fn local_addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// The endpoint URL to give clients.
+    pub fn endpoint_url(&self) -> String {
+        format!("opc.tcp://{}:{}/", self.addr.ip(), self.addr.port())
+    }
+
+    /// Namespace index of the rig nodes.
+    pub fn namespace(&self) -> u16 {
+        self.namespace
+    }
+
+    /// The tag map this server serves.
+    pub fn tag_map(&self) -> &TagMap {
+        &self.map
+    }
+
+    /// What clients wrote.
+    pub fn writes(&self) -> ReceivedWrites {
+        self.writes.lock().map(|g| g.clone()).unwrap_or_default()
+    }
+
+    /// Publish one frame: all tags get the same source timestamp (one PLC scan).
+    pub fn publish(&self, f: &Frame) -> Result<(), BridgeError> {
+        let now = DateTime::now();
+        let dv = |v: Variant| DataValue {
+            value: Some(v),
+            status: Some(StatusCode::Good),
+            source_timestamp: Some(now),
+            source_picoseconds: None,
+            server_timestamp: Some(now),
+            server_picoseconds: None,
+        };
+        let ns = self.namespace;
+        let t = NodeId::new(ns, "Rig.t_s");
+        let m = NodeId::new(ns, "Rig.mode");
+        let a = NodeId::new(ns, "Rig.alarms");
+        let mut arr = Vec::with_capacity(FRAME_ARRAY_LEN);
+        arr.push(f.t_s);
+        arr.extend_from_slice(&f.values);
+        arr.push(f.mode as u8 as f64);
+        arr.push(f.alarms as f64);
+        let mut updates: Vec<(&NodeId, Option<&opcua::types::NumericRange>, DataValue)> = self
+            .ids
+            .iter()
+            .zip(&self.map.channels)
+            .map(|(id, c)| (id, None, dv(Variant::Double(c.invert(f.values[c.channel])))))
+            .collect();
+        updates.push((&t, None, dv(Variant::Double(f.t_s))));
+        updates.push((&m, None, dv(Variant::Byte(f.mode as u8))));
+        updates.push((&a, None, dv(Variant::UInt32(f.alarms))));
+        updates.push((&self.frame_node, None, dv(Variant::from(arr))));
+        self.nm
+            .set_values(self.handle.subscriptions(), updates.into_iter())
+            .map_err(|s| BridgeError::OpcUa(format!("set values: {s}")))
+    }
+
+    /// Stop the server (clients see the connection drop).
+    pub fn shutdown(&self) {
+        self.handle.cancel();
+    }
+}
+
+impl Drop for OpcUaRigServer {
+    fn drop(&mut self) {
+        self.handle.cancel();
+    }
+}

@@ -1,0 +1,271 @@
+//! OPC UA path against the project's rig simulator on loopback: recorded = sent, the strongest
+//! security policy, user/password, the server killed and restarted, and the arming guard.
+#![cfg(feature = "bridge")]
+
+mod bridge_common;
+
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use bridge_common::*;
+use crowntwin::bridge::config::{OpcUaClientConfig, OpcUaServerConfig, OpcUaUser, RigSimConfig};
+use crowntwin::bridge::opcua::OpcUaSource;
+use crowntwin::bridge::run::{ArmGuard, RigSim};
+use crowntwin::bridge::tagmap::{NodeRef, TagMap};
+use crowntwin::bridge::{Frame, FrameSource, StopFlag, VecSource};
+
+fn sim_cfg(dir: &std::path::Path, bind: &str, speed: f64) -> RigSimConfig {
+    let mut c = RigSimConfig::default();
+    c.udp.enabled = false;
+    c.replay.speed = speed;
+    c.opcua = OpcUaServerConfig {
+        bind: bind.into(),
+        pki_dir: dir.join("pki-server"),
+        ..OpcUaServerConfig::default()
+    };
+    c
+}
+
+fn client_cfg(dir: &std::path::Path, endpoint: String) -> OpcUaClientConfig {
+    OpcUaClientConfig {
+        endpoint,
+        pki_dir: dir.join("pki-client"),
+        trust_server_certs: true,
+        publish_interval_ms: 20,
+        queue_size: 64,
+        retry_initial_ms: 100,
+        retry_max_ms: 1000,
+        ..OpcUaClientConfig::default()
+    }
+}
+
+/// Wait for the subscription's initial values (the simulator's zeros), then return.
+fn wait_subscribed(c: &mut OpcUaSource) {
+    let t0 = Instant::now();
+    while c.stats().delivered == 0 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(15),
+            "no initial notification: {:?}",
+            c.last_error()
+        );
+        if c.next_timed().expect("next").is_none() {
+            break;
+        }
+    }
+}
+
+fn collect(c: &mut OpcUaSource, n: usize, timeout: Duration) -> Vec<Frame> {
+    let t0 = Instant::now();
+    let mut v = Vec::new();
+    while v.len() < n && t0.elapsed() < timeout {
+        if let Some(f) = c.next().expect("next") {
+            v.push(f);
+        }
+    }
+    v
+}
+
+fn roundtrip(atomic: bool) {
+    let dir = tmp();
+    let sent = rig_frames(200);
+    let (gated, gate) = Gated::new(sent.clone());
+    let sim = RigSim::start(
+        sim_cfg(dir.path(), "127.0.0.1:0", 4.0),
+        Box::new(gated),
+        StopFlag::new(),
+    )
+    .expect("sim");
+    let server = sim.opcua_server().expect("server");
+    let mut map = server.tag_map().clone();
+    if atomic {
+        map.frame = Some(NodeRef::String(server.namespace(), "Rig.frame".into()));
+    }
+    let stop = StopFlag::new();
+    let endpoint = sim.opcua_endpoint().expect("endpoint");
+    let mut c = OpcUaSource::connect(client_cfg(dir.path(), endpoint), map, stop.clone())
+        .expect("client");
+    wait_subscribed(&mut c);
+    // The strongest offered: Aes256Sha256RsaPss, SignAndEncrypt.
+    let sec = c.security().expect("security");
+    assert!(sec.contains("Aes256_Sha256_RsaPss") && sec.ends_with("SignAndEncrypt"), "{sec}");
+    gate.store(true, Ordering::SeqCst);
+    let got = collect(&mut c, sent.len(), Duration::from_secs(15));
+    assert_eq!(got.len(), sent.len(), "stats {:?}", c.stats());
+    for (i, (g, s)) in got.iter().zip(&sent).enumerate() {
+        assert!(same(g, s), "frame {i}: got {g:?}, sent {s:?}");
+    }
+    stop.stop();
+    sim.join().expect("sim");
+}
+
+#[test]
+fn per_tag_frames_recorded_equal_sent() {
+    roundtrip(false);
+}
+
+#[test]
+fn frame_array_recorded_equal_sent() {
+    roundtrip(true);
+}
+
+#[test]
+fn user_password_identity_and_wrong_password() {
+    let dir = tmp();
+    let mut cfg = sim_cfg(dir.path(), "127.0.0.1:0", 1.0);
+    cfg.opcua.anonymous = false;
+    cfg.opcua.users = vec![OpcUaUser {
+        user: "operator".into(),
+        password: "s3cret".into(),
+    }];
+    let (gated, _gate) = Gated::new(rig_frames(10));
+    let sim = RigSim::start(cfg, Box::new(gated), StopFlag::new()).expect("sim");
+    let endpoint = sim.opcua_endpoint().expect("endpoint");
+    let map = sim.opcua_server().expect("server").tag_map().clone();
+
+    let mut good = client_cfg(dir.path(), endpoint.clone());
+    good.user = Some("operator".into());
+    good.password = Some("s3cret".into());
+    let stop = StopFlag::new();
+    let mut c = OpcUaSource::connect(good, map.clone(), stop.clone()).expect("client");
+    wait_subscribed(&mut c);
+    stop.stop();
+
+    // Anonymous is not offered: no endpoint matches, the client says so.
+    let stop = StopFlag::new();
+    let c2 = OpcUaSource::connect(client_cfg(dir.path(), endpoint.clone()), map.clone(), stop.clone())
+        .expect("client");
+    std::thread::sleep(Duration::from_millis(1500));
+    assert_eq!(c2.stats().delivered, 0);
+    assert!(c2.last_error().is_some_and(|e| e.contains("no endpoint")), "{:?}", c2.last_error());
+    stop.stop();
+
+    // Wrong password: never connected, no frames.
+    let mut bad = client_cfg(dir.path(), endpoint);
+    bad.user = Some("operator".into());
+    bad.password = Some("guess".into());
+    let stop = StopFlag::new();
+    let c3 = OpcUaSource::connect(bad, map, stop.clone()).expect("client");
+    std::thread::sleep(Duration::from_millis(2000));
+    assert_eq!(c3.stats().delivered, 0);
+    assert!(!c3.connected());
+    stop.stop();
+    drop(sim);
+}
+
+#[test]
+fn server_killed_and_restarted_client_reconnects_and_resumes() {
+    let dir = tmp();
+    // Reserve a port, then serve on it twice.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("port")
+        .port();
+    let bind = format!("127.0.0.1:{port}");
+    let frames = rig_frames(120);
+    let (a, b) = frames.split_at(60);
+    let (gated, gate) = Gated::new(a.to_vec());
+    let sim1 = RigSim::start(sim_cfg(dir.path(), &bind, 4.0), Box::new(gated), StopFlag::new())
+        .expect("sim1");
+    let map = sim1.opcua_server().expect("server").tag_map().clone();
+    let stop = StopFlag::new();
+    let mut c = OpcUaSource::connect(
+        client_cfg(dir.path(), sim1.opcua_endpoint().expect("endpoint")),
+        map,
+        stop.clone(),
+    )
+    .expect("client");
+    wait_subscribed(&mut c);
+    gate.store(true, Ordering::SeqCst);
+    let first = collect(&mut c, 60, Duration::from_secs(10));
+    assert_eq!(first.len(), 60);
+    sim1.join().expect("sim1 ends after its frames");
+    // The server is gone now. Start it again on the same port with the rest of the log.
+    std::thread::sleep(Duration::from_millis(500));
+    let (gated, gate) = Gated::new(b.to_vec());
+    let sim2 = RigSim::start(sim_cfg(dir.path(), &bind, 4.0), Box::new(gated), StopFlag::new())
+        .expect("sim2");
+    // Wait for the client to be back (its first notification is the new server's zeros).
+    let t0 = Instant::now();
+    let before = c.stats().delivered;
+    while c.stats().delivered == before {
+        assert!(t0.elapsed() < Duration::from_secs(15), "no reconnect: {:?}", c.last_error());
+        let _ = c.next_timed().expect("next");
+    }
+    gate.store(true, Ordering::SeqCst);
+    let second = collect(&mut c, 60, Duration::from_secs(10));
+    assert_eq!(second.len(), 60, "stats {:?}", c.stats());
+    for (g, s) in first.iter().chain(&second).zip(&frames) {
+        assert!(same(g, s));
+    }
+    assert!(c.stats().reconnects >= 1, "{:?}", c.stats());
+    stop.stop();
+    sim2.join().expect("sim2");
+}
+
+#[test]
+fn arming_guard_blocks_writes_unless_armed_confirmed_and_alarm_free() {
+    let dir = tmp();
+    let (gated, _gate) = Gated::new(Vec::new());
+    let sim = RigSim::start(sim_cfg(dir.path(), "127.0.0.1:0", 1.0), Box::new(gated), StopFlag::new())
+        .expect("sim");
+    let server = sim.opcua_server().expect("server");
+    let stop = StopFlag::new();
+    let mut c = OpcUaSource::connect(
+        client_cfg(dir.path(), sim.opcua_endpoint().expect("endpoint")),
+        server.tag_map().clone(),
+        stop.clone(),
+    )
+    .expect("client");
+    wait_subscribed(&mut c);
+
+    // Read-only by default.
+    let mut g = ArmGuard::new(false);
+    g.confirm();
+    assert!(g.write_setpoint(&mut c, 0.1).is_err());
+    // Armed, but not confirmed.
+    let mut g = ArmGuard::new(true);
+    assert!(g.write_setpoint(&mut c, 0.1).is_err());
+    g.confirm();
+    // Armed and confirmed, but the rig shows an alarm.
+    let mut alarm = Frame::default();
+    alarm.alarms = 0x4;
+    g.observe(&alarm);
+    assert!(g.write_setpoint(&mut c, 0.1).is_err());
+    assert!(g.write_mode(&mut c, crowntwin::bridge::Mode::Ffb).is_err());
+    // Or the twin does.
+    g.observe(&Frame::default());
+    g.set_twin_alarm(true);
+    assert!(g.write_setpoint(&mut c, 0.1).is_err());
+    g.set_twin_alarm(false);
+    // Out of the drive's range: 1.6 kN at the rack = 0.8 Nm.
+    assert!(g.write_setpoint(&mut c, 0.9).is_err());
+    assert!(g.write_setpoint(&mut c, f64::NAN).is_err());
+    assert_eq!(server.writes().setpoints, Vec::<f64>::new(), "a refused write reached the rig");
+    assert_eq!(g.refused(), 6);
+    // Now it goes through.
+    g.write_setpoint(&mut c, 0.25).expect("armed write");
+    g.write_mode(&mut c, crowntwin::bridge::Mode::Fb).expect("armed mode");
+    let w = server.writes();
+    assert_eq!(w.setpoints, vec![0.25]);
+    assert_eq!(w.modes, vec![1]);
+    stop.stop();
+    drop(sim);
+}
+
+#[test]
+fn example_tagmap_matches_the_simulator() {
+    let dir = tmp();
+    let (gated, _gate) = Gated::new(Vec::new());
+    let sim = RigSim::start(sim_cfg(dir.path(), "127.0.0.1:0", 1.0), Box::new(gated), StopFlag::new())
+        .expect("sim");
+    let served = sim.opcua_server().expect("server").tag_map().clone();
+    let file = TagMap::load(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/bridge/tagmap.toml"),
+    )
+    .expect("tagmap.toml");
+    assert_eq!(file.channels, served.channels);
+    assert_eq!(file.time, served.time);
+    assert_eq!(file.setpoint, served.setpoint);
+    drop(sim);
+    let _ = VecSource::default();
+}
