@@ -48,18 +48,22 @@ fn wait_subscribed(c: &mut OpcUaSource) {
             "no initial notification: {:?}",
             c.last_error()
         );
-        if c.next_timed().expect("next").is_none() {
-            break;
-        }
+        let _ = c.next_timed_for(Duration::from_millis(100)).expect("next");
     }
+    // Let any further initial notifications pass.
+    while c
+        .next_timed_for(Duration::from_millis(300))
+        .expect("next")
+        .is_some()
+    {}
 }
 
 fn collect(c: &mut OpcUaSource, n: usize, timeout: Duration) -> Vec<Frame> {
     let t0 = Instant::now();
     let mut v = Vec::new();
     while v.len() < n && t0.elapsed() < timeout {
-        if let Some(f) = c.next().expect("next") {
-            v.push(f);
+        if let Some(f) = c.next_timed_for(Duration::from_millis(100)).expect("next") {
+            v.push(f.frame);
         }
     }
     v
@@ -92,7 +96,8 @@ fn roundtrip(atomic: bool) {
     let got = collect(&mut c, sent.len(), Duration::from_secs(15));
     assert_eq!(got.len(), sent.len(), "stats {:?}", c.stats());
     for (i, (g, s)) in got.iter().zip(&sent).enumerate() {
-        assert!(same(g, s), "frame {i}: got {g:?}, sent {s:?}");
+        let ok = if atomic { same(g, s) } else { same_num(g, s) };
+        assert!(ok, "frame {i}: got {g:?}, sent {s:?}");
     }
     stop.stop();
     sim.join().expect("sim");
@@ -188,14 +193,25 @@ fn server_killed_and_restarted_client_reconnects_and_resumes() {
     let t0 = Instant::now();
     let before = c.stats().delivered;
     while c.stats().delivered == before {
-        assert!(t0.elapsed() < Duration::from_secs(15), "no reconnect: {:?}", c.last_error());
-        let _ = c.next_timed().expect("next");
+        assert!(
+            t0.elapsed() < Duration::from_secs(15),
+            "no reconnect: {:?} {:?} connected {}",
+            c.last_error(),
+            c.stats(),
+            c.connected()
+        );
+        let _ = c.next_timed_for(Duration::from_millis(100)).expect("next");
     }
+    while c
+        .next_timed_for(Duration::from_millis(300))
+        .expect("next")
+        .is_some()
+    {}
     gate.store(true, Ordering::SeqCst);
     let second = collect(&mut c, 60, Duration::from_secs(10));
     assert_eq!(second.len(), 60, "stats {:?}", c.stats());
     for (g, s) in first.iter().chain(&second).zip(&frames) {
-        assert!(same(g, s));
+        assert!(same_num(g, s), "got {g:?}, sent {s:?}");
     }
     assert!(c.stats().reconnects >= 1, "{:?}", c.stats());
     stop.stop();

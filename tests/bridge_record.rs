@@ -60,7 +60,8 @@ fn complete_recording_round_trips_with_units_and_nan() {
     // The summary is there for indexed readers too (Foxglove).
     let bytes = std::fs::read(&p).expect("bytes");
     let summary = mcap::Summary::read(&bytes).expect("summary").expect("has summary");
-    assert_eq!(summary.chunk_indexes.len(), 10);
+    // One chunk with the schemas and channels (flushed at creation), then 10 of 100 frames.
+    assert_eq!(summary.chunk_indexes.len(), 11);
     assert!(summary.schemas.values().any(|s| s.encoding == "jsonschema"));
 }
 
@@ -219,11 +220,14 @@ fn rss_kib() -> Option<u64> {
         .ok()
 }
 
+/// Child half of the memory test: records in a process of its own (the other tests of this
+/// binary would blur a process-wide RSS) and prints RSS after warm-up and at the end.
 #[test]
-fn memory_does_not_grow_with_recording_length() {
-    let dir = tmp();
-    let p = dir.path().join("long.mcap");
-    let mut r = McapRecorder::create(&p, RecorderConfig::default()).expect("create");
+fn child_memory() {
+    let Ok(path) = std::env::var("CROWNTWIN_CHILD_MEMORY") else {
+        return;
+    };
+    let mut r = McapRecorder::create(&path, RecorderConfig::default()).expect("create");
     let mut k = 0u64;
     let mut write = |n: u64, r: &mut McapRecorder| {
         for _ in 0..n {
@@ -232,12 +236,34 @@ fn memory_does_not_grow_with_recording_length() {
         }
     };
     write(50_000, &mut r); // warm up: buffers at their steady size
-    let Some(a) = rss_kib() else { return };
-    write(200_000, &mut r); // 400 more chunks
-    let b = rss_kib().unwrap_or(a);
+    let a = rss_kib().unwrap_or(0);
+    write(300_000, &mut r); // 600 more chunks, 10 min at 500 Hz
+    let b = rss_kib().unwrap_or(0);
     r.finish().expect("finish");
-    // 200 k frames are ≈ 60 MB of JSON; the recorder may keep only the open chunk and
-    // one index entry per chunk. Allow 4 MiB of noise from the allocator and the test harness.
-    assert!(b.saturating_sub(a) < 4096, "RSS grew {} KiB", b - a);
-    assert_eq!(read_recording(&p).expect("read").frames.len(), 250_000);
+    println!("RSS_KIB {a} {b}");
+}
+
+#[test]
+fn memory_does_not_grow_with_recording_length() {
+    if rss_kib().is_none() {
+        return; // no /proc: nothing to measure
+    }
+    let dir = tmp();
+    let p = dir.path().join("long.mcap");
+    let out = std::process::Command::new(std::env::current_exe().expect("exe"))
+        .args(["--exact", "child_memory", "--nocapture", "--test-threads=1"])
+        .env("CROWNTWIN_CHILD_MEMORY", &p)
+        .output()
+        .expect("run child");
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text
+        .lines()
+        .find_map(|l| l.split("RSS_KIB ").nth(1))
+        .unwrap_or_else(|| panic!("child printed no RSS: {text}"));
+    let v: Vec<u64> = line.split_whitespace().filter_map(|x| x.parse().ok()).collect();
+    let (a, b) = (v[0], v[1]);
+    // 300 k frames are ≈ 90 MB of JSON. The recorder keeps the open chunk and one index entry
+    // per chunk (a few hundred bytes); 600 chunks may add well under 1 MiB.
+    assert!(b.saturating_sub(a) < 1024, "RSS grew {} KiB", b.saturating_sub(a));
+    assert_eq!(read_recording(&p).expect("read").frames.len(), 350_000);
 }

@@ -193,11 +193,12 @@ fn sender_killed_and_restarted_is_a_reconnect_and_nothing_is_lost() {
     let s1 = sim1.join().expect("sim1");
     // Peer silent for longer than the timeout: the source notices while waiting.
     let stopper = stop.clone();
+    let b = b.to_vec();
     let restart = std::thread::spawn(move || {
         std::thread::sleep(Duration::from_millis(600));
         let sim2 = RigSim::start(
             sim_cfg(addr, 20.0),
-            Box::new(VecSource::new(b.to_vec())),
+            Box::new(VecSource::new(b)),
             StopFlag::new(),
         )
         .expect("sim2");

@@ -7,10 +7,11 @@
 //! strongest one it supports for its identity (policy rank Aes256Sha256RsaPss > Aes128Sha256RsaOaep
 //! > Basic256Sha256 > Basic256 > Basic128Rsa15 > None, then SignAndEncrypt > Sign > None; the
 //! server's `security_level` breaks ties), refuses anything under `min_security`, and subscribes
-//! to the tag map's nodes. Reconnection: async-opcua's session loop retries with exponential
-//! backoff (`retry_initial_ms` doubling to `retry_max_ms`) and re-creates the subscription; if the
-//! loop gives up, or the first connection fails, the bridge's own loop backs off the same way and
-//! starts a fresh session. Every reconnect is counted.
+//! to the tag map's nodes. Reconnection: when the connection is lost (or the first connection
+//! fails) the client backs off exponentially (`retry_initial_ms` doubling to `retry_max_ms`),
+//! then builds a fresh session and subscription. async-opcua's own session retry is switched
+//! off so that there is one policy, and a restarted server (whose old session and subscriptions
+//! are gone) is handled like a network drop. Every reconnect is counted.
 //!
 //! # Frames from tags
 //! With a `[frame]` node the frame arrives atomically as `Double[14]` =
@@ -31,9 +32,9 @@ use opcua::client::{
 };
 use opcua::crypto::SecurityPolicy;
 use opcua::server::address_space::{AccessLevel, VariableBuilder};
+use opcua::server::diagnostics::NamespaceMetadata;
 use opcua::server::node_manager::memory::{
-    InMemoryNodeManager, NamespaceMetadata, SimpleNodeManager, SimpleNodeManagerImpl,
-    simple_node_manager,
+    InMemoryNodeManager, SimpleNodeManager, SimpleNodeManagerImpl, simple_node_manager,
 };
 use opcua::server::{ANONYMOUS_USER_TOKEN_ID, ServerBuilder, ServerHandle, ServerUserToken};
 use opcua::types::{
@@ -205,6 +206,9 @@ pub struct TimedFrame {
 
 struct Assembler {
     roles: HashMap<NodeId, Role>,
+    /// Roles that have reported at least once; frames wait until all have (no NaN for
+    /// "not heard yet", and no partial frames from initial values with different timestamps).
+    seen: std::collections::HashSet<NodeId>,
     map: Arc<TagMap>,
     current: Frame,
     last_ts: i64,
@@ -328,9 +332,13 @@ impl OnSubscriptionNotificationCore for Assembler {
                     StatsCounters::bump(&self.stats.malformed);
                     continue;
                 };
-                let Some(role) = self.roles.get(&mi.item_to_monitor().node_id).copied() else {
+                let nid = &mi.item_to_monitor().node_id;
+                let Some(role) = self.roles.get(nid).copied() else {
                     continue;
                 };
+                if self.seen.len() < self.roles.len() {
+                    self.seen.insert(nid.clone());
+                }
                 let ts = item
                     .value
                     .source_timestamp
@@ -340,8 +348,28 @@ impl OnSubscriptionNotificationCore for Assembler {
                 groups.entry(ts).or_default().push((role, item.value));
             }
         }
-        for (ts, vals) in groups {
-            if ts != 0 && ts <= self.last_ts {
+        let synced_before = self.seen.len() == self.roles.len();
+        let n_groups = groups.len();
+        for (gi, (ts, vals)) in groups.into_iter().enumerate() {
+            // Until every tag has reported, only apply; the first frame is the last group of
+            // the notification that completed the set.
+            if !synced_before && (self.seen.len() < self.roles.len() || gi + 1 < n_groups) {
+                for (role, dv) in &vals {
+                    if *role == Role::FrameArray {
+                        if let Some(f) = Self::frame_from_array(dv) {
+                            self.current = f;
+                        }
+                    } else {
+                        self.apply(*role, dv);
+                    }
+                }
+                if ts != 0 {
+                    self.last_ts = self.last_ts.max(ts);
+                }
+                continue;
+            }
+            let completing = !synced_before;
+            if !completing && ts != 0 && ts <= self.last_ts {
                 // A group split across notifications, or a replayed value: apply, do not
                 // emit a second frame with the same time.
                 for (role, dv) in &vals {
@@ -375,7 +403,7 @@ impl OnSubscriptionNotificationCore for Assembler {
                 StatsCounters::bump(&self.stats.delivered);
             }
             if ts != 0 {
-                self.last_ts = ts;
+                self.last_ts = self.last_ts.max(ts);
             }
         }
     }
@@ -517,6 +545,20 @@ impl OpcUaSource {
         }
     }
 
+    /// Like [`OpcUaSource::next_timed`] but gives up after `wait` (returns `Ok(None)`).
+    pub fn next_timed_for(&mut self, wait: Duration) -> Result<Option<TimedFrame>, BridgeError> {
+        if self.stop.is_stopped() {
+            return Ok(None);
+        }
+        match self.rx.recv_timeout(wait) {
+            Ok(f) => Ok(Some(f)),
+            Err(RecvTimeoutError::Timeout) => Ok(None),
+            Err(RecvTimeoutError::Disconnected) => Err(BridgeError::OpcUa(
+                self.last_error().unwrap_or_else(|| "client task ended".into()),
+            )),
+        }
+    }
+
     /// Whether a session is currently established.
     pub fn connected(&self) -> bool {
         self.shared.session.lock().map(|s| s.is_some()).unwrap_or(false)
@@ -650,9 +692,9 @@ impl ClientTask {
             .pki_dir(cfg.pki_dir.clone())
             .create_sample_keypair(cfg.create_keypair)
             .trust_server_certs(cfg.trust_server_certs)
-            .session_retry_initial(Duration::from_millis(cfg.retry_initial_ms))
-            .session_retry_max(Duration::from_millis(cfg.retry_max_ms.max(cfg.retry_initial_ms)))
-            .session_retry_limit(-1)
+            // One reconnect policy, ours (see the module docs): the library's session loop ends
+            // when the connection is lost, and `run` backs off and builds a fresh session.
+            .session_retry_limit(0)
             .keep_alive_interval(Duration::from_millis(500))
             .session_timeout(10_000)
             .client()
@@ -693,11 +735,11 @@ impl ClientTask {
                     break;
                 }
                 match r {
-                    Ok(opcua::client::SessionPollResult::Reconnected(_)) => {
-                        StatsCounters::bump(&stats.reconnects)
-                    }
-                    Ok(opcua::client::SessionPollResult::ConnectionLost(_)) => {
-                        StatsCounters::bump(&stats.peer_timeouts)
+                    Ok(opcua::client::SessionPollResult::ConnectionLost(_))
+                    | Ok(opcua::client::SessionPollResult::ReconnectFailed(_))
+                    | Ok(opcua::client::SessionPollResult::FinishedDisconnect) => {
+                        StatsCounters::bump(&stats.peer_timeouts);
+                        break;
                     }
                     Ok(_) => {}
                     Err(_) => break,
@@ -767,6 +809,7 @@ impl ClientTask {
         current.values = [f64::NAN; N_CHANNELS];
         let asm = Assembler {
             roles: roles.clone(),
+            seen: Default::default(),
             map: map.clone(),
             current,
             last_ts: 0,

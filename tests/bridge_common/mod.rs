@@ -85,3 +85,13 @@ pub fn same(a: &Frame, b: &Frame) -> bool {
         && a.alarms == b.alarms
         && a.values.iter().zip(&b.values).all(|(x, y)| x.to_bits() == y.to_bits())
 }
+
+/// Numeric frame equality (NaN == NaN, -0 == +0): what OPC UA preserves, since a server reports
+/// a value only when it changes and -0.0 equals 0.0.
+pub fn same_num(a: &Frame, b: &Frame) -> bool {
+    let eq = |x: f64, y: f64| x == y || (x.is_nan() && y.is_nan());
+    eq(a.t_s, b.t_s)
+        && a.mode == b.mode
+        && a.alarms == b.alarms
+        && a.values.iter().zip(&b.values).all(|(x, y)| eq(*x, *y))
+}
