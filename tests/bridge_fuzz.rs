@@ -4,12 +4,12 @@
 
 mod bridge_common;
 
+use crowntwin::bridge::FrameSource;
 use crowntwin::bridge::bench::synthetic_frame;
 use crowntwin::bridge::datagram::{self, DATAGRAM_LEN, Datagram};
 use crowntwin::bridge::record::decode_frame_json;
 use crowntwin::bridge::replay::CsvSource;
 use crowntwin::bridge::tagmap::{NodeRef, TagMap};
-use crowntwin::bridge::FrameSource;
 
 /// splitmix64: a tiny deterministic generator, no dependency.
 struct Rng(u64);
@@ -80,12 +80,9 @@ fn datagram_decoder_never_panics_and_rejects_corruption() {
         };
         let good = datagram::encode(&d).to_vec();
         let m = mutate(&mut rng, good.clone());
-        match datagram::decode(&m) {
-            Ok(back) => {
-                // Only if the mutation re-created valid bytes: then it must re-encode identically.
-                assert_eq!(datagram::encode(&back).to_vec(), m);
-            }
-            Err(_) => {}
+        // Rejected unless the mutation re-created valid bytes; then it re-encodes identically.
+        if let Ok(back) = datagram::decode(&m) {
+            assert_eq!(datagram::encode(&back).to_vec(), m);
         }
         assert_eq!(datagram::decode(&good).ok(), Some(d));
     }
@@ -116,7 +113,9 @@ fn tagmap_parser_never_panics() {
     let seed = TagMap::parse(SEED_MAP, "seed").expect("seed map is valid");
     assert_eq!(seed.channels.len(), 2);
     let mut rng = Rng(42);
-    let alphabet: Vec<char> = "[]=\"'.;,#\n ns=i;s=g-b_0123456789abcdefxyzNkPa\\{}:+-eE".chars().collect();
+    let alphabet: Vec<char> = "[]=\"'.;,#\n ns=i;s=g-b_0123456789abcdefxyzNkPa\\{}:+-eE"
+        .chars()
+        .collect();
     let mut ok = 0;
     for _ in 0..30_000 {
         // Mutated seed (bytes, then lossy UTF-8).
@@ -130,7 +129,9 @@ fn tagmap_parser_never_panics() {
         }
         // Random strings from a TOML-ish alphabet.
         let n = rng.below(200);
-        let s: String = (0..n).map(|_| alphabet[rng.below(alphabet.len())]).collect();
+        let s: String = (0..n)
+            .map(|_| alphabet[rng.below(alphabet.len())])
+            .collect();
         let _ = TagMap::parse(&s, "fuzz");
         let _ = NodeRef::parse(&s);
         // Node ids: whatever parses prints back to something that parses to the same.
@@ -138,7 +139,10 @@ fn tagmap_parser_never_panics() {
             assert_eq!(NodeRef::parse(&nr.to_string()), Ok(nr));
         }
     }
-    assert!(ok > 0, "no mutation survived; the fuzzer is not exploring valid maps");
+    assert!(
+        ok > 0,
+        "no mutation survived; the fuzzer is not exploring valid maps"
+    );
 }
 
 #[test]

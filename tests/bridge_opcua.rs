@@ -86,12 +86,15 @@ fn roundtrip(atomic: bool) {
     }
     let stop = StopFlag::new();
     let endpoint = sim.opcua_endpoint().expect("endpoint");
-    let mut c = OpcUaSource::connect(client_cfg(dir.path(), endpoint), map, stop.clone())
-        .expect("client");
+    let mut c =
+        OpcUaSource::connect(client_cfg(dir.path(), endpoint), map, stop.clone()).expect("client");
     wait_subscribed(&mut c);
     // The strongest offered: Aes256Sha256RsaPss, SignAndEncrypt.
     let sec = c.security().expect("security");
-    assert!(sec.contains("Aes256_Sha256_RsaPss") && sec.ends_with("SignAndEncrypt"), "{sec}");
+    assert!(
+        sec.contains("Aes256_Sha256_RsaPss") && sec.ends_with("SignAndEncrypt"),
+        "{sec}"
+    );
     gate.store(true, Ordering::SeqCst);
     let got = collect(&mut c, sent.len(), Duration::from_secs(15));
     assert_eq!(got.len(), sent.len(), "stats {:?}", c.stats());
@@ -137,11 +140,19 @@ fn user_password_identity_and_wrong_password() {
 
     // Anonymous is not offered: no endpoint matches, the client says so.
     let stop = StopFlag::new();
-    let c2 = OpcUaSource::connect(client_cfg(dir.path(), endpoint.clone()), map.clone(), stop.clone())
-        .expect("client");
+    let c2 = OpcUaSource::connect(
+        client_cfg(dir.path(), endpoint.clone()),
+        map.clone(),
+        stop.clone(),
+    )
+    .expect("client");
     std::thread::sleep(Duration::from_millis(1500));
     assert_eq!(c2.stats().delivered, 0);
-    assert!(c2.last_error().is_some_and(|e| e.contains("no endpoint")), "{:?}", c2.last_error());
+    assert!(
+        c2.last_error().is_some_and(|e| e.contains("no endpoint")),
+        "{:?}",
+        c2.last_error()
+    );
     stop.stop();
 
     // Wrong password: never connected, no frames.
@@ -169,8 +180,12 @@ fn server_killed_and_restarted_client_reconnects_and_resumes() {
     let frames = rig_frames(120);
     let (a, b) = frames.split_at(60);
     let (gated, gate) = Gated::new(a.to_vec());
-    let sim1 = RigSim::start(sim_cfg(dir.path(), &bind, 4.0), Box::new(gated), StopFlag::new())
-        .expect("sim1");
+    let sim1 = RigSim::start(
+        sim_cfg(dir.path(), &bind, 4.0),
+        Box::new(gated),
+        StopFlag::new(),
+    )
+    .expect("sim1");
     let map = sim1.opcua_server().expect("server").tag_map().clone();
     let stop = StopFlag::new();
     let mut c = OpcUaSource::connect(
@@ -187,8 +202,12 @@ fn server_killed_and_restarted_client_reconnects_and_resumes() {
     // The server is gone now. Start it again on the same port with the rest of the log.
     std::thread::sleep(Duration::from_millis(500));
     let (gated, gate) = Gated::new(b.to_vec());
-    let sim2 = RigSim::start(sim_cfg(dir.path(), &bind, 4.0), Box::new(gated), StopFlag::new())
-        .expect("sim2");
+    let sim2 = RigSim::start(
+        sim_cfg(dir.path(), &bind, 4.0),
+        Box::new(gated),
+        StopFlag::new(),
+    )
+    .expect("sim2");
     // Wait for the client to be back (its first notification is the new server's zeros).
     let t0 = Instant::now();
     let before = c.stats().delivered;
@@ -222,8 +241,12 @@ fn server_killed_and_restarted_client_reconnects_and_resumes() {
 fn arming_guard_blocks_writes_unless_armed_confirmed_and_alarm_free() {
     let dir = tmp();
     let (gated, _gate) = Gated::new(Vec::new());
-    let sim = RigSim::start(sim_cfg(dir.path(), "127.0.0.1:0", 1.0), Box::new(gated), StopFlag::new())
-        .expect("sim");
+    let sim = RigSim::start(
+        sim_cfg(dir.path(), "127.0.0.1:0", 1.0),
+        Box::new(gated),
+        StopFlag::new(),
+    )
+    .expect("sim");
     let server = sim.opcua_server().expect("server");
     let stop = StopFlag::new();
     let mut c = OpcUaSource::connect(
@@ -243,8 +266,10 @@ fn arming_guard_blocks_writes_unless_armed_confirmed_and_alarm_free() {
     assert!(g.write_setpoint(&mut c, 0.1).is_err());
     g.confirm();
     // Armed and confirmed, but the rig shows an alarm.
-    let mut alarm = Frame::default();
-    alarm.alarms = 0x4;
+    let alarm = Frame {
+        alarms: 0x4,
+        ..Frame::default()
+    };
     g.observe(&alarm);
     assert!(g.write_setpoint(&mut c, 0.1).is_err());
     assert!(g.write_mode(&mut c, crowntwin::bridge::Mode::Ffb).is_err());
@@ -256,11 +281,16 @@ fn arming_guard_blocks_writes_unless_armed_confirmed_and_alarm_free() {
     // Out of the drive's range: 1.6 kN at the rack = 0.8 Nm.
     assert!(g.write_setpoint(&mut c, 0.9).is_err());
     assert!(g.write_setpoint(&mut c, f64::NAN).is_err());
-    assert_eq!(server.writes().setpoints, Vec::<f64>::new(), "a refused write reached the rig");
+    assert_eq!(
+        server.writes().setpoints,
+        Vec::<f64>::new(),
+        "a refused write reached the rig"
+    );
     assert_eq!(g.refused(), 6);
     // Now it goes through.
     g.write_setpoint(&mut c, 0.25).expect("armed write");
-    g.write_mode(&mut c, crowntwin::bridge::Mode::Fb).expect("armed mode");
+    g.write_mode(&mut c, crowntwin::bridge::Mode::Fb)
+        .expect("armed mode");
     let w = server.writes();
     assert_eq!(w.setpoints, vec![0.25]);
     assert_eq!(w.modes, vec![1]);
@@ -272,8 +302,12 @@ fn arming_guard_blocks_writes_unless_armed_confirmed_and_alarm_free() {
 fn example_tagmap_matches_the_simulator() {
     let dir = tmp();
     let (gated, _gate) = Gated::new(Vec::new());
-    let sim = RigSim::start(sim_cfg(dir.path(), "127.0.0.1:0", 1.0), Box::new(gated), StopFlag::new())
-        .expect("sim");
+    let sim = RigSim::start(
+        sim_cfg(dir.path(), "127.0.0.1:0", 1.0),
+        Box::new(gated),
+        StopFlag::new(),
+    )
+    .expect("sim");
     let served = sim.opcua_server().expect("server").tag_map().clone();
     let file = TagMap::load(
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/bridge/tagmap.toml"),

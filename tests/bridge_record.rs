@@ -59,7 +59,9 @@ fn complete_recording_round_trips_with_units_and_nan() {
     }
     // The summary is there for indexed readers too (Foxglove).
     let bytes = std::fs::read(&p).expect("bytes");
-    let summary = mcap::Summary::read(&bytes).expect("summary").expect("has summary");
+    let summary = mcap::Summary::read(&bytes)
+        .expect("summary")
+        .expect("has summary");
     // One chunk with the schemas and channels (flushed at creation), then 10 of 100 frames.
     assert_eq!(summary.chunk_indexes.len(), 11);
     assert!(summary.schemas.values().any(|s| s.encoding == "jsonschema"));
@@ -120,7 +122,7 @@ fn child_recorder() {
     loop {
         r.write_frame(&synthetic_frame(k, 500.0), k).expect("write");
         k += 1;
-        if k % 50 == 0 {
+        if k.is_multiple_of(50) {
             std::thread::sleep(Duration::from_millis(2));
         }
     }
@@ -131,7 +133,12 @@ fn recorder_killed_with_sigkill_leaves_a_readable_file() {
     let dir = tmp();
     let p = dir.path().join("killed.mcap");
     let mut child = std::process::Command::new(std::env::current_exe().expect("exe"))
-        .args(["--exact", "child_recorder", "--nocapture", "--test-threads=1"])
+        .args([
+            "--exact",
+            "child_recorder",
+            "--nocapture",
+            "--test-threads=1",
+        ])
         .env("CROWNTWIN_CHILD_RECORD", &p)
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
@@ -139,7 +146,10 @@ fn recorder_killed_with_sigkill_leaves_a_readable_file() {
         .expect("spawn child");
     let t0 = std::time::Instant::now();
     while std::fs::metadata(&p).map(|m| m.len()).unwrap_or(0) < 200_000 {
-        assert!(t0.elapsed() < Duration::from_secs(15), "child wrote too little");
+        assert!(
+            t0.elapsed() < Duration::from_secs(15),
+            "child wrote too little"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
     child.kill().expect("SIGKILL"); // Child::kill is SIGKILL on Unix
@@ -182,7 +192,10 @@ fn recording_replays_paced_on_a_mock_clock() {
 #[test]
 fn rig_log_csv_replays_at_real_time_on_a_mock_clock() {
     let csv = CsvSource::open(rig_log()).expect("open");
-    assert_eq!(csv.metadata().get("control_mode").map(String::as_str), Some("follow"));
+    assert_eq!(
+        csv.metadata().get("control_mode").map(String::as_str),
+        Some("follow")
+    );
     let clock = ManualClock::new();
     let mut src =
         Paced::with_clock(csv, 1.0, Arc::new(clock.clone()), StopFlag::new()).expect("paced");
@@ -195,7 +208,10 @@ fn rig_log_csv_replays_at_real_time_on_a_mock_clock() {
         n += 1;
     }
     // Rows = lines minus 9 metadata, header and units lines (data README format).
-    let lines = std::fs::read_to_string(rig_log()).expect("read").lines().count() as u64;
+    let lines = std::fs::read_to_string(rig_log())
+        .expect("read")
+        .lines()
+        .count() as u64;
     let comments = std::fs::read_to_string(rig_log())
         .expect("read")
         .lines()
@@ -260,10 +276,17 @@ fn memory_does_not_grow_with_recording_length() {
         .lines()
         .find_map(|l| l.split("RSS_KIB ").nth(1))
         .unwrap_or_else(|| panic!("child printed no RSS: {text}"));
-    let v: Vec<u64> = line.split_whitespace().filter_map(|x| x.parse().ok()).collect();
+    let v: Vec<u64> = line
+        .split_whitespace()
+        .filter_map(|x| x.parse().ok())
+        .collect();
     let (a, b) = (v[0], v[1]);
     // 300 k frames are ≈ 90 MB of JSON. The recorder keeps the open chunk and one index entry
     // per chunk (a few hundred bytes); 600 chunks may add well under 1 MiB.
-    assert!(b.saturating_sub(a) < 1024, "RSS grew {} KiB", b.saturating_sub(a));
+    assert!(
+        b.saturating_sub(a) < 1024,
+        "RSS grew {} KiB",
+        b.saturating_sub(a)
+    );
     assert_eq!(read_recording(&p).expect("read").frames.len(), 350_000);
 }

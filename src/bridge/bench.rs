@@ -8,7 +8,6 @@
 
 use std::time::{Duration, Instant};
 
-use super::clock::unix_now_ns;
 use super::udp::{UdpSender, UdpSenderConfig, UdpSource, UdpSourceConfig};
 use super::{BridgeError, BridgeStats, Frame, FrameSource, Mode, N_CHANNELS, StopFlag};
 
@@ -226,7 +225,9 @@ pub fn bench_opcua(
     let t0 = Instant::now();
     while client.stats().delivered == 0 {
         if t0.elapsed() > Duration::from_secs(15) {
-            return Err(BridgeError::OpcUa("no initial notification within 15 s".into()));
+            return Err(BridgeError::OpcUa(
+                "no initial notification within 15 s".into(),
+            ));
         }
         let _ = client.next_timed()?;
     }
@@ -251,7 +252,6 @@ pub fn bench_opcua(
     let sent = sender
         .join()
         .map_err(|_| BridgeError::PeerGone("publisher thread panicked".into()))??;
-    let _ = unix_now_ns();
     Ok(report(
         if atomic { "opcua-frame" } else { "opcua-tags" },
         rate_hz,

@@ -154,7 +154,11 @@ impl Default for OpcUaServerConfig {
             namespace_uri: "urn:crowntwin:rig".into(),
             anonymous: true,
             users: Vec::new(),
-            security: vec!["none".into(), "basic256sha256".into(), "aes256sha256rsapss".into()],
+            security: vec![
+                "none".into(),
+                "basic256sha256".into(),
+                "aes256sha256rsapss".into(),
+            ],
             pki_dir: PathBuf::from("pki/server"),
             trust_client_certs: true,
             min_publish_interval_ms: 10,
@@ -222,7 +226,8 @@ pub struct RigSimConfig {
 }
 
 fn read(path: &Path) -> Result<String, BridgeError> {
-    std::fs::read_to_string(path).map_err(|e| BridgeError::io(format!("read {}", path.display()), e))
+    std::fs::read_to_string(path)
+        .map_err(|e| BridgeError::io(format!("read {}", path.display()), e))
 }
 
 fn resolve(base: &Path, p: &mut PathBuf) {

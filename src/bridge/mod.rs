@@ -28,6 +28,8 @@
 //! Everything is read-only unless a [`run::ArmGuard`] is armed (`--arm`) *and* the latest frame
 //! shows no alarm. Servers and senders bind to loopback unless configured otherwise.
 
+#![deny(missing_docs)]
+
 pub mod bench;
 pub mod clock;
 pub mod config;

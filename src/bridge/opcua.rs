@@ -4,10 +4,10 @@
 //! # Client
 //! Runs on its own tokio runtime (one worker thread) and hands frames to the blocking
 //! [`FrameSource::next`] through a bounded channel. It reads the server's endpoints, picks the
-//! strongest one it supports for its identity (policy rank Aes256Sha256RsaPss > Aes128Sha256RsaOaep
-//! > Basic256Sha256 > Basic256 > Basic128Rsa15 > None, then SignAndEncrypt > Sign > None; the
-//! server's `security_level` breaks ties), refuses anything under `min_security`, and subscribes
-//! to the tag map's nodes. Reconnection: when the connection is lost (or the first connection
+//! strongest one it supports for its identity — first by mode (SignAndEncrypt, Sign, None),
+//! then by policy (Aes256Sha256RsaPss, Aes128Sha256RsaOaep, Basic256Sha256, Basic256,
+//! Basic128Rsa15, None), the server's `security_level` breaking ties — refuses anything under
+//! `min_security`, and subscribes to the tag map's nodes. Reconnection: when the connection is lost (or the first connection
 //! fails) the client backs off exponentially (`retry_initial_ms` doubling to `retry_max_ms`),
 //! then builds a fresh session and subscription. async-opcua's own session retry is switched
 //! off so that there is one policy, and a restarted server (whose old session and subscriptions
@@ -222,9 +222,10 @@ impl Assembler {
     fn emit(&mut self, f: Frame, ts: i64, rx: i64) {
         if self.map.time.is_some() || self.map.frame.is_some() {
             let off = self.offset.update(f.t_s, rx as f64 * 1e-9);
-            self.stats
-                .clock_offset_us
-                .store((off * 1e6) as i64 as u64, std::sync::atomic::Ordering::Relaxed);
+            self.stats.clock_offset_us.store(
+                (off * 1e6) as i64 as u64,
+                std::sync::atomic::Ordering::Relaxed,
+            );
         }
         match self.tx.try_send(TimedFrame {
             frame: f,
@@ -554,14 +555,19 @@ impl OpcUaSource {
             Ok(f) => Ok(Some(f)),
             Err(RecvTimeoutError::Timeout) => Ok(None),
             Err(RecvTimeoutError::Disconnected) => Err(BridgeError::OpcUa(
-                self.last_error().unwrap_or_else(|| "client task ended".into()),
+                self.last_error()
+                    .unwrap_or_else(|| "client task ended".into()),
             )),
         }
     }
 
     /// Whether a session is currently established.
     pub fn connected(&self) -> bool {
-        self.shared.session.lock().map(|s| s.is_some()).unwrap_or(false)
+        self.shared
+            .session
+            .lock()
+            .map(|s| s.is_some())
+            .unwrap_or(false)
     }
 
     /// Write values to nodes (used by [`super::run::ArmGuard`]; not guarded here).
@@ -584,7 +590,9 @@ impl OpcUaSource {
         }
         let res = self
             .rt
-            .block_on(async { tokio::time::timeout(Duration::from_secs(5), session.write(&wv)).await })
+            .block_on(async {
+                tokio::time::timeout(Duration::from_secs(5), session.write(&wv)).await
+            })
             .map_err(|_| BridgeError::OpcUa("write timed out".into()))?
             .map_err(|e| ua_err("write", format!("{e:?}")))?;
         for (s, (n, _)) in res.iter().zip(writes) {
@@ -746,12 +754,16 @@ impl ClientTask {
                 }
             }
         });
-        let connected = tokio::time::timeout(Duration::from_secs(10), session.wait_for_connection())
-            .await
-            .unwrap_or(false);
+        let connected =
+            tokio::time::timeout(Duration::from_secs(10), session.wait_for_connection())
+                .await
+                .unwrap_or(false);
         if !connected {
             loop_task.abort();
-            return Err(BridgeError::OpcUa(format!("{}: could not connect", cfg.endpoint)));
+            return Err(BridgeError::OpcUa(format!(
+                "{}: could not connect",
+                cfg.endpoint
+            )));
         }
         if *sessions > 0 {
             StatsCounters::bump(&self.stats.reconnects);
@@ -805,8 +817,10 @@ impl ClientTask {
                 roles.insert(node_id(n)?, Role::Alarms);
             }
         }
-        let mut current = Frame::default();
-        current.values = [f64::NAN; N_CHANNELS];
+        let current = Frame {
+            values: [f64::NAN; N_CHANNELS],
+            ..Frame::default()
+        };
         let asm = Assembler {
             roles: roles.clone(),
             seen: Default::default(),
@@ -894,7 +908,11 @@ fn offered_policies(
     for n in names {
         let p = match n.to_ascii_lowercase().as_str() {
             "none" => {
-                out.push(("none".into(), SecurityPolicy::None, MessageSecurityMode::None));
+                out.push((
+                    "none".into(),
+                    SecurityPolicy::None,
+                    MessageSecurityMode::None,
+                ));
                 continue;
             }
             "basic256sha256" => SecurityPolicy::Basic256Sha256,
@@ -908,7 +926,11 @@ fn offered_policies(
             }
         };
         out.push((format!("{n}_sign"), p, MessageSecurityMode::Sign));
-        out.push((format!("{n}_sign_encrypt"), p, MessageSecurityMode::SignAndEncrypt));
+        out.push((
+            format!("{n}_sign_encrypt"),
+            p,
+            MessageSecurityMode::SignAndEncrypt,
+        ));
     }
     if out.is_empty() {
         return Err(BridgeError::Config {
@@ -954,7 +976,10 @@ impl OpcUaRigServer {
             ));
         for (i, u) in cfg.users.iter().enumerate() {
             let id = format!("user{i}");
-            b = b.add_user_token(&id, ServerUserToken::user_pass(u.user.as_str(), u.password.as_str()));
+            b = b.add_user_token(
+                &id,
+                ServerUserToken::user_pass(u.user.as_str(), u.password.as_str()),
+            );
             token_ids.push(id);
         }
         if token_ids.is_empty() {
@@ -1005,13 +1030,31 @@ impl OpcUaRigServer {
             };
             for c in &map.channels {
                 let id = node_id(&c.node)?;
-                add(&id, CHANNELS[c.channel].0, Variant::Double(0.0), DataTypeId::Double, ro);
+                add(
+                    &id,
+                    CHANNELS[c.channel].0,
+                    Variant::Double(0.0),
+                    DataTypeId::Double,
+                    ro,
+                );
                 ids.push(id);
             }
             let t = NodeId::new(ns, "Rig.t_s");
             add(&t, "t_s", Variant::Double(0.0), DataTypeId::Double, ro);
-            add(&NodeId::new(ns, "Rig.mode"), "mode", Variant::Byte(0), DataTypeId::Byte, ro);
-            add(&NodeId::new(ns, "Rig.alarms"), "alarms", Variant::UInt32(0), DataTypeId::UInt32, ro);
+            add(
+                &NodeId::new(ns, "Rig.mode"),
+                "mode",
+                Variant::Byte(0),
+                DataTypeId::Byte,
+                ro,
+            );
+            add(
+                &NodeId::new(ns, "Rig.alarms"),
+                "alarms",
+                Variant::UInt32(0),
+                DataTypeId::UInt32,
+                ro,
+            );
             add(
                 &NodeId::new(ns, "Rig.torque_sp_cmd"),
                 "torque_sp_cmd",
@@ -1019,7 +1062,13 @@ impl OpcUaRigServer {
                 DataTypeId::Double,
                 rw,
             );
-            add(&NodeId::new(ns, "Rig.mode_cmd"), "mode_cmd", Variant::Byte(0), DataTypeId::Byte, rw);
+            add(
+                &NodeId::new(ns, "Rig.mode_cmd"),
+                "mode_cmd",
+                Variant::Byte(0),
+                DataTypeId::Byte,
+                rw,
+            );
             add(
                 &frame_node,
                 "frame",
@@ -1031,8 +1080,12 @@ impl OpcUaRigServer {
         }
         {
             let w = writes.clone();
-            nm.inner().add_write_callback(NodeId::new(ns, "Rig.torque_sp_cmd"), move |dv, _| {
-                match dv.value.as_ref().and_then(variant_f64) {
+            nm.inner()
+                .add_write_callback(NodeId::new(ns, "Rig.torque_sp_cmd"), move |dv, _| match dv
+                    .value
+                    .as_ref()
+                    .and_then(variant_f64)
+                {
                     Some(x) => {
                         if let Ok(mut g) = w.lock() {
                             g.setpoints.push(x);
@@ -1040,20 +1093,20 @@ impl OpcUaRigServer {
                         StatusCode::Good
                     }
                     None => StatusCode::BadTypeMismatch,
-                }
-            });
+                });
             let w = writes.clone();
-            nm.inner().add_write_callback(NodeId::new(ns, "Rig.mode_cmd"), move |dv, _| {
-                match dv.value.as_ref().and_then(variant_f64) {
-                    Some(x) if (0.0..=3.0).contains(&x) => {
-                        if let Ok(mut g) = w.lock() {
-                            g.modes.push(x as u8);
+            nm.inner()
+                .add_write_callback(NodeId::new(ns, "Rig.mode_cmd"), move |dv, _| {
+                    match dv.value.as_ref().and_then(variant_f64) {
+                        Some(x) if (0.0..=3.0).contains(&x) => {
+                            if let Ok(mut g) = w.lock() {
+                                g.modes.push(x as u8);
+                            }
+                            StatusCode::Good
                         }
-                        StatusCode::Good
+                        _ => StatusCode::BadOutOfRange,
                     }
-                    _ => StatusCode::BadOutOfRange,
-                }
-            });
+                });
         }
         tokio::spawn(server.run_with(listener));
         Ok(OpcUaRigServer {

@@ -312,9 +312,9 @@ impl McapRecorder {
         if self.cfg.stats_interval_ms == 0 {
             return Ok(());
         }
-        let due = self.last_stats.is_none_or(|t| {
-            t.elapsed() >= Duration::from_millis(self.cfg.stats_interval_ms)
-        });
+        let due = self
+            .last_stats
+            .is_none_or(|t| t.elapsed() >= Duration::from_millis(self.cfg.stats_interval_ms));
         if due {
             self.last_stats = Some(Instant::now());
             let data = serde_json::to_vec(s).unwrap_or_default();
@@ -362,8 +362,7 @@ impl McapRecorder {
         self.in_chunk = 0;
         self.chunks_in_file += 1;
         self.last_flush = Instant::now();
-        if self.cfg.max_chunks_per_file > 0 && self.chunks_in_file >= self.cfg.max_chunks_per_file
-        {
+        if self.cfg.max_chunks_per_file > 0 && self.chunks_in_file >= self.cfg.max_chunks_per_file {
             self.close_file()?;
             self.file_index += 1;
             self.open_file()?;
@@ -451,8 +450,8 @@ impl McapSource {
     /// Open a recording for replay.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, BridgeError> {
         let path = path.as_ref().to_path_buf();
-        let file =
-            File::open(&path).map_err(|e| BridgeError::io(format!("open {}", path.display()), e))?;
+        let file = File::open(&path)
+            .map_err(|e| BridgeError::io(format!("open {}", path.display()), e))?;
         Ok(McapSource {
             reader: mcap::io::MessageReader::new(BufReader::new(file)),
             path,

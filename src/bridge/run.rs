@@ -74,7 +74,9 @@ impl ArmGuard {
             ));
         }
         if !self.confirmed {
-            return Err(BridgeError::Refused("armed but not confirmed by the operator".into()));
+            return Err(BridgeError::Refused(
+                "armed but not confirmed by the operator".into(),
+            ));
         }
         if self.rig_alarms != 0 {
             return Err(BridgeError::Refused(format!(
@@ -125,7 +127,10 @@ impl ArmGuard {
 }
 
 /// Open the source a bridge config names.
-pub fn open_source(cfg: &BridgeConfig, stop: StopFlag) -> Result<Box<dyn FrameSource>, BridgeError> {
+pub fn open_source(
+    cfg: &BridgeConfig,
+    stop: StopFlag,
+) -> Result<Box<dyn FrameSource>, BridgeError> {
     match cfg.source {
         SourceConfig::Udp => Ok(Box::new(UdpSource::bind(cfg.udp.clone(), stop)?)),
         SourceConfig::Replay => Ok(Box::new(Paced::new(
@@ -206,7 +211,9 @@ pub fn run_bridge_with(
         let stats = source.stats();
         if let Some(r) = rec.as_mut() {
             let now = unix_now_ns().max(0) as u64;
-            if let Err(e) = r.write_frame(&f, now).and_then(|()| r.maybe_write_stats(&stats, now))
+            if let Err(e) = r
+                .write_frame(&f, now)
+                .and_then(|()| r.maybe_write_stats(&stats, now))
             {
                 break Err(e);
             }
@@ -336,9 +343,9 @@ impl RigSim {
                 loop {
                     if stop2.is_stopped()
                         || cfg.max_frames.is_some_and(|m| s.frames >= m)
-                        || cfg.duration_s.is_some_and(|d| {
-                            start.elapsed() >= Duration::from_secs_f64(d.max(0.0))
-                        })
+                        || cfg
+                            .duration_s
+                            .is_some_and(|d| start.elapsed() >= Duration::from_secs_f64(d.max(0.0)))
                     {
                         break;
                     }

@@ -238,11 +238,8 @@ impl TagMap {
             })?;
             let canon = CHANNELS[channel].1;
             let unit = c.unit.clone().unwrap_or_else(|| canon.to_string());
-            let factor = unit_factor(&unit, canon).ok_or_else(|| {
-                err(format!(
-                    "{name}: cannot convert unit {unit:?} to {canon:?}"
-                ))
-            })?;
+            let factor = unit_factor(&unit, canon)
+                .ok_or_else(|| err(format!("{name}: cannot convert unit {unit:?} to {canon:?}")))?;
             let scale = c.scale.unwrap_or(1.0);
             let offset = c.offset.unwrap_or(0.0);
             if !scale.is_finite() || scale == 0.0 || !offset.is_finite() {

@@ -247,9 +247,10 @@ impl UdpSource {
                 StatsCounters::bump(&self.stats.reconnects);
             }
             let off = self.offset.update(d.frame.t_s, rx_unix_ns as f64 * 1e-9);
-            self.stats
-                .clock_offset_us
-                .store((off * 1e6) as i64 as u64, std::sync::atomic::Ordering::Relaxed);
+            self.stats.clock_offset_us.store(
+                (off * 1e6) as i64 as u64,
+                std::sync::atomic::Ordering::Relaxed,
+            );
             let r = Received {
                 datagram: d,
                 rx_unix_ns,
@@ -428,7 +429,10 @@ mod tests {
         assert_eq!(t.accept(7, 12), SeqVerdict::Duplicate);
         assert_eq!(t.accept(7, 10), SeqVerdict::Duplicate);
         assert_eq!(t.accept(7, 1000), SeqVerdict::InOrder { gap: 985 });
-        assert_eq!(t.accept(7, 14), SeqVerdict::OutOfOrder { filled_gap: false });
+        assert_eq!(
+            t.accept(7, 14),
+            SeqVerdict::OutOfOrder { filled_gap: false }
+        );
         assert_eq!(t.accept(8, 0), SeqVerdict::NewSession);
         assert_eq!(t.accept(8, 1), SeqVerdict::InOrder { gap: 0 });
     }

@@ -83,7 +83,10 @@ pub fn same(a: &Frame, b: &Frame) -> bool {
     a.t_s.to_bits() == b.t_s.to_bits()
         && a.mode == b.mode
         && a.alarms == b.alarms
-        && a.values.iter().zip(&b.values).all(|(x, y)| x.to_bits() == y.to_bits())
+        && a.values
+            .iter()
+            .zip(&b.values)
+            .all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
 /// Numeric frame equality (NaN == NaN, -0 == +0): what OPC UA preserves, since a server reports
