@@ -3,6 +3,7 @@
 //! `cargo bench --bench bridge_udp` runs the codec micro-benchmarks, then the UDP path at
 //! 500 Hz and the OPC UA path at its subscription rate for `CROWNTWIN_BENCH_SECS` seconds
 //! (default 10; the README figure uses 600), printing loss and latency p50/p99.
+//! `CROWNTWIN_BENCH_ONLY=udp` or `=opcua` runs one path.
 
 use std::hint::black_box;
 use std::time::Duration;
@@ -34,16 +35,21 @@ fn main() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(10.0);
-    match bench_udp(500.0, Duration::from_secs_f64(secs)) {
-        Ok(r) => println!("{r}"),
-        Err(e) => eprintln!("udp bench failed: {e}"),
+    // CROWNTWIN_BENCH_ONLY=udp or =opcua runs one path.
+    let only = std::env::var("CROWNTWIN_BENCH_ONLY").unwrap_or_default();
+    if only.is_empty() || only == "udp" {
+        match bench_udp(500.0, Duration::from_secs_f64(secs)) {
+            Ok(r) => println!("{r}"),
+            Err(e) => eprintln!("udp bench failed: {e}"),
+        }
     }
     #[cfg(feature = "bridge")]
-    {
+    if only.is_empty() || only == "opcua" {
         let dir = std::env::temp_dir().join(format!("crowntwin-bench-pki-{}", std::process::id()));
-        for atomic in [true, false] {
+        // OPC UA at its subscription rate (50 Hz sampling, 20 ms publishing), then the 500 Hz stream.
+        for (rate, atomic) in [(50.0, true), (50.0, false), (500.0, true), (500.0, false)] {
             match crowntwin::bridge::bench::bench_opcua(
-                500.0,
+                rate,
                 Duration::from_secs_f64(secs),
                 20,
                 atomic,

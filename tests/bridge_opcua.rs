@@ -319,3 +319,21 @@ fn example_tagmap_matches_the_simulator() {
     drop(sim);
     let _ = VecSource::default();
 }
+
+#[test]
+fn opcua_bench_short_run_loses_nothing() {
+    let dir = tmp();
+    for atomic in [true, false] {
+        let r = crowntwin::bridge::bench::bench_opcua(
+            200.0,
+            Duration::from_secs(2),
+            20,
+            atomic,
+            dir.path(),
+        )
+        .expect("bench");
+        println!("{r}");
+        assert_eq!(r.sent, 400);
+        assert_eq!(r.lost, 0, "{r}");
+    }
+}

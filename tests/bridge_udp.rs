@@ -241,3 +241,15 @@ fn example_configs_parse() {
     assert!(sim.replay.path.ends_with("passive_wave2_6bar.csv"));
     crowntwin::bridge::tagmap::TagMap::load(dir.join("tagmap.toml")).expect("tagmap.toml");
 }
+
+#[test]
+fn udp_bench_short_run_at_500_hz_loses_nothing() {
+    let r = crowntwin::bridge::bench::bench_udp(500.0, Duration::from_secs(3)).expect("bench");
+    println!("{r}");
+    assert_eq!(r.sent, 1500);
+    assert_eq!(r.lost, 0, "{r}");
+    assert_eq!(
+        r.stats.out_of_order + r.stats.duplicates + r.stats.malformed,
+        0
+    );
+}

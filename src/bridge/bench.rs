@@ -215,7 +215,8 @@ pub fn bench_opcua(
             pki_dir: pki_root.join("client"),
             trust_server_certs: true,
             publish_interval_ms,
-            queue_size: ((rate_hz * publish_interval_ms as f64 / 1000.0).ceil() as u32 * 4).max(8),
+            // One second of values per item: enough to ride out a scheduling hiccup.
+            queue_size: (rate_hz.ceil() as u32).clamp(8, 1000),
             ..OpcUaClientConfig::default()
         },
         map,
@@ -229,8 +230,10 @@ pub fn bench_opcua(
                 "no initial notification within 15 s".into(),
             ));
         }
-        let _ = client.next_timed()?;
+        let _ = client.next_timed_for(Duration::from_millis(100))?;
     }
+    // Let any further initial notifications pass.
+    while client.next_timed_for(Duration::from_millis(300))?.is_some() {}
     let n = (rate_hz * duration.as_secs_f64()).round() as u64;
     let server = std::sync::Arc::new(server);
     let srv = server.clone();

@@ -340,6 +340,11 @@ impl OnSubscriptionNotificationCore for Assembler {
                 if self.seen.len() < self.roles.len() {
                     self.seen.insert(nid.clone());
                 }
+                // The server's queue overflowed: older values of this item were discarded.
+                if item.value.status.is_some_and(|s| s.overflow()) {
+                    self.missing
+                        .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                }
                 let ts = item
                     .value
                     .source_timestamp
