@@ -8,7 +8,7 @@
 //! | 4      | 1    | `u8`      | version, `1` |
 //! | 5      | 1    | `u8`      | mode: 0 follow, 1 fb, 2 ff, 3 ffb |
 //! | 6      | 1    | `u8`      | channel count, `11` |
-//! | 7      | 1    | `u8`      | flags, reserved, `0` |
+//! | 7      | 1    | `u8`      | flags, reserved: must be `0` in version 1 |
 //! | 8      | 4    | `u32`     | session id: random per sender start; a new id = sender restarted |
 //! | 12     | 4    | `u32`     | PLC alarm bits (0 = no alarm) |
 //! | 16     | 8    | `u64`     | sequence number, +1 per datagram within a session |
@@ -68,6 +68,9 @@ pub enum DecodeError {
         /// CRC computed over the bytes.
         want: u32,
     },
+    /// Reserved flags byte is not 0.
+    #[error("reserved flags {0:#04x} set")]
+    Flags(u8),
     /// Mode byte is not 0..=3.
     #[error("unknown mode {0}")]
     Mode(u8),
@@ -125,6 +128,9 @@ pub fn decode(b: &[u8]) -> Result<Datagram, DecodeError> {
     let want = crc32fast::hash(&b[..CRC_OFFSET]);
     if got != want {
         return Err(DecodeError::Crc { got, want });
+    }
+    if b[7] != 0 {
+        return Err(DecodeError::Flags(b[7]));
     }
     let mode = Mode::from_u8(b[5]).ok_or(DecodeError::Mode(b[5]))?;
     let t_s = f64::from_le_bytes(arr(b, 24));

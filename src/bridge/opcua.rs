@@ -204,84 +204,39 @@ pub struct TimedFrame {
     pub rx_unix_ns: i64,
 }
 
-struct Assembler {
-    roles: HashMap<NodeId, Role>,
-    /// Roles that have reported at least once; frames wait until all have (no NaN for
-    /// "not heard yet", and no partial frames from initial values with different timestamps).
-    seen: std::collections::HashSet<NodeId>,
-    map: Arc<TagMap>,
-    current: Frame,
-    last_ts: i64,
-    tx: SyncSender<TimedFrame>,
-    stats: Arc<StatsCounters>,
-    missing: Arc<std::sync::atomic::AtomicU64>,
-    offset: ClockOffsetEstimator,
+/// What the subscription callback hands to the consumer thread.
+enum Msg {
+    /// A fresh subscription (first or after a reconnect): forget the old state.
+    NewSubscription,
+    /// Values of one source timestamp from one notification.
+    Group {
+        ts: i64,
+        rx: i64,
+        items: Vec<(Role, DataValue)>,
+    },
+    /// An atomic frame from the `[frame]` array node.
+    Array(TimedFrame),
 }
 
-impl Assembler {
-    fn emit(&mut self, f: Frame, ts: i64, rx: i64) {
-        if self.map.time.is_some() || self.map.frame.is_some() {
-            let off = self.offset.update(f.t_s, rx as f64 * 1e-9);
-            self.stats.clock_offset_us.store(
-                (off * 1e6) as i64 as u64,
-                std::sync::atomic::Ordering::Relaxed,
-            );
-        }
-        match self.tx.try_send(TimedFrame {
-            frame: f,
-            source_unix_ns: ts,
-            rx_unix_ns: rx,
-        }) {
+/// Subscription callback: sorts each notification into timestamp groups (cheap, on the tokio
+/// thread); the frames are put together on the consumer side ([`Assembly`]).
+struct Notifier {
+    roles: HashMap<NodeId, Role>,
+    tx: SyncSender<Msg>,
+    stats: Arc<StatsCounters>,
+    missing: Arc<std::sync::atomic::AtomicU64>,
+}
+
+impl Notifier {
+    fn send(&self, m: Msg) {
+        match self.tx.try_send(m) {
             Ok(()) => {}
-            // Consumer too slow: the frame is lost, and counted.
+            // Consumer too slow: the values are lost, and counted.
             Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
                 self.missing
                     .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
             }
         }
-    }
-
-    fn apply(&mut self, role: Role, dv: &DataValue) -> bool {
-        let good = dv.status.is_none_or(|s| s.is_good());
-        if role == Role::FrameArray {
-            return false;
-        }
-        let v = if good {
-            dv.value.as_ref().and_then(variant_f64)
-        } else {
-            None
-        };
-        if good && v.is_none() {
-            StatsCounters::bump(&self.stats.malformed);
-        }
-        match role {
-            Role::Channel(i) => {
-                let tag = self.map.channels.iter().find(|c| c.channel == i);
-                self.current.values[i] = match (v, tag) {
-                    (Some(raw), Some(t)) => t.convert(raw),
-                    _ => f64::NAN,
-                };
-            }
-            Role::Time => {
-                if let Some(t) = v.filter(|t| t.is_finite()) {
-                    self.current.t_s = t;
-                }
-            }
-            Role::Mode => {
-                if let Some(m) = v.and_then(|m| Mode::from_u8(m as u8).filter(|_| m >= 0.0)) {
-                    self.current.mode = m;
-                } else {
-                    StatsCounters::bump(&self.stats.malformed);
-                }
-            }
-            Role::Alarms => {
-                if let Some(a) = v.filter(|a| *a >= 0.0 && *a <= u32::MAX as f64) {
-                    self.current.alarms = a as u32;
-                }
-            }
-            Role::FrameArray => {}
-        }
-        true
     }
 
     fn frame_from_array(dv: &DataValue) -> Option<Frame> {
@@ -297,7 +252,11 @@ impl Assembler {
         }
         let mut values = [0.0; N_CHANNELS];
         values.copy_from_slice(&x[1..=N_CHANNELS]);
-        let mode = Mode::from_u8(x[N_CHANNELS + 1] as u8)?;
+        let m = x[N_CHANNELS + 1];
+        if !(0.0..=3.0).contains(&m) {
+            return None;
+        }
+        let mode = Mode::from_u8(m as u8)?;
         let alarms = x[N_CHANNELS + 2];
         if !(0.0..=u32::MAX as f64).contains(&alarms) {
             return None;
@@ -311,7 +270,7 @@ impl Assembler {
     }
 }
 
-impl OnSubscriptionNotificationCore for Assembler {
+impl OnSubscriptionNotificationCore for Notifier {
     fn on_subscription_notification(
         &mut self,
         notification: NotificationMessage,
@@ -321,7 +280,6 @@ impl OnSubscriptionNotificationCore for Assembler {
         let Some(data) = notification.notification_data else {
             return;
         };
-        // Group by source timestamp (ticks), in time order.
         let mut groups: BTreeMap<i64, Vec<(Role, DataValue)>> = BTreeMap::new();
         for obj in data {
             let Some(dcn) = obj.into_inner_as::<DataChangeNotification>() else {
@@ -333,13 +291,9 @@ impl OnSubscriptionNotificationCore for Assembler {
                     StatsCounters::bump(&self.stats.malformed);
                     continue;
                 };
-                let nid = &mi.item_to_monitor().node_id;
-                let Some(role) = self.roles.get(nid).copied() else {
+                let Some(role) = self.roles.get(&mi.item_to_monitor().node_id).copied() else {
                     continue;
                 };
-                if self.seen.len() < self.roles.len() {
-                    self.seen.insert(nid.clone());
-                }
                 // The server's queue overflowed: older values of this item were discarded.
                 if item.value.status.is_some_and(|s| s.overflow()) {
                     self.missing
@@ -354,62 +308,175 @@ impl OnSubscriptionNotificationCore for Assembler {
                 groups.entry(ts).or_default().push((role, item.value));
             }
         }
-        let synced_before = self.seen.len() == self.roles.len();
-        let n_groups = groups.len();
-        for (gi, (ts, vals)) in groups.into_iter().enumerate() {
-            // Until every tag has reported, only apply; the first frame is the last group of
-            // the notification that completed the set.
-            if !synced_before && (self.seen.len() < self.roles.len() || gi + 1 < n_groups) {
-                for (role, dv) in &vals {
-                    if *role == Role::FrameArray {
-                        if let Some(f) = Self::frame_from_array(dv) {
-                            self.current = f;
-                        }
-                    } else {
-                        self.apply(*role, dv);
-                    }
-                }
-                if ts != 0 {
-                    self.last_ts = self.last_ts.max(ts);
-                }
-                continue;
-            }
-            let completing = !synced_before;
-            if !completing && ts != 0 && ts <= self.last_ts {
-                // A group split across notifications, or a replayed value: apply, do not
-                // emit a second frame with the same time.
-                for (role, dv) in &vals {
-                    self.apply(*role, dv);
-                }
-                StatsCounters::bump(&self.stats.duplicates);
-                continue;
-            }
-            let mut emitted_array = false;
-            for (role, dv) in &vals {
-                if *role == Role::FrameArray {
-                    match Self::frame_from_array(dv) {
-                        Some(f) => {
-                            self.current = f;
-                            self.emit(f, ts, rx);
-                            StatsCounters::bump(&self.stats.delivered);
-                            emitted_array = true;
-                        }
+        for (ts, items) in groups {
+            let mut rest = Vec::new();
+            for (role, dv) in items {
+                if role == Role::FrameArray {
+                    match Self::frame_from_array(&dv) {
+                        Some(frame) => self.send(Msg::Array(TimedFrame {
+                            frame,
+                            source_unix_ns: ts,
+                            rx_unix_ns: rx,
+                        })),
                         None => StatsCounters::bump(&self.stats.malformed),
                     }
                 } else {
-                    self.apply(*role, dv);
+                    rest.push((role, dv));
                 }
             }
-            if !emitted_array {
-                let mut f = self.current;
-                if self.map.time.is_none() {
-                    f.t_s = ts as f64 * 1e-9;
-                }
-                self.emit(f, ts, rx);
-                StatsCounters::bump(&self.stats.delivered);
+            if !rest.is_empty() {
+                self.send(Msg::Group {
+                    ts,
+                    rx,
+                    items: rest,
+                });
             }
-            if ts != 0 {
-                self.last_ts = self.last_ts.max(ts);
+        }
+    }
+}
+
+/// Puts frames together from timestamp groups (consumer side).
+///
+/// The values of one PLC scan share one source timestamp but may arrive split over two
+/// notifications, so the newest group is held until a newer timestamp arrives, or until
+/// `hold` passes without one. Until every subscribed tag has reported once, nothing is
+/// emitted (no NaN for "not heard yet").
+struct Assembly {
+    map: Arc<TagMap>,
+    n_roles: usize,
+    seen: Vec<Role>,
+    current: Frame,
+    /// (source ts, receive time) of the group being collected.
+    pending: Option<(i64, i64)>,
+    last_emitted: i64,
+    offset: ClockOffsetEstimator,
+}
+
+impl Assembly {
+    fn new(map: Arc<TagMap>) -> Self {
+        let n_roles = if map.frame.is_some() {
+            1
+        } else {
+            map.channels.len()
+                + usize::from(map.time.is_some())
+                + usize::from(map.mode.is_some())
+                + usize::from(map.alarms.is_some())
+        };
+        Assembly {
+            map,
+            n_roles,
+            seen: Vec::new(),
+            current: Frame {
+                values: [f64::NAN; N_CHANNELS],
+                ..Frame::default()
+            },
+            pending: None,
+            last_emitted: i64::MIN,
+            offset: ClockOffsetEstimator::new(10.0),
+        }
+    }
+
+    fn synced(&self) -> bool {
+        self.seen.len() >= self.n_roles
+    }
+
+    fn apply(&mut self, role: Role, dv: &DataValue, stats: &StatsCounters) {
+        if !self.seen.contains(&role) {
+            self.seen.push(role);
+        }
+        let good = dv.status.is_none_or(|s| s.is_good());
+        let v = if good {
+            dv.value.as_ref().and_then(variant_f64)
+        } else {
+            None
+        };
+        if good && v.is_none() {
+            StatsCounters::bump(&stats.malformed);
+        }
+        match role {
+            Role::Channel(i) => {
+                let tag = self.map.channels.iter().find(|c| c.channel == i);
+                self.current.values[i] = match (v, tag) {
+                    (Some(raw), Some(t)) => t.convert(raw),
+                    _ => f64::NAN,
+                };
+            }
+            Role::Time => {
+                if let Some(t) = v.filter(|t| t.is_finite()) {
+                    self.current.t_s = t;
+                }
+            }
+            Role::Mode => match v.filter(|m| (0.0..=3.0).contains(m)) {
+                Some(m) => self.current.mode = Mode::from_u8(m as u8).unwrap_or_default(),
+                None => StatsCounters::bump(&stats.malformed),
+            },
+            Role::Alarms => {
+                if let Some(a) = v.filter(|a| (0.0..=u32::MAX as f64).contains(a)) {
+                    self.current.alarms = a as u32;
+                }
+            }
+            Role::FrameArray => {}
+        }
+    }
+
+    /// The pending frame as it stands, if it may be emitted.
+    fn take_pending(&mut self) -> Option<TimedFrame> {
+        let (ts, rx) = self.pending.take()?;
+        if !self.synced() {
+            return None;
+        }
+        self.last_emitted = ts;
+        let mut f = self.current;
+        if self.map.time.is_none() {
+            f.t_s = ts as f64 * 1e-9;
+        }
+        Some(TimedFrame {
+            frame: f,
+            source_unix_ns: ts,
+            rx_unix_ns: rx,
+        })
+    }
+
+    /// Feed one message; returns a finished frame if one is complete.
+    fn feed(&mut self, m: Msg, stats: &StatsCounters) -> Option<TimedFrame> {
+        match m {
+            Msg::NewSubscription => {
+                let map = self.map.clone();
+                *self = Assembly::new(map);
+                None
+            }
+            Msg::Array(tf) => {
+                if tf.source_unix_ns != 0 && tf.source_unix_ns <= self.last_emitted {
+                    StatsCounters::bump(&stats.duplicates);
+                    return None;
+                }
+                self.last_emitted = tf.source_unix_ns;
+                self.seen = vec![Role::FrameArray];
+                self.current = tf.frame;
+                Some(tf)
+            }
+            Msg::Group { ts, rx, items } => {
+                if ts != 0 && ts <= self.last_emitted {
+                    // Already emitted that scan: a replay after a reconnect, or a straggler.
+                    StatsCounters::bump(&stats.duplicates);
+                    return None;
+                }
+                let out = match self.pending {
+                    Some((p, _)) if ts == p && ts != 0 => None,
+                    Some((p, _)) if ts != 0 && ts < p => {
+                        StatsCounters::bump(&stats.out_of_order);
+                        return None;
+                    }
+                    Some(_) => self.take_pending(),
+                    None => None,
+                };
+                for (role, dv) in &items {
+                    self.apply(*role, dv, stats);
+                }
+                if self.pending.is_none() {
+                    self.pending = Some((ts, rx));
+                }
+                out
             }
         }
     }
@@ -424,7 +491,9 @@ struct Shared {
 /// OPC UA client source: subscribes to the tag map and yields frames.
 pub struct OpcUaSource {
     rt: tokio::runtime::Runtime,
-    rx: Receiver<TimedFrame>,
+    rx: Receiver<Msg>,
+    assembly: Assembly,
+    hold: Duration,
     shared: Arc<Shared>,
     stats: Arc<StatsCounters>,
     missing: Arc<std::sync::atomic::AtomicU64>,
@@ -498,6 +567,8 @@ impl OpcUaSource {
         let missing = Arc::new(std::sync::atomic::AtomicU64::new(0));
         let map = Arc::new(map);
         let endpoint = cfg.endpoint.clone();
+        // Hold the newest scan this long for stragglers of the same timestamp.
+        let hold = Duration::from_millis(2 * cfg.publish_interval_ms + 20);
         let task = ClientTask {
             cfg,
             id,
@@ -519,6 +590,8 @@ impl OpcUaSource {
         Ok(OpcUaSource {
             rt,
             rx,
+            assembly: Assembly::new(map.clone()),
+            hold,
             shared,
             stats,
             missing,
@@ -534,35 +607,53 @@ impl OpcUaSource {
             if self.stop.is_stopped() {
                 return Ok(None);
             }
-            match self.rx.recv_timeout(Duration::from_millis(50)) {
-                Ok(f) => return Ok(Some(f)),
-                Err(RecvTimeoutError::Timeout) => continue,
-                Err(RecvTimeoutError::Disconnected) => {
-                    let e = self
-                        .shared
-                        .error
-                        .lock()
-                        .ok()
-                        .and_then(|g| g.clone())
-                        .unwrap_or_else(|| "client task ended".into());
-                    return Err(BridgeError::OpcUa(e));
-                }
+            if let Some(f) = self.next_timed_for(Duration::from_millis(50))? {
+                return Ok(Some(f));
             }
         }
     }
 
     /// Like [`OpcUaSource::next_timed`] but gives up after `wait` (returns `Ok(None)`).
     pub fn next_timed_for(&mut self, wait: Duration) -> Result<Option<TimedFrame>, BridgeError> {
-        if self.stop.is_stopped() {
-            return Ok(None);
-        }
-        match self.rx.recv_timeout(wait) {
-            Ok(f) => Ok(Some(f)),
-            Err(RecvTimeoutError::Timeout) => Ok(None),
-            Err(RecvTimeoutError::Disconnected) => Err(BridgeError::OpcUa(
-                self.last_error()
-                    .unwrap_or_else(|| "client task ended".into()),
-            )),
+        let deadline = std::time::Instant::now() + wait;
+        loop {
+            if self.stop.is_stopped() {
+                return Ok(None);
+            }
+            let now = std::time::Instant::now();
+            if now >= deadline {
+                return Ok(None);
+            }
+            // With a scan pending, wait at most `hold` for a newer one.
+            let step = if self.assembly.pending.is_some() {
+                (deadline - now).min(self.hold)
+            } else {
+                deadline - now
+            };
+            let out = match self.rx.recv_timeout(step) {
+                Ok(m) => self.assembly.feed(m, &self.stats),
+                Err(RecvTimeoutError::Timeout) => self.assembly.take_pending(),
+                Err(RecvTimeoutError::Disconnected) => {
+                    return Err(BridgeError::OpcUa(
+                        self.last_error()
+                            .unwrap_or_else(|| "client task ended".into()),
+                    ));
+                }
+            };
+            if let Some(tf) = out {
+                StatsCounters::bump(&self.stats.delivered);
+                if self.map.time.is_some() || self.map.frame.is_some() {
+                    let off = self
+                        .assembly
+                        .offset
+                        .update(tf.frame.t_s, tf.rx_unix_ns as f64 * 1e-9);
+                    self.stats.clock_offset_us.store(
+                        (off * 1e6) as i64 as u64,
+                        std::sync::atomic::Ordering::Relaxed,
+                    );
+                }
+                return Ok(Some(tf));
+            }
         }
     }
 
@@ -661,7 +752,7 @@ struct ClientTask {
     cfg: OpcUaClientConfig,
     id: IdentityToken,
     map: Arc<TagMap>,
-    tx: SyncSender<TimedFrame>,
+    tx: SyncSender<Msg>,
     shared: Arc<Shared>,
     stats: Arc<StatsCounters>,
     missing: Arc<std::sync::atomic::AtomicU64>,
@@ -822,20 +913,16 @@ impl ClientTask {
                 roles.insert(node_id(n)?, Role::Alarms);
             }
         }
-        let current = Frame {
-            values: [f64::NAN; N_CHANNELS],
-            ..Frame::default()
-        };
-        let asm = Assembler {
+        // The consumer forgets the old session's state before the new initial values.
+        if self.tx.try_send(Msg::NewSubscription).is_err() {
+            self.missing
+                .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        }
+        let asm = Notifier {
             roles: roles.clone(),
-            seen: Default::default(),
-            map: map.clone(),
-            current,
-            last_ts: 0,
             tx: self.tx.clone(),
             stats: self.stats.clone(),
             missing: self.missing.clone(),
-            offset: ClockOffsetEstimator::new(10.0),
         };
         let sub = session
             .create_subscription(
