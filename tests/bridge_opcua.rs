@@ -70,6 +70,7 @@ fn collect(c: &mut OpcUaSource, n: usize, timeout: Duration) -> Vec<Frame> {
 }
 
 fn roundtrip(atomic: bool) {
+    let t00 = Instant::now();
     let dir = tmp();
     let sent = rig_frames(200);
     let (gated, gate) = Gated::new(sent.clone());
@@ -89,6 +90,7 @@ fn roundtrip(atomic: bool) {
     let mut c =
         OpcUaSource::connect(client_cfg(dir.path(), endpoint), map, stop.clone()).expect("client");
     wait_subscribed(&mut c);
+    eprintln!("subscribed {:?}", t00.elapsed());
     // The strongest offered: Aes256Sha256RsaPss, SignAndEncrypt.
     let sec = c.security().expect("security");
     assert!(
@@ -97,6 +99,7 @@ fn roundtrip(atomic: bool) {
     );
     gate.store(true, Ordering::SeqCst);
     let got = collect(&mut c, sent.len(), Duration::from_secs(15));
+    eprintln!("collected {:?}", t00.elapsed());
     assert_eq!(got.len(), sent.len(), "stats {:?}", c.stats());
     for (i, (g, s)) in got.iter().zip(&sent).enumerate() {
         let ok = if atomic { same(g, s) } else { same_num(g, s) };
@@ -104,6 +107,9 @@ fn roundtrip(atomic: bool) {
     }
     stop.stop();
     sim.join().expect("sim");
+    eprintln!("joined {:?}", t00.elapsed());
+    drop(c);
+    eprintln!("dropped {:?}", t00.elapsed());
 }
 
 #[test]
@@ -125,8 +131,8 @@ fn user_password_identity_and_wrong_password() {
         user: "operator".into(),
         password: "s3cret".into(),
     }];
-    let (gated, _gate) = Gated::new(rig_frames(10));
-    let sim = RigSim::start(cfg, Box::new(gated), StopFlag::new()).expect("sim");
+    // Nothing to serve: the server stays up until the simulator is dropped.
+    let sim = RigSim::start(cfg, Box::new(VecSource::default()), StopFlag::new()).expect("sim");
     let endpoint = sim.opcua_endpoint().expect("endpoint");
     let map = sim.opcua_server().expect("server").tag_map().clone();
 
@@ -240,10 +246,9 @@ fn server_killed_and_restarted_client_reconnects_and_resumes() {
 #[test]
 fn arming_guard_blocks_writes_unless_armed_confirmed_and_alarm_free() {
     let dir = tmp();
-    let (gated, _gate) = Gated::new(Vec::new());
     let sim = RigSim::start(
         sim_cfg(dir.path(), "127.0.0.1:0", 1.0),
-        Box::new(gated),
+        Box::new(VecSource::default()),
         StopFlag::new(),
     )
     .expect("sim");
@@ -301,10 +306,9 @@ fn arming_guard_blocks_writes_unless_armed_confirmed_and_alarm_free() {
 #[test]
 fn example_tagmap_matches_the_simulator() {
     let dir = tmp();
-    let (gated, _gate) = Gated::new(Vec::new());
     let sim = RigSim::start(
         sim_cfg(dir.path(), "127.0.0.1:0", 1.0),
-        Box::new(gated),
+        Box::new(VecSource::default()),
         StopFlag::new(),
     )
     .expect("sim");
@@ -317,7 +321,6 @@ fn example_tagmap_matches_the_simulator() {
     assert_eq!(file.time, served.time);
     assert_eq!(file.setpoint, served.setpoint);
     drop(sim);
-    let _ = VecSource::default();
 }
 
 #[test]
