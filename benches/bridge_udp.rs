@@ -3,7 +3,8 @@
 //! `cargo bench --bench bridge_udp` runs the codec micro-benchmarks, then the UDP path at
 //! 500 Hz and the OPC UA path at its subscription rate for `CROWNTWIN_BENCH_SECS` seconds
 //! (default 10; the README figure uses 600), printing loss and latency p50/p99.
-//! `CROWNTWIN_BENCH_ONLY=udp` or `=opcua` runs one path.
+//! `CROWNTWIN_BENCH_ONLY=udp` or `=opcua` runs one path; `CROWNTWIN_BENCH_OPCUA_RATES=50,500`
+//! sets the OPC UA rates [Hz].
 
 use std::hint::black_box;
 use std::time::Duration;
@@ -47,7 +48,14 @@ fn main() {
     if only.is_empty() || only == "opcua" {
         let dir = std::env::temp_dir().join(format!("crowntwin-bench-pki-{}", std::process::id()));
         // OPC UA at its subscription rate (50 Hz sampling, 20 ms publishing), then the 500 Hz stream.
-        for (rate, atomic) in [(50.0, true), (50.0, false), (500.0, true), (500.0, false)] {
+        // CROWNTWIN_BENCH_OPCUA_RATES=50,500 (default) chooses the offered rates [Hz].
+        let rates: Vec<f64> = std::env::var("CROWNTWIN_BENCH_OPCUA_RATES")
+            .unwrap_or_else(|_| "50,500".into())
+            .split(',')
+            .filter_map(|r| r.trim().parse().ok())
+            .collect();
+        let runs = rates.iter().flat_map(|&r| [(r, true), (r, false)]);
+        for (rate, atomic) in runs {
             match crowntwin::bridge::bench::bench_opcua(
                 rate,
                 Duration::from_secs_f64(secs),

@@ -290,3 +290,38 @@ fn memory_does_not_grow_with_recording_length() {
     );
     assert_eq!(read_recording(&p).expect("read").frames.len(), 350_000);
 }
+
+#[test]
+fn bridge_records_a_replayed_log_and_replays_its_own_recording() {
+    use crowntwin::bridge::config::{BridgeConfig, SourceConfig};
+    use crowntwin::bridge::run::run_bridge;
+    let dir = tmp();
+    let first = dir.path().join("from_csv.mcap");
+    let mut cfg = BridgeConfig {
+        source: SourceConfig::Replay,
+        ..BridgeConfig::default()
+    };
+    cfg.replay.path = rig_log();
+    cfg.replay.speed = f64::INFINITY;
+    let s1 = run_bridge(cfg.clone(), Some(&first), StopFlag::new(), &mut |_, _| {}).expect("csv");
+    let csv: Vec<Frame> = {
+        let mut src = CsvSource::open(rig_log()).expect("open");
+        let mut v = Vec::new();
+        while let Some(f) = src.next().expect("row") {
+            v.push(f);
+        }
+        v
+    };
+    assert_eq!(s1.frames, csv.len() as u64);
+    // Replay the recording through the bridge like any log, record it again.
+    let second = dir.path().join("from_mcap.mcap");
+    cfg.replay.path = first.clone();
+    let s2 = run_bridge(cfg, Some(&second), StopFlag::new(), &mut |_, _| {}).expect("mcap");
+    assert_eq!(s2.frames, s1.frames);
+    let r = read_recording(&second).expect("read");
+    assert!(r.complete);
+    assert_eq!(r.frames.len(), csv.len());
+    for (a, b) in r.frames.iter().zip(&csv) {
+        assert!(same(a, b));
+    }
+}

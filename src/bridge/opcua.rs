@@ -15,10 +15,13 @@
 //!
 //! # Frames from tags
 //! With a `[frame]` node the frame arrives atomically as `Double[14]` =
-//! `[t_s, 11 channels, mode, alarms]`. With per-channel tags, the values of one notification are
-//! grouped by source timestamp (the rig simulator stamps all tags of one frame with one time,
-//! as a PLC does per scan); each group updates the latest values (sample and hold — OPC UA only
-//! reports changes) and gives one frame. Values with a bad status become NaN, never an old value.
+//! `[t_s, 11 channels, mode, alarms]`. With per-channel tags, values are grouped by source
+//! timestamp (the rig simulator stamps all tags of one frame with one time, as a PLC does per
+//! scan). A scan may arrive split over two notifications, so the newest group is held until a
+//! newer timestamp arrives, or for `2 × publish_interval + 20 ms`; each group updates the latest
+//! values (sample and hold — OPC UA reports only changes, and -0.0 is no change from 0.0) and
+//! gives one frame. Nothing is emitted until every subscribed tag has reported once, and a value
+//! with a bad status becomes NaN, never an old value.
 
 use std::collections::{BTreeMap, HashMap};
 use std::net::SocketAddr;
