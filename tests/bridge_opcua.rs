@@ -334,7 +334,7 @@ fn opcua_bench_short_run_loses_nothing() {
             atomic,
             dir.path(),
         )
-        .expect("bench");
+        .unwrap_or_else(|e| panic!("bench: {e}"));
         println!("{r}");
         assert_eq!(r.sent, 400);
         assert_eq!(r.lost, 0, "{r}");

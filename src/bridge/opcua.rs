@@ -1287,3 +1287,66 @@ impl Drop for OpcUaRigServer {
         self.handle.cancel();
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use opcua::types::UserTokenPolicy;
+
+    fn ep(
+        p: SecurityPolicy,
+        m: MessageSecurityMode,
+        level: u8,
+        t: UserTokenType,
+    ) -> EndpointDescription {
+        EndpointDescription {
+            endpoint_url: "opc.tcp://127.0.0.1:4840/".into(),
+            security_policy_uri: p.to_uri().into(),
+            security_mode: m,
+            security_level: level,
+            user_identity_tokens: Some(vec![UserTokenPolicy {
+                token_type: t,
+                ..Default::default()
+            }]),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn strongest_endpoint_wins_and_weak_ones_are_refused() {
+        use MessageSecurityMode as M;
+        use SecurityPolicy as P;
+        use UserTokenType as T;
+        let eps = vec![
+            ep(P::None, M::None, 0, T::Anonymous),
+            ep(P::Basic256Sha256, M::SignAndEncrypt, 9, T::UserName),
+            ep(P::Aes256Sha256RsaPss, M::Sign, 200, T::UserName),
+            ep(P::Aes256Sha256RsaPss, M::SignAndEncrypt, 1, T::UserName),
+            ep(P::Basic128Rsa15, M::SignAndEncrypt, 255, T::UserName),
+        ];
+        let best = |sec: &str, min: &str, t| choose_endpoint(&eps, sec, min, t);
+        let e = best("best", "none", T::UserName).expect("best");
+        assert_eq!(
+            SecurityPolicy::from_uri(e.security_policy_uri.as_ref()),
+            P::Aes256Sha256RsaPss
+        );
+        assert_eq!(e.security_mode, M::SignAndEncrypt);
+        // Anonymous is only offered without security; a minimum of Sign refuses it.
+        assert!(best("best", "none", T::Anonymous).is_ok());
+        assert!(best("best", "sign", T::Anonymous).is_err());
+        // An explicit choice.
+        let e = best("Basic256Sha256:SignAndEncrypt", "none", T::UserName).expect("explicit");
+        assert_eq!(
+            SecurityPolicy::from_uri(e.security_policy_uri.as_ref()),
+            P::Basic256Sha256
+        );
+        assert!(best("Nope:Sign", "none", T::UserName).is_err());
+        assert!(best("best", "bogus", T::UserName).is_err());
+    }
+
+    #[test]
+    fn datetime_converts_to_unix_ns() {
+        let d = DateTime::ymd_hms(1970, 1, 1, 0, 0, 1);
+        assert_eq!(datetime_to_unix_ns(&d), 1_000_000_000);
+    }
+}
