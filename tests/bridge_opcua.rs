@@ -340,3 +340,33 @@ fn opcua_bench_short_run_loses_nothing() {
         assert_eq!(r.lost, 0, "{r}");
     }
 }
+
+#[test]
+fn x509_user_identity() {
+    use crowntwin::bridge::config::OpcUaX509User;
+    let dir = tmp();
+    let cert = dir.path().join("user_cert.der");
+    let key = dir.path().join("user_key.pem");
+    crowntwin::bridge::opcua::create_user_certificate("operator", &cert, &key).expect("cert");
+    let mut cfg = sim_cfg(dir.path(), "127.0.0.1:0", 1.0);
+    cfg.opcua.anonymous = false;
+    cfg.opcua.x509_users = vec![OpcUaX509User {
+        user: "operator".into(),
+        cert: cert.clone(),
+    }];
+    let sim = RigSim::start(cfg, Box::new(VecSource::default()), StopFlag::new()).expect("sim");
+    let mut c_cfg = client_cfg(dir.path(), sim.opcua_endpoint().expect("endpoint"));
+    c_cfg.user_cert = Some(cert);
+    c_cfg.user_key = Some(key);
+    let stop = StopFlag::new();
+    let mut c = OpcUaSource::connect(
+        c_cfg,
+        sim.opcua_server().expect("server").tag_map().clone(),
+        stop.clone(),
+    )
+    .expect("client");
+    wait_subscribed(&mut c);
+    assert!(c.security().is_some_and(|s| s.ends_with("SignAndEncrypt")));
+    stop.stop();
+    drop(sim);
+}

@@ -119,6 +119,16 @@ pub struct OpcUaUser {
     pub password: String,
 }
 
+/// An X.509 user of the rig simulator's OPC UA server.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OpcUaX509User {
+    /// User name.
+    pub user: String,
+    /// The user's certificate (DER).
+    pub cert: PathBuf,
+}
+
 /// OPC UA server settings of the rig simulator (`[opcua]` in `rig-sim.toml`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -133,6 +143,8 @@ pub struct OpcUaServerConfig {
     pub anonymous: bool,
     /// User/password identities.
     pub users: Vec<OpcUaUser>,
+    /// X.509 certificate identities.
+    pub x509_users: Vec<OpcUaX509User>,
     /// Offered security: any of `none`, `basic256sha256`, `aes128sha256rsaoaep`,
     /// `aes256sha256rsapss` (each secure one in Sign and SignAndEncrypt).
     pub security: Vec<String>,
@@ -154,6 +166,7 @@ impl Default for OpcUaServerConfig {
             namespace_uri: "urn:crowntwin:rig".into(),
             anonymous: true,
             users: Vec::new(),
+            x509_users: Vec::new(),
             security: vec![
                 "none".into(),
                 "basic256sha256".into(),
@@ -280,6 +293,9 @@ impl RigSimConfig {
         let base = path.parent().unwrap_or(Path::new("."));
         resolve(base, &mut c.replay.path);
         resolve(base, &mut c.opcua.pki_dir);
+        for u in &mut c.opcua.x509_users {
+            resolve(base, &mut u.cert);
+        }
         Ok(c)
     }
 }

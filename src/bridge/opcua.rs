@@ -974,6 +974,28 @@ impl ClientTask {
     }
 }
 
+/// Create a self-signed X.509 user certificate (DER) and its private key (PEM), for
+/// `user_cert`/`user_key` of a client and `x509_users` of the simulator.
+pub fn create_user_certificate(
+    common_name: &str,
+    cert_path: &std::path::Path,
+    key_path: &std::path::Path,
+) -> Result<(), BridgeError> {
+    let data = opcua::crypto::X509Data {
+        key_size: 2048,
+        common_name: common_name.into(),
+        organization: "crowntwin".into(),
+        organizational_unit: "rig operators".into(),
+        country: "NO".into(),
+        state: "Agder".into(),
+        alt_host_names: vec![format!("urn:crowntwin:user:{common_name}")].into(),
+        certificate_duration_days: 365,
+    };
+    opcua::crypto::CertificateStore::create_certificate_and_key(&data, true, cert_path, key_path)
+        .map(|_| ())
+        .map_err(|e| ua_err("create user certificate", e))
+}
+
 /// Raw values the rig simulator received from clients (for the arming tests).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ReceivedWrites {
@@ -1075,6 +1097,11 @@ impl OpcUaRigServer {
                 &id,
                 ServerUserToken::user_pass(u.user.as_str(), u.password.as_str()),
             );
+            token_ids.push(id);
+        }
+        for (i, u) in cfg.x509_users.iter().enumerate() {
+            let id = format!("x509_{i}");
+            b = b.add_user_token(&id, ServerUserToken::x509(u.user.as_str(), &u.cert));
             token_ids.push(id);
         }
         if token_ids.is_empty() {
