@@ -130,8 +130,20 @@ fn report(
     }
 }
 
+fn check_rate(rate_hz: f64) -> Result<(), BridgeError> {
+    if rate_hz.is_finite() && rate_hz > 0.0 && rate_hz <= 100_000.0 {
+        Ok(())
+    } else {
+        Err(BridgeError::Config {
+            path: "<bench>".into(),
+            message: format!("rate {rate_hz} Hz must be in (0, 100000]"),
+        })
+    }
+}
+
 /// Run the UDP path at `rate_hz` for `duration` on loopback (ephemeral port).
 pub fn bench_udp(rate_hz: f64, duration: Duration) -> Result<BenchReport, BridgeError> {
+    check_rate(rate_hz)?;
     let stop = StopFlag::new();
     let mut src = UdpSource::bind(
         UdpSourceConfig {
@@ -189,6 +201,7 @@ pub fn bench_opcua(
 ) -> Result<BenchReport, BridgeError> {
     use super::config::{OpcUaClientConfig, OpcUaServerConfig};
     use super::opcua::{OpcUaRigServer, OpcUaSource};
+    check_rate(rate_hz)?;
 
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)

@@ -571,7 +571,8 @@ impl OpcUaSource {
         let map = Arc::new(map);
         let endpoint = cfg.endpoint.clone();
         // Hold the newest scan this long for stragglers of the same timestamp.
-        let hold = Duration::from_millis(2 * cfg.publish_interval_ms + 20);
+        let hold =
+            Duration::from_millis(cfg.publish_interval_ms.saturating_mul(2).saturating_add(20));
         let task = ClientTask {
             cfg,
             id,
@@ -784,7 +785,7 @@ impl ClientTask {
                 break;
             }
             tokio::time::sleep(delay).await;
-            delay = (delay * 2).min(max);
+            delay = delay.saturating_mul(2).min(max);
         }
         Ok(())
     }

@@ -222,6 +222,9 @@ pub fn open_log(path: impl AsRef<Path>) -> Result<Box<dyn FrameSource>, BridgeEr
     }
 }
 
+/// Longest wait [s] of wall time between two frames in [`Paced`]; a longer gap re-bases.
+pub const MAX_GAP_S: f64 = 60.0;
+
 /// Paces any source to real time × `speed`: frame k is released at
 /// `clock(first) + (t_k − t_first) / speed`. `speed = inf` (or ≤ 0 is refused) means as fast as
 /// possible. A rig-time jump backwards (a new log, a PLC restart) re-bases the schedule.
@@ -281,15 +284,25 @@ impl<S: FrameSource> FrameSource for Paced<S> {
             return Ok(Some(f));
         }
         let now = self.clock.now();
-        let (t0, c0) = match self.base {
-            Some(b) if f.t_s >= self.last_t => b,
-            _ => {
+        // Schedule: frame due at c0 + (t − t0) / speed. Re-base on the first frame, on a rig
+        // time going backwards, and on a forward jump of more than MAX_GAP_S of wall time (a
+        // log with a hole, or a wild time stamp), which is not waited out.
+        let planned = self
+            .base
+            .filter(|_| f.t_s >= self.last_t)
+            .and_then(|(t0, c0)| {
+                let d = Duration::try_from_secs_f64((f.t_s - t0) / self.speed).ok()?;
+                let due = c0.checked_add(d)?;
+                (due <= now + Duration::from_secs_f64(MAX_GAP_S)).then_some(due)
+            });
+        let due = match planned {
+            Some(due) => due,
+            None => {
                 self.base = Some((f.t_s, now));
-                (f.t_s, now)
+                now
             }
         };
         self.last_t = f.t_s;
-        let due = c0 + Duration::from_secs_f64(((f.t_s - t0) / self.speed).max(0.0));
         // Sleep in slices so a stop request is honoured within 50 ms.
         loop {
             let now = self.clock.now();
@@ -306,5 +319,52 @@ impl<S: FrameSource> FrameSource for Paced<S> {
     }
     fn describe(&self) -> String {
         format!("{} at {}x", self.inner.describe(), self.speed)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bridge::VecSource;
+    use crate::bridge::clock::ManualClock;
+
+    fn at(t: f64) -> Frame {
+        Frame {
+            t_s: t,
+            ..Frame::default()
+        }
+    }
+
+    #[test]
+    fn wild_times_and_gaps_rebase_instead_of_waiting_or_panicking() {
+        let clock = ManualClock::new();
+        let frames = vec![
+            at(0.0),
+            at(1.0),
+            at(1e30),
+            at(1e30 + 1e15),
+            at(5.0),
+            at(7.0),
+        ];
+        let mut p = Paced::with_clock(
+            VecSource::new(frames),
+            1.0,
+            Arc::new(clock.clone()),
+            StopFlag::new(),
+        )
+        .expect("paced");
+        let mut times = Vec::new();
+        while p.next().expect("next").is_some() {
+            times.push(clock.now().as_secs_f64());
+        }
+        // 1 s wait, the jumps to 1e30 and beyond re-base (no wait), back to 5.0 re-bases, 2 s wait.
+        assert_eq!(times, vec![0.0, 1.0, 1.0, 1.0, 1.0, 3.0]);
+    }
+
+    #[test]
+    fn bad_speeds_are_refused() {
+        for s in [0.0, -1.0, f64::NAN] {
+            assert!(Paced::new(VecSource::default(), s, StopFlag::new()).is_err());
+        }
     }
 }

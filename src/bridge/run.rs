@@ -198,7 +198,7 @@ pub fn run_bridge_with(
             || cfg.max_frames.is_some_and(|m| frames >= m)
             || cfg
                 .duration_s
-                .is_some_and(|d| start.elapsed() >= Duration::from_secs_f64(d.max(0.0)))
+                .is_some_and(|d| start.elapsed().as_secs_f64() >= d)
         {
             break Ok(());
         }
