@@ -4,7 +4,6 @@
 
 mod bridge_common;
 
-use std::io::{BufRead, BufReader, Write};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -101,6 +100,7 @@ fn independent_udp_sender_is_decoded_exactly() {
 fn independent_opcua_server_through_the_tag_map() {
     use crowntwin::bridge::config::OpcUaClientConfig;
     use crowntwin::bridge::opcua::OpcUaSource;
+    use std::io::{BufRead, BufReader, Write};
     use crowntwin::bridge::tagmap::TagMap;
 
     if !python_has("asyncua") {

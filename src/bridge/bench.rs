@@ -189,7 +189,8 @@ pub fn bench_udp(rate_hz: f64, duration: Duration) -> Result<BenchReport, Bridge
 }
 
 /// Run the OPC UA path: frames published at `rate_hz` on the rig simulator's server, received
-/// by the client subscribed at `publish_interval_ms`. Latency = receive time − source timestamp.
+/// by the client subscribed at `publish_interval_ms`. Latency = time the frame is handed to the
+/// consumer − its source timestamp.
 /// `atomic` uses the `Rig.frame` array node, else the 14 per-channel tags.
 #[cfg(feature = "bridge")]
 pub fn bench_opcua(
@@ -261,8 +262,11 @@ pub fn bench_opcua(
     let mut seen = std::collections::BTreeSet::new();
     while let Some(tf) = client.next_timed()? {
         let k = (tf.frame.t_s * rate_hz).round() - 1.0;
+        // Latency as the consumer sees it: the frame handed over, minus its source timestamp
+        // (includes the per-tag hold for a split scan).
+        let now = super::clock::unix_now_ns();
         if k >= 0.0 && (k as u64) < n && seen.insert(k as u64) && tf.source_unix_ns != 0 {
-            lat.push((tf.rx_unix_ns - tf.source_unix_ns) as f64 * 1e-3);
+            lat.push((now - tf.source_unix_ns) as f64 * 1e-3);
         }
     }
     let sent = sender
