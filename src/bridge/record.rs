@@ -124,7 +124,11 @@ pub fn encode_frame_json(f: &Frame) -> Vec<u8> {
 }
 
 /// Decode a JSON message body into a frame.
-pub fn decode_frame_json(data: &[u8]) -> Result<Frame, String> {
+pub fn decode_frame_json(data: &[u8]) -> Result<Frame, BridgeError> {
+    decode_frame_json_inner(data).map_err(|m| mcap_err("frame json", m))
+}
+
+fn decode_frame_json_inner(data: &[u8]) -> Result<Frame, String> {
     let v: Value = serde_json::from_slice(data).map_err(|e| e.to_string())?;
     let o = v.as_object().ok_or("frame is not a JSON object")?;
     let num = |k: &str| -> Result<f64, String> {
