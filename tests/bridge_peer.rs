@@ -100,8 +100,8 @@ fn independent_udp_sender_is_decoded_exactly() {
 fn independent_opcua_server_through_the_tag_map() {
     use crowntwin::bridge::config::OpcUaClientConfig;
     use crowntwin::bridge::opcua::OpcUaSource;
-    use std::io::{BufRead, BufReader, Write};
     use crowntwin::bridge::tagmap::TagMap;
+    use std::io::{BufRead, BufReader, Write};
 
     if !python_has("asyncua") {
         eprintln!("skipped: python asyncua not installed (pip install asyncua)");
@@ -177,4 +177,56 @@ fn independent_opcua_server_through_the_tag_map() {
             expected(k as u64, 20.0)
         );
     }
+}
+
+#[test]
+fn independent_mcap_reader_reads_complete_and_cut_recordings() {
+    use crowntwin::bridge::bench::synthetic_frame;
+    use crowntwin::bridge::record::{McapRecorder, RecorderConfig};
+    if !python_has("mcap") {
+        eprintln!("skipped: python mcap not installed (pip install mcap)");
+        return;
+    }
+    let dir = bridge_common::tmp();
+    let p = dir.path().join("r.mcap");
+    let mut r = McapRecorder::create(
+        &p,
+        RecorderConfig {
+            chunk_messages: 100,
+            stats_interval_ms: 0,
+            ..RecorderConfig::default()
+        },
+    )
+    .expect("create");
+    for k in 0..1000 {
+        r.write_frame(&synthetic_frame(k, 500.0), k).expect("write");
+    }
+    r.finish().expect("finish");
+    let script =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bridge_peer/read_mcap.py");
+    let read = |path: &std::path::Path| {
+        let out = Command::new("python3")
+            .arg(&script)
+            .arg(path)
+            .output()
+            .expect("python");
+        String::from_utf8_lossy(&out.stdout).trim().to_string()
+    };
+    assert_eq!(
+        read(&p),
+        "frames=1000 schema=jsonschema msg=json hook_unit=N summary=yes"
+    );
+    // Cut in the middle: the independent reader also gets whole chunks, no summary.
+    let bytes = std::fs::read(&p).expect("bytes");
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).expect("write");
+    let s = read(&cut);
+    let n: usize = s
+        .strip_prefix("frames=")
+        .and_then(|x| x.split_whitespace().next())
+        .and_then(|x| x.parse().ok())
+        .unwrap_or(usize::MAX);
+    let ours = crowntwin::bridge::record::read_recording(&cut).expect("ours");
+    assert_eq!(n, ours.frames.len(), "{s}");
+    assert!(n > 0 && n % 100 == 0 && s.ends_with("summary=no"), "{s}");
 }
