@@ -228,5 +228,8 @@ fn independent_mcap_reader_reads_complete_and_cut_recordings() {
         .unwrap_or(usize::MAX);
     let ours = crowntwin::bridge::record::read_recording(&cut).expect("ours");
     assert_eq!(n, ours.frames.len(), "{s}");
-    assert!(n > 0 && n % 100 == 0 && s.ends_with("summary=no"), "{s}");
+    assert!(
+        n > 0 && n.is_multiple_of(100) && s.ends_with("summary=no"),
+        "{s}"
+    );
 }
