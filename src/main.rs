@@ -91,6 +91,24 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Mirror live rig data (OPC UA, UDP) or a replayed log, and record it to MCAP.
+    Bridge {
+        /// Bridge configuration (scenes/bridge/*.toml).
+        #[arg(long)]
+        config: PathBuf,
+        /// Record to this MCAP file (chunked: a killed process leaves it readable).
+        #[arg(long)]
+        record: Option<PathBuf>,
+        /// Allow writing setpoints and modes to the rig (read-only without it).
+        #[arg(long)]
+        arm: bool,
+    },
+    /// Serve a replayed log as an OPC UA server and a UDP sender on loopback (the rig simulator).
+    RigSim {
+        /// Rig-simulator configuration (scenes/bridge/rig-sim.toml).
+        #[arg(long)]
+        config: PathBuf,
+    },
     /// Benchmarks.
     Bench {
         /// What to measure: `plant` (reduced model, wave 3, 300 s, 6 bar, thesis model) or
@@ -456,6 +474,34 @@ fn fmt_rms(m: &std::collections::BTreeMap<String, f64>) -> String {
         .map(|(k, v)| format!("{k} {v:.4}"))
         .collect::<Vec<_>>()
         .join(", ")
+}
+
+fn cmd_bridge(config: &Path, record: Option<&Path>, arm: bool) -> Result<()> {
+    use crowntwin::bridge::{StopFlag, config::BridgeConfig, run::run_bridge};
+    let mut cfg = BridgeConfig::load(config)?;
+    cfg.armed |= arm;
+    let mut last = std::time::Instant::now();
+    let summary = run_bridge(cfg, record, StopFlag::new(), &mut |frame, stats| {
+        if last.elapsed().as_secs_f64() >= 1.0 {
+            last = std::time::Instant::now();
+            say!("t {:.2} s  hookload {:.0} N  {:?}", frame.t_s, frame.values[7], stats);
+        }
+    })?;
+    say!("{} frames; {:?}", summary.frames, summary.stats);
+    if let Some(r) = summary.recording {
+        say!("recording: {r:?}");
+    }
+    Ok(())
+}
+
+fn cmd_rig_sim(config: &Path) -> Result<()> {
+    use crowntwin::bridge::{StopFlag, config::RigSimConfig, replay::Paced, replay::open_log, run::run_rig_sim};
+    let cfg = RigSimConfig::load(config)?;
+    let stop = StopFlag::new();
+    let source = Box::new(Paced::new(open_log(&cfg.replay.path)?, cfg.replay.speed, stop.clone())?);
+    let summary = run_rig_sim(cfg, source, stop)?;
+    say!("{summary:?}");
+    Ok(())
 }
 
 fn cmd_bench(what: &str, seconds: f64, repeat: usize) -> Result<()> {

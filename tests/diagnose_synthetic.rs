@@ -60,6 +60,12 @@ pub fn case(hidden: EffectId) -> (Model, Vec<EffectId>) {
             truth.add_effect(hidden).unwrap();
             set(&mut truth, "gas_heat_transfer.tau", 15.0);
         }
+        EffectId::StringCompliance => {
+            // The rubber hose (§7.2): on the steel rod a missing compliance is a few newtons of
+            // ringing, below what the 15 ms log resolves of the drive's inertial reaction.
+            set(&mut truth, "string_compliance.stiffness", 8e4);
+            set(&mut truth, "string_compliance.damping", 900.0);
+        }
         EffectId::FrictionDrift => {
             truth.add_effect(hidden).unwrap();
             set(&mut truth, "friction_drift.rate", -0.4);
@@ -163,7 +169,7 @@ fn hidden_accumulator_friction_is_found_from_the_pressures() {
     assert_eq!(missing.first(), Some(&EffectId::AccumulatorFriction), "{missing:?}");
 }
 
-/// A hidden string compliance (the start has a rigid string): found.
+/// A hidden string compliance on the rubber hose (the start has a rigid string): found.
 #[test]
 fn hidden_string_compliance_is_found() {
     let (missing, ..) = run_case(Some(EffectId::StringCompliance), &[(W2, 6.0, 90.0), (SEA, 6.0, 120.0)]);
