@@ -145,6 +145,8 @@ fn real_main() -> Result<()> {
         None => cmd_run(None, Path::new("out/run"), false),
         Some(Cmd::Run { scene, out, plots }) => cmd_run(scene.as_deref(), &out, plots),
         Some(Cmd::Convert { input, output }) => cmd_convert(&input, &output),
+        Some(Cmd::Bridge { config, record, arm }) => cmd_bridge(&config, record.as_deref(), arm),
+        Some(Cmd::RigSim { config }) => cmd_rig_sim(&config),
         Some(Cmd::Bench { what, seconds, repeat }) => cmd_bench(&what, seconds, repeat),
         Some(Cmd::Fit {
             logs,
