@@ -4,7 +4,8 @@ use crowntwin::sim::model::Model;
 use crowntwin::sim::waves::Wave;
 
 fn plant(c: &mut Criterion) {
-    let model = Model::parse(crowntwin::scene::THESIS_MODEL, "thesis").expect("embedded model parses");
+    let model =
+        Model::parse(crowntwin::scene::THESIS_MODEL, "thesis").expect("embedded model parses");
     c.bench_function("plant_wave3_10s_thesis", |b| {
         b.iter(|| crowntwin::headless::bench_plant(&model, &Wave::Wave3, 6.0, 10.0, 1e-3))
     });

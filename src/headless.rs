@@ -4,11 +4,12 @@
 //! sensors and commands the drive with zero-order hold; PLC Log samples ≈ every 15 ms,
 //! irregular, holding the PLC's latest values.
 
+use crate::control::{self, Measurements, Plc, PlcOutput};
 use crate::data::channels::{Sample, ix};
 use crate::data::csvlog::Log;
 use crate::data::mcap_io::{self, ExtraTopic};
 use crate::dsp;
-use crate::scene::{Mode, Scene};
+use crate::scene::Scene;
 use crate::sim::drive::{Drive, DriveOutput, DriveParams};
 use crate::sim::plant::{Inputs, Outputs, Plant, RigSetup};
 use crate::sim::sensors::{Logger, Sensors, Truth};
@@ -16,8 +17,21 @@ use serde::Serialize;
 use std::path::Path;
 use std::time::Instant;
 
-/// PLC cycle (OB34), s.
+/// Default PLC cycle (OB34), s; a scene's `controller.cycle_s` sets it.
 pub const PLC_CYCLE_S: f64 = 0.002;
+
+/// Problems building a run.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The controller cannot be built from the scene's `[controller]` section.
+    #[error("{scene}: {source}")]
+    Controller {
+        /// Scene name.
+        scene: String,
+        /// The cause.
+        source: control::ControlError,
+    },
+}
 
 /// The summary written to `summary.json`.
 #[derive(Debug, Clone, Serialize)]
@@ -26,8 +40,24 @@ pub struct Summary {
     pub scene: String,
     /// Model effects.
     pub effects: Vec<String>,
-    /// Controller id.
+    /// Controller id (`follow`, `ffb+lugre@mru`, `mpc+lugre@fused`, ...).
     pub controller: String,
+    /// Hookload setpoint, N (absent without one).
+    #[serde(rename = "setpoint_N", skip_serializing_if = "Option::is_none")]
+    pub setpoint_n: Option<f64>,
+    /// RMS of the hookload about the setpoint after the ramp (Table 7.1/7.2's active figures), N.
+    #[serde(
+        rename = "hookload_rms_setpoint_N",
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub hookload_rms_setpoint_n: Option<f64>,
+    /// RMS of the rack force command after the ramp, N.
+    #[serde(rename = "rack_force_rms_N")]
+    pub rack_force_rms_n: f64,
+    /// Fraction of PLC cycles after the ramp in which a limit clipped the command.
+    pub saturation_fraction: f64,
+    /// Alarms the PLC raised (each drops it to follow).
+    pub alarms: Vec<String>,
     /// Mean hookload after the start-up ramp (WT002 as logged), N.
     #[serde(rename = "hookload_mean_N")]
     pub hookload_mean_n: f64,
@@ -63,6 +93,10 @@ pub struct RunOutput {
     pub log: Log,
     /// Plant internals at the log's times.
     pub truth: ExtraTopic,
+    /// Controller internals at the log's times (feed-forward, feedback, filtered hookload, ...).
+    pub control: ExtraTopic,
+    /// Alarms the PLC raised.
+    pub alarms: Vec<control::safety::Alarm>,
     /// Figures.
     pub summary: Summary,
 }
@@ -82,6 +116,32 @@ const TRUTH_FIELDS: [(&str, &str); 12] = [
     ("rack_drive_N", "N"),
 ];
 
+const CONTROL_FIELDS: [(&str, &str); 9] = [
+    ("force_cmd_N", "N"),
+    ("ff_N", "N"),
+    ("fb_N", "N"),
+    ("hook_filtered_N", "N"),
+    ("setpoint_N", "N"),
+    ("v_est_mps", "m/s"),
+    ("gain_P", "1"),
+    ("stiffness_N_per_m", "N/m"),
+    ("active", "1"),
+];
+
+fn control_row(c: &PlcOutput) -> Vec<f64> {
+    vec![
+        c.force_cmd_n,
+        c.ff_n,
+        c.fb_n,
+        c.hook_filtered_n,
+        c.setpoint_n,
+        c.v_est_mps,
+        c.gain_p,
+        c.stiffness_n_per_m,
+        if c.active { 1.0 } else { 0.0 },
+    ]
+}
+
 fn truth_row(o: &Outputs, d: &DriveOutput) -> Vec<f64> {
     vec![
         o.hook_n,
@@ -99,11 +159,25 @@ fn truth_row(o: &Outputs, d: &DriveOutput) -> Vec<f64> {
     ]
 }
 
+/// Builds the scene's PLC program (its `[controller]` section with its design model).
+pub fn build_plc(scene: &Scene, drive: &DriveParams) -> Result<Plc, RunError> {
+    let design = control::Design {
+        model: scene.design_model.clone(),
+        drive: *drive,
+        scene_string: scene.file.rig.drill_string.params(),
+    };
+    Plc::new(&scene.file.controller, &design).map_err(|source| RunError::Controller {
+        scene: scene.file.scene.name.clone(),
+        source,
+    })
+}
+
 /// Runs a scene; `progress` is called with the fraction done now and then.
-pub fn run(scene: &Scene, mut progress: impl FnMut(f64)) -> RunOutput {
+pub fn run(scene: &Scene, mut progress: impl FnMut(f64)) -> Result<RunOutput, RunError> {
     let f = &scene.file;
     let h = f.scene.step_s;
     let drive_params = DriveParams::default();
+    let mut plc = build_plc(scene, &drive_params)?;
     let setup = RigSetup {
         air_pressure_pa: f.rig.air_pressure_bar * 1e5,
         stroke_m: f.rig.stroke_m,
@@ -112,37 +186,117 @@ pub fn run(scene: &Scene, mut progress: impl FnMut(f64)) -> RunOutput {
         drive_inertia_kg: drive_params.reflected_inertia_kg(),
     };
     let mut plant = Plant::new(&scene.model, &setup, h);
-    let mut drive = Drive::new(drive_params, (f.sensors.seed as f64 * 0.618_034).fract() * std::f64::consts::TAU);
+    let mut drive = Drive::new(
+        drive_params,
+        (f.sensors.seed as f64 * 0.618_034).fract() * std::f64::consts::TAU,
+    );
     let mut sensors = Sensors::new(f.sensors);
     let mut logger = Logger::new(f.sensors.seed);
     let mut log = Log::new(&scene.source);
+    let c = &f.controller;
     log.meta = vec![
-        ("rig".into(), "crowntwin simulation of the scaled CMC 1:7 on Stewart platform".into()),
+        (
+            "rig".into(),
+            "crowntwin simulation of the scaled CMC 1:7 on Stewart platform".into(),
+        ),
         ("scene".into(), f.scene.name.clone()),
         ("wave".into(), format!("{:?}", f.wave).to_lowercase()),
-        ("air_pressure_set_bar".into(), format!("{}", f.rig.air_pressure_bar)),
-        ("drill_string".into(), format!("{:?}", f.rig.drill_string).to_lowercase()),
-        ("control_mode".into(), format!("{:?}", f.control.mode).to_lowercase()),
-        ("model_effects".into(), scene.model.effect_ids().iter().map(|e| e.as_str()).collect::<Vec<_>>().join(", ")),
-        ("sampling".into(), "PLC log, about 15 ms, irregular".into()),
+        (
+            "air_pressure_set_bar".into(),
+            format!("{}", f.rig.air_pressure_bar),
+        ),
+        (
+            "drill_string".into(),
+            format!("{:?}", f.rig.drill_string).to_lowercase(),
+        ),
+        ("control_mode".into(), c.mode.as_str().into()),
+        ("controller".into(), plc.id().into()),
     ];
-    let mut truth = ExtraTopic { topic: "/sim/truth".into(), fields: TRUTH_FIELDS.iter().map(|(a, b)| (a.to_string(), b.to_string())).collect(), rows: Vec::new() };
+    if c.has_feedback() {
+        if let Some(sp) = c.setpoint_n {
+            log.meta.push(("setpoint_N".into(), format!("{sp}")));
+        }
+        log.meta.push(("pi_gain".into(), format!("{}", c.p)));
+        log.meta.push(("pi_ti_s".into(), format!("{}", c.ti_s)));
+        log.meta.push((
+            "fb_filter".into(),
+            match c.filter {
+                control::config::FilterKind::Chebyshev => format!(
+                    "chebyshev {} pole {} Hz at {} ms",
+                    c.chebyshev.poles,
+                    c.chebyshev.cutoff_hz,
+                    (c.cycle_s * c.filter_every as f64 * 1e3).round()
+                ),
+                control::config::FilterKind::None => "none".into(),
+            },
+        ));
+    }
+    let ffk = c.feed_forward_kind();
+    if ffk != control::friction::FeedForwardKind::None {
+        log.meta.push((
+            "feed_forward".into(),
+            format!(
+                "{} friction estimator on {}",
+                ffk.as_str(),
+                c.velocity_source.as_str()
+            ),
+        ));
+    }
+    log.meta.push((
+        "model_effects".into(),
+        scene
+            .model
+            .effect_ids()
+            .iter()
+            .map(|e| e.as_str())
+            .collect::<Vec<_>>()
+            .join(", "),
+    ));
+    log.meta
+        .push(("sampling".into(), "PLC log, about 15 ms, irregular".into()));
+    let mut truth = ExtraTopic {
+        topic: "/sim/truth".into(),
+        fields: TRUTH_FIELDS
+            .iter()
+            .map(|(a, b)| (a.to_string(), b.to_string()))
+            .collect(),
+        rows: Vec::new(),
+    };
+    let mut ctl = ExtraTopic {
+        topic: "/plc/control".into(),
+        fields: CONTROL_FIELDS
+            .iter()
+            .map(|(a, b)| (a.to_string(), b.to_string()))
+            .collect(),
+        rows: Vec::new(),
+    };
 
     let steps = (f.scene.duration_s / h).round() as usize;
-    let plc_every = ((PLC_CYCLE_S / h).round() as usize).max(1);
+    let plc_every = ((plc.cycle_s() / h).round() as usize).max(1);
     let mut torque_sp = 0.0;
     let mut measured_rpm = 0.0;
-    let mut prev: Option<(Sample, Vec<f64>)> = None;
+    let mut prev: Option<(Sample, Vec<f64>, Vec<f64>)> = None;
+    let (mut force_sq, mut n_after, mut n_sat) = (0.0, 0usize, 0usize);
     let wall = Instant::now();
     let report_every = (steps / 100).max(1);
     for k in 1..=steps {
         let t = k as f64 * h;
         let (z, zd) = scene.wave.at(t, scene.ramp_s);
-        let drive_out = drive.step(torque_sp, measured_rpm, plant.outputs().stroke_rate_mps, t, h);
-        plant.step(&Inputs { heave_m: z, heave_vel_mps: zd, rack_force_n: drive_out.force_n });
+        let drive_out = drive.step(
+            torque_sp,
+            measured_rpm,
+            plant.outputs().stroke_rate_mps,
+            t,
+            h,
+        );
+        plant.step(&Inputs {
+            heave_m: z,
+            heave_vel_mps: zd,
+            rack_force_n: drive_out.force_n,
+        });
         if k % plc_every == 0 {
             let o = plant.outputs();
-            let sample = sensors.read(&Truth {
+            let mut sample = sensors.read(&Truth {
                 t_s: t,
                 heave_m: z,
                 heave_vel_mps: zd,
@@ -157,40 +311,92 @@ pub fn run(scene: &Scene, mut progress: impl FnMut(f64)) -> RunOutput {
                 torque_sp_nm: torque_sp,
             });
             measured_rpm = sample.v[ix::SPEED];
-            torque_sp = match f.control.mode {
-                Mode::Follow => 0.0,
-            };
+            // OB34: the PLC reads the measured channels only.
+            let out = plc.cycle(&Measurements::from_sample(&sample));
+            torque_sp = out.torque_sp_nm;
+            // The log's torque setpoint is what the PLC sends: the controller's plus the
+            // gear-friction compensation (as in the rig logs' follow runs).
+            sample.v[ix::TORQUE_SP] = torque_sp + drive.compensation_nm(measured_rpm);
+            if t >= scene.ramp_s {
+                force_sq += out.force_cmd_n * out.force_cmd_n;
+                n_after += 1;
+                if out.saturated {
+                    n_sat += 1;
+                }
+            }
             let row = truth_row(o, &drive_out);
+            let crow = control_row(&out);
             if let Some(stamp) = logger.due(t) {
                 // PLC Log holds the PLC's latest values at its own timestamp.
-                let (s, r) = match &prev {
-                    Some((ps, pr)) if stamp < t - 1e-9 => (*ps, pr.clone()),
-                    _ => (sample, row.clone()),
+                let (s, r, cr) = match &prev {
+                    Some((ps, pr, pc)) if stamp < t - 1e-9 => (*ps, pr.clone(), pc.clone()),
+                    _ => (sample, row.clone(), crow.clone()),
                 };
                 log.push(&Sample { t_s: stamp, v: s.v });
                 truth.rows.push((stamp, r));
+                ctl.rows.push((stamp, cr));
             }
-            prev = Some((sample, row));
+            prev = Some((sample, row, crow));
         }
         if k % report_every == 0 {
             progress(k as f64 / steps as f64);
         }
     }
     let wall_s = wall.elapsed().as_secs_f64();
-    let summary = summarize(scene, &log, wall_s);
-    RunOutput { log, truth, summary }
+    let alarms = plc.alarms().to_vec();
+    let mut summary = summarize(scene, &log, wall_s);
+    summary.controller = plc.id().to_string();
+    summary.rack_force_rms_n = if n_after > 0 {
+        (force_sq / n_after as f64).sqrt()
+    } else {
+        0.0
+    };
+    summary.saturation_fraction = if n_after > 0 {
+        n_sat as f64 / n_after as f64
+    } else {
+        0.0
+    };
+    summary.alarms = alarms.iter().map(|a| a.to_string()).collect();
+    Ok(RunOutput {
+        log,
+        truth,
+        control: ctl,
+        summary,
+        alarms,
+    })
 }
 
 fn summarize(scene: &Scene, log: &Log, wall_s: f64) -> Summary {
     let f = &scene.file;
-    let after: Vec<usize> = (0..log.len()).filter(|&i| log.t[i] >= scene.ramp_s).collect();
-    let pick = |c: usize| -> Vec<f64> { log.col(c).map_or_else(Vec::new, |col| after.iter().map(|&i| col[i]).collect()) };
+    let after: Vec<usize> = (0..log.len())
+        .filter(|&i| log.t[i] >= scene.ramp_s)
+        .collect();
+    let pick = |c: usize| -> Vec<f64> {
+        log.col(c)
+            .map_or_else(Vec::new, |col| after.iter().map(|&i| col[i]).collect())
+    };
     let (mean, rms, min, max) = dsp::stats(&pick(ix::HOOK));
     let (p_mean, ..) = dsp::stats(&pick(ix::P_AIR));
+    let c = &f.controller;
+    let setpoint = if c.has_feedback() { c.setpoint_n } else { None };
+    let hook = pick(ix::HOOK);
+    let rms_sp = setpoint
+        .filter(|_| !hook.is_empty())
+        .map(|sp| (hook.iter().map(|x| (x - sp).powi(2)).sum::<f64>() / hook.len() as f64).sqrt());
     Summary {
         scene: f.scene.name.clone(),
-        effects: scene.model.effect_ids().iter().map(|e| e.as_str().to_string()).collect(),
-        controller: format!("{:?}", f.control.mode).to_lowercase(),
+        effects: scene
+            .model
+            .effect_ids()
+            .iter()
+            .map(|e| e.as_str().to_string())
+            .collect(),
+        controller: c.id(),
+        setpoint_n: setpoint,
+        hookload_rms_setpoint_n: rms_sp,
+        rack_force_rms_n: 0.0,
+        saturation_fraction: 0.0,
+        alarms: Vec::new(),
         hookload_mean_n: mean,
         hookload_rms_n: rms,
         hookload_min_n: min,
@@ -211,12 +417,15 @@ pub fn write_outputs(scene: &Scene, out: &RunOutput, dir: &Path) -> Result<Vec<S
     let mut written = Vec::new();
     if scene.file.output.csv {
         let p = dir.join("run.csv");
-        out.log.write_csv(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+        out.log
+            .write_csv(&p)
+            .map_err(|e| format!("{}: {e}", p.display()))?;
         written.push(p.display().to_string());
     }
     if scene.file.output.mcap {
         let p = dir.join("run.mcap");
-        mcap_io::write_log(&out.log, std::slice::from_ref(&out.truth), &p).map_err(|e| e.to_string())?;
+        mcap_io::write_log(&out.log, &[out.truth.clone(), out.control.clone()], &p)
+            .map_err(|e| e.to_string())?;
         written.push(p.display().to_string());
     }
     let p = dir.join("summary.json");
@@ -228,8 +437,17 @@ pub fn write_outputs(scene: &Scene, out: &RunOutput, dir: &Path) -> Result<Vec<S
 
 /// Real-time factor of the bare reduced model (no sensors, no logger) on a wave: simulated
 /// seconds per wall second, and the steps taken.
-pub fn bench_plant(model: &crate::sim::model::Model, wave: &crate::sim::waves::Wave, pressure_bar: f64, duration_s: f64, h: f64) -> (f64, usize, f64) {
-    let setup = RigSetup { air_pressure_pa: pressure_bar * 1e5, ..Default::default() };
+pub fn bench_plant(
+    model: &crate::sim::model::Model,
+    wave: &crate::sim::waves::Wave,
+    pressure_bar: f64,
+    duration_s: f64,
+    h: f64,
+) -> (f64, usize, f64) {
+    let setup = RigSetup {
+        air_pressure_pa: pressure_bar * 1e5,
+        ..Default::default()
+    };
     let mut plant = Plant::new(model, &setup, h);
     let steps = (duration_s / h).round() as usize;
     let wall = Instant::now();
@@ -237,9 +455,214 @@ pub fn bench_plant(model: &crate::sim::model::Model, wave: &crate::sim::waves::W
     for k in 1..=steps {
         let t = k as f64 * h;
         let (z, zd) = wave.at(t, 10.0);
-        plant.step(&Inputs { heave_m: z, heave_vel_mps: zd, rack_force_n: 0.0 });
+        plant.step(&Inputs {
+            heave_m: z,
+            heave_vel_mps: zd,
+            rack_force_n: 0.0,
+        });
         acc += plant.outputs().hook_n;
     }
     let wall_s = wall.elapsed().as_secs_f64();
     (duration_s / wall_s, steps, acc / steps as f64)
+}
+
+/// One cell of the thesis's Tables 7.1 and 7.2 (RIG.md §5).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TableCell {
+    /// Scene file stem in `scenes/thesis/`: `<mode>_wave<N>_<P>bar_<steel|rubber>`.
+    pub scene: &'static str,
+    /// Which table.
+    pub table: &'static str,
+    /// Row label.
+    pub row: &'static str,
+    /// Column label.
+    pub column: &'static str,
+    /// The thesis's hookload RMS, N.
+    pub thesis_n: f64,
+}
+
+/// Every cell of Tables 7.1 and 7.2 with the thesis's numbers (§7.2). Table 7.2's "active"
+/// is the combined feed-forward + feedback (`ffb`).
+pub const THESIS_TABLE: [TableCell; 20] = [
+    TableCell {
+        scene: "follow_wave2_6bar_rubber",
+        table: "7.1",
+        row: "rubber",
+        column: "passive",
+        thesis_n: 403.0,
+    },
+    TableCell {
+        scene: "fb_wave2_6bar_rubber",
+        table: "7.1",
+        row: "rubber",
+        column: "feedback",
+        thesis_n: 305.0,
+    },
+    TableCell {
+        scene: "ff_wave2_6bar_rubber",
+        table: "7.1",
+        row: "rubber",
+        column: "feed-forward",
+        thesis_n: 155.0,
+    },
+    TableCell {
+        scene: "ffb_wave2_6bar_rubber",
+        table: "7.1",
+        row: "rubber",
+        column: "combined",
+        thesis_n: 143.0,
+    },
+    TableCell {
+        scene: "follow_wave2_6bar_steel",
+        table: "7.1",
+        row: "steel",
+        column: "passive",
+        thesis_n: 355.0,
+    },
+    TableCell {
+        scene: "fb_wave2_6bar_steel",
+        table: "7.1",
+        row: "steel",
+        column: "feedback",
+        thesis_n: 104.0,
+    },
+    TableCell {
+        scene: "ff_wave2_6bar_steel",
+        table: "7.1",
+        row: "steel",
+        column: "feed-forward",
+        thesis_n: 99.0,
+    },
+    TableCell {
+        scene: "ffb_wave2_6bar_steel",
+        table: "7.1",
+        row: "steel",
+        column: "combined",
+        thesis_n: 108.0,
+    },
+    TableCell {
+        scene: "follow_wave1_6bar_steel",
+        table: "7.2",
+        row: "6 bar",
+        column: "wave 1 passive",
+        thesis_n: 283.0,
+    },
+    TableCell {
+        scene: "ffb_wave1_6bar_steel",
+        table: "7.2",
+        row: "6 bar",
+        column: "wave 1 active",
+        thesis_n: 84.0,
+    },
+    TableCell {
+        scene: "follow_wave2_6bar_steel",
+        table: "7.2",
+        row: "6 bar",
+        column: "wave 2 passive",
+        thesis_n: 355.0,
+    },
+    TableCell {
+        scene: "ffb_wave2_6bar_steel",
+        table: "7.2",
+        row: "6 bar",
+        column: "wave 2 active",
+        thesis_n: 108.0,
+    },
+    TableCell {
+        scene: "follow_wave3_6bar_steel",
+        table: "7.2",
+        row: "6 bar",
+        column: "wave 3 passive",
+        thesis_n: 319.0,
+    },
+    TableCell {
+        scene: "ffb_wave3_6bar_steel",
+        table: "7.2",
+        row: "6 bar",
+        column: "wave 3 active",
+        thesis_n: 98.0,
+    },
+    TableCell {
+        scene: "follow_wave1_7bar_steel",
+        table: "7.2",
+        row: "7 bar",
+        column: "wave 1 passive",
+        thesis_n: 285.0,
+    },
+    TableCell {
+        scene: "ffb_wave1_7bar_steel",
+        table: "7.2",
+        row: "7 bar",
+        column: "wave 1 active",
+        thesis_n: 106.0,
+    },
+    TableCell {
+        scene: "follow_wave2_7bar_steel",
+        table: "7.2",
+        row: "7 bar",
+        column: "wave 2 passive",
+        thesis_n: 348.0,
+    },
+    TableCell {
+        scene: "ffb_wave2_7bar_steel",
+        table: "7.2",
+        row: "7 bar",
+        column: "wave 2 active",
+        thesis_n: 111.0,
+    },
+    TableCell {
+        scene: "follow_wave3_7bar_steel",
+        table: "7.2",
+        row: "7 bar",
+        column: "wave 3 passive",
+        thesis_n: 328.0,
+    },
+    TableCell {
+        scene: "ffb_wave3_7bar_steel",
+        table: "7.2",
+        row: "7 bar",
+        column: "wave 3 active",
+        thesis_n: 85.0,
+    },
+];
+
+/// The figure a table cell reports: RMS about the setpoint when a setpoint is active, about the
+/// mean otherwise (§7.2: "from the mean when passive, from the setpoint when active").
+pub fn table_figure(s: &Summary) -> f64 {
+    s.hookload_rms_setpoint_n.unwrap_or(s.hookload_rms_n)
+}
+
+/// The same figure from a rig log: about its `setpoint_N` metadata when it has one, after
+/// `ramp_s`.
+pub fn log_table_figure(log: &Log, ramp_s: f64) -> Option<f64> {
+    let col = log.col(ix::HOOK)?;
+    let x: Vec<f64> = (0..log.len())
+        .filter(|&i| log.t[i] >= ramp_s)
+        .map(|i| col[i])
+        .collect();
+    if x.is_empty() {
+        return None;
+    }
+    let sp = log
+        .meta
+        .iter()
+        .find(|(k, _)| k == "setpoint_N")
+        .and_then(|(_, v)| v.trim().parse::<f64>().ok());
+    Some(match sp {
+        Some(sp) => (x.iter().map(|v| (v - sp).powi(2)).sum::<f64>() / x.len() as f64).sqrt(),
+        None => dsp::stats(&x).1,
+    })
+}
+
+/// A reproduced cell.
+#[derive(Debug, Clone)]
+pub struct TableRow {
+    /// The cell.
+    pub cell: TableCell,
+    /// The simulation's figure, N.
+    pub sim_n: f64,
+    /// The May rig log's figure, N (when the log is at hand).
+    pub rig_n: Option<f64>,
+    /// The run's summary.
+    pub summary: Summary,
 }

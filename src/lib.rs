@@ -4,10 +4,13 @@
 //! Layers (lower never imports higher; `sim`, `control`, `data`, `identify` never touch a GUI):
 //! - [`sim`]: the pure, deterministic plant: core hydraulics and mechanics, the effect
 //!   vocabulary of RIG.md §6 as plug-ins, waves, sensors, the drive.
+//! - [`control`]: the PLC's controllers (follow, fb, ff, ffb as the thesis; MPC, adaptive and
+//!   stiffness-scheduled beyond it), the Chebyshev filter, scan scheduling, safety.
 //! - [`data`]: channels, rig-log CSV reading/writing, MCAP recording.
 //! - [`scene`]: scenario files (`scenes/*.toml`).
 //! - [`headless`]: scenario → simulation → CSV/MCAP/JSON/plots.
 
+pub mod control;
 pub mod data;
 pub mod dsp;
 pub mod headless;

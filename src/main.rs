@@ -11,7 +11,11 @@ use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 #[derive(Parser)]
-#[command(name = "crowntwin", version, about = "Digital twin of the 1:7 scale crown-mounted heave compensator")]
+#[command(
+    name = "crowntwin",
+    version,
+    about = "Digital twin of the 1:7 scale crown-mounted heave compensator"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Option<Cmd>,
@@ -19,7 +23,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Run a scenario headless and write run.csv, run.mcap and summary.json.
+    /// Run a scenario headless and write run.csv, run.mcap and summary.json; with --table, run
+    /// every cell of the thesis's Tables 7.1 and 7.2 and print them beside the thesis's numbers.
     Run {
         /// Scene file (scenes/*.toml); the embedded default scene if omitted.
         scene: Option<PathBuf>,
@@ -29,6 +34,19 @@ enum Cmd {
         /// Also write the PNG figures (hookload loops and spectrum).
         #[arg(long)]
         plots: bool,
+        /// Run the thesis's Tables 7.1 and 7.2 (scenes/thesis/*) instead of one scene.
+        #[arg(long)]
+        table: bool,
+        /// Plant model for --table (default scenes/models/april_fitted.toml if it exists, else
+        /// scenes/models/thesis.toml).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Folder of the table's scenes.
+        #[arg(long, default_value = "scenes/thesis")]
+        scenes: PathBuf,
+        /// Folder of the May rig logs to print beside (skipped when absent).
+        #[arg(long, default_value = "../shared/data/rig/may")]
+        rig: PathBuf,
     },
     /// Convert a rig log between CSV and MCAP (by the extensions).
     Convert {
@@ -70,9 +88,23 @@ fn real_main() -> Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
         None => cmd_run(None, Path::new("out/run"), false),
-        Some(Cmd::Run { scene, out, plots }) => cmd_run(scene.as_deref(), &out, plots),
+        Some(Cmd::Run {
+            table: true,
+            model,
+            scenes,
+            rig,
+            out,
+            ..
+        }) => cmd_table(model.as_deref(), &scenes, &rig, &out),
+        Some(Cmd::Run {
+            scene, out, plots, ..
+        }) => cmd_run(scene.as_deref(), &out, plots),
         Some(Cmd::Convert { input, output }) => cmd_convert(&input, &output),
-        Some(Cmd::Bench { what, seconds, repeat }) => cmd_bench(&what, seconds, repeat),
+        Some(Cmd::Bench {
+            what,
+            seconds,
+            repeat,
+        }) => cmd_bench(&what, seconds, repeat),
     }
 }
 
@@ -81,7 +113,9 @@ fn progress_bar(len: u64) -> Option<indicatif::ProgressBar> {
         return None;
     }
     let pb = indicatif::ProgressBar::new(len);
-    if let Ok(style) = indicatif::ProgressStyle::with_template("{spinner} {msg} [{bar:40}] {percent}% eta {eta}") {
+    if let Ok(style) =
+        indicatif::ProgressStyle::with_template("{spinner} {msg} [{bar:40}] {percent}% eta {eta}")
+    {
         pb.set_style(style.progress_chars("=> "));
     }
     Some(pb)
@@ -101,19 +135,41 @@ fn cmd_run(scene_path: Option<&Path>, out: &Path, plots: bool) -> Result<()> {
             pb.set_position((f * 1000.0) as u64);
         }
     });
+    let result = result?;
     if let Some(pb) = &pb {
         pb.finish_and_clear();
     }
     let mut written = headless::write_outputs(&scene, &result, out).map_err(anyhow::Error::msg)?;
     if plots || scene.file.output.plots {
-        let files = crowntwin::plots::run_figures(&result.log, out, &scene.file.scene.name, scene.ramp_s).map_err(anyhow::Error::msg)?;
+        let files =
+            crowntwin::plots::run_figures(&result.log, out, &scene.file.scene.name, scene.ramp_s)
+                .map_err(anyhow::Error::msg)?;
         written.extend(files);
     }
     let s = &result.summary;
     say!(
         "{}: hookload mean {:.0} N, RMS {:.1} N, min {:.0} N, max {:.0} N; {:.0} s simulated in {:.2} s ({:.0}x real time)",
-        s.scene, s.hookload_mean_n, s.hookload_rms_n, s.hookload_min_n, s.hookload_max_n, s.sim_seconds, s.wall_seconds, s.realtime_factor
+        s.scene,
+        s.hookload_mean_n,
+        s.hookload_rms_n,
+        s.hookload_min_n,
+        s.hookload_max_n,
+        s.sim_seconds,
+        s.wall_seconds,
+        s.realtime_factor
     );
+    if let (Some(sp), Some(rms)) = (s.setpoint_n, s.hookload_rms_setpoint_n) {
+        say!(
+            "controller {}: RMS about the setpoint {sp:.0} N: {rms:.1} N; rack force {:.0} N RMS",
+            s.controller,
+            s.rack_force_rms_n
+        );
+    } else {
+        say!("controller {}", s.controller);
+    }
+    for a in &s.alarms {
+        say!("ALARM: {a}");
+    }
     for w in written {
         say!("wrote {w}");
     }
@@ -124,10 +180,18 @@ fn cmd_convert(input: &Path, output: &Path) -> Result<()> {
     let log = data::load_log(input).map_err(anyhow::Error::msg)?;
     match output.extension().and_then(|e| e.to_str()) {
         Some("mcap") => mcap_io::write_log(&log, &[], output)?,
-        Some("csv") => log.write_csv(output).with_context(|| format!("{}", output.display()))?,
+        Some("csv") => log
+            .write_csv(output)
+            .with_context(|| format!("{}", output.display()))?,
         _ => bail!("{}: output must end in .mcap or .csv", output.display()),
     }
-    say!("{} samples, {} gaps: {} -> {}", log.len(), log.gaps(), input.display(), output.display());
+    say!(
+        "{} samples, {} gaps: {} -> {}",
+        log.len(),
+        log.gaps(),
+        input.display(),
+        output.display()
+    );
     Ok(())
 }
 
@@ -143,7 +207,12 @@ fn cmd_bench(what: &str, seconds: f64, repeat: usize) -> Result<()> {
             let med = rtf[rtf.len() / 2];
             say!(
                 "plant (thesis model: {}), wave 3, {seconds} s at 6 bar, step {} ms: {:.0}x real time (median of {}; min {:.0}x, max {:.0}x), one core",
-                model.effect_ids().iter().map(|e| e.as_str()).collect::<Vec<_>>().join(","),
+                model
+                    .effect_ids()
+                    .iter()
+                    .map(|e| e.as_str())
+                    .collect::<Vec<_>>()
+                    .join(","),
                 h * 1e3,
                 med,
                 rtf.len(),
@@ -154,4 +223,125 @@ fn cmd_bench(what: &str, seconds: f64, repeat: usize) -> Result<()> {
         }
         other => bail!("unknown benchmark '{other}' (known: plant)"),
     }
+}
+
+fn cmd_table(model: Option<&Path>, scenes: &Path, rig: &Path, out: &Path) -> Result<()> {
+    let model_path = match model {
+        Some(p) => p.to_path_buf(),
+        None => {
+            let fitted = PathBuf::from("scenes/models/april_fitted.toml");
+            if fitted.exists() {
+                fitted
+            } else {
+                PathBuf::from("scenes/models/thesis.toml")
+            }
+        }
+    };
+    let plant = Model::load(&model_path)?;
+    let name = model_path.display().to_string();
+    let mut rows: Vec<headless::TableRow> = Vec::new();
+    let mut done: std::collections::BTreeMap<&str, (f64, Option<f64>, headless::Summary)> =
+        std::collections::BTreeMap::new();
+    for cell in headless::THESIS_TABLE {
+        if !done.contains_key(cell.scene) {
+            let path = scenes.join(format!("{}.toml", cell.scene));
+            let scene = Scene::load(&path)?.with_plant_model(&plant, &name)?;
+            let r = headless::run(&scene, |_| {})?;
+            let sim = headless::table_figure(&r.summary);
+            let log_path = rig.join(format!("{}.csv", cell.scene));
+            let rig_n = if log_path.exists() {
+                data::load_log(&log_path)
+                    .ok()
+                    .and_then(|l| headless::log_table_figure(&l, scene.ramp_s))
+            } else {
+                None
+            };
+            done.insert(cell.scene, (sim, rig_n, r.summary));
+        }
+        if let Some((sim, rig_n, s)) = done.get(cell.scene) {
+            rows.push(headless::TableRow {
+                cell,
+                sim_n: *sim,
+                rig_n: *rig_n,
+                summary: s.clone(),
+            });
+        }
+    }
+    say!("Hookload RMS (N): crowntwin / thesis §7.2 / May rig log; plant model {name}");
+    say!(
+        "(from the mean when passive or feed-forward only, from the setpoint when a setpoint is active)"
+    );
+    let fmt = |r: &headless::TableRow| -> String {
+        let rig = r.rig_n.map_or("-".to_string(), |v| format!("{v:.0}"));
+        format!("{:>4.0} / {:>3.0} / {:>3}", r.sim_n, r.cell.thesis_n, rig)
+    };
+    for table in ["7.1", "7.2"] {
+        let t: Vec<&headless::TableRow> = rows.iter().filter(|r| r.cell.table == table).collect();
+        let mut cols: Vec<&str> = Vec::new();
+        let mut rws: Vec<&str> = Vec::new();
+        for r in &t {
+            if !cols.contains(&r.cell.column) {
+                cols.push(r.cell.column);
+            }
+            if !rws.contains(&r.cell.row) {
+                rws.push(r.cell.row);
+            }
+        }
+        say!("");
+        say!(
+            "Table {table}{}",
+            if table == "7.1" {
+                ": wave 2, 6 bar"
+            } else {
+                ": steel string; active = feed-forward + feedback"
+            }
+        );
+        let mut head = format!("{:<8}", "");
+        for c in &cols {
+            head.push_str(&format!("| {c:^18} "));
+        }
+        say!("{head}");
+        for rw in &rws {
+            let mut line = format!("{rw:<8}");
+            for c in &cols {
+                let cell = t.iter().find(|r| r.cell.row == *rw && r.cell.column == *c);
+                line.push_str(&format!(
+                    "| {:^18} ",
+                    cell.map_or(String::new(), |r| fmt(r))
+                ));
+            }
+            say!("{line}");
+        }
+    }
+    let alarms: Vec<String> = rows
+        .iter()
+        .flat_map(|r| {
+            r.summary
+                .alarms
+                .iter()
+                .map(move |a| format!("{}: {a}", r.cell.scene))
+        })
+        .collect();
+    for a in alarms.iter().collect::<std::collections::BTreeSet<_>>() {
+        say!("ALARM {a}");
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("{}", out.display()))?;
+    let json: Vec<serde_json::Value> = rows
+        .iter()
+        .map(|r| {
+            serde_json::json!({
+                "table": r.cell.table, "row": r.cell.row, "column": r.cell.column, "scene": r.cell.scene,
+                "crowntwin_N": r.sim_n, "thesis_N": r.cell.thesis_n, "rig_may_N": r.rig_n, "controller": r.summary.controller,
+            })
+        })
+        .collect();
+    let p = out.join("table.json");
+    std::fs::write(
+        &p,
+        serde_json::to_string_pretty(&serde_json::json!({ "plant_model": name, "cells": json }))?
+            + "\n",
+    )
+    .with_context(|| format!("{}", p.display()))?;
+    say!("wrote {}", p.display());
+    Ok(())
 }

@@ -11,7 +11,7 @@
 //! drill_string = "steel"            # steel | rubber | rigid
 //! [wave]
 //! kind = "wave3"                    # still | wave1 | wave2 | wave3 | sine | jonswap | log
-//! [control]
+//! [controller]                      # see crate::control::config; `[control]` also reads
 //! mode = "follow"
 //! ```
 
@@ -178,21 +178,10 @@ fn default_components() -> usize {
     200
 }
 
-/// Control modes. Until the control issue lands only `follow` runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Mode {
-    /// Passive: constant-tension setpoint 0, the drive only cancels its own friction.
-    Follow,
-}
-
-/// `[control]`.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ControlSection {
-    /// Mode.
-    pub mode: Mode,
-}
+/// The `[controller]` section: see [`crate::control::ControllerSection`].
+pub use crate::control::ControllerSection;
+/// Control modes: see [`crate::control::Mode`].
+pub use crate::control::Mode;
 
 /// `[output]`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -208,7 +197,11 @@ pub struct OutputSection {
 
 impl Default for OutputSection {
     fn default() -> Self {
-        OutputSection { csv: true, mcap: true, plots: false }
+        OutputSection {
+            csv: true,
+            mcap: true,
+            plots: false,
+        }
     }
 }
 
@@ -222,8 +215,9 @@ pub struct SceneFile {
     pub rig: RigSection,
     /// `[wave]`.
     pub wave: WaveSection,
-    /// `[control]`.
-    pub control: ControlSection,
+    /// `[controller]` (the older spelling `[control]` is read the same way; follow when absent).
+    #[serde(alias = "control", default)]
+    pub controller: ControllerSection,
     /// `[sensors]`.
     #[serde(default)]
     pub sensors: SensorConfig,
@@ -245,13 +239,56 @@ pub struct Scene {
     pub wave: Wave,
     /// Start-up ramp, s (RMS figures are taken after it).
     pub ramp_s: f64,
+    /// The model the controller was designed with (`controller.design_model`, or the plant's).
+    pub design_model: Model,
 }
 
 impl Scene {
+    /// The same scene on another plant model: the drill-string preset is applied to it, and a
+    /// design model that was the plant's (no `controller.design_model`) follows it.
+    pub fn with_plant_model(&self, model: &Model, model_name: &str) -> Result<Scene, SceneError> {
+        let err = |message: String| SceneError {
+            file: self.source.clone(),
+            message,
+        };
+        let mut m = model.clone();
+        if let Some((k, d)) = self.file.rig.drill_string.params() {
+            if m.has(EffectId::StringCompliance) {
+                let sec = Section::Effect(EffectId::StringCompliance);
+                m.set(
+                    ParamRef {
+                        section: sec,
+                        index: 0,
+                    },
+                    k,
+                )
+                .map_err(err)?;
+                m.set(
+                    ParamRef {
+                        section: sec,
+                        index: 1,
+                    },
+                    d,
+                )
+                .map_err(err)?;
+            }
+        }
+        let mut out = self.clone();
+        if self.file.controller.design_model.is_none() {
+            out.design_model = m.clone();
+        }
+        out.model = m;
+        out.file.scene.model = model_name.to_string();
+        Ok(out)
+    }
+
     /// Loads a scene file.
     pub fn load(path: &Path) -> Result<Scene, SceneError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| SceneError { file: file.clone(), message: format!("cannot read: {e}") })?;
+        let text = std::fs::read_to_string(path).map_err(|e| SceneError {
+            file: file.clone(),
+            message: format!("cannot read: {e}"),
+        })?;
         Scene::parse(&text, &file, path.parent())
     }
 
@@ -262,20 +299,35 @@ impl Scene {
 
     /// Parses scene TOML; relative paths resolve against `dir`.
     pub fn parse(text: &str, file: &str, dir: Option<&Path>) -> Result<Scene, SceneError> {
-        let err = |message: String| SceneError { file: file.to_string(), message };
+        let err = |message: String| SceneError {
+            file: file.to_string(),
+            message,
+        };
         let sf: SceneFile = toml::from_str(text).map_err(|e| err(e.to_string()))?;
         let resolve = |p: &str| -> PathBuf { dir.map_or_else(|| PathBuf::from(p), |d| d.join(p)) };
         if !(sf.scene.duration_s > 0.0 && sf.scene.duration_s.is_finite()) {
-            return Err(err(format!("scene.duration_s = {} must be a positive number of seconds", sf.scene.duration_s)));
+            return Err(err(format!(
+                "scene.duration_s = {} must be a positive number of seconds",
+                sf.scene.duration_s
+            )));
         }
         if !(sf.scene.step_s > 0.0 && sf.scene.step_s <= 0.01) {
-            return Err(err(format!("scene.step_s = {} must be in (0, 0.01] s", sf.scene.step_s)));
+            return Err(err(format!(
+                "scene.step_s = {} must be in (0, 0.01] s",
+                sf.scene.step_s
+            )));
         }
         if !(0.0..=25.0).contains(&sf.rig.air_pressure_bar) {
-            return Err(err(format!("rig.air_pressure_bar = {} is outside [0, 25] bar (the transmitters' range)", sf.rig.air_pressure_bar)));
+            return Err(err(format!(
+                "rig.air_pressure_bar = {} is outside [0, 25] bar (the transmitters' range)",
+                sf.rig.air_pressure_bar
+            )));
         }
         if !(0.0..=1.27).contains(&sf.rig.stroke_m) {
-            return Err(err(format!("rig.stroke_m = {} is outside the stroke [0, 1.27] m", sf.rig.stroke_m)));
+            return Err(err(format!(
+                "rig.stroke_m = {} is outside the stroke [0, 1.27] m",
+                sf.rig.stroke_m
+            )));
         }
         let mut model = if sf.scene.model == "thesis" {
             Model::parse(THESIS_MODEL, "<embedded thesis model>").map_err(|e| err(e.to_string()))?
@@ -285,29 +337,95 @@ impl Scene {
         if let Some((k, d)) = sf.rig.drill_string.params() {
             if model.has(EffectId::StringCompliance) {
                 let sec = Section::Effect(EffectId::StringCompliance);
-                model.set(ParamRef { section: sec, index: 0 }, k).map_err(err)?;
-                model.set(ParamRef { section: sec, index: 1 }, d).map_err(err)?;
+                model
+                    .set(
+                        ParamRef {
+                            section: sec,
+                            index: 0,
+                        },
+                        k,
+                    )
+                    .map_err(err)?;
+                model
+                    .set(
+                        ParamRef {
+                            section: sec,
+                            index: 1,
+                        },
+                        d,
+                    )
+                    .map_err(err)?;
             }
         }
+        sf.controller.validate().map_err(|e| err(e.to_string()))?;
+        let design_model = match sf.controller.design_model.as_deref() {
+            None => model.clone(),
+            Some("thesis") => Model::parse(THESIS_MODEL, "<embedded thesis model>")
+                .map_err(|e| err(e.to_string()))?,
+            Some(p) => Model::load(&resolve(p))
+                .map_err(|e| err(format!("controller.design_model: {e}")))?,
+        };
         let (wave, ramp_s) = match &sf.wave {
             WaveSection::Still => (Wave::Still, 0.0),
             WaveSection::Wave1 { ramp_s } => (Wave::Wave1, *ramp_s),
             WaveSection::Wave2 { ramp_s } => (Wave::Wave2, *ramp_s),
             WaveSection::Wave3 { ramp_s } => (Wave::Wave3, *ramp_s),
-            WaveSection::Sine { amplitude_m, freq_hz, ramp_s } => (Wave::Sine { amplitude_m: *amplitude_m, freq_hz: *freq_hz }, *ramp_s),
-            WaveSection::Jonswap { hs_full_m, tp_s, gamma, seed, components, ramp_s } => {
+            WaveSection::Sine {
+                amplitude_m,
+                freq_hz,
+                ramp_s,
+            } => (
+                Wave::Sine {
+                    amplitude_m: *amplitude_m,
+                    freq_hz: *freq_hz,
+                },
+                *ramp_s,
+            ),
+            WaveSection::Jonswap {
+                hs_full_m,
+                tp_s,
+                gamma,
+                seed,
+                components,
+                ramp_s,
+            } => {
                 if !(*hs_full_m > 0.0 && *tp_s > 0.0) {
                     return Err(err("wave: hs_full_m and tp_s must be positive".into()));
                 }
-                (Wave::Irregular(Irregular::jonswap(*hs_full_m, *tp_s, *gamma, *components, *seed)), *ramp_s)
+                (
+                    Wave::Irregular(Irregular::jonswap(
+                        *hs_full_m,
+                        *tp_s,
+                        *gamma,
+                        *components,
+                        *seed,
+                    )),
+                    *ramp_s,
+                )
             }
             WaveSection::Log { path } => {
                 let p = resolve(path);
                 let log = crate::data::load_log(&p).map_err(|e| err(format!("wave log: {e}")))?;
-                let z = log.require(crate::data::channels::ix::HEAVE).map_err(|e| err(e.to_string()))?.to_vec();
-                (Wave::Log { t: log.t.clone(), z }, 10.0)
+                let z = log
+                    .require(crate::data::channels::ix::HEAVE)
+                    .map_err(|e| err(e.to_string()))?
+                    .to_vec();
+                (
+                    Wave::Log {
+                        t: log.t.clone(),
+                        z,
+                    },
+                    10.0,
+                )
             }
         };
-        Ok(Scene { file: sf, source: file.to_string(), model, wave, ramp_s })
+        Ok(Scene {
+            file: sf,
+            source: file.to_string(),
+            model,
+            wave,
+            ramp_s,
+            design_model,
+        })
     }
 }
