@@ -31,11 +31,7 @@ pub fn resample(t: &[f64], y: &[f64], dt: f64) -> Vec<f64> {
             j += 1;
         }
         let (t0, t1) = (t[j], t[j + 1]);
-        let a = if t1 > t0 {
-            ((ti - t0) / (t1 - t0)).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
+        let a = if t1 > t0 { ((ti - t0) / (t1 - t0)).clamp(0.0, 1.0) } else { 0.0 };
         out.push(y[j] + a * (y[j + 1] - y[j]));
     }
     out
@@ -100,9 +96,7 @@ pub fn amplitude_spectrum(y: &[f64], dt: f64) -> (Vec<f64>, Vec<f64>) {
     }
     fft(&mut re, &mut im);
     let freqs = (0..=m / 2).map(|k| k as f64 / (m as f64 * dt)).collect();
-    let amps = (0..=m / 2)
-        .map(|k| 2.0 * (re[k] * re[k] + im[k] * im[k]).sqrt() / wsum)
-        .collect();
+    let amps = (0..=m / 2).map(|k| 2.0 * (re[k] * re[k] + im[k] * im[k]).sqrt() / wsum).collect();
     (freqs, amps)
 }
 
@@ -123,9 +117,7 @@ mod tests {
     #[test]
     fn spectrum_finds_a_sine_with_its_amplitude() {
         let dt = 0.01;
-        let y: Vec<f64> = (0..10_000)
-            .map(|i| 3.0 * (TAU * 9.0 * i as f64 * dt).sin() + 1.0)
-            .collect();
+        let y: Vec<f64> = (0..10_000).map(|i| 3.0 * (TAU * 9.0 * i as f64 * dt).sin() + 1.0).collect();
         let (f, a) = amplitude_spectrum(&y, dt);
         let peak = peak_in(&f, &a, 1.0, 40.0).unwrap();
         assert!((peak - 9.0).abs() < 0.02, "{peak}");

@@ -13,11 +13,7 @@ static FONT: Once = Once::new();
 /// Registers the embedded font (DejaVu Sans) for plotters' text.
 pub fn register_font() {
     FONT.call_once(|| {
-        let _ = plotters::style::register_font(
-            "sans-serif",
-            FontStyle::Normal,
-            include_bytes!("../assets/fonts/DejaVuSans.ttf"),
-        );
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, include_bytes!("../assets/fonts/DejaVuSans.ttf"));
     });
 }
 
@@ -26,22 +22,11 @@ fn err<E: std::fmt::Display>(p: &Path) -> impl FnOnce(E) -> String + '_ {
 }
 
 /// An x–y figure of one or more series.
-pub fn xy(
-    path: &Path,
-    title: &str,
-    xlabel: &str,
-    ylabel: &str,
-    series: &[(&str, &[f64], &[f64], RGBColor, bool)],
-) -> Result<(), String> {
+pub fn xy(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[(&str, &[f64], &[f64], RGBColor, bool)]) -> Result<(), String> {
     register_font();
     let root = BitMapBackend::new(path, (900, 520)).into_drawing_area();
     root.fill(&WHITE).map_err(err(path))?;
-    let (mut x0, mut x1, mut y0, mut y1) = (
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    );
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
     for (_, xs, ys, _, _) in series {
         for (&x, &y) in xs.iter().zip(ys.iter()) {
             if x.is_finite() && y.is_finite() {
@@ -66,21 +51,10 @@ pub fn xy(
         .y_label_area_size(64)
         .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))
         .map_err(err(path))?;
-    chart
-        .configure_mesh()
-        .x_desc(xlabel)
-        .y_desc(ylabel)
-        .label_style(("sans-serif", 14))
-        .draw()
-        .map_err(err(path))?;
+    chart.configure_mesh().x_desc(xlabel).y_desc(ylabel).label_style(("sans-serif", 14)).draw().map_err(err(path))?;
     for (name, xs, ys, color, as_points) in series {
         let c = *color;
-        let pts: Vec<(f64, f64)> = xs
-            .iter()
-            .zip(ys.iter())
-            .map(|(&a, &b)| (a, b))
-            .filter(|(a, b)| a.is_finite() && b.is_finite())
-            .collect();
+        let pts: Vec<(f64, f64)> = xs.iter().zip(ys.iter()).map(|(&a, &b)| (a, b)).filter(|(a, b)| a.is_finite() && b.is_finite()).collect();
         if *as_points {
             chart
                 .draw_series(pts.iter().map(|&p| Circle::new(p, 1, c.filled())))
@@ -88,22 +62,12 @@ pub fn xy(
                 .label(*name)
                 .legend(move |(x, y)| Circle::new((x + 8, y), 3, c.filled()));
         } else {
-            chart
-                .draw_series(LineSeries::new(pts, c.stroke_width(1)))
-                .map_err(err(path))?
-                .label(*name)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2))
-                });
+            chart.draw_series(LineSeries::new(pts, c.stroke_width(1))).map_err(err(path))?.label(*name).legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2))
+            });
         }
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()
-        .map_err(err(path))?;
+    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).label_font(("sans-serif", 14)).draw().map_err(err(path))?;
     root.present().map_err(err(path))?;
     Ok(())
 }
@@ -127,51 +91,22 @@ pub fn run_figures(log: &Log, dir: &Path, title: &str, t_from: f64) -> Result<Ve
     let blue = RGBColor(31, 119, 180);
     let p = dir.join("hookload_time.png");
     let n = t.len().min(((60.0 / 0.015) as usize).max(1));
-    xy(
-        &p,
-        &format!("{title}: hookload"),
-        "time [s]",
-        "hookload WT002 [N]",
-        &[("WT002", &t[..n], &h[..n], blue, false)],
-    )?;
+    xy(&p, &format!("{title}: hookload"), "time [s]", "hookload WT002 [N]", &[("WT002", &t[..n], &h[..n], blue, false)])?;
     files.push(p.display().to_string());
     let p = dir.join("hookload_vs_heave.png");
-    xy(
-        &p,
-        &format!("{title}: hookload vs heave (Fig. 3.6/3.7)"),
-        "heave [m]",
-        "hookload [N]",
-        &[("WT002", &z, &h, blue, true)],
-    )?;
+    xy(&p, &format!("{title}: hookload vs heave (Fig. 3.6/3.7)"), "heave [m]", "hookload [N]", &[("WT002", &z, &h, blue, true)])?;
     files.push(p.display().to_string());
     let p = dir.join("hookload_vs_velocity.png");
-    xy(
-        &p,
-        &format!("{title}: hookload vs stroke rate"),
-        "stroke rate [m/s]",
-        "hookload [N]",
-        &[("WT002", &v, &h, blue, true)],
-    )?;
+    xy(&p, &format!("{title}: hookload vs stroke rate"), "stroke rate [m/s]", "hookload [N]", &[("WT002", &v, &h, blue, true)])?;
     files.push(p.display().to_string());
     let dt = 0.005;
     let y = dsp::resample(&t, &h, dt);
     let (f, a) = dsp::amplitude_spectrum(&y, dt);
-    let keep: Vec<usize> = (0..f.len())
-        .filter(|&i| f[i] > 0.0 && f[i] <= 25.0)
-        .collect();
+    let keep: Vec<usize> = (0..f.len()).filter(|&i| f[i] > 0.0 && f[i] <= 25.0).collect();
     let fk: Vec<f64> = keep.iter().map(|&i| f[i]).collect();
-    let adb: Vec<f64> = keep
-        .iter()
-        .map(|&i| 20.0 * a[i].max(1e-6).log10())
-        .collect();
+    let adb: Vec<f64> = keep.iter().map(|&i| 20.0 * a[i].max(1e-6).log10()).collect();
     let p = dir.join("hookload_spectrum.png");
-    xy(
-        &p,
-        &format!("{title}: hookload spectrum, Hann (Fig. 7.6)"),
-        "frequency [Hz]",
-        "|Y(f)| [dB N]",
-        &[("WT002", &fk, &adb, blue, false)],
-    )?;
+    xy(&p, &format!("{title}: hookload spectrum, Hann (Fig. 7.6)"), "frequency [Hz]", "|Y(f)| [dB N]", &[("WT002", &fk, &adb, blue, false)])?;
     files.push(p.display().to_string());
     Ok(files)
 }

@@ -17,81 +17,21 @@ pub struct Channel {
 }
 
 /// Time column.
-pub const TIME: Channel = Channel {
-    name: "t_s",
-    unit: "s",
-    description: "time since the logger started",
-    decimals: 4,
-};
+pub const TIME: Channel = Channel { name: "t_s", unit: "s", description: "time since the logger started", decimals: 4 };
 
 /// The channels after `t_s`, in the logger's column order.
 pub const CHANNELS: [Channel; N] = [
-    Channel {
-        name: "heave_cmd_m",
-        unit: "m",
-        description: "Stewart platform heave command",
-        decimals: 5,
-    },
-    Channel {
-        name: "mru_heave_m",
-        unit: "m",
-        description: "MRU heave estimate",
-        decimals: 5,
-    },
-    Channel {
-        name: "mru_vel_mps",
-        unit: "m/s",
-        description: "MRU heave velocity",
-        decimals: 5,
-    },
-    Channel {
-        name: "gt001_stroke_m",
-        unit: "m",
-        description: "main cylinder stroke from the wire encoder",
-        decimals: 5,
-    },
-    Channel {
-        name: "pt001_air_bar",
-        unit: "bar",
-        description: "air pressure at the accumulator top (gauge)",
-        decimals: 4,
-    },
-    Channel {
-        name: "pt002_fluid_bar",
-        unit: "bar",
-        description: "fluid pressure at the cylinders (gauge)",
-        decimals: 4,
-    },
-    Channel {
-        name: "wt001_rack_N",
-        unit: "N",
-        description: "force of the rack on the crown block (up +)",
-        decimals: 1,
-    },
-    Channel {
-        name: "wt002_hook_N",
-        unit: "N",
-        description: "hookload (tension +)",
-        decimals: 1,
-    },
-    Channel {
-        name: "wt003_wob_N",
-        unit: "N",
-        description: "force at the floor",
-        decimals: 1,
-    },
-    Channel {
-        name: "drive_speed_rpm",
-        unit: "rpm",
-        description: "motor speed (stroke extending +)",
-        decimals: 1,
-    },
-    Channel {
-        name: "drive_torque_sp_Nm",
-        unit: "Nm",
-        description: "motor torque setpoint from the PLC",
-        decimals: 4,
-    },
+    Channel { name: "heave_cmd_m", unit: "m", description: "Stewart platform heave command", decimals: 5 },
+    Channel { name: "mru_heave_m", unit: "m", description: "MRU heave estimate", decimals: 5 },
+    Channel { name: "mru_vel_mps", unit: "m/s", description: "MRU heave velocity", decimals: 5 },
+    Channel { name: "gt001_stroke_m", unit: "m", description: "main cylinder stroke from the wire encoder", decimals: 5 },
+    Channel { name: "pt001_air_bar", unit: "bar", description: "air pressure at the accumulator top (gauge)", decimals: 4 },
+    Channel { name: "pt002_fluid_bar", unit: "bar", description: "fluid pressure at the cylinders (gauge)", decimals: 4 },
+    Channel { name: "wt001_rack_N", unit: "N", description: "force of the rack on the crown block (up +)", decimals: 1 },
+    Channel { name: "wt002_hook_N", unit: "N", description: "hookload (tension +)", decimals: 1 },
+    Channel { name: "wt003_wob_N", unit: "N", description: "force at the floor", decimals: 1 },
+    Channel { name: "drive_speed_rpm", unit: "rpm", description: "motor speed (stroke extending +)", decimals: 1 },
+    Channel { name: "drive_torque_sp_Nm", unit: "Nm", description: "motor torque setpoint from the PLC", decimals: 4 },
 ];
 
 /// Index of each channel in [`CHANNELS`] (and in `Sample::v`).

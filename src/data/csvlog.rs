@@ -11,15 +11,8 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 /// Columns a rig log must have: time, the model's inputs and the main outputs.
-pub const REQUIRED: [&str; 7] = [
-    "t_s",
-    "heave_cmd_m",
-    "gt001_stroke_m",
-    "pt001_air_bar",
-    "pt002_fluid_bar",
-    "wt001_rack_N",
-    "wt002_hook_N",
-];
+pub const REQUIRED: [&str; 7] =
+    ["t_s", "heave_cmd_m", "gt001_stroke_m", "pt001_air_bar", "pt002_fluid_bar", "wt001_rack_N", "wt002_hook_N"];
 
 /// A problem in a log file, with where it is.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -49,12 +42,7 @@ pub struct Log {
 impl Log {
     /// An empty log with every channel present.
     pub fn new(source: &str) -> Log {
-        Log {
-            source: source.to_string(),
-            meta: Vec::new(),
-            t: Vec::new(),
-            cols: std::array::from_fn(|_| Some(Vec::new())),
-        }
+        Log { source: source.to_string(), meta: Vec::new(), t: Vec::new(), cols: std::array::from_fn(|_| Some(Vec::new())) }
     }
 
     /// Number of samples.
@@ -83,10 +71,7 @@ impl Log {
 
     /// A metadata value.
     pub fn meta_value(&self, key: &str) -> Option<&str> {
-        self.meta
-            .iter()
-            .find(|(k, _)| k == key)
-            .map(|(_, v)| v.as_str())
+        self.meta.iter().find(|(k, _)| k == key).map(|(_, v)| v.as_str())
     }
 
     /// Appends a sample (every channel present).
@@ -113,11 +98,7 @@ impl Log {
     /// Reads a rig-log CSV file.
     pub fn read_csv(path: &Path) -> Result<Log, LogError> {
         let file = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|e| LogError {
-            file: file.clone(),
-            line: 0,
-            message: format!("cannot read: {e}"),
-        })?;
+        let bytes = std::fs::read(path).map_err(|e| LogError { file: file.clone(), line: 0, message: format!("cannot read: {e}") })?;
         let text = String::from_utf8(bytes).map_err(|e| LogError {
             file: file.clone(),
             line: 0,
@@ -128,17 +109,8 @@ impl Log {
 
     /// Parses rig-log CSV text; `file` names it in errors.
     pub fn parse_csv(text: &str, file: &str) -> Result<Log, LogError> {
-        let err = |line: usize, message: String| LogError {
-            file: file.to_string(),
-            line,
-            message,
-        };
-        let mut log = Log {
-            source: file.to_string(),
-            meta: Vec::new(),
-            t: Vec::new(),
-            cols: std::array::from_fn(|_| None),
-        };
+        let err = |line: usize, message: String| LogError { file: file.to_string(), line, message };
+        let mut log = Log { source: file.to_string(), meta: Vec::new(), t: Vec::new(), cols: std::array::from_fn(|_| None) };
         // Column position → channel index (None for time, Some(i) for channels, usize::MAX for extra columns).
         let mut layout: Option<Vec<Option<usize>>> = None;
         let mut header_line = 0;
@@ -160,14 +132,7 @@ impl Log {
                     };
                     let units: Vec<&str> = units.split(',').map(str::trim).collect();
                     if units.len() != lay.len() {
-                        return Err(err(
-                            line_no,
-                            format!(
-                                "units line has {} entries, header has {} columns",
-                                units.len(),
-                                lay.len()
-                            ),
-                        ));
+                        return Err(err(line_no, format!("units line has {} entries, header has {} columns", units.len(), lay.len())));
                     }
                     for (u, slot) in units.iter().zip(lay) {
                         let (name, expected) = match slot {
@@ -176,10 +141,7 @@ impl Log {
                             _ => continue,
                         };
                         if *u != expected {
-                            return Err(err(
-                                line_no,
-                                format!("unit of '{name}' is '{u}', expected '{expected}'"),
-                            ));
+                            return Err(err(line_no, format!("unit of '{name}' is '{u}', expected '{expected}'")));
                         }
                     }
                     units_seen = true;
@@ -198,20 +160,10 @@ impl Log {
                     let mut seen = BTreeMap::new();
                     for (col, name) in names.iter().enumerate() {
                         if name.is_empty() {
-                            return Err(err(
-                                line_no,
-                                format!("empty column name at column {}", col + 1),
-                            ));
+                            return Err(err(line_no, format!("empty column name at column {}", col + 1)));
                         }
                         if let Some(prev) = seen.insert(*name, col) {
-                            return Err(err(
-                                line_no,
-                                format!(
-                                    "duplicate column '{name}' (columns {} and {})",
-                                    prev + 1,
-                                    col + 1
-                                ),
-                            ));
+                            return Err(err(line_no, format!("duplicate column '{name}' (columns {} and {})", prev + 1, col + 1)));
                         }
                         if *name == TIME.name {
                             lay.push(None);
@@ -237,11 +189,7 @@ impl Log {
                     if fields.len() != lay.len() {
                         return Err(err(
                             line_no,
-                            format!(
-                                "row has {} fields, header has {} (truncated or malformed row)",
-                                fields.len(),
-                                lay.len()
-                            ),
+                            format!("row has {} fields, header has {} (truncated or malformed row)", fields.len(), lay.len()),
                         ));
                     }
                     for (f, slot) in fields.iter().zip(lay) {
@@ -250,27 +198,14 @@ impl Log {
                             Some(i) if *i < N => CHANNELS[*i].name,
                             _ => continue,
                         };
-                        let x: f64 = f.trim().parse().map_err(|_| {
-                            err(
-                                line_no,
-                                format!("'{}' in column '{name}' is not a number", f.trim()),
-                            )
-                        })?;
+                        let x: f64 = f.trim().parse().map_err(|_| err(line_no, format!("'{}' in column '{name}' is not a number", f.trim())))?;
                         if !x.is_finite() {
-                            return Err(err(
-                                line_no,
-                                format!("{x} in column '{name}' is not a finite number"),
-                            ));
+                            return Err(err(line_no, format!("{x} in column '{name}' is not a finite number")));
                         }
                         match slot {
                             None => {
                                 if x <= last_t {
-                                    return Err(err(
-                                        line_no,
-                                        format!(
-                                            "time goes backwards or repeats: {x} s after {last_t} s"
-                                        ),
-                                    ));
+                                    return Err(err(line_no, format!("time goes backwards or repeats: {x} s after {last_t} s")));
                                 }
                                 last_t = x;
                                 log.t.push(x);
@@ -289,10 +224,7 @@ impl Log {
             return Err(err(0, "empty file".into()));
         }
         if layout.is_none() {
-            return Err(err(
-                0,
-                "no header line (expected a line of column names starting with t_s)".into(),
-            ));
+            return Err(err(0, "no header line (expected a line of column names starting with t_s)".into()));
         }
         if !units_seen && header_line > 0 && log.t.is_empty() {
             return Err(err(header_line, "header but no data rows".into()));
@@ -347,11 +279,7 @@ mod tests {
     fn head() -> String {
         let names: Vec<&str> = CHANNELS.iter().map(|c| c.name).collect();
         let units: Vec<&str> = CHANNELS.iter().map(|c| c.unit).collect();
-        format!(
-            "# wave: wave2\nt_s,{}\n# units: s,{}\n",
-            names.join(","),
-            units.join(",")
-        )
+        format!("# wave: wave2\nt_s,{}\n# units: s,{}\n", names.join(","), units.join(","))
     }
 
     const ROW: &str = "0.00000,0.00000,0.00000,0.50001,6.0013,5.9952,0.6,1904.9,1906.7,-0.3,0.0000";
@@ -371,41 +299,13 @@ mod tests {
     fn malformed_inputs_name_file_and_line() {
         let cases = [
             (String::new(), 0, "empty"),
-            (
-                format!("{}0.01,{ROW}\n0.02,0.0,0.0", head()),
-                5,
-                "truncated",
-            ),
-            (
-                format!("{}0.01,{}\n", head(), ROW.replacen("6.0013", "NaN", 1)),
-                4,
-                "finite",
-            ),
-            (
-                format!("{}0.01,{}\n", head(), ROW.replacen("6.0013", "abc", 1)),
-                4,
-                "not a number",
-            ),
-            (
-                format!("{}0.02,{ROW}\n0.01,{ROW}\n", head()),
-                5,
-                "backwards",
-            ),
-            (
-                head().replace(",wt002_hook_N", ",wt002_hook"),
-                2,
-                "missing required column 'wt002_hook_N'",
-            ),
-            (
-                head().replace(",wt003_wob_N", ",wt002_hook_N"),
-                2,
-                "duplicate column",
-            ),
-            (
-                head().replace("s,m,m", "s,mm,m"),
-                3,
-                "unit of 'heave_cmd_m' is 'mm'",
-            ),
+            (format!("{}0.01,{ROW}\n0.02,0.0,0.0", head()), 5, "truncated"),
+            (format!("{}0.01,{}\n", head(), ROW.replacen("6.0013", "NaN", 1)), 4, "finite"),
+            (format!("{}0.01,{}\n", head(), ROW.replacen("6.0013", "abc", 1)), 4, "not a number"),
+            (format!("{}0.02,{ROW}\n0.01,{ROW}\n", head()), 5, "backwards"),
+            (head().replace(",wt002_hook_N", ",wt002_hook"), 2, "missing required column 'wt002_hook_N'"),
+            (head().replace(",wt003_wob_N", ",wt002_hook_N"), 2, "duplicate column"),
+            (head().replace("s,m,m", "s,mm,m"), 3, "unit of 'heave_cmd_m' is 'mm'"),
         ];
         for (text, line, what) in cases {
             let e = Log::parse_csv(&text, "x.csv").unwrap_err();

@@ -57,15 +57,9 @@ pub struct ExtraTopic {
 
 fn schema_for(title: &str, fields: &[(&str, &str)]) -> String {
     let mut props = serde_json::Map::new();
-    props.insert(
-        "t_s".into(),
-        serde_json::json!({"type": "number", "description": "time, s"}),
-    );
+    props.insert("t_s".into(), serde_json::json!({"type": "number", "description": "time, s"}));
     for (name, unit) in fields {
-        props.insert(
-            (*name).into(),
-            serde_json::json!({"type": "number", "description": format!("unit: {unit}")}),
-        );
+        props.insert((*name).into(), serde_json::json!({"type": "number", "description": format!("unit: {unit}")}));
     }
     serde_json::json!({"title": title, "type": "object", "properties": props}).to_string()
 }
@@ -80,31 +74,15 @@ pub struct Recorder<W: Write + Seek> {
 
 impl<W: Write + Seek> Recorder<W> {
     fn mcap_err(&self, e: mcap::McapError) -> McapError {
-        McapError::Mcap {
-            file: self.file.clone(),
-            message: e.to_string(),
-        }
+        McapError::Mcap { file: self.file.clone(), message: e.to_string() }
     }
 
     /// Starts a recording; `meta` goes into the `rig_log` metadata record.
     pub fn new(writer: W, file: &str, meta: &[(String, String)]) -> Result<Self, McapError> {
-        let me = |e: mcap::McapError| McapError::Mcap {
-            file: file.to_string(),
-            message: e.to_string(),
-        };
-        let mut w = mcap::WriteOptions::new()
-            .profile("")
-            .chunk_size(Some(256 * 1024))
-            .create(writer)
-            .map_err(me)?;
+        let me = |e: mcap::McapError| McapError::Mcap { file: file.to_string(), message: e.to_string() };
+        let mut w = mcap::WriteOptions::new().profile("").chunk_size(Some(256 * 1024)).create(writer).map_err(me)?;
         let fields: Vec<(&str, &str)> = CHANNELS.iter().map(|c| (c.name, c.unit)).collect();
-        let schema = w
-            .add_schema(
-                "crowntwin.RigLog",
-                "jsonschema",
-                schema_for("crowntwin.RigLog", &fields).as_bytes(),
-            )
-            .map_err(me)?;
+        let schema = w.add_schema("crowntwin.RigLog", "jsonschema", schema_for("crowntwin.RigLog", &fields).as_bytes()).map_err(me)?;
         let mut md = BTreeMap::new();
         md.insert(format!("unit.{}", TIME.name), TIME.unit.to_string());
         for c in CHANNELS {
@@ -112,17 +90,8 @@ impl<W: Write + Seek> Recorder<W> {
         }
         let log_channel = w.add_channel(schema, LOG_TOPIC, "json", &md).map_err(me)?;
         let metadata: BTreeMap<String, String> = meta.iter().cloned().collect();
-        w.write_metadata(&mcap::records::Metadata {
-            name: META_NAME.into(),
-            metadata,
-        })
-        .map_err(me)?;
-        Ok(Recorder {
-            w,
-            file: file.to_string(),
-            log_channel,
-            seq: 0,
-        })
+        w.write_metadata(&mcap::records::Metadata { name: META_NAME.into(), metadata }).map_err(me)?;
+        Ok(Recorder { w, file: file.to_string(), log_channel, seq: 0 })
     }
 
     /// Writes one log sample (values in log units; NaN for a missing channel is skipped).
@@ -137,38 +106,17 @@ impl<W: Write + Seek> Recorder<W> {
         let data = serde_json::Value::Object(obj).to_string();
         let ns = (t_s.max(0.0) * 1e9).round() as u64;
         self.seq = self.seq.wrapping_add(1);
-        let hdr = mcap::records::MessageHeader {
-            channel_id: self.log_channel,
-            sequence: self.seq,
-            log_time: ns,
-            publish_time: ns,
-        };
-        self.w
-            .write_to_known_channel(&hdr, data.as_bytes())
-            .map_err(|e| self.mcap_err(e))
+        let hdr = mcap::records::MessageHeader { channel_id: self.log_channel, sequence: self.seq, log_time: ns, publish_time: ns };
+        self.w.write_to_known_channel(&hdr, data.as_bytes()).map_err(|e| self.mcap_err(e))
     }
 
     /// Writes an extra topic.
     pub fn write_topic(&mut self, topic: &ExtraTopic) -> Result<(), McapError> {
-        let fields: Vec<(&str, &str)> = topic
-            .fields
-            .iter()
-            .map(|(a, b)| (a.as_str(), b.as_str()))
-            .collect();
+        let fields: Vec<(&str, &str)> = topic.fields.iter().map(|(a, b)| (a.as_str(), b.as_str())).collect();
         let title = format!("crowntwin{}", topic.topic.replace('/', "."));
-        let schema = self
-            .w
-            .add_schema(&title, "jsonschema", schema_for(&title, &fields).as_bytes())
-            .map_err(|e| self.mcap_err(e))?;
-        let md: BTreeMap<String, String> = topic
-            .fields
-            .iter()
-            .map(|(n, u)| (format!("unit.{n}"), u.clone()))
-            .collect();
-        let ch = self
-            .w
-            .add_channel(schema, &topic.topic, "json", &md)
-            .map_err(|e| self.mcap_err(e))?;
+        let schema = self.w.add_schema(&title, "jsonschema", schema_for(&title, &fields).as_bytes()).map_err(|e| self.mcap_err(e))?;
+        let md: BTreeMap<String, String> = topic.fields.iter().map(|(n, u)| (format!("unit.{n}"), u.clone())).collect();
+        let ch = self.w.add_channel(schema, &topic.topic, "json", &md).map_err(|e| self.mcap_err(e))?;
         for (seq, (t, vals)) in topic.rows.iter().enumerate() {
             let mut obj = serde_json::Map::new();
             obj.insert("t_s".into(), serde_json::json!(t));
@@ -178,15 +126,8 @@ impl<W: Write + Seek> Recorder<W> {
                 }
             }
             let ns = (t.max(0.0) * 1e9).round() as u64;
-            let hdr = mcap::records::MessageHeader {
-                channel_id: ch,
-                sequence: seq as u32,
-                log_time: ns,
-                publish_time: ns,
-            };
-            self.w
-                .write_to_known_channel(&hdr, serde_json::Value::Object(obj).to_string().as_bytes())
-                .map_err(|e| self.mcap_err(e))?;
+            let hdr = mcap::records::MessageHeader { channel_id: ch, sequence: seq as u32, log_time: ns, publish_time: ns };
+            self.w.write_to_known_channel(&hdr, serde_json::Value::Object(obj).to_string().as_bytes()).map_err(|e| self.mcap_err(e))?;
         }
         Ok(())
     }
@@ -205,10 +146,7 @@ impl<W: Write + Seek> Recorder<W> {
 /// Writes a log (and extra topics) to an MCAP file.
 pub fn write_log(log: &Log, extras: &[ExtraTopic], path: &Path) -> Result<(), McapError> {
     let file = path.display().to_string();
-    let f = std::fs::File::create(path).map_err(|source| McapError::Io {
-        file: file.clone(),
-        source,
-    })?;
+    let f = std::fs::File::create(path).map_err(|source| McapError::Io { file: file.clone(), source })?;
     let mut rec = Recorder::new(BufWriter::new(f), &file, &log.meta)?;
     let mut v = [f64::NAN; N];
     for (r, &t) in log.t.iter().enumerate() {
@@ -226,18 +164,9 @@ pub fn write_log(log: &Log, extras: &[ExtraTopic], path: &Path) -> Result<(), Mc
 /// Reads the `/rig/log` topic of an MCAP file back into a log.
 pub fn read_log(path: &Path) -> Result<Log, McapError> {
     let file = path.display().to_string();
-    let buf = std::fs::read(path).map_err(|source| McapError::Io {
-        file: file.clone(),
-        source,
-    })?;
-    let me = |e: mcap::McapError| McapError::Mcap {
-        file: file.clone(),
-        message: e.to_string(),
-    };
-    let content = |message: String| McapError::Content {
-        file: file.clone(),
-        message,
-    };
+    let buf = std::fs::read(path).map_err(|source| McapError::Io { file: file.clone(), source })?;
+    let me = |e: mcap::McapError| McapError::Mcap { file: file.clone(), message: e.to_string() };
+    let content = |message: String| McapError::Content { file: file.clone(), message };
     let mut log = Log::new(&file);
     log.cols = std::array::from_fn(|_| None);
     let mut present = [false; N];
@@ -254,12 +183,9 @@ pub fn read_log(path: &Path) -> Result<Log, McapError> {
         if msg.channel.topic != LOG_TOPIC {
             continue;
         }
-        let v: serde_json::Value = serde_json::from_slice(&msg.data)
-            .map_err(|e| content(format!("message {} is not JSON: {e}", msg.sequence)))?;
-        let t = v
-            .get("t_s")
-            .and_then(|x| x.as_f64())
-            .ok_or_else(|| content(format!("message {} has no t_s", msg.sequence)))?;
+        let v: serde_json::Value =
+            serde_json::from_slice(&msg.data).map_err(|e| content(format!("message {} is not JSON: {e}", msg.sequence)))?;
+        let t = v.get("t_s").and_then(|x| x.as_f64()).ok_or_else(|| content(format!("message {} has no t_s", msg.sequence)))?;
         let mut row = [f64::NAN; N];
         for (i, c) in CHANNELS.iter().enumerate() {
             if let Some(x) = v.get(c.name).and_then(|x| x.as_f64()) {

@@ -177,9 +177,7 @@ impl ParamRef {
 
     /// Parses `core.mass`, `lugre.sigma0`.
     pub fn parse(s: &str) -> Result<ParamRef, String> {
-        let (sec, key) = s
-            .split_once('.')
-            .ok_or_else(|| format!("'{s}': expected section.key, e.g. lugre.fc"))?;
+        let (sec, key) = s.split_once('.').ok_or_else(|| format!("'{s}': expected section.key, e.g. lugre.fc"))?;
         let (section, specs): (Section, &[ParamSpec]) = if sec == "core" {
             (Section::Core, CORE_PARAMS)
         } else {
@@ -188,10 +186,7 @@ impl ParamRef {
         };
         let index = specs.iter().position(|p| p.key == key).ok_or_else(|| {
             let keys: Vec<&str> = specs.iter().map(|p| p.key).collect();
-            format!(
-                "'{s}': no parameter '{key}' in [{sec}] (known: {})",
-                keys.join(", ")
-            )
+            format!("'{s}': no parameter '{key}' in [{sec}] (known: {})", keys.join(", "))
         })?;
         Ok(ParamRef { section, index })
     }
@@ -244,10 +239,7 @@ impl Model {
     /// Adds an effect at its defaults; refuses one that a present effect supersedes.
     pub fn add_effect(&mut self, e: EffectId) -> Result<(), String> {
         if let Some(other) = self.effects.keys().find(|&&o| !o.compatible_with(e)) {
-            return Err(format!(
-                "'{}' cannot be combined with '{}' (lugre supersedes coulomb_friction and stribeck)",
-                e, other
-            ));
+            return Err(format!("'{}' cannot be combined with '{}' (lugre supersedes coulomb_friction and stribeck)", e, other));
         }
         self.effects.entry(e).or_insert_with(|| e.spec().defaults());
         Ok(())
@@ -268,42 +260,25 @@ impl Model {
 
     /// Sets a parameter, checking its bounds.
     pub fn set(&mut self, r: ParamRef, v: f64) -> Result<(), String> {
-        r.spec()
-            .check(v)
-            .map_err(|m| format!("{}: {m}", r.name()))?;
+        r.spec().check(v).map_err(|m| format!("{}: {m}", r.name()))?;
         let slot = match r.section {
             Section::Core => self.core.get_mut(r.index),
-            Section::Effect(e) => self
-                .effects
-                .get_mut(&e)
-                .and_then(|vals| vals.get_mut(r.index)),
+            Section::Effect(e) => self.effects.get_mut(&e).and_then(|vals| vals.get_mut(r.index)),
         };
         match slot {
             Some(s) => {
                 *s = v;
                 Ok(())
             }
-            None => Err(format!(
-                "{}: the model has no effect '{}'",
-                r.name(),
-                r.name().split('.').next().unwrap_or("")
-            )),
+            None => Err(format!("{}: the model has no effect '{}'", r.name(), r.name().split('.').next().unwrap_or(""))),
         }
     }
 
     /// Every parameter of the model.
     pub fn params(&self) -> Vec<ParamRef> {
-        let mut v: Vec<ParamRef> = (0..CORE_PARAMS.len())
-            .map(|index| ParamRef {
-                section: Section::Core,
-                index,
-            })
-            .collect();
+        let mut v: Vec<ParamRef> = (0..CORE_PARAMS.len()).map(|index| ParamRef { section: Section::Core, index }).collect();
         for &e in self.effects.keys() {
-            v.extend((0..e.spec().params.len()).map(|index| ParamRef {
-                section: Section::Effect(e),
-                index,
-            }));
+            v.extend((0..e.spec().params.len()).map(|index| ParamRef { section: Section::Effect(e), index }));
         }
         v
     }
@@ -311,36 +286,20 @@ impl Model {
     /// Reads a model file.
     pub fn load(path: &Path) -> Result<Model, ModelError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
-            file: file.clone(),
-            source,
-        })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io { file: file.clone(), source })?;
         Model::parse(&text, &file)
     }
 
     /// Parses model TOML; `file` names the source in errors.
     pub fn parse(text: &str, file: &str) -> Result<Model, ModelError> {
-        let table: toml::Table = text
-            .parse()
-            .map_err(|e: toml::de::Error| ModelError::Toml {
-                file: file.to_string(),
-                message: e.to_string(),
-            })?;
-        let key_err = |key: &str, message: String| ModelError::Key {
-            file: file.to_string(),
-            key: key.to_string(),
-            message,
-        };
+        let table: toml::Table =
+            text.parse().map_err(|e: toml::de::Error| ModelError::Toml { file: file.to_string(), message: e.to_string() })?;
+        let key_err = |key: &str, message: String| ModelError::Key { file: file.to_string(), key: key.to_string(), message };
 
         let header = match table.get("model") {
             Some(toml::Value::Table(t)) => t.clone(),
             Some(_) => return Err(key_err("model", "must be a table".into())),
-            None => {
-                return Err(key_err(
-                    "model",
-                    "missing [model] table with name and effects".into(),
-                ));
-            }
+            None => return Err(key_err("model", "missing [model] table with name and effects".into())),
         };
         let mut name = "model".to_string();
         let mut description = String::new();
@@ -351,24 +310,11 @@ impl Model {
                 ("description", toml::Value::String(s)) => description = s.clone(),
                 ("effects", toml::Value::Array(a)) => {
                     for item in a {
-                        let s = item.as_str().ok_or_else(|| {
-                            key_err(
-                                "model.effects",
-                                "must be a list of effect id strings".into(),
-                            )
-                        })?;
-                        effects.push(
-                            s.parse::<EffectId>()
-                                .map_err(|m| key_err("model.effects", m))?,
-                        );
+                        let s = item.as_str().ok_or_else(|| key_err("model.effects", "must be a list of effect id strings".into()))?;
+                        effects.push(s.parse::<EffectId>().map_err(|m| key_err("model.effects", m))?);
                     }
                 }
-                _ => {
-                    return Err(key_err(
-                        &format!("model.{k}"),
-                        "unknown key or wrong type (expected name, description, effects)".into(),
-                    ));
-                }
+                _ => return Err(key_err(&format!("model.{k}"), "unknown key or wrong type (expected name, description, effects)".into())),
             }
         }
         effects.sort();
@@ -376,9 +322,7 @@ impl Model {
         let mut model = Model::new(&name, &[]).map_err(|m| key_err("model.effects", m))?;
         model.description = description;
         for &e in &effects {
-            model
-                .add_effect(e)
-                .map_err(|m| key_err("model.effects", m))?;
+            model.add_effect(e).map_err(|m| key_err("model.effects", m))?;
         }
 
         for (section, value) in &table {
@@ -393,10 +337,7 @@ impl Model {
             } else {
                 let e: EffectId = section.parse().map_err(|m| key_err(section, m))?;
                 if !model.has(e) {
-                    return Err(key_err(
-                        section,
-                        format!("parameters for '{e}', which is not in model.effects"),
-                    ));
+                    return Err(key_err(section, format!("parameters for '{e}', which is not in model.effects")));
                 }
                 (Section::Effect(e), e.spec().params)
             };
@@ -404,26 +345,12 @@ impl Model {
                 let dotted = format!("{section}.{k}");
                 let index = specs.iter().position(|p| p.key == k).ok_or_else(|| {
                     let keys: Vec<&str> = specs.iter().map(|p| p.key).collect();
-                    key_err(
-                        &dotted,
-                        format!(
-                            "unknown parameter (known in [{section}]: {})",
-                            keys.join(", ")
-                        ),
-                    )
+                    key_err(&dotted, format!("unknown parameter (known in [{section}]: {})", keys.join(", ")))
                 })?;
                 let spec = &specs[index];
                 let si = value_to_si(v, spec).map_err(|m| key_err(&dotted, m))?;
                 spec.check(si).map_err(|m| key_err(&dotted, m))?;
-                model
-                    .set(
-                        ParamRef {
-                            section: sec,
-                            index,
-                        },
-                        si,
-                    )
-                    .map_err(|m| key_err(&dotted, m))?;
+                model.set(ParamRef { section: sec, index }, si).map_err(|m| key_err(&dotted, m))?;
             }
         }
         Ok(model)
@@ -438,24 +365,12 @@ impl Model {
         if !self.description.is_empty() {
             s.push_str(&format!("description = {}\n", toml_str(&self.description)));
         }
-        let ids: Vec<String> = self
-            .effects
-            .keys()
-            .map(|e| format!("\"{}\"", e.as_str()))
-            .collect();
+        let ids: Vec<String> = self.effects.keys().map(|e| format!("\"{}\"", e.as_str())).collect();
         s.push_str(&format!("effects = [{}]\n", ids.join(", ")));
         let mut section = |title: &str, specs: &[ParamSpec], vals: &[f64]| {
             s.push_str(&format!("\n[{title}]\n"));
             for (p, v) in specs.iter().zip(vals) {
-                s.push_str(&format!(
-                    "{} = {:e}  # {} in [{:e}, {:e}]: {}\n",
-                    p.key,
-                    v,
-                    p.unit(),
-                    p.min,
-                    p.max,
-                    p.description
-                ));
+                s.push_str(&format!("{} = {:e}  # {} in [{:e}, {:e}]: {}\n", p.key, v, p.unit(), p.min, p.max, p.description));
             }
         };
         section("core", CORE_PARAMS, &self.core);
@@ -482,22 +397,12 @@ pub fn value_to_si(v: &toml::Value, spec: &ParamSpec) -> Result<f64, String> {
         toml::Value::Integer(i) => Ok(*i as f64),
         toml::Value::String(s) => {
             let s = s.trim();
-            let split = s
-                .find(|c: char| !(c.is_ascii_digit() || "+-.eE".contains(c)))
-                .unwrap_or(s.len());
+            let split = s.find(|c: char| !(c.is_ascii_digit() || "+-.eE".contains(c))).unwrap_or(s.len());
             let (num, unit) = s.split_at(split);
-            let x: f64 = num
-                .trim()
-                .parse()
-                .map_err(|_| format!("'{s}' is not a number with a unit (e.g. \"6 bar\")"))?;
-            spec.dim
-                .to_si(x, unit)
-                .map_err(|m| format!("'{s}': {m}; SI unit is {}", spec.unit()))
+            let x: f64 = num.trim().parse().map_err(|_| format!("'{s}' is not a number with a unit (e.g. \"6 bar\")"))?;
+            spec.dim.to_si(x, unit).map_err(|m| format!("'{s}': {m}; SI unit is {}", spec.unit()))
         }
-        _ => Err(format!(
-            "expected a number in {} or a string with a unit",
-            spec.unit()
-        )),
+        _ => Err(format!("expected a number in {} or a string with a unit", spec.unit())),
     }
 }
 
@@ -512,27 +417,14 @@ mod tests {
         assert_eq!(m, back);
         let bad = "[model]\neffects=[\"lugre\"]\n[lugre]\nfc = \"3 kg\"\n";
         let e = Model::parse(bad, "f.toml").unwrap_err().to_string();
-        assert!(
-            e.contains("f.toml") && e.contains("lugre.fc") && e.contains("kg"),
-            "{e}"
-        );
+        assert!(e.contains("f.toml") && e.contains("lugre.fc") && e.contains("kg"), "{e}");
         let bad = "[model]\neffects=[\"lugre\"]\n[lugre]\nfc = 1e9\n";
         let e = Model::parse(bad, "f.toml").unwrap_err().to_string();
         assert!(e.contains("lugre.fc") && e.contains("[0, 3000]"), "{e}");
         let bad = "[model]\neffects=[\"lugre\", \"coulomb_friction\"]\n";
-        assert!(
-            Model::parse(bad, "f.toml")
-                .unwrap_err()
-                .to_string()
-                .contains("supersedes")
-        );
+        assert!(Model::parse(bad, "f.toml").unwrap_err().to_string().contains("supersedes"));
         let bad = "[model]\neffects=[\"magic\"]\n";
-        assert!(
-            Model::parse(bad, "f.toml")
-                .unwrap_err()
-                .to_string()
-                .contains("unknown effect id 'magic'")
-        );
+        assert!(Model::parse(bad, "f.toml").unwrap_err().to_string().contains("unknown effect id 'magic'"));
         let ok = "[model]\neffects=[\"orifice\"]\n[core]\ngas_volume = \"48 L\"\n";
         let m = Model::parse(ok, "f.toml").unwrap();
         assert!((m.core[core_ix::GAS_VOLUME] - 0.048).abs() < 1e-12);

@@ -69,13 +69,7 @@ impl Dim {
         match self {
             Dim::One => &[("1", 1.0), ("", 1.0), ("-", 1.0)],
             Dim::Force => &[("N", 1.0), ("kN", 1e3)],
-            Dim::Pressure => &[
-                ("Pa", 1.0),
-                ("kPa", 1e3),
-                ("bar", 1e5),
-                ("mbar", 1e2),
-                ("MPa", 1e6),
-            ],
+            Dim::Pressure => &[("Pa", 1.0), ("kPa", 1e3), ("bar", 1e5), ("mbar", 1e2), ("MPa", 1e6)],
             Dim::Length => &[("m", 1.0), ("mm", 1e-3), ("cm", 1e-2)],
             Dim::Velocity => &[("m/s", 1.0), ("mm/s", 1e-3)],
             Dim::Mass => &[("kg", 1.0), ("g", 1e-3)],
@@ -83,12 +77,7 @@ impl Dim {
             Dim::Volume => &[("m^3", 1.0), ("m3", 1.0), ("L", 1e-3), ("l", 1e-3)],
             Dim::Area => &[("m^2", 1.0), ("m2", 1.0), ("mm^2", 1e-6), ("cm^2", 1e-4)],
             Dim::Stiffness => &[("N/m", 1.0), ("kN/m", 1e3), ("N/mm", 1e3), ("MN/m", 1e6)],
-            Dim::Damping => &[
-                ("N*s/m", 1.0),
-                ("Ns/m", 1.0),
-                ("N s/m", 1.0),
-                ("kN*s/m", 1e3),
-            ],
+            Dim::Damping => &[("N*s/m", 1.0), ("Ns/m", 1.0), ("N s/m", 1.0), ("kN*s/m", 1e3)],
             Dim::ForcePerPressure => &[("N/Pa", 1.0), ("N/bar", 1e-5)],
             Dim::ForceRate => &[("N/s", 1.0), ("N/min", 1.0 / 60.0), ("N/h", 1.0 / 3600.0)],
             Dim::OrificeCoefficient => &[("m^3/(s*Pa^0.5)", 1.0), ("m3/s/sqrt(Pa)", 1.0)],
@@ -104,16 +93,8 @@ impl Dim {
                 return Ok(value * f);
             }
         }
-        let accepted: Vec<&str> = self
-            .units()
-            .iter()
-            .map(|(u, _)| *u)
-            .filter(|u| !u.is_empty())
-            .collect();
-        Err(format!(
-            "unit '{unit}' is not a unit of this parameter (accepted: {})",
-            accepted.join(", ")
-        ))
+        let accepted: Vec<&str> = self.units().iter().map(|(u, _)| *u).filter(|u| !u.is_empty()).collect();
+        Err(format!("unit '{unit}' is not a unit of this parameter (accepted: {})", accepted.join(", ")))
     }
 }
 
@@ -175,3 +156,4 @@ impl fmt::Display for ParamSpec {
         )
     }
 }
+

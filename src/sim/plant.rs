@@ -74,13 +74,7 @@ pub struct RigSetup {
 
 impl Default for RigSetup {
     fn default() -> Self {
-        RigSetup {
-            air_pressure_pa: 6e5,
-            stroke_m: 0.5,
-            heave_m: 0.0,
-            rack_force_n: 0.0,
-            drive_inertia_kg: 0.0,
-        }
+        RigSetup { air_pressure_pa: 6e5, stroke_m: 0.5, heave_m: 0.0, rack_force_n: 0.0, drive_inertia_kg: 0.0 }
     }
 }
 
@@ -260,8 +254,7 @@ impl Plant {
         };
         // Equilibrium at rest: no flow, no friction, T = lift − m·g + F_rack.
         p.st.vcyl = p.cyl_volume(setup.stroke_m);
-        p.t_pre =
-            p.lift(setup.air_pressure_pa, setup.stroke_m) - mass * GRAVITY + setup.rack_force_n;
+        p.t_pre = p.lift(setup.air_pressure_pa, setup.stroke_m) - mass * GRAVITY + setup.rack_force_n;
         p.out = p.outputs_now(setup.heave_m, setup.air_pressure_pa, setup.rack_force_n);
         p
     }
@@ -296,12 +289,7 @@ impl Plant {
     /// Fluid volume the cylinders hold beyond V20 at stroke s: A1·s + A2·x_eq(s) (eq. 3.46).
     #[inline]
     fn cyl_volume(&self, s: f64) -> f64 {
-        self.a1 * s
-            + if self.a2 > 0.0 {
-                self.a2 * equalizer::stroke(s)
-            } else {
-                0.0
-            }
+        self.a1 * s + if self.a2 > 0.0 { self.a2 * equalizer::stroke(s) } else { 0.0 }
     }
 
     /// Gas pressure (gauge) from volume and temperature: p·V^n = const (eq. 3.26), or the
@@ -329,17 +317,13 @@ impl Plant {
         if self.lugre.is_some() {
             return None;
         }
-        let has_static = self.coulomb_fc.is_some()
-            || self.stribeck.is_some()
-            || self.kp.is_some()
-            || self.drift_rate.is_some();
+        let has_static = self.coulomb_fc.is_some() || self.stribeck.is_some() || self.kp.is_some() || self.drift_rate.is_some();
         if !has_static {
             return None;
         }
         let fc = (self.coulomb_fc.unwrap_or(0.0) + extra).max(0.0);
-        let (kinetic_excess, breakaway_excess) = self
-            .stribeck
-            .map_or((0.0, 0.0), |s| (s.excess_at(speed), s.excess_n));
+        let (kinetic_excess, breakaway_excess) =
+            self.stribeck.map_or((0.0, 0.0), |s| (s.excess_at(speed), s.excess_n));
         Some((fc + kinetic_excess, fc + breakaway_excess))
     }
 
@@ -359,15 +343,7 @@ impl Plant {
                 let (z, fr) = self.friction_prescribed(st.z, v, extra, h);
                 self.st.z = z;
                 let stuck = v.abs() < SIGN_EPS;
-                (
-                    0.0,
-                    0.0,
-                    s,
-                    v,
-                    fr,
-                    stuck,
-                    !(STROKE_MIN..=STROKE_MAX).contains(&s),
-                )
+                (0.0, 0.0, s, v, fr, stuck, !(STROKE_MIN..=STROKE_MAX).contains(&s))
             }
             Some((ks, kd)) => {
                 let lift = self.lift(st.p2, st.s);
@@ -378,10 +354,7 @@ impl Plant {
                 // The drive's inertia reacts to the stroke acceleration z̈_c − z̈_p: its z̈_p part
                 // is a force on the block, its z̈_c part sits in m_e.
                 let f_drive_platform = self.drive_inertia * (vp_new - st.vp) / h;
-                let f_nf = lift - self.mass * GRAVITY - tension
-                    + inp.rack_force_n
-                    + f_drive_platform
-                    + f_end
+                let f_nf = lift - self.mass * GRAVITY - tension + inp.rack_force_n + f_drive_platform + f_end
                     - self.kv * st.v;
                 // Linear damping treated implicitly: d(force)/d(vc) = −c.
                 let mut c = kd + self.kv.max(0.0) + c_end;
@@ -417,15 +390,7 @@ impl Plant {
                 let zc_new = st.zc + h * vc_new;
                 let s_new = self.s0 + zc_new - (inp.heave_m - self.zp0);
                 let v_new = vc_new - vp_new;
-                (
-                    zc_new,
-                    vc_new,
-                    s_new,
-                    v_new,
-                    friction + self.kv * v_new,
-                    stuck,
-                    end_stop,
-                )
+                (zc_new, vc_new, s_new, v_new, friction + self.kv * v_new, stuck, end_stop)
             }
         };
         if stuck && !st.stuck {
@@ -465,22 +430,7 @@ impl Plant {
             (p2, p1)
         };
 
-        self.st = State {
-            t: st.t + h,
-            zc,
-            vc,
-            p2,
-            p1,
-            vg,
-            temp,
-            z: self.st.z,
-            stuck,
-            s,
-            v,
-            vp: inp.heave_vel_mps,
-            friction,
-            vcyl,
-        };
+        self.st = State { t: st.t + h, zc, vc, p2, p1, vg, temp, z: self.st.z, stuck, s, v, vp: inp.heave_vel_mps, friction, vcyl };
         self.events = events;
         // WT001 sits between rack and crown block: it reads the drive's force less the
         // inertial reaction of the drive to the stroke acceleration.
@@ -496,9 +446,7 @@ impl Plant {
             let (z_new, zd) = lu.advance(z, v, extra, h);
             return (z_new, lu.sigma0 * z_new + lu.sigma1 * zd + self.kv * v);
         }
-        let fr = self
-            .static_level(v.abs(), extra)
-            .map_or(0.0, |(kinetic, _)| kinetic * smooth_sign(v, SIGN_EPS));
+        let fr = self.static_level(v.abs(), extra).map_or(0.0, |(kinetic, _)| kinetic * smooth_sign(v, SIGN_EPS));
         (z, fr + self.kv * v)
     }
 
@@ -509,16 +457,7 @@ impl Plant {
     /// V̇_g = −Q_p, gas linearised over the step with its compliance V_g/(n·p). With a free
     /// piston (no accumulator friction) node 1 and the gas are one node (C1 + C_gas).
     #[allow(clippy::too_many_arguments)]
-    fn solve_nodes(
-        &self,
-        p2: f64,
-        p1: f64,
-        pg: f64,
-        q_cyl: f64,
-        c2: f64,
-        c1f: f64,
-        c_gas: f64,
-    ) -> (f64, f64, f64) {
+    fn solve_nodes(&self, p2: f64, p1: f64, pg: f64, q_cyl: f64, c2: f64, c1f: f64, c_gas: f64) -> (f64, f64, f64) {
         let h = self.h;
         let link_a = |d: f64| -> (f64, f64) {
             match self.orifice {
@@ -643,17 +582,9 @@ impl Plant {
 #[inline]
 fn end_stop_force(s: f64, v: f64) -> (f64, f64, bool) {
     if s < STROKE_MIN {
-        (
-            END_STIFFNESS * (STROKE_MIN - s) - END_DAMPING * v.min(0.0),
-            END_DAMPING,
-            true,
-        )
+        (END_STIFFNESS * (STROKE_MIN - s) - END_DAMPING * v.min(0.0), END_DAMPING, true)
     } else if s > STROKE_MAX {
-        (
-            -END_STIFFNESS * (s - STROKE_MAX) - END_DAMPING * v.max(0.0),
-            END_DAMPING,
-            true,
-        )
+        (-END_STIFFNESS * (s - STROKE_MAX) - END_DAMPING * v.max(0.0), END_DAMPING, true)
     } else {
         (0.0, 0.0, false)
     }
@@ -664,11 +595,7 @@ fn end_stop_force(s: f64, v: f64) -> (f64, f64, bool) {
 #[inline]
 fn solve_monotone(f: impl Fn(f64) -> (f64, f64), b: f64, guess: f64) -> f64 {
     let (mut lo, mut hi) = if b >= 0.0 { (0.0, b) } else { (b, 0.0) };
-    let mut x = if guess > lo && guess < hi {
-        guess
-    } else {
-        0.5 * (lo + hi)
-    };
+    let mut x = if guess > lo && guess < hi { guess } else { 0.5 * (lo + hi) };
     for _ in 0..60 {
         let (fx, dfx) = f(x);
         if fx > 0.0 {

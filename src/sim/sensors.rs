@@ -60,12 +60,7 @@ pub struct SensorConfig {
 
 impl Default for SensorConfig {
     fn default() -> Self {
-        SensorConfig {
-            noise: true,
-            quantize: true,
-            seed: 1,
-            mru_period_s: 100.0,
-        }
+        SensorConfig { noise: true, quantize: true, seed: 1, mru_period_s: 100.0 }
     }
 }
 
@@ -86,12 +81,7 @@ pub struct Mru {
 impl Mru {
     /// A filter of period `period_s` at rest.
     pub fn new(period_s: f64) -> Mru {
-        Mru {
-            w0: TAU / period_s,
-            zeta: FRAC_1_SQRT_2,
-            x1: 0.0,
-            x2: 0.0,
-        }
+        Mru { w0: TAU / period_s, zeta: FRAC_1_SQRT_2, x1: 0.0, x2: 0.0 }
     }
 
     /// Advances by dt with true heave z and velocity v; returns (heave, velocity) estimates.
@@ -118,28 +108,15 @@ pub struct Sensors {
 impl Sensors {
     /// Sensors with options.
     pub fn new(cfg: SensorConfig) -> Sensors {
-        Sensors {
-            cfg,
-            rng: Rng::new(cfg.seed),
-            mru: Mru::new(cfg.mru_period_s),
-            last_t: None,
-        }
+        Sensors { cfg, rng: Rng::new(cfg.seed), mru: Mru::new(cfg.mru_period_s), last_t: None }
     }
 
     fn noise(&mut self, sigma: f64) -> f64 {
-        if self.cfg.noise {
-            sigma * self.rng.gauss()
-        } else {
-            0.0
-        }
+        if self.cfg.noise { sigma * self.rng.gauss() } else { 0.0 }
     }
 
     fn q(&self, x: f64, lsb: f64, lo: f64, hi: f64) -> f64 {
-        if self.cfg.quantize {
-            ((x / lsb).round() * lsb).clamp(lo, hi)
-        } else {
-            x
-        }
+        if self.cfg.quantize { ((x / lsb).round() * lsb).clamp(lo, hi) } else { x }
     }
 
     /// Reads every channel (log units) at one PLC cycle.
@@ -157,11 +134,7 @@ impl Sensors {
         let pf = tr.p_fluid_pa * 1e-5 + self.noise(0.0028);
         v[ix::P_AIR] = self.q(pa, PRESSURE_LSB_BAR, 0.0, 25.0);
         v[ix::P_FLUID] = self.q(pf, PRESSURE_LSB_BAR, 0.0, 25.0);
-        let (r, hk, wb) = (
-            tr.rack_n + self.noise(4.5),
-            tr.hook_n + self.noise(4.5),
-            tr.wob_n + self.noise(4.5),
-        );
+        let (r, hk, wb) = (tr.rack_n + self.noise(4.5), tr.hook_n + self.noise(4.5), tr.wob_n + self.noise(4.5));
         v[ix::RACK] = self.q(r, LOAD_LSB_N, -5000.0, 5000.0);
         v[ix::HOOK] = self.q(hk, LOAD_LSB_N, -5000.0, 5000.0);
         v[ix::WOB] = self.q(wb, LOAD_LSB_N, -5000.0, 5000.0);
@@ -231,18 +204,8 @@ mod tests {
 
     #[test]
     fn quantisation_steps_are_the_14_bit_ones() {
-        let mut s = Sensors::new(SensorConfig {
-            noise: false,
-            quantize: true,
-            seed: 0,
-            mru_period_s: 100.0,
-        });
-        let r = s.read(&Truth {
-            hook_n: 1904.9,
-            p_air_pa: 6.0059e5,
-            stroke_m: 0.5,
-            ..Default::default()
-        });
+        let mut s = Sensors::new(SensorConfig { noise: false, quantize: true, seed: 0, mru_period_s: 100.0 });
+        let r = s.read(&Truth { hook_n: 1904.9, p_air_pa: 6.0059e5, stroke_m: 0.5, ..Default::default() });
         let k = r.v[ix::HOOK] / LOAD_LSB_N;
         assert!((k - k.round()).abs() < 1e-9);
         assert!((LOAD_LSB_N - 0.6104).abs() < 1e-3 && (PRESSURE_LSB_BAR - 0.001526).abs() < 1e-5);

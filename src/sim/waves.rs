@@ -75,10 +75,7 @@ impl Irregular {
         }
         let m0: f64 = s.iter().map(|v| v * dw).sum();
         let target_m0 = (hs_full_m / 4.0).powi(2);
-        let amp = s
-            .iter()
-            .map(|v| (2.0 * v * dw * target_m0 / m0).sqrt() * SCALE)
-            .collect();
+        let amp = s.iter().map(|v| (2.0 * v * dw * target_m0 / m0).sqrt() * SCALE).collect();
         Irregular { amp, omega, phase }
     }
 
@@ -107,10 +104,7 @@ impl Wave {
                 let (b, db) = sine(0.1, 0.11, t);
                 (e * (a + b), de * (a + b) + e * (da + db))
             }
-            Wave::Sine {
-                amplitude_m,
-                freq_hz,
-            } => sine(*amplitude_m, *freq_hz, t),
+            Wave::Sine { amplitude_m, freq_hz } => sine(*amplitude_m, *freq_hz, t),
             Wave::Irregular(sea) => sea.eval(t),
             Wave::Log { t: ts, z } => interp_with_slope(ts, z, t),
         }
@@ -166,8 +160,7 @@ mod tests {
         let t = 37.3;
         assert!((Wave::Wave1.at(t, 10.0).0 - 0.1 * (TAU * 0.1 * t).sin()).abs() < 1e-15);
         assert!((Wave::Wave2.at(t, 10.0).0 - 0.26 * (TAU * 0.08 * t).sin()).abs() < 1e-15);
-        let w3 = (TAU * t / 600.0).sin()
-            * (0.15 * (TAU * 0.08 * t).sin() + 0.1 * (TAU * 0.11 * t).sin());
+        let w3 = (TAU * t / 600.0).sin() * (0.15 * (TAU * 0.08 * t).sin() + 0.1 * (TAU * 0.11 * t).sin());
         assert!((Wave::Wave3.at(t, 10.0).0 - w3).abs() < 1e-15);
         // Velocity is the derivative.
         for w in [Wave::Wave1, Wave::Wave2, Wave::Wave3] {
@@ -184,14 +177,8 @@ mod tests {
         let sea = Wave::Irregular(Irregular::jonswap(1.4, 10.0, 3.3, 300, 7));
         let n = 200_000;
         let dt = 0.05;
-        let var: f64 = (0..n)
-            .map(|i| sea.at(100.0 + i as f64 * dt, 0.0).0.powi(2))
-            .sum::<f64>()
-            / n as f64;
+        let var: f64 = (0..n).map(|i| sea.at(100.0 + i as f64 * dt, 0.0).0.powi(2)).sum::<f64>() / n as f64;
         let hs_model = 4.0 * var.sqrt();
-        assert!(
-            (hs_model - 1.4 / 7.0).abs() < 0.02,
-            "Hs at model scale {hs_model}"
-        );
+        assert!((hs_model - 1.4 / 7.0).abs() < 0.02, "Hs at model scale {hs_model}");
     }
 }

@@ -88,13 +88,7 @@ pub struct Lugre {
 impl Lugre {
     /// Reads the parameters in `PARAMS` order.
     pub fn new(v: &[f64]) -> Self {
-        Lugre {
-            sigma0: v[0],
-            sigma1: v[1],
-            fc: v[2],
-            fs: v[3],
-            vs: v[4],
-        }
+        Lugre { sigma0: v[0], sigma1: v[1], fc: v[2], fs: v[3], vs: v[4] }
     }
 
     /// σ0·g(v) of eq. 3.39 in newtons, with `extra` (pressure, drift) added to both levels.

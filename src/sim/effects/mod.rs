@@ -14,8 +14,8 @@ pub mod gas_heat_transfer;
 pub mod lugre;
 pub mod orifice;
 pub mod pressure_friction;
-pub mod stribeck;
 pub mod string_compliance;
+pub mod stribeck;
 pub mod viscous_friction;
 
 use crate::sim::params::ParamSpec;
@@ -147,14 +147,10 @@ impl fmt::Display for EffectId {
 impl FromStr for EffectId {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        EffectId::ALL
-            .iter()
-            .copied()
-            .find(|e| e.as_str() == s)
-            .ok_or_else(|| {
-                let known: Vec<&str> = EffectId::ALL.iter().map(|e| e.as_str()).collect();
-                format!("unknown effect id '{s}' (known: {})", known.join(", "))
-            })
+        EffectId::ALL.iter().copied().find(|e| e.as_str() == s).ok_or_else(|| {
+            let known: Vec<&str> = EffectId::ALL.iter().map(|e| e.as_str()).collect();
+            format!("unknown effect id '{s}' (known: {})", known.join(", "))
+        })
     }
 }
 

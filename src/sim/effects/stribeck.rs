@@ -62,22 +62,14 @@ pub struct Stribeck {
 impl Stribeck {
     /// Reads the parameters in `PARAMS` order.
     pub fn new(v: &[f64]) -> Self {
-        Stribeck {
-            excess_n: v[0],
-            vl_mps: v[1],
-            exponent: v[2],
-        }
+        Stribeck { excess_n: v[0], vl_mps: v[1], exponent: v[2] }
     }
 
     /// Magnitude of the excess at speed |v|: (Fs − Fc)·exp(−(|v|/vL)^a) (eq. 3.19).
     #[inline]
     pub fn excess_at(&self, speed: f64) -> f64 {
         let x = speed / self.vl_mps;
-        let e = if self.exponent == 1.0 {
-            x
-        } else {
-            x.powf(self.exponent)
-        };
+        let e = if self.exponent == 1.0 { x } else { x.powf(self.exponent) };
         self.excess_n * (-e).exp()
     }
 }
