@@ -5,7 +5,7 @@
 //! irregular, holding the PLC's latest values.
 
 use crate::control::{self, Measurements, Plc, PlcOutput};
-use crate::data::channels::{Sample, ix};
+use crate::data::channels::{CHANNELS, Sample, ix};
 use crate::data::csvlog::Log;
 use crate::data::mcap_io::{self, ExtraTopic};
 use crate::dsp;
@@ -46,10 +46,7 @@ pub struct Summary {
     #[serde(rename = "setpoint_N", skip_serializing_if = "Option::is_none")]
     pub setpoint_n: Option<f64>,
     /// RMS of the hookload about the setpoint after the ramp (Table 7.1/7.2's active figures), N.
-    #[serde(
-        rename = "hookload_rms_setpoint_N",
-        skip_serializing_if = "Option::is_none"
-    )]
+    #[serde(rename = "hookload_rms_setpoint_N", skip_serializing_if = "Option::is_none")]
     pub hookload_rms_setpoint_n: Option<f64>,
     /// RMS of the rack force command after the ramp, N.
     #[serde(rename = "rack_force_rms_N")]
@@ -201,10 +198,7 @@ pub fn run(scene: &Scene, mut progress: impl FnMut(f64)) -> Result<RunOutput, Ru
         ),
         ("scene".into(), f.scene.name.clone()),
         ("wave".into(), format!("{:?}", f.wave).to_lowercase()),
-        (
-            "air_pressure_set_bar".into(),
-            format!("{}", f.rig.air_pressure_bar),
-        ),
+        ("air_pressure_set_bar".into(), format!("{}", f.rig.air_pressure_bar)),
         (
             "drill_string".into(),
             format!("{:?}", f.rig.drill_string).to_lowercase(),
@@ -235,11 +229,7 @@ pub fn run(scene: &Scene, mut progress: impl FnMut(f64)) -> Result<RunOutput, Ru
     if ffk != control::friction::FeedForwardKind::None {
         log.meta.push((
             "feed_forward".into(),
-            format!(
-                "{} friction estimator on {}",
-                ffk.as_str(),
-                c.velocity_source.as_str()
-            ),
+            format!("{} friction estimator on {}", ffk.as_str(), c.velocity_source.as_str()),
         ));
     }
     log.meta.push((
@@ -282,13 +272,7 @@ pub fn run(scene: &Scene, mut progress: impl FnMut(f64)) -> Result<RunOutput, Ru
     for k in 1..=steps {
         let t = k as f64 * h;
         let (z, zd) = scene.wave.at(t, scene.ramp_s);
-        let drive_out = drive.step(
-            torque_sp,
-            measured_rpm,
-            plant.outputs().stroke_rate_mps,
-            t,
-            h,
-        );
+        let drive_out = drive.step(torque_sp, measured_rpm, plant.outputs().stroke_rate_mps, t, h);
         plant.step(&Inputs {
             heave_m: z,
             heave_vel_mps: zd,
@@ -332,7 +316,13 @@ pub fn run(scene: &Scene, mut progress: impl FnMut(f64)) -> Result<RunOutput, Ru
                     Some((ps, pr, pc)) if stamp < t - 1e-9 => (*ps, pr.clone(), pc.clone()),
                     _ => (sample, row.clone(), crow.clone()),
                 };
-                log.push(&Sample { t_s: stamp, v: s.v });
+                // PLC Log writes each channel at its own resolution.
+                let mut v = s.v;
+                for (x, c) in v.iter_mut().zip(CHANNELS.iter()) {
+                    let scale = 10f64.powi(c.decimals as i32);
+                    *x = (*x * scale).round() / scale;
+                }
+                log.push(&Sample { t_s: stamp, v });
                 truth.rows.push((stamp, r));
                 ctl.rows.push((stamp, cr));
             }
@@ -368,9 +358,7 @@ pub fn run(scene: &Scene, mut progress: impl FnMut(f64)) -> Result<RunOutput, Ru
 
 fn summarize(scene: &Scene, log: &Log, wall_s: f64) -> Summary {
     let f = &scene.file;
-    let after: Vec<usize> = (0..log.len())
-        .filter(|&i| log.t[i] >= scene.ramp_s)
-        .collect();
+    let after: Vec<usize> = (0..log.len()).filter(|&i| log.t[i] >= scene.ramp_s).collect();
     let pick = |c: usize| -> Vec<f64> {
         log.col(c)
             .map_or_else(Vec::new, |col| after.iter().map(|&i| col[i]).collect())
@@ -417,15 +405,12 @@ pub fn write_outputs(scene: &Scene, out: &RunOutput, dir: &Path) -> Result<Vec<S
     let mut written = Vec::new();
     if scene.file.output.csv {
         let p = dir.join("run.csv");
-        out.log
-            .write_csv(&p)
-            .map_err(|e| format!("{}: {e}", p.display()))?;
+        out.log.write_csv(&p).map_err(|e| format!("{}: {e}", p.display()))?;
         written.push(p.display().to_string());
     }
     if scene.file.output.mcap {
         let p = dir.join("run.mcap");
-        mcap_io::write_log(&out.log, &[out.truth.clone(), out.control.clone()], &p)
-            .map_err(|e| e.to_string())?;
+        mcap_io::write_log(&out.log, &[out.truth.clone(), out.control.clone()], &p).map_err(|e| e.to_string())?;
         written.push(p.display().to_string());
     }
     let p = dir.join("summary.json");
@@ -636,10 +621,7 @@ pub fn table_figure(s: &Summary) -> f64 {
 /// `ramp_s`.
 pub fn log_table_figure(log: &Log, ramp_s: f64) -> Option<f64> {
     let col = log.col(ix::HOOK)?;
-    let x: Vec<f64> = (0..log.len())
-        .filter(|&i| log.t[i] >= ramp_s)
-        .map(|i| col[i])
-        .collect();
+    let x: Vec<f64> = (0..log.len()).filter(|&i| log.t[i] >= ramp_s).map(|i| col[i]).collect();
     if x.is_empty() {
         return None;
     }

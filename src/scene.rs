@@ -80,7 +80,7 @@ impl DrillString {
     /// ζ ≈ 0.1 (rubber, a lossier material) with ≈ 220 kg moving.
     pub fn params(self) -> Option<(f64, f64)> {
         match self {
-            DrillString::Steel => Some((1.3e6, 800.0)),
+            DrillString::Steel => Some((1.3e6, 200.0)),
             DrillString::Rubber => Some((8.0e4, 900.0)),
             DrillString::Model => None,
         }
@@ -255,22 +255,8 @@ impl Scene {
         if let Some((k, d)) = self.file.rig.drill_string.params() {
             if m.has(EffectId::StringCompliance) {
                 let sec = Section::Effect(EffectId::StringCompliance);
-                m.set(
-                    ParamRef {
-                        section: sec,
-                        index: 0,
-                    },
-                    k,
-                )
-                .map_err(err)?;
-                m.set(
-                    ParamRef {
-                        section: sec,
-                        index: 1,
-                    },
-                    d,
-                )
-                .map_err(err)?;
+                m.set(ParamRef { section: sec, index: 0 }, k).map_err(err)?;
+                m.set(ParamRef { section: sec, index: 1 }, d).map_err(err)?;
             }
         }
         let mut out = self.clone();
@@ -337,33 +323,15 @@ impl Scene {
         if let Some((k, d)) = sf.rig.drill_string.params() {
             if model.has(EffectId::StringCompliance) {
                 let sec = Section::Effect(EffectId::StringCompliance);
-                model
-                    .set(
-                        ParamRef {
-                            section: sec,
-                            index: 0,
-                        },
-                        k,
-                    )
-                    .map_err(err)?;
-                model
-                    .set(
-                        ParamRef {
-                            section: sec,
-                            index: 1,
-                        },
-                        d,
-                    )
-                    .map_err(err)?;
+                model.set(ParamRef { section: sec, index: 0 }, k).map_err(err)?;
+                model.set(ParamRef { section: sec, index: 1 }, d).map_err(err)?;
             }
         }
         sf.controller.validate().map_err(|e| err(e.to_string()))?;
         let design_model = match sf.controller.design_model.as_deref() {
             None => model.clone(),
-            Some("thesis") => Model::parse(THESIS_MODEL, "<embedded thesis model>")
-                .map_err(|e| err(e.to_string()))?,
-            Some(p) => Model::load(&resolve(p))
-                .map_err(|e| err(format!("controller.design_model: {e}")))?,
+            Some("thesis") => Model::parse(THESIS_MODEL, "<embedded thesis model>").map_err(|e| err(e.to_string()))?,
+            Some(p) => Model::load(&resolve(p)).map_err(|e| err(format!("controller.design_model: {e}")))?,
         };
         let (wave, ramp_s) = match &sf.wave {
             WaveSection::Still => (Wave::Still, 0.0),
@@ -393,13 +361,7 @@ impl Scene {
                     return Err(err("wave: hs_full_m and tp_s must be positive".into()));
                 }
                 (
-                    Wave::Irregular(Irregular::jonswap(
-                        *hs_full_m,
-                        *tp_s,
-                        *gamma,
-                        *components,
-                        *seed,
-                    )),
+                    Wave::Irregular(Irregular::jonswap(*hs_full_m, *tp_s, *gamma, *components, *seed)),
                     *ramp_s,
                 )
             }
@@ -410,13 +372,7 @@ impl Scene {
                     .require(crate::data::channels::ix::HEAVE)
                     .map_err(|e| err(e.to_string()))?
                     .to_vec();
-                (
-                    Wave::Log {
-                        t: log.t.clone(),
-                        z,
-                    },
-                    10.0,
-                )
+                (Wave::Log { t: log.t.clone(), z }, 10.0)
             }
         };
         Ok(Scene {

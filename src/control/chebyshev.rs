@@ -40,9 +40,7 @@ pub enum FilterError {
     #[error("chebyshev: ripple_percent = {0} must be in (0, 29]")]
     Ripple(f64),
     /// The cutoff is not below Nyquist.
-    #[error(
-        "chebyshev: cutoff_hz = {cutoff_hz} must be in (0, {nyquist_hz}) for sampling at {sample_hz} Hz"
-    )]
+    #[error("chebyshev: cutoff_hz = {cutoff_hz} must be in (0, {nyquist_hz}) for sampling at {sample_hz} Hz")]
     Cutoff {
         /// Cutoff, Hz.
         cutoff_hz: f64,
@@ -102,10 +100,7 @@ impl C {
         C { re, im }
     }
     fn mul(self, o: C) -> C {
-        C::new(
-            self.re * o.re - self.im * o.im,
-            self.re * o.im + self.im * o.re,
-        )
+        C::new(self.re * o.re - self.im * o.im, self.re * o.im + self.im * o.re)
     }
     fn div(self, o: C) -> C {
         let d = o.re * o.re + o.im * o.im;
@@ -219,10 +214,7 @@ impl Chebyshev {
         let poles_s: Vec<(f64, f64)> = (1..=n)
             .map(|k| {
                 let th = (2 * k - 1) as f64 * PI / (2.0 * nf);
-                (
-                    omega_r * (-v.sinh() * th.sin()),
-                    omega_r * (v.cosh() * th.cos()),
-                )
+                (omega_r * (-v.sinh() * th.sin()), omega_r * (v.cosh() * th.cos()))
             })
             .collect();
         // 5. bilinear transform, sections from conjugate pairs (upper-half-plane member) and the
@@ -230,8 +222,7 @@ impl Chebyshev {
         let mut sections = Vec::new();
         for &(re, im) in &poles_s {
             let s = C::new(re, im);
-            let z = C::new(1.0 + s.re / two_fs, s.im / two_fs)
-                .div(C::new(1.0 - s.re / two_fs, -s.im / two_fs));
+            let z = C::new(1.0 + s.re / two_fs, s.im / two_fs).div(C::new(1.0 - s.re / two_fs, -s.im / two_fs));
             if im > 1e-12 * omega_r {
                 // (1 − z_k z⁻¹)(1 − z̄_k z⁻¹) = 1 − 2Re z_k z⁻¹ + |z_k|² z⁻², zeros (1 + z⁻¹)².
                 let a1 = -2.0 * z.re;

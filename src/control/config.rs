@@ -15,9 +15,7 @@
 //! The older `[control] mode = "follow"` spelling is read as the same section.
 
 use super::chebyshev::ChebyshevSpec;
-use super::friction::{
-    AdaptiveParams, FeedForwardKind, LugreParams, StribeckParams, VelocityGainParams,
-};
+use super::friction::{AdaptiveParams, FeedForwardKind, LugreParams, StribeckParams, VelocityGainParams};
 use super::mpc::MpcParams;
 use super::pi::AntiWindup;
 use super::safety::SafetyParams;
@@ -206,10 +204,7 @@ impl ControllerSection {
             match self.setpoint_n {
                 Some(sp) if sp.is_finite() && (0.0..=5000.0).contains(&sp) => {}
                 Some(sp) => {
-                    return bad(
-                        "setpoint_N",
-                        format!("{sp} is outside the load cell's 0..5000 N"),
-                    );
+                    return bad("setpoint_N", format!("{sp} is outside the load cell's 0..5000 N"));
                 }
                 None => {
                     return bad(
@@ -223,32 +218,19 @@ impl ControllerSection {
             return bad("P", format!("{} must be in [0, 100]", self.p));
         }
         if !(self.ti_s.is_finite() && self.ti_s >= 0.0) {
-            return bad(
-                "Ti_s",
-                format!("{} must be ≥ 0 (0 = no integral action)", self.ti_s),
-            );
+            return bad("Ti_s", format!("{} must be ≥ 0 (0 = no integral action)", self.ti_s));
         }
         if !(self.cycle_s >= 1e-4 && self.cycle_s <= 0.05) {
-            return bad(
-                "cycle_s",
-                format!("{} must be in [0.1 ms, 50 ms]", self.cycle_s),
-            );
+            return bad("cycle_s", format!("{} must be in [0.1 ms, 50 ms]", self.cycle_s));
         }
         if !(1..=1000).contains(&self.filter_every) {
-            return bad(
-                "filter_every",
-                format!("{} must be 1..1000 cycles", self.filter_every),
-            );
+            return bad("filter_every", format!("{} must be 1..1000 cycles", self.filter_every));
         }
         if !(self.setpoint_ramp_s >= 0.0 && self.setpoint_ramp_s.is_finite()) {
-            return bad(
-                "setpoint_ramp_s",
-                format!("{} must be ≥ 0", self.setpoint_ramp_s),
-            );
+            return bad("setpoint_ramp_s", format!("{} must be ≥ 0", self.setpoint_ramp_s));
         }
         let s = &self.safety;
-        if !(s.force_limit_n > 0.0 && s.rate_limit_n_per_s > 0.0 && s.stroke_min_m < s.stroke_max_m)
-        {
+        if !(s.force_limit_n > 0.0 && s.rate_limit_n_per_s > 0.0 && s.stroke_min_m < s.stroke_max_m) {
             return bad(
                 "safety",
                 "force and rate limits must be positive and stroke_min_m < stroke_max_m".into(),

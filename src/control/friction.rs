@@ -193,11 +193,7 @@ impl LugreEstimator {
 pub fn stribeck_force(p: &StribeckParams, v: f64, p2_pa: f64) -> f64 {
     let sgn = v / (v * v + p.v_eps * p.v_eps).sqrt();
     let x = v.abs() / p.vl;
-    let e = if p.exponent == 1.0 {
-        x
-    } else {
-        x.powf(p.exponent)
-    };
+    let e = if p.exponent == 1.0 { x } else { x.powf(p.exponent) };
     sgn * (p.fc + (p.fs - p.fc) * (-e).exp() + p.kp * p2_pa.abs()) + p.kv * v
 }
 
@@ -286,9 +282,7 @@ pub struct BalanceModel {
 impl BalanceModel {
     /// Lift p2·(A1 + A2·k(s)) (eq. 3.36, 3.42), N.
     pub fn lift(&self, p2_pa: f64, stroke_m: f64) -> f64 {
-        p2_pa
-            * (self.area_main_m2
-                + self.area_eq_m2 * crate::sim::effects::equalizer::gearing(stroke_m))
+        p2_pa * (self.area_main_m2 + self.area_eq_m2 * crate::sim::effects::equalizer::gearing(stroke_m))
     }
 
     /// Friction from the measured forces (eq. 3.56 quasi-static): lift − m·g − T + F_rack, N.
@@ -317,12 +311,7 @@ pub struct AdaptiveLugre {
 
 impl AdaptiveLugre {
     /// Starts from the LuGre parameters `base` (the level's shape is kept from them).
-    pub fn new(
-        base: LugreParams,
-        cfg: AdaptiveParams,
-        balance: BalanceModel,
-        task_dt: f64,
-    ) -> AdaptiveLugre {
+    pub fn new(base: LugreParams, cfg: AdaptiveParams, balance: BalanceModel, task_dt: f64) -> AdaptiveLugre {
         let c = [
             [cfg.p0_level, 0.0, 0.0],
             [0.0, cfg.p0_sigma2, 0.0],
@@ -411,11 +400,7 @@ impl AdaptiveLugre {
                 let s = 0.5 * (next[i][j] + next[j][i]);
                 self.cov[i][j] = s;
             }
-            let cap = if i == 1 {
-                self.cfg.p0_sigma2
-            } else {
-                self.cfg.p0_level
-            };
+            let cap = if i == 1 { self.cfg.p0_sigma2 } else { self.cfg.p0_level };
             if self.cov[i][i] > cap {
                 let r = cap / self.cov[i][i];
                 for j in 0..3 {

@@ -116,20 +116,12 @@ impl MpcParams {
             })
         };
         if !(2..=MAX_HORIZON).contains(&self.horizon) {
-            return bad(format!(
-                "horizon = {} must be 2..{MAX_HORIZON}",
-                self.horizon
-            ));
+            return bad(format!("horizon = {} must be 2..{MAX_HORIZON}", self.horizon));
         }
         if !(self.dt_s >= 1e-4 && self.dt_s <= 0.05) || !(1..=20).contains(&self.substeps) {
             return bad("dt_s must be in [0.1 ms, 50 ms] and substeps 1..20".into());
         }
-        if !(self.q > 0.0
-            && self.r >= 0.0
-            && self.r_delta >= 0.0
-            && self.u_max_n > 0.0
-            && self.du_max_n_per_s > 0.0)
-        {
+        if !(self.q > 0.0 && self.r >= 0.0 && self.r_delta >= 0.0 && self.u_max_n > 0.0 && self.du_max_n_per_s > 0.0) {
             return bad("need q > 0, r ≥ 0, r_delta ≥ 0, positive bounds".into());
         }
         if !(1..=1000).contains(&self.qp_iterations) || !(self.rho > 0.0) {
@@ -425,12 +417,7 @@ impl Mpc {
         }
         // The model's v = v_c − v_p must be the estimated stroke rate.
         let vp = self.x[1] - stroke_rate;
-        let xd = [
-            D::c(self.x[0]),
-            D::c(self.x[1]),
-            D::c(self.x[2]),
-            D::c(self.x[3]),
-        ];
+        let xd = [D::c(self.x[0]), D::c(self.x[1]), D::c(self.x[2]), D::c(self.x[3])];
         let nx = self.m.step_dual(
             xd,
             D::c(rack_n),
@@ -473,9 +460,7 @@ impl Mpc {
                 }
             }
         } else {
-            let u0 = self
-                .m
-                .u_ss(t_sp, exo_now.l0, self.x[3], stroke_rate, self.x[2]);
+            let u0 = self.m.u_ss(t_sp, exo_now.l0, self.x[3], stroke_rate, self.x[2]);
             self.u = [u0.clamp(-self.p.u_max_n, self.p.u_max_n); MAX_HORIZON];
         }
         // (2) nominal trajectory and sensitivities.
@@ -699,11 +684,7 @@ fn observer_gains(m: &ReducedModel, p: &MpcParams, dt: f64) -> [f64; 3] {
     ];
     let qf = (p.obs_force_noise * dt / mass).powi(2) / dt; // velocity noise per step
     let qd = p.obs_disturbance_noise.powi(2) * dt;
-    let q = [
-        [kk * kk * qf, kk * qf, 0.0],
-        [kk * qf, qf, 0.0],
-        [0.0, 0.0, qd],
-    ];
+    let q = [[kk * kk * qf, kk * qf, 0.0], [kk * qf, qf, 0.0], [0.0, 0.0, qd]];
     let rr = p.obs_meas_noise.powi(2);
     let mut pm = [[1e4, 0.0, 0.0], [0.0, 1e-2, 0.0], [0.0, 0.0, 1e4]];
     let mut k = [0.0; 3];

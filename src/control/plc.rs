@@ -9,9 +9,7 @@
 
 use super::chebyshev::Chebyshev;
 use super::config::{ControllerSection, FilterKind};
-use super::friction::{
-    AdaptiveLugre, BalanceModel, FeedForward, FeedForwardKind, LugreEstimator, LugreParams,
-};
+use super::friction::{AdaptiveLugre, BalanceModel, FeedForward, FeedForwardKind, LugreEstimator, LugreParams};
 use super::mpc::{Exo, Mpc, ReducedModel};
 use super::pi::Pi;
 use super::safety::{Alarm, Detector, Limiter};
@@ -118,10 +116,7 @@ impl Plc {
             ))),
         };
         let pi = Pi::new(cfg.p, cfg.ti_s, dt, cfg.anti_windup, cfg.tt_s);
-        let string_model = m
-            .effects
-            .get(&EffectId::StringCompliance)
-            .map(|v| (v[0], v[1]));
+        let string_model = m.effects.get(&EffectId::StringCompliance).map(|v| (v[0], v[1]));
         let scene_ks = if cfg.stiffness_from_scene {
             design.scene_string
         } else {
@@ -140,11 +135,7 @@ impl Plc {
             let table = GainTable::build(&lm, &cfg.schedule, 1e4, 1e7, 31);
             match scene_ks {
                 Some((k, _)) => (Some(table), None, Some(k)),
-                None => (
-                    Some(table),
-                    Some(StiffnessIdentifier::new(cfg.schedule, dt)),
-                    None,
-                ),
+                None => (Some(table), Some(StiffnessIdentifier::new(cfg.schedule, dt)), None),
             }
         } else {
             (None, None, None)
@@ -294,10 +285,7 @@ impl Plc {
                 a.learn(v, m.p_fluid_pa, m.stroke_m, m.hook_n, m.rack_n);
             }
         }
-        if !matches!(
-            self.cfg.mode,
-            Mode::Ff | Mode::Ffb | Mode::Adaptive | Mode::Scheduled
-        ) {
+        if !matches!(self.cfg.mode, Mode::Ff | Mode::Ffb | Mode::Adaptive | Mode::Scheduled) {
             ff = if self.cfg.mode == Mode::Mpc { ff } else { 0.0 };
         }
 
@@ -323,8 +311,7 @@ impl Plc {
                 ff + fb
             }
             Mode::Mpc => {
-                let lift =
-                    self.balance.lift(m.p_fluid_pa, m.stroke_m) - self.balance.mass_kg * GRAVITY;
+                let lift = self.balance.lift(m.p_fluid_pa, m.stroke_m) - self.balance.mass_kg * GRAVITY;
                 let mpc = self.mpc.as_mut().map(|b| b.as_mut());
                 match mpc {
                     Some(mpc) => {
@@ -371,9 +358,7 @@ impl Plc {
                 } else {
                     self.sp_start - m.hook_n
                 };
-                alarm = self
-                    .detector
-                    .update(t, err, saturated || self.pi.saturated());
+                alarm = self.detector.update(t, err, saturated || self.pi.saturated());
             }
             if let Some(a) = alarm {
                 self.tripped = true;
@@ -387,11 +372,7 @@ impl Plc {
             ff_n: ff,
             fb_n: fb,
             hook_filtered_n: hook_f,
-            setpoint_n: if self.cfg.setpoint_n.is_some() {
-                sp
-            } else {
-                f64::NAN
-            },
+            setpoint_n: if self.cfg.setpoint_n.is_some() { sp } else { f64::NAN },
             v_est_mps: v,
             gain_p,
             stiffness_n_per_m: ks_used,

@@ -109,9 +109,7 @@ impl Alarm {
     /// Time of the alarm, s.
     pub fn t_s(&self) -> f64 {
         match *self {
-            Alarm::Instability { t_s, .. }
-            | Alarm::Saturation { t_s, .. }
-            | Alarm::StrokeEnd { t_s, .. } => t_s,
+            Alarm::Instability { t_s, .. } | Alarm::Saturation { t_s, .. } | Alarm::StrokeEnd { t_s, .. } => t_s,
         }
     }
 }
@@ -132,10 +130,9 @@ impl std::fmt::Display for Alarm {
                     duty * 100.0
                 )
             }
-            Alarm::StrokeEnd { t_s, stroke_m } => write!(
-                f,
-                "stroke end at {t_s:.2} s: stroke {stroke_m:.3} m; dropped to follow"
-            ),
+            Alarm::StrokeEnd { t_s, stroke_m } => {
+                write!(f, "stroke end at {t_s:.2} s: stroke {stroke_m:.3} m; dropped to follow")
+            }
         }
     }
 }
@@ -244,10 +241,7 @@ impl Detector {
             });
         }
         if self.sat > self.p.saturation_duty {
-            return Some(Alarm::Saturation {
-                t_s,
-                duty: self.sat,
-            });
+            return Some(Alarm::Saturation { t_s, duty: self.sat });
         }
         None
     }

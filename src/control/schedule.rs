@@ -107,10 +107,7 @@ impl Cx {
     }
     fn div(self, o: Cx) -> Cx {
         let d = o.0 * o.0 + o.1 * o.1;
-        Cx(
-            (self.0 * o.0 + self.1 * o.1) / d,
-            (self.1 * o.0 - self.0 * o.1) / d,
-        )
+        Cx((self.0 * o.0 + self.1 * o.1) / d, (self.1 * o.0 - self.0 * o.1) / d)
     }
     fn abs(self) -> f64 {
         self.0.hypot(self.1)
@@ -133,8 +130,7 @@ impl LoopModel {
     /// Everything in the loop but the PI's gains: plant, filter, hold, delay, at ω.
     fn fixed_part(&self, ks: f64, w: f64) -> Cx {
         let m = self.mass_eff_kg;
-        let g = Cx(ks, self.string_damping * w)
-            .div(Cx(ks - m * w * w, (self.string_damping + self.damping) * w));
+        let g = Cx(ks, self.string_damping * w).div(Cx(ks - m * w * w, (self.string_damping + self.damping) * w));
         let mut l = g.mul(Cx::expj(-w * self.delay_s));
         if let Some(f) = &self.filter {
             let (mag, ph) = f.response(w / (2.0 * PI));
@@ -159,10 +155,7 @@ impl LoopModel {
             // C(e^{jωTs}) = P·(1 + (Ts/Ti)·z/(z − 1)), eq. 4.1.
             let z = Cx::expj(w * self.ts_s);
             let integ = z.div(Cx(z.0 - 1.0, z.1));
-            let c = Cx(
-                p * (1.0 + self.ts_s / ti_s * integ.0),
-                p * self.ts_s / ti_s * integ.1,
-            );
+            let c = Cx(p * (1.0 + self.ts_s / ti_s * integ.0), p * self.ts_s / ti_s * integ.1);
             let l = c.mul(fixed);
             let s = 1.0 / Cx(1.0 + l.0, l.1).abs();
             peak = peak.max(s);
@@ -217,13 +210,7 @@ pub struct GainTable {
 
 impl GainTable {
     /// Designs the gains at `n` stiffnesses between `ks_lo` and `ks_hi` (logarithmic).
-    pub fn build(
-        model: &LoopModel,
-        sp: &ScheduleParams,
-        ks_lo: f64,
-        ks_hi: f64,
-        n: usize,
-    ) -> GainTable {
+    pub fn build(model: &LoopModel, sp: &ScheduleParams, ks_lo: f64, ks_hi: f64, n: usize) -> GainTable {
         let n = n.max(2);
         let mut t = GainTable {
             log_ks: Vec::new(),
@@ -311,9 +298,7 @@ impl StiffnessIdentifier {
         let dz = z1 - z0;
         let ds = s1 - s0;
         let dt_n = t1 - t0;
-        if dz.abs() < self.p.ident_min_motion_m
-            || ds.abs() > self.p.ident_max_stroke_ratio * dz.abs()
-        {
+        if dz.abs() < self.p.ident_min_motion_m || ds.abs() > self.p.ident_max_stroke_ratio * dz.abs() {
             return;
         }
         let zc = ds + dz;

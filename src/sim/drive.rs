@@ -101,8 +101,7 @@ impl Default for DriveParams {
 impl DriveParams {
     /// Inertia of motor and gear reflected onto the stroke, kg.
     pub fn reflected_inertia_kg(&self) -> f64 {
-        (self.motor_inertia_kgm2 + self.gear_inertia_kgm2)
-            * (self.gear / self.pinion_radius_m).powi(2)
+        (self.motor_inertia_kgm2 + self.gear_inertia_kgm2) * (self.gear / self.pinion_radius_m).powi(2)
     }
 
     /// Rack force per motor newton-metre (ideal gear), N/Nm.
@@ -243,10 +242,8 @@ impl Drive {
         let w = TAU * t / p.friction_drift_period_s.max(1e-9);
         let drift_pos = p.friction_drift_nm * (w + self.phase).sin();
         let drift_neg = p.friction_drift_nm * (w + self.phase + 2.0).sin();
-        let pos =
-            (gear_friction_nm(rpm.abs()) + 0.5 * p.friction_asymmetry_nm + drift_pos).max(0.0);
-        let neg =
-            (gear_friction_nm(rpm.abs()) - 0.5 * p.friction_asymmetry_nm + drift_neg).max(0.0);
+        let pos = (gear_friction_nm(rpm.abs()) + 0.5 * p.friction_asymmetry_nm + drift_pos).max(0.0);
+        let neg = (gear_friction_nm(rpm.abs()) - 0.5 * p.friction_asymmetry_nm + drift_neg).max(0.0);
         // Friction opposes the speed; smooth over 1 rpm at standstill (the motor then holds).
         let dir = rpm / (rpm * rpm + 1.0).sqrt();
         if dir >= 0.0 { dir * pos } else { dir * neg }
@@ -255,14 +252,7 @@ impl Drive {
     /// Advances by `h` with the controller's torque setpoint (Nm, without compensation), the
     /// measured speed the PLC sees (rpm), the true stroke rate (m/s) and time t. The PLC's
     /// compensation lookup is added to the setpoint.
-    pub fn step(
-        &mut self,
-        torque_sp_nm: f64,
-        measured_rpm: f64,
-        stroke_rate_mps: f64,
-        t: f64,
-        h: f64,
-    ) -> DriveOutput {
+    pub fn step(&mut self, torque_sp_nm: f64, measured_rpm: f64, stroke_rate_mps: f64, t: f64, h: f64) -> DriveOutput {
         let comp = self.compensation_nm(measured_rpm);
         let mut out = self.step_setpoint(torque_sp_nm + comp, stroke_rate_mps, t, h);
         out.compensation_nm = comp;
@@ -272,13 +262,7 @@ impl Drive {
     /// Advances by `h` from a total torque setpoint (compensation included, as the rig log's
     /// `drive_torque_sp_Nm`), the true stroke rate and time: what a model needs to run from a
     /// logged setpoint instead of the measured rack force.
-    pub fn step_setpoint(
-        &mut self,
-        total_sp_nm: f64,
-        stroke_rate_mps: f64,
-        t: f64,
-        h: f64,
-    ) -> DriveOutput {
+    pub fn step_setpoint(&mut self, total_sp_nm: f64, stroke_rate_mps: f64, t: f64, h: f64) -> DriveOutput {
         let lim = self.torque_limit_nm();
         let limited = total_sp_nm.clamp(-lim, lim);
         let a = 1.0 - (-h / self.p.torque_lag_s.max(1e-9)).exp();
@@ -352,10 +336,7 @@ mod tests {
         // Compensation cancels friction up to the efficiency loss on the compensating torque.
         let residual = out.force_n;
         let expected = -(1.0 - d.p.efficiency) * d.compensation_nm(rpm) * d.p.force_per_torque();
-        assert!(
-            (residual - expected).abs() < 1.0,
-            "{residual} vs {expected}"
-        );
+        assert!((residual - expected).abs() < 1.0, "{residual} vs {expected}");
     }
 
     #[test]
