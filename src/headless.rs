@@ -169,12 +169,39 @@ pub fn build_plc(scene: &Scene, drive: &DriveParams) -> Result<Plc, RunError> {
     })
 }
 
-/// Runs a scene; `progress` is called with the fraction done now and then.
-pub fn run(scene: &Scene, mut progress: impl FnMut(f64)) -> Result<RunOutput, RunError> {
+/// Runs a scene; `progress` is called with the fraction done now and then. A controller that
+/// cannot be built (a hand-made [`Scene`] that skipped [`Scene::parse`]'s checks) runs the rig
+/// in follow mode with the error in the summary's alarms; [`try_run`] returns it instead.
+pub fn run(scene: &Scene, progress: impl FnMut(f64)) -> RunOutput {
+    let drive_params = DriveParams::default();
+    match build_plc(scene, &drive_params) {
+        Ok(plc) => run_with(scene, plc, progress),
+        Err(e) => {
+            let design = control::Design {
+                model: scene.design_model.clone(),
+                drive: drive_params,
+                scene_string: scene.file.rig.drill_string.params(),
+            };
+            let mut out = run_with(scene, Plc::follow(&design), progress);
+            out.summary
+                .alarms
+                .insert(0, format!("controller not built, ran in follow: {e}"));
+            out
+        }
+    }
+}
+
+/// Runs a scene, or says why its controller cannot be built.
+pub fn try_run(scene: &Scene, progress: impl FnMut(f64)) -> Result<RunOutput, RunError> {
+    let plc = build_plc(scene, &DriveParams::default())?;
+    Ok(run_with(scene, plc, progress))
+}
+
+/// Runs a scene with a given PLC program.
+pub fn run_with(scene: &Scene, mut plc: Plc, mut progress: impl FnMut(f64)) -> RunOutput {
     let f = &scene.file;
     let h = f.scene.step_s;
-    let drive_params = DriveParams::default();
-    let mut plc = build_plc(scene, &drive_params)?;
+    let drive_params = *plc.drive();
     let setup = RigSetup {
         air_pressure_pa: f.rig.air_pressure_bar * 1e5,
         stroke_m: f.rig.stroke_m,
@@ -347,13 +374,13 @@ pub fn run(scene: &Scene, mut progress: impl FnMut(f64)) -> Result<RunOutput, Ru
         0.0
     };
     summary.alarms = alarms.iter().map(|a| a.to_string()).collect();
-    Ok(RunOutput {
+    RunOutput {
         log,
         truth,
         control: ctl,
         summary,
         alarms,
-    })
+    }
 }
 
 fn summarize(scene: &Scene, log: &Log, wall_s: f64) -> Summary {
@@ -407,6 +434,10 @@ pub fn write_outputs(scene: &Scene, out: &RunOutput, dir: &Path) -> Result<Vec<S
         let p = dir.join("run.csv");
         out.log.write_csv(&p).map_err(|e| format!("{}: {e}", p.display()))?;
         written.push(p.display().to_string());
+        // The PLC's internals and the plant's truth beside the log, same timestamps.
+        let p = dir.join("internals.csv");
+        std::fs::write(&p, topics_csv(&[&out.control, &out.truth])).map_err(|e| format!("{}: {e}", p.display()))?;
+        written.push(p.display().to_string());
     }
     if scene.file.output.mcap {
         let p = dir.join("run.mcap");
@@ -418,6 +449,32 @@ pub fn write_outputs(scene: &Scene, out: &RunOutput, dir: &Path) -> Result<Vec<S
     std::fs::write(&p, json + "\n").map_err(|e| format!("{}: {e}", p.display()))?;
     written.push(p.display().to_string());
     Ok(written)
+}
+
+/// Topics recorded at the same timestamps as one CSV (`t_s` and every field, `# units` line).
+pub fn topics_csv(topics: &[&ExtraTopic]) -> String {
+    let mut out = String::new();
+    let names: Vec<&str> = topics
+        .iter()
+        .flat_map(|t| t.fields.iter().map(|f| f.0.as_str()))
+        .collect();
+    let units: Vec<&str> = topics
+        .iter()
+        .flat_map(|t| t.fields.iter().map(|f| f.1.as_str()))
+        .collect();
+    out.push_str(&format!("# units: s,{}\n", units.join(",")));
+    out.push_str(&format!("t_s,{}\n", names.join(",")));
+    let n = topics.iter().map(|t| t.rows.len()).min().unwrap_or(0);
+    for i in 0..n {
+        out.push_str(&format!("{:.4}", topics[0].rows[i].0));
+        for t in topics {
+            for v in &t.rows[i].1 {
+                out.push_str(&format!(",{v}"));
+            }
+        }
+        out.push('\n');
+    }
+    out
 }
 
 /// Real-time factor of the bare reduced model (no sensors, no logger) on a wave: simulated

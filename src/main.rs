@@ -47,6 +47,24 @@ enum Cmd {
         /// Folder of the May rig logs to print beside (skipped when absent).
         #[arg(long, default_value = "../shared/data/rig/may")]
         rig: PathBuf,
+        /// With --table: re-tune the LuGre estimator of the ff/ffb scenes on this plant's passive
+        /// run (wave 2, 6 bar, steel) as §7.2 did on the rig (`crowntwin tune-ff`), instead of
+        /// the scene files' estimator.
+        #[arg(long)]
+        retune: bool,
+    },
+    /// Tune the LuGre friction estimator on a passive (follow) log as the thesis did (§7.2): fit
+    /// it, on the velocity the PLC will use, to the shape of the hookload; prints the
+    /// `[controller.lugre]` block.
+    TuneFf {
+        /// Passive rig log (CSV or MCAP), or a run.csv of a follow scene.
+        log: PathBuf,
+        /// Velocity source the estimator will run on: mru, encoder or fused.
+        #[arg(long, default_value = "mru")]
+        source: String,
+        /// Seconds at the start left out (the wave's ramp).
+        #[arg(long, default_value_t = 10.0)]
+        ramp: f64,
     },
     /// Convert a rig log between CSV and MCAP (by the extensions).
     Convert {
@@ -128,10 +146,12 @@ fn real_main() -> Result<()> {
             scenes,
             rig,
             out,
+            retune,
             ..
-        }) => cmd_table(model.as_deref(), &scenes, &rig, &out),
+        }) => cmd_table(model.as_deref(), &scenes, &rig, &out, retune),
         Some(Cmd::Run { scene, out, plots, .. }) => cmd_run(scene.as_deref(), &out, plots),
         Some(Cmd::Convert { input, output }) => cmd_convert(&input, &output),
+        Some(Cmd::TuneFf { log, source, ramp }) => cmd_tune_ff(&log, &source, ramp),
         Some(Cmd::Bench { what, seconds, repeat }) => cmd_bench(&what, seconds, repeat),
         Some(Cmd::Fit {
             logs,
@@ -169,7 +189,7 @@ fn cmd_run(scene_path: Option<&Path>, out: &Path, plots: bool) -> Result<()> {
     if let Some(pb) = &pb {
         pb.set_message(scene.file.scene.name.clone());
     }
-    let result = headless::run(&scene, |f| {
+    let result = headless::try_run(&scene, |f| {
         if let Some(pb) = &pb {
             pb.set_position((f * 1000.0) as u64);
         }
@@ -400,7 +420,7 @@ fn cmd_bench(what: &str, seconds: f64, repeat: usize) -> Result<()> {
     }
 }
 
-fn cmd_table(model: Option<&Path>, scenes: &Path, rig: &Path, out: &Path) -> Result<()> {
+fn cmd_table(model: Option<&Path>, scenes: &Path, rig: &Path, out: &Path, retune: bool) -> Result<()> {
     let model_path = match model {
         Some(p) => p.to_path_buf(),
         None => {
@@ -414,14 +434,40 @@ fn cmd_table(model: Option<&Path>, scenes: &Path, rig: &Path, out: &Path) -> Res
     };
     let plant = Model::load(&model_path)?;
     let name = model_path.display().to_string();
+    let tuned = if retune {
+        let passive = Scene::load(&scenes.join("follow_wave2_6bar_steel.toml"))?.with_plant_model(&plant, &name)?;
+        let r = headless::try_run(&passive, |_| {})?;
+        let start = crowntwin::control::friction::LugreParams::default();
+        let t = crowntwin::control::tune::tune_estimator(
+            &r.log,
+            crowntwin::control::velocity::VelocitySource::Mru,
+            Default::default(),
+            &start,
+            passive.ramp_s,
+        )?;
+        say!(
+            "estimator re-tuned on this plant's passive wave 2 run (MRU): sigma0 {:.3e}, sigma1 {:.3e}, sigma2 {:.0}, Fc {:.0}, Fs {:.0} N",
+            t.params.sigma0,
+            t.params.sigma1,
+            t.params.sigma2,
+            t.params.fc,
+            t.params.fs
+        );
+        Some(t.params)
+    } else {
+        None
+    };
     let mut rows: Vec<headless::TableRow> = Vec::new();
     let mut done: std::collections::BTreeMap<&str, (f64, Option<f64>, headless::Summary)> =
         std::collections::BTreeMap::new();
     for cell in headless::THESIS_TABLE {
         if !done.contains_key(cell.scene) {
             let path = scenes.join(format!("{}.toml", cell.scene));
-            let scene = Scene::load(&path)?.with_plant_model(&plant, &name)?;
-            let r = headless::run(&scene, |_| {})?;
+            let mut scene = Scene::load(&path)?.with_plant_model(&plant, &name)?;
+            if let Some(p) = tuned {
+                scene.file.controller.lugre = p;
+            }
+            let r = headless::try_run(&scene, |_| {})?;
             let sim = headless::table_figure(&r.summary);
             let log_path = rig.join(format!("{}.csv", cell.scene));
             let rig_n = if log_path.exists() {
@@ -507,5 +553,40 @@ fn cmd_table(model: Option<&Path>, scenes: &Path, rig: &Path, out: &Path) -> Res
     )
     .with_context(|| format!("{}", p.display()))?;
     say!("wrote {}", p.display());
+    Ok(())
+}
+
+fn parse_source(s: &str) -> Result<crowntwin::control::velocity::VelocitySource> {
+    use crowntwin::control::velocity::VelocitySource;
+    Ok(match s {
+        "mru" => VelocitySource::Mru,
+        "encoder" => VelocitySource::Encoder,
+        "fused" => VelocitySource::Fused,
+        other => bail!("unknown velocity source '{other}' (known: mru, encoder, fused)"),
+    })
+}
+
+fn cmd_tune_ff(log_path: &Path, source: &str, ramp: f64) -> Result<()> {
+    use crowntwin::control::friction::LugreParams;
+    use crowntwin::control::tune::tune_estimator;
+    let log = data::load_log(log_path).map_err(anyhow::Error::msg)?;
+    let src = parse_source(source)?;
+    let r = tune_estimator(&log, src, Default::default(), &LugreParams::default(), ramp)?;
+    let p = r.params;
+    say!(
+        "# LuGre estimator tuned on {} ({source} velocity): hookload − (c − F̂) RMS {:.1} N → {:.1} N, c = {:.0} N, {} iterations",
+        log_path.display(),
+        r.rms_start_n,
+        r.rms_tuned_n,
+        r.offset_n,
+        r.iterations
+    );
+    say!("[controller.lugre]");
+    say!("sigma0 = {:.4e}", p.sigma0);
+    say!("sigma1 = {:.4e}", p.sigma1);
+    say!("sigma2 = {:.1}", p.sigma2);
+    say!("fc = {:.1}", p.fc);
+    say!("fs = {:.1}", p.fs);
+    say!("vs = {}", p.vs);
     Ok(())
 }

@@ -132,7 +132,7 @@ impl Default for LugreParams {
     fn default() -> Self {
         LugreParams {
             sigma0: 1.5e6,
-            sigma1: 1.0e4,
+            sigma1: 2.0e3,
             sigma2: 1500.0,
             fc: 265.0,
             fs: 295.0,

@@ -12,6 +12,7 @@
 //! - [`mpc`]: nonlinear MPC with a real-time iteration.
 //! - [`safety`]: limits, stroke-end guard, instability detector.
 //! - [`plc`]: OB34 and the filter task, the modes, the force → torque output.
+//! - [`tune`]: tuning the friction estimator on a passive log, as §7.2 did on the rig.
 //! - [`config`]: the scene file's `[controller]` section.
 //!
 //! Sign conventions (RIG.md §3): rack force up + (it stretches the string: + hookload), stroke
@@ -25,6 +26,7 @@ pub mod pi;
 pub mod plc;
 pub mod safety;
 pub mod schedule;
+pub mod tune;
 pub mod velocity;
 
 pub use config::ControllerSection;

@@ -188,6 +188,47 @@ impl Plc {
         })
     }
 
+    /// A follow-mode program (the drive only cancels its own friction): cannot fail.
+    pub fn follow(design: &Design) -> Plc {
+        let cfg = ControllerSection {
+            filter: FilterKind::None,
+            ..ControllerSection::default()
+        };
+        let dt = cfg.cycle_s;
+        let m = &design.model;
+        let balance = BalanceModel {
+            mass_kg: m.core[core_ix::MASS],
+            area_main_m2: m.core[core_ix::AREA_MAIN],
+            area_eq_m2: m.effects.get(&EffectId::Equalizer).map_or(0.0, |v| v[0]),
+        };
+        Plc {
+            drive: design.drive,
+            dt,
+            k: 0,
+            filter: None,
+            hook_f: None,
+            vel: VelocityEstimator::new(cfg.velocity_source, cfg.velocity),
+            fused: VelocityEstimator::new(VelocitySource::Fused, cfg.velocity),
+            ff: FeedForward::None,
+            pi: Pi::new(0.0, 0.0, dt, cfg.anti_windup, cfg.tt_s),
+            table: None,
+            ident: None,
+            ks_fixed: None,
+            mpc: None,
+            balance,
+            limiter: Limiter::new(cfg.safety),
+            detector: Detector::new(cfg.safety, dt),
+            tripped: false,
+            alarms: Vec::new(),
+            t0: None,
+            sp_start: 0.0,
+            last_mru_vel: None,
+            ap: 0.0,
+            id: cfg.id(),
+            cfg,
+        }
+    }
+
     /// The controller's id (`ffb+lugre@mru`, `mpc+lugre@fused`, ...).
     pub fn id(&self) -> &str {
         &self.id
