@@ -281,10 +281,14 @@ impl Plc {
     pub fn cycle(&mut self, m: &Measurements) -> PlcOutput {
         let dt = self.dt;
         let t = m.t_s;
-        let t0 = *self.t0.get_or_insert(t);
-        if self.k == 0 {
+        // The scheduled controller may first watch the passive rig (probe phase, follow); the
+        // setpoint ramp starts from the hookload at engagement.
+        let probing = self.cfg.mode == Mode::Scheduled && self.k as f64 * dt < self.cfg.schedule.probe_s;
+        if probing || self.t0.is_none() {
+            self.t0 = Some(t);
             self.sp_start = m.hook_n;
         }
+        let t0 = self.t0.unwrap_or(t);
         // Filter task (every filter_every cycles; ZOH in between). It runs first in the cycle
         // it is due, so OB34 sees the fresh value.
         let filter_due = self.k % self.cfg.filter_every as u64 == 0;
@@ -337,6 +341,7 @@ impl Plc {
         let cmd = match self.cfg.mode {
             Mode::Follow => 0.0,
             Mode::Ff => ff,
+            Mode::Scheduled if probing => 0.0,
             Mode::Fb | Mode::Ffb | Mode::Adaptive | Mode::Scheduled => {
                 if let Some(table) = &self.table {
                     let ks = self

@@ -12,7 +12,9 @@
 //! filter task's rate with its zero-order hold (e^(−jωT/2)·sinc(ωT/2)), one PLC cycle of
 //! transport delay and the drive's torque lag. For a stiffness ks the scheduler picks, over a
 //! grid of integral times, the largest P whose sensitivity peak max|1/(1 + L(jω))| stays below
-//! `ms_max` (a modulus margin: gain margin ≥ Ms/(Ms − 1), phase margin ≥ 2·asin(1/(2Ms))),
+//! `ms_max` on the branch of gains reached from zero (a modulus margin: gain margin ≥
+//! Ms/(Ms − 1), phase margin ≥ 2·asin(1/(2Ms))),
+//! for every stiffness within a factor `robust_band` of the estimate (identification error),
 //! and of those the pair with the largest low-frequency gain P/Ti (the friction steps at
 //! reversals are low-frequency disturbances). Growing P from zero keeps the closed loop on the
 //! stable side: it loses stability only when L(jω) crosses −1, which the margin forbids. A
@@ -26,8 +28,11 @@
 //! over a short window in which the stroke hardly moves, ks = ΔT/(Δs + Δz_p). Δz_p is the
 //! integral of the MRU velocity corrected by the fused observer's bias (frozen during the
 //! window: the MRU's error changes slowly, the stick lasts a tenth of a second). Each accepted
-//! window gives one estimate; the schedule uses the median of the last `ident_memory` in
-//! log space, starting from the conservative end (`ks_initial`).
+//! window (platform motion ≥ `ident_min_motion_m`, hookload change ≥ `ident_min_force_N`, stroke
+//! motion ≤ `ident_max_stroke_ratio` of the platform's) gives one estimate; the schedule uses
+//! the median of the last `ident_memory` in log space, starting from the conservative end
+//! (`ks_initial`). With a good feed-forward the seals hardly stick any more, so `probe_s`
+//! seconds of follow at the start let the identifier see the passive stick-slip first.
 
 use super::chebyshev::Chebyshev;
 use serde::{Deserialize, Serialize};
@@ -39,6 +44,8 @@ use std::f64::consts::PI;
 pub struct ScheduleParams {
     /// Largest allowed sensitivity peak Ms.
     pub ms_max: f64,
+    /// The gains keep the margin for stiffnesses within this factor of the estimate.
+    pub robust_band: f64,
     /// Upper bound on P.
     pub p_max: f64,
     /// Smallest integral time considered, s.
@@ -57,14 +64,21 @@ pub struct ScheduleParams {
     pub ident_min_motion_m: f64,
     /// Largest stroke motion in a window, as a fraction of the platform's.
     pub ident_max_stroke_ratio: f64,
+    /// Smallest hookload change in a window, N (10× the load cell's noise).
+    #[serde(rename = "ident_min_force_N")]
+    pub ident_min_force_n: f64,
     /// Estimates kept for the median.
     pub ident_memory: usize,
+    /// Seconds at the start in follow mode while the identifier watches the passive
+    /// stick-slip (0: engage at once, on `ks_initial` until sticks are seen).
+    pub probe_s: f64,
 }
 
 impl Default for ScheduleParams {
     fn default() -> Self {
         ScheduleParams {
             ms_max: 1.8,
+            robust_band: 2.0,
             p_max: 3.0,
             ti_min_s: 0.02,
             ti_max_s: 2.0,
@@ -74,7 +88,9 @@ impl Default for ScheduleParams {
             ident_window_s: 0.04,
             ident_min_motion_m: 2e-4,
             ident_max_stroke_ratio: 0.2,
+            ident_min_force_n: 60.0,
             ident_memory: 15,
+            probe_s: 0.0,
         }
     }
 }
@@ -166,23 +182,42 @@ impl LoopModel {
     /// The design rule: (P, Ti) for stiffness ks (see the module docs).
     pub fn design(&self, ks: f64, sp: &ScheduleParams) -> (f64, f64) {
         let grid = self.grid();
-        let parts: Vec<Cx> = grid.iter().map(|&w| self.fixed_part(ks, w)).collect();
+        // Robust to the identification: the gains must keep the margin for every stiffness in
+        // [ks/b, ks·b] (checked at both ends and the middle).
+        let b = sp.robust_band.max(1.0);
+        let parts: Vec<Vec<Cx>> =
+            [ks / b, ks, ks * b].iter().map(|&k| grid.iter().map(|&w| self.fixed_part(k, w)).collect()).collect();
         let mut best = (0.0, sp.ti_max_s);
         let mut best_score = -1.0;
         let n_ti = 16;
         for i in 0..n_ti {
             let ti = sp.ti_min_s * (sp.ti_max_s / sp.ti_min_s).powf(i as f64 / (n_ti - 1) as f64);
-            // Bisection on P: the largest P on the stable branch with Ms ≤ ms_max.
-            let ok = |p: f64| self.peak_with(&grid, &parts, p, ti) <= sp.ms_max;
-            if !ok(1e-4) {
+            // Continuation in P from a small gain: the closed loop can only lose stability by
+            // L crossing −1, where Ms grows without bound, so the first P that violates the
+            // margin bounds the stable branch (a bisection over [0, p_max] could land on an
+            // unstable gain that encircles −1 at a distance). Geometric steps of 5 %, then
+            // bisection between the last good and the first bad gain.
+            let ok = |p: f64| parts.iter().all(|pp| self.peak_with(&grid, pp, p, ti) <= sp.ms_max);
+            let mut lo = 1e-3;
+            if !ok(lo) {
                 continue;
             }
-            let (mut lo, mut hi) = (1e-4, sp.p_max);
-            if ok(hi) {
-                lo = hi;
-            } else {
-                for _ in 0..40 {
-                    let mid = (lo * hi).sqrt();
+            let mut hi = f64::NAN;
+            while lo < sp.p_max {
+                let next = (lo * 1.05).min(sp.p_max);
+                if ok(next) {
+                    lo = next;
+                    if next >= sp.p_max {
+                        break;
+                    }
+                } else {
+                    hi = next;
+                    break;
+                }
+            }
+            if hi.is_finite() {
+                for _ in 0..20 {
+                    let mid = 0.5 * (lo + hi);
                     if ok(mid) {
                         lo = mid;
                     } else {
@@ -252,7 +287,7 @@ impl GainTable {
 #[derive(Debug, Clone, PartialEq)]
 pub struct StiffnessIdentifier {
     p: ScheduleParams,
-    window: usize,
+    windows: [usize; 4],
     hist: std::collections::VecDeque<(f64, f64, f64)>,
     zp: f64,
     estimates: std::collections::VecDeque<f64>,
@@ -261,13 +296,14 @@ pub struct StiffnessIdentifier {
 }
 
 impl StiffnessIdentifier {
-    /// An identifier fed every `dt` seconds.
+    /// An identifier fed every `dt` seconds. Windows of 1, 2, 4 and 8 times `ident_window_s`
+    /// are tried (the slow platform of a stick near a reversal needs the longer ones).
     pub fn new(p: ScheduleParams, dt: f64) -> StiffnessIdentifier {
-        let window = ((p.ident_window_s / dt).round() as usize).max(2);
+        let w = ((p.ident_window_s / dt).round() as usize).max(2);
         StiffnessIdentifier {
             p,
-            window,
-            hist: std::collections::VecDeque::with_capacity(window + 1),
+            windows: [w, 2 * w, 4 * w, 8 * w],
+            hist: std::collections::VecDeque::with_capacity(8 * w + 1),
             zp: 0.0,
             estimates: std::collections::VecDeque::new(),
             current: p.ks_initial,
@@ -289,20 +325,28 @@ impl StiffnessIdentifier {
     pub fn update(&mut self, hook_n: f64, stroke_m: f64, platform_vel_mps: f64, dt: f64) {
         self.zp += platform_vel_mps * dt;
         self.hist.push_back((hook_n, stroke_m, self.zp));
-        if self.hist.len() <= self.window {
-            return;
+        let longest = self.windows[3];
+        while self.hist.len() > longest + 1 {
+            self.hist.pop_front();
         }
-        let (t0, s0, z0) = self.hist[0];
-        let (t1, s1, z1) = self.hist[self.window];
-        self.hist.pop_front();
-        let dz = z1 - z0;
-        let ds = s1 - s0;
-        let dt_n = t1 - t0;
-        if dz.abs() < self.p.ident_min_motion_m || ds.abs() > self.p.ident_max_stroke_ratio * dz.abs() {
-            return;
+        let last = self.hist.len() - 1;
+        let (t1, s1, z1) = self.hist[last];
+        // The longest window that qualifies: the platform moved enough, the stroke stood still.
+        let mut found = None;
+        for &w in &self.windows {
+            if w > last {
+                break;
+            }
+            let (t0, s0, z0) = self.hist[last - w];
+            let (dz, ds) = (z1 - z0, s1 - s0);
+            if dz.abs() >= self.p.ident_min_motion_m
+                && ds.abs() <= self.p.ident_max_stroke_ratio * dz.abs()
+                && (t1 - t0).abs() >= self.p.ident_min_force_n
+            {
+                found = Some((t1 - t0) / (ds + dz));
+            }
         }
-        let zc = ds + dz;
-        let k = dt_n / zc;
+        let Some(k) = found else { return };
         if !(k.is_finite() && k > 1e3 && k < 1e8) {
             return;
         }
