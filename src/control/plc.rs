@@ -319,8 +319,11 @@ impl Plc {
         let sp = self.sp_start + (sp_target - self.sp_start) * ramp;
 
         // Stiffness identification (platform velocity: MRU with the fused observer's bias).
-        if let Some(id) = &mut self.ident {
-            id.update(m.hook_n, m.stroke_m, -v_fused, dt);
+        if let Some(id) = &mut self.ident
+            && (probing || self.tripped || self.cfg.schedule.ident_in_closed_loop)
+        {
+            // The observer's bias: v̂ = −v_mru + b̂.
+            id.update(m.hook_n, m.stroke_m, m.mru_vel_mps, v_fused + m.mru_vel_mps, dt);
         }
 
         // FB3002: friction feed-forward.

@@ -25,11 +25,15 @@
 //! With `stiffness_from_scene` the drill-string preset's stiffness is used. Otherwise ks is
 //! identified from stick phases (§3.3: while the seals stick the stroke stands still and the
 //! crown block moves with the platform): T = T_pre + ks·z_c with z_c = s − s0 + z_p − z_p0, so
-//! over a short window in which the stroke hardly moves, ks = ΔT/(Δs + Δz_p). Δz_p is the
-//! integral of the MRU velocity corrected by the fused observer's bias (frozen during the
-//! window: the MRU's error changes slowly, the stick lasts a tenth of a second). Each accepted
-//! window (platform motion ≥ `ident_min_motion_m`, hookload change ≥ `ident_min_force_N`, stroke
-//! motion ≤ `ident_max_stroke_ratio` of the platform's) gives one estimate; the schedule uses
+//! over a short window, ks = ΔT/(Δs + Δz_p), informative while the stroke hardly moves. Δz_p is the
+//! integral of the MRU velocity corrected by the fused observer's bias from half a second
+//! before the window (the MRU's error is stationary at the reversals where the seals stick;
+//! the observer itself would follow the standing stroke during a long stick). Each accepted
+//! window (platform motion ≥ `ident_min_motion_m`, hookload change ≥ `ident_min_force_N`, mean
+//! stroke rate ≤ `ident_max_stroke_rate_mps`: the seals stick or preslide — on the steel string
+//! the bristles give about as much as the string does, so the stroke creeps — chosen on the
+//! encoder alone, so that the MRU's error does not pick the windows it biases) gives one
+//! estimate; the schedule uses
 //! the median of the last `ident_memory` in log space, starting from the conservative end
 //! (`ks_initial`). With a good feed-forward the seals hardly stick any more, so `probe_s`
 //! seconds of follow at the start let the identifier see the passive stick-slip first.
@@ -62,13 +66,20 @@ pub struct ScheduleParams {
     pub ident_window_s: f64,
     /// Smallest platform motion in a window for an estimate, m.
     pub ident_min_motion_m: f64,
-    /// Largest stroke motion in a window, as a fraction of the platform's.
-    pub ident_max_stroke_ratio: f64,
+    /// Largest mean stroke rate in a window, m/s: the seals stick or preslide (selected on the
+    /// encoder alone, so the MRU's error in Δz_p does not choose the windows it biases).
+    pub ident_max_stroke_rate_mps: f64,
     /// Smallest hookload change in a window, N (10× the load cell's noise).
     #[serde(rename = "ident_min_force_N")]
     pub ident_min_force_n: f64,
     /// Estimates kept for the median.
     pub ident_memory: usize,
+    /// Age of the observer bias used for a window, s.
+    pub ident_bias_delay_s: f64,
+    /// Whether the identifier keeps learning once the loop is closed (its windows are then
+    /// chosen by the controller's own action near reversals and come out biased soft; off, the
+    /// probe's estimate is kept).
+    pub ident_in_closed_loop: bool,
     /// Seconds at the start in follow mode while the identifier watches the passive
     /// stick-slip (0: engage at once, on `ks_initial` until sticks are seen).
     pub probe_s: f64,
@@ -87,10 +98,12 @@ impl Default for ScheduleParams {
             ks_initial: 8.0e4,
             ident_window_s: 0.04,
             ident_min_motion_m: 2e-4,
-            ident_max_stroke_ratio: 0.2,
+            ident_max_stroke_rate_mps: 4e-3,
             ident_min_force_n: 60.0,
             ident_memory: 15,
-            probe_s: 0.0,
+            probe_s: 8.0,
+            ident_in_closed_loop: false,
+            ident_bias_delay_s: 0.5,
         }
     }
 }
@@ -185,8 +198,10 @@ impl LoopModel {
         // Robust to the identification: the gains must keep the margin for every stiffness in
         // [ks/b, ks·b] (checked at both ends and the middle).
         let b = sp.robust_band.max(1.0);
-        let parts: Vec<Vec<Cx>> =
-            [ks / b, ks, ks * b].iter().map(|&k| grid.iter().map(|&w| self.fixed_part(k, w)).collect()).collect();
+        let parts: Vec<Vec<Cx>> = [ks / b, ks, ks * b]
+            .iter()
+            .map(|&k| grid.iter().map(|&w| self.fixed_part(k, w)).collect())
+            .collect();
         let mut best = (0.0, sp.ti_max_s);
         let mut best_score = -1.0;
         let n_ti = 16;
@@ -288,7 +303,9 @@ impl GainTable {
 pub struct StiffnessIdentifier {
     p: ScheduleParams,
     windows: [usize; 4],
-    hist: std::collections::VecDeque<(f64, f64, f64)>,
+    dt: f64,
+    hist: std::collections::VecDeque<(f64, f64, f64, f64)>,
+    bias: std::collections::VecDeque<f64>,
     zp: f64,
     estimates: std::collections::VecDeque<f64>,
     current: f64,
@@ -303,7 +320,9 @@ impl StiffnessIdentifier {
         StiffnessIdentifier {
             p,
             windows: [w, 2 * w, 4 * w, 8 * w],
+            dt,
             hist: std::collections::VecDeque::with_capacity(8 * w + 1),
+            bias: std::collections::VecDeque::new(),
             zp: 0.0,
             estimates: std::collections::VecDeque::new(),
             current: p.ks_initial,
@@ -321,26 +340,36 @@ impl StiffnessIdentifier {
         self.accepted
     }
 
-    /// One cycle: hookload (N), stroke (m) and the platform velocity estimate (m/s, up +).
-    pub fn update(&mut self, hook_n: f64, stroke_m: f64, platform_vel_mps: f64, dt: f64) {
-        self.zp += platform_vel_mps * dt;
-        self.hist.push_back((hook_n, stroke_m, self.zp));
+    /// One cycle: hookload (N), stroke (m), the MRU's heave velocity (m/s, up +) and the fused
+    /// observer's bias b̂ (m/s: v_mru − b̂ is the observer's platform velocity). The bias used
+    /// for a window is the one `ident_bias_delay_s` before it: during a long stick (rubber) the
+    /// observer pulls b̂ towards the standing stroke and would hide the platform's motion, while
+    /// the MRU's own error, largest at a reversal where the sticks happen, is stationary there.
+    pub fn update(&mut self, hook_n: f64, stroke_m: f64, mru_vel_mps: f64, bias_mps: f64, dt: f64) {
+        self.zp += mru_vel_mps * dt;
+        self.bias.push_back(bias_mps);
+        let delay = ((self.p.ident_bias_delay_s / dt).round() as usize).max(1);
+        while self.bias.len() > delay + 1 {
+            self.bias.pop_front();
+        }
+        let b = self.bias[0];
+        self.hist.push_back((hook_n, stroke_m, self.zp, b));
         let longest = self.windows[3];
         while self.hist.len() > longest + 1 {
             self.hist.pop_front();
         }
         let last = self.hist.len() - 1;
-        let (t1, s1, z1) = self.hist[last];
+        let (t1, s1, z1, _) = self.hist[last];
         // The longest window that qualifies: the platform moved enough, the stroke stood still.
         let mut found = None;
         for &w in &self.windows {
             if w > last {
                 break;
             }
-            let (t0, s0, z0) = self.hist[last - w];
-            let (dz, ds) = (z1 - z0, s1 - s0);
+            let (t0, s0, z0, b0) = self.hist[last - w];
+            let (dz, ds) = (z1 - z0 - b0 * w as f64 * self.dt, s1 - s0);
             if dz.abs() >= self.p.ident_min_motion_m
-                && ds.abs() <= self.p.ident_max_stroke_ratio * dz.abs()
+                && ds.abs() <= self.p.ident_max_stroke_rate_mps * w as f64 * self.dt
                 && (t1 - t0).abs() >= self.p.ident_min_force_n
             {
                 found = Some((t1 - t0) / (ds + dz));
