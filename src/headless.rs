@@ -113,7 +113,7 @@ const TRUTH_FIELDS: [(&str, &str); 12] = [
     ("rack_drive_N", "N"),
 ];
 
-const CONTROL_FIELDS: [(&str, &str); 9] = [
+const CONTROL_FIELDS: [(&str, &str); 11] = [
     ("force_cmd_N", "N"),
     ("ff_N", "N"),
     ("fb_N", "N"),
@@ -123,6 +123,8 @@ const CONTROL_FIELDS: [(&str, &str); 9] = [
     ("gain_P", "1"),
     ("stiffness_N_per_m", "N/m"),
     ("active", "1"),
+    ("ff_level_N", "N"),
+    ("alarm", "1"),
 ];
 
 fn control_row(c: &PlcOutput) -> Vec<f64> {
@@ -136,6 +138,8 @@ fn control_row(c: &PlcOutput) -> Vec<f64> {
         c.gain_p,
         c.stiffness_n_per_m,
         if c.active { 1.0 } else { 0.0 },
+        c.ff_level_n,
+        if c.alarm.is_some() { 1.0 } else { 0.0 },
     ]
 }
 

@@ -19,7 +19,7 @@
 //!   and is integrated exactly: z' = z∞ + (z − z∞)·e^(−a·dt), a = |v|σ0/g, z∞ = sgn(v)·g/σ0;
 //! - adaptive LuGre: the LuGre shape (presliding length δ = Fc/σ0, breakaway ratio Fs/Fc,
 //!   Stribeck velocity) is kept, the level Fc and the viscous coefficient σ2 are re-estimated
-//!   online by recursive least squares with forgetting from the crown block's force balance
+//!   online (σ2 optionally) by recursive least squares with forgetting from the crown block's force balance
 //!   (eq. 3.56 rearranged): F_meas = lift − m·g − WT002 + WT001, lift = PT002·(A1 + A2·k(s))
 //!   (eq. 3.36, 3.42). With w = σ0·z/Fc (the normalised bristle), F = Fc·w + σ1·δ·ẇ + σ2·v is
 //!   linear in (Fc, σ2, bias): the regression is φ = [w, v, 1]. Measurement and regressors go
@@ -220,6 +220,16 @@ pub struct AdaptiveParams {
     pub sigma2_max: f64,
     /// Seconds of data before the estimate is used (the initial LuGre parameters until then).
     pub warmup_s: f64,
+    /// Whether σ2 is re-estimated too (off: only the level Fc and the bias; the viscous share
+    /// and the level are correlated over a wave, and the month-to-month change the thesis saw
+    /// was in the static level).
+    pub adapt_sigma2: bool,
+    /// Reversals of the stroke seen before the estimate is used: until the bristle has changed
+    /// sign the level and the bias are collinear regressors and their split is arbitrary.
+    pub min_reversals: u32,
+    /// Bound on the bias term, N (weight and lift errors of the design model).
+    #[serde(rename = "bias_max_N")]
+    pub bias_max_n: f64,
 }
 
 impl Default for AdaptiveParams {
@@ -234,6 +244,9 @@ impl Default for AdaptiveParams {
             sigma2_min: 0.0,
             sigma2_max: 2e4,
             warmup_s: 5.0,
+            adapt_sigma2: false,
+            min_reversals: 2,
+            bias_max_n: 400.0,
         }
     }
 }
@@ -305,8 +318,15 @@ pub struct AdaptiveLugre {
     lp_y: Lp2,
     lp_w: Lp2,
     lp_v: Lp2,
+    lp_s: Lp2,
+    lp_vm: Lp2,
+    s_hist: [f64; 3],
+    vm_last: Option<f64>,
+    task_dt: f64,
     t_s: f64,
     updates: u64,
+    reversals: u32,
+    last_sign: f64,
 }
 
 impl AdaptiveLugre {
@@ -328,14 +348,31 @@ impl AdaptiveLugre {
             lp_y: Lp2::new(cfg.lowpass_hz, task_dt),
             lp_w: Lp2::new(cfg.lowpass_hz, task_dt),
             lp_v: Lp2::new(cfg.lowpass_hz, task_dt),
+            lp_s: Lp2::new(cfg.lowpass_hz, task_dt),
+            lp_vm: Lp2::new(cfg.lowpass_hz, task_dt),
+            s_hist: [f64::NAN; 3],
+            vm_last: None,
+            task_dt,
             t_s: 0.0,
             updates: 0,
+            reversals: 0,
+            last_sign: 0.0,
         }
     }
 
     /// Present estimates (Fc N, σ2 N·s/m, bias N).
     pub fn estimates(&self) -> [f64; 3] {
         self.theta
+    }
+
+    /// The level Fc in use, N.
+    pub fn level(&self) -> f64 {
+        if self.learned() { self.theta[0] } else { self.base.fc }
+    }
+
+    /// Whether the estimate is in use (after the warm-up time and reversals).
+    pub fn learned(&self) -> bool {
+        self.t_s >= self.cfg.warmup_s && self.reversals >= self.cfg.min_reversals
     }
 
     /// Presliding length δ = Fc/σ0 of the base parameters, m.
@@ -359,7 +396,18 @@ impl AdaptiveLugre {
         self.wd = (w_new - self.w) / dt.max(1e-12);
         self.w = w_new;
         self.t_s += dt;
-        let (fc, s2) = if self.t_s >= self.cfg.warmup_s {
+        let sign = if self.w > 0.5 {
+            1.0
+        } else if self.w < -0.5 {
+            -1.0
+        } else {
+            self.last_sign
+        };
+        if sign != self.last_sign && self.last_sign != 0.0 {
+            self.reversals += 1;
+        }
+        self.last_sign = sign;
+        let (fc, s2) = if self.learned() {
             (self.theta[0], self.theta[1])
         } else {
             (self.base.fc, self.base.sigma2)
@@ -367,12 +415,40 @@ impl AdaptiveLugre {
         fc * self.w + self.base.sigma1 * d * self.wd + s2 * v
     }
 
-    /// One regression update (at the filter task's rate) from the measured forces and the
-    /// velocity estimate of the moment.
-    pub fn learn(&mut self, v: f64, p2_pa: f64, stroke_m: f64, hook_n: f64, rack_n: f64) {
+    /// One regression update (at the filter task's rate) from the measured forces, the stroke,
+    /// the MRU's heave velocity and the velocity estimate of the moment. The block's inertia
+    /// m·z̈_c, z_c = s + z_p (RIG.md §3), is taken out of the balance with accelerations from the
+    /// low-passed stroke and MRU velocity (the same low-pass as the regression's, so the
+    /// filtered balance is consistent).
+    pub fn learn(&mut self, v: f64, p2_pa: f64, stroke_m: f64, hook_n: f64, rack_n: f64, mru_vel_mps: f64) {
         let y_raw = self.balance.friction(p2_pa, stroke_m, hook_n, rack_n);
-        let y = self.lp_y.step(y_raw);
-        let phi = [self.lp_w.step(self.w), self.lp_v.step(v), 1.0];
+        let sf = self.lp_s.step(stroke_m);
+        let vmf = self.lp_vm.step(mru_vel_mps);
+        self.s_hist = [self.s_hist[1], self.s_hist[2], sf];
+        let dt = self.task_dt.max(1e-9);
+        let s_acc = (self.s_hist[2] - 2.0 * self.s_hist[1] + self.s_hist[0]) / (dt * dt);
+        let p_acc = self.vm_last.map_or(0.0, |l| (vmf - l) / dt);
+        self.vm_last = Some(vmf);
+        let inertia = if s_acc.is_finite() {
+            self.balance.mass_kg * (s_acc + p_acc)
+        } else {
+            0.0
+        };
+        let vf = self.lp_v.step(v);
+        let (y, phi) = if self.cfg.adapt_sigma2 {
+            (self.lp_y.step(y_raw) - inertia, [self.lp_w.step(self.w), vf, 1.0])
+        } else {
+            (
+                self.lp_y.step(y_raw) - inertia - self.base.sigma2 * vf,
+                [self.lp_w.step(self.w), 0.0, 1.0],
+            )
+        };
+        // Before the first reversal the bristle's sign never changed: level and bias are the same
+        // regressor, the data fix only their difference, and RLS would wander along that line
+        // (into the bounds, where it would stick). Learn from the first reversal on.
+        if self.reversals == 0 {
+            return;
+        }
         // RLS with forgetting λ: k = Pφ/(λ + φᵀPφ), θ += k(y − φᵀθ), P = (P − kφᵀP)/λ.
         let lam = self.cfg.forgetting;
         let mut pphi = [0.0; 3];
@@ -394,23 +470,33 @@ impl AdaptiveLugre {
                 next[i][j] = (self.cov[i][j] - k[i] * pphi[j]) / lam;
             }
         }
-        // Keep the covariance symmetric and bounded (no wind-up of P without excitation).
+        // Keep the covariance symmetric and bounded (no wind-up of P without excitation): first
+        // symmetrise, then scale P → D·P·D with D = diag(√min(1, cap_i/P_ii)), which keeps it
+        // positive definite.
         for i in 0..3 {
             for j in 0..3 {
-                let s = 0.5 * (next[i][j] + next[j][i]);
-                self.cov[i][j] = s;
+                self.cov[i][j] = 0.5 * (next[i][j] + next[j][i]);
             }
-            let cap = if i == 1 { self.cfg.p0_sigma2 } else { self.cfg.p0_level };
+        }
+        let mut dscale = [1.0; 3];
+        for (i, d) in dscale.iter_mut().enumerate() {
+            let cap = if i == 1 {
+                if self.cfg.adapt_sigma2 { self.cfg.p0_sigma2 } else { 0.0 }
+            } else {
+                self.cfg.p0_level
+            };
             if self.cov[i][i] > cap {
-                let r = cap / self.cov[i][i];
-                for j in 0..3 {
-                    self.cov[i][j] *= r.sqrt();
-                    self.cov[j][i] *= r.sqrt();
-                }
+                *d = if cap > 0.0 { (cap / self.cov[i][i]).sqrt() } else { 0.0 };
+            }
+        }
+        for i in 0..3 {
+            for j in 0..3 {
+                self.cov[i][j] *= dscale[i] * dscale[j];
             }
         }
         self.theta[0] = self.theta[0].clamp(self.cfg.fc_min, self.cfg.fc_max);
         self.theta[1] = self.theta[1].clamp(self.cfg.sigma2_min, self.cfg.sigma2_max);
+        self.theta[2] = self.theta[2].clamp(-self.cfg.bias_max_n, self.cfg.bias_max_n);
         self.updates += 1;
     }
 }

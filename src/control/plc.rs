@@ -41,6 +41,9 @@ pub struct PlcOutput {
     pub gain_p: f64,
     /// Stiffness the scheduler uses, N/m (NaN when not scheduling).
     pub stiffness_n_per_m: f64,
+    /// Friction level (Fc) the feed-forward uses, N (the adaptive estimate when adapting; NaN
+    /// without a LuGre feed-forward).
+    pub ff_level_n: f64,
     /// Whether the controller is in command (false after a trip or in follow).
     pub active: bool,
     /// An alarm raised in this cycle.
@@ -330,7 +333,7 @@ impl Plc {
         let mut ff = self.ff.update(v, m.p_fluid_pa, dt);
         if let FeedForward::Adaptive(a) = &mut self.ff {
             if filter_due {
-                a.learn(v, m.p_fluid_pa, m.stroke_m, m.hook_n, m.rack_n);
+                a.learn(v, m.p_fluid_pa, m.stroke_m, m.hook_n, m.rack_n, m.mru_vel_mps);
             }
         }
         if !matches!(self.cfg.mode, Mode::Ff | Mode::Ffb | Mode::Adaptive | Mode::Scheduled) {
@@ -425,6 +428,11 @@ impl Plc {
             v_est_mps: v,
             gain_p,
             stiffness_n_per_m: ks_used,
+            ff_level_n: match &self.ff {
+                FeedForward::Lugre(l) => l.p.fc,
+                FeedForward::Adaptive(a) => a.level(),
+                _ => f64::NAN,
+            },
             active: in_command && !self.tripped,
             alarm,
             saturated,
