@@ -202,7 +202,25 @@ pub fn try_run(scene: &Scene, progress: impl FnMut(f64)) -> Result<RunOutput, Ru
 }
 
 /// Runs a scene with a given PLC program.
-pub fn run_with(scene: &Scene, mut plc: Plc, mut progress: impl FnMut(f64)) -> RunOutput {
+pub fn run_with(scene: &Scene, plc: Plc, progress: impl FnMut(f64)) -> RunOutput {
+    run_inner(scene, plc, progress, None)
+}
+
+/// Runs a scene and measures the wall time of every PLC cycle (`Plc::cycle`, the whole OB34
+/// program with its estimators and solver), in seconds, with whether the MPC solved in that
+/// cycle. The clock is read here, outside the control logic, which stays deterministic.
+pub fn run_timed(scene: &Scene, plc: Plc) -> (RunOutput, Vec<(f64, bool)>) {
+    let mut times = Vec::new();
+    let out = run_inner(scene, plc, |_| {}, Some(&mut times));
+    (out, times)
+}
+
+fn run_inner(
+    scene: &Scene,
+    mut plc: Plc,
+    mut progress: impl FnMut(f64),
+    mut timer: Option<&mut Vec<(f64, bool)>>,
+) -> RunOutput {
     let f = &scene.file;
     let h = f.scene.step_s;
     let drive_params = *plc.drive();
@@ -327,7 +345,18 @@ pub fn run_with(scene: &Scene, mut plc: Plc, mut progress: impl FnMut(f64)) -> R
             });
             measured_rpm = sample.v[ix::SPEED];
             // OB34: the PLC reads the measured channels only.
-            let out = plc.cycle(&Measurements::from_sample(&sample));
+            let meas = Measurements::from_sample(&sample);
+            let out = match timer.as_deref_mut() {
+                Some(times) => {
+                    let before = plc.mpc().map_or(0, |m| m.solves());
+                    let c0 = Instant::now();
+                    let out = plc.cycle(&meas);
+                    let el = c0.elapsed().as_secs_f64();
+                    times.push((el, plc.mpc().map_or(0, |m| m.solves()) > before));
+                    out
+                }
+                None => plc.cycle(&meas),
+            };
             torque_sp = out.torque_sp_nm;
             // The log's torque setpoint is what the PLC sends: the controller's plus the
             // gear-friction compensation (as in the rig logs' follow runs).
@@ -708,4 +737,15 @@ pub struct TableRow {
     pub rig_n: Option<f64>,
     /// The run's summary.
     pub summary: Summary,
+}
+
+/// Percentiles of a sample (nearest rank), for timing reports: (p50, p99, max).
+pub fn percentiles(x: &[f64]) -> (f64, f64, f64) {
+    if x.is_empty() {
+        return (f64::NAN, f64::NAN, f64::NAN);
+    }
+    let mut v = x.to_vec();
+    v.sort_by(f64::total_cmp);
+    let at = |q: f64| v[((q * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)];
+    (at(0.5), at(0.99), v[v.len() - 1])
 }

@@ -109,7 +109,8 @@ enum Cmd {
     },
     /// Benchmarks.
     Bench {
-        /// What to measure: `plant` (reduced model, wave 3, 300 s, 6 bar, thesis model).
+        /// What to measure: `plant` (reduced model, wave 3, 300 s, 6 bar, thesis model) or `mpc`
+        /// (the MPC's PLC cycle time in the loop, scenes/beyond/mpc_wave3_6bar_steel.toml).
         #[arg(default_value = "plant")]
         what: String,
         /// Simulated seconds.
@@ -118,6 +119,9 @@ enum Cmd {
         /// Repetitions (the median is reported).
         #[arg(long, default_value_t = 5)]
         repeat: usize,
+        /// Scene for `mpc` (any controller's PLC cycle can be timed this way).
+        #[arg(long, default_value = "scenes/beyond/mpc_wave3_6bar_steel.toml")]
+        scene: PathBuf,
     },
 }
 
@@ -152,7 +156,12 @@ fn real_main() -> Result<()> {
         Some(Cmd::Run { scene, out, plots, .. }) => cmd_run(scene.as_deref(), &out, plots),
         Some(Cmd::Convert { input, output }) => cmd_convert(&input, &output),
         Some(Cmd::TuneFf { log, source, ramp }) => cmd_tune_ff(&log, &source, ramp),
-        Some(Cmd::Bench { what, seconds, repeat }) => cmd_bench(&what, seconds, repeat),
+        Some(Cmd::Bench {
+            what,
+            seconds,
+            repeat,
+            scene,
+        }) => cmd_bench(&what, seconds, repeat, &scene),
         Some(Cmd::Fit {
             logs,
             model,
@@ -390,7 +399,7 @@ fn fmt_rms(m: &std::collections::BTreeMap<String, f64>) -> String {
         .join(", ")
 }
 
-fn cmd_bench(what: &str, seconds: f64, repeat: usize) -> Result<()> {
+fn cmd_bench(what: &str, seconds: f64, repeat: usize, scene_path: &Path) -> Result<()> {
     match what {
         "plant" => {
             let model = Model::parse(crowntwin::scene::THESIS_MODEL, "thesis")?;
@@ -416,7 +425,50 @@ fn cmd_bench(what: &str, seconds: f64, repeat: usize) -> Result<()> {
             );
             Ok(())
         }
-        other => bail!("unknown benchmark '{other}' (known: plant)"),
+        "mpc" => {
+            // The MPC in the loop on the richer plant, wave 3 at 6 bar, steel: wall time of every
+            // 2 ms PLC cycle (observer every cycle, one RTI solve every model step of 4 ms).
+            let path = scene_path.to_path_buf();
+            let mut scene = Scene::load(&path)?;
+            scene.file.scene.duration_s = seconds.min(scene.file.scene.duration_s).max(1.0);
+            let mut all = Vec::new();
+            let mut rms = f64::NAN;
+            for _ in 0..repeat.max(1) {
+                let plc = headless::build_plc(&scene, &crowntwin::sim::drive::DriveParams::default())?;
+                let (out, times) = headless::run_timed(&scene, plc);
+                rms = out.summary.hookload_rms_setpoint_n.unwrap_or(f64::NAN);
+                all.extend(times);
+            }
+            let budget = scene.file.controller.cycle_s;
+            let every: Vec<f64> = all.iter().map(|x| x.0).collect();
+            let solves: Vec<f64> = all.iter().filter(|x| x.1).map(|x| x.0).collect();
+            let holds: Vec<f64> = all.iter().filter(|x| !x.1).map(|x| x.0).collect();
+            let (p50, p99, max) = headless::percentiles(&every);
+            let (s50, s99, smax) = headless::percentiles(&solves);
+            let (h50, h99, _) = headless::percentiles(&holds);
+            say!(
+                "{} ({} s, {} PLC cycles, repeat {}): cycles with an RTI solve ({}): p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs; cycles holding the plan ({}): p50 {:.1} µs, p99 {:.1} µs; all cycles p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs; budget {:.0} µs per cycle (solve p99 = {:.1} % of it); hookload RMS about the setpoint {:.1} N",
+                path.display(),
+                scene.file.scene.duration_s,
+                every.len(),
+                repeat.max(1),
+                solves.len(),
+                s50 * 1e6,
+                s99 * 1e6,
+                smax * 1e6,
+                holds.len(),
+                h50 * 1e6,
+                h99 * 1e6,
+                p50 * 1e6,
+                p99 * 1e6,
+                max * 1e6,
+                budget * 1e6,
+                100.0 * s99 / budget,
+                rms
+            );
+            Ok(())
+        }
+        other => bail!("unknown benchmark '{other}' (known: plant, mpc)"),
     }
 }
 

@@ -365,6 +365,7 @@ pub struct Mpc {
     y: [f64; 2 * MAX_HORIZON],
     since_solve: f64,
     last: MpcStep,
+    solves: u64,
 }
 
 impl Mpc {
@@ -384,7 +385,13 @@ impl Mpc {
             y: [0.0; 2 * MAX_HORIZON],
             since_solve: f64::INFINITY,
             last: MpcStep::default(),
+            solves: 0,
         }
+    }
+
+    /// RTI solves so far (one per model step).
+    pub fn solves(&self) -> u64 {
+        self.solves
     }
 
     /// The estimated state [T, v_c, z_b, d].
@@ -447,6 +454,7 @@ impl Mpc {
             return self.last;
         }
         self.since_solve = 0.0;
+        self.solves += 1;
         // (1) warm start: shift.
         if self.last != MpcStep::default() {
             for k in 0..n - 1 {
