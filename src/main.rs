@@ -23,7 +23,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Run a scenario headless and write run.csv, run.mcap and summary.json.
+    /// Run a scenario headless and write run.csv, run.mcap and summary.json; with --table, run
+    /// every cell of the thesis's Tables 7.1 and 7.2 and print them beside the thesis's numbers.
     Run {
         /// Scene file (scenes/*.toml); the embedded default scene if omitted.
         scene: Option<PathBuf>,
@@ -33,6 +34,37 @@ enum Cmd {
         /// Also write the PNG figures (hookload loops and spectrum).
         #[arg(long)]
         plots: bool,
+        /// Run the thesis's Tables 7.1 and 7.2 (scenes/thesis/*) instead of one scene.
+        #[arg(long)]
+        table: bool,
+        /// Plant model for --table (default scenes/models/april_fitted.toml if it exists, else
+        /// scenes/models/thesis.toml).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Folder of the table's scenes.
+        #[arg(long, default_value = "scenes/thesis")]
+        scenes: PathBuf,
+        /// Folder of the May rig logs to print beside (skipped when absent).
+        #[arg(long, default_value = "../shared/data/rig/may")]
+        rig: PathBuf,
+        /// With --table: re-tune the LuGre estimator of the ff/ffb scenes on this plant's passive
+        /// run (wave 2, 6 bar, steel) as §7.2 did on the rig (`crowntwin tune-ff`), instead of
+        /// the scene files' estimator.
+        #[arg(long)]
+        retune: bool,
+    },
+    /// Tune the LuGre friction estimator on a passive (follow) log as the thesis did (§7.2): fit
+    /// it, on the velocity the PLC will use, to the shape of the hookload; prints the
+    /// `[controller.lugre]` block.
+    TuneFf {
+        /// Passive rig log (CSV or MCAP), or a run.csv of a follow scene.
+        log: PathBuf,
+        /// Velocity source the estimator will run on: mru, encoder or fused.
+        #[arg(long, default_value = "mru")]
+        source: String,
+        /// Seconds at the start left out (the wave's ramp).
+        #[arg(long, default_value_t = 10.0)]
+        ramp: f64,
     },
     /// Convert a rig log between CSV and MCAP (by the extensions).
     Convert {
@@ -111,8 +143,9 @@ enum Cmd {
     },
     /// Benchmarks.
     Bench {
-        /// What to measure: `plant` (reduced model, wave 3, 300 s, 6 bar, thesis model) or
-        /// `diagnose` (two April logs, thesis model as start).
+        /// What to measure: `plant` (reduced model, wave 3, 300 s, 6 bar, thesis model), `diagnose`
+        /// (two April logs, thesis model as start) or `mpc` (the MPC's PLC cycle time in the loop,
+        /// scenes/beyond/mpc_wave3_6bar_steel.toml).
         #[arg(default_value = "plant")]
         what: String,
         /// Simulated seconds.
@@ -121,6 +154,9 @@ enum Cmd {
         /// Repetitions (the median is reported).
         #[arg(long, default_value_t = 5)]
         repeat: usize,
+        /// Scene for `mpc` (any controller's PLC cycle can be timed this way).
+        #[arg(long, default_value = "scenes/beyond/mpc_wave3_6bar_steel.toml")]
+        scene: PathBuf,
     },
 }
 
@@ -143,11 +179,26 @@ fn real_main() -> Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
         None => cmd_run(None, Path::new("out/run"), false),
-        Some(Cmd::Run { scene, out, plots }) => cmd_run(scene.as_deref(), &out, plots),
+        Some(Cmd::Run {
+            table: true,
+            model,
+            scenes,
+            rig,
+            out,
+            retune,
+            ..
+        }) => cmd_table(model.as_deref(), &scenes, &rig, &out, retune),
+        Some(Cmd::Run { scene, out, plots, .. }) => cmd_run(scene.as_deref(), &out, plots),
         Some(Cmd::Convert { input, output }) => cmd_convert(&input, &output),
         Some(Cmd::Bridge { config, record, arm }) => cmd_bridge(&config, record.as_deref(), arm),
         Some(Cmd::RigSim { config }) => cmd_rig_sim(&config),
-        Some(Cmd::Bench { what, seconds, repeat }) => cmd_bench(&what, seconds, repeat),
+        Some(Cmd::TuneFf { log, source, ramp }) => cmd_tune_ff(&log, &source, ramp),
+        Some(Cmd::Bench {
+            what,
+            seconds,
+            repeat,
+            scene,
+        }) => cmd_bench(&what, seconds, repeat, &scene),
         Some(Cmd::Fit {
             logs,
             model,
@@ -185,11 +236,12 @@ fn cmd_run(scene_path: Option<&Path>, out: &Path, plots: bool) -> Result<()> {
     if let Some(pb) = &pb {
         pb.set_message(scene.file.scene.name.clone());
     }
-    let result = headless::run(&scene, |f| {
+    let result = headless::try_run(&scene, |f| {
         if let Some(pb) = &pb {
             pb.set_position((f * 1000.0) as u64);
         }
     });
+    let result = result?;
     if let Some(pb) = &pb {
         pb.finish_and_clear();
     }
@@ -211,6 +263,18 @@ fn cmd_run(scene_path: Option<&Path>, out: &Path, plots: bool) -> Result<()> {
         s.wall_seconds,
         s.realtime_factor
     );
+    if let (Some(sp), Some(rms)) = (s.setpoint_n, s.hookload_rms_setpoint_n) {
+        say!(
+            "controller {}: RMS about the setpoint {sp:.0} N: {rms:.1} N; rack force {:.0} N RMS",
+            s.controller,
+            s.rack_force_rms_n
+        );
+    } else {
+        say!("controller {}", s.controller);
+    }
+    for a in &s.alarms {
+        say!("ALARM: {a}");
+    }
     for w in written {
         say!("wrote {w}");
     }
@@ -506,7 +570,7 @@ fn cmd_rig_sim(config: &Path) -> Result<()> {
     Ok(())
 }
 
-fn cmd_bench(what: &str, seconds: f64, repeat: usize) -> Result<()> {
+fn cmd_bench(what: &str, seconds: f64, repeat: usize, scene_path: &Path) -> Result<()> {
     match what {
         "plant" => {
             let model = Model::parse(crowntwin::scene::THESIS_MODEL, "thesis")?;
@@ -556,6 +620,220 @@ fn cmd_bench(what: &str, seconds: f64, repeat: usize) -> Result<()> {
             );
             Ok(())
         }
-        other => bail!("unknown benchmark '{other}' (known: plant, diagnose)"),
+        "mpc" => {
+            // The MPC in the loop on the richer plant, wave 3 at 6 bar, steel: wall time of every
+            // 2 ms PLC cycle (observer every cycle, one RTI solve every model step of 4 ms).
+            let path = scene_path.to_path_buf();
+            let mut scene = Scene::load(&path)?;
+            scene.file.scene.duration_s = seconds.min(scene.file.scene.duration_s).max(1.0);
+            let mut all = Vec::new();
+            let mut rms = f64::NAN;
+            for _ in 0..repeat.max(1) {
+                let plc = headless::build_plc(&scene, &crowntwin::sim::drive::DriveParams::default())?;
+                let (out, times) = headless::run_timed(&scene, plc);
+                rms = out.summary.hookload_rms_setpoint_n.unwrap_or(f64::NAN);
+                all.extend(times);
+            }
+            let budget = scene.file.controller.cycle_s;
+            let every: Vec<f64> = all.iter().map(|x| x.0).collect();
+            let solves: Vec<f64> = all.iter().filter(|x| x.1).map(|x| x.0).collect();
+            let holds: Vec<f64> = all.iter().filter(|x| !x.1).map(|x| x.0).collect();
+            let (p50, p99, max) = headless::percentiles(&every);
+            let (s50, s99, smax) = headless::percentiles(&solves);
+            let (h50, h99, _) = headless::percentiles(&holds);
+            say!(
+                "{} ({} s, {} PLC cycles, repeat {}): cycles with an RTI solve ({}): p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs; cycles holding the plan ({}): p50 {:.1} µs, p99 {:.1} µs; all cycles p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs; budget {:.0} µs per cycle (solve p99 = {:.1} % of it); hookload RMS about the setpoint {:.1} N",
+                path.display(),
+                scene.file.scene.duration_s,
+                every.len(),
+                repeat.max(1),
+                solves.len(),
+                s50 * 1e6,
+                s99 * 1e6,
+                smax * 1e6,
+                holds.len(),
+                h50 * 1e6,
+                h99 * 1e6,
+                p50 * 1e6,
+                p99 * 1e6,
+                max * 1e6,
+                budget * 1e6,
+                100.0 * s99 / budget,
+                rms
+            );
+            Ok(())
+        }
+        other => bail!("unknown benchmark '{other}' (known: plant, diagnose, mpc)"),
     }
+}
+
+fn cmd_table(model: Option<&Path>, scenes: &Path, rig: &Path, out: &Path, retune: bool) -> Result<()> {
+    let model_path = match model {
+        Some(p) => p.to_path_buf(),
+        None => {
+            let fitted = PathBuf::from("scenes/models/april_fitted.toml");
+            if fitted.exists() {
+                fitted
+            } else {
+                PathBuf::from("scenes/models/thesis.toml")
+            }
+        }
+    };
+    let plant = Model::load(&model_path)?;
+    let name = model_path.display().to_string();
+    let tuned = if retune {
+        let passive = Scene::load(&scenes.join("follow_wave2_6bar_steel.toml"))?.with_plant_model(&plant, &name)?;
+        let r = headless::try_run(&passive, |_| {})?;
+        let start = crowntwin::control::friction::LugreParams::default();
+        let t = crowntwin::control::tune::tune_estimator(
+            &r.log,
+            crowntwin::control::velocity::VelocitySource::Mru,
+            Default::default(),
+            &start,
+            passive.ramp_s,
+        )?;
+        say!(
+            "estimator re-tuned on this plant's passive wave 2 run (MRU): sigma0 {:.3e}, sigma1 {:.3e}, sigma2 {:.0}, Fc {:.0}, Fs {:.0} N",
+            t.params.sigma0,
+            t.params.sigma1,
+            t.params.sigma2,
+            t.params.fc,
+            t.params.fs
+        );
+        Some(t.params)
+    } else {
+        None
+    };
+    let mut rows: Vec<headless::TableRow> = Vec::new();
+    let mut done: std::collections::BTreeMap<&str, (f64, Option<f64>, headless::Summary)> =
+        std::collections::BTreeMap::new();
+    for cell in headless::THESIS_TABLE {
+        if !done.contains_key(cell.scene) {
+            let path = scenes.join(format!("{}.toml", cell.scene));
+            let mut scene = Scene::load(&path)?.with_plant_model(&plant, &name)?;
+            if let Some(p) = tuned {
+                scene.file.controller.lugre = p;
+            }
+            let r = headless::try_run(&scene, |_| {})?;
+            let sim = headless::table_figure(&r.summary);
+            let log_path = rig.join(format!("{}.csv", cell.scene));
+            let rig_n = if log_path.exists() {
+                data::load_log(&log_path)
+                    .ok()
+                    .and_then(|l| headless::log_table_figure(&l, scene.ramp_s))
+            } else {
+                None
+            };
+            done.insert(cell.scene, (sim, rig_n, r.summary));
+        }
+        if let Some((sim, rig_n, s)) = done.get(cell.scene) {
+            rows.push(headless::TableRow {
+                cell,
+                sim_n: *sim,
+                rig_n: *rig_n,
+                summary: s.clone(),
+            });
+        }
+    }
+    say!("Hookload RMS (N): crowntwin / thesis §7.2 / May rig log; plant model {name}");
+    say!("(from the mean when passive or feed-forward only, from the setpoint when a setpoint is active)");
+    let fmt = |r: &headless::TableRow| -> String {
+        let rig = r.rig_n.map_or("-".to_string(), |v| format!("{v:.0}"));
+        format!("{:>4.0} / {:>3.0} / {:>3}", r.sim_n, r.cell.thesis_n, rig)
+    };
+    for table in ["7.1", "7.2"] {
+        let t: Vec<&headless::TableRow> = rows.iter().filter(|r| r.cell.table == table).collect();
+        let mut cols: Vec<&str> = Vec::new();
+        let mut rws: Vec<&str> = Vec::new();
+        for r in &t {
+            if !cols.contains(&r.cell.column) {
+                cols.push(r.cell.column);
+            }
+            if !rws.contains(&r.cell.row) {
+                rws.push(r.cell.row);
+            }
+        }
+        say!("");
+        say!(
+            "Table {table}{}",
+            if table == "7.1" {
+                ": wave 2, 6 bar"
+            } else {
+                ": steel string; active = feed-forward + feedback"
+            }
+        );
+        let mut head = format!("{:<8}", "");
+        for c in &cols {
+            head.push_str(&format!("| {c:^18} "));
+        }
+        say!("{head}");
+        for rw in &rws {
+            let mut line = format!("{rw:<8}");
+            for c in &cols {
+                let cell = t.iter().find(|r| r.cell.row == *rw && r.cell.column == *c);
+                line.push_str(&format!("| {:^18} ", cell.map_or(String::new(), |r| fmt(r))));
+            }
+            say!("{line}");
+        }
+    }
+    let alarms: Vec<String> = rows
+        .iter()
+        .flat_map(|r| r.summary.alarms.iter().map(move |a| format!("{}: {a}", r.cell.scene)))
+        .collect();
+    for a in alarms.iter().collect::<std::collections::BTreeSet<_>>() {
+        say!("ALARM {a}");
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("{}", out.display()))?;
+    let json: Vec<serde_json::Value> = rows
+        .iter()
+        .map(|r| {
+            serde_json::json!({
+                "table": r.cell.table, "row": r.cell.row, "column": r.cell.column, "scene": r.cell.scene,
+                "crowntwin_N": r.sim_n, "thesis_N": r.cell.thesis_n, "rig_may_N": r.rig_n, "controller": r.summary.controller,
+            })
+        })
+        .collect();
+    let p = out.join("table.json");
+    std::fs::write(
+        &p,
+        serde_json::to_string_pretty(&serde_json::json!({ "plant_model": name, "cells": json }))? + "\n",
+    )
+    .with_context(|| format!("{}", p.display()))?;
+    say!("wrote {}", p.display());
+    Ok(())
+}
+
+fn parse_source(s: &str) -> Result<crowntwin::control::velocity::VelocitySource> {
+    use crowntwin::control::velocity::VelocitySource;
+    Ok(match s {
+        "mru" => VelocitySource::Mru,
+        "encoder" => VelocitySource::Encoder,
+        "fused" => VelocitySource::Fused,
+        other => bail!("unknown velocity source '{other}' (known: mru, encoder, fused)"),
+    })
+}
+
+fn cmd_tune_ff(log_path: &Path, source: &str, ramp: f64) -> Result<()> {
+    use crowntwin::control::friction::LugreParams;
+    use crowntwin::control::tune::tune_estimator;
+    let log = data::load_log(log_path).map_err(anyhow::Error::msg)?;
+    let src = parse_source(source)?;
+    let r = tune_estimator(&log, src, Default::default(), &LugreParams::default(), ramp)?;
+    let p = r.params;
+    say!(
+        "# LuGre estimator tuned on {} ({source} velocity): hookload − (c − F̂) RMS {:.1} N → {:.1} N, c = {:.0} N, {} iterations",
+        log_path.display(),
+        r.rms_start_n,
+        r.rms_tuned_n,
+        r.offset_n,
+        r.iterations
+    );
+    say!("[controller.lugre]");
+    say!("sigma0 = {:.4e}", p.sigma0);
+    say!("sigma1 = {:.4e}", p.sigma1);
+    say!("sigma2 = {:.1}", p.sigma2);
+    say!("fc = {:.1}", p.fc);
+    say!("fs = {:.1}", p.fs);
+    say!("vs = {}", p.vs);
+    Ok(())
 }

@@ -11,7 +11,7 @@
 //! drill_string = "steel"            # steel | rubber | rigid
 //! [wave]
 //! kind = "wave3"                    # still | wave1 | wave2 | wave3 | sine | jonswap | log
-//! [control]
+//! [controller]                      # see crate::control::config; `[control]` also reads
 //! mode = "follow"
 //! ```
 
@@ -178,21 +178,10 @@ fn default_components() -> usize {
     200
 }
 
-/// Control modes. Until the control issue lands only `follow` runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Mode {
-    /// Passive: constant-tension setpoint 0, the drive only cancels its own friction.
-    Follow,
-}
-
-/// `[control]`.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ControlSection {
-    /// Mode.
-    pub mode: Mode,
-}
+/// The `[controller]` section: see [`crate::control::ControllerSection`].
+pub use crate::control::ControllerSection;
+/// Control modes: see [`crate::control::Mode`].
+pub use crate::control::Mode;
 
 /// `[output]`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -226,8 +215,9 @@ pub struct SceneFile {
     pub rig: RigSection,
     /// `[wave]`.
     pub wave: WaveSection,
-    /// `[control]`.
-    pub control: ControlSection,
+    /// `[controller]` (the older spelling `[control]` is read the same way; follow when absent).
+    #[serde(alias = "control", default)]
+    pub controller: ControllerSection,
     /// `[sensors]`.
     #[serde(default)]
     pub sensors: SensorConfig,
@@ -249,9 +239,35 @@ pub struct Scene {
     pub wave: Wave,
     /// Start-up ramp, s (RMS figures are taken after it).
     pub ramp_s: f64,
+    /// The model the controller was designed with (`controller.design_model`, or the plant's).
+    pub design_model: Model,
 }
 
 impl Scene {
+    /// The same scene on another plant model: the drill-string preset is applied to it, and a
+    /// design model that was the plant's (no `controller.design_model`) follows it.
+    pub fn with_plant_model(&self, model: &Model, model_name: &str) -> Result<Scene, SceneError> {
+        let err = |message: String| SceneError {
+            file: self.source.clone(),
+            message,
+        };
+        let mut m = model.clone();
+        if let Some((k, d)) = self.file.rig.drill_string.params()
+            && m.has(EffectId::StringCompliance)
+        {
+            let sec = Section::Effect(EffectId::StringCompliance);
+            m.set(ParamRef { section: sec, index: 0 }, k).map_err(err)?;
+            m.set(ParamRef { section: sec, index: 1 }, d).map_err(err)?;
+        }
+        let mut out = self.clone();
+        if self.file.controller.design_model.is_none() {
+            out.design_model = m.clone();
+        }
+        out.model = m;
+        out.file.scene.model = model_name.to_string();
+        Ok(out)
+    }
+
     /// Loads a scene file.
     pub fn load(path: &Path) -> Result<Scene, SceneError> {
         let file = path.display().to_string();
@@ -311,6 +327,12 @@ impl Scene {
             model.set(ParamRef { section: sec, index: 0 }, k).map_err(err)?;
             model.set(ParamRef { section: sec, index: 1 }, d).map_err(err)?;
         }
+        sf.controller.validate().map_err(|e| err(e.to_string()))?;
+        let design_model = match sf.controller.design_model.as_deref() {
+            None => model.clone(),
+            Some("thesis") => Model::parse(THESIS_MODEL, "<embedded thesis model>").map_err(|e| err(e.to_string()))?,
+            Some(p) => Model::load(&resolve(p)).map_err(|e| err(format!("controller.design_model: {e}")))?,
+        };
         let (wave, ramp_s) = match &sf.wave {
             WaveSection::Still => (Wave::Still, 0.0),
             WaveSection::Wave1 { ramp_s } => (Wave::Wave1, *ramp_s),
@@ -359,6 +381,7 @@ impl Scene {
             model,
             wave,
             ramp_s,
+            design_model,
         })
     }
 }
