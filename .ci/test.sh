@@ -3,8 +3,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_INCREMENTAL=0
-# The official MCAP reader (Python) checks the files crowntwin writes.
-python3 -m pip install --quiet --disable-pip-version-check mcap >/dev/null 2>&1 || python3 -m pip install --quiet --break-system-packages mcap
+# The official MCAP reader (Python) checks the files crowntwin writes; asyncua is an
+# independent OPC UA server the bridge tests connect to.
+python3 -m pip install --quiet --disable-pip-version-check mcap asyncua >/dev/null 2>&1 ||
+  python3 -m pip install --quiet --break-system-packages mcap asyncua
 cargo test --release --all-targets
 # Official-reader check of a run's MCAP file.
 out=$(mktemp -d)
