@@ -252,12 +252,12 @@ impl Scene {
             message,
         };
         let mut m = model.clone();
-        if let Some((k, d)) = self.file.rig.drill_string.params() {
-            if m.has(EffectId::StringCompliance) {
-                let sec = Section::Effect(EffectId::StringCompliance);
-                m.set(ParamRef { section: sec, index: 0 }, k).map_err(err)?;
-                m.set(ParamRef { section: sec, index: 1 }, d).map_err(err)?;
-            }
+        if let Some((k, d)) = self.file.rig.drill_string.params()
+            && m.has(EffectId::StringCompliance)
+        {
+            let sec = Section::Effect(EffectId::StringCompliance);
+            m.set(ParamRef { section: sec, index: 0 }, k).map_err(err)?;
+            m.set(ParamRef { section: sec, index: 1 }, d).map_err(err)?;
         }
         let mut out = self.clone();
         if self.file.controller.design_model.is_none() {
@@ -320,12 +320,12 @@ impl Scene {
         } else {
             Model::load(&resolve(&sf.scene.model)).map_err(|e| err(format!("model: {e}")))?
         };
-        if let Some((k, d)) = sf.rig.drill_string.params() {
-            if model.has(EffectId::StringCompliance) {
-                let sec = Section::Effect(EffectId::StringCompliance);
-                model.set(ParamRef { section: sec, index: 0 }, k).map_err(err)?;
-                model.set(ParamRef { section: sec, index: 1 }, d).map_err(err)?;
-            }
+        if let Some((k, d)) = sf.rig.drill_string.params()
+            && model.has(EffectId::StringCompliance)
+        {
+            let sec = Section::Effect(EffectId::StringCompliance);
+            model.set(ParamRef { section: sec, index: 0 }, k).map_err(err)?;
+            model.set(ParamRef { section: sec, index: 1 }, d).map_err(err)?;
         }
         sf.controller.validate().map_err(|e| err(e.to_string()))?;
         let design_model = match sf.controller.design_model.as_deref() {

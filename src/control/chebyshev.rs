@@ -310,7 +310,7 @@ impl Chebyshev {
         let omega = 2.0 * self.sample_hz * (PI * f_hz / self.sample_hz).tan();
         let x = omega / self.omega_r;
         let t = chebyshev_t(n, x);
-        let g = if n % 2 == 0 {
+        let g = if n.is_multiple_of(2) {
             (1.0 + self.eps * self.eps).sqrt()
         } else {
             1.0

@@ -420,6 +420,7 @@ impl AdaptiveLugre {
     /// m·z̈_c, z_c = s + z_p (RIG.md §3), is taken out of the balance with accelerations from the
     /// low-passed stroke and MRU velocity (the same low-pass as the regression's, so the
     /// filtered balance is consistent).
+    #[allow(clippy::needless_range_loop)] // the RLS update is written as its matrix algebra
     pub fn learn(&mut self, v: f64, p2_pa: f64, stroke_m: f64, hook_n: f64, rack_n: f64, mru_vel_mps: f64) {
         let y_raw = self.balance.friction(p2_pa, stroke_m, hook_n, rack_n);
         let sf = self.lp_s.step(stroke_m);

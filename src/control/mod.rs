@@ -18,6 +18,8 @@
 //! Sign conventions (RIG.md §3): rack force up + (it stretches the string: + hookload), stroke
 //! rate extending +, hookload error e = setpoint − WT002.
 
+#![warn(missing_docs)]
+
 pub mod chebyshev;
 pub mod config;
 pub mod friction;

@@ -39,6 +39,10 @@
 //! v_c and d with the WT002 innovation. Its gains come from a steady-state Kalman filter of the
 //! linear (T, v_c, d) part, iterated at construction.
 
+// The condensing, the Cholesky factorisation and the ADMM iterations are written with indices
+// as the matrix algebra they implement (G[k][j], L[i][k]); iterator chains would hide it.
+#![allow(clippy::needless_range_loop)]
+
 use super::ControlError;
 use super::friction::LugreParams;
 use serde::{Deserialize, Serialize};
@@ -118,13 +122,13 @@ impl MpcParams {
         if !(2..=MAX_HORIZON).contains(&self.horizon) {
             return bad(format!("horizon = {} must be 2..{MAX_HORIZON}", self.horizon));
         }
-        if !(self.dt_s >= 1e-4 && self.dt_s <= 0.05) || !(1..=20).contains(&self.substeps) {
+        if !((1e-4..=0.05).contains(&self.dt_s) && (1..=20).contains(&self.substeps)) {
             return bad("dt_s must be in [0.1 ms, 50 ms] and substeps 1..20".into());
         }
         if !(self.q > 0.0 && self.r >= 0.0 && self.r_delta >= 0.0 && self.u_max_n > 0.0 && self.du_max_n_per_s > 0.0) {
             return bad("need q > 0, r ≥ 0, r_delta ≥ 0, positive bounds".into());
         }
-        if !(1..=1000).contains(&self.qp_iterations) || !(self.rho > 0.0) {
+        if !(1..=1000).contains(&self.qp_iterations) || self.rho.is_nan() || self.rho <= 0.0 {
             return bad("qp_iterations 1..1000 and rho > 0".into());
         }
         Ok(())
@@ -302,7 +306,7 @@ fn cholesky(a: &mut [[f64; MAX_HORIZON]; MAX_HORIZON], n: usize) -> bool {
         for k in 0..j {
             s -= a[j][k] * a[j][k];
         }
-        if !(s > 0.0) {
+        if s.is_nan() || s <= 0.0 {
             return false;
         }
         let l = s.sqrt();

@@ -294,7 +294,7 @@ impl Plc {
         let t0 = self.t0.unwrap_or(t);
         // Filter task (every filter_every cycles; ZOH in between). It runs first in the cycle
         // it is due, so OB34 sees the fresh value.
-        let filter_due = self.k % self.cfg.filter_every as u64 == 0;
+        let filter_due = self.k.is_multiple_of(self.cfg.filter_every as u64);
         match &mut self.filter {
             Some(f) => {
                 if filter_due || self.hook_f.is_none() {
@@ -331,10 +331,10 @@ impl Plc {
 
         // FB3002: friction feed-forward.
         let mut ff = self.ff.update(v, m.p_fluid_pa, dt);
-        if let FeedForward::Adaptive(a) = &mut self.ff {
-            if filter_due {
-                a.learn(v, m.p_fluid_pa, m.stroke_m, m.hook_n, m.rack_n, m.mru_vel_mps);
-            }
+        if let FeedForward::Adaptive(a) = &mut self.ff
+            && filter_due
+        {
+            a.learn(v, m.p_fluid_pa, m.stroke_m, m.hook_n, m.rack_n, m.mru_vel_mps);
         }
         if !matches!(self.cfg.mode, Mode::Ff | Mode::Ffb | Mode::Adaptive | Mode::Scheduled) {
             ff = if self.cfg.mode == Mode::Mpc { ff } else { 0.0 };

@@ -112,6 +112,7 @@ fn rms(r: &[f64]) -> f64 {
 }
 
 /// Solves (A + λ·diag(A))·x = b by Gaussian elimination with partial pivoting.
+#[allow(clippy::needless_range_loop)] // Gaussian elimination, written as the algebra
 fn solve(a: &[[f64; NP]; NP], b: &[f64; NP], lam: f64) -> Option<[f64; NP]> {
     let mut m = [[0.0; NP + 1]; NP];
     for i in 0..NP {

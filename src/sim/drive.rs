@@ -12,8 +12,8 @@
 //!   output 14.1 Nm (0.3 Nm × 50 × η) → 564 N continuous, enforced like a drive's I²t monitor:
 //!   a thermal state θ̇ = ((F/F_rated)² − θ)/τ_th, and while θ ≥ 1 the force is clamped to the
 //!   rated 564 N until θ has cooled below 0.9.
-//! - Gear friction at the motor (eq. 6.1): T_f(ω) = 3.615e-12ω³ − 1.972e-8ω² + 4.704e-5ω
-//!   + 0.08957 Nm (ω in rpm, |ω|), opposing the speed. It is direction dependent and drifts
+//! - Gear friction at the motor (eq. 6.1): T_f(ω) = 3.615e-12ω³ − 1.972e-8ω² + 4.704e-5ω +
+//!   0.08957 Nm (ω in rpm, |ω|), opposing the speed. It is direction dependent and drifts
 //!   slowly with running conditions (§6.4: "more than 50 N in each direction", 0.025 Nm at the
 //!   motor): T_f,±(ω, t) = T_f(|ω|) ± a/2 + d_±(t), with a constant asymmetry a between the
 //!   two directions and a slow drift d_± = A·sin(2πt/P + φ_±), independent phases per direction.
@@ -155,7 +155,8 @@ impl CompensationTable {
     /// inside the dead band; held at the last point beyond the table.
     pub fn lookup(&self, measured_rpm: f64) -> f64 {
         let a = measured_rpm.abs();
-        if !(a > self.deadband_rpm) {
+        // NaN speeds (a broken channel) fall in the dead band too.
+        if a.is_nan() || a <= self.deadband_rpm {
             return 0.0;
         }
         let x = a / self.step_rpm;
