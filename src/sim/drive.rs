@@ -314,10 +314,11 @@ mod tests {
         let d = Drive::new(DriveParams::default(), 0.0);
         assert_eq!(d.compensation_nm(4.9), 0.0);
         assert_eq!(d.compensation_nm(-5.0), 0.0);
-        // On a lookup point the table is eq. 6.1; in between the interpolation error of a
-        // cubic with these coefficients over 250 rpm is below 1e-4 Nm (0.2 N at the rack).
+        // On a lookup point the table is eq. 6.1; in between, linear interpolation errs by at
+        // most h²/8·max|T_f''| over the interval: on [1000, 1250] rpm |T_f''| ≤ |6·3.615e-12·1000
+        // − 2·1.972e-8| = 1.77e-8 Nm/rpm², so 250²/8·1.77e-8 = 1.38e-4 Nm (0.3 N at the rack).
         assert!((d.compensation_nm(1000.0) - gear_friction_nm(1000.0)).abs() < 1e-12);
-        assert!((d.compensation_nm(-1130.0) + gear_friction_nm(1130.0)).abs() < 1e-4);
+        assert!((d.compensation_nm(-1130.0) + gear_friction_nm(1130.0)).abs() < 1.39e-4);
     }
 
     #[test]
