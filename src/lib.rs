@@ -9,8 +9,14 @@
 //! - [`data`]: channels, rig-log CSV reading/writing, MCAP recording.
 //! - [`scene`]: scenario files (`scenes/*.toml`).
 //! - [`headless`]: scenario → simulation → CSV/MCAP/JSON/plots.
+//! - `bridge`: live rig adapters (OPC UA, UDP), recording, the rig simulator (OPC UA behind feature `bridge`).
 //! - [`render`]: wgpu 3D view of the rig, drawn into any texture view (window or off-screen).
 
+// Numerical code walks several parallel arrays by one index; iterator chains over zipped
+// slices would be harder to check against the equations.
+#![allow(clippy::needless_range_loop)]
+
+pub mod bridge;
 pub mod control;
 pub mod data;
 pub mod dsp;

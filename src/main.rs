@@ -107,10 +107,45 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Replay logs through a model (no fitting) and measure where it fails: per output channel
+    /// RMS, NRMSE fit %, bias and max error on the held-out part, by regime, whiteness, spectra.
+    Compare {
+        /// Rig logs (CSV or MCAP).
+        #[arg(required = true)]
+        logs: Vec<PathBuf>,
+        /// Model file.
+        #[arg(long)]
+        model: PathBuf,
+        /// Print one JSON object with every metric on stdout.
+        #[arg(long)]
+        json: bool,
+        /// Write report.html with PNG figures into this folder.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Mirror live rig data (OPC UA, UDP) or a replayed log, and record it to MCAP.
+    Bridge {
+        /// Bridge configuration (scenes/bridge/*.toml).
+        #[arg(long)]
+        config: PathBuf,
+        /// Record to this MCAP file (chunked: a killed process leaves it readable).
+        #[arg(long)]
+        record: Option<PathBuf>,
+        /// Allow writing setpoints and modes to the rig (read-only without it).
+        #[arg(long)]
+        arm: bool,
+    },
+    /// Serve a replayed log as an OPC UA server and a UDP sender on loopback (the rig simulator).
+    RigSim {
+        /// Rig-simulator configuration (scenes/bridge/rig-sim.toml).
+        #[arg(long)]
+        config: PathBuf,
+    },
     /// Benchmarks.
     Bench {
-        /// What to measure: `plant` (reduced model, wave 3, 300 s, 6 bar, thesis model) or `mpc`
-        /// (the MPC's PLC cycle time in the loop, scenes/beyond/mpc_wave3_6bar_steel.toml).
+        /// What to measure: `plant` (reduced model, wave 3, 300 s, 6 bar, thesis model), `diagnose`
+        /// (two April logs, thesis model as start) or `mpc` (the MPC's PLC cycle time in the loop,
+        /// scenes/beyond/mpc_wave3_6bar_steel.toml).
         #[arg(default_value = "plant")]
         what: String,
         /// Simulated seconds.
@@ -155,6 +190,8 @@ fn real_main() -> Result<()> {
         }) => cmd_table(model.as_deref(), &scenes, &rig, &out, retune),
         Some(Cmd::Run { scene, out, plots, .. }) => cmd_run(scene.as_deref(), &out, plots),
         Some(Cmd::Convert { input, output }) => cmd_convert(&input, &output),
+        Some(Cmd::Bridge { config, record, arm }) => cmd_bridge(&config, record.as_deref(), arm),
+        Some(Cmd::RigSim { config }) => cmd_rig_sim(&config),
         Some(Cmd::TuneFf { log, source, ramp }) => cmd_tune_ff(&log, &source, ramp),
         Some(Cmd::Bench {
             what,
@@ -175,6 +212,7 @@ fn real_main() -> Result<()> {
             json,
             out,
         }) => cmd_diagnose(&logs, &effects, json, out.as_deref()),
+        Some(Cmd::Compare { logs, model, json, out }) => cmd_compare(&logs, &model, json, out.as_deref()),
     }
 }
 
@@ -306,12 +344,8 @@ fn cmd_fit(logs: &[PathBuf], model_path: &Path, params: &[String], out: &Path, j
         for w in &res.warnings {
             say!("warning: {w}");
         }
-        for k in 0..5 {
-            say!(
-                "held-out RMS {:<18} {:.4}",
-                crowntwin::identify::replay::out_name(k),
-                rms[k]
-            );
+        for (k, r) in rms.iter().enumerate() {
+            say!("held-out RMS {:<18} {:.4}", crowntwin::identify::replay::out_name(k), r);
         }
         say!(
             "{} iterations, {:.1} s; wrote {}",
@@ -360,10 +394,11 @@ fn cmd_diagnose(logs: &[PathBuf], effects: &str, json: bool, out: Option<&Path>)
         );
         for c in &r.candidates {
             say!(
-                "  {:<22} cost {:>8.3}  gain {:>6.1} %  t {:>6.1}  {}  {}",
+                "  {:<22} cost {:>8.3}  gain {:>6.1} %  per channel {:>6.1} %  t {:>6.1}  {}  {}",
                 c.effect.as_str(),
                 c.heldout_cost,
                 100.0 * c.gain,
+                100.0 * c.channel_gain,
                 c.t_stat,
                 if c.significant { "real" } else { "-" },
                 fmt_rms(&c.heldout_rms)
@@ -392,11 +427,147 @@ fn cmd_diagnose(logs: &[PathBuf], effects: &str, json: bool, out: Option<&Path>)
     Ok(())
 }
 
+fn cmd_compare(logs: &[PathBuf], model_path: &Path, json: bool, out: Option<&Path>) -> Result<()> {
+    use crowntwin::identify::metrics::{self, MetricsOptions, SegmentMetrics};
+    use crowntwin::identify::replay::out_name;
+    use crowntwin::identify::{fit, load_experiments, report};
+    let model = Model::load(model_path).with_context(|| "cannot use the model".to_string())?;
+    let exps = load_experiments(logs).map_err(anyhow::Error::msg)?;
+    let opts = fit::FitOptions::for_model(&model);
+    let preds = fit::predict_all(&model, &exps, &opts);
+    let m = metrics::analyse(&exps, &preds, &opts, &MetricsOptions::default());
+    for e in &m.experiments {
+        if e.diverged {
+            eprintln!(
+                "warning: the model diverged on {} after {} of {} samples; metrics use the samples before",
+                e.name, e.predicted, e.samples
+            );
+        }
+    }
+    let effects: Vec<&str> = model.effect_ids().iter().map(|e| e.as_str()).collect();
+    if json {
+        let v = serde_json::json!({
+            "model": { "name": model.name, "file": model_path.display().to_string(), "effects": effects },
+            "logs": exps.iter().map(|e| e.name.clone()).collect::<Vec<_>>(),
+            "metrics": m,
+        });
+        if let Some(dir) = out {
+            report::write_compare_report(&model, &exps, preds, m, dir).map_err(anyhow::Error::msg)?;
+        }
+        say!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    say!(
+        "model {} [{}], {} log(s), replayed without fitting",
+        model.name,
+        effects.join(", "),
+        exps.len()
+    );
+    let table = |s: &SegmentMetrics| {
+        say!("{} ({} samples, {:.1} s):", s.segment, s.samples, s.duration_s);
+        say!(
+            "  {:<18} {:>12} {:>8} {:>12} {:>12}",
+            "channel",
+            "RMS",
+            "fit %",
+            "bias",
+            "max |e|"
+        );
+        for ch in (0..5).map(out_name) {
+            if let Some(e) = s.channels.get(ch) {
+                say!(
+                    "  {:<18} {:>12.5} {:>8.1} {:>12.5} {:>12.5}",
+                    ch,
+                    e.rms,
+                    e.fit_pct,
+                    e.bias,
+                    e.max_abs
+                );
+            }
+        }
+    };
+    for seg in ["heldout", "training"] {
+        if let Some(s) = m.pooled_segment(seg) {
+            table(s);
+        }
+    }
+    if let Some(h) = m.pooled_segment("heldout") {
+        say!("held-out by regime, RMS (fit %):");
+        let chans: Vec<&str> = (0..5).map(out_name).filter(|c| h.channels.contains_key(*c)).collect();
+        let mut head = format!("  {:<30} {:>7}", "regime", "samples");
+        for ch in &chans {
+            head.push_str(&format!(" {ch:>22}"));
+        }
+        say!("{head}");
+        for r in &h.regimes {
+            let mut line = format!("  {:<30} {:>7}", r.name, r.samples);
+            for ch in &chans {
+                let cell = r
+                    .channels
+                    .get(*ch)
+                    .map_or("-".to_string(), |e| format!("{:.4} ({:.0})", e.rms, e.fit_pct));
+                line.push_str(&format!(" {cell:>22}"));
+            }
+            say!("{line}");
+        }
+    }
+    for e in &m.experiments {
+        let Some(r) = &e.residuals else { continue };
+        say!("whiteness (held-out) of {}:", e.name);
+        for c in &r.channels {
+            let peak = c
+                .spectrum
+                .peaks
+                .first()
+                .map_or("-".to_string(), |p| format!("{:.2} Hz", p.freq_hz));
+            say!(
+                "  {:<18} ACF outside 99 % band {:>5.1} %, top residual peak {}",
+                c.channel,
+                100.0 * c.autocorrelation.outside_fraction,
+                peak
+            );
+        }
+    }
+    if let Some(dir) = out {
+        let file = report::write_compare_report(&model, &exps, preds, m, dir).map_err(anyhow::Error::msg)?;
+        say!("wrote {file}");
+    }
+    Ok(())
+}
+
 fn fmt_rms(m: &std::collections::BTreeMap<String, f64>) -> String {
     m.iter()
         .map(|(k, v)| format!("{k} {v:.4}"))
         .collect::<Vec<_>>()
         .join(", ")
+}
+
+fn cmd_bridge(config: &Path, record: Option<&Path>, arm: bool) -> Result<()> {
+    use crowntwin::bridge::{StopFlag, config::BridgeConfig, run::run_bridge};
+    let mut cfg = BridgeConfig::load(config)?;
+    cfg.armed |= arm;
+    let mut last = std::time::Instant::now();
+    let summary = run_bridge(cfg, record, StopFlag::new(), &mut |frame, stats| {
+        if last.elapsed().as_secs_f64() >= 1.0 {
+            last = std::time::Instant::now();
+            say!("t {:.2} s  hookload {:.0} N  {:?}", frame.t_s, frame.values[7], stats);
+        }
+    })?;
+    say!("{} frames; {:?}", summary.frames, summary.stats);
+    if let Some(r) = summary.recording {
+        say!("recording: {r:?}");
+    }
+    Ok(())
+}
+
+fn cmd_rig_sim(config: &Path) -> Result<()> {
+    use crowntwin::bridge::{StopFlag, config::RigSimConfig, replay::Paced, replay::open_log, run::run_rig_sim};
+    let cfg = RigSimConfig::load(config)?;
+    let stop = StopFlag::new();
+    let source = Box::new(Paced::new(open_log(&cfg.replay.path)?, cfg.replay.speed, stop.clone())?);
+    let summary = run_rig_sim(cfg, source, stop)?;
+    say!("{summary:?}");
+    Ok(())
 }
 
 fn cmd_bench(what: &str, seconds: f64, repeat: usize, scene_path: &Path) -> Result<()> {
@@ -422,6 +593,30 @@ fn cmd_bench(what: &str, seconds: f64, repeat: usize, scene_path: &Path) -> Resu
                 rtf.len(),
                 rtf[0],
                 rtf[rtf.len() - 1]
+            );
+            Ok(())
+        }
+        "diagnose" => {
+            // Two April logs (120 s and 300 s), the thesis model as the start.
+            use crowntwin::identify::{diagnose, load_experiments};
+            let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/rig/april");
+            let logs = [data.join("passive_wave2_6bar.csv"), data.join("passive_wave3_6bar.csv")];
+            let exps = load_experiments(&logs).map_err(anyhow::Error::msg)?;
+            let start = Model::parse(crowntwin::scene::THESIS_MODEL, "thesis")?.effect_ids();
+            let mut walls: Vec<f64> = Vec::new();
+            let mut verdict = Vec::new();
+            for _ in 0..repeat.max(1) {
+                let d = diagnose::diagnose(&exps, &start, &|_| {}).map_err(anyhow::Error::msg)?;
+                walls.push(d.wall_seconds);
+                verdict = d.verdict.missing.clone();
+            }
+            walls.sort_by(f64::total_cmp);
+            say!(
+                "diagnose, thesis model as start, april passive_wave2_6bar (120 s) + passive_wave3_6bar (300 s), {} threads: {:.1} s wall (median of {}); verdict {:?}",
+                rayon::current_num_threads(),
+                walls[walls.len() / 2],
+                walls.len(),
+                verdict
             );
             Ok(())
         }
@@ -468,7 +663,7 @@ fn cmd_bench(what: &str, seconds: f64, repeat: usize, scene_path: &Path) -> Resu
             );
             Ok(())
         }
-        other => bail!("unknown benchmark '{other}' (known: plant, mpc)"),
+        other => bail!("unknown benchmark '{other}' (known: plant, diagnose, mpc)"),
     }
 }
 

@@ -9,12 +9,16 @@
 //! is a Diebold–Mariano comparison on blocks: the held-out period is cut into 5 s blocks
 //! (longer than the residuals' correlation time at these waves' 8–12 s periods half-cycles),
 //! and for each block d_b = mean(e_base²) − mean(e_cand²) over every normalised output
-//! channel. The candidate is accepted when (a) the mean of d_b is at least
-//! `MIN_RELATIVE_GAIN` of the baseline's held-out cost — a practical effect size: a physical
-//! effect that matters removes a visible share of the error — and (b) its t-statistic over
-//! blocks exceeds `T_CRIT` (≈ 3: a one-sided p < 0.005 even with few blocks). Both guard
-//! against overfitting; (a) also makes "nothing is missing" the answer when the model is
-//! already complete and every candidate only shaves the noise.
+//! channel. The best-ranked candidate is accepted when (a) its t-statistic over blocks
+//! exceeds `T_CRIT` (≈ 3: a one-sided p < 0.005 even with few blocks), and (b) it removes at
+//! least `MIN_RELATIVE_GAIN` of the normalised held-out cost, or of the held-out MSE averaged
+//! over the channels each relative to the baseline's own error in that channel — a practical
+//! effect size: a missing physical effect removes a visible share of the error in the
+//! channels its physics touches (the pressures, or hookload and WOB, or the stroke), while a
+//! spurious one bends a parameter to shave a little structural mismatch. Both guard against
+//! overfitting; (b) also makes "nothing is missing" the answer when the model is complete and
+//! every candidate only shaves the noise. Among significant candidates the simplest one that
+//! the best does not beat significantly is taken (parsimony).
 
 use crate::identify::fit::{self, FitOptions, FitResult, split_of};
 use crate::identify::init::{initial_guess, stroke_rate};
@@ -26,7 +30,7 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 
 /// Smallest held-out improvement worth an effect, as a fraction of the baseline's cost.
-pub const MIN_RELATIVE_GAIN: f64 = 0.10;
+pub const MIN_RELATIVE_GAIN: f64 = 0.15;
 /// Critical t-statistic of the block test.
 pub const T_CRIT: f64 = 3.0;
 /// Block length of the test, s.
@@ -48,8 +52,10 @@ pub struct Candidate {
     pub heldout_rms: ChannelRms,
     /// Normalised held-out cost (mean squared normalised residual over channels).
     pub heldout_cost: f64,
-    /// Relative improvement over the baseline of its round.
+    /// Relative improvement of the normalised held-out cost over the baseline of its round.
     pub gain: f64,
+    /// Held-out MSE removed per channel relative to the baseline's, averaged over channels.
+    pub channel_gain: f64,
     /// Block t-statistic of the improvement.
     pub t_stat: f64,
     /// Whether the improvement is real (both criteria).
@@ -142,7 +148,10 @@ pub struct Diagnosis {
 }
 
 fn rms_map(rms: &[f64; 5], exps: &[Experiment]) -> ChannelRms {
-    (0..5).filter(|&k| exps.iter().any(|e| e.measured[k].is_some())).map(|k| (out_name(k).to_string(), rms[k])).collect()
+    (0..5)
+        .filter(|&k| exps.iter().any(|e| e.measured[k].is_some()))
+        .map(|k| (out_name(k).to_string(), rms[k]))
+        .collect()
 }
 
 /// Candidates for a model: effects it lacks, with lugre replacing coulomb_friction/stribeck
@@ -154,13 +163,98 @@ pub fn candidates_for(model: &Model) -> Vec<(EffectId, Vec<EffectId>)> {
             continue;
         }
         if e == EffectId::Lugre {
-            let replaces: Vec<EffectId> =
-                [EffectId::CoulombFriction, EffectId::Stribeck].into_iter().filter(|r| model.has(*r)).collect();
+            let replaces: Vec<EffectId> = [EffectId::CoulombFriction, EffectId::Stribeck]
+                .into_iter()
+                .filter(|r| model.has(*r))
+                .collect();
             v.push((e, replaces));
         } else if model.effects.keys().all(|&o| o.compatible_with(e)) {
             v.push((e, Vec::new()));
         }
     }
+    v
+}
+
+/// Sets a new effect's parameters to values at which the model behaves as `base` did:
+/// no viscous slope, no pressure or drift term, no piston split, an orifice wide open, an
+/// adiabatic gas, a near-rigid string, stiff bristles at the Coulomb level it replaces.
+fn neutral_start(m: &mut Model, base: &Model, e: EffectId, exps: &[Experiment]) {
+    let set = |m: &mut Model, name: &str, v: f64| {
+        if let Ok(r) = crate::sim::model::ParamRef::parse(name) {
+            let s = r.spec();
+            let _ = m.set(r, v.clamp(s.min, s.max));
+        }
+    };
+    let base_get = |name: &str| crate::sim::model::ParamRef::parse(name).ok().and_then(|r| base.get(r));
+    match e {
+        EffectId::ViscousFriction => set(m, "viscous_friction.kv", 0.0),
+        EffectId::PressureFriction => set(m, "pressure_friction.kp", 0.0),
+        EffectId::FrictionDrift => set(m, "friction_drift.rate", 0.0),
+        EffectId::AccumulatorFriction => set(m, "accumulator_friction.dp", 0.0),
+        EffectId::Stribeck => set(m, "stribeck.excess", 0.0),
+        EffectId::Orifice => set(m, "orifice.ko", 3e-4),
+        EffectId::GasHeatTransfer => set(m, "gas_heat_transfer.tau", 1e4),
+        EffectId::StringCompliance => {
+            set(m, "string_compliance.stiffness", 1e7);
+            set(m, "string_compliance.damping", 2e3);
+        }
+        EffectId::CoulombFriction => seal_from_data(m, exps, e),
+        EffectId::Lugre => {
+            if let Some(fc) = base_get("coulomb_friction.fc") {
+                let excess = base_get("stribeck.excess").unwrap_or(0.0);
+                set(m, "lugre.fc", fc);
+                set(m, "lugre.fs", fc + excess);
+                set(m, "lugre.sigma0", 1e7);
+                if let Some(vl) = base_get("stribeck.vl") {
+                    set(m, "lugre.vs", vl);
+                }
+            } else {
+                seal_from_data(m, exps, e);
+            }
+        }
+        EffectId::Equalizer => {}
+    }
+}
+
+/// A seal law added where the model has none starts from the friction level read off the
+/// measurements (the quasi-static balance of `init`).
+fn seal_from_data(m: &mut Model, exps: &[Experiment], e: EffectId) {
+    let mut fresh = m.clone();
+    initial_guess(&mut fresh, exps);
+    if let Some(v) = fresh.effects.get(&e) {
+        m.effects.insert(e, v.clone());
+    }
+}
+
+/// The parameters refitted with a candidate effect `e` in model `m`.
+fn candidate_params(m: &Model, e: EffectId) -> Vec<crate::sim::model::ParamRef> {
+    use crate::sim::model::{ParamRef, Section, core_ix};
+    let mut v = fit::effect_params(e);
+    v.push(ParamRef {
+        section: Section::Core,
+        index: core_ix::MASS,
+    });
+    v.push(ParamRef {
+        section: Section::Core,
+        index: core_ix::GAS_VOLUME,
+    });
+    for other in [
+        EffectId::Lugre,
+        EffectId::CoulombFriction,
+        EffectId::Stribeck,
+        EffectId::ViscousFriction,
+        EffectId::Orifice,
+    ] {
+        if other != e && m.has(other) {
+            v.extend(
+                fit::effect_params(other)
+                    .into_iter()
+                    .filter(|p| !matches!(p.name().as_str(), "lugre.sigma0" | "lugre.vs" | "stribeck.vl")),
+            );
+        }
+    }
+    v.sort();
+    v.dedup();
     v
 }
 
@@ -180,7 +274,11 @@ fn block_costs(exps: &[Experiment], preds: &[Prediction], opts: &FitOptions) -> 
             for (k, meas) in exp.measured.iter().enumerate() {
                 let Some(meas) = meas else { continue };
                 for q in i..j {
-                    let e = if q < pred.len { (pred.out[k][q] - meas[q]) / SENSOR_SCALE[k] } else { 1e3 };
+                    let e = if q < pred.len {
+                        (pred.out[k][q] - meas[q]) / SENSOR_SCALE[k]
+                    } else {
+                        1e3
+                    };
                     s += e * e;
                     n += 1;
                 }
@@ -200,7 +298,16 @@ fn t_stat(base: &[f64], cand: &[f64]) -> (f64, f64) {
     }
     let mean = d.iter().sum::<f64>() / n;
     let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
-    (mean, if var > 0.0 { mean / (var / n).sqrt() } else if mean > 0.0 { f64::INFINITY } else { 0.0 })
+    (
+        mean,
+        if var > 0.0 {
+            mean / (var / n).sqrt()
+        } else if mean > 0.0 {
+            f64::INFINITY
+        } else {
+            0.0
+        },
+    )
 }
 
 struct Fitted {
@@ -216,18 +323,32 @@ fn fit_and_score(model: &Model, exps: &[Experiment], opts: &FitOptions) -> Fitte
     let preds = fit::predict_all(&fit.model, exps, opts);
     let (rms, cost) = fit::heldout_rms(exps, &preds, opts);
     let blocks = block_costs(exps, &preds, opts);
-    Fitted { fit, preds, rms, cost, blocks }
+    Fitted {
+        fit,
+        preds,
+        rms,
+        cost,
+        blocks,
+    }
 }
 
 /// Runs the diagnosis from `start` effects on the experiments; `progress(message)` reports.
-pub fn diagnose(exps: &[Experiment], start: &[EffectId], progress: &(dyn Fn(&str) + Sync)) -> Result<Diagnosis, String> {
+pub fn diagnose(
+    exps: &[Experiment],
+    start: &[EffectId],
+    progress: &(dyn Fn(&str) + Sync),
+) -> Result<Diagnosis, String> {
     let wall = std::time::Instant::now();
     let mut model = Model::new("diagnosis", start)?;
     initial_guess(&mut model, exps);
     progress("fitting the starting model");
     let opts = FitOptions::for_model(&model);
+    let model = fit::scan_start(&model, exps, &opts, &opts.params);
     let mut cur = fit_and_score(&model, exps, &opts);
-    let baseline = Baseline { heldout_rms: rms_map(&cur.rms, exps), heldout_cost: cur.cost };
+    let baseline = Baseline {
+        heldout_rms: rms_map(&cur.rms, exps),
+        heldout_cost: cur.cost,
+    };
     let fitted_start = cur.fit.model.clone();
     let mut rounds = Vec::new();
     let mut missing = Vec::new();
@@ -246,20 +367,27 @@ pub fn diagnose(exps: &[Experiment], start: &[EffectId], progress: &(dyn Fn(&str
                 for r in replaces {
                     m.remove_effect(*r);
                 }
-                // Adding the effect cannot fail: incompatible ones were removed above.
+                // Adding the effect cannot fail: incompatible ones were removed above. It starts
+                // from its neutral values (the baseline's behaviour), so the refit can only
+                // improve on the baseline; scans then look for its level.
                 let _ = m.add_effect(*e);
-                let mut fresh = m.clone();
-                initial_guess(&mut fresh, exps);
-                // Keep the baseline's fitted values; take the new effect's starting values
-                // from the measurements where they read off (e.g. lugre's levels).
-                if let Some(v) = fresh.effects.get(e) {
-                    m.effects.insert(*e, v.clone());
-                }
+                neutral_start(&mut m, &base_model, *e, exps);
+                // Refit the new effect with the parameters it trades off against (levels of
+                // the seal law, viscous slope, mass, gas volume, orifice); the accepted
+                // candidate is refitted in full as the next round's baseline.
                 let mut o = FitOptions::for_model(&m);
-                o.max_iter = 12;
+                o.params = candidate_params(&m, *e);
+                o.max_iter = 15;
+                let m = fit::scan_start(&m, exps, &o, &fit::effect_params(*e));
                 let f = fit_and_score(&m, exps, &o);
                 let (mean_d, t) = t_stat(&cur.blocks, &f.blocks);
                 let gain = mean_d / cur.cost.max(1e-300);
+                let present: Vec<usize> = (0..5).filter(|&k| cur.rms[k].is_finite() && cur.rms[k] > 0.0).collect();
+                let channel_gain = present
+                    .iter()
+                    .map(|&k| 1.0 - (f.rms[k] / cur.rms[k]).powi(2))
+                    .sum::<f64>()
+                    / present.len().max(1) as f64;
                 let params = fit::effect_params(*e)
                     .into_iter()
                     .filter_map(|p| f.fit.model.get(p).map(|v| (p.name(), v)))
@@ -270,14 +398,33 @@ pub fn diagnose(exps: &[Experiment], start: &[EffectId], progress: &(dyn Fn(&str
                     heldout_rms: rms_map(&f.rms, exps),
                     heldout_cost: f.cost,
                     gain,
+                    channel_gain,
                     t_stat: t,
-                    significant: gain >= MIN_RELATIVE_GAIN && t >= T_CRIT,
+                    significant: t >= T_CRIT && (gain >= MIN_RELATIVE_GAIN || channel_gain >= MIN_RELATIVE_GAIN),
                     params,
                 };
                 (c, f)
             })
             .collect();
         tried.sort_by(|a, b| a.0.heldout_cost.total_cmp(&b.0.heldout_cost));
+        // Parsimony: a simpler significant candidate (fewer fitted parameters) goes first
+        // when the best is not significantly better than it on the same blocks (e.g.
+        // coulomb_friction before lugre when the data show no presliding).
+        if let Some(best) = tried.first().filter(|b| b.0.significant) {
+            let n_best = fit::effect_params(best.0.effect).len();
+            let simpler = tried
+                .iter()
+                .enumerate()
+                .skip(1)
+                .filter(|(_, c)| c.0.significant && fit::effect_params(c.0.effect).len() < n_best)
+                .filter(|(_, c)| t_stat(&c.1.blocks, &best.1.blocks).1 < T_CRIT)
+                .min_by_key(|(_, c)| fit::effect_params(c.0.effect).len())
+                .map(|(i, _)| i);
+            if let Some(i) = simpler {
+                let c = tried.remove(i);
+                tried.insert(0, c);
+            }
+        }
         let round = Round {
             effects: base_model.effect_ids(),
             heldout_rms: rms_map(&cur.rms, exps),
@@ -285,14 +432,20 @@ pub fn diagnose(exps: &[Experiment], start: &[EffectId], progress: &(dyn Fn(&str
             candidates: tried.iter().map(|(c, _)| c.clone()).collect(),
         };
         rounds.push(round);
-        let Some((best, best_fit)) = tried.into_iter().next() else { break };
+        let Some((best, best_fit)) = tried.into_iter().next() else {
+            break;
+        };
         if !best.significant {
             break;
         }
         progress(&format!("adding {}", best.effect));
-        evidence.push(signatures(best.effect, exps, &cur.preds, &best_fit.preds, &opts));
+        // Full refit of the accepted model from the candidate's estimates.
+        let full = FitOptions::for_model(&best_fit.fit.model);
+        let refit = fit_and_score(&best_fit.fit.model, exps, &full);
+        let refit = if refit.cost <= best_fit.cost { refit } else { best_fit };
+        evidence.push(signatures(best.effect, exps, &cur.preds, &refit.preds, &opts));
         missing.push(best.effect);
-        cur = best_fit;
+        cur = refit;
     }
     let final_effects = cur.fit.model.effect_ids();
     let verdict = Verdict {
@@ -316,7 +469,13 @@ pub fn diagnose(exps: &[Experiment], start: &[EffectId], progress: &(dyn Fn(&str
 }
 
 /// Residual signatures (RIG.md §6) on the held-out samples of every log, before and after.
-fn signatures(effect: EffectId, exps: &[Experiment], before: &[Prediction], after: &[Prediction], opts: &FitOptions) -> Evidence {
+fn signatures(
+    effect: EffectId,
+    exps: &[Experiment],
+    before: &[Prediction],
+    after: &[Prediction],
+    opts: &FitOptions,
+) -> Evidence {
     let measure = |preds: &[Prediction]| -> Vec<(String, f64)> { signature_values(exps, preds, opts) };
     let b = measure(before);
     let a = measure(after);
@@ -333,7 +492,11 @@ fn signatures(effect: EffectId, exps: &[Experiment], before: &[Prediction], afte
     // Most removed first: the signature this effect explains.
     let mut metrics = metrics;
     metrics.sort_by(|x, y| y.removed.total_cmp(&x.removed));
-    Evidence { effect, signature: effect.spec().signature.to_string(), metrics }
+    Evidence {
+        effect,
+        signature: effect.spec().signature.to_string(),
+        metrics,
+    }
 }
 
 /// The residual signatures of RIG.md §6, each as one number (larger = more of it).
@@ -347,7 +510,9 @@ pub fn signature_values(exps: &[Experiment], preds: &[Prediction], opts: &FitOpt
     for (exp, pred) in exps.iter().zip(preds) {
         let sp = split_of(exp, opts);
         let v = stroke_rate(exp);
-        let (Some(hook), Some(pa), Some(pf)) = (&exp.measured[0], &exp.measured[1], &exp.measured[2]) else { continue };
+        let (Some(hook), Some(pa), Some(pf)) = (&exp.measured[0], &exp.measured[1], &exp.measured[2]) else {
+            continue;
+        };
         let idx: Vec<usize> = (sp.split..sp.end.min(pred.len)).collect();
         if idx.len() < 50 {
             continue;
@@ -355,17 +520,28 @@ pub fn signature_values(exps: &[Experiment], preds: &[Prediction], opts: &FitOpt
         let rh: Vec<f64> = idx.iter().map(|&i| pred.out[0][i] - hook[i]).collect();
         let n = idx.len() as f64;
         // Velocity-reversal loop: hookload residual RMS where |v| < 2 cm/s.
-        let near: Vec<f64> = idx.iter().zip(&rh).filter(|(i, _)| v[**i].abs() < 0.02).map(|(_, r)| *r).collect();
+        let near: Vec<f64> = idx
+            .iter()
+            .zip(&rh)
+            .filter(|(i, _)| v[**i].abs() < 0.02)
+            .map(|(_, r)| *r)
+            .collect();
         if !near.is_empty() {
-            add("hookload residual near reversal (|v| < 2 cm/s), RMS N", rms(&near), near.len() as f64);
+            add(
+                "hookload residual near reversal (|v| < 2 cm/s), RMS N",
+                rms(&near),
+                near.len() as f64,
+            );
         }
         // Residual proportional to velocity: the least-squares slope times velocity RMS.
         let vv: Vec<f64> = idx.iter().map(|&i| v[i]).collect();
         let slope = dot(&vv, &rh) / dot(&vv, &vv).max(1e-12);
         add("hookload residual ∝ velocity, N", (slope * rms(&vv)).abs(), n);
         // PT001/PT002 split: residual of the measured split.
-        let split_res: Vec<f64> =
-            idx.iter().map(|&i| (pred.out[2][i] - pred.out[1][i]) - (pf[i] - pa[i])).collect();
+        let split_res: Vec<f64> = idx
+            .iter()
+            .map(|&i| (pred.out[2][i] - pred.out[1][i]) - (pf[i] - pa[i]))
+            .collect();
         add("PT002 − PT001 split residual, RMS bar", rms(&split_res), n);
         // Air pressure residual (the gas law, heat transfer).
         let pres: Vec<f64> = idx.iter().map(|&i| pred.out[1][i] - pa[i]).collect();
@@ -374,22 +550,41 @@ pub fn signature_values(exps: &[Experiment], preds: &[Prediction], opts: &FitOpt
         let d: Vec<f64> = rh.windows(2).map(|w| w[1] - w[0]).collect();
         add("hookload residual first differences (ringing), RMS N", rms(&d), n);
         // Friction level by direction: residual times sign(v), its trend over time (drift).
-        let sr: Vec<(f64, f64)> =
-            idx.iter().zip(&rh).filter(|(i, _)| v[**i].abs() > 0.02).map(|(i, r)| (exp.t[*i], r * v[*i].signum())).collect();
+        let sr: Vec<(f64, f64)> = idx
+            .iter()
+            .zip(&rh)
+            .filter(|(i, _)| v[**i].abs() > 0.02)
+            .map(|(i, r)| (exp.t[*i], r * v[*i].signum()))
+            .collect();
         if sr.len() > 10 {
             let mt = sr.iter().map(|p| p.0).sum::<f64>() / sr.len() as f64;
             let mr = sr.iter().map(|p| p.1).sum::<f64>() / sr.len() as f64;
-            add("friction-level residual (residual·sign v), mean |N|", mr.abs(), sr.len() as f64);
-            let sl = sr.iter().map(|p| (p.0 - mt) * (p.1 - mr)).sum::<f64>() / sr.iter().map(|p| (p.0 - mt).powi(2)).sum::<f64>().max(1e-12);
-            add("friction-level drift over the held-out part, |N/s|·60 s", (sl * 60.0).abs(), sr.len() as f64);
+            add(
+                "friction-level residual (residual·sign v), mean |N|",
+                mr.abs(),
+                sr.len() as f64,
+            );
+            let sl = sr.iter().map(|p| (p.0 - mt) * (p.1 - mr)).sum::<f64>()
+                / sr.iter().map(|p| (p.0 - mt).powi(2)).sum::<f64>().max(1e-12);
+            add(
+                "friction-level drift over the held-out part, |N/s|·60 s",
+                (sl * 60.0).abs(),
+                sr.len() as f64,
+            );
         }
         add("hookload residual, RMS N", rms(&rh), n);
     }
-    acc.into_iter().map(|(k, (s, w))| (k.to_string(), if w > 0.0 { s / w } else { 0.0 })).collect()
+    acc.into_iter()
+        .map(|(k, (s, w))| (k.to_string(), if w > 0.0 { s / w } else { 0.0 }))
+        .collect()
 }
 
 fn rms(x: &[f64]) -> f64 {
-    if x.is_empty() { 0.0 } else { (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt() }
+    if x.is_empty() {
+        0.0
+    } else {
+        (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt()
+    }
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {

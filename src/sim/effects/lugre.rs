@@ -98,11 +98,15 @@ impl Lugre {
     }
 
     /// σ0·g(v) of eq. 3.39 in newtons, with `extra` (pressure, drift) added to both levels.
+    /// The breakaway excess Fs − Fc is taken through a smooth max with 0 (width 5 N): the
+    /// level never rises with speed (that is `viscous_friction`'s job), and a fit that tries
+    /// Fs just below Fc still sees a gradient.
     #[inline]
     pub fn level(&self, v: f64, extra: f64) -> f64 {
-        let fc = (self.fc + extra).max(1e-3);
-        let fs = (self.fs + extra).max(fc);
-        fc + (fs - fc) * (-(v / self.vs).abs()).exp()
+        let fc = (self.fc + extra).max(1.0);
+        let d = self.fs - self.fc;
+        let excess = 0.5 * (d + (d * d + 25.0).sqrt());
+        fc + excess * (-(v / self.vs).abs()).exp()
     }
 
     /// Advances z over `h` at constant v; returns (z', ż) with ż the mean rate over the step.
