@@ -39,6 +39,10 @@
 //! v_c and d with the WT002 innovation. Its gains come from a steady-state Kalman filter of the
 //! linear (T, v_c, d) part, iterated at construction.
 
+// The condensing, the Cholesky factorisation and the ADMM iterations are written with indices
+// as the matrix algebra they implement (G[k][j], L[i][k]); iterator chains would hide it.
+#![allow(clippy::needless_range_loop)]
+
 use super::ControlError;
 use super::friction::LugreParams;
 use serde::{Deserialize, Serialize};

@@ -12,8 +12,8 @@
 //!   output 14.1 Nm (0.3 Nm × 50 × η) → 564 N continuous, enforced like a drive's I²t monitor:
 //!   a thermal state θ̇ = ((F/F_rated)² − θ)/τ_th, and while θ ≥ 1 the force is clamped to the
 //!   rated 564 N until θ has cooled below 0.9.
-//! - Gear friction at the motor (eq. 6.1): T_f(ω) = 3.615e-12ω³ − 1.972e-8ω² + 4.704e-5ω
-//!   \+ 0.08957 Nm (ω in rpm, |ω|), opposing the speed. It is direction dependent and drifts
+//! - Gear friction at the motor (eq. 6.1): T_f(ω) = 3.615e-12ω³ − 1.972e-8ω² + 4.704e-5ω +
+//!   0.08957 Nm (ω in rpm, |ω|), opposing the speed. It is direction dependent and drifts
 //!   slowly with running conditions (§6.4: "more than 50 N in each direction", 0.025 Nm at the
 //!   motor): T_f,±(ω, t) = T_f(|ω|) ± a/2 + d_±(t), with a constant asymmetry a between the
 //!   two directions and a slow drift d_± = A·sin(2πt/P + φ_±), independent phases per direction.
@@ -155,6 +155,7 @@ impl CompensationTable {
     /// inside the dead band; held at the last point beyond the table.
     pub fn lookup(&self, measured_rpm: f64) -> f64 {
         let a = measured_rpm.abs();
+        // NaN speeds (a broken channel) fall in the dead band too.
         if a.is_nan() || a <= self.deadband_rpm {
             return 0.0;
         }
@@ -313,10 +314,11 @@ mod tests {
         let d = Drive::new(DriveParams::default(), 0.0);
         assert_eq!(d.compensation_nm(4.9), 0.0);
         assert_eq!(d.compensation_nm(-5.0), 0.0);
-        // On a lookup point the table is eq. 6.1; in between the interpolation error of a
-        // cubic with these coefficients over 250 rpm is below 1e-4 Nm (0.2 N at the rack).
+        // On a lookup point the table is eq. 6.1; in between, linear interpolation errs by at
+        // most h²/8·max|T_f''| over the interval: on [1000, 1250] rpm |T_f''| ≤ |6·3.615e-12·1000
+        // − 2·1.972e-8| = 1.77e-8 Nm/rpm², so 250²/8·1.77e-8 = 1.38e-4 Nm (0.3 N at the rack).
         assert!((d.compensation_nm(1000.0) - gear_friction_nm(1000.0)).abs() < 1e-12);
-        assert!((d.compensation_nm(-1130.0) + gear_friction_nm(1130.0)).abs() < 1e-4);
+        assert!((d.compensation_nm(-1130.0) + gear_friction_nm(1130.0)).abs() < 1.39e-4);
     }
 
     #[test]
