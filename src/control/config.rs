@@ -243,6 +243,29 @@ impl ControllerSection {
         if self.mode == Mode::Mpc {
             self.mpc.validate()?;
         }
+        if self.filter == FilterKind::Chebyshev {
+            // The filter must be realisable at the filter task's rate (cutoff below Nyquist).
+            super::chebyshev::Chebyshev::design(self.chebyshev, 1.0 / (self.cycle_s * self.filter_every as f64))?;
+        }
+        let a = &self.adaptive;
+        if !(a.forgetting > 0.9 && a.forgetting <= 1.0 && a.lowpass_hz > 0.0 && a.fc_min < a.fc_max) {
+            return bad(
+                "adaptive",
+                "need 0.9 < forgetting ≤ 1, lowpass_hz > 0, fc_min < fc_max".into(),
+            );
+        }
+        let sc = &self.schedule;
+        if !(sc.ms_max > 1.0
+            && sc.p_max > 0.0
+            && sc.ti_min_s > 0.0
+            && sc.ti_min_s < sc.ti_max_s
+            && sc.robust_band >= 1.0)
+        {
+            return bad(
+                "schedule",
+                "need ms_max > 1, p_max > 0, 0 < ti_min_s < ti_max_s, robust_band ≥ 1".into(),
+            );
+        }
         Ok(())
     }
 }
