@@ -14,7 +14,7 @@ use super::mpc::{Exo, Mpc, ReducedModel};
 use super::pi::Pi;
 use super::safety::{Alarm, Detector, Limiter};
 use super::schedule::{GainTable, LoopModel, StiffnessIdentifier};
-use super::velocity::{VelocityEstimator, VelocityParams, VelocitySource};
+use super::velocity::{VelocityEstimator, VelocitySource};
 use super::{ControlError, Design, Measurements, Mode};
 use crate::sim::drive::DriveParams;
 use crate::sim::effects::EffectId;
@@ -81,10 +81,6 @@ pub struct Plc {
     id: String,
 }
 
-fn lugre_from_design(cfg: &LugreParams) -> LugreParams {
-    *cfg
-}
-
 impl Plc {
     /// Builds the PLC program for a `[controller]` section and its design.
     pub fn new(cfg: &ControllerSection, design: &Design) -> Result<Plc, ControlError> {
@@ -105,7 +101,9 @@ impl Plc {
             area_eq_m2: a2,
         };
         let ff_kind = cfg.feed_forward_kind();
-        let lugre = lugre_from_design(&cfg.lugre);
+        // The estimator's parameters are the scene's (tuned like the PLC's FB3002); the MPC's
+        // friction model starts from the same numbers.
+        let lugre = cfg.lugre;
         let ff = match ff_kind {
             FeedForwardKind::None => FeedForward::None,
             FeedForwardKind::Velocity => FeedForward::Velocity(cfg.velocity_gain),
@@ -417,7 +415,6 @@ impl Plc {
                 self.alarms.push(a);
             }
         }
-        let _ = VelocityParams::default;
         PlcOutput {
             torque_sp_nm: self.drive.torque_for_force(force),
             force_cmd_n: force,
