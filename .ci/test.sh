@@ -10,3 +10,4 @@ cargo test --release --all-targets
 out=$(mktemp -d)
 cargo run --release --quiet -- run scenes/thesis/follow_wave1_6bar_steel.toml --out "$out" >/dev/null
 python3 .ci/check_mcap.py "$out/run.mcap"
+bash .ci/gui_smoke.sh

@@ -9,6 +9,8 @@
 //! - [`headless`]: scenario → simulation → CSV/MCAP/JSON/plots.
 //! - [`render`]: wgpu 3D view of the rig, drawn into any texture view (window or off-screen).
 
+#[cfg(feature = "gui")]
+pub mod app;
 pub mod data;
 pub mod dsp;
 pub mod headless;

@@ -23,6 +23,30 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
+    /// Open the operator HMI (3D rig, trends, model vs measurement) on a scene.
+    #[cfg(feature = "gui")]
+    Gui {
+        /// Scene file (scenes/*.toml); the embedded default scene if omitted.
+        scene: Option<PathBuf>,
+        /// Simulation speed, × real time (0.1–20).
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// Window size, WxH logical pixels.
+        #[arg(long, default_value = "1280x720")]
+        size: String,
+        /// Close the window after this many seconds (smoke tests).
+        #[arg(long)]
+        exit_after: Option<f64>,
+        /// Save a PNG screenshot of the window just before closing (needs --exit-after).
+        #[arg(long)]
+        screenshot: Option<PathBuf>,
+        /// Write frame-time and real-time-factor figures as JSON when closing (needs --exit-after).
+        #[arg(long)]
+        perf: Option<PathBuf>,
+        /// Open this rig log (CSV or MCAP) in "Model vs measurement".
+        #[arg(long)]
+        log: Option<PathBuf>,
+    },
     /// Run a scenario headless and write run.csv, run.mcap and summary.json.
     Run {
         /// Scene file (scenes/*.toml); the embedded default scene if omitted.
@@ -107,13 +131,76 @@ fn main() {
 fn real_main() -> Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
+        #[cfg(feature = "gui")]
+        None => cmd_gui(None, crowntwin::app::GuiOptions::default()),
+        #[cfg(not(feature = "gui"))]
         None => cmd_run(None, Path::new("out/run"), false),
+        #[cfg(feature = "gui")]
+        Some(Cmd::Gui {
+            scene,
+            speed,
+            size,
+            exit_after,
+            screenshot,
+            perf,
+            log,
+        }) => {
+            let size = parse_size(&size)?;
+            let opts = crowntwin::app::GuiOptions {
+                size,
+                speed,
+                exit_after,
+                screenshot,
+                perf,
+                open_log: log,
+            };
+            cmd_gui(scene.as_deref(), opts)
+        }
         Some(Cmd::Run { scene, out, plots }) => cmd_run(scene.as_deref(), &out, plots),
         Some(Cmd::Convert { input, output }) => cmd_convert(&input, &output),
         Some(Cmd::Bench { what, seconds, repeat }) => cmd_bench(&what, seconds, repeat),
-        Some(Cmd::Fit { logs, model, params, out, json }) => cmd_fit(&logs, &model, &params, &out, json),
-        Some(Cmd::Diagnose { logs, effects, json, out }) => cmd_diagnose(&logs, &effects, json, out.as_deref()),
+        Some(Cmd::Fit {
+            logs,
+            model,
+            params,
+            out,
+            json,
+        }) => cmd_fit(&logs, &model, &params, &out, json),
+        Some(Cmd::Diagnose {
+            logs,
+            effects,
+            json,
+            out,
+        }) => cmd_diagnose(&logs, &effects, json, out.as_deref()),
     }
+}
+
+#[cfg(feature = "gui")]
+fn parse_size(s: &str) -> Result<(f32, f32)> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .with_context(|| format!("--size {s}: expected WxH, e.g. 1280x720"))?;
+    let w: f32 = w.trim().parse().with_context(|| format!("--size {s}: bad width"))?;
+    let h: f32 = h.trim().parse().with_context(|| format!("--size {s}: bad height"))?;
+    if !(200.0..=8192.0).contains(&w) || !(200.0..=8192.0).contains(&h) {
+        bail!("--size {s}: each side must be 200–8192 pixels");
+    }
+    Ok((w, h))
+}
+
+#[cfg(feature = "gui")]
+fn cmd_gui(scene_path: Option<&Path>, opts: crowntwin::app::GuiOptions) -> Result<()> {
+    if opts.speed.is_nan() || opts.speed <= 0.0 {
+        bail!("--speed must be a positive number (0.1–20)");
+    }
+    if (opts.screenshot.is_some() || opts.perf.is_some()) && opts.exit_after.is_none() {
+        bail!("--screenshot and --perf are written when the window closes: give --exit-after SECONDS");
+    }
+    let scene = match scene_path {
+        Some(p) => Scene::load(p)?,
+        None => Scene::default_scene()?,
+    };
+    crowntwin::app::run_native(scene, opts)
 }
 
 fn progress_bar(len: u64) -> Option<indicatif::ProgressBar> {
@@ -214,8 +301,14 @@ fn cmd_fit(logs: &[PathBuf], model_path: &Path, params: &[String], out: &Path, j
     let (rms, norm) = fit::heldout_rms(&exps, &preds, &opts);
     res.model.save(out).with_context(|| format!("{}", out.display()))?;
     if json {
-        let heldout: serde_json::Map<String, serde_json::Value> =
-            (0..5).map(|k| (crowntwin::identify::replay::out_name(k).to_string(), serde_json::json!(rms[k]))).collect();
+        let heldout: serde_json::Map<String, serde_json::Value> = (0..5)
+            .map(|k| {
+                (
+                    crowntwin::identify::replay::out_name(k).to_string(),
+                    serde_json::json!(rms[k]),
+                )
+            })
+            .collect();
         let v = serde_json::json!({"fit": res, "heldout_rms": heldout, "heldout_normalised_mse": norm, "wall_seconds": t0.elapsed().as_secs_f64()});
         say!("{}", serde_json::to_string_pretty(&v)?);
     } else {
@@ -226,9 +319,18 @@ fn cmd_fit(logs: &[PathBuf], model_path: &Path, params: &[String], out: &Path, j
             say!("warning: {w}");
         }
         for k in 0..5 {
-            say!("held-out RMS {:<18} {:.4}", crowntwin::identify::replay::out_name(k), rms[k]);
+            say!(
+                "held-out RMS {:<18} {:.4}",
+                crowntwin::identify::replay::out_name(k),
+                rms[k]
+            );
         }
-        say!("{} iterations, {:.1} s; wrote {}", res.iterations, t0.elapsed().as_secs_f64(), out.display());
+        say!(
+            "{} iterations, {:.1} s; wrote {}",
+            res.iterations,
+            t0.elapsed().as_secs_f64(),
+            out.display()
+        );
     }
     Ok(())
 }
@@ -262,7 +364,12 @@ fn cmd_diagnose(logs: &[PathBuf], effects: &str, json: bool, out: Option<&Path>)
     say!("start: {}", names(&d.start_effects));
     say!("baseline held-out RMS: {}", fmt_rms(&d.baseline.heldout_rms));
     for (i, r) in d.rounds.iter().enumerate() {
-        say!("round {}: model [{}], held-out cost {:.3}", i + 1, names(&r.effects), r.heldout_cost);
+        say!(
+            "round {}: model [{}], held-out cost {:.3}",
+            i + 1,
+            names(&r.effects),
+            r.heldout_cost
+        );
         for c in &r.candidates {
             say!(
                 "  {:<22} cost {:>8.3}  gain {:>6.1} %  per channel {:>6.1} %  t {:>6.1}  {}  {}",
@@ -279,17 +386,30 @@ fn cmd_diagnose(logs: &[PathBuf], effects: &str, json: bool, out: Option<&Path>)
     for ev in &d.evidence {
         say!("evidence for {} ({}):", ev.effect, ev.signature);
         for m in ev.metrics.iter().take(3) {
-            say!("  {:<60} {:>10.4} -> {:>10.4} ({:.0} % removed)", m.name, m.before, m.after, 100.0 * m.removed);
+            say!(
+                "  {:<60} {:>10.4} -> {:>10.4} ({:.0} % removed)",
+                m.name,
+                m.before,
+                m.after,
+                100.0 * m.removed
+            );
         }
     }
     say!("missing: [{}]", names(&d.verdict.missing));
-    say!("final model: [{}], held-out RMS: {}", names(&d.verdict.final_effects), fmt_rms(&d.verdict.final_heldout_rms));
+    say!(
+        "final model: [{}], held-out RMS: {}",
+        names(&d.verdict.final_effects),
+        fmt_rms(&d.verdict.final_heldout_rms)
+    );
     say!("wall time {:.1} s", d.wall_seconds);
     Ok(())
 }
 
 fn fmt_rms(m: &std::collections::BTreeMap<String, f64>) -> String {
-    m.iter().map(|(k, v)| format!("{k} {v:.4}")).collect::<Vec<_>>().join(", ")
+    m.iter()
+        .map(|(k, v)| format!("{k} {v:.4}"))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 fn cmd_bench(what: &str, seconds: f64, repeat: usize) -> Result<()> {

@@ -1,0 +1,463 @@
+//! The operator HMI (eframe/egui; feature `gui`): the rig's WinCC screen (thesis Fig. 6.21) and
+//! what it could not do.
+//!
+//! - **Left**: mode, setpoint, PI gains, filter, friction-estimator parameters, air pressure,
+//!   drill string, wave, simulation speed (0.1×–20×), pause / step / reset; or, in *Model vs
+//!   measurement*, the log, the replay transport, the effects, *Fit* and *Diagnose*.
+//! - **Centre**: the 3D rig ([`crate::render::RigRenderer`], orbit/pan/zoom with the mouse).
+//! - **Right**: trends over a sliding window (hookload, rack force, PT001/PT002, stroke, heave),
+//!   model against measurement when replaying.
+//! - **Bottom**: the x-y plot of hookload and friction against stroke rate (§6.4), running RMS,
+//!   alarms (stroke end, drive saturation, instability); the RMS history when replaying.
+//!
+//! The simulation runs on its own thread ([`sim`]): commands in over a bounded channel,
+//! `Arc<Snapshot>`s out; neither side ever waits for the other. Every clock the app reads is a
+//! [`clock::Clock`], so the UI tests (`tests/app_*.rs`, egui_kittest) mock it.
+
+#![warn(missing_docs)]
+
+pub mod clock;
+pub mod control;
+pub mod jobs;
+mod panels;
+pub mod plots;
+pub mod sim;
+pub mod view3d;
+pub mod workbench;
+
+use crate::scene::Scene;
+use clock::Clock;
+use control::{ControlSettings, ControllerFactory};
+use eframe::egui;
+use eframe::egui_wgpu;
+use sim::{Command, LiveSetup, RigSettings, SimHandle, SimOptions, Snapshot, SourceKind};
+use std::collections::VecDeque;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Which workspace the HMI shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Tab {
+    /// The live twin.
+    Live,
+    /// Model versus measurement (log replay, fit, diagnose).
+    Replay,
+}
+
+/// Frame-time statistics (clock of the app; zero under a mocked clock).
+#[derive(Debug, Clone, Default)]
+pub struct FramePerf {
+    last_start: Option<Duration>,
+    /// Intervals between frame starts, ms (last 600).
+    pub intervals_ms: VecDeque<f64>,
+    /// Time spent in the app's `ui` per frame, ms (last 600).
+    pub ui_ms: VecDeque<f64>,
+    /// Frames drawn.
+    pub frames: u64,
+}
+
+impl FramePerf {
+    fn push(q: &mut VecDeque<f64>, v: f64) {
+        if q.len() >= 600 {
+            q.pop_front();
+        }
+        q.push_back(v);
+    }
+
+    /// Mean and 95th percentile of a series, ms.
+    pub fn summary(q: &VecDeque<f64>) -> (f64, f64) {
+        if q.is_empty() {
+            return (0.0, 0.0);
+        }
+        let mut v: Vec<f64> = q.iter().copied().collect();
+        v.sort_by(f64::total_cmp);
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        let p95 = v[((v.len() as f64 * 0.95) as usize).min(v.len() - 1)];
+        (mean, p95)
+    }
+}
+
+/// How the app is set up.
+pub struct AppConfig {
+    /// The clock of the UI and the simulation.
+    pub clock: Arc<dyn Clock>,
+    /// Controllers offered.
+    pub controllers: Arc<dyn ControllerFactory>,
+    /// wgpu state for the 3D view (eframe's, or the test renderer's).
+    pub render_state: Option<egui_wgpu::RenderState>,
+    /// Folders searched for rig logs.
+    pub log_dirs: Vec<PathBuf>,
+    /// Initial speed, × real time.
+    pub speed: f64,
+    /// Start paused.
+    pub paused: bool,
+    /// Snapshot publication period.
+    pub publish_every: Duration,
+    /// Behind-clock tolerance of the simulation (None: always catch up).
+    pub max_lag: Option<Duration>,
+}
+
+impl AppConfig {
+    /// Wall clock, built-in controllers, real time, logs under `../shared/data`, `data`, `out`.
+    pub fn new(render_state: Option<egui_wgpu::RenderState>) -> AppConfig {
+        AppConfig {
+            clock: Arc::new(clock::SystemClock::new()),
+            controllers: control::builtin(),
+            render_state,
+            log_dirs: vec!["../shared/data".into(), "data".into(), "out".into()],
+            speed: 1.0,
+            paused: false,
+            publish_every: Duration::from_millis(16),
+            max_lag: Some(Duration::from_millis(250)),
+        }
+    }
+}
+
+/// The HMI.
+pub struct CrownApp {
+    /// The simulation thread.
+    pub sim: SimHandle,
+    render_state: Option<egui_wgpu::RenderState>,
+    viewport: view3d::Viewport3d,
+    clock: Arc<dyn Clock>,
+    /// Workspace shown.
+    pub tab: Tab,
+    /// Control settings being edited.
+    pub control_edit: ControlSettings,
+    /// Rig settings being edited.
+    pub rig_edit: RigSettings,
+    /// Speed slider, × real time.
+    pub speed_edit: f64,
+    /// Step size, ms.
+    pub step_ms: f64,
+    /// Trend window, s.
+    pub window_s: f64,
+    /// Model versus measurement.
+    pub bench: workbench::Workbench,
+    /// Frame timing.
+    pub perf: FramePerf,
+    snap: Arc<Snapshot>,
+}
+
+impl CrownApp {
+    /// The HMI on a live twin of `scene`.
+    pub fn new(scene: &Scene, cfg: AppConfig) -> Result<CrownApp, String> {
+        let setup = LiveSetup::from_scene(scene);
+        let rig_edit = setup.rig.clone();
+        let model = setup.model.clone();
+        let mut opts = SimOptions::new(cfg.clock.clone());
+        opts.controllers = cfg.controllers;
+        opts.speed = cfg.speed;
+        opts.paused = cfg.paused;
+        opts.publish_every = cfg.publish_every;
+        opts.max_lag = cfg.max_lag;
+        let control = ControlSettings::default();
+        let mut sim = SimHandle::spawn(setup, control.clone(), opts)?;
+        let snap = sim.latest();
+        Ok(CrownApp {
+            sim,
+            viewport: view3d::Viewport3d::new(cfg.render_state.as_ref()),
+            render_state: cfg.render_state,
+            clock: cfg.clock,
+            tab: Tab::Live,
+            control_edit: control,
+            rig_edit,
+            speed_edit: cfg.speed,
+            step_ms: 20.0,
+            window_s: 30.0,
+            bench: workbench::Workbench::new(model, &cfg.log_dirs),
+            perf: FramePerf::default(),
+            snap,
+        })
+    }
+
+    /// The snapshot the last frame showed.
+    pub fn snapshot(&self) -> &Arc<Snapshot> {
+        &self.snap
+    }
+
+    /// Sends a command to the simulation (never blocks).
+    pub fn send(&mut self, cmd: Command) {
+        self.sim.send(cmd);
+    }
+
+    /// Switches the workspace (and the simulation's source).
+    pub fn set_tab(&mut self, tab: Tab) {
+        if tab == self.tab {
+            return;
+        }
+        self.tab = tab;
+        match tab {
+            Tab::Live => self.send(Command::GoLive),
+            Tab::Replay => {
+                if let Some(l) = &self.bench.loaded {
+                    let log = l.log.clone();
+                    let pred = self.bench.eval.as_ref().map(|e| e.pred.clone());
+                    self.send(Command::Replay(log));
+                    self.send(Command::SetPrediction(pred));
+                }
+            }
+        }
+    }
+
+    /// Draws one frame of the HMI into `ui` (the whole window).
+    pub fn ui(&mut self, ui: &mut egui::Ui) {
+        let start = self.clock.now();
+        if let Some(prev) = self.perf.last_start {
+            FramePerf::push(&mut self.perf.intervals_ms, (start - prev).as_secs_f64() * 1e3);
+        }
+        self.perf.last_start = Some(start);
+        self.perf.frames += 1;
+
+        let ch = self.bench.poll();
+        if self.tab == Tab::Replay {
+            if let Some(log) = ch.loaded {
+                self.send(Command::Replay(log));
+            }
+            if let Some(p) = ch.prediction {
+                self.send(Command::SetPrediction(Some(p)));
+            }
+        }
+        self.sim.flush();
+        self.snap = self.sim.latest();
+        let snap = self.snap.clone();
+
+        egui::Panel::top("crowntwin-top").show(ui, |ui| self.top_bar(ui, &snap));
+        egui::Panel::left("crowntwin-hmi")
+            .resizable(true)
+            .default_size(285.0)
+            .show(ui, |ui| {
+                egui::ScrollArea::vertical().show(ui, |ui| match self.tab {
+                    Tab::Live => self.live_controls(ui, &snap),
+                    Tab::Replay => self.replay_controls(ui, &snap),
+                });
+            });
+        egui::Panel::bottom("crowntwin-bottom")
+            .resizable(true)
+            .default_size(200.0)
+            .min_size(150.0)
+            .show(ui, |ui| match (self.tab, snap.source) {
+                (Tab::Replay, SourceKind::Replay) => self.replay_bottom(ui, &snap),
+                (Tab::Replay, _) => self.replay_bottom_empty(ui),
+                _ => self.live_bottom(ui, &snap),
+            });
+        egui::Panel::right("crowntwin-trends")
+            .resizable(true)
+            .default_size(ui.available_width() * 0.38)
+            .show(ui, |ui| match (self.tab, snap.source) {
+                (Tab::Replay, SourceKind::Replay) => self.replay_trends(ui, &snap),
+                _ => self.live_trends(ui, &snap),
+            });
+        egui::CentralPanel::default().frame(egui::Frame::NONE).show(ui, |ui| {
+            let t0 = self.clock.now();
+            self.viewport.ui(ui, self.render_state.as_ref(), &snap.view);
+            self.viewport.last_ms = self.clock.now().saturating_sub(t0).as_secs_f64() * 1e3;
+        });
+
+        if !snap.paused || self.bench.busy() || self.sim.pending() > 0 {
+            ui.ctx().request_repaint();
+        } else {
+            ui.ctx().request_repaint_after(Duration::from_millis(100));
+        }
+        let spent = self.clock.now().saturating_sub(start);
+        FramePerf::push(&mut self.perf.ui_ms, spent.as_secs_f64() * 1e3);
+    }
+}
+
+/// Options of the native window (`crowntwin gui`).
+#[derive(Debug, Clone)]
+pub struct GuiOptions {
+    /// Window size, logical pixels.
+    pub size: (f32, f32),
+    /// Initial speed, × real time.
+    pub speed: f64,
+    /// Close after this many seconds (smoke tests).
+    pub exit_after: Option<f64>,
+    /// Save a screenshot of the window just before closing (PNG).
+    pub screenshot: Option<PathBuf>,
+    /// Write frame-time and real-time-factor figures (JSON) when closing.
+    pub perf: Option<PathBuf>,
+    /// Open this rig log in *Model vs measurement* at start.
+    pub open_log: Option<PathBuf>,
+}
+
+impl Default for GuiOptions {
+    fn default() -> Self {
+        GuiOptions {
+            size: (1280.0, 720.0),
+            speed: 1.0,
+            exit_after: None,
+            screenshot: None,
+            perf: None,
+            open_log: None,
+        }
+    }
+}
+
+/// Figures written by `--perf`.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct PerfReport {
+    /// Frames drawn.
+    pub frames: u64,
+    /// Mean interval between frames, ms.
+    pub frame_interval_mean_ms: f64,
+    /// 95th percentile of the interval, ms.
+    pub frame_interval_p95_ms: f64,
+    /// Mean time in the app's ui code (including the 3D submit), ms.
+    pub ui_mean_ms: f64,
+    /// 95th percentile of the ui time, ms.
+    pub ui_p95_ms: f64,
+    /// CPU time of the last 3D frame, ms.
+    pub render3d_last_ms: f64,
+    /// Window size in physical pixels.
+    pub size_px: [u32; 2],
+    /// Speed asked for.
+    pub speed: f64,
+    /// Real-time factor the simulation achieved over the last second.
+    pub realtime_factor: f64,
+    /// Simulated time, s.
+    pub sim_time_s: f64,
+    /// Wall time, s.
+    pub wall_s: f64,
+    /// Times the simulation fell behind and dropped the deficit.
+    pub overruns: u64,
+    /// wgpu adapter.
+    pub adapter: String,
+}
+
+struct NativeApp {
+    app: CrownApp,
+    opts: GuiOptions,
+    screenshot_requested: bool,
+    done: Arc<std::sync::atomic::AtomicBool>,
+    shot_error: Arc<std::sync::Mutex<Option<String>>>,
+    size_px: [u32; 2],
+}
+
+impl NativeApp {
+    fn write_perf(&self) {
+        let Some(path) = &self.opts.perf else { return };
+        let s = self.app.snapshot();
+        let (im, ip) = FramePerf::summary(&self.app.perf.intervals_ms);
+        let (um, up) = FramePerf::summary(&self.app.perf.ui_ms);
+        let r = PerfReport {
+            frames: self.app.perf.frames,
+            frame_interval_mean_ms: im,
+            frame_interval_p95_ms: ip,
+            ui_mean_ms: um,
+            ui_p95_ms: up,
+            render3d_last_ms: self.app.viewport.last_ms,
+            size_px: self.size_px,
+            speed: s.speed,
+            realtime_factor: s.realtime_factor,
+            sim_time_s: s.t_s,
+            wall_s: s.clock_s,
+            overruns: s.overruns,
+            adapter: self
+                .app
+                .render_state
+                .as_ref()
+                .map(|rs| {
+                    let i = rs.adapter.get_info();
+                    format!("{} ({:?})", i.name, i.backend)
+                })
+                .unwrap_or_default(),
+        };
+        match serde_json::to_string_pretty(&r) {
+            Ok(j) => {
+                if let Err(e) = std::fs::write(path, j + "\n") {
+                    eprintln!("error: {}: {e}", path.display());
+                }
+            }
+            Err(e) => eprintln!("error: perf report: {e}"),
+        }
+    }
+}
+
+impl eframe::App for NativeApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        let r = ui.ctx().content_rect();
+        let ppp = ui.ctx().pixels_per_point();
+        self.size_px = [(r.width() * ppp).round() as u32, (r.height() * ppp).round() as u32];
+        self.app.ui(ui);
+        let Some(after) = self.opts.exit_after else { return };
+        if self.app.clock.now().as_secs_f64() < after {
+            return;
+        }
+        let done = self.done.load(std::sync::atomic::Ordering::SeqCst);
+        match (&self.opts.screenshot, self.screenshot_requested, done) {
+            (Some(path), false, _) => {
+                self.screenshot_requested = true;
+                let (path, done, err) = (path.clone(), self.done.clone(), self.shot_error.clone());
+                ui.ctx().request_screenshot(move |img| {
+                    if let Err(e) = save_png(&path, &img) {
+                        if let Ok(mut g) = err.lock() {
+                            *g = Some(e);
+                        }
+                    }
+                    done.store(true, std::sync::atomic::Ordering::SeqCst);
+                });
+                ui.ctx().request_repaint();
+            }
+            (Some(_), true, false) => ui.ctx().request_repaint(),
+            _ => {
+                if let Ok(g) = self.shot_error.lock()
+                    && let Some(e) = g.as_ref()
+                {
+                    eprintln!("error: screenshot: {e}");
+                }
+                self.write_perf();
+                ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+            }
+        }
+    }
+}
+
+/// Writes an egui screenshot as PNG.
+pub fn save_png(path: &std::path::Path, img: &egui::ColorImage) -> Result<(), String> {
+    let file = std::fs::File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let [w, h] = img.size;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w as u32, h as u32);
+    enc.set_color(png::ColorType::Rgba);
+    enc.set_depth(png::BitDepth::Eight);
+    let mut wr = enc.write_header().map_err(|e| e.to_string())?;
+    let bytes: Vec<u8> = img.pixels.iter().flat_map(|c| c.to_srgba_unmultiplied()).collect();
+    wr.write_image_data(&bytes).map_err(|e| e.to_string())?;
+    wr.finish().map_err(|e| e.to_string())
+}
+
+/// Opens the HMI in a native window on `scene` (blocks until the window closes).
+pub fn run_native(scene: Scene, opts: GuiOptions) -> anyhow::Result<()> {
+    let native = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default()
+            .with_inner_size([opts.size.0, opts.size.1])
+            .with_min_inner_size([800.0, 500.0])
+            .with_title("crowntwin — CMC 1:7 digital twin"),
+        ..Default::default()
+    };
+    eframe::run_native(
+        "crowntwin",
+        native,
+        Box::new(move |cc| {
+            let mut cfg = AppConfig::new(cc.wgpu_render_state.clone());
+            cfg.speed = opts.speed.clamp(0.1, 20.0);
+            let mut app = CrownApp::new(&scene, cfg)?;
+            if let Some(log) = &opts.open_log {
+                app.set_tab(Tab::Replay);
+                app.bench.path = log.display().to_string();
+                app.bench.open();
+            }
+            cc.egui_ctx.set_visuals(egui::Visuals::dark());
+            Ok(Box::new(NativeApp {
+                app,
+                opts,
+                screenshot_requested: false,
+                done: Arc::new(std::sync::atomic::AtomicBool::new(false)),
+                shot_error: Arc::new(std::sync::Mutex::new(None)),
+                size_px: [0, 0],
+            }))
+        }),
+    )
+    .map_err(|e| anyhow::anyhow!("the window could not run: {e}"))
+}

@@ -1,0 +1,776 @@
+//! The HMI's panels. Every input has an accessible label (the UI tests drive it by label).
+
+use super::plots::{self, Series, colour};
+use super::sim::{AlarmKind, Command, Snapshot, SourceKind, TrendPoint, WaveChoice};
+use super::{CrownApp, FramePerf, Tab};
+use crate::data::channels::ix;
+use crate::identify::replay::out_name;
+use crate::scene::DrillString;
+use crate::sim::effects::EffectId;
+use eframe::egui::{self, Color32, RichText};
+
+const RED: Color32 = Color32::from_rgb(0xff, 0x50, 0x40);
+const AMBER: Color32 = Color32::from_rgb(0xff, 0xb0, 0x20);
+const GREEN: Color32 = Color32::from_rgb(0x40, 0xd0, 0x60);
+
+/// A labelled drag value (label tied to the widget for accessibility).
+fn drag(ui: &mut egui::Ui, label: &str, v: &mut f64, speed: f64, range: std::ops::RangeInclusive<f64>, suffix: &str) {
+    ui.horizontal(|ui| {
+        let l = ui.label(label);
+        ui.add(
+            egui::DragValue::new(v)
+                .speed(speed)
+                .range(range)
+                .suffix(suffix)
+                .max_decimals(4),
+        )
+        .labelled_by(l.id);
+    });
+}
+
+/// Columns of the given width fractions side by side, each clipped to its own rect.
+fn columns_with<R>(ui: &mut egui::Ui, fractions: &[f32], add: impl FnOnce(&mut [egui::Ui]) -> R) -> R {
+    let rect = ui.available_rect_before_wrap();
+    let gap = 10.0;
+    let total = (rect.width() - gap * (fractions.len().max(1) as f32 - 1.0)).max(1.0);
+    let mut x = rect.left();
+    let mut cols: Vec<egui::Ui> = fractions
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let w = total * f;
+            let r = egui::Rect::from_min_size(egui::pos2(x, rect.top()), egui::vec2(w, rect.height()));
+            x += w + gap;
+            let mut c = ui.new_child(
+                egui::UiBuilder::new()
+                    .id_salt(("crowntwin-column", i))
+                    .max_rect(r)
+                    .layout(egui::Layout::top_down(egui::Align::Min)),
+            );
+            c.set_clip_rect(r.intersect(ui.clip_rect()));
+            c
+        })
+        .collect();
+    let out = add(&mut cols);
+    // The whole rect: the panel keeps its size whatever the columns hold.
+    ui.allocate_rect(rect, egui::Sense::hover());
+    out
+}
+
+fn section(ui: &mut egui::Ui, title: &str) {
+    ui.add_space(6.0);
+    ui.label(RichText::new(title).strong().size(15.0));
+    ui.separator();
+}
+
+impl CrownApp {
+    pub(super) fn top_bar(&mut self, ui: &mut egui::Ui, snap: &Snapshot) {
+        ui.horizontal(|ui| {
+            ui.label(RichText::new("crowntwin").strong().size(17.0));
+            ui.label(RichText::new("CMC 1:7 heave compensator twin").weak());
+            ui.separator();
+            let mut tab = self.tab;
+            ui.selectable_value(&mut tab, Tab::Live, "Live twin");
+            ui.selectable_value(&mut tab, Tab::Replay, "Model vs measurement");
+            self.set_tab(tab);
+            ui.separator();
+            let state = if snap.paused {
+                RichText::new("PAUSED").color(AMBER).strong()
+            } else {
+                RichText::new("RUNNING").color(GREEN).strong()
+            };
+            ui.label(state);
+            ui.label(format!(
+                "t {:.2} s · {:.1}× real time (asked {:.1}×)",
+                snap.t_s, snap.realtime_factor, snap.speed
+            ));
+            let (fm, _) = FramePerf::summary(&self.perf.intervals_ms);
+            ui.label(RichText::new(format!("frame {fm:.1} ms · 3D {:.1} ms", self.viewport.last_ms)).weak());
+            if snap.overruns > 0 {
+                ui.label(RichText::new(format!("{} overruns", snap.overruns)).color(AMBER));
+            }
+            let active: Vec<&str> = AlarmKind::ALL
+                .iter()
+                .filter(|k| snap.alarms.is_active(**k))
+                .map(|k| k.label())
+                .collect();
+            if !active.is_empty() {
+                ui.label(
+                    RichText::new(format!("ALARM: {}", active.join(", ")))
+                        .color(RED)
+                        .strong(),
+                );
+            }
+        });
+    }
+
+    pub(super) fn live_controls(&mut self, ui: &mut egui::Ui, snap: &Snapshot) {
+        section(ui, "Control");
+        let modes = self.sim.modes().to_vec();
+        let current = modes.iter().find(|m| m.id == self.control_edit.mode).cloned();
+        egui::ComboBox::from_label("Mode")
+            .selected_text(self.control_edit.mode.clone())
+            .width(170.0)
+            .show_ui(ui, |ui| {
+                for m in &modes {
+                    let r = ui.add_enabled(
+                        m.available,
+                        egui::Button::selectable(self.control_edit.mode == m.id, m.label.as_str()),
+                    );
+                    let r = r.on_disabled_hover_text(m.unavailable_reason.as_str());
+                    if r.clicked() {
+                        self.control_edit.mode = m.id.clone();
+                    }
+                }
+            });
+        if modes.iter().any(|m| !m.available) {
+            ui.label(
+                RichText::new("fb / ff / ffb / mpc …: not available until the control module lands")
+                    .weak()
+                    .small(),
+            );
+        }
+        let (sp, fb, ff) = current.as_ref().map_or((false, false, false), |m| {
+            (m.uses_setpoint, m.uses_feedback, m.uses_feed_forward)
+        });
+        ui.add_enabled_ui(sp, |ui| {
+            drag(
+                ui,
+                "Setpoint",
+                &mut self.control_edit.setpoint_n,
+                10.0,
+                0.0..=5000.0,
+                " N",
+            );
+        });
+        ui.add_enabled_ui(fb, |ui| {
+            drag(ui, "Gain P", &mut self.control_edit.p, 0.01, 0.0..=5.0, "");
+            drag(
+                ui,
+                "Integral time Ti",
+                &mut self.control_edit.ti_s,
+                0.005,
+                0.001..=10.0,
+                " s",
+            );
+            ui.checkbox(&mut self.control_edit.filter, "Chebyshev hookload filter (5 Hz)");
+        });
+        ui.add_enabled_ui(ff, |ui| {
+            egui::CollapsingHeader::new("Friction estimator (LuGre, FB3002)")
+                .default_open(false)
+                .show(ui, |ui| {
+                    let e = &mut self.control_edit.estimator;
+                    drag(ui, "Coulomb level Fc", &mut e.fc_n, 1.0, 0.0..=2000.0, " N");
+                    drag(ui, "Static level Fs", &mut e.fs_n, 1.0, 0.0..=3000.0, " N");
+                    drag(ui, "Stribeck velocity vs", &mut e.vs_mps, 1e-4, 1e-5..=0.1, " m/s");
+                    drag(ui, "Bristle stiffness σ0", &mut e.sigma0, 1e4, 1e3..=1e8, " N/m");
+                    drag(ui, "Bristle damping σ1", &mut e.sigma1, 10.0, 0.0..=1e5, " N·s/m");
+                    drag(ui, "Viscous σ2", &mut e.sigma2, 10.0, 0.0..=1e5, " N·s/m");
+                });
+        });
+        let changed = self.control_edit != snap.control;
+        if ui
+            .add_enabled(changed, egui::Button::new("Apply control"))
+            .on_hover_text("send mode, setpoint, gains, filter and estimator to the PLC")
+            .clicked()
+        {
+            self.send(Command::SetControl(self.control_edit.clone()));
+        }
+        if let Some((_, e)) = &snap.error {
+            ui.label(RichText::new(e).color(RED).small());
+        }
+
+        section(ui, "Rig");
+        ui.add(
+            egui::Slider::new(&mut self.rig_edit.air_pressure_bar, 2.0..=10.0)
+                .step_by(0.1)
+                .suffix(" bar")
+                .text("Air pressure"),
+        );
+        ui.horizontal(|ui| {
+            ui.label("Drill string");
+            ui.radio_value(&mut self.rig_edit.drill_string, DrillString::Steel, "steel")
+                .on_hover_text("steel rod and wires, k ~ 1.3e6 N/m");
+            ui.radio_value(&mut self.rig_edit.drill_string, DrillString::Rubber, "rubber")
+                .on_hover_text("rubber hose, k ~ 8e4 N/m");
+        });
+        ui.horizontal_wrapped(|ui| {
+            let w = &mut self.rig_edit.wave;
+            ui.radio_value(w, WaveChoice::Wave1, "wave 1");
+            ui.radio_value(w, WaveChoice::Wave2, "wave 2");
+            ui.radio_value(w, WaveChoice::Wave3, "wave 3");
+            let irregular = matches!(w, WaveChoice::Irregular { .. });
+            if ui.radio(irregular, "irregular").clicked() && !irregular {
+                *w = WaveChoice::Irregular {
+                    hs_full_m: 1.0,
+                    tp_s: 10.0,
+                    seed: 1,
+                };
+            }
+            ui.radio_value(w, WaveChoice::Still, "still");
+        });
+        if let WaveChoice::Irregular { hs_full_m, tp_s, .. } = &mut self.rig_edit.wave {
+            ui.add(
+                egui::Slider::new(hs_full_m, 0.2..=2.0)
+                    .suffix(" m")
+                    .text("Hs (full scale)"),
+            );
+            ui.add(egui::Slider::new(tp_s, 5.0..=15.0).suffix(" s").text("Peak period Tp"));
+        }
+        if let WaveChoice::Scene(s) = &self.rig_edit.wave {
+            ui.label(RichText::new(format!("scene wave: {s}")).small());
+        }
+        let rig_changed = self.rig_edit != snap.rig;
+        if ui
+            .add_enabled(rig_changed, egui::Button::new("Apply rig settings"))
+            .on_hover_text("restarts the twin with this pressure, string and wave")
+            .clicked()
+        {
+            self.send(Command::SetRig(self.rig_edit.clone()));
+        }
+
+        section(ui, "Simulation");
+        let r = ui.add(
+            egui::Slider::new(&mut self.speed_edit, 0.1..=20.0)
+                .logarithmic(true)
+                .suffix("×")
+                .text("Speed"),
+        );
+        if r.changed() {
+            self.send(Command::SetSpeed(self.speed_edit));
+        }
+        ui.horizontal(|ui| {
+            let label = if snap.paused { "Run" } else { "Pause" };
+            if ui.button(label).clicked() {
+                self.send(Command::SetPaused(!snap.paused));
+            }
+            if ui.button("Step").on_hover_text("advance by the step size").clicked() {
+                self.send(Command::Step {
+                    seconds: self.step_ms * 1e-3,
+                });
+            }
+            if ui
+                .button("Reset")
+                .on_hover_text("restart the twin from t = 0")
+                .clicked()
+            {
+                self.send(Command::Reset);
+            }
+        });
+        drag(ui, "Step size", &mut self.step_ms, 1.0, 2.0..=5000.0, " ms");
+
+        section(ui, "Display");
+        ui.add(
+            egui::Slider::new(&mut self.window_s, 5.0..=120.0)
+                .suffix(" s")
+                .text("Trend window"),
+        );
+        ui.horizontal(|ui| {
+            ui.checkbox(&mut self.viewport.options.show_forces, "Force arrows");
+            ui.checkbox(&mut self.viewport.options.show_hud, "HUD");
+        });
+        ui.label(
+            RichText::new(format!(
+                "{} · effects: {}",
+                snap.scene,
+                snap.effects.iter().map(|e| e.as_str()).collect::<Vec<_>>().join(", ")
+            ))
+            .small()
+            .weak(),
+        );
+    }
+
+    fn window(&self, snap: &Snapshot) -> (f64, f64) {
+        let t1 = snap.t_s.max(self.window_s.min(snap.t_s.max(1.0)));
+        (t1 - self.window_s, t1)
+    }
+
+    pub(super) fn live_trends(&mut self, ui: &mut egui::Ui, snap: &Snapshot) {
+        let (t0, t1) = self.window(snap);
+        let pts = snap.trends.since(t0);
+        let follow = !snap.paused;
+        let h = ((ui.available_height() - 16.0) / 4.0 - 6.0).max(60.0);
+        let sp_present = pts.iter().any(|p| p.setpoint_n.is_finite());
+        let mut hook = vec![Series::from_trends("WT002 hookload", colour::HOOK, &pts, |p| p.hook_n)];
+        if sp_present {
+            hook.push(Series::from_trends("setpoint", colour::SETPOINT, &pts, |p| {
+                p.setpoint_n
+            }));
+        }
+        plots::time_plot(ui, "live-hook", "N", h, (t0, t1), follow, hook, None);
+        plots::time_plot(
+            ui,
+            "live-rack",
+            "N",
+            h,
+            (t0, t1),
+            follow,
+            vec![Series::from_trends("WT001 rack force", colour::RACK, &pts, |p| {
+                p.rack_n
+            })],
+            None,
+        );
+        plots::time_plot(
+            ui,
+            "live-pressure",
+            "bar",
+            h,
+            (t0, t1),
+            follow,
+            vec![
+                Series::from_trends("PT001 air", colour::AIR, &pts, |p| p.p_air_bar),
+                Series::from_trends("PT002 fluid", colour::FLUID, &pts, |p| p.p_fluid_bar),
+            ],
+            None,
+        );
+        plots::time_plot(
+            ui,
+            "live-stroke",
+            "m",
+            h,
+            (t0, t1),
+            follow,
+            vec![
+                Series::from_trends("GT001 stroke", colour::STROKE, &pts, |p| p.stroke_m),
+                Series::from_trends("heave", colour::HEAVE, &pts, |p| p.heave_m),
+            ],
+            None,
+        );
+    }
+
+    pub(super) fn live_bottom(&mut self, ui: &mut egui::Ui, snap: &Snapshot) {
+        let (t0, _) = self.window(snap);
+        let pts: Vec<TrendPoint> = snap.trends.since(t0);
+        let h = ui.available_height() - 4.0;
+        columns_with(ui, &[0.36, 0.30, 0.34], |cols| {
+            // §6.4: hookload and friction against stroke rate.
+            let mean = if pts.is_empty() {
+                0.0
+            } else {
+                pts.iter().map(|p| p.hook_n).sum::<f64>() / pts.len() as f64
+            };
+            let xy = |f: &dyn Fn(&TrendPoint) -> f64| -> Vec<[f64; 2]> {
+                pts.iter().map(|p| [1e3 * p.stroke_rate_mps, f(p)]).collect()
+            };
+            cols[0].label(RichText::new("hookload and friction vs stroke rate (window)").small());
+            plots::xy_plot(
+                &mut cols[0],
+                "xy-hook-friction",
+                h - 22.0,
+                vec![
+                    Series {
+                        name: "hookload - mean".into(),
+                        colour: colour::HOOK,
+                        points: xy(&|p| p.hook_n - mean),
+                    },
+                    Series {
+                        name: "seal friction (twin)".into(),
+                        colour: colour::FRICTION,
+                        points: xy(&|p| p.friction_n),
+                    },
+                ],
+            );
+            let ui = &mut cols[1];
+            ui.label(RichText::new("Hookload").strong());
+            let hooks: Vec<f64> = pts.iter().map(|p| p.hook_n).collect();
+            let (wm, wr, wmin, wmax) = crate::dsp::stats(&hooks);
+            egui::Grid::new("rms-grid").num_columns(2).striped(true).show(ui, |ui| {
+                let mut row = |k: &str, v: String| {
+                    ui.label(RichText::new(k).small());
+                    ui.label(v);
+                    ui.end_row();
+                };
+                row("window mean", format!("{wm:.0} N"));
+                row("window RMS", format!("{wr:.1} N"));
+                row("window min/max", format!("{wmin:.0}/{wmax:.0} N"));
+                let st = &snap.stats;
+                if st.n > 0 {
+                    row("mean after ramp", format!("{:.0} N", st.hook_mean_n));
+                    row("RMS after ramp", format!("{:.1} N", st.hook_rms_n));
+                } else {
+                    row("after ramp", format!("ramp until {:.0} s", snap.ramp_s));
+                }
+                if st.hook_err_rms_n.is_finite() {
+                    row("RMS about setpoint", format!("{:.1} N", st.hook_err_rms_n));
+                }
+                row("torque setpoint", format!("{:.3} Nm", snap.sample.v[ix::TORQUE_SP]));
+                row(
+                    "PT001/PT002",
+                    format!("{:.3}/{:.3} bar", snap.sample.v[ix::P_AIR], snap.sample.v[ix::P_FLUID]),
+                );
+            });
+            let ui = &mut cols[2];
+            ui.horizontal(|ui| {
+                ui.label(RichText::new("Alarms").strong());
+                if ui.small_button("Acknowledge").clicked() {
+                    self.sim.send(Command::AckAlarms);
+                }
+            });
+            for k in AlarmKind::ALL {
+                let on = snap.alarms.is_active(k);
+                let text = if k == AlarmKind::Instability
+                    && !self.sim.modes().iter().any(|m| m.available && m.id != "follow")
+                {
+                    format!("{} (detector comes with the control module)", k.label())
+                } else {
+                    k.label().to_string()
+                };
+                ui.horizontal(|ui| {
+                    let c = if on { RED } else { Color32::from_gray(70) };
+                    let (r, _) = ui.allocate_exact_size(egui::vec2(12.0, 12.0), egui::Sense::hover());
+                    ui.painter().circle_filled(r.center(), 5.0, c);
+                    ui.label(RichText::new(text).color(if on { RED } else { ui.visuals().text_color() }));
+                });
+            }
+            egui::ScrollArea::vertical()
+                .id_salt("alarm-log")
+                .max_height(80.0)
+                .stick_to_bottom(true)
+                .show(ui, |ui| {
+                    for e in snap.alarms.log.iter().rev().take(20).rev() {
+                        let c = if e.raised { RED } else { Color32::GRAY };
+                        ui.label(
+                            RichText::new(format!(
+                                "{:8.2} s {} {}: {}",
+                                e.t_s,
+                                if e.raised { "raised" } else { "cleared" },
+                                e.kind.label(),
+                                e.text
+                            ))
+                            .color(c)
+                            .small(),
+                        );
+                    }
+                });
+        });
+    }
+
+    pub(super) fn replay_controls(&mut self, ui: &mut egui::Ui, snap: &Snapshot) {
+        section(ui, "Rig log");
+        ui.horizontal(|ui| {
+            let l = ui.label("Log file");
+            ui.add(
+                egui::TextEdit::singleline(&mut self.bench.path)
+                    .desired_width(150.0)
+                    .hint_text("path to .csv or .mcap"),
+            )
+            .labelled_by(l.id);
+            if ui.button("Open").clicked() {
+                self.bench.open();
+            }
+        });
+        if !self.bench.found.is_empty() {
+            let mut pick: Option<String> = None;
+            egui::ComboBox::from_label("Rig logs found")
+                .selected_text("choose…")
+                .width(170.0)
+                .show_ui(ui, |ui| {
+                    for p in &self.bench.found {
+                        let name = p.display().to_string();
+                        let short = p.file_name().map_or(name.clone(), |f| f.to_string_lossy().to_string());
+                        let parent = p
+                            .parent()
+                            .and_then(|d| d.file_name())
+                            .map(|d| d.to_string_lossy().to_string())
+                            .unwrap_or_default();
+                        if ui.button(format!("{parent}/{short}")).clicked() {
+                            pick = Some(name);
+                        }
+                    }
+                });
+            if let Some(p) = pick {
+                self.bench.path = p;
+                self.bench.open();
+            }
+        }
+        if let Some(e) = &self.bench.error {
+            ui.label(RichText::new(format!("Error: {e}")).color(RED));
+        }
+        if let Some(n) = &self.bench.notice {
+            ui.label(RichText::new(n).small());
+        }
+        for (title, p) in self.bench.running() {
+            ui.horizontal(|ui| {
+                ui.spinner();
+                ui.label(format!("{title}: {}", p.message));
+            });
+            if let Some(f) = p.fraction {
+                ui.add(egui::ProgressBar::new(f as f32).desired_width(200.0));
+            }
+        }
+
+        section(ui, "Transport");
+        let rs = snap.replay.clone();
+        ui.add_enabled_ui(rs.is_some(), |ui| {
+            ui.horizontal(|ui| {
+                let label = if snap.paused { "Play" } else { "Pause" };
+                if ui.button(label).clicked() {
+                    self.send(Command::SetPaused(!snap.paused));
+                }
+                if ui.button("Rewind").clicked() {
+                    self.send(Command::Reset);
+                }
+                let mut looping = rs.as_ref().is_some_and(|r| r.looping);
+                if ui.checkbox(&mut looping, "Loop").changed() {
+                    self.send(Command::SetLoop(looping));
+                }
+            });
+            let r = ui.add(
+                egui::Slider::new(&mut self.speed_edit, 0.1..=20.0)
+                    .logarithmic(true)
+                    .suffix("×")
+                    .text("Speed"),
+            );
+            if r.changed() {
+                self.send(Command::SetSpeed(self.speed_edit));
+            }
+            if let Some(r) = &rs {
+                let mut t = r.t_s;
+                let (a, b) = r.range_s;
+                let resp = ui.add(
+                    egui::Slider::new(&mut t, a..=b.max(a + 1e-3))
+                        .suffix(" s")
+                        .text("Position"),
+                );
+                if resp.changed() {
+                    self.send(Command::Seek(t));
+                }
+                ui.label(RichText::new(format!("sample {} · {}", r.index, r.name)).small().weak());
+            }
+        });
+
+        section(ui, "Model");
+        let busy = self.bench.busy();
+        ui.add_enabled_ui(self.bench.loaded.is_some() && !busy, |ui| {
+            for e in EffectId::ALL {
+                let mut on = self.bench.model.has(e);
+                let r = ui.checkbox(&mut on, e.as_str()).on_hover_text(e.spec().physics);
+                if r.changed() {
+                    self.bench.set_effect(e, on);
+                }
+            }
+            ui.horizontal(|ui| {
+                if ui
+                    .button("Fit")
+                    .on_hover_text("fit the model's parameters to the log")
+                    .clicked()
+                {
+                    self.bench.start_fit();
+                }
+                if ui
+                    .button("Diagnose")
+                    .on_hover_text("find the effect the model is missing")
+                    .clicked()
+                {
+                    self.bench.start_diagnose();
+                }
+            });
+            if ui
+                .button("Use this model in the live twin")
+                .on_hover_text("restart the live twin with the model above")
+                .clicked()
+            {
+                self.send(Command::SetModel(Box::new(self.bench.model.clone())));
+            }
+        });
+        ui.add_space(8.0);
+        ui.horizontal(|ui| {
+            ui.checkbox(&mut self.viewport.options.show_forces, "Force arrows");
+            ui.checkbox(&mut self.viewport.options.show_hud, "HUD");
+        });
+        ui.add(
+            egui::Slider::new(&mut self.window_s, 5.0..=120.0)
+                .suffix(" s")
+                .text("Trend window"),
+        );
+    }
+
+    pub(super) fn replay_trends(&mut self, ui: &mut egui::Ui, snap: &Snapshot) {
+        let Some(l) = &self.bench.loaded else {
+            ui.label("no log loaded");
+            return;
+        };
+        let log = l.log.clone();
+        let pred = self.bench.eval.as_ref().map(|e| e.pred.clone());
+        let t = snap.t_s;
+        let (t0, t1) = (t - self.window_s, t + 0.05 * self.window_s);
+        let a = log.t.partition_point(|&x| x < t0);
+        let b = log.t.partition_point(|&x| x <= t1);
+        let meas = |c: usize| -> Vec<[f64; 2]> {
+            log.col(c)
+                .map(|v| (a..b).map(|i| [log.t[i], v[i]]).filter(|p| p[1].is_finite()).collect())
+                .unwrap_or_default()
+        };
+        let model = |k: usize| -> Vec<[f64; 2]> {
+            pred.as_ref()
+                .map(|p| {
+                    (a..b.min(p.len))
+                        .filter_map(|i| p.out[k].get(i).map(|&y| [log.t[i], y]))
+                        .collect()
+                })
+                .unwrap_or_default()
+        };
+        let s = |name: &str, colour: Color32, points: Vec<[f64; 2]>| Series {
+            name: name.into(),
+            colour,
+            points,
+        };
+        let follow = !snap.paused;
+        let h = ((ui.available_height() - 16.0) / 4.0 - 6.0).max(60.0);
+        let ph = Some(t);
+        plots::time_plot(
+            ui,
+            "rp-hook",
+            "N",
+            h,
+            (t0, t1),
+            follow,
+            vec![
+                s("WT002 measured", colour::HOOK, meas(ix::HOOK)),
+                s("model", colour::MODEL, model(0)),
+            ],
+            ph,
+        );
+        let resid: Vec<[f64; 2]> = match (&pred, log.col(ix::HOOK)) {
+            (Some(p), Some(m)) => (a..b.min(p.len))
+                .filter_map(|i| p.out[0].get(i).map(|&y| [log.t[i], y - m[i]]))
+                .collect(),
+            _ => Vec::new(),
+        };
+        plots::time_plot(
+            ui,
+            "rp-resid",
+            "N",
+            h,
+            (t0, t1),
+            follow,
+            vec![
+                s("hookload residual (model - measured)", colour::FRICTION, resid),
+                s("WT001 rack force", colour::RACK, meas(ix::RACK)),
+            ],
+            ph,
+        );
+        plots::time_plot(
+            ui,
+            "rp-pressure",
+            "bar",
+            h,
+            (t0, t1),
+            follow,
+            vec![
+                s("PT001 air", colour::AIR, meas(ix::P_AIR)),
+                s("PT002 fluid", colour::FLUID, meas(ix::P_FLUID)),
+                s("model air", colour::MODEL, model(1)),
+                s("model fluid", Color32::from_rgb(0xff, 0xe0, 0x80), model(2)),
+            ],
+            ph,
+        );
+        plots::time_plot(
+            ui,
+            "rp-stroke",
+            "m",
+            h,
+            (t0, t1),
+            follow,
+            vec![
+                s("GT001 stroke", colour::STROKE, meas(ix::STROKE)),
+                s("model stroke", colour::MODEL, model(3)),
+                s("heave", colour::HEAVE, meas(ix::HEAVE)),
+            ],
+            ph,
+        );
+    }
+
+    pub(super) fn replay_bottom_empty(&mut self, ui: &mut egui::Ui) {
+        ui.vertical_centered(|ui| {
+            ui.add_space(20.0);
+            ui.label("Open a rig log (CSV or MCAP) on the left to compare the model with the measurement.");
+        });
+    }
+
+    pub(super) fn replay_bottom(&mut self, ui: &mut egui::Ui, snap: &Snapshot) {
+        let h = ui.available_height() - 4.0;
+        let (log, pred) = match (&self.bench.loaded, &self.bench.eval) {
+            (Some(l), e) => (l.log.clone(), e.as_ref().map(|e| e.pred.clone())),
+            _ => return,
+        };
+        columns_with(ui, &[0.36, 0.34, 0.30], |cols| {
+            // Residual and measured hookload against the model's stroke rate, over the window.
+            let t = snap.t_s;
+            let a = log.t.partition_point(|&x| x < t - self.window_s);
+            let b = log.t.partition_point(|&x| x <= t);
+            let mut series = Vec::new();
+            if let (Some(p), Some(m)) = (&pred, log.col(ix::HOOK)) {
+                let b = b.min(p.len);
+                let mean = if b > a {
+                    m[a..b].iter().sum::<f64>() / (b - a) as f64
+                } else {
+                    0.0
+                };
+                series.push(Series {
+                    name: "measured hookload - mean".into(),
+                    colour: colour::HOOK,
+                    points: (a..b).map(|i| [1e3 * p.stroke_rate[i], m[i] - mean]).collect(),
+                });
+                series.push(Series {
+                    name: "residual".into(),
+                    colour: colour::FRICTION,
+                    points: (a..b).map(|i| [1e3 * p.stroke_rate[i], p.out[0][i] - m[i]]).collect(),
+                });
+                series.push(Series {
+                    name: "model friction".into(),
+                    colour: colour::MODEL,
+                    points: (a..b).map(|i| [1e3 * p.stroke_rate[i], p.friction[i]]).collect(),
+                });
+            }
+            cols[0].label(RichText::new("vs model stroke rate (window)").small());
+            plots::xy_plot(&mut cols[0], "xy-replay", h - 22.0, series);
+
+            let ui = &mut cols[1];
+            ui.label(RichText::new("Held-out RMS of each step").strong());
+            egui::ScrollArea::vertical()
+                .id_salt("rms-history")
+                .max_height(h - 24.0)
+                .stick_to_bottom(true)
+                .show(ui, |ui| {
+                    egui::Grid::new("rms-history-grid")
+                        .striped(true)
+                        .num_columns(4)
+                        .show(ui, |ui| {
+                            ui.label("#");
+                            ui.label("step");
+                            ui.label(out_name(0));
+                            ui.label("cost");
+                            ui.end_row();
+                            for (i, s) in self.bench.history.iter().enumerate() {
+                                ui.label(format!("{}", i + 1));
+                                ui.label(&s.label)
+                                    .on_hover_text(s.effects.iter().map(|e| e.as_str()).collect::<Vec<_>>().join(", "));
+                                ui.label(format!("{:.1} N", s.rms[0]));
+                                ui.label(format!("{:.2}", s.cost));
+                                ui.end_row();
+                            }
+                        });
+                });
+            let ui = &mut cols[2];
+            plots::history_plot(ui, (h * 0.55).max(60.0), &self.bench.history);
+            if let Some(d) = &self.bench.diagnosis {
+                let names = |v: &[EffectId]| v.iter().map(|e| e.as_str()).collect::<Vec<_>>().join(", ");
+                ui.label(RichText::new(format!("missing: [{}]", names(&d.verdict.missing))).strong());
+                ui.label(RichText::new(format!("final: [{}]", names(&d.verdict.final_effects))).small());
+            } else if let Some(f) = &self.bench.fit {
+                egui::ScrollArea::vertical().id_salt("fit-estimates").show(ui, |ui| {
+                    for e in f.estimates.iter().take(12) {
+                        ui.label(
+                            RichText::new(format!("{} = {:.4e} +/- {:.1e} {}", e.name, e.value, e.std_err, e.unit))
+                                .small(),
+                        );
+                    }
+                });
+            }
+        });
+        if snap.source != SourceKind::Replay {
+            ui.label("replay not running");
+        }
+    }
+}

@@ -1,0 +1,198 @@
+//! Trend plots (egui_plot): live trends over a sliding window, model versus measurement, the
+//! x-y plot of hookload and friction against stroke rate (§6.4), the RMS history.
+
+use super::sim::TrendPoint;
+use super::workbench::RmsStep;
+use eframe::egui::{self, Color32};
+use egui_plot::{Bar, BarChart, Legend, Line, Plot, PlotPoints, VLine};
+
+/// Colours of the channels (the renderer's force-arrow colours where there is one).
+pub mod colour {
+    use eframe::egui::Color32;
+    /// WT002 hookload (the renderer's hook arrow).
+    pub const HOOK: Color32 = Color32::from_rgb(0xe0, 0x40, 0xfb);
+    /// Model traces.
+    pub const MODEL: Color32 = Color32::from_rgb(0xff, 0xb0, 0x20);
+    /// Setpoint.
+    pub const SETPOINT: Color32 = Color32::from_rgb(0xb0, 0xb0, 0xb0);
+    /// WT001 rack force (the renderer's rack arrow).
+    pub const RACK: Color32 = Color32::from_rgb(0x19, 0xc3, 0xe6);
+    /// PT001 air.
+    pub const AIR: Color32 = Color32::from_rgb(0x6f, 0xa8, 0xdc);
+    /// PT002 fluid.
+    pub const FLUID: Color32 = Color32::from_rgb(0xe6, 0x91, 0x38);
+    /// GT001 stroke (the renderer's crown block).
+    pub const STROKE: Color32 = Color32::from_rgb(0xf2, 0xb7, 0x05);
+    /// Heave.
+    pub const HEAVE: Color32 = Color32::from_rgb(0x60, 0xd0, 0x90);
+    /// Seal friction (the renderer's friction arrow).
+    pub const FRICTION: Color32 = Color32::from_rgb(0xff, 0x3b, 0x30);
+}
+
+/// Keeps the minimum and maximum of each of `buckets` time buckets (peaks survive), so a
+/// line never has more than 2 × `buckets` points whatever the window holds.
+pub fn decimate_minmax(pts: &[[f64; 2]], buckets: usize) -> Vec<[f64; 2]> {
+    if pts.len() <= 2 * buckets.max(1) {
+        return pts.to_vec();
+    }
+    let per = pts.len().div_ceil(buckets.max(1));
+    let mut out = Vec::with_capacity(2 * buckets + 2);
+    for c in pts.chunks(per) {
+        let (mut lo, mut hi) = (0, 0);
+        for (i, p) in c.iter().enumerate() {
+            if p[1] < c[lo][1] {
+                lo = i;
+            }
+            if p[1] > c[hi][1] {
+                hi = i;
+            }
+        }
+        let (a, b) = if lo <= hi { (lo, hi) } else { (hi, lo) };
+        out.push(c[a]);
+        if b != a {
+            out.push(c[b]);
+        }
+    }
+    out
+}
+
+/// Every `n`-th point so that at most `max` remain (for x-y curves).
+pub fn stride(pts: Vec<[f64; 2]>, max: usize) -> Vec<[f64; 2]> {
+    if pts.len() <= max.max(1) {
+        return pts;
+    }
+    let n = pts.len().div_ceil(max.max(1));
+    pts.into_iter().step_by(n).collect()
+}
+
+fn legend() -> Legend {
+    Legend::default()
+        .position(egui_plot::Corner::LeftTop)
+        .text_style(egui::TextStyle::Small)
+        .background_alpha(0.6)
+}
+
+/// A series for a time plot: name, colour, points (t, y).
+pub struct Series {
+    /// Legend name.
+    pub name: String,
+    /// Colour.
+    pub colour: Color32,
+    /// (t, y) points.
+    pub points: Vec<[f64; 2]>,
+}
+
+impl Series {
+    /// A series from trend points.
+    pub fn from_trends(name: &str, colour: Color32, pts: &[TrendPoint], f: impl Fn(&TrendPoint) -> f64) -> Series {
+        Series {
+            name: name.into(),
+            colour,
+            points: pts.iter().map(|p| [p.t_s, f(p)]).filter(|p| p[1].is_finite()).collect(),
+        }
+    }
+}
+
+/// A time plot over `[t0, t1]` with linked x axes (`group`), `buckets` points per line.
+#[allow(clippy::too_many_arguments)]
+pub fn time_plot(
+    ui: &mut egui::Ui,
+    id: &str,
+    unit: &str,
+    height: f32,
+    window: (f64, f64),
+    follow: bool,
+    series: Vec<Series>,
+    playhead: Option<f64>,
+) {
+    let buckets = (ui.available_width().max(50.0) as usize / 2).clamp(50, 800);
+    let mut plot = Plot::new(id)
+        .height(height.max(40.0))
+        .legend(legend())
+        .y_axis_label(unit)
+        .y_axis_min_width(46.0)
+        .link_axis(egui::Id::unique("crowntwin-time"), [true, false])
+        .link_cursor(egui::Id::unique("crowntwin-time"), [true, false])
+        .show_x(true);
+    if follow {
+        plot = plot
+            .allow_drag(false)
+            .allow_zoom(false)
+            .allow_scroll(false)
+            .allow_boxed_zoom(false);
+    }
+    plot.show(ui, |pui| {
+        if follow {
+            pui.set_plot_bounds_x(window.0..=window.1);
+            pui.set_auto_bounds([false, true]);
+        }
+        for s in series {
+            let pts = decimate_minmax(&s.points, buckets);
+            pui.line(Line::new(s.name, PlotPoints::new(pts)).color(s.colour).width(1.4));
+        }
+        if let Some(t) = playhead {
+            // Unnamed: not in the legend.
+            pui.vline(VLine::new("", t).color(Color32::WHITE).width(1.0));
+        }
+    });
+}
+
+/// The x-y plot: y against stroke rate (mm/s) for each series, over the window.
+pub fn xy_plot(ui: &mut egui::Ui, id: &str, height: f32, series: Vec<Series>) {
+    Plot::new(id)
+        .height(height.max(40.0))
+        .legend(legend())
+        .x_axis_label("stroke rate (mm/s)")
+        .y_axis_label("N")
+        .y_axis_min_width(46.0)
+        .show(ui, |pui| {
+            for s in series {
+                let pts = stride(s.points, 3000);
+                pui.line(Line::new(s.name, PlotPoints::new(pts)).color(s.colour).width(1.0));
+            }
+        });
+}
+
+/// Bars of the held-out hookload RMS of each step.
+pub fn history_plot(ui: &mut egui::Ui, height: f32, history: &[RmsStep]) {
+    let bars: Vec<Bar> = history
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| s.rms[0].is_finite())
+        .map(|(i, s)| Bar::new(i as f64 + 1.0, s.rms[0]).name(&s.label).width(0.7))
+        .collect();
+    Plot::new("rms-history")
+        .height(height.max(40.0))
+        .x_axis_label("step")
+        .y_axis_label("hook RMS N")
+        .y_axis_min_width(46.0)
+        .include_y(0.0)
+        .allow_drag(false)
+        .allow_zoom(false)
+        .allow_scroll(false)
+        .show(ui, |pui| {
+            pui.bar_chart(BarChart::new("held-out hookload RMS", bars).color(colour::HOOK));
+        });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn minmax_keeps_the_peaks() {
+        let pts: Vec<[f64; 2]> = (0..10_000)
+            .map(|i| [i as f64, if i == 4321 { 100.0 } else { (i % 7) as f64 }])
+            .collect();
+        let d = decimate_minmax(&pts, 100);
+        assert!(d.len() <= 200);
+        assert!(d.iter().any(|p| p[1] == 100.0));
+        assert!(d.windows(2).all(|w| w[0][0] < w[1][0]));
+    }
+
+    #[test]
+    fn stride_caps_the_count() {
+        let pts: Vec<[f64; 2]> = (0..10_001).map(|i| [i as f64, 0.0]).collect();
+        assert!(stride(pts, 1000).len() <= 1000);
+    }
+}

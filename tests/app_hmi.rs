@@ -1,0 +1,284 @@
+//! The real HMI, driven by accessibility labels with egui_kittest, its clock mocked: commands
+//! reach the simulation thread, a bad log shows an error, and two small image snapshots
+//! (`tests/snapshots/`, `UPDATE_SNAPSHOTS=1 cargo test` to renew).
+
+#![cfg(feature = "gui")]
+
+use crowntwin::app::clock::ManualClock;
+use crowntwin::app::control::{
+    ControlSettings, Controller, ControllerContext, ControllerFactory, ControllerOutput, Follow, ModeInfo, thesis_modes,
+};
+use crowntwin::app::sim::{SourceKind, WaveChoice};
+use crowntwin::app::{AppConfig, CrownApp, Tab};
+use crowntwin::data::channels::{Sample, ix};
+use crowntwin::scene::Scene;
+use egui_kittest::kittest::Queryable;
+use egui_kittest::{Harness, SnapshotOptions};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+const LONG: Duration = Duration::from_secs(120);
+/// Torque the test controller holds, Nm.
+const HOLD_NM: f64 = 0.05;
+
+/// A test controller that holds a constant torque setpoint: shows that a controller plugged
+/// in through the factory runs every PLC cycle.
+struct Hold;
+
+impl Controller for Hold {
+    fn id(&self) -> &str {
+        "hold"
+    }
+    fn cycle(&mut self, _m: &Sample) -> ControllerOutput {
+        ControllerOutput {
+            torque_sp_nm: HOLD_NM,
+            ..Default::default()
+        }
+    }
+}
+
+struct Factory;
+
+impl ControllerFactory for Factory {
+    fn modes(&self) -> Vec<ModeInfo> {
+        let mut m = thesis_modes();
+        m.push(ModeInfo {
+            id: "hold".into(),
+            label: "hold (test controller)".into(),
+            available: true,
+            unavailable_reason: String::new(),
+            uses_setpoint: false,
+            uses_feedback: false,
+            uses_feed_forward: false,
+        });
+        m
+    }
+    fn build(&self, s: &ControlSettings, _ctx: &ControllerContext) -> Result<Box<dyn Controller>, String> {
+        match s.mode.as_str() {
+            "hold" => Ok(Box::new(Hold)),
+            "follow" => Ok(Box::new(Follow)),
+            other => Err(format!("no mode {other}")),
+        }
+    }
+}
+
+fn scene(toml: Option<&str>) -> Scene {
+    let r = match toml {
+        Some(t) => Scene::parse(t, "test scene", None),
+        None => Scene::default_scene(),
+    };
+    r.unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The tolerance of the image snapshots, in one place: software rasterisers (lavapipe, llvmpipe)
+/// agree to the bit; a few hundred anti-aliased edge pixels may differ elsewhere.
+fn snapshot_options() -> SnapshotOptions {
+    SnapshotOptions::new().threshold(0.6).max_failed_pixels(400)
+}
+
+fn harness<'a>(app: CrownApp, rs: eframe::egui_wgpu::RenderState, size: [f32; 2]) -> Harness<'a, CrownApp> {
+    Harness::builder()
+        .with_size(size)
+        .with_pixels_per_point(1.0)
+        .renderer(egui_kittest::wgpu::WgpuTestRenderer::from_render_state(rs))
+        .build_ui_state(|ui, app: &mut CrownApp| app.ui(ui), app)
+}
+
+fn render_state() -> eframe::egui_wgpu::RenderState {
+    egui_kittest::wgpu::create_render_state(
+        egui_kittest::wgpu::default_wgpu_setup(),
+        eframe::egui_wgpu::RendererOptions::PREDICTABLE,
+    )
+}
+
+fn app(scene: &Scene, clock: Arc<ManualClock>, rs: Option<eframe::egui_wgpu::RenderState>, speed: f64) -> CrownApp {
+    let mut cfg = AppConfig::new(rs);
+    cfg.clock = clock;
+    cfg.controllers = Arc::new(Factory);
+    cfg.max_lag = None;
+    cfg.speed = speed;
+    cfg.log_dirs = vec![];
+    CrownApp::new(scene, cfg).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Frames, then wait until the simulation has applied what the frames sent.
+fn settle(h: &mut Harness<'_, CrownApp>) -> Arc<crowntwin::app::sim::Snapshot> {
+    h.run_steps(2);
+    let s = h.state_mut().sim.sync(LONG).unwrap_or_else(|e| panic!("{e}"));
+    h.run_steps(2);
+    s
+}
+
+#[test]
+fn hmi_commands_reach_the_simulation() {
+    let clock = ManualClock::new();
+    let rs = render_state();
+    let mut h = harness(
+        app(&scene(None), clock.clone(), Some(rs.clone()), 10.0),
+        rs,
+        [1024.0, 600.0],
+    );
+    // 2 s at 10× real time.
+    clock.advance(Duration::from_secs(2));
+    let s = settle(&mut h);
+    assert!((s.t_s - 20.0).abs() < 1e-9 && !s.paused);
+
+    // Pause.
+    h.get_by_label("Pause").click();
+    let s = settle(&mut h);
+    assert!(s.paused, "Pause reached the simulation");
+    clock.advance(Duration::from_secs(1));
+    let s = settle(&mut h);
+    assert!((s.t_s - 20.0).abs() < 1e-9, "paused: time stands at {}", s.t_s);
+
+    // Mode: pick the plugged-in controller, apply, step: its torque setpoint is in the samples.
+    h.get_by_label("Mode").click();
+    h.run_steps(2);
+    h.get_by_label("hold (test controller)").click();
+    h.run_steps(2);
+    h.get_by_label("Apply control").click();
+    let s = settle(&mut h);
+    assert_eq!(s.control.mode, "hold");
+    h.get_by_label("Step").click();
+    let s = settle(&mut h);
+    assert!((s.t_s - 20.02).abs() < 1e-9, "one 20 ms step: t = {}", s.t_s);
+    assert_eq!(
+        s.sample.v[ix::TORQUE_SP],
+        HOLD_NM,
+        "the controller runs in the PLC cycle"
+    );
+
+    // Air pressure and wave, then apply: the twin restarts at the new setting.
+    h.get_by_role_and_label(eframe::egui::accesskit::Role::Slider, "Air pressure")
+        .set_value_accesskit(7.0);
+    h.run_steps(2);
+    h.get_by_label("wave 2").click();
+    h.run_steps(2);
+    h.get_by_label("Apply rig settings").click();
+    let s = settle(&mut h);
+    assert_eq!(s.rig.air_pressure_bar, 7.0);
+    assert_eq!(s.rig.wave, WaveChoice::Wave2);
+    assert_eq!(s.t_s, 0.0, "the twin restarted");
+    // PT001 reads the new setting at rest (gauge, bar; transmitter noise 3 mbar).
+    h.get_by_label("Step").click();
+    let s = settle(&mut h);
+    assert!(
+        (s.sample.v[ix::P_AIR] - 7.0).abs() < 0.02,
+        "PT001 {}",
+        s.sample.v[ix::P_AIR]
+    );
+
+    // Run on to a picture with some motion, then pause for a still image.
+    h.get_by_label("Run").click();
+    settle(&mut h);
+    clock.advance(Duration::from_secs(2));
+    settle(&mut h);
+    h.get_by_label("Pause").click();
+    let s = settle(&mut h);
+    assert!(s.paused && (s.t_s - 20.02).abs() < 1e-9, "t = {}", s.t_s);
+    h.remove_cursor();
+    h.run_steps(1);
+    h.snapshot_options("app_live", &snapshot_options());
+}
+
+#[test]
+fn model_vs_measurement_opens_a_log_and_reports_a_bad_one() {
+    // A fixed relative folder (ignored by git): the paths are shown on screen, so they must
+    // not change between runs for the image snapshot.
+    let dir = std::path::Path::new("out/test-app-hmi");
+    std::fs::create_dir_all(dir).unwrap_or_else(|e| panic!("{e}"));
+    // A short synthetic rig log from the library's own headless run.
+    let sc = scene(Some(
+        "[scene]\nname = \"short\"\nduration_s = 24.0\n[rig]\nair_pressure_bar = 6.0\n[wave]\nkind = \"wave2\"\nramp_s = 4.0\n[control]\nmode = \"follow\"\n",
+    ));
+    let out = crowntwin::headless::run(&sc, |_| {});
+    let good = dir.join("short.csv");
+    out.log.write_csv(&good).unwrap_or_else(|e| panic!("{e}"));
+    let bad = dir.join("bad.csv");
+    std::fs::write(&bad, "this is not a rig log\n1,2,3\n").unwrap_or_else(|e| panic!("{e}"));
+
+    let clock = ManualClock::new();
+    let rs = render_state();
+    let mut h = harness(
+        app(&scene(None), clock.clone(), Some(rs.clone()), 1.0),
+        rs,
+        [1024.0, 600.0],
+    );
+    h.run_steps(1);
+    h.get_by_label("Model vs measurement").click();
+    h.run_steps(2);
+    assert_eq!(h.state().tab, Tab::Replay);
+
+    // A bad file: an error on screen, no panic.
+    h.get_by_label("Log file")
+        .set_text_value_accesskit(&bad.display().to_string());
+    h.run_steps(1);
+    h.get_by_label("Open").click();
+    wait_for(&mut h, |a| a.bench.error.is_some());
+    assert!(h.query_by_label_contains("Error:").is_some(), "the error is shown");
+    let missing = dir.join("missing.mcap");
+    h.get_by_label("Log file")
+        .set_text_value_accesskit(&missing.display().to_string());
+    h.run_steps(1);
+    h.get_by_label("Open").click();
+    wait_for(&mut h, |a| {
+        a.bench.error.as_deref().is_some_and(|e| e.contains("missing.mcap"))
+    });
+
+    // A good one: loaded, replayed through the model, its RMS in the history.
+    h.get_by_label("Log file")
+        .set_text_value_accesskit(&good.display().to_string());
+    h.run_steps(1);
+    h.get_by_label("Open").click();
+    wait_for(&mut h, |a| a.bench.eval.is_some());
+    let s = settle(&mut h);
+    assert_eq!(s.source, SourceKind::Replay);
+    let hist = &h.state().bench.history;
+    assert_eq!(hist.len(), 1);
+    // The log is the thesis model's own output: replaying the same model leaves little more
+    // than the load cell's noise (4.5 N RMS) and the logger's resolution in the hookload.
+    assert!(hist[0].rms[0] < 20.0, "held-out hookload RMS {} N", hist[0].rms[0]);
+
+    // Transport: seek, play at 1×, the playhead moves with the mocked clock.
+    h.get_by_role_and_label(eframe::egui::accesskit::Role::Slider, "Position")
+        .set_value_accesskit(12.0);
+    let s = settle(&mut h);
+    let t = s.replay.as_ref().map_or(f64::NAN, |r| r.t_s);
+    assert!((t - 12.0).abs() < 1e-9, "seek: {t}");
+    h.get_by_label("Play").click();
+    settle(&mut h);
+    clock.advance(Duration::from_millis(1500));
+    settle(&mut h);
+    h.get_by_label("Pause").click();
+    let s = settle(&mut h);
+    let t = s.replay.as_ref().map_or(f64::NAN, |r| r.t_s);
+    assert!((t - 13.5).abs() < 1e-9, "played 1.5 s: {t}");
+
+    // Tick an effect off: the model is replayed again and the history grows.
+    h.get_by_label("string_compliance").click();
+    wait_for(&mut h, |a| a.bench.history.len() == 2);
+    let hist = &h.state().bench.history;
+    assert!(
+        !hist[1]
+            .effects
+            .contains(&crowntwin::sim::effects::EffectId::StringCompliance)
+    );
+    h.remove_cursor();
+    h.run_steps(1);
+    h.snapshot_options("app_replay", &snapshot_options());
+}
+
+/// Frames until `done` holds for the app (background jobs run on real threads).
+fn wait_for(h: &mut Harness<'_, CrownApp>, done: impl Fn(&CrownApp) -> bool) {
+    let deadline = Instant::now() + LONG;
+    while !done(h.state()) {
+        assert!(
+            Instant::now() < deadline,
+            "timed out; error: {:?}",
+            h.state().bench.error
+        );
+        h.run_steps(1);
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    h.run_steps(2);
+}

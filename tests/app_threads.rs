@@ -1,0 +1,167 @@
+//! The simulation thread and the UI never wait for each other. Clocks are mocked and the
+//! checks count steps, frames and commands, not milliseconds.
+
+#![cfg(feature = "gui")]
+
+use crowntwin::app::clock::ManualClock;
+use crowntwin::app::control::{
+    ControlSettings, Controller, ControllerContext, ControllerFactory, ControllerOutput, ModeInfo, thesis_modes,
+};
+use crowntwin::app::sim::{Command, LiveSetup, SimHandle, SimOptions};
+use crowntwin::app::{AppConfig, CrownApp};
+use crowntwin::data::channels::Sample;
+use crowntwin::scene::Scene;
+use eframe::egui;
+use std::sync::mpsc::{Receiver, SyncSender};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+const LONG: Duration = Duration::from_secs(120);
+
+fn scene() -> Scene {
+    match Scene::default_scene() {
+        Ok(s) => s,
+        Err(e) => panic!("embedded scene: {e}"),
+    }
+}
+
+#[test]
+fn the_simulation_keeps_its_real_time_factor_while_the_ui_stalls() {
+    let clock = ManualClock::new();
+    let mut opts = SimOptions::new(clock.clone());
+    opts.max_lag = None;
+    opts.speed = 10.0;
+    let mut sim = match SimHandle::spawn(LiveSetup::from_scene(&scene()), ControlSettings::default(), opts) {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    };
+    let s0 = sim.sync(LONG).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(s0.steps, 0);
+    {
+        // The UI freezes in the middle of reading a snapshot: it holds the slot.
+        let _stalled_reader = sim.hold_snapshot_slot();
+        clock.advance(Duration::from_secs(2));
+        // 2 s of clock at 10× real time is 20 s of simulation: 20 000 plant steps of 1 ms.
+        let deadline = Instant::now() + LONG;
+        while sim.steps() < 20_000 && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert_eq!(sim.steps(), 20_000, "the simulation must not wait for a stalled UI");
+    }
+    let s = sim.sync(LONG).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(s.steps, 20_000);
+    assert!((s.t_s - 20.0).abs() < 1e-9, "t = {}", s.t_s);
+    assert!((s.realtime_factor - 10.0).abs() < 1e-9, "rtf {}", s.realtime_factor);
+    // Trends: one point every 10 ms of simulated time.
+    assert_eq!(s.trends.len(), 2000);
+}
+
+/// The gate of a stalling controller: it says when it entered, then waits to be released.
+type Gate = Arc<Mutex<Option<(SyncSender<()>, Receiver<()>)>>>;
+
+/// A controller that blocks inside its first PLC cycle until released: a stalled simulation
+/// thread.
+struct Stall(Gate);
+
+impl Controller for Stall {
+    fn id(&self) -> &str {
+        "stall"
+    }
+    fn cycle(&mut self, _m: &Sample) -> ControllerOutput {
+        let gate = self.0.lock().ok().and_then(|mut g| g.take());
+        if let Some((entered, release)) = gate {
+            let _ = entered.send(());
+            // Returns when the test drops the sender.
+            let _ = release.recv();
+        }
+        ControllerOutput::default()
+    }
+}
+
+struct StallFactory(Gate);
+
+impl ControllerFactory for StallFactory {
+    fn modes(&self) -> Vec<ModeInfo> {
+        let mut m = thesis_modes();
+        m.push(ModeInfo {
+            id: "stall".into(),
+            label: "stall (test)".into(),
+            available: true,
+            unavailable_reason: String::new(),
+            uses_setpoint: false,
+            uses_feedback: false,
+            uses_feed_forward: false,
+        });
+        m
+    }
+    fn build(&self, s: &ControlSettings, _ctx: &ControllerContext) -> Result<Box<dyn Controller>, String> {
+        match s.mode.as_str() {
+            "stall" => Ok(Box::new(Stall(self.0.clone()))),
+            _ => Ok(Box::new(crowntwin::app::control::Follow)),
+        }
+    }
+}
+
+#[test]
+fn the_ui_keeps_drawing_and_queueing_while_the_simulation_is_stalled() {
+    let (release, gate) = std::sync::mpsc::sync_channel::<()>(0);
+    let (entered_tx, entered) = std::sync::mpsc::sync_channel::<()>(1);
+    let clock = ManualClock::new();
+    let mut cfg = AppConfig::new(None);
+    cfg.clock = clock.clone();
+    cfg.controllers = Arc::new(StallFactory(Arc::new(Mutex::new(Some((entered_tx, gate))))));
+    cfg.max_lag = None;
+    cfg.log_dirs = vec![];
+    let mut app = CrownApp::new(&scene(), cfg).unwrap_or_else(|e| panic!("{e}"));
+    // Declared after the app so that a failing assertion releases the simulation before the
+    // app (and its simulation thread) is dropped.
+    let release = release;
+    let applied0 = app.sim.commands_applied();
+    app.send(Command::SetControl(ControlSettings {
+        mode: "stall".into(),
+        ..ControlSettings::default()
+    }));
+    app.sim.sync(LONG).unwrap_or_else(|e| panic!("{e}"));
+    // The next PLC cycle blocks the simulation thread inside the controller.
+    clock.advance(Duration::from_millis(100));
+    entered
+        .recv_timeout(LONG)
+        .unwrap_or_else(|e| panic!("the controller never ran: {e}"));
+    let stuck_at = app.sim.steps();
+    // Step 2 (the first PLC cycle, 2 ms) is under way: one step done.
+    assert_eq!(stuck_at, 1, "the simulation stalls in its first PLC cycle");
+
+    let ctx = egui::Context::default();
+    let frames = 120;
+    let mut sent = 0u64;
+    for i in 0..frames {
+        // Two commands per frame: far more than the channel's 64 places.
+        app.send(Command::SetSpeed(1.0 + (i % 5) as f64));
+        app.send(Command::SetSpeed(2.0));
+        sent += 2;
+        ctx.run_ui(egui::RawInput::default(), |ui| app.ui(ui))
+            .drop_without_applying_deltas();
+    }
+    // egui may run a pass twice (e.g. the first frame's sizing pass): at least one ui per frame.
+    assert!(
+        app.perf.frames >= frames,
+        "every frame was drawn while the simulation was stalled"
+    );
+    assert_eq!(app.sim.steps(), stuck_at, "the simulation really was stalled");
+    assert!(
+        app.sim.pending() > 0,
+        "commands beyond the channel wait in the outbox, not in the UI thread"
+    );
+
+    drop(release);
+    let s = app.sim.sync(LONG).unwrap_or_else(|e| panic!("{e}"));
+    // SetControl, a sync, every SetSpeed in order (the last one wins), the final sync.
+    assert_eq!(
+        s.commands_applied - applied0,
+        1 + 1 + sent + 1,
+        "{} applied",
+        s.commands_applied
+    );
+    assert_eq!(s.speed, 2.0);
+    assert_eq!(app.sim.pending(), 0);
+}
