@@ -159,19 +159,8 @@ fn real_main() -> Result<()> {
         Some(Cmd::Run { scene, out, plots }) => cmd_run(scene.as_deref(), &out, plots),
         Some(Cmd::Convert { input, output }) => cmd_convert(&input, &output),
         Some(Cmd::Bench { what, seconds, repeat }) => cmd_bench(&what, seconds, repeat),
-        Some(Cmd::Fit {
-            logs,
-            model,
-            params,
-            out,
-            json,
-        }) => cmd_fit(&logs, &model, &params, &out, json),
-        Some(Cmd::Diagnose {
-            logs,
-            effects,
-            json,
-            out,
-        }) => cmd_diagnose(&logs, &effects, json, out.as_deref()),
+        Some(Cmd::Fit { logs, model, params, out, json }) => cmd_fit(&logs, &model, &params, &out, json),
+        Some(Cmd::Diagnose { logs, effects, json, out }) => cmd_diagnose(&logs, &effects, json, out.as_deref()),
     }
 }
 
@@ -301,14 +290,8 @@ fn cmd_fit(logs: &[PathBuf], model_path: &Path, params: &[String], out: &Path, j
     let (rms, norm) = fit::heldout_rms(&exps, &preds, &opts);
     res.model.save(out).with_context(|| format!("{}", out.display()))?;
     if json {
-        let heldout: serde_json::Map<String, serde_json::Value> = (0..5)
-            .map(|k| {
-                (
-                    crowntwin::identify::replay::out_name(k).to_string(),
-                    serde_json::json!(rms[k]),
-                )
-            })
-            .collect();
+        let heldout: serde_json::Map<String, serde_json::Value> =
+            (0..5).map(|k| (crowntwin::identify::replay::out_name(k).to_string(), serde_json::json!(rms[k]))).collect();
         let v = serde_json::json!({"fit": res, "heldout_rms": heldout, "heldout_normalised_mse": norm, "wall_seconds": t0.elapsed().as_secs_f64()});
         say!("{}", serde_json::to_string_pretty(&v)?);
     } else {
@@ -319,18 +302,9 @@ fn cmd_fit(logs: &[PathBuf], model_path: &Path, params: &[String], out: &Path, j
             say!("warning: {w}");
         }
         for k in 0..5 {
-            say!(
-                "held-out RMS {:<18} {:.4}",
-                crowntwin::identify::replay::out_name(k),
-                rms[k]
-            );
+            say!("held-out RMS {:<18} {:.4}", crowntwin::identify::replay::out_name(k), rms[k]);
         }
-        say!(
-            "{} iterations, {:.1} s; wrote {}",
-            res.iterations,
-            t0.elapsed().as_secs_f64(),
-            out.display()
-        );
+        say!("{} iterations, {:.1} s; wrote {}", res.iterations, t0.elapsed().as_secs_f64(), out.display());
     }
     Ok(())
 }
@@ -364,12 +338,7 @@ fn cmd_diagnose(logs: &[PathBuf], effects: &str, json: bool, out: Option<&Path>)
     say!("start: {}", names(&d.start_effects));
     say!("baseline held-out RMS: {}", fmt_rms(&d.baseline.heldout_rms));
     for (i, r) in d.rounds.iter().enumerate() {
-        say!(
-            "round {}: model [{}], held-out cost {:.3}",
-            i + 1,
-            names(&r.effects),
-            r.heldout_cost
-        );
+        say!("round {}: model [{}], held-out cost {:.3}", i + 1, names(&r.effects), r.heldout_cost);
         for c in &r.candidates {
             say!(
                 "  {:<22} cost {:>8.3}  gain {:>6.1} %  per channel {:>6.1} %  t {:>6.1}  {}  {}",
@@ -386,30 +355,17 @@ fn cmd_diagnose(logs: &[PathBuf], effects: &str, json: bool, out: Option<&Path>)
     for ev in &d.evidence {
         say!("evidence for {} ({}):", ev.effect, ev.signature);
         for m in ev.metrics.iter().take(3) {
-            say!(
-                "  {:<60} {:>10.4} -> {:>10.4} ({:.0} % removed)",
-                m.name,
-                m.before,
-                m.after,
-                100.0 * m.removed
-            );
+            say!("  {:<60} {:>10.4} -> {:>10.4} ({:.0} % removed)", m.name, m.before, m.after, 100.0 * m.removed);
         }
     }
     say!("missing: [{}]", names(&d.verdict.missing));
-    say!(
-        "final model: [{}], held-out RMS: {}",
-        names(&d.verdict.final_effects),
-        fmt_rms(&d.verdict.final_heldout_rms)
-    );
+    say!("final model: [{}], held-out RMS: {}", names(&d.verdict.final_effects), fmt_rms(&d.verdict.final_heldout_rms));
     say!("wall time {:.1} s", d.wall_seconds);
     Ok(())
 }
 
 fn fmt_rms(m: &std::collections::BTreeMap<String, f64>) -> String {
-    m.iter()
-        .map(|(k, v)| format!("{k} {v:.4}"))
-        .collect::<Vec<_>>()
-        .join(", ")
+    m.iter().map(|(k, v)| format!("{k} {v:.4}")).collect::<Vec<_>>().join(", ")
 }
 
 fn cmd_bench(what: &str, seconds: f64, repeat: usize) -> Result<()> {
