@@ -8,6 +8,8 @@
 //! - [`scene`]: scenario files (`scenes/*.toml`).
 //! - [`headless`]: scenario → simulation → CSV/MCAP/JSON/plots.
 //! - [`render`]: wgpu 3D view of the rig, drawn into any texture view (window or off-screen).
+//! - `app` (feature `gui`, on by default): the egui HMI; the simulation on its own thread,
+//!   commands in, snapshots out.
 
 #[cfg(feature = "gui")]
 pub mod app;

@@ -391,10 +391,10 @@ impl eframe::App for NativeApp {
                 self.screenshot_requested = true;
                 let (path, done, err) = (path.clone(), self.done.clone(), self.shot_error.clone());
                 ui.ctx().request_screenshot(move |img| {
-                    if let Err(e) = save_png(&path, &img) {
-                        if let Ok(mut g) = err.lock() {
-                            *g = Some(e);
-                        }
+                    if let Err(e) = save_png(&path, &img)
+                        && let Ok(mut g) = err.lock()
+                    {
+                        *g = Some(e);
                     }
                     done.store(true, std::sync::atomic::Ordering::SeqCst);
                 });

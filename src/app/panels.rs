@@ -598,7 +598,12 @@ impl CrownApp {
         let b = log.t.partition_point(|&x| x <= t1);
         let meas = |c: usize| -> Vec<[f64; 2]> {
             log.col(c)
-                .map(|v| (a..b).map(|i| [log.t[i], v[i]]).filter(|p| p[1].is_finite()).collect())
+                .map(|v| {
+                    (a..b)
+                        .filter_map(|i| Some([log.t[i], *v.get(i)?]))
+                        .filter(|p| p[1].is_finite())
+                        .collect()
+                })
                 .unwrap_or_default()
         };
         let model = |k: usize| -> Vec<[f64; 2]> {
@@ -633,7 +638,7 @@ impl CrownApp {
         );
         let resid: Vec<[f64; 2]> = match (&pred, log.col(ix::HOOK)) {
             (Some(p), Some(m)) => (a..b.min(p.len))
-                .filter_map(|i| p.out[0].get(i).map(|&y| [log.t[i], y - m[i]]))
+                .filter_map(|i| Some([log.t[i], p.out[0].get(i)? - m.get(i)?]))
                 .collect(),
             _ => Vec::new(),
         };
@@ -701,26 +706,28 @@ impl CrownApp {
             let b = log.t.partition_point(|&x| x <= t);
             let mut series = Vec::new();
             if let (Some(p), Some(m)) = (&pred, log.col(ix::HOOK)) {
-                let b = b.min(p.len);
-                let mean = if b > a {
-                    m[a..b].iter().sum::<f64>() / (b - a) as f64
-                } else {
-                    0.0
+                let b = b.min(p.len).min(m.len());
+                let a = a.min(b);
+                let mean = if b > a { m[a..b].iter().sum::<f64>() / (b - a) as f64 } else { 0.0 };
+                let xy = |f: &dyn Fn(usize) -> Option<f64>| -> Vec<[f64; 2]> {
+                    (a..b)
+                        .filter_map(|i| Some([1e3 * p.stroke_rate.get(i).copied()?, f(i)?]))
+                        .collect()
                 };
                 series.push(Series {
                     name: "measured hookload - mean".into(),
                     colour: colour::HOOK,
-                    points: (a..b).map(|i| [1e3 * p.stroke_rate[i], m[i] - mean]).collect(),
+                    points: xy(&|i| Some(m[i] - mean)),
                 });
                 series.push(Series {
                     name: "residual".into(),
                     colour: colour::FRICTION,
-                    points: (a..b).map(|i| [1e3 * p.stroke_rate[i], p.out[0][i] - m[i]]).collect(),
+                    points: xy(&|i| Some(p.out[0].get(i)? - m[i])),
                 });
                 series.push(Series {
                     name: "model friction".into(),
                     colour: colour::MODEL,
-                    points: (a..b).map(|i| [1e3 * p.stroke_rate[i], p.friction[i]]).collect(),
+                    points: xy(&|i| p.friction.get(i).copied()),
                 });
             }
             cols[0].label(RichText::new("vs model stroke rate (window)").small());
