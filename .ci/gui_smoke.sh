@@ -100,8 +100,8 @@ w, h, n = png_colours(f"{out}/window.png")
 print(f"gui_smoke: app screenshot {w}x{h}, {n} distinct colours")
 assert w >= 1000 and h >= 600 and n > 50, "the app's screenshot is blank or too small"
 p = json.load(open(f"{out}/perf.json"))
-print("gui_smoke: {frames} frames, frame interval {frame_interval_mean_ms:.1} ms mean / {frame_interval_p95_ms:.1} ms p95, "
-      "ui {ui_mean_ms:.1} ms, sim {realtime_factor:.2}x real time (asked {speed}x), {sim_time_s:.1} s simulated, "
+print("gui_smoke: {frames} frames, frame interval {frame_interval_mean_ms:.1f} ms mean / {frame_interval_p95_ms:.1f} ms p95, "
+      "ui {ui_mean_ms:.1f} ms, sim {realtime_factor:.2f}x real time (asked {speed}x), {sim_time_s:.1f} s simulated, "
       "{overruns} overruns, {adapter}".format(**p))
 assert p["frames"] > 10, "too few frames"
 assert p["realtime_factor"] > 0.9 * p["speed"], "the simulation did not keep up while the GUI ran"

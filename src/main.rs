@@ -132,6 +132,11 @@ fn real_main() -> Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
         #[cfg(feature = "gui")]
+        None if std::env::var_os("DISPLAY").is_none_or(|d| d.is_empty()) => {
+            eprintln!("no display (DISPLAY is not set): running the default scene headless, as `crowntwin run`");
+            cmd_run(None, Path::new("out/run"), false)
+        }
+        #[cfg(feature = "gui")]
         None => cmd_gui(None, crowntwin::app::GuiOptions::default()),
         #[cfg(not(feature = "gui"))]
         None => cmd_run(None, Path::new("out/run"), false),

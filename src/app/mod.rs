@@ -137,6 +137,10 @@ pub struct CrownApp {
     pub bench: workbench::Workbench,
     /// Frame timing.
     pub perf: FramePerf,
+    /// Paint the window background (true); false when the integration clears to the panel
+    /// colour itself ([`eframe::App::clear_color`]): one full-window layer less for a software
+    /// rasteriser to fill.
+    pub paint_background: bool,
     snap: Arc<Snapshot>,
 }
 
@@ -168,6 +172,7 @@ impl CrownApp {
             window_s: 30.0,
             bench: workbench::Workbench::new(model, &cfg.log_dirs),
             perf: FramePerf::default(),
+            paint_background: true,
             snap,
         })
     }
@@ -223,8 +228,18 @@ impl CrownApp {
         self.snap = self.sim.latest();
         let snap = self.snap.clone();
 
-        egui::Panel::top("crowntwin-top").show(ui, |ui| self.top_bar(ui, &snap));
+        if self.paint_background {
+            let fill = ui.visuals().panel_fill;
+            ui.painter().rect_filled(ui.max_rect(), 0.0, fill);
+        }
+        // Panels without a fill of their own: the background (or the clear colour) shows
+        // through, so llvmpipe fills each pixel once less (it pays per textured fragment).
+        let frame = egui::Frame::side_top_panel(ui.style()).fill(egui::Color32::TRANSPARENT);
+        egui::Panel::top("crowntwin-top")
+            .frame(frame)
+            .show(ui, |ui| self.top_bar(ui, &snap));
         egui::Panel::left("crowntwin-hmi")
+            .frame(frame)
             .resizable(true)
             .default_size(285.0)
             .show(ui, |ui| {
@@ -234,6 +249,7 @@ impl CrownApp {
                 });
             });
         egui::Panel::bottom("crowntwin-bottom")
+            .frame(frame)
             .resizable(true)
             .default_size(200.0)
             .min_size(150.0)
@@ -243,6 +259,7 @@ impl CrownApp {
                 _ => self.live_bottom(ui, &snap),
             });
         egui::Panel::right("crowntwin-trends")
+            .frame(frame)
             .resizable(true)
             .default_size(ui.available_width() * 0.38)
             .show(ui, |ui| match (self.tab, snap.source) {
@@ -376,6 +393,10 @@ impl NativeApp {
 }
 
 impl eframe::App for NativeApp {
+    fn clear_color(&self, visuals: &egui::Visuals) -> [f32; 4] {
+        visuals.panel_fill.to_normalized_gamma_f32()
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         let r = ui.ctx().content_rect();
         let ppp = ui.ctx().pixels_per_point();
@@ -436,6 +457,7 @@ pub fn run_native(scene: Scene, opts: GuiOptions) -> anyhow::Result<()> {
             .with_title("crowntwin — CMC 1:7 digital twin"),
         ..Default::default()
     };
+
     eframe::run_native(
         "crowntwin",
         native,
@@ -443,6 +465,7 @@ pub fn run_native(scene: Scene, opts: GuiOptions) -> anyhow::Result<()> {
             let mut cfg = AppConfig::new(cc.wgpu_render_state.clone());
             cfg.speed = opts.speed.clamp(0.1, 20.0);
             let mut app = CrownApp::new(&scene, cfg)?;
+            app.paint_background = false;
             if let Some(log) = &opts.open_log {
                 app.set_tab(Tab::Replay);
                 app.bench.path = log.display().to_string();

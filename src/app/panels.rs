@@ -708,7 +708,11 @@ impl CrownApp {
             if let (Some(p), Some(m)) = (&pred, log.col(ix::HOOK)) {
                 let b = b.min(p.len).min(m.len());
                 let a = a.min(b);
-                let mean = if b > a { m[a..b].iter().sum::<f64>() / (b - a) as f64 } else { 0.0 };
+                let mean = if b > a {
+                    m[a..b].iter().sum::<f64>() / (b - a) as f64
+                } else {
+                    0.0
+                };
                 let xy = |f: &dyn Fn(usize) -> Option<f64>| -> Vec<[f64; 2]> {
                     (a..b)
                         .filter_map(|i| Some([1e3 * p.stroke_rate.get(i).copied()?, f(i)?]))

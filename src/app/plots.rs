@@ -105,12 +105,15 @@ pub fn time_plot(
     series: Vec<Series>,
     playhead: Option<f64>,
 ) {
-    let buckets = (ui.available_width().max(50.0) as usize / 2).clamp(50, 800);
+    // One min/max pair per 6 px: peaks survive, and software rasterisers (llvmpipe) pay per
+    // triangle, so fewer segments keep the frame cheap.
+    let buckets = (ui.available_width().max(60.0) as usize / 6).clamp(10, 400);
     let mut plot = Plot::new(id)
         .height(height.max(40.0))
         .legend(legend())
         .y_axis_label(unit)
         .y_axis_min_width(46.0)
+        .show_background(false)
         .link_axis(egui::Id::unique("crowntwin-time"), [true, false])
         .link_cursor(egui::Id::unique("crowntwin-time"), [true, false])
         .show_x(true);
@@ -145,9 +148,10 @@ pub fn xy_plot(ui: &mut egui::Ui, id: &str, height: f32, series: Vec<Series>) {
         .x_axis_label("stroke rate (mm/s)")
         .y_axis_label("N")
         .y_axis_min_width(46.0)
+        .show_background(false)
         .show(ui, |pui| {
             for s in series {
-                let pts = stride(s.points, 3000);
+                let pts = stride(s.points, 800);
                 pui.line(Line::new(s.name, PlotPoints::new(pts)).color(s.colour).width(1.0));
             }
         });
@@ -166,6 +170,7 @@ pub fn history_plot(ui: &mut egui::Ui, height: f32, history: &[RmsStep]) {
         .x_axis_label("step")
         .y_axis_label("hook RMS N")
         .y_axis_min_width(46.0)
+        .show_background(false)
         .include_y(0.0)
         .allow_drag(false)
         .allow_zoom(false)
