@@ -282,3 +282,52 @@ fn wait_for(h: &mut Harness<'_, CrownApp>, done: impl Fn(&CrownApp) -> bool) {
     }
     h.run_steps(2);
 }
+
+#[test]
+fn fit_runs_in_the_background_and_adds_a_step_to_the_history() {
+    let dir = std::path::Path::new("out/test-app-fit");
+    std::fs::create_dir_all(dir).unwrap_or_else(|e| panic!("{e}"));
+    let sc = scene(Some(
+        "[scene]\nname = \"fit\"\nduration_s = 20.0\n[rig]\nair_pressure_bar = 6.0\n[wave]\nkind = \"wave2\"\nramp_s = 4.0\n[control]\nmode = \"follow\"\n",
+    ));
+    let out = crowntwin::headless::run(&sc, |_| {});
+    let log = dir.join("fit.csv");
+    out.log.write_csv(&log).unwrap_or_else(|e| panic!("{e}"));
+    let clock = ManualClock::new();
+    // No renderer: the 3D view shows why, and no image is taken.
+    let mut h = Harness::builder()
+        .with_size([1024.0, 600.0])
+        .build_ui_state(|ui, app: &mut CrownApp| app.ui(ui), app(&sc, clock, None, 1.0));
+    h.run_steps(1);
+    h.get_by_label("Model vs measurement").click();
+    h.run_steps(1);
+    h.get_by_label("Log file")
+        .set_text_value_accesskit(&log.display().to_string());
+    h.run_steps(1);
+    h.get_by_label("Open").click();
+    wait_for(&mut h, |a| a.bench.history.len() == 1);
+    let before = h.state().bench.history[0].clone();
+    h.get_by_label("Fit").click();
+    h.run_steps(1);
+    assert!(
+        h.state().bench.busy(),
+        "the fit runs in the background while the UI draws"
+    );
+    wait_for(&mut h, |a| a.bench.fit.is_some());
+    let hist = &h.state().bench.history;
+    assert_eq!(hist.len(), 2);
+    assert_eq!(hist[1].label, "fit");
+    // The log came from the same model structure: after the fit the held-out hookload error
+    // is close to the load cell's noise (4.5 N RMS, sensors.rs), well under twice it.
+    assert!(
+        hist[1].rms[0] < 9.0,
+        "held-out hookload RMS {} N after the fit",
+        hist[1].rms[0]
+    );
+    assert!(
+        hist[1].cost < before.cost,
+        "the fit lowers the held-out cost: {} -> {}",
+        before.cost,
+        hist[1].cost
+    );
+}
