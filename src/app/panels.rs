@@ -593,7 +593,10 @@ impl CrownApp {
         let log = l.log.clone();
         let pred = self.bench.eval.as_ref().map(|e| e.pred.clone());
         let t = snap.t_s;
-        let (t0, t1) = (t - self.window_s, t + 0.05 * self.window_s);
+        // The window ends just after the playhead, but never before the log's first window.
+        let first = log.t.first().copied().unwrap_or(0.0);
+        let t1 = (t + 0.05 * self.window_s).max(first + self.window_s);
+        let t0 = t1 - self.window_s;
         let a = log.t.partition_point(|&x| x < t0);
         let b = log.t.partition_point(|&x| x <= t1);
         let meas = |c: usize| -> Vec<[f64; 2]> {
