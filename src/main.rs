@@ -190,6 +190,9 @@ fn cmd_gui(scene_path: Option<&Path>, opts: crowntwin::app::GuiOptions) -> Resul
     if (opts.screenshot.is_some() || opts.perf.is_some()) && opts.exit_after.is_none() {
         bail!("--screenshot and --perf are written when the window closes: give --exit-after SECONDS");
     }
+    if std::env::var_os("DISPLAY").is_none_or(|d| d.is_empty()) {
+        bail!("no display: DISPLAY is not set (on a machine without a screen: xvfb-run -a crowntwin gui ...)");
+    }
     let scene = match scene_path {
         Some(p) => Scene::load(p)?,
         None => Scene::default_scene()?,
