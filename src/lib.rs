@@ -11,11 +11,15 @@
 //! - [`headless`]: scenario → simulation → CSV/MCAP/JSON/plots.
 //! - `bridge`: live rig adapters (OPC UA, UDP), recording, the rig simulator (OPC UA behind feature `bridge`).
 //! - [`render`]: wgpu 3D view of the rig, drawn into any texture view (window or off-screen).
+//! - `app` (feature `gui`, on by default): the egui HMI; the simulation on its own thread,
+//!   commands in, snapshots out.
 
 // Numerical code walks several parallel arrays by one index; iterator chains over zipped
 // slices would be harder to check against the equations.
 #![allow(clippy::needless_range_loop)]
 
+#[cfg(feature = "gui")]
+pub mod app;
 pub mod bridge;
 pub mod control;
 pub mod data;

@@ -23,6 +23,30 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
+    /// Open the operator HMI (3D rig, trends, model vs measurement) on a scene.
+    #[cfg(feature = "gui")]
+    Gui {
+        /// Scene file (scenes/*.toml); the embedded default scene if omitted.
+        scene: Option<PathBuf>,
+        /// Simulation speed, × real time (0.1–20).
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// Window size, WxH logical pixels.
+        #[arg(long, default_value = "1280x720")]
+        size: String,
+        /// Close the window after this many seconds (smoke tests).
+        #[arg(long)]
+        exit_after: Option<f64>,
+        /// Save a PNG screenshot of the window just before closing (needs --exit-after).
+        #[arg(long)]
+        screenshot: Option<PathBuf>,
+        /// Write frame-time and real-time-factor figures as JSON when closing (needs --exit-after).
+        #[arg(long)]
+        perf: Option<PathBuf>,
+        /// Open this rig log (CSV or MCAP) in "Model vs measurement".
+        #[arg(long)]
+        log: Option<PathBuf>,
+    },
     /// Run a scenario headless and write run.csv, run.mcap and summary.json; with --table, run
     /// every cell of the thesis's Tables 7.1 and 7.2 and print them beside the thesis's numbers.
     Run {
@@ -178,7 +202,36 @@ fn main() {
 fn real_main() -> Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
+        #[cfg(feature = "gui")]
+        None if std::env::var_os("DISPLAY").is_none_or(|d| d.is_empty()) => {
+            eprintln!("no display (DISPLAY is not set): running the default scene headless, as `crowntwin run`");
+            cmd_run(None, Path::new("out/run"), false)
+        }
+        #[cfg(feature = "gui")]
+        None => cmd_gui(None, crowntwin::app::GuiOptions::default()),
+        #[cfg(not(feature = "gui"))]
         None => cmd_run(None, Path::new("out/run"), false),
+        #[cfg(feature = "gui")]
+        Some(Cmd::Gui {
+            scene,
+            speed,
+            size,
+            exit_after,
+            screenshot,
+            perf,
+            log,
+        }) => {
+            let size = parse_size(&size)?;
+            let opts = crowntwin::app::GuiOptions {
+                size,
+                speed,
+                exit_after,
+                screenshot,
+                perf,
+                open_log: log,
+            };
+            cmd_gui(scene.as_deref(), opts)
+        }
         Some(Cmd::Run {
             table: true,
             model,
@@ -214,6 +267,37 @@ fn real_main() -> Result<()> {
         }) => cmd_diagnose(&logs, &effects, json, out.as_deref()),
         Some(Cmd::Compare { logs, model, json, out }) => cmd_compare(&logs, &model, json, out.as_deref()),
     }
+}
+
+#[cfg(feature = "gui")]
+fn parse_size(s: &str) -> Result<(f32, f32)> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .with_context(|| format!("--size {s}: expected WxH, e.g. 1280x720"))?;
+    let w: f32 = w.trim().parse().with_context(|| format!("--size {s}: bad width"))?;
+    let h: f32 = h.trim().parse().with_context(|| format!("--size {s}: bad height"))?;
+    if !(200.0..=8192.0).contains(&w) || !(200.0..=8192.0).contains(&h) {
+        bail!("--size {s}: each side must be 200–8192 pixels");
+    }
+    Ok((w, h))
+}
+
+#[cfg(feature = "gui")]
+fn cmd_gui(scene_path: Option<&Path>, opts: crowntwin::app::GuiOptions) -> Result<()> {
+    if opts.speed.is_nan() || opts.speed <= 0.0 {
+        bail!("--speed must be a positive number (0.1–20)");
+    }
+    if (opts.screenshot.is_some() || opts.perf.is_some()) && opts.exit_after.is_none() {
+        bail!("--screenshot and --perf are written when the window closes: give --exit-after SECONDS");
+    }
+    if std::env::var_os("DISPLAY").is_none_or(|d| d.is_empty()) {
+        bail!("no display: DISPLAY is not set (on a machine without a screen: xvfb-run -a crowntwin gui ...)");
+    }
+    let scene = match scene_path {
+        Some(p) => Scene::load(p)?,
+        None => Scene::default_scene()?,
+    };
+    crowntwin::app::run_native(scene, opts)
 }
 
 fn progress_bar(len: u64) -> Option<indicatif::ProgressBar> {
