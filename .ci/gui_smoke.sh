@@ -3,7 +3,7 @@
 # for a few seconds and closes itself. Checks: the X server's own screenshot (xwd) of the
 # window and the app's screenshot (PNG) are not blank, and the frame/real-time figures
 # (perf.json) show frames drawn and the simulation keeping up. Installs what it needs on a
-# fresh Debian/Ubuntu machine. Usage: .ci/gui_smoke.sh [OUT_DIR]
+# fresh Debian/Ubuntu machine. Usage: [CROWNTWIN_BIN=path] .ci/gui_smoke.sh [OUT_DIR]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:-out/gui_smoke}
@@ -23,8 +23,11 @@ if [ ${#need[@]} -gt 0 ]; then
 fi
 
 export CARGO_INCREMENTAL=${CARGO_INCREMENTAL:-0}
-cargo build --release --quiet --bin crowntwin
-bin=${CARGO_TARGET_DIR:-target}/release/crowntwin
+bin=${CROWNTWIN_BIN:-}
+if [ -z "$bin" ]; then
+    cargo build --release --quiet --bin crowntwin
+    bin=${CARGO_TARGET_DIR:-target}/release/crowntwin
+fi
 
 # A private runtime dir silences a harmless Vulkan warning.
 XDG_RUNTIME_DIR=$(mktemp -d)

@@ -8,8 +8,11 @@ export CARGO_INCREMENTAL=0
 python3 -m pip install --quiet --disable-pip-version-check mcap asyncua >/dev/null 2>&1 ||
   python3 -m pip install --quiet --break-system-packages mcap asyncua
 cargo test --release --all-targets
+# The binary that `cargo test` just built. (A separate `cargo build` would rebuild the egui
+# chain: dev-dependencies unify features differently.)
+export CROWNTWIN_BIN=${CARGO_TARGET_DIR:-target}/release/crowntwin
 # Official-reader check of a run's MCAP file.
 out=$(mktemp -d)
-cargo run --release --quiet -- run scenes/thesis/follow_wave1_6bar_steel.toml --out "$out" >/dev/null
+"$CROWNTWIN_BIN" run scenes/thesis/follow_wave1_6bar_steel.toml --out "$out" >/dev/null
 python3 .ci/check_mcap.py "$out/run.mcap"
 bash .ci/gui_smoke.sh

@@ -58,6 +58,15 @@ enum Cmd {
         /// Also write the PNG figures (hookload loops and spectrum).
         #[arg(long)]
         plots: bool,
+        /// Also render the 3D view off-screen into this folder, one PNG per frame (frame_00000.png, ...).
+        #[arg(long)]
+        frames: Option<PathBuf>,
+        /// Frames per second of simulated time for --frames.
+        #[arg(long, default_value_t = 25.0)]
+        fps: f64,
+        /// Frame size for --frames, WxH pixels.
+        #[arg(long, default_value = "1280x720")]
+        size: String,
         /// Run the thesis's Tables 7.1 and 7.2 (scenes/thesis/*) instead of one scene.
         #[arg(long)]
         table: bool,
@@ -76,6 +85,20 @@ enum Cmd {
         /// the scene files' estimator.
         #[arg(long)]
         retune: bool,
+    },
+    /// Render the 3D view of a scene at one time off-screen into a PNG (no window, no GPU needed).
+    Render {
+        /// Scene file (scenes/*.toml); the embedded default scene if omitted.
+        scene: Option<PathBuf>,
+        /// Simulated time to show, s.
+        #[arg(long, default_value_t = 0.0)]
+        time: f64,
+        /// PNG file to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// Image size, WxH pixels.
+        #[arg(long, default_value = "1280x720")]
+        size: String,
     },
     /// Tune the LuGre friction estimator on a passive (follow) log as the thesis did (§7.2): fit
     /// it, on the velocity the PLC will use, to the shape of the hookload; prints the
@@ -205,12 +228,12 @@ fn real_main() -> Result<()> {
         #[cfg(feature = "gui")]
         None if std::env::var_os("DISPLAY").is_none_or(|d| d.is_empty()) => {
             eprintln!("no display (DISPLAY is not set): running the default scene headless, as `crowntwin run`");
-            cmd_run(None, Path::new("out/run"), false)
+            cmd_run(None, Path::new("out/run"), false, None)
         }
         #[cfg(feature = "gui")]
         None => cmd_gui(None, crowntwin::app::GuiOptions::default()),
         #[cfg(not(feature = "gui"))]
-        None => cmd_run(None, Path::new("out/run"), false),
+        None => cmd_run(None, Path::new("out/run"), false, None),
         #[cfg(feature = "gui")]
         Some(Cmd::Gui {
             scene,
@@ -221,9 +244,9 @@ fn real_main() -> Result<()> {
             perf,
             log,
         }) => {
-            let size = parse_size(&size)?;
+            let (w, h) = parse_size(&size)?;
             let opts = crowntwin::app::GuiOptions {
-                size,
+                size: (w as f32, h as f32),
                 speed,
                 exit_after,
                 screenshot,
@@ -241,7 +264,25 @@ fn real_main() -> Result<()> {
             retune,
             ..
         }) => cmd_table(model.as_deref(), &scenes, &rig, &out, retune),
-        Some(Cmd::Run { scene, out, plots, .. }) => cmd_run(scene.as_deref(), &out, plots),
+        Some(Cmd::Run {
+            scene,
+            out,
+            plots,
+            frames,
+            fps,
+            size,
+            ..
+        }) => {
+            let frames = match frames {
+                Some(_) if !(fps.is_finite() && fps > 0.0) => {
+                    bail!("--fps {fps}: must be a positive number of frames per second")
+                }
+                Some(dir) => Some((dir, fps, parse_size(&size)?)),
+                None => None,
+            };
+            cmd_run(scene.as_deref(), &out, plots, frames)
+        }
+        Some(Cmd::Render { scene, time, out, size }) => cmd_render(scene.as_deref(), time, &out, parse_size(&size)?),
         Some(Cmd::Convert { input, output }) => cmd_convert(&input, &output),
         Some(Cmd::Bridge { config, record, arm }) => cmd_bridge(&config, record.as_deref(), arm),
         Some(Cmd::RigSim { config }) => cmd_rig_sim(&config),
@@ -269,14 +310,13 @@ fn real_main() -> Result<()> {
     }
 }
 
-#[cfg(feature = "gui")]
-fn parse_size(s: &str) -> Result<(f32, f32)> {
+fn parse_size(s: &str) -> Result<(u32, u32)> {
     let (w, h) = s
         .split_once(['x', 'X'])
         .with_context(|| format!("--size {s}: expected WxH, e.g. 1280x720"))?;
-    let w: f32 = w.trim().parse().with_context(|| format!("--size {s}: bad width"))?;
-    let h: f32 = h.trim().parse().with_context(|| format!("--size {s}: bad height"))?;
-    if !(200.0..=8192.0).contains(&w) || !(200.0..=8192.0).contains(&h) {
+    let w: u32 = w.trim().parse().with_context(|| format!("--size {s}: bad width"))?;
+    let h: u32 = h.trim().parse().with_context(|| format!("--size {s}: bad height"))?;
+    if !(200..=8192).contains(&w) || !(200..=8192).contains(&h) {
         bail!("--size {s}: each side must be 200–8192 pixels");
     }
     Ok((w, h))
@@ -311,7 +351,42 @@ fn progress_bar(len: u64) -> Option<indicatif::ProgressBar> {
     Some(pb)
 }
 
-fn cmd_run(scene_path: Option<&Path>, out: &Path, plots: bool) -> Result<()> {
+/// Renders the scene's 3D view at simulated time `t` (the scene runs up to `t` first).
+fn cmd_render(scene_path: Option<&Path>, t: f64, out: &Path, (w, h): (u32, u32)) -> Result<()> {
+    let mut scene = match scene_path {
+        Some(p) => Scene::load(p)?,
+        None => Scene::default_scene()?,
+    };
+    if !(t.is_finite() && t >= 0.0) {
+        bail!("--time {t}: must be a time in seconds, ≥ 0");
+    }
+    if t > scene.file.scene.duration_s {
+        bail!("--time {t}: the scene lasts {} s", scene.file.scene.duration_s);
+    }
+    // Simulate only as far as needed (plus a log interval, so a sample at t exists).
+    scene.file.scene.duration_s = (t + 0.05).min(scene.file.scene.duration_s);
+    let result = headless::try_run(&scene, |_| {})?;
+    let view = crowntwin::render::playback::view_at(&result.log, Some(&result.truth), t);
+    let mut renderer = crowntwin::render::OffscreenRenderer::new()?;
+    let png = renderer.render_png(&view, &crowntwin::render::OrbitCamera::default(), w, h)?;
+    std::fs::write(out, png).with_context(|| format!("cannot write {}", out.display()))?;
+    say!(
+        "{}: t = {t} s, stroke {:.3} m, hookload {:.0} N; wrote {} ({w}x{h}, {})",
+        scene.file.scene.name,
+        view.stroke_m,
+        view.hook_n,
+        out.display(),
+        renderer.adapter_info().name
+    );
+    Ok(())
+}
+
+fn cmd_run(
+    scene_path: Option<&Path>,
+    out: &Path,
+    plots: bool,
+    frames: Option<(PathBuf, f64, (u32, u32))>,
+) -> Result<()> {
     let scene = match scene_path {
         Some(p) => Scene::load(p)?,
         None => Scene::default_scene()?,
@@ -334,6 +409,19 @@ fn cmd_run(scene_path: Option<&Path>, out: &Path, plots: bool) -> Result<()> {
         let files = crowntwin::plots::run_figures(&result.log, out, &scene.file.scene.name, scene.ramp_s)
             .map_err(anyhow::Error::msg)?;
         written.extend(files);
+    }
+    if let Some((dir, fps, size)) = frames {
+        let mut renderer = crowntwin::render::OffscreenRenderer::new()?;
+        let files = crowntwin::render::playback::write_frames(
+            &mut renderer,
+            &result.log,
+            Some(&result.truth),
+            &crowntwin::render::OrbitCamera::default(),
+            size,
+            fps,
+            &dir,
+        )?;
+        written.push(format!("{} frames in {}", files.len(), dir.display()));
     }
     let s = &result.summary;
     say!(

@@ -24,7 +24,8 @@ use crate::data::channels::{Sample, ix};
 use crate::data::csvlog::Log;
 use crate::identify::replay::Prediction;
 use crate::render::RigView;
-use crate::render::rig::{CROWN_BASE_Z, hub_radii};
+use crate::render::playback::hub_angle_for_stroke;
+use crate::render::rig::CROWN_BASE_Z;
 use crate::scene::{DrillString, Scene, WaveSection};
 use crate::sim::drive::{Drive, DriveOutput, DriveParams, rpm_per_mps};
 use crate::sim::effects::EffectId;
@@ -551,22 +552,6 @@ pub struct Snapshot {
 
 // ---------------------------------------------------------------------------------------------
 // The live twin
-
-/// Hub angle θ of the equalizer for a stroke, rad: dθ/ds = 1/r1(θ) (RIG.md §3, θ̇ = v/r1)
-/// from θ0 = 1.65 rad at the operating stroke 0.5 m. Drawing only (the hubs turn with the stroke).
-pub fn hub_angle_for_stroke(stroke_m: f64) -> f64 {
-    let (s0, theta0) = (0.5, 1.65);
-    let n = 16;
-    let ds = (stroke_m.clamp(-0.5, 1.8) - s0) / n as f64;
-    let mut th = theta0;
-    for _ in 0..n {
-        // Midpoint rule.
-        let k1 = 1.0 / hub_radii(th).0;
-        let k2 = 1.0 / hub_radii(th + 0.5 * ds * k1).0;
-        th += ds * k2;
-    }
-    th
-}
 
 /// The live twin: plant, drive, sensors and controller, composed as `headless::run` does.
 pub struct LiveRig {
@@ -1457,14 +1442,6 @@ fn empty_snapshot(setup: &LiveSetup, control: &ControlSettings) -> Snapshot {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn hub_angle_is_theta0_at_the_operating_stroke_and_grows_with_stroke() {
-        assert!((hub_angle_for_stroke(0.5) - 1.65).abs() < 1e-12);
-        // dθ/ds = 1/r1 ≈ 1/0.29 rad/m near θ0 (r1(1.65) = 0.2917 m).
-        let d = (hub_angle_for_stroke(0.51) - hub_angle_for_stroke(0.49)) / 0.02;
-        assert!((d - 1.0 / hub_radii(1.65).0).abs() < 0.01, "{d}");
-    }
 
     #[test]
     fn welford_matches_the_two_pass_rms() {

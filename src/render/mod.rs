@@ -57,6 +57,7 @@ pub mod font;
 pub mod headless;
 pub mod hud;
 pub mod mesh;
+pub mod playback;
 pub mod renderer;
 pub mod rig;
 

@@ -1,0 +1,190 @@
+//! The rig's pose and forces at a time of a run or a rig log, as a [`RigView`], and frame
+//! sequences rendered off-screen from it (`crowntwin render`, `crowntwin run --frames`).
+//!
+//! A run's log holds what the sensors measured (heave, stroke, pressures, rack force, hookload);
+//! its `/sim/truth` topic holds what sensors cannot see (lift, seal friction, stuck or sliding).
+//! A recorded rig log has no truth topic: lift and friction are then drawn as zero.
+
+use std::path::{Path, PathBuf};
+
+use super::rig::{CROWN_BASE_Z, hub_radii};
+use super::{OffscreenRenderer, OrbitCamera, RenderError, RigView};
+use crate::data::channels::ix;
+use crate::data::csvlog::Log;
+use crate::data::mcap_io::ExtraTopic;
+use crate::sim::drive::DriveParams;
+
+/// Operating point of the stroke (m) at which the hubs stand at θ0 and the pinion at angle 0.
+const S_MID: f64 = 0.5;
+/// Hub angle at the operating point, rad (RIG.md §3, θ0 = 1.65).
+const THETA0: f64 = 1.65;
+
+/// Hub angle θ(s) of the equalizer for a main stroke s: integrates dθ/ds = 1/r1(θ) from the
+/// operating point (RIG.md §3, eq. 3.40: θ̇ = v / r1(θ); θ grows as the stroke extends).
+pub fn hub_angle_for_stroke(stroke_m: f64) -> f64 {
+    let n = 16;
+    let ds = (stroke_m.clamp(-0.5, 1.8) - S_MID) / n as f64;
+    let mut th = THETA0;
+    for _ in 0..n {
+        // Midpoint rule.
+        let k1 = 1.0 / hub_radii(th).0;
+        let k2 = 1.0 / hub_radii(th + 0.5 * ds * k1).0;
+        th += ds * k2;
+    }
+    th
+}
+
+/// Pinion angle for a stroke: the rack moves with the crown block, so the pinion turns by
+/// (s − s_mid) / r_pinion (50 mm pitch diameter, RIG.md §1).
+pub fn pinion_angle_for_stroke(stroke_m: f64) -> f64 {
+    (stroke_m - S_MID) / DriveParams::default().pinion_radius_m
+}
+
+/// The log sample at or just before `t` (the first sample before the log starts).
+fn index_at(log: &Log, t: f64) -> Option<usize> {
+    if log.t.is_empty() {
+        return None;
+    }
+    Some(log.t.partition_point(|&x| x <= t).saturating_sub(1))
+}
+
+/// The rig at time `t` of a log, with the plant internals of `truth` (a run's `/sim/truth`
+/// topic, rows at the log's times) when given. Missing or non-finite values fall back to the
+/// operating point (stroke 0.5 m) or zero, so a damaged log still draws.
+pub fn view_at(log: &Log, truth: Option<&ExtraTopic>, t: f64) -> RigView {
+    let Some(i) = index_at(log, t) else {
+        return RigView {
+            time_s: t,
+            ..RigView::default()
+        };
+    };
+    let value = |c: usize| log.col(c).and_then(|v| v.get(i).copied()).filter(|x| x.is_finite());
+    let field = |name: &str| -> Option<f64> {
+        let tr = truth?;
+        let k = tr.fields.iter().position(|(f, _)| f == name)?;
+        let row = tr.rows.get(i)?;
+        row.1.get(k).copied().filter(|x| x.is_finite())
+    };
+    let heave = value(ix::HEAVE).unwrap_or(0.0);
+    let stroke = value(ix::STROKE).unwrap_or(S_MID);
+    RigView {
+        heave_m: heave,
+        roll_rad: 0.0,
+        pitch_rad: 0.0,
+        stroke_m: stroke,
+        crown_m: field("crown_m").unwrap_or(CROWN_BASE_Z as f64 + heave + stroke),
+        hub_angle_rad: hub_angle_for_stroke(stroke),
+        pinion_angle_rad: pinion_angle_for_stroke(stroke),
+        lift_n: field("lift_N").unwrap_or(0.0),
+        friction_n: field("friction_N").unwrap_or(0.0),
+        rack_n: value(ix::RACK).unwrap_or(0.0),
+        hook_n: value(ix::HOOK).unwrap_or(0.0),
+        p_air_pa: value(ix::P_AIR).unwrap_or(0.0) * 1e5,
+        p_fluid_pa: value(ix::P_FLUID).unwrap_or(0.0) * 1e5,
+        stuck: field("stuck").is_some_and(|s| s > 0.5),
+        time_s: t,
+    }
+}
+
+/// Renders frames at `fps` over the log's time span into `dir` as `frame_00000.png`, ...;
+/// returns the files written. The directory is created if needed.
+pub fn write_frames(
+    renderer: &mut OffscreenRenderer,
+    log: &Log,
+    truth: Option<&ExtraTopic>,
+    camera: &OrbitCamera,
+    (width, height): (u32, u32),
+    fps: f64,
+    dir: &Path,
+) -> Result<Vec<PathBuf>, FramesError> {
+    if !(fps.is_finite() && fps > 0.0) {
+        return Err(FramesError::Fps(fps));
+    }
+    let (Some(&t0), Some(&t1)) = (log.t.first(), log.t.last()) else {
+        return Err(FramesError::EmptyLog);
+    };
+    std::fs::create_dir_all(dir).map_err(|e| FramesError::Io(dir.to_path_buf(), e))?;
+    let n = ((t1 - t0) * fps).floor() as usize + 1;
+    let mut files = Vec::with_capacity(n);
+    for k in 0..n {
+        let view = view_at(log, truth, t0 + k as f64 / fps);
+        let png = renderer.render_png(&view, camera, width, height)?;
+        let path = dir.join(format!("frame_{k:05}.png"));
+        std::fs::write(&path, png).map_err(|e| FramesError::Io(path.clone(), e))?;
+        files.push(path);
+    }
+    Ok(files)
+}
+
+/// Why a frame sequence could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum FramesError {
+    /// The frame rate is not a positive number.
+    #[error("--fps must be a positive number of frames per second, got {0}")]
+    Fps(f64),
+    /// The run produced no samples.
+    #[error("the run has no samples to render")]
+    EmptyLog,
+    /// Writing a frame failed.
+    #[error("cannot write {0}: {1}")]
+    Io(PathBuf, std::io::Error),
+    /// The renderer failed.
+    #[error(transparent)]
+    Render(#[from] RenderError),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn log_with(stroke: &[f64]) -> Log {
+        let mut log = Log::new("test");
+        log.t = (0..stroke.len()).map(|k| k as f64 * 0.015).collect();
+        for (c, col) in log.cols.iter_mut().enumerate() {
+            let v = col.as_mut().unwrap();
+            *v = if c == ix::STROKE {
+                stroke.to_vec()
+            } else {
+                vec![0.0; stroke.len()]
+            };
+        }
+        log
+    }
+
+    #[test]
+    fn hub_angle_grows_with_stroke_at_the_rate_of_eq_3_40() {
+        assert!((hub_angle_for_stroke(S_MID) - THETA0).abs() < 1e-12);
+        let d = 1e-4;
+        let slope = (hub_angle_for_stroke(S_MID + d) - hub_angle_for_stroke(S_MID - d)) / (2.0 * d);
+        assert!((slope - 1.0 / hub_radii(THETA0).0).abs() < 1e-6, "{slope}");
+        assert!(hub_angle_for_stroke(0.9) > hub_angle_for_stroke(0.1));
+    }
+
+    #[test]
+    fn view_follows_the_log_sample_before_t_and_survives_nan() {
+        let mut log = log_with(&[0.2, 0.4, 0.6]);
+        assert_eq!(view_at(&log, None, 0.016).stroke_m, 0.4);
+        assert_eq!(view_at(&log, None, -1.0).stroke_m, 0.2);
+        assert_eq!(view_at(&log, None, 9.0).stroke_m, 0.6);
+        log.cols[ix::STROKE].as_mut().unwrap()[1] = f64::NAN;
+        let v = view_at(&log, None, 0.016);
+        assert_eq!(v.stroke_m, S_MID);
+        assert!(v.hub_angle_rad.is_finite());
+        let empty = Log::new("empty");
+        assert_eq!(view_at(&empty, None, 1.0).stroke_m, RigView::default().stroke_m);
+    }
+
+    #[test]
+    fn truth_topic_supplies_friction_and_the_stuck_state() {
+        let log = log_with(&[0.5, 0.5]);
+        let truth = ExtraTopic {
+            topic: "/sim/truth".into(),
+            fields: vec![("friction_N".into(), "N".into()), ("stuck".into(), "1".into())],
+            rows: vec![(0.0, vec![120.0, 1.0]), (0.015, vec![-80.0, 0.0])],
+        };
+        let v0 = view_at(&log, Some(&truth), 0.0);
+        let v1 = view_at(&log, Some(&truth), 0.02);
+        assert_eq!((v0.friction_n, v0.stuck), (120.0, true));
+        assert_eq!((v1.friction_n, v1.stuck), (-80.0, false));
+    }
+}
