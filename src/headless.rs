@@ -11,6 +11,7 @@ use crate::data::mcap_io::{self, ExtraTopic};
 use crate::dsp;
 use crate::scene::Scene;
 use crate::sim::drive::{Drive, DriveOutput, DriveParams};
+use crate::sim::multibody::{Multibody, MultibodyError};
 use crate::sim::plant::{Inputs, Outputs, Plant, RigSetup};
 use crate::sim::sensors::{Logger, Sensors, Truth};
 use serde::Serialize;
@@ -31,6 +32,74 @@ pub enum RunError {
         /// The cause.
         source: control::ControlError,
     },
+    /// The multibody twin cannot be built for the scene's model or set-up.
+    #[error("{scene}: {source}")]
+    Multibody {
+        /// Scene name.
+        scene: String,
+        /// The cause.
+        source: MultibodyError,
+    },
+}
+
+/// Which plant a run steps: the reduced model or the multibody twin.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum PlantKind {
+    /// The reduced model ([`Plant`]).
+    #[default]
+    Reduced,
+    /// The rapier multibody twin coupled to the reduced model's hydraulics ([`Multibody`]).
+    Multibody,
+}
+
+impl PlantKind {
+    /// The name `--plant` takes and the summary reports.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PlantKind::Reduced => "reduced",
+            PlantKind::Multibody => "multibody",
+        }
+    }
+}
+
+impl std::str::FromStr for PlantKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "reduced" => Ok(PlantKind::Reduced),
+            "multibody" => Ok(PlantKind::Multibody),
+            other => Err(format!("unknown plant '{other}' (known: reduced, multibody)")),
+        }
+    }
+}
+
+/// The plant a run steps.
+enum Twin {
+    Reduced(Plant),
+    Multibody(Box<Multibody>),
+}
+
+impl Twin {
+    fn step(&mut self, inp: &Inputs) {
+        match self {
+            Twin::Reduced(p) => p.step(inp),
+            Twin::Multibody(m) => m.step(inp),
+        }
+    }
+
+    fn outputs(&self) -> &Outputs {
+        match self {
+            Twin::Reduced(p) => p.outputs(),
+            Twin::Multibody(m) => m.outputs(),
+        }
+    }
+
+    fn kind(&self) -> PlantKind {
+        match self {
+            Twin::Reduced(_) => PlantKind::Reduced,
+            Twin::Multibody(_) => PlantKind::Multibody,
+        }
+    }
 }
 
 /// The summary written to `summary.json`.
@@ -42,6 +111,8 @@ pub struct Summary {
     pub effects: Vec<String>,
     /// Controller id (`follow`, `ffb+lugre@mru`, `mpc+lugre@fused`, ...).
     pub controller: String,
+    /// Which plant ran: `reduced` or `multibody`.
+    pub plant: String,
     /// Hookload setpoint, N (absent without one).
     #[serde(rename = "setpoint_N", skip_serializing_if = "Option::is_none")]
     pub setpoint_n: Option<f64>,
@@ -203,7 +274,42 @@ pub fn try_run(scene: &Scene, progress: impl FnMut(f64)) -> Result<RunOutput, Ru
 
 /// Runs a scene with a given PLC program.
 pub fn run_with(scene: &Scene, plc: Plc, progress: impl FnMut(f64)) -> RunOutput {
-    run_inner(scene, plc, progress, None)
+    let twin = Twin::Reduced(Plant::new(&scene.model, &rig_setup(scene, &plc), scene.file.scene.step_s));
+    run_inner(scene, plc, twin, progress, None)
+}
+
+/// Runs a scene with a given PLC program on the plant `kind`, with the controller in the loop
+/// exactly as [`run_with`]; says why when the multibody twin cannot be built for the scene.
+pub fn run_plant(
+    scene: &Scene,
+    plc: Plc,
+    kind: PlantKind,
+    progress: impl FnMut(f64),
+) -> Result<RunOutput, RunError> {
+    let setup = rig_setup(scene, &plc);
+    let h = scene.file.scene.step_s;
+    let twin = match kind {
+        PlantKind::Reduced => Twin::Reduced(Plant::new(&scene.model, &setup, h)),
+        PlantKind::Multibody => Twin::Multibody(Box::new(Multibody::new(&scene.model, &setup, h).map_err(
+            |source| RunError::Multibody {
+                scene: scene.file.scene.name.clone(),
+                source,
+            },
+        )?)),
+    };
+    Ok(run_inner(scene, plc, twin, progress, None))
+}
+
+/// The rig's set-up at the start of a scene run with `plc`'s drive.
+fn rig_setup(scene: &Scene, plc: &Plc) -> RigSetup {
+    let f = &scene.file;
+    RigSetup {
+        air_pressure_pa: f.rig.air_pressure_bar * 1e5,
+        stroke_m: f.rig.stroke_m,
+        heave_m: scene.wave.at(0.0, scene.ramp_s).0,
+        rack_force_n: 0.0,
+        drive_inertia_kg: plc.drive().reflected_inertia_kg(),
+    }
 }
 
 /// Runs a scene and measures the wall time of every PLC cycle (`Plc::cycle`, the whole OB34
@@ -211,27 +317,21 @@ pub fn run_with(scene: &Scene, plc: Plc, progress: impl FnMut(f64)) -> RunOutput
 /// cycle. The clock is read here, outside the control logic, which stays deterministic.
 pub fn run_timed(scene: &Scene, plc: Plc) -> (RunOutput, Vec<(f64, bool)>) {
     let mut times = Vec::new();
-    let out = run_inner(scene, plc, |_| {}, Some(&mut times));
+    let twin = Twin::Reduced(Plant::new(&scene.model, &rig_setup(scene, &plc), scene.file.scene.step_s));
+    let out = run_inner(scene, plc, twin, |_| {}, Some(&mut times));
     (out, times)
 }
 
 fn run_inner(
     scene: &Scene,
     mut plc: Plc,
+    mut plant: Twin,
     mut progress: impl FnMut(f64),
     mut timer: Option<&mut Vec<(f64, bool)>>,
 ) -> RunOutput {
     let f = &scene.file;
     let h = f.scene.step_s;
     let drive_params = *plc.drive();
-    let setup = RigSetup {
-        air_pressure_pa: f.rig.air_pressure_bar * 1e5,
-        stroke_m: f.rig.stroke_m,
-        heave_m: scene.wave.at(0.0, scene.ramp_s).0,
-        rack_force_n: 0.0,
-        drive_inertia_kg: drive_params.reflected_inertia_kg(),
-    };
-    let mut plant = Plant::new(&scene.model, &setup, h);
     let mut drive = Drive::new(
         drive_params,
         (f.sensors.seed as f64 * 0.618_034).fract() * std::f64::consts::TAU,
@@ -254,6 +354,7 @@ fn run_inner(
         ),
         ("control_mode".into(), c.mode.as_str().into()),
         ("controller".into(), plc.id().into()),
+        ("plant".into(), plant.kind().as_str().into()),
     ];
     if c.has_feedback() {
         if let Some(sp) = c.setpoint_n {
@@ -396,6 +497,7 @@ fn run_inner(
     let alarms = plc.alarms().to_vec();
     let mut summary = summarize(scene, &log, wall_s);
     summary.controller = plc.id().to_string();
+    summary.plant = plant.kind().as_str().into();
     summary.rack_force_rms_n = if n_after > 0 {
         (force_sq / n_after as f64).sqrt()
     } else {
@@ -440,6 +542,7 @@ fn summarize(scene: &Scene, log: &Log, wall_s: f64) -> Summary {
             .map(|e| e.as_str().to_string())
             .collect(),
         controller: c.id(),
+        plant: PlantKind::Reduced.as_str().into(),
         setpoint_n: setpoint,
         hookload_rms_setpoint_n: rms_sp,
         rack_force_rms_n: 0.0,
@@ -539,6 +642,37 @@ pub fn bench_plant(
     }
     let wall_s = wall.elapsed().as_secs_f64();
     (duration_s / wall_s, steps, acc / steps as f64)
+}
+
+/// Real-time factor of the bare multibody twin on a wave, as [`bench_plant`]: simulated seconds
+/// per wall second, the steps taken and the mean hookload.
+pub fn bench_multibody(
+    model: &crate::sim::model::Model,
+    wave: &crate::sim::waves::Wave,
+    pressure_bar: f64,
+    duration_s: f64,
+    h: f64,
+) -> Result<(f64, usize, f64), MultibodyError> {
+    let setup = RigSetup {
+        air_pressure_pa: pressure_bar * 1e5,
+        ..Default::default()
+    };
+    let mut mb = Multibody::new(model, &setup, h)?;
+    let steps = (duration_s / h).round() as usize;
+    let wall = Instant::now();
+    let mut acc = 0.0;
+    for k in 1..=steps {
+        let t = k as f64 * h;
+        let (z, zd) = wave.at(t, 10.0);
+        mb.step(&Inputs {
+            heave_m: z,
+            heave_vel_mps: zd,
+            rack_force_n: 0.0,
+        });
+        acc += mb.outputs().hook_n;
+    }
+    let wall_s = wall.elapsed().as_secs_f64();
+    Ok((duration_s / wall_s, steps, acc / steps as f64))
 }
 
 /// One cell of the thesis's Tables 7.1 and 7.2 (RIG.md §5).

@@ -76,6 +76,10 @@ enum Cmd {
         /// the scene files' estimator.
         #[arg(long)]
         retune: bool,
+        /// Plant to step: `reduced` (the reduced model) or `multibody` (the rapier twin coupled
+        /// to the reduced model's hydraulics). One scene only, not with --table.
+        #[arg(long, default_value = "reduced")]
+        plant: String,
     },
     /// Tune the LuGre friction estimator on a passive (follow) log as the thesis did (§7.2): fit
     /// it, on the velocity the PLC will use, to the shape of the hookload; prints the
@@ -167,7 +171,8 @@ enum Cmd {
     },
     /// Benchmarks.
     Bench {
-        /// What to measure: `plant` (reduced model, wave 3, 300 s, 6 bar, thesis model), `diagnose`
+        /// What to measure: `plant` (reduced model, wave 3, 300 s, 6 bar, thesis model),
+        /// `multibody` (the multibody twin's real-time factor against the reduced model's), `diagnose`
         /// (two April logs, thesis model as start) or `mpc` (the MPC's PLC cycle time in the loop,
         /// scenes/beyond/mpc_wave3_6bar_steel.toml).
         #[arg(default_value = "plant")]
@@ -239,9 +244,16 @@ fn real_main() -> Result<()> {
             rig,
             out,
             retune,
+            plant,
             ..
-        }) => cmd_table(model.as_deref(), &scenes, &rig, &out, retune),
-        Some(Cmd::Run { scene, out, plots, .. }) => cmd_run(scene.as_deref(), &out, plots),
+        }) => {
+            if plant != "reduced" {
+                bail!("--table runs the reduced plant; --plant {plant} takes one scene");
+            }
+            cmd_table(model.as_deref(), &scenes, &rig, &out, retune),
+        Some(Cmd::Run {
+            scene, out, plots, plant, ..
+        }) => cmd_run(scene.as_deref(), &out, plots, &plant),
         Some(Cmd::Convert { input, output }) => cmd_convert(&input, &output),
         Some(Cmd::Bridge { config, record, arm }) => cmd_bridge(&config, record.as_deref(), arm),
         Some(Cmd::RigSim { config }) => cmd_rig_sim(&config),
@@ -311,7 +323,8 @@ fn progress_bar(len: u64) -> Option<indicatif::ProgressBar> {
     Some(pb)
 }
 
-fn cmd_run(scene_path: Option<&Path>, out: &Path, plots: bool) -> Result<()> {
+fn cmd_run(scene_path: Option<&Path>, out: &Path, plots: bool, plant: &str) -> Result<()> {
+    let kind: headless::PlantKind = plant.parse().map_err(anyhow::Error::msg)?;
     let scene = match scene_path {
         Some(p) => Scene::load(p)?,
         None => Scene::default_scene()?,
@@ -320,7 +333,8 @@ fn cmd_run(scene_path: Option<&Path>, out: &Path, plots: bool) -> Result<()> {
     if let Some(pb) = &pb {
         pb.set_message(scene.file.scene.name.clone());
     }
-    let result = headless::try_run(&scene, |f| {
+    let plc = headless::build_plc(&scene, &crowntwin::sim::drive::DriveParams::default())?;
+    let result = headless::run_plant(&scene, plc, kind, |f| {
         if let Some(pb) = &pb {
             pb.set_position((f * 1000.0) as u64);
         }
@@ -337,8 +351,9 @@ fn cmd_run(scene_path: Option<&Path>, out: &Path, plots: bool) -> Result<()> {
     }
     let s = &result.summary;
     say!(
-        "{}: hookload mean {:.0} N, RMS {:.1} N, min {:.0} N, max {:.0} N; {:.0} s simulated in {:.2} s ({:.0}x real time)",
+        "{} ({} plant): hookload mean {:.0} N, RMS {:.1} N, min {:.0} N, max {:.0} N; {:.0} s simulated in {:.2} s ({:.0}x real time)",
         s.scene,
+        s.plant,
         s.hookload_mean_n,
         s.hookload_rms_n,
         s.hookload_min_n,
@@ -747,7 +762,29 @@ fn cmd_bench(what: &str, seconds: f64, repeat: usize, scene_path: &Path) -> Resu
             );
             Ok(())
         }
-        other => bail!("unknown benchmark '{other}' (known: plant, diagnose, mpc)"),
+        "multibody" => {
+            // The multibody twin against the reduced model on the same wave, alternating runs.
+            let model = Model::parse(crowntwin::scene::THESIS_MODEL, "thesis")?;
+            let h = crowntwin::sim::plant::DEFAULT_STEP_S;
+            let (mut red, mut mb) = (Vec::new(), Vec::new());
+            for _ in 0..repeat.max(1) {
+                red.push(headless::bench_plant(&model, &Wave::Wave3, 6.0, seconds, h).0);
+                mb.push(headless::bench_multibody(&model, &Wave::Wave3, 6.0, seconds, h)?.0);
+            }
+            red.sort_by(f64::total_cmp);
+            mb.sort_by(f64::total_cmp);
+            let (r, m) = (red[red.len() / 2], mb[mb.len() / 2]);
+            say!(
+                "wave 3, {seconds} s at 6 bar, step {} ms, thesis model, one core (median of {}): reduced {:.0}x real time, multibody {:.1}x real time; the multibody is {:.0}x slower",
+                h * 1e3,
+                red.len(),
+                r,
+                m,
+                r / m
+            );
+            Ok(())
+        }
+        other => bail!("unknown benchmark '{other}' (known: plant, multibody, diagnose, mpc)"),
     }
 }
 

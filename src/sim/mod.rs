@@ -4,6 +4,7 @@
 pub mod drive;
 pub mod effects;
 pub mod model;
+pub mod multibody;
 pub mod params;
 pub mod plant;
 pub mod rng;

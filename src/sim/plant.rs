@@ -152,6 +152,33 @@ pub struct Events {
     pub end_stop: bool,
 }
 
+/// Forces of the cylinders and seals on the stroke coordinate (SI; up + on the crown block
+/// except the friction, which opposes the stroke rate).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StrokeForces {
+    /// Main cylinders, p2·A1 (eq. 3.36).
+    pub main_n: f64,
+    /// Equalizer lift, p2·A2·k(s) (eq. 3.42).
+    pub eq_n: f64,
+    /// Seal friction, opposing the stroke rate (eq. 3.37).
+    pub friction_n: f64,
+}
+
+/// The mechanics of a step taken by a coupled model (see [`Plant::step_coupled`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Mechanics {
+    /// Main stroke at the end of the step, m.
+    pub stroke_m: f64,
+    /// Stroke rate, m/s (extending +).
+    pub stroke_rate_mps: f64,
+    /// Hook (travelling block) displacement from its start, m (up +): the string's stretch.
+    pub crown_m: f64,
+    /// Its velocity, m/s.
+    pub crown_vel_mps: f64,
+    /// Whether a stroke end stop is in contact.
+    pub end_stop: bool,
+}
+
 /// The compiled plant.
 #[derive(Debug, Clone)]
 pub struct Plant {
@@ -187,6 +214,17 @@ pub struct Plant {
     st: State,
     out: Outputs,
     events: Events,
+}
+
+/// Fluid-side state at the end of a step ([`Plant::advance_fluid`]).
+#[derive(Debug, Clone, Copy)]
+struct Fluid {
+    p2: f64,
+    p1: f64,
+    vg: f64,
+    temp: f64,
+    pg: f64,
+    vcyl: f64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -422,6 +460,132 @@ impl Plant {
             events.end_stop = true;
         }
 
+        // ---- 2.–3. fluid nodes and gas for the new stroke ----
+        let Fluid {
+            p2,
+            p1,
+            vg,
+            temp,
+            pg,
+            vcyl,
+        } = self.advance_fluid(s);
+
+        self.st = State {
+            t: st.t + h,
+            zc,
+            vc,
+            p2,
+            p1,
+            vg,
+            temp,
+            z: self.st.z,
+            stuck,
+            s,
+            v,
+            vp: inp.heave_vel_mps,
+            friction,
+            vcyl,
+        };
+        self.events = events;
+        // WT001 sits between rack and crown block: it reads the drive's force less the
+        // inertial reaction of the drive to the stroke acceleration.
+        let rack_sensor = inp.rack_force_n - self.drive_inertia * (v - st.v) / h;
+        self.out = self.outputs_now(inp.heave_m, pg, rack_sensor);
+        self.out.end_stop = end_stop;
+    }
+
+    /// Forces the cylinders and seals put on the stroke coordinate for the next step, from the
+    /// state now (the forces the reduced model takes at the start of a step, eq. 3.56).
+    pub fn stroke_forces(&self) -> StrokeForces {
+        let st = &self.st;
+        StrokeForces {
+            main_n: st.p2 * self.a1,
+            eq_n: st.p2 * self.a2 * equalizer::gearing(st.s),
+            friction_n: st.friction,
+        }
+    }
+
+    /// Hook tension T = T_pre + ks·z_c + kd·ż_c (eq. 3.47) at crown displacement `crown_m` from
+    /// its start (up +) and velocity `crown_vel_mps`, or None for a rigid string.
+    pub fn string_tension(&self, crown_m: f64, crown_vel_mps: f64) -> Option<f64> {
+        self.string
+            .map(|(ks, kd)| self.t_pre + ks * crown_m + kd * crown_vel_mps)
+    }
+
+    /// Inertia of the drive reflected onto the stroke, kg (as set up).
+    pub fn drive_inertia_kg(&self) -> f64 {
+        self.drive_inertia
+    }
+
+    /// Moving mass m (crown block with everything rigidly on it), kg.
+    pub fn mass_kg(&self) -> f64 {
+        self.mass
+    }
+
+    /// Whether the seal law is a static map only (Coulomb/Stribeck without LuGre): a law that
+    /// is set-valued at v = 0 and cannot be applied as an explicit force.
+    pub fn has_static_friction_map(&self) -> bool {
+        self.lugre.is_none() && self.static_level(0.0, 0.0).is_some()
+    }
+
+    /// Advances the hydraulics, the seals and the outputs by one step whose mechanics another
+    /// model took (the multibody twin, [`crate::sim::multibody`]): `m` is its stroke, stroke
+    /// rate and crown motion at the end of the step, `inp` the step's inputs.
+    ///
+    /// The seals: LuGre's bristle state integrated exactly for the step's stroke rate
+    /// (eq. 3.38), F = σ0·z + σ1·ż + kv·v (eq. 3.37), F opposing v; it is the force
+    /// [`Plant::stroke_forces`] hands out for the next step. The fluid and the gas: as
+    /// [`Plant::step`] (eq. 3.26, 3.34, 3.45).
+    pub fn step_coupled(&mut self, m: &Mechanics, inp: &Inputs) {
+        let h = self.h;
+        let st = self.st;
+        let extra = self.level_extra(st.p2, st.t);
+        let (z, friction) = self.friction_prescribed(st.z, m.stroke_rate_mps, extra, h);
+        let stuck = m.stroke_rate_mps.abs() < SIGN_EPS;
+        let events = Events {
+            slip: !stuck && st.stuck,
+            stick: stuck && !st.stuck,
+            end_stop: m.end_stop && !self.out.end_stop,
+        };
+        let Fluid {
+            p2,
+            p1,
+            vg,
+            temp,
+            pg,
+            vcyl,
+        } = self.advance_fluid(m.stroke_m);
+        self.st = State {
+            t: st.t + h,
+            zc: m.crown_m,
+            vc: m.crown_vel_mps,
+            p2,
+            p1,
+            vg,
+            temp,
+            z,
+            stuck,
+            s: m.stroke_m,
+            v: m.stroke_rate_mps,
+            vp: inp.heave_vel_mps,
+            friction,
+            vcyl,
+        };
+        self.events = events;
+        // WT001 between rack and crown block, as in `step`.
+        let rack_sensor = inp.rack_force_n - self.drive_inertia * (m.stroke_rate_mps - st.v) / h;
+        self.out = self.outputs_now(inp.heave_m, pg, rack_sensor);
+        self.out.end_stop = m.end_stop;
+    }
+
+    /// Fluid nodes and gas over one step to the stroke `s` at the step's end (the plant's
+    /// steps 2 and 3): implicit Euler on the nodes (eq. 3.34, 3.45), the gas moved by the flow
+    /// found and its pressure from the equation of state (eq. 3.26). Reads the state at the
+    /// start of the step; changes nothing.
+    #[inline]
+    fn advance_fluid(&self, s: f64) -> Fluid {
+        let h = self.h;
+        let st = self.st;
         // ---- 2. fluid nodes: implicit Euler ----
         let vcyl = self.cyl_volume(s);
         let q_cyl = (vcyl - st.vcyl) / h; // fluid the cylinders take, m³/s
@@ -449,28 +613,14 @@ impl Plant {
             (p2, p1)
         };
 
-        self.st = State {
-            t: st.t + h,
-            zc,
-            vc,
+        Fluid {
             p2,
             p1,
             vg,
             temp,
-            z: self.st.z,
-            stuck,
-            s,
-            v,
-            vp: inp.heave_vel_mps,
-            friction,
+            pg,
             vcyl,
-        };
-        self.events = events;
-        // WT001 sits between rack and crown block: it reads the drive's force less the
-        // inertial reaction of the drive to the stroke acceleration.
-        let rack_sensor = inp.rack_force_n - self.drive_inertia * (v - st.v) / h;
-        self.out = self.outputs_now(inp.heave_m, pg, rack_sensor);
-        self.out.end_stop = end_stop;
+        }
     }
 
     /// Friction with the stroke rate prescribed (rigid string): returns (z', F).
