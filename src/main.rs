@@ -85,6 +85,10 @@ enum Cmd {
         /// the scene files' estimator.
         #[arg(long)]
         retune: bool,
+        /// Plant to step: `reduced` (the reduced model) or `multibody` (the rapier twin coupled
+        /// to the reduced model's hydraulics). One scene only, not with --table.
+        #[arg(long, default_value = "reduced")]
+        plant: String,
     },
     /// Render the 3D view of a scene at one time off-screen into a PNG (no window, no GPU needed).
     Render {
@@ -190,7 +194,8 @@ enum Cmd {
     },
     /// Benchmarks.
     Bench {
-        /// What to measure: `plant` (reduced model, wave 3, 300 s, 6 bar, thesis model), `diagnose`
+        /// What to measure: `plant` (reduced model, wave 3, 300 s, 6 bar, thesis model),
+        /// `multibody` (the multibody twin's real-time factor against the reduced model's), `diagnose`
         /// (two April logs, thesis model as start) or `mpc` (the MPC's PLC cycle time in the loop,
         /// scenes/beyond/mpc_wave3_6bar_steel.toml).
         #[arg(default_value = "plant")]
@@ -228,12 +233,12 @@ fn real_main() -> Result<()> {
         #[cfg(feature = "gui")]
         None if std::env::var_os("DISPLAY").is_none_or(|d| d.is_empty()) => {
             eprintln!("no display (DISPLAY is not set): running the default scene headless, as `crowntwin run`");
-            cmd_run(None, Path::new("out/run"), false, None)
+            cmd_run(None, Path::new("out/run"), false, None, "reduced")
         }
         #[cfg(feature = "gui")]
         None => cmd_gui(None, crowntwin::app::GuiOptions::default()),
         #[cfg(not(feature = "gui"))]
-        None => cmd_run(None, Path::new("out/run"), false, None),
+        None => cmd_run(None, Path::new("out/run"), false, None, "reduced"),
         #[cfg(feature = "gui")]
         Some(Cmd::Gui {
             scene,
@@ -262,8 +267,14 @@ fn real_main() -> Result<()> {
             rig,
             out,
             retune,
+            plant,
             ..
-        }) => cmd_table(model.as_deref(), &scenes, &rig, &out, retune),
+        }) => {
+            if plant != "reduced" {
+                bail!("--table runs the reduced plant; --plant {plant} takes one scene");
+            }
+            cmd_table(model.as_deref(), &scenes, &rig, &out, retune)
+        }
         Some(Cmd::Run {
             scene,
             out,
@@ -271,6 +282,7 @@ fn real_main() -> Result<()> {
             frames,
             fps,
             size,
+            plant,
             ..
         }) => {
             let frames = match frames {
@@ -280,7 +292,7 @@ fn real_main() -> Result<()> {
                 Some(dir) => Some((dir, fps, parse_size(&size)?)),
                 None => None,
             };
-            cmd_run(scene.as_deref(), &out, plots, frames)
+            cmd_run(scene.as_deref(), &out, plots, frames, &plant)
         }
         Some(Cmd::Render { scene, time, out, size }) => cmd_render(scene.as_deref(), time, &out, parse_size(&size)?),
         Some(Cmd::Convert { input, output }) => cmd_convert(&input, &output),
@@ -386,7 +398,9 @@ fn cmd_run(
     out: &Path,
     plots: bool,
     frames: Option<(PathBuf, f64, (u32, u32))>,
+    plant: &str,
 ) -> Result<()> {
+    let kind: headless::PlantKind = plant.parse().map_err(anyhow::Error::msg)?;
     let scene = match scene_path {
         Some(p) => Scene::load(p)?,
         None => Scene::default_scene()?,
@@ -395,7 +409,8 @@ fn cmd_run(
     if let Some(pb) = &pb {
         pb.set_message(scene.file.scene.name.clone());
     }
-    let result = headless::try_run(&scene, |f| {
+    let plc = headless::build_plc(&scene, &crowntwin::sim::drive::DriveParams::default())?;
+    let result = headless::run_plant(&scene, plc, kind, |f| {
         if let Some(pb) = &pb {
             pb.set_position((f * 1000.0) as u64);
         }
@@ -425,8 +440,9 @@ fn cmd_run(
     }
     let s = &result.summary;
     say!(
-        "{}: hookload mean {:.0} N, RMS {:.1} N, min {:.0} N, max {:.0} N; {:.0} s simulated in {:.2} s ({:.0}x real time)",
+        "{} ({} plant): hookload mean {:.0} N, RMS {:.1} N, min {:.0} N, max {:.0} N; {:.0} s simulated in {:.2} s ({:.0}x real time)",
         s.scene,
+        s.plant,
         s.hookload_mean_n,
         s.hookload_rms_n,
         s.hookload_min_n,
@@ -835,7 +851,29 @@ fn cmd_bench(what: &str, seconds: f64, repeat: usize, scene_path: &Path) -> Resu
             );
             Ok(())
         }
-        other => bail!("unknown benchmark '{other}' (known: plant, diagnose, mpc)"),
+        "multibody" => {
+            // The multibody twin against the reduced model on the same wave, alternating runs.
+            let model = Model::parse(crowntwin::scene::THESIS_MODEL, "thesis")?;
+            let h = crowntwin::sim::plant::DEFAULT_STEP_S;
+            let (mut red, mut mb) = (Vec::new(), Vec::new());
+            for _ in 0..repeat.max(1) {
+                red.push(headless::bench_plant(&model, &Wave::Wave3, 6.0, seconds, h).0);
+                mb.push(headless::bench_multibody(&model, &Wave::Wave3, 6.0, seconds, h)?.0);
+            }
+            red.sort_by(f64::total_cmp);
+            mb.sort_by(f64::total_cmp);
+            let (r, m) = (red[red.len() / 2], mb[mb.len() / 2]);
+            say!(
+                "wave 3, {seconds} s at 6 bar, step {} ms, thesis model, one core (median of {}): reduced {:.0}x real time, multibody {:.1}x real time; the multibody is {:.0}x slower",
+                h * 1e3,
+                red.len(),
+                r,
+                m,
+                r / m
+            );
+            Ok(())
+        }
+        other => bail!("unknown benchmark '{other}' (known: plant, multibody, diagnose, mpc)"),
     }
 }
 
