@@ -13,6 +13,7 @@ use crate::scene::Scene;
 use crate::sim::drive::{Drive, DriveOutput, DriveParams};
 use crate::sim::plant::{Inputs, Outputs, Plant, RigSetup};
 use crate::sim::sensors::{Logger, Sensors, Truth};
+use crate::sim::waves::Wave;
 use serde::Serialize;
 use std::path::Path;
 use std::time::Instant;
@@ -215,28 +216,148 @@ pub fn run_timed(scene: &Scene, plc: Plc) -> (RunOutput, Vec<(f64, bool)>) {
     (out, times)
 }
 
+/// What one PLC cycle of a [`RigLoop`] saw and did.
+#[derive(Debug, Clone, Copy)]
+pub struct PlcCycle {
+    /// Time of the cycle, s.
+    pub t_s: f64,
+    /// The measured channels (the torque setpoint as the PLC sends it: the controller's plus
+    /// the gear-friction compensation, as in the rig logs).
+    pub sample: Sample,
+    /// The plant's outputs (truth).
+    pub outputs: Outputs,
+    /// The drive's output of the last plant step.
+    pub drive: DriveOutput,
+    /// The PLC program's output.
+    pub control: PlcOutput,
+}
+
+/// The simulated rig of a scene, stepped by the caller: plant, drive and sensors at the
+/// scene's step, the PLC program every PLC cycle (zero-order hold on its torque setpoint).
+/// [`run`] logs it; the rig simulator (`bridge::plant`) serves it live.
+pub struct RigLoop {
+    h: f64,
+    k: u64,
+    plc_every: u64,
+    wave: Wave,
+    ramp_s: f64,
+    plant: Plant,
+    drive: Drive,
+    sensors: Sensors,
+    plc: Plc,
+    torque_sp: f64,
+    measured_rpm: f64,
+}
+
+impl RigLoop {
+    /// The scene's rig at rest at t = 0, run by `plc`.
+    pub fn new(scene: &Scene, plc: Plc) -> RigLoop {
+        let f = &scene.file;
+        let h = f.scene.step_s;
+        let drive_params = *plc.drive();
+        let setup = RigSetup {
+            air_pressure_pa: f.rig.air_pressure_bar * 1e5,
+            stroke_m: f.rig.stroke_m,
+            heave_m: scene.wave.at(0.0, scene.ramp_s).0,
+            rack_force_n: 0.0,
+            drive_inertia_kg: drive_params.reflected_inertia_kg(),
+        };
+        RigLoop {
+            h,
+            k: 0,
+            plc_every: ((plc.cycle_s() / h).round() as u64).max(1),
+            wave: scene.wave.clone(),
+            ramp_s: scene.ramp_s,
+            plant: Plant::new(&scene.model, &setup, h),
+            drive: Drive::new(
+                drive_params,
+                (f.sensors.seed as f64 * 0.618_034).fract() * std::f64::consts::TAU,
+            ),
+            sensors: Sensors::new(f.sensors),
+            plc,
+            torque_sp: 0.0,
+            measured_rpm: 0.0,
+        }
+    }
+
+    /// The PLC program.
+    pub fn plc(&self) -> &Plc {
+        &self.plc
+    }
+
+    /// One plant step; at the end of a PLC cycle the program runs (through `cycle`, so a
+    /// caller can time it) and the cycle comes back.
+    pub fn step_with(&mut self, cycle: impl FnOnce(&mut Plc, &Measurements) -> PlcOutput) -> Option<PlcCycle> {
+        self.k += 1;
+        let (h, t) = (self.h, self.k as f64 * self.h);
+        let (z, zd) = self.wave.at(t, self.ramp_s);
+        let drive_out = self.drive.step(
+            self.torque_sp,
+            self.measured_rpm,
+            self.plant.outputs().stroke_rate_mps,
+            t,
+            h,
+        );
+        self.plant.step(&Inputs {
+            heave_m: z,
+            heave_vel_mps: zd,
+            rack_force_n: drive_out.force_n,
+        });
+        if !self.k.is_multiple_of(self.plc_every) {
+            return None;
+        }
+        let o = *self.plant.outputs();
+        let mut sample = self.sensors.read(&Truth {
+            t_s: t,
+            heave_m: z,
+            heave_vel_mps: zd,
+            stroke_m: o.stroke_m,
+            stroke_rate_mps: o.stroke_rate_mps,
+            p_air_pa: o.p_air_pa,
+            p_fluid_pa: o.p_fluid_pa,
+            rack_n: o.rack_force_n,
+            hook_n: o.hook_n,
+            wob_n: o.wob_n,
+            motor_rpm: drive_out.speed_rpm,
+            torque_sp_nm: self.torque_sp,
+        });
+        self.measured_rpm = sample.v[ix::SPEED];
+        // OB34: the PLC reads the measured channels only.
+        let out = cycle(&mut self.plc, &Measurements::from_sample(&sample));
+        self.torque_sp = out.torque_sp_nm;
+        sample.v[ix::TORQUE_SP] = self.torque_sp + self.drive.compensation_nm(self.measured_rpm);
+        Some(PlcCycle {
+            t_s: t,
+            sample,
+            outputs: o,
+            drive: drive_out,
+            control: out,
+        })
+    }
+
+    /// [`RigLoop::step_with`] running the program as it is.
+    pub fn step(&mut self) -> Option<PlcCycle> {
+        self.step_with(|plc, m| plc.cycle(m))
+    }
+
+    /// Steps to the end of the next PLC cycle.
+    pub fn next_cycle(&mut self) -> PlcCycle {
+        loop {
+            if let Some(c) = self.step() {
+                return c;
+            }
+        }
+    }
+}
+
 fn run_inner(
     scene: &Scene,
-    mut plc: Plc,
+    plc: Plc,
     mut progress: impl FnMut(f64),
     mut timer: Option<&mut Vec<(f64, bool)>>,
 ) -> RunOutput {
     let f = &scene.file;
     let h = f.scene.step_s;
-    let drive_params = *plc.drive();
-    let setup = RigSetup {
-        air_pressure_pa: f.rig.air_pressure_bar * 1e5,
-        stroke_m: f.rig.stroke_m,
-        heave_m: scene.wave.at(0.0, scene.ramp_s).0,
-        rack_force_n: 0.0,
-        drive_inertia_kg: drive_params.reflected_inertia_kg(),
-    };
-    let mut plant = Plant::new(&scene.model, &setup, h);
-    let mut drive = Drive::new(
-        drive_params,
-        (f.sensors.seed as f64 * 0.618_034).fract() * std::f64::consts::TAU,
-    );
-    let mut sensors = Sensors::new(f.sensors);
     let mut logger = Logger::new(f.sensors.seed);
     let mut log = Log::new(&scene.source);
     let c = &f.controller;
@@ -255,6 +376,7 @@ fn run_inner(
         ("control_mode".into(), c.mode.as_str().into()),
         ("controller".into(), plc.id().into()),
     ];
+    let mut rig = RigLoop::new(scene, plc);
     if c.has_feedback() {
         if let Some(sp) = c.setpoint_n {
             log.meta.push(("setpoint_N".into(), format!("{sp}")));
@@ -311,56 +433,30 @@ fn run_inner(
     };
 
     let steps = (f.scene.duration_s / h).round() as usize;
-    let plc_every = ((plc.cycle_s() / h).round() as usize).max(1);
-    let mut torque_sp = 0.0;
-    let mut measured_rpm = 0.0;
     let mut prev: Option<(Sample, Vec<f64>, Vec<f64>)> = None;
     let (mut force_sq, mut n_after, mut n_sat) = (0.0, 0usize, 0usize);
     let wall = Instant::now();
     let report_every = (steps / 100).max(1);
     for k in 1..=steps {
-        let t = k as f64 * h;
-        let (z, zd) = scene.wave.at(t, scene.ramp_s);
-        let drive_out = drive.step(torque_sp, measured_rpm, plant.outputs().stroke_rate_mps, t, h);
-        plant.step(&Inputs {
-            heave_m: z,
-            heave_vel_mps: zd,
-            rack_force_n: drive_out.force_n,
+        let cycle = rig.step_with(|plc, meas| match timer.as_deref_mut() {
+            Some(times) => {
+                let before = plc.mpc().map_or(0, |m| m.solves());
+                let c0 = Instant::now();
+                let out = plc.cycle(meas);
+                let el = c0.elapsed().as_secs_f64();
+                times.push((el, plc.mpc().map_or(0, |m| m.solves()) > before));
+                out
+            }
+            None => plc.cycle(meas),
         });
-        if k % plc_every == 0 {
-            let o = plant.outputs();
-            let mut sample = sensors.read(&Truth {
-                t_s: t,
-                heave_m: z,
-                heave_vel_mps: zd,
-                stroke_m: o.stroke_m,
-                stroke_rate_mps: o.stroke_rate_mps,
-                p_air_pa: o.p_air_pa,
-                p_fluid_pa: o.p_fluid_pa,
-                rack_n: o.rack_force_n,
-                hook_n: o.hook_n,
-                wob_n: o.wob_n,
-                motor_rpm: drive_out.speed_rpm,
-                torque_sp_nm: torque_sp,
-            });
-            measured_rpm = sample.v[ix::SPEED];
-            // OB34: the PLC reads the measured channels only.
-            let meas = Measurements::from_sample(&sample);
-            let out = match timer.as_deref_mut() {
-                Some(times) => {
-                    let before = plc.mpc().map_or(0, |m| m.solves());
-                    let c0 = Instant::now();
-                    let out = plc.cycle(&meas);
-                    let el = c0.elapsed().as_secs_f64();
-                    times.push((el, plc.mpc().map_or(0, |m| m.solves()) > before));
-                    out
-                }
-                None => plc.cycle(&meas),
-            };
-            torque_sp = out.torque_sp_nm;
-            // The log's torque setpoint is what the PLC sends: the controller's plus the
-            // gear-friction compensation (as in the rig logs' follow runs).
-            sample.v[ix::TORQUE_SP] = torque_sp + drive.compensation_nm(measured_rpm);
+        if let Some(PlcCycle {
+            t_s: t,
+            sample,
+            outputs: o,
+            drive: drive_out,
+            control: out,
+        }) = cycle
+        {
             if t >= scene.ramp_s {
                 force_sq += out.force_cmd_n * out.force_cmd_n;
                 n_after += 1;
@@ -368,7 +464,7 @@ fn run_inner(
                     n_sat += 1;
                 }
             }
-            let row = truth_row(o, &drive_out);
+            let row = truth_row(&o, &drive_out);
             let crow = control_row(&out);
             if let Some(stamp) = logger.due(t) {
                 // PLC Log holds the PLC's latest values at its own timestamp.
@@ -393,6 +489,7 @@ fn run_inner(
         }
     }
     let wall_s = wall.elapsed().as_secs_f64();
+    let plc = rig.plc();
     let alarms = plc.alarms().to_vec();
     let mut summary = summarize(scene, &log, wall_s);
     summary.controller = plc.id().to_string();

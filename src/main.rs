@@ -46,6 +46,13 @@ enum Cmd {
         /// Open this rig log (CSV or MCAP) in "Model vs measurement".
         #[arg(long)]
         log: Option<PathBuf>,
+        /// Mirror the live rig through this bridge config (scenes/bridge/*.toml) from the start.
+        #[arg(long)]
+        bridge: Option<PathBuf>,
+        /// Allow writing setpoints and modes to the rig (each confirmed in a dialog, refused
+        /// under an alarm; read-only without it).
+        #[arg(long)]
+        arm: bool,
     },
     /// Run a scenario headless and write run.csv, run.mcap and summary.json; with --table, run
     /// every cell of the thesis's Tables 7.1 and 7.2 and print them beside the thesis's numbers.
@@ -159,7 +166,8 @@ enum Cmd {
         #[arg(long)]
         arm: bool,
     },
-    /// Serve a replayed log as an OPC UA server and a UDP sender on loopback (the rig simulator).
+    /// Serve a replayed log or the twin's own plant running a scene as an OPC UA server and a
+    /// UDP sender on loopback (the rig simulator).
     RigSim {
         /// Rig-simulator configuration (scenes/bridge/rig-sim.toml).
         #[arg(long)]
@@ -168,13 +176,18 @@ enum Cmd {
     /// Benchmarks.
     Bench {
         /// What to measure: `plant` (reduced model, wave 3, 300 s, 6 bar, thesis model), `diagnose`
-        /// (two April logs, thesis model as start) or `mpc` (the MPC's PLC cycle time in the loop,
-        /// scenes/beyond/mpc_wave3_6bar_steel.toml).
+        /// (two April logs, thesis model as start), `mpc` (the MPC's PLC cycle time in the loop,
+        /// scenes/beyond/mpc_wave3_6bar_steel.toml) or `bridge` (UDP datagrams over loopback:
+        /// loss and one-way latency at --rate for --seconds).
         #[arg(default_value = "plant")]
         what: String,
-        /// Simulated seconds.
-        #[arg(long, default_value_t = 300.0)]
-        seconds: f64,
+        /// Simulated seconds (plant, mpc; default 300), or the duration of the bridge run
+        /// (default 10).
+        #[arg(long)]
+        seconds: Option<f64>,
+        /// Datagrams per second for `bridge` (the PLC sends one per 2 ms scan).
+        #[arg(long, default_value_t = 500.0)]
+        rate: f64,
         /// Repetitions (the median is reported).
         #[arg(long, default_value_t = 5)]
         repeat: usize,
@@ -220,6 +233,8 @@ fn real_main() -> Result<()> {
             screenshot,
             perf,
             log,
+            bridge,
+            arm,
         }) => {
             let size = parse_size(&size)?;
             let opts = crowntwin::app::GuiOptions {
@@ -229,6 +244,8 @@ fn real_main() -> Result<()> {
                 screenshot,
                 perf,
                 open_log: log,
+                bridge,
+                armed: arm,
             };
             cmd_gui(scene.as_deref(), opts)
         }
@@ -249,9 +266,10 @@ fn real_main() -> Result<()> {
         Some(Cmd::Bench {
             what,
             seconds,
+            rate,
             repeat,
             scene,
-        }) => cmd_bench(&what, seconds, repeat, &scene),
+        }) => cmd_bench(&what, seconds, rate, repeat, &scene),
         Some(Cmd::Fit {
             logs,
             model,
@@ -626,12 +644,29 @@ fn fmt_rms(m: &std::collections::BTreeMap<String, f64>) -> String {
         .join(", ")
 }
 
+/// A stop flag raised by Ctrl-C (SIGINT): the run ends cleanly, recordings are finished and
+/// the summary is printed. A second Ctrl-C exits at once.
+fn stop_on_ctrl_c() -> Result<crowntwin::bridge::StopFlag> {
+    let stop = crowntwin::bridge::StopFlag::new();
+    let flag = stop.clone();
+    ctrlc::set_handler(move || {
+        if flag.is_stopped() {
+            std::process::exit(130);
+        }
+        eprintln!("stopping (Ctrl-C again to exit at once)");
+        flag.stop();
+    })
+    .context("cannot install the Ctrl-C handler")?;
+    Ok(stop)
+}
+
 fn cmd_bridge(config: &Path, record: Option<&Path>, arm: bool) -> Result<()> {
-    use crowntwin::bridge::{StopFlag, config::BridgeConfig, run::run_bridge};
+    use crowntwin::bridge::{config::BridgeConfig, run::run_bridge};
     let mut cfg = BridgeConfig::load(config)?;
     cfg.armed |= arm;
+    let stop = stop_on_ctrl_c()?;
     let mut last = std::time::Instant::now();
-    let summary = run_bridge(cfg, record, StopFlag::new(), &mut |frame, stats| {
+    let summary = run_bridge(cfg, record, stop, &mut |frame, stats| {
         if last.elapsed().as_secs_f64() >= 1.0 {
             last = std::time::Instant::now();
             say!("t {:.2} s  hookload {:.0} N  {:?}", frame.t_s, frame.values[7], stats);
@@ -645,16 +680,29 @@ fn cmd_bridge(config: &Path, record: Option<&Path>, arm: bool) -> Result<()> {
 }
 
 fn cmd_rig_sim(config: &Path) -> Result<()> {
-    use crowntwin::bridge::{StopFlag, config::RigSimConfig, replay::Paced, replay::open_log, run::run_rig_sim};
+    use crowntwin::bridge::{config::RigSimConfig, run::rig_sim_source, run::run_rig_sim};
     let cfg = RigSimConfig::load(config)?;
-    let stop = StopFlag::new();
-    let source = Box::new(Paced::new(open_log(&cfg.replay.path)?, cfg.replay.speed, stop.clone())?);
+    let stop = stop_on_ctrl_c()?;
+    let source = rig_sim_source(&cfg)?;
+    say!("serving {}", source.describe());
     let summary = run_rig_sim(cfg, source, stop)?;
     say!("{summary:?}");
     Ok(())
 }
 
-fn cmd_bench(what: &str, seconds: f64, repeat: usize, scene_path: &Path) -> Result<()> {
+fn cmd_bench(what: &str, seconds: Option<f64>, rate: f64, repeat: usize, scene_path: &Path) -> Result<()> {
+    if let Some(s) = seconds
+        && !(s.is_finite() && s > 0.0)
+    {
+        bail!("--seconds {s}: must be a positive number");
+    }
+    if what == "bridge" {
+        let secs = seconds.unwrap_or(10.0);
+        let r = crowntwin::bridge::bench::bench_udp(rate, std::time::Duration::from_secs_f64(secs))?;
+        say!("{r}");
+        return Ok(());
+    }
+    let seconds = seconds.unwrap_or(300.0);
     match what {
         "plant" => {
             let model = Model::parse(crowntwin::scene::THESIS_MODEL, "thesis")?;
@@ -747,7 +795,7 @@ fn cmd_bench(what: &str, seconds: f64, repeat: usize, scene_path: &Path) -> Resu
             );
             Ok(())
         }
-        other => bail!("unknown benchmark '{other}' (known: plant, diagnose, mpc)"),
+        other => bail!("unknown benchmark '{other}' (known: plant, diagnose, mpc, bridge)"),
     }
 }
 

@@ -19,6 +19,8 @@
 pub mod clock;
 pub mod control;
 pub mod jobs;
+pub mod mirror;
+mod mirror_panels;
 mod panels;
 pub mod plots;
 pub mod sim;
@@ -96,6 +98,11 @@ pub struct AppConfig {
     pub publish_every: Duration,
     /// Behind-clock tolerance of the simulation (None: always catch up).
     pub max_lag: Option<Duration>,
+    /// Writes to the rig allowed at all (`crowntwin gui --arm`); each one still needs the
+    /// operator's confirmation and no alarm.
+    pub armed: bool,
+    /// Mirror the live rig through this bridge config from the start (`--bridge`).
+    pub bridge: Option<PathBuf>,
 }
 
 impl AppConfig {
@@ -110,6 +117,8 @@ impl AppConfig {
             paused: false,
             publish_every: Duration::from_millis(16),
             max_lag: Some(Duration::from_millis(250)),
+            armed: false,
+            bridge: None,
         }
     }
 }
@@ -141,7 +150,59 @@ pub struct CrownApp {
     /// colour itself ([`eframe::App::clear_color`]): one full-window layer less for a software
     /// rasteriser to fill.
     pub paint_background: bool,
+    /// The live rig: bridge config, recording, guarded writes.
+    pub rig: RigPanel,
     snap: Arc<Snapshot>,
+}
+
+/// What the live workspace shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LiveSource {
+    /// The simulated twin.
+    Twin,
+    /// The real rig through the bridge, the model beside it.
+    Rig,
+}
+
+/// The HMI's side of the live rig: what the operator edits, and the arming guard every write
+/// to the rig goes through.
+#[derive(Debug, Clone)]
+pub struct RigPanel {
+    /// Twin or rig.
+    pub source: LiveSource,
+    /// Bridge config file (`scenes/bridge/*.toml`).
+    pub config: String,
+    /// MCAP file to record to.
+    pub record_path: String,
+    /// Torque setpoint to write, Nm.
+    pub setpoint_nm: f64,
+    /// Mode to write.
+    pub mode: crate::bridge::Mode,
+    /// The guard: `--arm`, the confirmation, no rig alarm, no twin alarm.
+    pub guard: crate::bridge::ArmGuard,
+    /// A write waiting for the operator's confirmation (the dialog is open).
+    pub confirming: Option<mirror::RigWrite>,
+    /// The guard's last verdict (refused, or sent).
+    pub note: Option<String>,
+}
+
+impl RigPanel {
+    fn new(armed: bool, bridge: Option<&std::path::Path>) -> RigPanel {
+        RigPanel {
+            source: if bridge.is_some() {
+                LiveSource::Rig
+            } else {
+                LiveSource::Twin
+            },
+            config: bridge.map_or("scenes/bridge/loopback.toml".into(), |p| p.display().to_string()),
+            record_path: "out/live.mcap".into(),
+            setpoint_nm: 0.0,
+            mode: crate::bridge::Mode::Follow,
+            guard: crate::bridge::ArmGuard::new(armed),
+            confirming: None,
+            note: None,
+        }
+    }
 }
 
 impl CrownApp {
@@ -158,6 +219,9 @@ impl CrownApp {
         opts.max_lag = cfg.max_lag;
         let control = ControlSettings::default();
         let mut sim = SimHandle::spawn(setup, control.clone(), opts)?;
+        if let Some(b) = &cfg.bridge {
+            sim.send(Command::Connect(b.clone()));
+        }
         let snap = sim.latest();
         Ok(CrownApp {
             sim,
@@ -173,6 +237,7 @@ impl CrownApp {
             bench: workbench::Workbench::new(model, &cfg.log_dirs),
             perf: FramePerf::default(),
             paint_background: true,
+            rig: RigPanel::new(cfg.armed, cfg.bridge.as_deref()),
             snap,
         })
     }
@@ -227,6 +292,7 @@ impl CrownApp {
         self.sim.flush();
         self.snap = self.sim.latest();
         let snap = self.snap.clone();
+        self.observe_rig(&snap);
 
         if self.paint_background {
             let fill = ui.visuals().panel_fill;
@@ -266,6 +332,7 @@ impl CrownApp {
                 (Tab::Replay, SourceKind::Replay) => self.replay_trends(ui, &snap),
                 _ => self.live_trends(ui, &snap),
             });
+        self.confirm_dialog(ui);
         egui::CentralPanel::default().frame(egui::Frame::NONE).show(ui, |ui| {
             let t0 = self.clock.now();
             self.viewport.ui(ui, self.render_state.as_ref(), &snap.view);
@@ -297,6 +364,10 @@ pub struct GuiOptions {
     pub perf: Option<PathBuf>,
     /// Open this rig log in *Model vs measurement* at start.
     pub open_log: Option<PathBuf>,
+    /// Mirror the live rig through this bridge config at start.
+    pub bridge: Option<PathBuf>,
+    /// Allow writes to the rig (each still confirmed, refused under an alarm).
+    pub armed: bool,
 }
 
 impl Default for GuiOptions {
@@ -308,6 +379,8 @@ impl Default for GuiOptions {
             screenshot: None,
             perf: None,
             open_log: None,
+            bridge: None,
+            armed: false,
         }
     }
 }
@@ -464,6 +537,8 @@ pub fn run_native(scene: Scene, opts: GuiOptions) -> anyhow::Result<()> {
         Box::new(move |cc| {
             let mut cfg = AppConfig::new(cc.wgpu_render_state.clone());
             cfg.speed = opts.speed.clamp(0.1, 20.0);
+            cfg.armed = opts.armed;
+            cfg.bridge = opts.bridge.clone();
             let mut app = CrownApp::new(&scene, cfg)?;
             app.paint_background = false;
             if let Some(log) = &opts.open_log {

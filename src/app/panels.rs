@@ -2,7 +2,8 @@
 
 use super::plots::{self, Series, colour};
 use super::sim::{AlarmKind, Command, Snapshot, SourceKind, TrendPoint, WaveChoice};
-use super::{CrownApp, FramePerf, Tab};
+use super::mirror::LinkState;
+use super::{CrownApp, FramePerf, LiveSource, Tab};
 use crate::data::channels::ix;
 use crate::identify::replay::out_name;
 use crate::scene::DrillString;
@@ -74,16 +75,22 @@ impl CrownApp {
             ui.selectable_value(&mut tab, Tab::Replay, "Model vs measurement");
             self.set_tab(tab);
             ui.separator();
-            let state = if snap.paused {
-                RichText::new("PAUSED").color(AMBER).strong()
+            if let Some(m) = &snap.mirror {
+                let c = if m.link == LinkState::Connected { GREEN } else { AMBER };
+                ui.label(RichText::new(format!("LIVE RIG: {}", m.link.label())).color(c).strong());
+                ui.label(format!("rig t {:.2} s · {} frames", snap.t_s, m.frames));
             } else {
-                RichText::new("RUNNING").color(GREEN).strong()
-            };
-            ui.label(state);
-            ui.label(format!(
-                "t {:.2} s · {:.1}× real time (asked {:.1}×)",
-                snap.t_s, snap.realtime_factor, snap.speed
-            ));
+                let state = if snap.paused {
+                    RichText::new("PAUSED").color(AMBER).strong()
+                } else {
+                    RichText::new("RUNNING").color(GREEN).strong()
+                };
+                ui.label(state);
+                ui.label(format!(
+                    "t {:.2} s · {:.1}× real time (asked {:.1}×)",
+                    snap.t_s, snap.realtime_factor, snap.speed
+                ));
+            }
             let (fm, _) = FramePerf::summary(&self.perf.intervals_ms);
             ui.label(RichText::new(format!("frame {fm:.1} ms · 3D {:.1} ms", self.viewport.last_ms)).weak());
             if snap.overruns > 0 {
@@ -105,6 +112,14 @@ impl CrownApp {
     }
 
     pub(super) fn live_controls(&mut self, ui: &mut egui::Ui, snap: &Snapshot) {
+        self.source_section(ui, snap);
+        if let Some(m) = &snap.mirror {
+            self.mirror_controls(ui, m);
+            return;
+        }
+        if self.rig.source == LiveSource::Rig {
+            return;
+        }
         section(ui, "Control");
         let modes = self.sim.modes().to_vec();
         let current = modes.iter().find(|m| m.id == self.control_edit.mode).cloned();
@@ -287,6 +302,10 @@ impl CrownApp {
 
     pub(super) fn live_trends(&mut self, ui: &mut egui::Ui, snap: &Snapshot) {
         let (t0, t1) = self.window(snap);
+        if snap.mirror.is_some() {
+            self.mirror_trends(ui, snap, (t0, t1));
+            return;
+        }
         let pts = snap.trends.since(t0);
         let follow = !snap.paused;
         let h = ((ui.available_height() - 16.0) / 4.0 - 6.0).max(60.0);
@@ -371,6 +390,11 @@ impl CrownApp {
                 ],
             );
             let ui = &mut cols[1];
+            if let Some(m) = &snap.mirror {
+                self.mirror_residuals(ui, m, &pts);
+                self.alarm_column(&mut cols[2], snap);
+                return;
+            }
             ui.label(RichText::new("Hookload").strong());
             let hooks: Vec<f64> = pts.iter().map(|p| p.hook_n).collect();
             let (wm, wr, wmin, wmax) = crate::dsp::stats(&hooks);
@@ -399,49 +423,52 @@ impl CrownApp {
                     format!("{:.3}/{:.3} bar", snap.sample.v[ix::P_AIR], snap.sample.v[ix::P_FLUID]),
                 );
             });
-            let ui = &mut cols[2];
-            ui.horizontal(|ui| {
-                ui.label(RichText::new("Alarms").strong());
-                if ui.small_button("Acknowledge").clicked() {
-                    self.sim.send(Command::AckAlarms);
-                }
-            });
-            for k in AlarmKind::ALL {
-                let on = snap.alarms.is_active(k);
-                let text = if k == AlarmKind::Instability
-                    && !self.sim.modes().iter().any(|m| m.available && m.id != "follow")
-                {
-                    format!("{} (detector comes with the control module)", k.label())
-                } else {
-                    k.label().to_string()
-                };
-                ui.horizontal(|ui| {
-                    let c = if on { RED } else { Color32::from_gray(70) };
-                    let (r, _) = ui.allocate_exact_size(egui::vec2(12.0, 12.0), egui::Sense::hover());
-                    ui.painter().circle_filled(r.center(), 5.0, c);
-                    ui.label(RichText::new(text).color(if on { RED } else { ui.visuals().text_color() }));
-                });
+            self.alarm_column(&mut cols[2], snap);
+        });
+    }
+
+    fn alarm_column(&mut self, ui: &mut egui::Ui, snap: &Snapshot) {
+    ui.horizontal(|ui| {
+        ui.label(RichText::new("Alarms").strong());
+        if ui.small_button("Acknowledge").clicked() {
+            self.sim.send(Command::AckAlarms);
+        }
+    });
+    for k in AlarmKind::ALL {
+        let on = snap.alarms.is_active(k);
+        let text = if k == AlarmKind::Instability
+            && !self.sim.modes().iter().any(|m| m.available && m.id != "follow")
+        {
+            format!("{} (detector comes with the control module)", k.label())
+        } else {
+            k.label().to_string()
+        };
+        ui.horizontal(|ui| {
+            let c = if on { RED } else { Color32::from_gray(70) };
+            let (r, _) = ui.allocate_exact_size(egui::vec2(12.0, 12.0), egui::Sense::hover());
+            ui.painter().circle_filled(r.center(), 5.0, c);
+            ui.label(RichText::new(text).color(if on { RED } else { ui.visuals().text_color() }));
+        });
+    }
+    egui::ScrollArea::vertical()
+        .id_salt("alarm-log")
+        .max_height(80.0)
+        .stick_to_bottom(true)
+        .show(ui, |ui| {
+            for e in snap.alarms.log.iter().rev().take(20).rev() {
+                let c = if e.raised { RED } else { Color32::GRAY };
+                ui.label(
+                    RichText::new(format!(
+                        "{:8.2} s {} {}: {}",
+                        e.t_s,
+                        if e.raised { "raised" } else { "cleared" },
+                        e.kind.label(),
+                        e.text
+                    ))
+                    .color(c)
+                    .small(),
+                );
             }
-            egui::ScrollArea::vertical()
-                .id_salt("alarm-log")
-                .max_height(80.0)
-                .stick_to_bottom(true)
-                .show(ui, |ui| {
-                    for e in snap.alarms.log.iter().rev().take(20).rev() {
-                        let c = if e.raised { RED } else { Color32::GRAY };
-                        ui.label(
-                            RichText::new(format!(
-                                "{:8.2} s {} {}: {}",
-                                e.t_s,
-                                if e.raised { "raised" } else { "cleared" },
-                                e.kind.label(),
-                                e.text
-                            ))
-                            .color(c)
-                            .small(),
-                        );
-                    }
-                });
         });
     }
 

@@ -20,6 +20,7 @@
 
 use super::clock::Clock;
 use super::control::{ControlSettings, Controller, ControllerContext, ControllerFactory, ControllerOutput, ModeInfo};
+use super::mirror::{Mirror, MirrorStatus, RigWrite};
 use crate::data::channels::{Sample, ix};
 use crate::data::csvlog::Log;
 use crate::identify::replay::Prediction;
@@ -33,6 +34,7 @@ use crate::sim::plant::{Inputs, Plant, RigSetup};
 use crate::sim::sensors::{SensorConfig, Sensors, Truth};
 use crate::sim::waves::{Irregular, Wave};
 use std::collections::VecDeque;
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError};
 use std::sync::{Arc, Mutex, MutexGuard, TryLockError};
@@ -253,7 +255,8 @@ pub enum Command {
         /// Simulated seconds.
         seconds: f64,
     },
-    /// Restart the source from its beginning (the live twin from its setup, a log from its start).
+    /// Restart the source from its beginning (the live twin from its setup, a log from its
+    /// start, the model beside a mirrored rig from the next samples' equilibrium).
     Reset,
     /// Replay a rig log (the source becomes the log player, paused at its start).
     Replay(Arc<Log>),
@@ -263,8 +266,16 @@ pub enum Command {
     Seek(f64),
     /// Loop the replay at its end.
     SetLoop(bool),
-    /// Back to the live twin (restarts it).
+    /// Back to the live twin (restarts it; a mirrored rig is disconnected).
     GoLive,
+    /// Mirror the live rig through this bridge config file (UDP, OPC UA or replay source).
+    Connect(PathBuf),
+    /// Record the mirrored rig's frames to this MCAP file.
+    StartRecording(PathBuf),
+    /// Finish the recording.
+    StopRecording,
+    /// Write to the rig (the UI's [`crate::bridge::ArmGuard`] has let it through).
+    WriteRig(RigWrite),
     /// Acknowledge alarms: clears latched ones.
     AckAlarms,
     /// Reply with a snapshot once every earlier command is applied and the simulation has
@@ -381,6 +392,9 @@ pub struct TrendPoint {
     pub setpoint_n: f64,
     /// Torque setpoint from the controller, Nm.
     pub torque_sp_nm: f64,
+    /// The model beside a mirrored rig, outputs in the order of
+    /// [`crate::identify::replay::OUT_CHANNELS`] (NaN for the live twin, which is the model).
+    pub model: [f64; 5],
 }
 
 /// Trend history: sealed chunks shared by `Arc` between snapshots, and the open tail.
@@ -421,7 +435,7 @@ impl Trends {
         out
     }
 
-    fn push(&mut self, p: TrendPoint, history_s: f64) {
+    pub(super) fn push(&mut self, p: TrendPoint, history_s: f64) {
         self.tail.push(p);
         if self.tail.len() >= CHUNK {
             let chunk: Arc<[TrendPoint]> = std::mem::take(&mut self.tail).into();
@@ -477,6 +491,8 @@ pub enum SourceKind {
     Live,
     /// A rig log.
     Replay,
+    /// The live rig through the bridge, the model beside it.
+    Mirror,
 }
 
 /// The replay transport's state.
@@ -543,6 +559,8 @@ pub struct Snapshot {
     pub effects: Vec<EffectId>,
     /// Replay state, when replaying.
     pub replay: Option<ReplayStatus>,
+    /// The mirrored rig, when mirroring.
+    pub mirror: Option<MirrorStatus>,
     /// The last error (a rejected command), with the command counter when it happened.
     pub error: Option<(u64, String)>,
     /// Scene name.
@@ -566,6 +584,26 @@ pub fn hub_angle_for_stroke(stroke_m: f64) -> f64 {
         th += ds * k2;
     }
     th
+}
+
+/// Raises or clears the stroke-end alarm for stroke `s` (with hysteresis: raised within 50 mm
+/// of an end, cleared beyond 80 mm) or an end stop.
+pub(super) fn stroke_end_alarm(alarms: &mut Alarms, t: f64, s: f64, end_stop: bool) {
+    let near = s.min(STROKE_FULL_M - s);
+    let stroke_on = if alarms.is_active(AlarmKind::StrokeEnd) {
+        end_stop || near < STROKE_WARN_M.1
+    } else {
+        end_stop || near < STROKE_WARN_M.0
+    };
+    alarms.set(AlarmKind::StrokeEnd, stroke_on, t, || {
+        if end_stop {
+            format!("on an end stop at stroke {s:.3} m")
+        } else if stroke_on {
+            format!("stroke {s:.3} m within {:.0} mm of an end", 1e3 * STROKE_WARN_M.0)
+        } else {
+            format!("stroke {s:.3} m back inside the band")
+        }
+    });
 }
 
 /// The live twin: plant, drive, sensors and controller, composed as `headless::run` does.
@@ -711,6 +749,7 @@ impl LiveRig {
                     friction_n: o.friction_n,
                     setpoint_n: out.setpoint_n.unwrap_or(f64::NAN),
                     torque_sp_nm: self.torque_sp,
+                    model: [f64::NAN; 5],
                 },
                 self.history_s,
             );
@@ -725,21 +764,7 @@ impl LiveRig {
     }
 
     fn check_alarms(&mut self, t: f64, s: f64, end_stop: bool, saturated: bool, alarm: Option<&'static str>) {
-        let near = s.min(STROKE_FULL_M - s);
-        let stroke_on = if self.alarms.is_active(AlarmKind::StrokeEnd) {
-            end_stop || near < STROKE_WARN_M.1
-        } else {
-            end_stop || near < STROKE_WARN_M.0
-        };
-        self.alarms.set(AlarmKind::StrokeEnd, stroke_on, t, || {
-            if end_stop {
-                format!("on an end stop at stroke {s:.3} m")
-            } else if stroke_on {
-                format!("stroke {s:.3} m within {:.0} mm of an end", 1e3 * STROKE_WARN_M.0)
-            } else {
-                format!("stroke {s:.3} m back inside the band")
-            }
-        });
+        stroke_end_alarm(&mut self.alarms, t, s, end_stop);
         // Saturation: raised after 5 cycles (10 ms) in a row, cleared after 50 cycles without.
         if saturated {
             self.sat_cycles += 1;
@@ -782,6 +807,34 @@ impl LiveRig {
             stuck: o.stuck,
             time_s: self.time(),
         }
+    }
+}
+
+/// The 3D view of measured channels (`value(channel)`, rig-log units) at time `t_s`; the seal
+/// friction and stroke rate from a model beside the measurement, if there is one.
+pub(super) fn measured_view(value: impl Fn(usize) -> f64, t_s: f64, model: Option<(f64, f64)>, pinion_r: f64) -> RigView {
+    let finite_or = |x: f64, d: f64| if x.is_finite() { x } else { d };
+    let heave = finite_or(value(ix::HEAVE), 0.0);
+    let stroke = finite_or(value(ix::STROKE), 0.5);
+    let (friction, rate) = model.map_or((0.0, 1.0), |(f, r)| (finite_or(f, 0.0), finite_or(r, 1.0)));
+    RigView {
+        heave_m: heave,
+        roll_rad: 0.0,
+        pitch_rad: 0.0,
+        stroke_m: stroke,
+        crown_m: CROWN_BASE_Z as f64 + heave + stroke,
+        hub_angle_rad: hub_angle_for_stroke(stroke),
+        pinion_angle_rad: (stroke - 0.5) / pinion_r,
+        // The log has no lift channel; the arrow is left out.
+        lift_n: 0.0,
+        friction_n: friction,
+        rack_n: finite_or(value(ix::RACK), 0.0),
+        hook_n: finite_or(value(ix::HOOK), 0.0),
+        p_air_pa: finite_or(value(ix::P_AIR), 0.0) * 1e5,
+        p_fluid_pa: finite_or(value(ix::P_FLUID), 0.0) * 1e5,
+        // "Stuck" when the model's stroke rate is below 0.5 mm/s.
+        stuck: rate.abs() < 5e-4,
+        time_s: t_s,
     }
 }
 
@@ -852,36 +905,15 @@ impl LogPlayer {
 
     fn view(&self) -> RigView {
         let i = self.index();
-        let finite_or = |x: f64, d: f64| if x.is_finite() { x } else { d };
-        let heave = finite_or(self.value(ix::HEAVE, i), 0.0);
-        let stroke = finite_or(self.value(ix::STROKE, i), 0.5);
         // Friction and sliding come from the model's prediction (the rig cannot measure them).
-        let (friction, rate) = match &self.pred {
-            Some(p) if i < p.len => (
+        let model = match &self.pred {
+            Some(p) if i < p.len => Some((
                 p.friction.get(i).copied().unwrap_or(0.0),
                 p.stroke_rate.get(i).copied().unwrap_or(0.0),
-            ),
-            _ => (0.0, 1.0),
+            )),
+            _ => None,
         };
-        RigView {
-            heave_m: heave,
-            roll_rad: 0.0,
-            pitch_rad: 0.0,
-            stroke_m: stroke,
-            crown_m: CROWN_BASE_Z as f64 + heave + stroke,
-            hub_angle_rad: hub_angle_for_stroke(stroke),
-            pinion_angle_rad: (stroke - 0.5) / self.pinion_r,
-            // The log has no lift channel; the arrow is left out.
-            lift_n: 0.0,
-            friction_n: friction,
-            rack_n: finite_or(self.value(ix::RACK, i), 0.0),
-            hook_n: finite_or(self.value(ix::HOOK, i), 0.0),
-            p_air_pa: finite_or(self.value(ix::P_AIR, i), 0.0) * 1e5,
-            p_fluid_pa: finite_or(self.value(ix::P_FLUID, i), 0.0) * 1e5,
-            // "Stuck" when the model's stroke rate is below 0.5 mm/s.
-            stuck: rate.abs() < 5e-4,
-            time_s: self.t,
-        }
+        measured_view(|c| self.value(c, i), self.t, model, self.pinion_r)
     }
 
     fn status(&self) -> ReplayStatus {
@@ -899,6 +931,7 @@ impl LogPlayer {
 enum Source {
     Live(Box<LiveRig>),
     Replay(Box<LogPlayer>),
+    Mirror(Box<Mirror>),
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -966,6 +999,7 @@ impl SimThread {
         match &self.source {
             Source::Live(r) => r.time(),
             Source::Replay(p) => p.t,
+            Source::Mirror(m) => m.time(),
         }
     }
 
@@ -1030,6 +1064,7 @@ impl SimThread {
                     p.t = p.range.0;
                     self.reanchor();
                 }
+                Source::Mirror(m) => m.restart_model(),
             },
             Command::Replay(log) => {
                 self.source = Source::Replay(Box::new(LogPlayer::new(log)));
@@ -1055,10 +1090,45 @@ impl SimThread {
                 }
             }
             Command::GoLive => {
-                if matches!(self.source, Source::Replay(_)) {
+                if !matches!(self.source, Source::Live(_)) {
                     self.restart_live();
                 }
             }
+            Command::Connect(path) => {
+                match Mirror::start(
+                    &path,
+                    self.setup.plant_model(),
+                    self.opts.clock.clone(),
+                    self.opts.history_s,
+                ) {
+                    Ok(m) => {
+                        // The old source (and a previous mirror's reader) goes first.
+                        self.source = Source::Mirror(Box::new(m));
+                        self.paused = false;
+                        self.reanchor();
+                    }
+                    Err(e) => {
+                        let n = self.shared.applied.load(Ordering::Relaxed) + 1;
+                        self.error = Some((n, e));
+                    }
+                }
+            }
+            Command::StartRecording(path) => {
+                if let Source::Mirror(m) = &mut self.source {
+                    m.start_recording(&path);
+                }
+            }
+            Command::StopRecording => {
+                if let Source::Mirror(m) = &mut self.source {
+                    m.stop_recording();
+                }
+            }
+            Command::WriteRig(w) => {
+                if let Source::Mirror(m) = &mut self.source {
+                    m.write(w);
+                }
+            }
+
             Command::AckAlarms => {
                 if let Source::Live(r) = &mut self.source {
                     let t = r.time();
@@ -1100,6 +1170,8 @@ impl SimThread {
                 }
                 true
             }
+            // The rig sets the pace: frames are taken as they come (`run`).
+            Source::Mirror(_) => true,
         }
     }
 
@@ -1133,6 +1205,27 @@ impl SimThread {
                 Alarms::default(),
                 Some(p.status()),
             ),
+            Source::Mirror(m) => (
+                SourceKind::Mirror,
+                m.view(),
+                m.status().last_frame.map_or(
+                    Sample {
+                        t_s: 0.0,
+                        v: [f64::NAN; crate::data::channels::N],
+                    },
+                    |f| Sample { t_s: f.t_s, v: f.values },
+                ),
+                ControllerOutput::default(),
+                false,
+                m.trends().clone(),
+                RunStats::default(),
+                m.alarms().clone(),
+                None,
+            ),
+        };
+        let mirror = match &self.source {
+            Source::Mirror(m) => Some(m.status().clone()),
+            _ => None,
         };
         Arc::new(Snapshot {
             seq: self.seq,
@@ -1157,6 +1250,7 @@ impl SimThread {
             control: self.control.clone(),
             effects: self.setup.model.effect_ids(),
             replay,
+            mirror,
             error: self.error.clone(),
             scene: self.setup.name.clone(),
         })
@@ -1195,7 +1289,11 @@ impl SimThread {
             }
             let now = self.opts.clock.now();
             let mut caught_up = true;
-            if !self.paused {
+            if let Source::Mirror(m) = &mut self.source {
+                if m.poll() {
+                    self.dirty = true;
+                }
+            } else if !self.paused {
                 let target = self.anchor_t + self.speed * (now.saturating_sub(self.anchor_clock)).as_secs_f64();
                 let before = self.time();
                 caught_up = self.advance_to(target, Some(Instant::now() + slice));
@@ -1449,6 +1547,7 @@ fn empty_snapshot(setup: &LiveSetup, control: &ControlSettings) -> Snapshot {
         control: control.clone(),
         effects: setup.model.effect_ids(),
         replay: None,
+        mirror: None,
         error: None,
         scene: setup.name.clone(),
     }

@@ -218,12 +218,46 @@ impl Default for RigSimUdpConfig {
     }
 }
 
+/// What the rig simulator serves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RigSimSource {
+    /// A rig log or recording (`[replay]`).
+    #[default]
+    Replay,
+    /// The twin's own plant running a scene (`[plant]`).
+    Plant,
+}
+
+/// The simulated plant the rig simulator serves (`[plant]` in `rig-sim.toml`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlantConfig {
+    /// Scene file (`scenes/*.toml`): rig, wave, controller, sensors, duration.
+    pub scene: PathBuf,
+    /// Speed factor: 1 = real time, `inf` = as fast as possible.
+    pub speed: f64,
+}
+
+impl Default for PlantConfig {
+    fn default() -> Self {
+        PlantConfig {
+            scene: PathBuf::new(),
+            speed: 1.0,
+        }
+    }
+}
+
 /// `rig-sim.toml`: what to serve and how.
 #[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RigSimConfig {
-    /// The log to serve when no source is plugged in (see `rig_sim_source`).
+    /// What to serve: `"replay"` (default) or `"plant"`.
+    pub source: RigSimSource,
+    /// The log served by `source = "replay"` (see `run::rig_sim_source`).
     pub replay: ReplayConfig,
+    /// The scene served by `source = "plant"`.
+    pub plant: PlantConfig,
     /// UDP sender.
     pub udp: RigSimUdpConfig,
     /// OPC UA server.
@@ -276,6 +310,14 @@ impl BridgeConfig {
 }
 
 impl RigSimConfig {
+    /// Pacing of the served frames, × real time.
+    pub fn speed(&self) -> f64 {
+        match self.source {
+            RigSimSource::Replay => self.replay.speed,
+            RigSimSource::Plant => self.plant.speed,
+        }
+    }
+
     /// Parse from TOML text (paths stay as written).
     pub fn parse(text: &str, origin: &str) -> Result<Self, BridgeError> {
         parse(text, origin)
@@ -287,6 +329,7 @@ impl RigSimConfig {
         let mut c = Self::parse(&read(path)?, &path.display().to_string())?;
         let base = path.parent().unwrap_or(Path::new("."));
         resolve(base, &mut c.replay.path);
+        resolve(base, &mut c.plant.scene);
         resolve(base, &mut c.opcua.pki_dir);
         for u in &mut c.opcua.x509_users {
             resolve(base, &mut u.cert);

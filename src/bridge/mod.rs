@@ -5,7 +5,7 @@
 //!   log order and units (`/work/shared/data/README.md`).
 //! - [`FrameSource`]: the one trait every source implements — the UDP stream
 //!   ([`udp::UdpSource`]), the OPC UA client ([`opcua::OpcUaSource`], feature `bridge`),
-//!   rig-log CSV and MCAP replay ([`replay`]) and, on main, the plant.
+//!   rig-log CSV and MCAP replay ([`replay`]) and the twin's own plant ([`plant`]).
 //! - [`datagram`]: the binary 2 ms datagram (layout documented there).
 //! - [`record`]: crash-tolerant MCAP recording and recovery of truncated files.
 //! - [`tagmap`]: the OPC UA tag map (node ids, scale/offset, units, modes).
@@ -36,6 +36,7 @@ pub mod config;
 pub mod datagram;
 #[cfg(feature = "bridge")]
 pub mod opcua;
+pub mod plant;
 pub mod record;
 pub mod replay;
 pub mod run;
@@ -45,7 +46,7 @@ pub mod udp;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
-pub use config::{BridgeConfig, RigSimConfig, SourceConfig};
+pub use config::{BridgeConfig, RigSimConfig, RigSimSource, SourceConfig};
 pub use run::{ArmGuard, BridgeSummary, RigSimSummary, run_bridge, run_rig_sim};
 
 /// Number of measured channels in a frame.
@@ -228,6 +229,12 @@ pub trait FrameSource: Send {
 
     /// Human-readable description (`udp 127.0.0.1:40000`, `csv run.csv`, ...).
     fn describe(&self) -> String;
+
+    /// The write path to the rig, for a source that has one (the OPC UA client); every write
+    /// still goes through a [`run::ArmGuard`].
+    fn as_writer(&mut self) -> Option<&mut dyn run::RigWriter> {
+        None
+    }
 }
 
 impl FrameSource for Box<dyn FrameSource> {
@@ -239,6 +246,9 @@ impl FrameSource for Box<dyn FrameSource> {
     }
     fn describe(&self) -> String {
         (**self).describe()
+    }
+    fn as_writer(&mut self) -> Option<&mut dyn run::RigWriter> {
+        (**self).as_writer()
     }
 }
 

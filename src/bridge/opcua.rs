@@ -724,6 +724,9 @@ impl FrameSource for OpcUaSource {
     fn describe(&self) -> String {
         format!("opc ua {}", self.endpoint)
     }
+    fn as_writer(&mut self) -> Option<&mut dyn super::run::RigWriter> {
+        Some(self)
+    }
 }
 
 struct ClientTask {

@@ -5,7 +5,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use super::clock::unix_now_ns;
-use super::config::{BridgeConfig, ReplayConfig, RigSimConfig, SourceConfig};
+use super::config::{BridgeConfig, ReplayConfig, RigSimConfig, RigSimSource, SourceConfig};
 use super::record::{McapRecorder, RecordSummary};
 use super::replay::{Paced, open_log};
 use super::udp::{UdpSender, UdpSource};
@@ -66,15 +66,18 @@ impl ArmGuard {
         self.refused
     }
 
-    /// Why a write would be refused now, if it would.
-    pub fn check(&self) -> Result<(), BridgeError> {
+    /// Whether the process was started armed (`--arm`).
+    pub fn armed(&self) -> bool {
+        self.armed
+    }
+
+    /// Why a write would be refused now even with the operator's confirmation, if it would:
+    /// not armed, a rig alarm, or a twin alarm (the GUI asks for the confirmation only after).
+    pub fn ready(&self) -> Result<(), BridgeError> {
         if !self.armed {
             return Err(BridgeError::Refused(
                 "bridge is read-only; start it with --arm to write".into(),
             ));
-        }
-        if !self.confirmed {
-            return Err(BridgeError::Refused("armed but not confirmed by the operator".into()));
         }
         if self.rig_alarms != 0 {
             return Err(BridgeError::Refused(format!(
@@ -84,6 +87,15 @@ impl ArmGuard {
         }
         if self.twin_alarm {
             return Err(BridgeError::Refused("twin alarm active".into()));
+        }
+        Ok(())
+    }
+
+    /// Why a write would be refused now, if it would.
+    pub fn check(&self) -> Result<(), BridgeError> {
+        self.ready()?;
+        if !self.confirmed {
+            return Err(BridgeError::Refused("armed but not confirmed by the operator".into()));
         }
         Ok(())
     }
@@ -218,8 +230,24 @@ pub fn run_bridge_with(
     })
 }
 
-/// A log source for the simulator from its `[replay]` section (repeating if asked).
-pub fn rig_sim_source(cfg: &ReplayConfig) -> Result<Box<dyn FrameSource>, BridgeError> {
+/// The source a rig-simulator config names: its `[replay]` log (repeating if asked) or the
+/// plant running its `[plant]` scene. Unpaced: [`RigSim::start`] paces it.
+pub fn rig_sim_source(cfg: &RigSimConfig) -> Result<Box<dyn FrameSource>, BridgeError> {
+    match cfg.source {
+        RigSimSource::Replay => replay_source(&cfg.replay),
+        RigSimSource::Plant => {
+            if cfg.plant.scene.as_os_str().is_empty() {
+                return Err(BridgeError::Config {
+                    path: "[plant]".into(),
+                    message: "source = \"plant\" needs [plant] scene = \"path/to/scene.toml\"".into(),
+                });
+            }
+            Ok(Box::new(super::plant::PlantSource::load(&cfg.plant.scene)?))
+        }
+    }
+}
+
+fn replay_source(cfg: &ReplayConfig) -> Result<Box<dyn FrameSource>, BridgeError> {
     let first = open_log(&cfg.path)?;
     if cfg.repeat {
         Ok(Box::new(Repeat {
@@ -288,9 +316,9 @@ pub struct RigSim {
 }
 
 impl RigSim {
-    /// Start serving `source` (paced at `cfg.replay.speed` × real time).
+    /// Start serving `source` (paced at [`RigSimConfig::speed`] × real time).
     pub fn start(cfg: RigSimConfig, source: Box<dyn FrameSource>, stop: StopFlag) -> Result<RigSim, BridgeError> {
-        let mut paced = Paced::new(source, cfg.replay.speed, stop.clone())?;
+        let mut paced = Paced::new(source, cfg.speed(), stop.clone())?;
         let mut udp = if cfg.udp.enabled {
             Some(UdpSender::new(&cfg.udp.sender)?)
         } else {

@@ -7,6 +7,7 @@ pub mod init;
 pub mod metrics;
 pub mod replay;
 pub mod report;
+pub mod stream;
 
 use crate::data::load_log;
 use replay::Experiment;

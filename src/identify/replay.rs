@@ -23,6 +23,14 @@ pub const SENSOR_SCALE: [f64; 5] = [5.0, 0.005, 0.005, 0.0002, 5.0];
 /// step-halved reference (tests/integration.rs) at half the cost of 1 ms.
 pub const REPLAY_STEP_S: f64 = 2e-3;
 
+/// Half width of the local quadratic fits that smooth the heave command, s.
+pub const HEAVE_SMOOTH_HALF_S: f64 = 0.05;
+
+/// The starting equilibrium is the mean of the first this many seconds of a log ...
+pub const EQUILIBRIUM_S: f64 = 0.3;
+/// ... and of at least this many samples.
+pub const EQUILIBRIUM_MIN_SAMPLES: usize = 5;
+
 /// Name of output k.
 pub fn out_name(k: usize) -> &'static str {
     CHANNELS[OUT_CHANNELS[k]].name
@@ -50,7 +58,7 @@ pub struct Experiment {
 impl Experiment {
     /// Prepares a log. Needs heave, rack force, air pressure and stroke.
     pub fn from_log(log: &Log) -> Result<Experiment, LogError> {
-        let (heave, heave_vel) = smooth_quadratic(&log.t, log.require(ix::HEAVE)?, 0.05);
+        let (heave, heave_vel) = smooth_quadratic(&log.t, log.require(ix::HEAVE)?, HEAVE_SMOOTH_HALF_S);
         // WT001 as logged. Its spikes at reversals are real forces on the crown block (the
         // drive's uncompensated friction inside the PLC's ±5 rpm dead band, §6.4): filtering
         // them out made the April and demo replays worse.
@@ -68,9 +76,9 @@ impl Experiment {
         let n0 = log
             .t
             .iter()
-            .take_while(|&&t| t < log.t[0] + 0.3)
+            .take_while(|&&t| t < log.t[0] + EQUILIBRIUM_S)
             .count()
-            .max(5)
+            .max(EQUILIBRIUM_MIN_SAMPLES)
             .min(log.len());
         let mean = |x: &[f64]| x[..n0].iter().sum::<f64>() / n0 as f64;
         let setup = RigSetup {
@@ -189,36 +197,41 @@ pub fn smooth_quadratic(t: &[f64], y: &[f64], half_s: f64) -> (Vec<f64>, Vec<f64
         while hi + 1 < n && t[hi + 1] <= t[i] + half_s {
             hi += 1;
         }
-        // Normal equations of y ≈ a + b·x + c·x², x = t − t_i.
-        let mut m = [[0.0f64; 3]; 3];
-        let mut r = [0.0f64; 3];
-        for j in lo..=hi {
-            let x = t[j] - t[i];
-            let p = [1.0, x, x * x];
-            for a in 0..3 {
-                r[a] += p[a] * y[j];
-                for b in 0..3 {
-                    m[a][b] += p[a] * p[b];
-                }
-            }
-        }
-        match solve3(m, r) {
-            Some(c) if hi - lo >= 3 => {
-                ys[i] = c[0];
-                ds[i] = c[1];
-            }
-            _ => {
-                ys[i] = y[i];
-                let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
-                ds[i] = if t[b] > t[a] {
-                    (y[b] - y[a]) / (t[b] - t[a])
-                } else {
-                    0.0
-                };
+        (ys[i], ds[i]) = quadratic_at(t, y, i, lo, hi);
+    }
+    (ys, ds)
+}
+
+/// Value and derivative at sample `i` of the least-squares quadratic through samples
+/// `lo..=hi`; with fewer than 4 samples (or a singular fit), the sample itself and the
+/// central difference of its neighbours.
+pub(crate) fn quadratic_at(t: &[f64], y: &[f64], i: usize, lo: usize, hi: usize) -> (f64, f64) {
+    let n = t.len();
+    // Normal equations of y ≈ a + b·x + c·x², x = t − t_i.
+    let mut m = [[0.0f64; 3]; 3];
+    let mut r = [0.0f64; 3];
+    for j in lo..=hi {
+        let x = t[j] - t[i];
+        let p = [1.0, x, x * x];
+        for a in 0..3 {
+            r[a] += p[a] * y[j];
+            for b in 0..3 {
+                m[a][b] += p[a] * p[b];
             }
         }
     }
-    (ys, ds)
+    match solve3(m, r) {
+        Some(c) if hi - lo >= 3 => (c[0], c[1]),
+        _ => {
+            let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
+            let d = if t[b] > t[a] {
+                (y[b] - y[a]) / (t[b] - t[a])
+            } else {
+                0.0
+            };
+            (y[i], d)
+        }
+    }
 }
 
 fn solve3(m: [[f64; 3]; 3], r: [f64; 3]) -> Option<[f64; 3]> {
@@ -273,13 +286,28 @@ pub fn hermite_at(t: &[f64], y: &[f64], d: &[f64], seg: usize, x: f64) -> (f64, 
     (v, dv)
 }
 
-fn push(pred: &mut Prediction, a: &crate::sim::plant::Outputs, b: &crate::sim::plant::Outputs, w: f64) {
+/// The model's outputs in [`OUT_CHANNELS`] order (log units), stroke rate and friction,
+/// interpolated a fraction `w` of the way from outputs `a` to `b`.
+pub(crate) fn interpolate(a: &crate::sim::plant::Outputs, b: &crate::sim::plant::Outputs, w: f64) -> ([f64; 5], f64, f64) {
     let l = |x: f64, y: f64| x + w * (y - x);
-    pred.out[0].push(l(a.hook_n, b.hook_n));
-    pred.out[1].push(l(a.p_air_pa, b.p_air_pa) * 1e-5);
-    pred.out[2].push(l(a.p_fluid_pa, b.p_fluid_pa) * 1e-5);
-    pred.out[3].push(l(a.stroke_m, b.stroke_m));
-    pred.out[4].push(l(a.wob_n, b.wob_n));
-    pred.stroke_rate.push(l(a.stroke_rate_mps, b.stroke_rate_mps));
-    pred.friction.push(l(a.friction_n, b.friction_n));
+    (
+        [
+            l(a.hook_n, b.hook_n),
+            l(a.p_air_pa, b.p_air_pa) * 1e-5,
+            l(a.p_fluid_pa, b.p_fluid_pa) * 1e-5,
+            l(a.stroke_m, b.stroke_m),
+            l(a.wob_n, b.wob_n),
+        ],
+        l(a.stroke_rate_mps, b.stroke_rate_mps),
+        l(a.friction_n, b.friction_n),
+    )
+}
+
+fn push(pred: &mut Prediction, a: &crate::sim::plant::Outputs, b: &crate::sim::plant::Outputs, w: f64) {
+    let (out, rate, friction) = interpolate(a, b, w);
+    for (v, x) in pred.out.iter_mut().zip(out) {
+        v.push(x);
+    }
+    pred.stroke_rate.push(rate);
+    pred.friction.push(friction);
 }

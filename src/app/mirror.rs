@@ -1,0 +1,502 @@
+//! The live rig mirrored in the HMI: a bridge source (UDP, OPC UA or replay, from a bridge
+//! config file) read on a thread of its own, the model beside it, residuals, recording and
+//! the guarded write path.
+//!
+//! ```text
+//!  reader thread                         simulation thread (Source::Mirror)
+//!  ─────────────                         ──────────────────────────────────
+//!  BridgeConfig::load, open_source       Mirror::poll, every loop (≈ 2 ms):
+//!  loop: source.next() ──Feed::Frame──►    frame → 3D view, readouts, alarms, recorder
+//!        writes queued ◄──WriteRequest──   frame → StreamReplay (model, 50 ms behind)
+//!        (between frames)                  evaluated sample → trend point, residual RMS
+//! ```
+//!
+//! The reader blocks in the source (a lost peer: the UDP source keeps listening, the OPC UA
+//! client reconnects with backoff), never the UI and never the simulation thread. The link
+//! shows *disconnected, reconnecting* when no frame came for [`PEER_QUIET`] of the app's clock.
+
+use super::clock::Clock;
+use super::sim::{Alarms, TrendPoint, Trends, measured_view, stroke_end_alarm};
+use crate::bridge::config::BridgeConfig;
+use crate::bridge::record::{McapRecorder, RecorderConfig};
+use crate::bridge::run::open_source;
+use crate::bridge::{BridgeStats, Frame, FrameSource, Mode, StopFlag};
+use crate::data::channels::{N, ix};
+use crate::identify::replay::REPLAY_STEP_S;
+use crate::identify::stream::{StreamPoint, StreamReplay};
+use crate::render::RigView;
+use crate::sim::drive::{DriveParams, rpm_per_mps};
+use crate::sim::model::Model;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{Receiver, SyncSender, TryRecvError};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+/// No frame for this long (app clock) shows the link as disconnected.
+pub const PEER_QUIET: Duration = Duration::from_secs(1);
+/// A queued write older than this (the link was down meanwhile) is not sent.
+const WRITE_MAX_AGE: Duration = Duration::from_secs(1);
+/// Frames in flight between the reader and the simulation thread (16 s at 500 Hz).
+const FEED_QUEUE: usize = 8192;
+/// Trend points are kept every this much rig time, s (as the live twin's 10 ms).
+const TREND_EVERY_S: f64 = 0.01;
+
+/// A write to the rig, sent only after the [`crate::bridge::ArmGuard`] let it through.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RigWrite {
+    /// Drive torque setpoint, Nm.
+    Setpoint(f64),
+    /// Control mode.
+    Mode(Mode),
+}
+
+impl RigWrite {
+    /// What it writes, for the HMI.
+    pub fn describe(&self) -> String {
+        match self {
+            RigWrite::Setpoint(nm) => format!("torque setpoint {nm:.3} Nm"),
+            RigWrite::Mode(m) => format!("mode {}", m.as_str()),
+        }
+    }
+}
+
+/// The state of the link to the rig.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LinkState {
+    /// Loading the config and opening the source; no frame yet.
+    Connecting,
+    /// Frames arriving.
+    Connected,
+    /// No frame for [`PEER_QUIET`]; the source keeps trying.
+    Reconnecting,
+    /// The source ended (a replay at its end).
+    Ended,
+    /// The source could not be opened or failed; the message says why.
+    Failed(String),
+}
+
+impl LinkState {
+    /// HMI text.
+    pub fn label(&self) -> String {
+        match self {
+            LinkState::Connecting => "connecting".into(),
+            LinkState::Connected => "connected".into(),
+            LinkState::Reconnecting => "disconnected, reconnecting".into(),
+            LinkState::Ended => "source ended".into(),
+            LinkState::Failed(e) => format!("failed: {e}"),
+        }
+    }
+}
+
+/// Running RMS of one residual (NaN samples skipped).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ResidualRms {
+    /// Samples counted.
+    pub n: u64,
+    /// RMS of model − measured, log units.
+    pub rms: f64,
+    sum_sq: f64,
+}
+
+impl ResidualRms {
+    fn add(&mut self, r: f64) {
+        if r.is_finite() {
+            self.n += 1;
+            self.sum_sq += r * r;
+            self.rms = (self.sum_sq / self.n as f64).sqrt();
+        }
+    }
+}
+
+/// What the HMI shows of the mirror (part of the snapshot).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MirrorStatus {
+    /// The bridge config file.
+    pub config: String,
+    /// Link state.
+    pub link: LinkState,
+    /// The source, as it describes itself.
+    pub source: String,
+    /// Whether the source has a write path (OPC UA).
+    pub writable: bool,
+    /// Frames received.
+    pub frames: u64,
+    /// The source's counters with the latest frame.
+    pub stats: BridgeStats,
+    /// The latest frame.
+    pub last_frame: Option<Frame>,
+    /// Whether the model runs (its starting equilibrium is known).
+    pub model_started: bool,
+    /// Whether the model diverged (it stays stopped until restarted).
+    pub model_diverged: bool,
+    /// Rig time the model has reached, s.
+    pub model_t_s: Option<f64>,
+    /// Times the model restarted (rig restart, lost link, operator).
+    pub model_restarts: u64,
+    /// Running RMS of model − measured since the model started, in the order of
+    /// [`crate::identify::replay::OUT_CHANNELS`].
+    pub residuals: [ResidualRms; 5],
+    /// The latest evaluated sample (measured and model).
+    pub last_point: Option<StreamPoint>,
+    /// Recording: file and frames written.
+    pub recording: Option<(String, u64)>,
+    /// The last recording message (started, finished, failed).
+    pub record_note: Option<String>,
+    /// The last write outcome reported by the reader.
+    pub write_note: Option<String>,
+}
+
+enum Feed {
+    Opened {
+        describe: String,
+        writable: bool,
+        record: RecorderConfig,
+    },
+    Frame(Frame, BridgeStats),
+    Wrote(String),
+    Ended,
+    Failed(String),
+}
+
+struct WriteRequest {
+    write: RigWrite,
+    queued: Instant,
+}
+
+/// The mirror: owned by the simulation thread.
+pub struct Mirror {
+    feed: Option<Receiver<Feed>>,
+    writes: SyncSender<WriteRequest>,
+    stop: StopFlag,
+    reader: Option<JoinHandle<()>>,
+    clock: std::sync::Arc<dyn Clock>,
+    status: MirrorStatus,
+    record_cfg: RecorderConfig,
+    recorder: Option<(PathBuf, McapRecorder)>,
+    last_frame_clock: Option<Duration>,
+    model: StreamReplay,
+    pending: std::collections::VecDeque<Frame>,
+    points: Vec<StreamPoint>,
+    trends: Trends,
+    history_s: f64,
+    last_trend_t: f64,
+    alarms: Alarms,
+    rpm_per_mps: f64,
+    pinion_r: f64,
+}
+
+fn reader(cfg_path: PathBuf, stop: StopFlag, feed: SyncSender<Feed>, writes: Receiver<WriteRequest>) {
+    let opened = BridgeConfig::load(&cfg_path).and_then(|cfg| open_source(&cfg, stop.clone()).map(|s| (s, cfg.record)));
+    let (mut source, record) = match opened {
+        Ok(s) => s,
+        Err(e) => {
+            let _ = feed.send(Feed::Failed(e.to_string()));
+            return;
+        }
+    };
+    let writable = source.as_writer().is_some();
+    if feed
+        .send(Feed::Opened {
+            describe: source.describe(),
+            writable,
+            record,
+        })
+        .is_err()
+    {
+        return;
+    }
+    loop {
+        while let Ok(w) = writes.try_recv() {
+            let note = serve_write(&mut *source, &w);
+            if feed.send(Feed::Wrote(note)).is_err() {
+                return;
+            }
+        }
+        let msg = match source.next() {
+            Ok(Some(f)) => Feed::Frame(f, source.stats()),
+            Ok(None) if stop.is_stopped() => return,
+            Ok(None) => Feed::Ended,
+            Err(e) => Feed::Failed(e.to_string()),
+        };
+        let last = !matches!(msg, Feed::Frame(..));
+        if feed.send(msg).is_err() || last {
+            return;
+        }
+    }
+}
+
+fn serve_write(source: &mut dyn FrameSource, w: &WriteRequest) -> String {
+    if w.queued.elapsed() > WRITE_MAX_AGE {
+        return format!("{} not sent: the link was down when it was confirmed", w.write.describe());
+    }
+    let Some(writer) = source.as_writer() else {
+        return format!(
+            "{} not sent: {} is read-only (writes need the OPC UA source)",
+            w.write.describe(),
+            source.describe()
+        );
+    };
+    let r = match w.write {
+        RigWrite::Setpoint(nm) => writer.write_setpoint(nm),
+        RigWrite::Mode(m) => writer.write_mode(m),
+    };
+    match r {
+        Ok(()) => format!("wrote {}", w.write.describe()),
+        Err(e) => format!("{} failed: {e}", w.write.describe()),
+    }
+}
+
+impl Mirror {
+    /// Starts reading the bridge config at `config` (on a new thread) with `model` beside it.
+    pub fn start(config: &Path, model: Model, clock: std::sync::Arc<dyn Clock>, history_s: f64) -> Result<Mirror, String> {
+        let (feed_tx, feed_rx) = std::sync::mpsc::sync_channel(FEED_QUEUE);
+        let (write_tx, write_rx) = std::sync::mpsc::sync_channel(4);
+        let stop = StopFlag::new();
+        let path = config.to_path_buf();
+        let stop2 = stop.clone();
+        let reader = std::thread::Builder::new()
+            .name("crowntwin-bridge".into())
+            .spawn(move || reader(path, stop2, feed_tx, write_rx))
+            .map_err(|e| format!("cannot start the bridge thread: {e}"))?;
+        let drive = DriveParams::default();
+        Ok(Mirror {
+            feed: Some(feed_rx),
+            writes: write_tx,
+            stop,
+            reader: Some(reader),
+            clock,
+            status: MirrorStatus {
+                config: config.display().to_string(),
+                link: LinkState::Connecting,
+                source: String::new(),
+                writable: false,
+                frames: 0,
+                stats: BridgeStats::default(),
+                last_frame: None,
+                model_started: false,
+                model_diverged: false,
+                model_t_s: None,
+                model_restarts: 0,
+                residuals: [ResidualRms::default(); 5],
+                last_point: None,
+                recording: None,
+                record_note: None,
+                write_note: None,
+            },
+            record_cfg: RecorderConfig::default(),
+            recorder: None,
+            last_frame_clock: None,
+            model: StreamReplay::new(model, REPLAY_STEP_S),
+            pending: std::collections::VecDeque::new(),
+            points: Vec::new(),
+            trends: Trends::default(),
+            history_s,
+            last_trend_t: f64::NEG_INFINITY,
+            alarms: Alarms::default(),
+            rpm_per_mps: rpm_per_mps(&drive),
+            pinion_r: drive.pinion_radius_m,
+        })
+    }
+
+    /// Takes what the reader delivered; returns whether anything changed.
+    pub fn poll(&mut self) -> bool {
+        let mut changed = false;
+        loop {
+            let msg = match self.feed.as_ref().map(|f| f.try_recv()) {
+                Some(Ok(m)) => m,
+                Some(Err(TryRecvError::Empty)) | None => break,
+                Some(Err(TryRecvError::Disconnected)) => {
+                    self.feed = None;
+                    break;
+                }
+            };
+            changed = true;
+            match msg {
+                Feed::Opened {
+                    describe,
+                    writable,
+                    record,
+                } => {
+                    self.status.source = describe;
+                    self.status.writable = writable;
+                    self.record_cfg = record;
+                }
+                Feed::Frame(f, stats) => self.frame(f, stats),
+                Feed::Wrote(note) => self.status.write_note = Some(note),
+                Feed::Ended => self.status.link = LinkState::Ended,
+                Feed::Failed(e) => self.status.link = LinkState::Failed(e),
+            }
+        }
+        let quiet = self
+            .last_frame_clock
+            .is_some_and(|t| self.clock.now().saturating_sub(t) > PEER_QUIET);
+        if quiet && self.status.link == LinkState::Connected {
+            self.status.link = LinkState::Reconnecting;
+            changed = true;
+        }
+        changed
+    }
+
+    fn frame(&mut self, f: Frame, stats: BridgeStats) {
+        self.status.frames += 1;
+        self.status.stats = stats;
+        self.last_frame_clock = Some(self.clock.now());
+        if matches!(self.status.link, LinkState::Connecting | LinkState::Reconnecting) {
+            self.status.link = LinkState::Connected;
+        }
+        if let Some((path, rec)) = self.recorder.as_mut() {
+            let now = crate::bridge::clock::unix_now_ns().max(0) as u64;
+            match rec.write_frame(&f, now).and_then(|()| rec.maybe_write_stats(&stats, now)) {
+                Ok(()) => self.status.recording = Some((path.display().to_string(), rec.frames())),
+                Err(e) => {
+                    let note = format!("recording stopped: {e}");
+                    self.stop_recording();
+                    self.status.record_note = Some(note);
+                }
+            }
+        }
+        let t = f.t_s;
+        if self.status.last_frame.is_some_and(|p| t < p.t_s) {
+            // A new rig session: its clock starts again, and so do the trends.
+            self.trends = Trends::default();
+            self.last_trend_t = f64::NEG_INFINITY;
+        }
+        let v: [f64; N] = f.values;
+        stroke_end_alarm(&mut self.alarms, t, v[ix::STROKE], false);
+        self.status.last_frame = Some(f);
+        let restarts = self.model.restarts();
+        self.pending.push_back(f);
+        self.points.clear();
+        self.model.push(t, &v, &mut self.points);
+        if self.model.restarts() != restarts {
+            // The samples still waiting belong to the old rig session.
+            self.pending.drain(..self.pending.len() - 1);
+        }
+        let points = std::mem::take(&mut self.points);
+        for p in &points {
+            self.evaluated(p);
+        }
+        self.points = points;
+        self.status.model_started = self.model.started();
+        self.status.model_diverged = self.model.diverged();
+        self.status.model_t_s = self.model.model_time();
+        self.status.model_restarts = self.model.restarts();
+    }
+
+    /// A sample the model has reached: residuals and the trend point (with its frame).
+    fn evaluated(&mut self, p: &StreamPoint) {
+        for (k, r) in self.status.residuals.iter_mut().enumerate() {
+            r.add(p.residual(k));
+        }
+        self.status.last_point = Some(*p);
+        while self.pending.front().is_some_and(|f| f.t_s < p.t_s) {
+            self.pending.pop_front();
+        }
+        let Some(f) = self.pending.pop_front() else { return };
+        if p.t_s - self.last_trend_t < TREND_EVERY_S - 1e-9 {
+            return;
+        }
+        self.last_trend_t = p.t_s;
+        let v = &f.values;
+        self.trends.push(
+            TrendPoint {
+                t_s: p.t_s,
+                heave_m: v[ix::HEAVE],
+                stroke_m: v[ix::STROKE],
+                stroke_rate_mps: v[ix::SPEED] / self.rpm_per_mps,
+                hook_n: v[ix::HOOK],
+                rack_n: v[ix::RACK],
+                p_air_bar: v[ix::P_AIR],
+                p_fluid_bar: v[ix::P_FLUID],
+                friction_n: p.friction_n,
+                setpoint_n: f64::NAN,
+                torque_sp_nm: v[ix::TORQUE_SP],
+                model: p.model,
+            },
+            self.history_s,
+        );
+    }
+
+    /// Rig time of the latest frame, s.
+    pub fn time(&self) -> f64 {
+        self.status.last_frame.map_or(0.0, |f| f.t_s)
+    }
+
+    /// Starts recording every frame to an MCAP file (the bridge's recorder and its settings).
+    pub fn start_recording(&mut self, path: &Path) {
+        self.stop_recording();
+        match McapRecorder::create(path, self.record_cfg.clone()) {
+            Ok(r) => {
+                self.status.recording = Some((path.display().to_string(), 0));
+                self.status.record_note = Some(format!("recording to {}", path.display()));
+                self.recorder = Some((path.to_path_buf(), r));
+            }
+            Err(e) => self.status.record_note = Some(format!("cannot record: {e}")),
+        }
+    }
+
+    /// Finishes the recording, if one runs.
+    pub fn stop_recording(&mut self) {
+        let Some((path, rec)) = self.recorder.take() else { return };
+        self.status.recording = None;
+        self.status.record_note = Some(match rec.finish() {
+            Ok(s) => format!("recorded {} frames to {}", s.frames, path.display()),
+            Err(e) => format!("recording {} not finished cleanly: {e}", path.display()),
+        });
+    }
+
+    /// Queues a write for the reader (sent between frames). The caller has passed the guard.
+    pub fn write(&mut self, write: RigWrite) {
+        let req = WriteRequest {
+            write,
+            queued: Instant::now(),
+        };
+        self.status.write_note = Some(match self.writes.try_send(req) {
+            Ok(()) => format!("{} queued", write.describe()),
+            Err(_) => format!("{} not sent: writes are still pending", write.describe()),
+        });
+    }
+
+    /// Restarts the model from the next samples' equilibrium.
+    pub fn restart_model(&mut self) {
+        self.model.restart();
+        self.status.residuals = [ResidualRms::default(); 5];
+        self.pending.clear();
+    }
+
+    /// The status for the snapshot.
+    pub fn status(&self) -> &MirrorStatus {
+        &self.status
+    }
+
+    /// Trend history.
+    pub fn trends(&self) -> &Trends {
+        &self.trends
+    }
+
+    /// Alarms the twin raises on the measurement.
+    pub fn alarms(&self) -> &Alarms {
+        &self.alarms
+    }
+
+    /// The latest frame as the 3D view shows it; friction and sliding from the model.
+    pub fn view(&self) -> RigView {
+        let Some(f) = self.status.last_frame else {
+            return RigView::default();
+        };
+        let model = self.status.last_point.map(|p| (p.friction_n, p.stroke_rate_mps));
+        measured_view(|c| f.values[c], f.t_s, model, self.pinion_r)
+    }
+}
+
+impl Drop for Mirror {
+    fn drop(&mut self) {
+        self.stop_recording();
+        self.stop.stop();
+        // Unblocks a reader waiting on a full queue.
+        self.feed = None;
+        if let Some(t) = self.reader.take() {
+            let _ = t.join();
+        }
+    }
+}

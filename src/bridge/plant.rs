@@ -1,0 +1,105 @@
+//! The twin's own plant as a frame source: the rig simulator serves a simulated rig
+//! (`[plant]` in `rig-sim.toml`) instead of a replayed log.
+//!
+//! A scene file (`scenes/*.toml`) is run as `crowntwin run` runs it — plant, drive and sensors
+//! at the scene's step, the scene's PLC program every 2 ms ([`crate::headless::RigLoop`]) — and
+//! every PLC cycle becomes one [`Frame`] with the rig log's tags and units: one datagram per
+//! OB34 scan, as the real PLC sends them. The frames come out as fast as they are asked for;
+//! [`super::RigSim`] paces them to real time × speed like a replay.
+
+use std::path::Path;
+
+use super::{BridgeError, Frame, FrameSource, Mode, N_CHANNELS};
+use crate::control::Plc;
+use crate::control::friction::FeedForwardKind;
+use crate::control::safety::Alarm;
+use crate::headless::{RigLoop, build_plc};
+use crate::scene::Scene;
+use crate::sim::drive::DriveParams;
+
+/// Alarm bit of a PLC instability trip ([`Alarm::Instability`]).
+pub const ALARM_INSTABILITY: u32 = 1 << 0;
+/// Alarm bit of a PLC saturation trip ([`Alarm::Saturation`]).
+pub const ALARM_SATURATION: u32 = 1 << 1;
+/// Alarm bit of a PLC stroke-end trip ([`Alarm::StrokeEnd`]).
+pub const ALARM_STROKE_END: u32 = 1 << 2;
+
+/// The alarm word of a PLC's alarms (each kind one bit; they latch, as the PLC's trips do).
+pub fn alarm_bits(alarms: &[Alarm]) -> u32 {
+    alarms.iter().fold(0, |w, a| {
+        w | match a {
+            Alarm::Instability { .. } => ALARM_INSTABILITY,
+            Alarm::Saturation { .. } => ALARM_SATURATION,
+            Alarm::StrokeEnd { .. } => ALARM_STROKE_END,
+        }
+    })
+}
+
+/// Serves a scene's simulated rig, one frame per PLC cycle, until the scene's duration.
+pub struct PlantSource {
+    rig: RigLoop,
+    mode: Mode,
+    name: String,
+    end_s: f64,
+    frames: u64,
+}
+
+impl PlantSource {
+    /// The rig of a loaded scene (its controller built as `crowntwin run` builds it).
+    pub fn new(scene: &Scene) -> Result<PlantSource, BridgeError> {
+        let plc = build_plc(scene, &DriveParams::default()).map_err(|e| BridgeError::Config {
+            path: scene.source.clone(),
+            message: e.to_string(),
+        })?;
+        Ok(PlantSource {
+            mode: plc_mode(&plc),
+            rig: RigLoop::new(scene, plc),
+            name: scene.file.scene.name.clone(),
+            end_s: scene.file.scene.duration_s,
+            frames: 0,
+        })
+    }
+
+    /// The rig of a scene file.
+    pub fn load(path: &Path) -> Result<PlantSource, BridgeError> {
+        let scene = Scene::load(path).map_err(|e| BridgeError::Config {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        PlantSource::new(&scene)
+    }
+}
+
+/// The log's control mode of a PLC program: feedback and/or feed-forward.
+fn plc_mode(plc: &Plc) -> Mode {
+    let c = plc.config();
+    match (c.has_feedback(), c.feed_forward_kind() != FeedForwardKind::None) {
+        (false, false) => Mode::Follow,
+        (true, false) => Mode::Fb,
+        (false, true) => Mode::Ff,
+        (true, true) => Mode::Ffb,
+    }
+}
+
+impl FrameSource for PlantSource {
+    fn next(&mut self) -> Result<Option<Frame>, BridgeError> {
+        let c = self.rig.next_cycle();
+        if c.t_s > self.end_s + 1e-9 {
+            return Ok(None);
+        }
+        self.frames += 1;
+        let values: [f64; N_CHANNELS] = c.sample.v;
+        // A tripped PLC runs in follow (control/safety.rs).
+        let plc = self.rig.plc();
+        Ok(Some(Frame {
+            t_s: c.t_s,
+            values,
+            mode: if plc.tripped() { Mode::Follow } else { self.mode },
+            alarms: alarm_bits(plc.alarms()),
+        }))
+    }
+
+    fn describe(&self) -> String {
+        format!("plant of scene {} ({} frames)", self.name, self.frames)
+    }
+}

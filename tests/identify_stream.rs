@@ -1,0 +1,83 @@
+//! The model beside a live stream ([`StreamReplay`]) is the batch replay
+//! ([`replay::simulate`]) computed as the samples arrive: fed a real rig log sample by sample,
+//! it predicts every sample the batch predicts, to the bit, behind the newest sample by no
+//! more than the smoothing window and one sampling interval.
+
+use crowntwin::data::channels::N;
+use crowntwin::data::csvlog::Log;
+use crowntwin::identify::replay::{self, Experiment, HEAVE_SMOOTH_HALF_S, OUT_CHANNELS, REPLAY_STEP_S};
+use crowntwin::identify::stream::{StreamPoint, StreamReplay};
+use crowntwin::sim::model::Model;
+use std::path::PathBuf;
+
+fn rig_log() -> Log {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/rig/april/passive_wave2_6bar.csv");
+    crowntwin::data::load_log(&p).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn thesis() -> Model {
+    Model::parse(crowntwin::scene::THESIS_MODEL, "thesis").unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn row(log: &Log, i: usize) -> [f64; N] {
+    std::array::from_fn(|c| log.col(c).map_or(f64::NAN, |v| v[i]))
+}
+
+fn feed(s: &mut StreamReplay, log: &Log, n: usize) -> Vec<StreamPoint> {
+    let mut out = Vec::new();
+    for i in 0..n {
+        s.push(log.t[i], &row(log, i), &mut out);
+    }
+    out
+}
+
+#[test]
+fn the_stream_model_is_the_batch_replay_sample_for_sample() {
+    let log = rig_log();
+    // 40 s of the log: the ramp and several wave periods (0.08 Hz) with reversals.
+    let n = log.t.partition_point(|&t| t < log.t[0] + 40.0);
+    let model = thesis();
+    let exp = Experiment::from_log(&log).unwrap_or_else(|e| panic!("{e}"));
+    let batch = replay::simulate(&model, &exp, n, REPLAY_STEP_S);
+    assert!(!batch.diverged);
+
+    let mut s = StreamReplay::new(model, REPLAY_STEP_S);
+    let got = feed(&mut s, &log, n);
+    assert!(s.started() && !s.diverged());
+    // Every sample but the newest ones, whose smoothing window is not complete yet.
+    let lag_s = log.t[n - 1] - got.last().map_or(f64::NAN, |p| p.t_s);
+    let max_interval = log.t.windows(2).take(n).map(|w| w[1] - w[0]).fold(0.0, f64::max);
+    assert!(
+        lag_s <= HEAVE_SMOOTH_HALF_S + 2.0 * max_interval,
+        "the model is {lag_s} s behind"
+    );
+    assert!(got.len() + 10 >= n, "{} of {n} samples evaluated", got.len());
+    for (i, p) in got.iter().enumerate() {
+        assert_eq!(p.t_s, log.t[i]);
+        for k in 0..OUT_CHANNELS.len() {
+            assert_eq!(p.model[k], batch.out[k][i], "sample {i}, output {k}");
+            assert_eq!(p.measured[k], log.col(OUT_CHANNELS[k]).map_or(f64::NAN, |v| v[i]));
+        }
+        assert_eq!(p.friction_n, batch.friction[i]);
+        assert_eq!(p.stroke_rate_mps, batch.stroke_rate[i]);
+    }
+    // And the model is a model of this rig: the hookload residual over the run is a fraction
+    // of the passive hookload swing (Table 7.2: ≈ 350 N RMS about the mean).
+    let res: Vec<f64> = got.iter().map(|p| p.residual(0)).collect();
+    let rms = (res.iter().map(|r| r * r).sum::<f64>() / res.len() as f64).sqrt();
+    assert!(rms < 350.0, "hookload residual RMS {rms} N");
+}
+
+#[test]
+fn a_rig_restart_starts_the_model_again_from_a_new_equilibrium() {
+    let log = rig_log();
+    let n = log.t.partition_point(|&t| t < log.t[0] + 5.0);
+    let mut s = StreamReplay::new(thesis(), REPLAY_STEP_S);
+    let first = feed(&mut s, &log, n);
+    assert_eq!(s.restarts(), 0);
+    // The rig's clock starts again (a new PLC session): the same data give the same model.
+    let second = feed(&mut s, &log, n);
+    assert_eq!(s.restarts(), 1);
+    // (The first pass's tail, still in its smoothing window, went with the old session.)
+    assert_eq!(second, first);
+}
