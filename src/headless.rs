@@ -74,7 +74,8 @@ impl std::str::FromStr for PlantKind {
     }
 }
 
-/// The plant a run steps.
+/// The plant a run steps. (One per run, never in a collection: the reduced plant stays unboxed.)
+#[allow(clippy::large_enum_variant)]
 enum Twin {
     Reduced(Plant),
     Multibody(Box<Multibody>),
@@ -280,22 +281,19 @@ pub fn run_with(scene: &Scene, plc: Plc, progress: impl FnMut(f64)) -> RunOutput
 
 /// Runs a scene with a given PLC program on the plant `kind`, with the controller in the loop
 /// exactly as [`run_with`]; says why when the multibody twin cannot be built for the scene.
-pub fn run_plant(
-    scene: &Scene,
-    plc: Plc,
-    kind: PlantKind,
-    progress: impl FnMut(f64),
-) -> Result<RunOutput, RunError> {
+pub fn run_plant(scene: &Scene, plc: Plc, kind: PlantKind, progress: impl FnMut(f64)) -> Result<RunOutput, RunError> {
     let setup = rig_setup(scene, &plc);
     let h = scene.file.scene.step_s;
     let twin = match kind {
         PlantKind::Reduced => Twin::Reduced(Plant::new(&scene.model, &setup, h)),
-        PlantKind::Multibody => Twin::Multibody(Box::new(Multibody::new(&scene.model, &setup, h).map_err(
-            |source| RunError::Multibody {
-                scene: scene.file.scene.name.clone(),
-                source,
-            },
-        )?)),
+        PlantKind::Multibody => {
+            Twin::Multibody(Box::new(Multibody::new(&scene.model, &setup, h).map_err(|source| {
+                RunError::Multibody {
+                    scene: scene.file.scene.name.clone(),
+                    source,
+                }
+            })?))
+        }
     };
     Ok(run_inner(scene, RigLoop::with_twin(scene, plc, twin), progress, None))
 }

@@ -59,7 +59,11 @@ fn wait(h: &mut Harness<'_, CrownApp>, what: &str, done: impl Fn(&Snapshot) -> b
             h.run_steps(2);
             return s;
         }
-        assert!(Instant::now() < deadline, "timed out waiting for {what}: {:?}", s.mirror);
+        assert!(
+            Instant::now() < deadline,
+            "timed out waiting for {what}: {:?}",
+            s.mirror
+        );
         std::thread::sleep(Duration::from_millis(5));
     }
 }
@@ -130,7 +134,9 @@ fn live_mode_mirrors_the_rig_sim_and_runs_the_model_beside_it() {
     let n = 1500;
     let sent = plant_frames(n);
     let sim = udp_rig_sim(port, Box::new(VecSource::new(sent.clone())));
-    let s = wait(&mut h, "every frame", |s| s.mirror.as_ref().is_some_and(|m| m.frames == n as u64));
+    let s = wait(&mut h, "every frame", |s| {
+        s.mirror.as_ref().is_some_and(|m| m.frames == n as u64)
+    });
     assert_eq!(sim.join().map(|x| x.udp_sent).ok(), Some(n as u64));
     let m = s.mirror.clone().unwrap_or_else(|| panic!("no mirror"));
     assert_eq!(s.source, SourceKind::Mirror);
@@ -159,7 +165,12 @@ fn live_mode_mirrors_the_rig_sim_and_runs_the_model_beside_it() {
         assert_eq!(p.hook_n, get(f, "wt002_hook_N"));
         assert_eq!(p.stroke_m, get(f, "gt001_stroke_m"));
         assert_eq!(p.p_fluid_bar, get(f, "pt002_fluid_bar"));
-        assert!(p.model.iter().all(|x| x.is_finite()), "model at {} s: {:?}", p.t_s, p.model);
+        assert!(
+            p.model.iter().all(|x| x.is_finite()),
+            "model at {} s: {:?}",
+            p.t_s,
+            p.model
+        );
     }
 
     // The residuals are the stream replay's of the same frames through the same model.
@@ -177,7 +188,11 @@ fn live_mode_mirrors_the_rig_sim_and_runs_the_model_beside_it() {
     }
     // The model is the twin of this very plant: its hookload follows the measurement to within
     // a few of the load cell's noise (4.5 N RMS) once the start-up transient has passed.
-    assert!(m.residuals[0].rms < 100.0, "hookload residual {} N RMS", m.residuals[0].rms);
+    assert!(
+        m.residuals[0].rms < 100.0,
+        "hookload residual {} N RMS",
+        m.residuals[0].rms
+    );
     assert!(h.query_by_label_contains("Link: connected").is_some());
     assert!(h.query_by_label_contains("LIVE RIG").is_some());
 
@@ -195,7 +210,9 @@ fn live_mode_mirrors_the_rig_sim_and_runs_the_model_beside_it() {
         .set_text_value_accesskit(&rec.display().to_string());
     h.run_steps(1);
     h.get_by_label("Record").click();
-    wait(&mut h, "the recording", |s| s.mirror.as_ref().is_some_and(|m| m.recording.is_some()));
+    wait(&mut h, "the recording", |s| {
+        s.mirror.as_ref().is_some_and(|m| m.recording.is_some())
+    });
     let again = plant_frames(500);
     let sim = udp_rig_sim(port, Box::new(VecSource::new(again.clone())));
     let s = wait(&mut h, "the second session", |s| {
@@ -208,7 +225,9 @@ fn live_mode_mirrors_the_rig_sim_and_runs_the_model_beside_it() {
     assert_eq!(m.model_restarts, 1, "rig time went back: the model starts again");
     assert_eq!(m.last_frame, Some(again[499]));
     h.get_by_label("Stop recording").click();
-    wait(&mut h, "the recording to finish", |s| s.mirror.as_ref().is_some_and(|m| m.recording.is_none()));
+    wait(&mut h, "the recording to finish", |s| {
+        s.mirror.as_ref().is_some_and(|m| m.recording.is_none())
+    });
     let got = read_recording(&rec).unwrap_or_else(|e| panic!("{e}"));
     assert!(got.complete, "{:?}", got.error);
     assert_eq!(got.frames, again, "the recording holds what the rig sent, nothing else");
@@ -242,7 +261,10 @@ fn writes_are_refused_unless_armed_and_under_an_alarm() {
     drop(sim);
     h.get_by_label("Write setpoint").click();
     h.run_steps(2);
-    assert!(h.query_by_label("Confirm write").is_none(), "no confirmation without --arm");
+    assert!(
+        h.query_by_label("Confirm write").is_none(),
+        "no confirmation without --arm"
+    );
     assert!(h.state().rig.note.as_deref().is_some_and(|n| n.contains("--arm")));
     drop(h);
 
@@ -326,7 +348,10 @@ fn an_armed_write_needs_the_confirmation_and_reaches_the_rig() {
     h.get_by_label("Cancel").click();
     h.run_steps(2);
     assert!(h.query_by_label("Confirm write").is_none());
-    assert!(server.writes().setpoints.is_empty(), "a cancelled write reached the rig");
+    assert!(
+        server.writes().setpoints.is_empty(),
+        "a cancelled write reached the rig"
+    );
 
     // Confirmed: the rig receives it.
     h.get_by_label("Write setpoint").click();
@@ -334,7 +359,11 @@ fn an_armed_write_needs_the_confirmation_and_reaches_the_rig() {
     h.get_by_label("Confirm write").click();
     let deadline = Instant::now() + LONG;
     while server.writes().setpoints.is_empty() {
-        assert!(Instant::now() < deadline, "the write never arrived: {:?}", h.state().rig.note);
+        assert!(
+            Instant::now() < deadline,
+            "the write never arrived: {:?}",
+            h.state().rig.note
+        );
         h.run_steps(1);
         std::thread::sleep(Duration::from_millis(10));
     }

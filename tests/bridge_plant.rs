@@ -52,7 +52,10 @@ fn the_plant_served_over_udp_is_recorded_frame_for_frame() {
     };
     let summary = run_bridge_with(bridge, Box::new(src), Some(&out), stop, &mut |_, _| {}).expect("bridge");
     let sim = sim.join().expect("rig-sim ran");
-    assert_eq!(sim.udp_sent, CYCLES as u64, "one datagram per PLC cycle until the scene ends");
+    assert_eq!(
+        sim.udp_sent, CYCLES as u64,
+        "one datagram per PLC cycle until the scene ends"
+    );
     assert_eq!(summary.frames, CYCLES as u64);
     let s = summary.stats;
     assert_eq!((s.malformed, s.duplicates, s.out_of_order, s.missing), (0, 0, 0, 0));

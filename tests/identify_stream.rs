@@ -54,9 +54,9 @@ fn the_stream_model_is_the_batch_replay_sample_for_sample() {
     assert!(got.len() + 10 >= n, "{} of {n} samples evaluated", got.len());
     for (i, p) in got.iter().enumerate() {
         assert_eq!(p.t_s, log.t[i]);
-        for k in 0..OUT_CHANNELS.len() {
+        for (k, ch) in OUT_CHANNELS.iter().enumerate() {
             assert_eq!(p.model[k], batch.out[k][i], "sample {i}, output {k}");
-            assert_eq!(p.measured[k], log.col(OUT_CHANNELS[k]).map_or(f64::NAN, |v| v[i]));
+            assert_eq!(p.measured[k], log.col(*ch).map_or(f64::NAN, |v| v[i]));
         }
         assert_eq!(p.friction_n, batch.friction[i]);
         assert_eq!(p.stroke_rate_mps, batch.stroke_rate[i]);

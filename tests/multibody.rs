@@ -20,7 +20,12 @@ fn rms(x: &[f64]) -> f64 {
 /// The plant's true hookload after the ramp (the truth topic's first field, noise-free).
 fn hook_after(out: &RunOutput, ramp_s: f64) -> Vec<f64> {
     assert_eq!(out.truth.fields[0].0, "hook_true_N");
-    out.truth.rows.iter().filter(|r| r.0 >= ramp_s).map(|r| r.1[0]).collect()
+    out.truth
+        .rows
+        .iter()
+        .filter(|r| r.0 >= ramp_s)
+        .map(|r| r.1[0])
+        .collect()
 }
 
 /// Wave 3 at 6 bar on the steel string, follow mode, with the PLC in the loop: the multibody
@@ -85,14 +90,26 @@ fn pinion_hubs_and_legs_follow_the_stroke() {
     let ds = o.stroke_m - setup.stroke_m;
     assert!(ds.abs() > 0.05, "the stroke moved {ds} m");
     let pin = ds / PINION_RADIUS_M;
-    assert!((st.pinion_angle_rad - pin).abs() < 0.01 * pin.abs(), "pinion {} vs {pin}", st.pinion_angle_rad);
+    assert!(
+        (st.pinion_angle_rad - pin).abs() < 0.01 * pin.abs(),
+        "pinion {} vs {pin}",
+        st.pinion_angle_rad
+    );
     let theta = crowntwin::sim::multibody::hubs::angle_at(o.stroke_m);
-    assert!((st.hub_angle_rad - theta).abs() < 1e-3, "hub θ {} vs {theta}", st.hub_angle_rad);
+    assert!(
+        (st.hub_angle_rad - theta).abs() < 1e-3,
+        "hub θ {} vs {theta}",
+        st.hub_angle_rad
+    );
     for a in st.hub_joint_angles_rad {
         assert!((a - theta).abs() < 0.01, "hub joint {a} vs {theta}");
     }
     let x_eq = crowntwin::sim::effects::equalizer::stroke(o.stroke_m);
-    assert!((st.eq_stroke_m - x_eq).abs() < 1e-3, "x_eq {} vs {x_eq}", st.eq_stroke_m);
+    assert!(
+        (st.eq_stroke_m - x_eq).abs() < 1e-3,
+        "x_eq {} vs {x_eq}",
+        st.eq_stroke_m
+    );
     let legs = stewart::leg_lengths(&mb.platform_pose());
     assert_eq!(legs, st.leg_lengths_m);
     assert!((mb.platform_pose().heave_m - o.heave_m).abs() < 1e-12);
@@ -229,17 +246,17 @@ fn stewart_inverse_kinematics_round_trips() {
 fn unsupported_models_and_set_ups_are_errors() {
     let setup = RigSetup::default();
     let rigid = Model::new("rigid", &[EffectId::Lugre]).unwrap();
-    assert_eq!(Multibody::new(&rigid, &setup, 1e-3).unwrap_err(), MultibodyError::RigidString);
+    assert_eq!(
+        Multibody::new(&rigid, &setup, 1e-3).unwrap_err(),
+        MultibodyError::RigidString
+    );
     let coulomb = Model::new("coulomb", &[EffectId::CoulombFriction, EffectId::StringCompliance]).unwrap();
     assert_eq!(
         Multibody::new(&coulomb, &setup, 1e-3).unwrap_err(),
         MultibodyError::StaticFriction
     );
     let thesis = Model::parse(crowntwin::scene::THESIS_MODEL, "thesis").unwrap();
-    let bad = RigSetup {
-        stroke_m: 2.0,
-        ..setup
-    };
+    let bad = RigSetup { stroke_m: 2.0, ..setup };
     let e = Multibody::new(&thesis, &bad, 1e-3).unwrap_err();
     assert!(e.to_string().contains("stroke"), "{e}");
     assert!(Multibody::new(&thesis, &setup, f64::NAN).is_err());

@@ -227,7 +227,10 @@ fn reader(cfg_path: PathBuf, stop: StopFlag, feed: SyncSender<Feed>, writes: Rec
 
 fn serve_write(source: &mut dyn FrameSource, w: &WriteRequest) -> String {
     if w.queued.elapsed() > WRITE_MAX_AGE {
-        return format!("{} not sent: the link was down when it was confirmed", w.write.describe());
+        return format!(
+            "{} not sent: the link was down when it was confirmed",
+            w.write.describe()
+        );
     }
     let Some(writer) = source.as_writer() else {
         return format!(
@@ -248,7 +251,12 @@ fn serve_write(source: &mut dyn FrameSource, w: &WriteRequest) -> String {
 
 impl Mirror {
     /// Starts reading the bridge config at `config` (on a new thread) with `model` beside it.
-    pub fn start(config: &Path, model: Model, clock: std::sync::Arc<dyn Clock>, history_s: f64) -> Result<Mirror, String> {
+    pub fn start(
+        config: &Path,
+        model: Model,
+        clock: std::sync::Arc<dyn Clock>,
+        history_s: f64,
+    ) -> Result<Mirror, String> {
         let (feed_tx, feed_rx) = std::sync::mpsc::sync_channel(FEED_QUEUE);
         let (write_tx, write_rx) = std::sync::mpsc::sync_channel(4);
         let stop = StopFlag::new();
@@ -346,7 +354,10 @@ impl Mirror {
         }
         if let Some((path, rec)) = self.recorder.as_mut() {
             let now = crate::bridge::clock::unix_now_ns().max(0) as u64;
-            match rec.write_frame(&f, now).and_then(|()| rec.maybe_write_stats(&stats, now)) {
+            match rec
+                .write_frame(&f, now)
+                .and_then(|()| rec.maybe_write_stats(&stats, now))
+            {
                 Ok(()) => self.status.recording = Some((path.display().to_string(), rec.frames())),
                 Err(e) => {
                     let note = format!("recording stopped: {e}");
@@ -437,7 +448,9 @@ impl Mirror {
 
     /// Finishes the recording, if one runs.
     pub fn stop_recording(&mut self) {
-        let Some((path, rec)) = self.recorder.take() else { return };
+        let Some((path, rec)) = self.recorder.take() else {
+            return;
+        };
         self.status.recording = None;
         self.status.record_note = Some(match rec.finish() {
             Ok(s) => format!("recorded {} frames to {}", s.frames, path.display()),

@@ -254,7 +254,11 @@ impl CrownApp {
                 }
             }
             None => {
-                if ui.button("Record").on_hover_text("record every frame to MCAP").clicked() {
+                if ui
+                    .button("Record")
+                    .on_hover_text("record every frame to MCAP")
+                    .clicked()
+                {
                     self.send(Command::StartRecording(self.rig.record_path.clone().into()));
                 }
             }
@@ -271,7 +275,11 @@ impl CrownApp {
         };
         ui.label(guard_text.small());
         if !m.writable {
-            ui.label(RichText::new("this source has no write path (OPC UA has)").small().weak());
+            ui.label(
+                RichText::new("this source has no write path (OPC UA has)")
+                    .small()
+                    .weak(),
+            );
         }
         ui.horizontal(|ui| {
             let l = ui.label("Torque setpoint");
@@ -372,27 +380,30 @@ impl CrownApp {
         ui.label(RichText::new("Residuals (model - measured)").strong());
         // The first four outputs of OUT_CHANNELS (WT003 is not trended).
         let measured = |p: &TrendPoint| [p.hook_n, p.p_air_bar, p.p_fluid_bar, p.stroke_m];
-        egui::Grid::new("mirror-rms").num_columns(3).striped(true).show(ui, |ui| {
-            ui.label(RichText::new("channel").small());
-            ui.label(RichText::new("window RMS").small());
-            ui.label(RichText::new("since start").small());
-            ui.end_row();
-            for k in 0..4 {
-                let r: Vec<f64> = pts
-                    .iter()
-                    .map(|p| p.model[k] - measured(p)[k])
-                    .filter(|r| r.is_finite())
-                    .collect();
-                let w = if r.is_empty() {
-                    f64::NAN
-                } else {
-                    (r.iter().map(|x| x * x).sum::<f64>() / r.len() as f64).sqrt()
-                };
-                ui.label(RichText::new(out_name(k)).small());
-                ui.label(format!("{w:.4} {}", RESIDUAL_UNITS[k]));
-                ui.label(format!("{:.4} {}", m.residuals[k].rms, RESIDUAL_UNITS[k]));
+        egui::Grid::new("mirror-rms")
+            .num_columns(3)
+            .striped(true)
+            .show(ui, |ui| {
+                ui.label(RichText::new("channel").small());
+                ui.label(RichText::new("window RMS").small());
+                ui.label(RichText::new("since start").small());
                 ui.end_row();
-            }
-        });
+                for k in 0..4 {
+                    let r: Vec<f64> = pts
+                        .iter()
+                        .map(|p| p.model[k] - measured(p)[k])
+                        .filter(|r| r.is_finite())
+                        .collect();
+                    let w = if r.is_empty() {
+                        f64::NAN
+                    } else {
+                        (r.iter().map(|x| x * x).sum::<f64>() / r.len() as f64).sqrt()
+                    };
+                    ui.label(RichText::new(out_name(k)).small());
+                    ui.label(format!("{w:.4} {}", RESIDUAL_UNITS[k]));
+                    ui.label(format!("{:.4} {}", m.residuals[k].rms, RESIDUAL_UNITS[k]));
+                    ui.end_row();
+                }
+            });
     }
 }

@@ -1,8 +1,8 @@
 //! The HMI's panels. Every input has an accessible label (the UI tests drive it by label).
 
+use super::mirror::LinkState;
 use super::plots::{self, Series, colour};
 use super::sim::{AlarmKind, Command, Snapshot, SourceKind, TrendPoint, WaveChoice};
-use super::mirror::LinkState;
 use super::{CrownApp, FramePerf, LiveSource, Tab};
 use crate::data::channels::ix;
 use crate::identify::replay::out_name;
@@ -428,48 +428,47 @@ impl CrownApp {
     }
 
     fn alarm_column(&mut self, ui: &mut egui::Ui, snap: &Snapshot) {
-    ui.horizontal(|ui| {
-        ui.label(RichText::new("Alarms").strong());
-        if ui.small_button("Acknowledge").clicked() {
-            self.sim.send(Command::AckAlarms);
-        }
-    });
-    for k in AlarmKind::ALL {
-        let on = snap.alarms.is_active(k);
-        let text = if k == AlarmKind::Instability
-            && !self.sim.modes().iter().any(|m| m.available && m.id != "follow")
-        {
-            format!("{} (detector comes with the control module)", k.label())
-        } else {
-            k.label().to_string()
-        };
         ui.horizontal(|ui| {
-            let c = if on { RED } else { Color32::from_gray(70) };
-            let (r, _) = ui.allocate_exact_size(egui::vec2(12.0, 12.0), egui::Sense::hover());
-            ui.painter().circle_filled(r.center(), 5.0, c);
-            ui.label(RichText::new(text).color(if on { RED } else { ui.visuals().text_color() }));
-        });
-    }
-    egui::ScrollArea::vertical()
-        .id_salt("alarm-log")
-        .max_height(80.0)
-        .stick_to_bottom(true)
-        .show(ui, |ui| {
-            for e in snap.alarms.log.iter().rev().take(20).rev() {
-                let c = if e.raised { RED } else { Color32::GRAY };
-                ui.label(
-                    RichText::new(format!(
-                        "{:8.2} s {} {}: {}",
-                        e.t_s,
-                        if e.raised { "raised" } else { "cleared" },
-                        e.kind.label(),
-                        e.text
-                    ))
-                    .color(c)
-                    .small(),
-                );
+            ui.label(RichText::new("Alarms").strong());
+            if ui.small_button("Acknowledge").clicked() {
+                self.sim.send(Command::AckAlarms);
             }
         });
+        for k in AlarmKind::ALL {
+            let on = snap.alarms.is_active(k);
+            let text =
+                if k == AlarmKind::Instability && !self.sim.modes().iter().any(|m| m.available && m.id != "follow") {
+                    format!("{} (detector comes with the control module)", k.label())
+                } else {
+                    k.label().to_string()
+                };
+            ui.horizontal(|ui| {
+                let c = if on { RED } else { Color32::from_gray(70) };
+                let (r, _) = ui.allocate_exact_size(egui::vec2(12.0, 12.0), egui::Sense::hover());
+                ui.painter().circle_filled(r.center(), 5.0, c);
+                ui.label(RichText::new(text).color(if on { RED } else { ui.visuals().text_color() }));
+            });
+        }
+        egui::ScrollArea::vertical()
+            .id_salt("alarm-log")
+            .max_height(80.0)
+            .stick_to_bottom(true)
+            .show(ui, |ui| {
+                for e in snap.alarms.log.iter().rev().take(20).rev() {
+                    let c = if e.raised { RED } else { Color32::GRAY };
+                    ui.label(
+                        RichText::new(format!(
+                            "{:8.2} s {} {}: {}",
+                            e.t_s,
+                            if e.raised { "raised" } else { "cleared" },
+                            e.kind.label(),
+                            e.text
+                        ))
+                        .color(c)
+                        .small(),
+                    );
+                }
+            });
     }
 
     pub(super) fn replay_controls(&mut self, ui: &mut egui::Ui, snap: &Snapshot) {

@@ -797,7 +797,12 @@ impl LiveRig {
 
 /// The 3D view of measured channels (`value(channel)`, rig-log units) at time `t_s`; the seal
 /// friction and stroke rate from a model beside the measurement, if there is one.
-pub(super) fn measured_view(value: impl Fn(usize) -> f64, t_s: f64, model: Option<(f64, f64)>, pinion_r: f64) -> RigView {
+pub(super) fn measured_view(
+    value: impl Fn(usize) -> f64,
+    t_s: f64,
+    model: Option<(f64, f64)>,
+    pinion_r: f64,
+) -> RigView {
     let finite_or = |x: f64, d: f64| if x.is_finite() { x } else { d };
     let heave = finite_or(value(ix::HEAVE), 0.0);
     let stroke = finite_or(value(ix::STROKE), 0.5);
@@ -1198,7 +1203,10 @@ impl SimThread {
                         t_s: 0.0,
                         v: [f64::NAN; crate::data::channels::N],
                     },
-                    |f| Sample { t_s: f.t_s, v: f.values },
+                    |f| Sample {
+                        t_s: f.t_s,
+                        v: f.values,
+                    },
                 ),
                 ControllerOutput::default(),
                 false,

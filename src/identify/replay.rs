@@ -288,7 +288,11 @@ pub fn hermite_at(t: &[f64], y: &[f64], d: &[f64], seg: usize, x: f64) -> (f64, 
 
 /// The model's outputs in [`OUT_CHANNELS`] order (log units), stroke rate and friction,
 /// interpolated a fraction `w` of the way from outputs `a` to `b`.
-pub(crate) fn interpolate(a: &crate::sim::plant::Outputs, b: &crate::sim::plant::Outputs, w: f64) -> ([f64; 5], f64, f64) {
+pub(crate) fn interpolate(
+    a: &crate::sim::plant::Outputs,
+    b: &crate::sim::plant::Outputs,
+    w: f64,
+) -> ([f64; 5], f64, f64) {
     let l = |x: f64, y: f64| x + w * (y - x);
     (
         [

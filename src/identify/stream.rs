@@ -326,7 +326,13 @@ impl StreamReplay {
         if n < TRIM_BATCH {
             return;
         }
-        for v in [&mut self.t, &mut self.heave, &mut self.rack, &mut self.p_air, &mut self.stroke] {
+        for v in [
+            &mut self.t,
+            &mut self.heave,
+            &mut self.rack,
+            &mut self.p_air,
+            &mut self.stroke,
+        ] {
             v.drain(..n);
         }
         self.measured.drain(..n);

@@ -44,7 +44,14 @@ pub struct PlatformPose {
 impl PlatformPose {
     /// The pose as a 6-vector (x, y, z, roll, pitch, yaw).
     fn to_array(self) -> [f64; 6] {
-        [self.x_m, self.y_m, self.heave_m, self.roll_rad, self.pitch_rad, self.yaw_rad]
+        [
+            self.x_m,
+            self.y_m,
+            self.heave_m,
+            self.roll_rad,
+            self.pitch_rad,
+            self.yaw_rad,
+        ]
     }
 
     fn from_array(a: [f64; 6]) -> PlatformPose {
@@ -74,7 +81,7 @@ impl PlatformPose {
 /// Leg i's joints: (base joint in the base frame, top joint in the platform frame), m.
 pub fn joints(i: usize) -> (DVec3, DVec3) {
     let pair = (i / 2) as f64;
-    let side = if i % 2 == 0 { -1.0 } else { 1.0 };
+    let side = if i.is_multiple_of(2) { -1.0 } else { 1.0 };
     let a_base = pair * std::f64::consts::TAU / 3.0 + side * PAIR_HALF_ANGLE;
     // The top joint of leg i sits next to the neighbouring base pair.
     let a_top = pair * std::f64::consts::TAU / 3.0 + side * (std::f64::consts::FRAC_PI_3 - PAIR_HALF_ANGLE);
