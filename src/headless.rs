@@ -11,7 +11,8 @@ use crate::data::mcap_io::{self, ExtraTopic};
 use crate::dsp;
 use crate::scene::Scene;
 use crate::sim::drive::{Drive, DriveOutput, DriveParams};
-use crate::sim::multibody::{Multibody, MultibodyError};
+pub use crate::sim::multibody::PlantKind;
+use crate::sim::multibody::{Multibody, MultibodyError, Twin};
 use crate::sim::plant::{Inputs, Outputs, Plant, RigSetup};
 use crate::sim::sensors::{Logger, Sensors, Truth};
 use crate::sim::waves::Wave;
@@ -41,67 +42,6 @@ pub enum RunError {
         /// The cause.
         source: MultibodyError,
     },
-}
-
-/// Which plant a run steps: the reduced model or the multibody twin.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub enum PlantKind {
-    /// The reduced model ([`Plant`]).
-    #[default]
-    Reduced,
-    /// The rapier multibody twin coupled to the reduced model's hydraulics ([`Multibody`]).
-    Multibody,
-}
-
-impl PlantKind {
-    /// The name `--plant` takes and the summary reports.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            PlantKind::Reduced => "reduced",
-            PlantKind::Multibody => "multibody",
-        }
-    }
-}
-
-impl std::str::FromStr for PlantKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "reduced" => Ok(PlantKind::Reduced),
-            "multibody" => Ok(PlantKind::Multibody),
-            other => Err(format!("unknown plant '{other}' (known: reduced, multibody)")),
-        }
-    }
-}
-
-/// The plant a run steps. (One per run, never in a collection: the reduced plant stays unboxed.)
-#[allow(clippy::large_enum_variant)]
-enum Twin {
-    Reduced(Plant),
-    Multibody(Box<Multibody>),
-}
-
-impl Twin {
-    fn step(&mut self, inp: &Inputs) {
-        match self {
-            Twin::Reduced(p) => p.step(inp),
-            Twin::Multibody(m) => m.step(inp),
-        }
-    }
-
-    fn outputs(&self) -> &Outputs {
-        match self {
-            Twin::Reduced(p) => p.outputs(),
-            Twin::Multibody(m) => m.outputs(),
-        }
-    }
-
-    fn kind(&self) -> PlantKind {
-        match self {
-            Twin::Reduced(_) => PlantKind::Reduced,
-            Twin::Multibody(_) => PlantKind::Multibody,
-        }
-    }
 }
 
 /// The summary written to `summary.json`.
@@ -284,17 +224,10 @@ pub fn run_with(scene: &Scene, plc: Plc, progress: impl FnMut(f64)) -> RunOutput
 pub fn run_plant(scene: &Scene, plc: Plc, kind: PlantKind, progress: impl FnMut(f64)) -> Result<RunOutput, RunError> {
     let setup = rig_setup(scene, &plc);
     let h = scene.file.scene.step_s;
-    let twin = match kind {
-        PlantKind::Reduced => Twin::Reduced(Plant::new(&scene.model, &setup, h)),
-        PlantKind::Multibody => {
-            Twin::Multibody(Box::new(Multibody::new(&scene.model, &setup, h).map_err(|source| {
-                RunError::Multibody {
-                    scene: scene.file.scene.name.clone(),
-                    source,
-                }
-            })?))
-        }
-    };
+    let twin = Twin::new(kind, &scene.model, &setup, h).map_err(|source| RunError::Multibody {
+        scene: scene.file.scene.name.clone(),
+        source,
+    })?;
     Ok(run_inner(scene, RigLoop::with_twin(scene, plc, twin), progress, None))
 }
 

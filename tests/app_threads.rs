@@ -11,6 +11,8 @@ use crowntwin::app::sim::{Command, LiveSetup, SimHandle, SimOptions};
 use crowntwin::app::{AppConfig, CrownApp};
 use crowntwin::data::channels::Sample;
 use crowntwin::scene::Scene;
+use crowntwin::sim::effects::EffectId;
+use crowntwin::sim::multibody::PlantKind;
 use eframe::egui;
 use std::sync::mpsc::{Receiver, SyncSender};
 use std::sync::{Arc, Mutex};
@@ -164,4 +166,59 @@ fn the_ui_keeps_drawing_and_queueing_while_the_simulation_is_stalled() {
     );
     assert_eq!(s.speed, 2.0);
     assert_eq!(app.sim.pending(), 0);
+}
+
+#[test]
+fn the_live_twin_steps_the_multibody_plant_when_chosen_and_says_when_it_cannot() {
+    let clock = ManualClock::new();
+    let mut opts = SimOptions::new(clock.clone());
+    opts.max_lag = None;
+    let setup = LiveSetup::from_scene(&scene());
+    let mut sim = match SimHandle::spawn(setup.clone(), ControlSettings::default(), opts) {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    };
+    let mut rig = setup.rig.clone();
+    rig.plant = PlantKind::Multibody;
+    sim.send(Command::SetRig(rig.clone()));
+    let s = sim.sync(LONG).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(s.rig.plant, PlantKind::Multibody);
+    assert!(s.error.is_none(), "{:?}", s.error);
+    // The reduced twin beside it, on the same clock.
+    let mut opts = SimOptions::new(clock.clone());
+    opts.max_lag = None;
+    let mut reduced = match SimHandle::spawn(setup.clone(), ControlSettings::default(), opts) {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    };
+    reduced.sync(LONG).unwrap_or_else(|e| panic!("{e}"));
+    // 3 s of the scene: the rapier twin moves with the platform and carries the string's
+    // tension as the reduced model does.
+    clock.advance(Duration::from_secs(3));
+    let s = sim.sync(LONG).unwrap_or_else(|e| panic!("{e}"));
+    let r = reduced.sync(LONG).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((s.steps, r.steps), (3000, 3000));
+    assert!(
+        (s.view.hook_n - r.view.hook_n).abs() < 0.03 * r.view.hook_n.abs(),
+        "hookload multibody {} N, reduced {} N",
+        s.view.hook_n,
+        r.view.hook_n
+    );
+    assert!(
+        (s.view.stroke_m - r.view.stroke_m).abs() < 0.005,
+        "stroke multibody {} m, reduced {} m",
+        s.view.stroke_m,
+        r.view.stroke_m
+    );
+
+    // Seal friction as a static Coulomb map: the multibody cannot apply it as a force, so the
+    // twin says why and runs the reduced model.
+    let mut model = setup.model.clone();
+    model.remove_effect(EffectId::Lugre);
+    model.add_effect(EffectId::CoulombFriction).unwrap_or_else(|e| panic!("{e}"));
+    sim.send(Command::SetModel(Box::new(model)));
+    let s = sim.sync(LONG).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(s.rig.plant, PlantKind::Reduced);
+    let e = s.error.as_ref().map(|e| e.1.clone()).unwrap_or_default();
+    assert!(e.contains("multibody plant refused") && e.contains("lugre"), "{e}");
 }

@@ -20,7 +20,7 @@ use super::sim::{Alarms, TrendPoint, Trends, measured_view, stroke_end_alarm};
 use crate::bridge::config::BridgeConfig;
 use crate::bridge::record::{McapRecorder, RecorderConfig};
 use crate::bridge::run::open_source;
-use crate::bridge::{BridgeStats, Frame, FrameSource, Mode, StopFlag};
+use crate::bridge::{BridgeStats, Frame, FrameSource, Mode, Pull, StopFlag};
 use crate::data::channels::{N, ix};
 use crate::identify::replay::REPLAY_STEP_S;
 use crate::identify::stream::{StreamPoint, StreamReplay};
@@ -34,6 +34,8 @@ use std::time::{Duration, Instant};
 
 /// No frame for this long (app clock) shows the link as disconnected.
 pub const PEER_QUIET: Duration = Duration::from_secs(1);
+/// How long the reader waits for a frame before it looks at the write queue again.
+const WRITE_POLL: Duration = Duration::from_millis(50);
 /// A queued write older than this (the link was down meanwhile) is not sent.
 const WRITE_MAX_AGE: Duration = Duration::from_secs(1);
 /// Frames in flight between the reader and the simulation thread (16 s at 500 Hz).
@@ -212,10 +214,12 @@ fn reader(cfg_path: PathBuf, stop: StopFlag, feed: SyncSender<Feed>, writes: Rec
                 return;
             }
         }
-        let msg = match source.next() {
-            Ok(Some(f)) => Feed::Frame(f, source.stats()),
-            Ok(None) if stop.is_stopped() => return,
-            Ok(None) => Feed::Ended,
+        // A bounded wait, so a write confirmed while the rig is quiet goes out at once.
+        let msg = match source.next_within(WRITE_POLL) {
+            Ok(Pull::Frame(f)) => Feed::Frame(f, source.stats()),
+            Ok(Pull::Quiet) => continue,
+            Ok(Pull::End) if stop.is_stopped() => return,
+            Ok(Pull::End) => Feed::Ended,
             Err(e) => Feed::Failed(e.to_string()),
         };
         let last = !matches!(msg, Feed::Frame(..));

@@ -8,6 +8,7 @@ use crate::data::channels::ix;
 use crate::identify::replay::out_name;
 use crate::scene::DrillString;
 use crate::sim::effects::EffectId;
+use crate::sim::multibody::PlantKind;
 use eframe::egui::{self, Color32, RichText};
 
 const RED: Color32 = Color32::from_rgb(0xff, 0x50, 0x40);
@@ -208,6 +209,13 @@ impl CrownApp {
                 .on_hover_text("steel rod and wires, k ~ 1.3e6 N/m");
             ui.radio_value(&mut self.rig_edit.drill_string, DrillString::Rubber, "rubber")
                 .on_hover_text("rubber hose, k ~ 8e4 N/m");
+        });
+        ui.horizontal(|ui| {
+            ui.label("Plant");
+            ui.radio_value(&mut self.rig_edit.plant, PlantKind::Reduced, "reduced")
+                .on_hover_text("the reduced model (thousands of times real time)");
+            ui.radio_value(&mut self.rig_edit.plant, PlantKind::Multibody, "multibody")
+                .on_hover_text("the rapier multibody twin on the same hydraulics (needs LuGre and a compliant string)");
         });
         ui.horizontal_wrapped(|ui| {
             let w = &mut self.rig_edit.wave;

@@ -31,6 +31,7 @@ use crate::scene::{DrillString, Scene, WaveSection};
 use crate::sim::drive::{Drive, DriveOutput, DriveParams, rpm_per_mps};
 use crate::sim::effects::EffectId;
 use crate::sim::model::{Model, ParamRef, Section};
+use crate::sim::multibody::{PlantKind, Twin};
 use crate::sim::plant::{Inputs, Plant, RigSetup};
 use crate::sim::sensors::{SensorConfig, Sensors, Truth};
 use crate::sim::waves::{Irregular, Wave};
@@ -109,6 +110,8 @@ pub struct RigSettings {
     pub ramp_s: f64,
     /// Stroke at the start, m.
     pub stroke_m: f64,
+    /// The plant the live twin steps: the reduced model or the rapier multibody twin.
+    pub plant: PlantKind,
 }
 
 /// Everything the live twin is built from.
@@ -157,6 +160,7 @@ impl LiveSetup {
                 wave,
                 ramp_s: scene.ramp_s,
                 stroke_m: f.rig.stroke_m,
+                plant: PlantKind::Reduced,
             },
             scene_wave: scene.wave.clone(),
             sensors: f.sensors,
@@ -598,7 +602,7 @@ pub struct LiveRig {
     k: u64,
     wave: Wave,
     ramp_s: f64,
-    plant: Plant,
+    plant: Twin,
     drive: Drive,
     sensors: Sensors,
     controller: Box<dyn Controller>,
@@ -618,7 +622,9 @@ pub struct LiveRig {
 }
 
 impl LiveRig {
-    fn new(setup: &LiveSetup, controller: Box<dyn Controller>, history_s: f64) -> LiveRig {
+    /// The live twin of `setup`; on the reduced plant, with the reason, when the multibody twin
+    /// cannot be built for the setup's model.
+    fn new(setup: &LiveSetup, controller: Box<dyn Controller>, history_s: f64) -> (LiveRig, Option<String>) {
         let h = setup.step_s;
         let (wave, ramp_s) = setup.wave();
         let drive_params = DriveParams::default();
@@ -629,13 +635,20 @@ impl LiveRig {
             rack_force_n: 0.0,
             drive_inertia_kg: drive_params.reflected_inertia_kg(),
         };
-        let plant = Plant::new(&setup.plant_model(), &rig, h);
+        let model = setup.plant_model();
+        let (plant, refused) = match Twin::new(setup.rig.plant, &model, &rig, h) {
+            Ok(t) => (t, None),
+            Err(e) => (
+                Twin::Reduced(Plant::new(&model, &rig, h)),
+                Some(format!("multibody plant refused, running the reduced model: {e}")),
+            ),
+        };
         let drive = Drive::new(
             drive_params,
             (setup.sensors.seed as f64 * 0.618_034).fract() * std::f64::consts::TAU,
         );
         let plc_every = ((PLC_CYCLE_S / h).round() as u64).max(1);
-        LiveRig {
+        let rig = LiveRig {
             h,
             plc_every,
             k: 0,
@@ -661,7 +674,8 @@ impl LiveRig {
             unsat_cycles: 0,
             rpm_per_mps: rpm_per_mps(&drive_params),
             pinion_r: drive_params.pinion_radius_m,
-        }
+        };
+        (rig, refused)
     }
 
     fn time(&self) -> f64 {
@@ -981,7 +995,13 @@ impl SimThread {
     fn restart_live(&mut self) {
         let c = self.controller();
         self.live_ramp = self.setup.wave().1;
-        self.source = Source::Live(Box::new(LiveRig::new(&self.setup, c, self.opts.history_s)));
+        let (rig, refused) = LiveRig::new(&self.setup, c, self.opts.history_s);
+        if let Some(e) = refused {
+            // The command being applied is the next one counted (as for a rejected controller).
+            self.error = Some((self.shared.applied.load(Ordering::Relaxed) + 1, e));
+            self.setup.rig.plant = rig.plant.kind();
+        }
+        self.source = Source::Live(Box::new(rig));
         self.reanchor();
     }
 
@@ -1368,11 +1388,9 @@ impl SimHandle {
     pub fn spawn(setup: LiveSetup, control: ControlSettings, opts: SimOptions) -> Result<SimHandle, String> {
         let (tx, rx) = std::sync::mpsc::sync_channel(opts.queue.max(1));
         let modes = opts.controllers.modes();
-        let placeholder = Source::Live(Box::new(LiveRig::new(
-            &setup,
-            Box::new(super::control::Follow),
-            opts.history_s,
-        )));
+        let placeholder = Source::Live(Box::new(
+            LiveRig::new(&setup, Box::new(super::control::Follow), opts.history_s).0,
+        ));
         let mut th = SimThread {
             rx,
             shared: Arc::new(Shared {

@@ -235,6 +235,29 @@ pub trait FrameSource: Send {
     fn as_writer(&mut self) -> Option<&mut dyn run::RigWriter> {
         None
     }
+
+    /// The next frame if one arrives within `wait`, for a reader with other work between
+    /// frames (the HMI's queued writes, which must not wait for a quiet rig). The default
+    /// blocks as [`FrameSource::next`]; the OPC UA client (the source with a write path) waits
+    /// at most `wait`.
+    fn next_within(&mut self, wait: std::time::Duration) -> Result<Pull, BridgeError> {
+        let _ = wait;
+        Ok(match self.next()? {
+            Some(f) => Pull::Frame(f),
+            None => Pull::End,
+        })
+    }
+}
+
+/// What [`FrameSource::next_within`] got.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Pull {
+    /// A frame.
+    Frame(Frame),
+    /// Nothing within the wait; the stream goes on.
+    Quiet,
+    /// End of stream (or stopped).
+    End,
 }
 
 impl FrameSource for Box<dyn FrameSource> {
@@ -249,6 +272,9 @@ impl FrameSource for Box<dyn FrameSource> {
     }
     fn as_writer(&mut self) -> Option<&mut dyn run::RigWriter> {
         (**self).as_writer()
+    }
+    fn next_within(&mut self, wait: std::time::Duration) -> Result<Pull, BridgeError> {
+        (**self).next_within(wait)
     }
 }
 

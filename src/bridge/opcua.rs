@@ -727,6 +727,13 @@ impl FrameSource for OpcUaSource {
     fn as_writer(&mut self) -> Option<&mut dyn super::run::RigWriter> {
         Some(self)
     }
+    fn next_within(&mut self, wait: Duration) -> Result<super::Pull, BridgeError> {
+        Ok(match self.next_timed_for(wait)? {
+            Some(t) => super::Pull::Frame(t.frame),
+            None if self.stop.is_stopped() => super::Pull::End,
+            None => super::Pull::Quiet,
+        })
+    }
 }
 
 struct ClientTask {

@@ -115,6 +115,81 @@ pub enum MultibodyError {
     },
 }
 
+/// Which plant a run steps: the reduced model or the multibody twin.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum PlantKind {
+    /// The reduced model ([`Plant`]).
+    #[default]
+    Reduced,
+    /// The rapier multibody twin coupled to the reduced model's hydraulics ([`Multibody`]).
+    Multibody,
+}
+
+impl PlantKind {
+    /// The name `--plant` takes and the summary reports.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PlantKind::Reduced => "reduced",
+            PlantKind::Multibody => "multibody",
+        }
+    }
+}
+
+impl std::str::FromStr for PlantKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "reduced" => Ok(PlantKind::Reduced),
+            "multibody" => Ok(PlantKind::Multibody),
+            other => Err(format!("unknown plant '{other}' (known: reduced, multibody)")),
+        }
+    }
+}
+
+/// The plant a run steps. (One per run, never in a collection: the reduced plant stays unboxed.)
+#[allow(clippy::large_enum_variant)]
+pub enum Twin {
+    /// The reduced model.
+    Reduced(Plant),
+    /// The multibody twin.
+    Multibody(Box<Multibody>),
+}
+
+impl Twin {
+    /// The plant `kind` for a model and set-up, stepped by `h`; says why the multibody twin
+    /// cannot be built for them.
+    pub fn new(kind: PlantKind, model: &Model, setup: &RigSetup, h: f64) -> Result<Twin, MultibodyError> {
+        Ok(match kind {
+            PlantKind::Reduced => Twin::Reduced(Plant::new(model, setup, h)),
+            PlantKind::Multibody => Twin::Multibody(Box::new(Multibody::new(model, setup, h)?)),
+        })
+    }
+
+    /// One step with the inputs held over it.
+    pub fn step(&mut self, inp: &Inputs) {
+        match self {
+            Twin::Reduced(p) => p.step(inp),
+            Twin::Multibody(m) => m.step(inp),
+        }
+    }
+
+    /// The outputs at the end of the last step.
+    pub fn outputs(&self) -> &Outputs {
+        match self {
+            Twin::Reduced(p) => p.outputs(),
+            Twin::Multibody(m) => m.outputs(),
+        }
+    }
+
+    /// Which plant this is.
+    pub fn kind(&self) -> PlantKind {
+        match self {
+            Twin::Reduced(_) => PlantKind::Reduced,
+            Twin::Multibody(_) => PlantKind::Multibody,
+        }
+    }
+}
+
 /// Roll and pitch of the platform, rad (zero for the thesis's heave-only waves).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Tilt {
