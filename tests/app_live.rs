@@ -201,7 +201,11 @@ fn live_mode_mirrors_the_rig_sim_and_runs_the_model_beside_it() {
     let s = wait(&mut h, "the link to drop", |s| {
         s.mirror.as_ref().is_some_and(|m| m.link == LinkState::Reconnecting)
     });
-    assert!(h.query_all_by_label_contains("disconnected, reconnecting").next().is_some());
+    assert!(
+        h.query_all_by_label_contains("disconnected, reconnecting")
+            .next()
+            .is_some()
+    );
     let before = s.mirror.as_ref().map_or(0, |m| m.stats.reconnects);
 
     // Record from the GUI, and the rig comes back (a new sender session, its clock from zero).

@@ -215,10 +215,86 @@ fn the_live_twin_steps_the_multibody_plant_when_chosen_and_says_when_it_cannot()
     // twin says why and runs the reduced model.
     let mut model = setup.model.clone();
     model.remove_effect(EffectId::Lugre);
-    model.add_effect(EffectId::CoulombFriction).unwrap_or_else(|e| panic!("{e}"));
+    model
+        .add_effect(EffectId::CoulombFriction)
+        .unwrap_or_else(|e| panic!("{e}"));
     sim.send(Command::SetModel(Box::new(model)));
     let s = sim.sync(LONG).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(s.rig.plant, PlantKind::Reduced);
     let e = s.error.as_ref().map(|e| e.1.clone()).unwrap_or_default();
     assert!(e.contains("multibody plant refused") && e.contains("lugre"), "{e}");
+}
+
+/// RMS of the hookload about the setpoint over the last `secs` of the trends.
+fn rms_last(s: &crowntwin::app::sim::Snapshot, secs: f64, setpoint: f64) -> f64 {
+    let pts: Vec<_> = s
+        .trends
+        .iter()
+        .filter(|p| p.t_s > s.t_s - secs)
+        .map(|p| p.hook_n - setpoint)
+        .collect();
+    assert!(pts.len() > 100, "{} trend points", pts.len());
+    (pts.iter().map(|e| e * e).sum::<f64>() / pts.len() as f64).sqrt()
+}
+
+#[test]
+fn the_hmi_runs_the_plc_controllers_and_retunes_them_live() {
+    // The real controllers (crate::control's PLC program) through the default factory, on the
+    // default scene (wave 3, 6 bar, steel).
+    let clock = ManualClock::new();
+    let mut opts = SimOptions::new(clock.clone());
+    opts.max_lag = None;
+    let mut sim = match SimHandle::spawn(LiveSetup::from_scene(&scene()), ControlSettings::default(), opts) {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    };
+    assert!(sim.modes().iter().all(|m| m.available), "every mode runs");
+    clock.advance(Duration::from_secs(40));
+    let s = sim.sync(LONG).unwrap_or_else(|e| panic!("{e}"));
+    let mean = s.trends.iter().filter(|p| p.t_s > 10.0).map(|p| p.hook_n).sum::<f64>()
+        / s.trends.iter().filter(|p| p.t_s > 10.0).count() as f64;
+    let passive = rms_last(&s, 30.0, mean);
+
+    // Feed-forward + PI at the mean load (the thesis's rig gains on steel, P 0.4, Ti 100 ms).
+    let ffb = ControlSettings {
+        mode: "ffb".into(),
+        setpoint_n: mean,
+        ..ControlSettings::default()
+    };
+    sim.send(Command::SetControl(ffb.clone()));
+    let s = sim.sync(LONG).unwrap_or_else(|e| panic!("{e}"));
+    assert!(s.error.is_none(), "{:?}", s.error);
+    clock.advance(Duration::from_secs(40));
+    let s = sim.sync(LONG).unwrap_or_else(|e| panic!("{e}"));
+    let active = rms_last(&s, 30.0, mean);
+    assert!(
+        active < 0.4 * passive,
+        "ffb {active:.0} N RMS vs passive {passive:.0} N (Table 7.2: about a third)"
+    );
+
+    // Retuned live: a quarter of the gain. The controller is rebuilt and keeps the rig stable.
+    let mut weak = ffb.clone();
+    weak.p = 0.1;
+    sim.send(Command::SetControl(weak.clone()));
+    let s = sim.sync(LONG).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(s.control, weak);
+    clock.advance(Duration::from_secs(40));
+    let s = sim.sync(LONG).unwrap_or_else(|e| panic!("{e}"));
+    let retuned = rms_last(&s, 30.0, mean);
+    assert!(
+        retuned.is_finite() && retuned < passive,
+        "P 0.1: {retuned:.0} N RMS (passive {passive:.0} N)"
+    );
+    assert!(
+        (retuned - active).abs() > 1.0,
+        "the new gain acts: {retuned:.1} vs {active:.1} N"
+    );
+
+    // A setting the PLC refuses (a negative gain) is an error and leaves the running controller.
+    let mut bad = weak.clone();
+    bad.p = -1.0;
+    sim.send(Command::SetControl(bad));
+    let s = sim.sync(LONG).unwrap_or_else(|e| panic!("{e}"));
+    assert!(s.error.is_some(), "P = -1 must be refused");
+    assert_eq!(s.control, weak);
 }

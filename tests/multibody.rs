@@ -113,7 +113,11 @@ fn pinion_hubs_and_legs_follow_the_stroke() {
     let legs = stewart::leg_lengths(&mb.platform_pose());
     assert_eq!(legs, st.leg_lengths_m);
     assert!((mb.platform_pose().heave_m - o.heave_m).abs() < 1e-12);
-    assert_eq!(mb.body_poses().len(), 20, "platform, frame, 6 legs, crown block, 2 rods, rack, travelling block, pinion, 4 hubs, 2 equalizer rods");
+    assert_eq!(
+        mb.body_poses().len(),
+        20,
+        "platform, frame, 6 legs, crown block, 2 rods, rack, travelling block, pinion, 4 hubs, 2 equalizer rods"
+    );
 }
 
 /// Physics of the multibody alone, platform still, no seal friction: a rack force step ΔF on

@@ -4,12 +4,13 @@
 //! *measured* sample (the rig-log channels as the PLC reads them: WT002, GT001, MRU, …) and holds
 //! the torque setpoint it returns until the next cycle, exactly as `headless::run` does with the
 //! follow mode. A [`ControllerFactory`] turns the HMI's [`ControlSettings`] into a controller; the
-//! default one, [`BuiltinControllers`], knows only `follow` until the control module
-//! (`crate::control`, modes fb/ff/ffb/mpc/…) lands on main. Then a factory that wraps
-//! `control::Plc` (`Plc::new(&section, &design)`, `plc.cycle(&Measurements::from_sample(s))`) is
-//! the whole integration: the HMI already sends mode, setpoint, gains, filter and the friction
-//! estimator's parameters.
+//! default one, [`PlcControllers`], builds the PLC program of `crate::control` (every mode:
+//! follow, fb, ff, ffb, mpc, adaptive, scheduled) from the mode, setpoint, gains, filter and
+//! friction estimator the operator set, the rest as a scene file's defaults — the same program
+//! `crowntwin run` runs.
 
+use crate::control::safety::Alarm;
+use crate::control::{ControllerSection, Design, Measurements, Mode, Plc};
 use crate::data::channels::Sample;
 use crate::sim::drive::DriveParams;
 use crate::sim::model::Model;
@@ -91,8 +92,8 @@ pub struct ControllerOutput {
     pub hook_filtered_n: Option<f64>,
     /// Whether a limit clipped the controller's command.
     pub saturated: bool,
-    /// An instability (or other) alarm the controller raised in this cycle.
-    pub alarm: Option<&'static str>,
+    /// An alarm the controller raised in this cycle (it dropped to follow).
+    pub alarm: Option<Alarm>,
 }
 
 /// A controller: one call per PLC cycle with the measured sample.
@@ -157,67 +158,118 @@ impl Controller for Follow {
     }
 }
 
-/// The modes this build knows: `follow` runs; the thesis's active modes are listed, greyed out,
-/// until the control module lands.
+/// The PLC program of `crate::control` as the live twin's controller: every mode.
 #[derive(Debug, Clone, Default)]
-pub struct BuiltinControllers;
+pub struct PlcControllers;
 
-/// Why an active mode cannot run yet.
-pub const NOT_YET: &str = "not available until the control module (crate::control) lands on main";
-
-fn mode(id: &str, label: &str, available: bool, sp: bool, fb: bool, ff: bool) -> ModeInfo {
+fn mode(id: &str, label: &str, sp: bool, fb: bool, ff: bool) -> ModeInfo {
     ModeInfo {
         id: id.into(),
         label: label.into(),
-        available,
-        unavailable_reason: if available { String::new() } else { NOT_YET.into() },
+        available: true,
+        unavailable_reason: String::new(),
         uses_setpoint: sp,
         uses_feedback: fb,
         uses_feed_forward: ff,
     }
 }
 
-/// The modes of the thesis and of the control issue, in HMI order, all marked unavailable
-/// except `follow`.
+/// The modes of the thesis and of the control issue, in HMI order.
 pub fn thesis_modes() -> Vec<ModeInfo> {
     vec![
         mode(
             "follow",
             "follow (passive: the drive cancels its own friction)",
-            true,
             false,
             false,
             false,
         ),
-        mode("fb", "fb (PI on the filtered hookload)", false, true, true, false),
-        mode("ff", "ff (friction feed-forward)", false, false, false, true),
-        mode("ffb", "ffb (feed-forward + PI)", false, true, true, true),
-        mode("mpc", "mpc (nonlinear MPC)", false, true, false, false),
-        mode("adaptive", "adaptive (online friction + PI)", false, true, true, true),
-        mode(
-            "scheduled",
-            "scheduled (PI scheduled on stiffness)",
-            false,
-            true,
-            true,
-            true,
-        ),
+        mode("fb", "fb (PI on the filtered hookload)", true, true, false),
+        mode("ff", "ff (friction feed-forward)", false, false, true),
+        mode("ffb", "ffb (feed-forward + PI)", true, true, true),
+        mode("mpc", "mpc (nonlinear MPC)", true, false, false),
+        mode("adaptive", "adaptive (online friction + PI)", true, true, true),
+        mode("scheduled", "scheduled (PI scheduled on stiffness)", true, true, true),
     ]
 }
 
-impl ControllerFactory for BuiltinControllers {
+impl ControllerFactory for PlcControllers {
     fn modes(&self) -> Vec<ModeInfo> {
         thesis_modes()
     }
-    fn build(&self, settings: &ControlSettings, _ctx: &ControllerContext) -> Result<Box<dyn Controller>, String> {
-        match settings.mode.as_str() {
-            "follow" => Ok(Box::new(Follow)),
-            other => Err(format!("mode '{other}' is {NOT_YET}")),
+    fn build(&self, s: &ControlSettings, ctx: &ControllerContext) -> Result<Box<dyn Controller>, String> {
+        let mode = [
+            Mode::Follow,
+            Mode::Fb,
+            Mode::Ff,
+            Mode::Ffb,
+            Mode::Mpc,
+            Mode::Adaptive,
+            Mode::Scheduled,
+        ]
+        .into_iter()
+        .find(|m| m.as_str() == s.mode)
+        .ok_or_else(|| format!("unknown mode '{}'", s.mode))?;
+        let mut cfg = ControllerSection {
+            mode,
+            p: s.p,
+            ti_s: s.ti_s,
+            cycle_s: ctx.cycle_s,
+            filter: if s.filter {
+                crate::control::config::FilterKind::Chebyshev
+            } else {
+                crate::control::config::FilterKind::None
+            },
+            ..ControllerSection::default()
+        };
+        if cfg.has_feedback() || mode == Mode::Mpc {
+            cfg.setpoint_n = Some(s.setpoint_n);
+        }
+        let e = &s.estimator;
+        cfg.lugre.sigma0 = e.sigma0;
+        cfg.lugre.sigma1 = e.sigma1;
+        cfg.lugre.sigma2 = e.sigma2;
+        cfg.lugre.fc = e.fc_n;
+        cfg.lugre.fs = e.fs_n;
+        cfg.lugre.vs = e.vs_mps;
+        let design = Design {
+            model: ctx.model.clone(),
+            drive: ctx.drive,
+            scene_string: ctx.string,
+        };
+        let plc = Plc::new(&cfg, &design).map_err(|e| e.to_string())?;
+        Ok(Box::new(PlcController {
+            id: plc.id().to_string(),
+            feedback: cfg.has_feedback(),
+            plc,
+        }))
+    }
+}
+
+/// A [`Plc`] behind the live twin's [`Controller`] interface.
+struct PlcController {
+    plc: Plc,
+    id: String,
+    feedback: bool,
+}
+
+impl Controller for PlcController {
+    fn id(&self) -> &str {
+        &self.id
+    }
+    fn cycle(&mut self, measured: &Sample) -> ControllerOutput {
+        let out = self.plc.cycle(&Measurements::from_sample(measured));
+        ControllerOutput {
+            torque_sp_nm: out.torque_sp_nm,
+            setpoint_n: out.setpoint_n.is_finite().then_some(out.setpoint_n),
+            hook_filtered_n: (self.feedback && out.hook_filtered_n.is_finite()).then_some(out.hook_filtered_n),
+            saturated: out.saturated,
+            alarm: out.alarm,
         }
     }
 }
 
 /// The default factory, shared.
 pub fn builtin() -> Arc<dyn ControllerFactory> {
-    Arc::new(BuiltinControllers)
+    Arc::new(PlcControllers)
 }

@@ -762,7 +762,14 @@ impl LiveRig {
         );
     }
 
-    fn check_alarms(&mut self, t: f64, s: f64, end_stop: bool, saturated: bool, alarm: Option<&'static str>) {
+    fn check_alarms(
+        &mut self,
+        t: f64,
+        s: f64,
+        end_stop: bool,
+        saturated: bool,
+        alarm: Option<crate::control::safety::Alarm>,
+    ) {
         stroke_end_alarm(&mut self.alarms, t, s, end_stop);
         // Saturation: raised after 5 cycles (10 ms) in a row, cleared after 50 cycles without.
         if saturated {
@@ -782,8 +789,15 @@ impl LiveRig {
                 "command within the limits".into()
             });
         }
+        // The PLC's own guards dropped it to follow: the alarm of the same kind, latched.
         if let Some(a) = alarm {
-            self.alarms.set(AlarmKind::Instability, true, t, || a.to_string());
+            use crate::control::safety::Alarm;
+            let kind = match a {
+                Alarm::Instability { .. } => AlarmKind::Instability,
+                Alarm::Saturation { .. } => AlarmKind::DriveSaturation,
+                Alarm::StrokeEnd { .. } => AlarmKind::StrokeEnd,
+            };
+            self.alarms.set(kind, true, t, || a.to_string());
         }
     }
 
