@@ -656,26 +656,8 @@ pub fn bench_plant(
     duration_s: f64,
     h: f64,
 ) -> (f64, usize, f64) {
-    let setup = RigSetup {
-        air_pressure_pa: pressure_bar * 1e5,
-        ..Default::default()
-    };
-    let mut plant = Plant::new(model, &setup, h);
-    let steps = (duration_s / h).round() as usize;
-    let wall = Instant::now();
-    let mut acc = 0.0;
-    for k in 1..=steps {
-        let t = k as f64 * h;
-        let (z, zd) = wave.at(t, 10.0);
-        plant.step(&Inputs {
-            heave_m: z,
-            heave_vel_mps: zd,
-            rack_force_n: 0.0,
-        });
-        acc += plant.outputs().hook_n;
-    }
-    let wall_s = wall.elapsed().as_secs_f64();
-    (duration_s / wall_s, steps, acc / steps as f64)
+    let plant = Plant::new(model, &bench_setup(pressure_bar), h);
+    bench_twin(Twin::Reduced(plant), wave, duration_s, h)
 }
 
 /// Real-time factor of the bare multibody twin on a wave, as [`bench_plant`]: simulated seconds
@@ -687,26 +669,36 @@ pub fn bench_multibody(
     duration_s: f64,
     h: f64,
 ) -> Result<(f64, usize, f64), MultibodyError> {
-    let setup = RigSetup {
+    let mb = Multibody::new(model, &bench_setup(pressure_bar), h)?;
+    Ok(bench_twin(Twin::Multibody(Box::new(mb)), wave, duration_s, h))
+}
+
+/// The benchmarks' rig: at rest at `pressure_bar`, the default stroke, no rack force.
+fn bench_setup(pressure_bar: f64) -> RigSetup {
+    RigSetup {
         air_pressure_pa: pressure_bar * 1e5,
         ..Default::default()
-    };
-    let mut mb = Multibody::new(model, &setup, h)?;
+    }
+}
+
+/// Steps a bare plant on a wave (10 s ramp, no rack force) for `duration_s`: real-time factor,
+/// steps taken and the mean hookload (so the work cannot be optimised away).
+fn bench_twin(mut twin: Twin, wave: &crate::sim::waves::Wave, duration_s: f64, h: f64) -> (f64, usize, f64) {
     let steps = (duration_s / h).round() as usize;
     let wall = Instant::now();
     let mut acc = 0.0;
     for k in 1..=steps {
         let t = k as f64 * h;
         let (z, zd) = wave.at(t, 10.0);
-        mb.step(&Inputs {
+        twin.step(&Inputs {
             heave_m: z,
             heave_vel_mps: zd,
             rack_force_n: 0.0,
         });
-        acc += mb.outputs().hook_n;
+        acc += twin.outputs().hook_n;
     }
     let wall_s = wall.elapsed().as_secs_f64();
-    Ok((duration_s / wall_s, steps, acc / steps as f64))
+    (duration_s / wall_s, steps, acc / steps as f64)
 }
 
 /// One cell of the thesis's Tables 7.1 and 7.2 (RIG.md §5).

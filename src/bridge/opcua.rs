@@ -622,6 +622,9 @@ impl OpcUaSource {
             let out = match self.rx.recv_timeout(step) {
                 Ok(m) => self.assembly.feed(m, &self.stats),
                 Err(RecvTimeoutError::Timeout) => self.assembly.take_pending(),
+                // Stopped while waiting: the client task ended because it was told to. A scan
+                // still being assembled comes out; the next call sees the stop.
+                Err(RecvTimeoutError::Disconnected) if self.stop.is_stopped() => self.assembly.take_pending(),
                 Err(RecvTimeoutError::Disconnected) => {
                     return Err(BridgeError::OpcUa(
                         self.last_error().unwrap_or_else(|| "client task ended".into()),
