@@ -345,20 +345,9 @@ impl RigLoop {
             return None;
         }
         let o = *self.plant.outputs();
-        let mut sample = self.sensors.read(&Truth {
-            t_s: t,
-            heave_m: z,
-            heave_vel_mps: zd,
-            stroke_m: o.stroke_m,
-            stroke_rate_mps: o.stroke_rate_mps,
-            p_air_pa: o.p_air_pa,
-            p_fluid_pa: o.p_fluid_pa,
-            rack_n: o.rack_force_n,
-            hook_n: o.hook_n,
-            wob_n: o.wob_n,
-            motor_rpm: drive_out.speed_rpm,
-            torque_sp_nm: self.torque_sp,
-        });
+        let mut sample = self
+            .sensors
+            .read(&Truth::of_plant(t, (z, zd), &o, drive_out.speed_rpm, self.torque_sp));
         self.measured_rpm = sample.v[ix::SPEED];
         // OB34: the PLC reads the measured channels only.
         let out = cycle(&mut self.plc, &Measurements::from_sample(&sample));

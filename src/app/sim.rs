@@ -707,20 +707,13 @@ impl LiveRig {
 
     fn plc_cycle(&mut self, t: f64, z: f64, zd: f64) {
         let o = *self.plant.outputs();
-        let sample = self.sensors.read(&Truth {
-            t_s: t,
-            heave_m: z,
-            heave_vel_mps: zd,
-            stroke_m: o.stroke_m,
-            stroke_rate_mps: o.stroke_rate_mps,
-            p_air_pa: o.p_air_pa,
-            p_fluid_pa: o.p_fluid_pa,
-            rack_n: o.rack_force_n,
-            hook_n: o.hook_n,
-            wob_n: o.wob_n,
-            motor_rpm: self.last_drive.speed_rpm,
-            torque_sp_nm: self.torque_sp,
-        });
+        let sample = self.sensors.read(&Truth::of_plant(
+            t,
+            (z, zd),
+            &o,
+            self.last_drive.speed_rpm,
+            self.torque_sp,
+        ));
         self.measured_rpm = sample.v[ix::SPEED];
         let out = self.controller.cycle(&sample);
         self.torque_sp = if out.torque_sp_nm.is_finite() {

@@ -45,6 +45,33 @@ pub struct Truth {
     pub torque_sp_nm: f64,
 }
 
+impl Truth {
+    /// What the sensors see at time `t_s`: the platform's heave and velocity, the plant's
+    /// outputs, the drive's motor speed and the torque setpoint the PLC holds.
+    pub fn of_plant(
+        t_s: f64,
+        (heave_m, heave_vel_mps): (f64, f64),
+        o: &crate::sim::plant::Outputs,
+        motor_rpm: f64,
+        torque_sp_nm: f64,
+    ) -> Truth {
+        Truth {
+            t_s,
+            heave_m,
+            heave_vel_mps,
+            stroke_m: o.stroke_m,
+            stroke_rate_mps: o.stroke_rate_mps,
+            p_air_pa: o.p_air_pa,
+            p_fluid_pa: o.p_fluid_pa,
+            rack_n: o.rack_force_n,
+            hook_n: o.hook_n,
+            wob_n: o.wob_n,
+            motor_rpm,
+            torque_sp_nm,
+        }
+    }
+}
+
 /// Sensor options.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
