@@ -282,7 +282,7 @@ fn candidate_params(m: &Model, e: EffectId) -> Vec<crate::sim::model::ParamRef> 
 }
 
 /// Held-out squared normalised residuals summed over channels, per 5 s block.
-fn block_costs(exps: &[Experiment], preds: &[Prediction], opts: &FitOptions) -> Vec<f64> {
+pub(crate) fn block_costs(exps: &[Experiment], preds: &[Prediction], opts: &FitOptions) -> Vec<f64> {
     let mut blocks = Vec::new();
     for (exp, pred) in exps.iter().zip(preds) {
         let sp = split_of(exp, opts);
@@ -313,7 +313,7 @@ fn block_costs(exps: &[Experiment], preds: &[Prediction], opts: &FitOptions) -> 
     blocks
 }
 
-fn t_stat(base: &[f64], cand: &[f64]) -> (f64, f64) {
+pub(crate) fn t_stat(base: &[f64], cand: &[f64]) -> (f64, f64) {
     let d: Vec<f64> = base.iter().zip(cand).map(|(a, b)| a - b).collect();
     let n = d.len() as f64;
     if n < 2.0 {
@@ -378,7 +378,6 @@ pub fn diagnose_with(
     progress: &(dyn Fn(&str) + Sync),
     dopts: &DiagnoseOptions,
 ) -> Result<Diagnosis, DiagnoseError> {
-    let wall = std::time::Instant::now();
     if exps.is_empty() {
         return Err(DiagnoseError::NoLogs);
     }
@@ -387,6 +386,23 @@ pub fn diagnose_with(
         reason,
     })?;
     initial_guess(&mut model, exps);
+    diagnose_model(exps, model, progress, dopts)
+}
+
+/// [`diagnose_with`] from a whole model (a model file's values, custom effects included) instead
+/// of a list of effects with values guessed from the logs: the starting model is refitted, then
+/// the search runs as from a list.
+pub fn diagnose_model(
+    exps: &[Experiment],
+    model: Model,
+    progress: &(dyn Fn(&str) + Sync),
+    dopts: &DiagnoseOptions,
+) -> Result<Diagnosis, DiagnoseError> {
+    let wall = std::time::Instant::now();
+    if exps.is_empty() {
+        return Err(DiagnoseError::NoLogs);
+    }
+    let start = model.effect_ids();
     progress("fitting the starting model");
     let opts = FitOptions {
         jacobian: dopts.jacobian,
@@ -509,7 +525,7 @@ pub fn diagnose_with(
     };
     let candidates = rounds.first().map(|r| r.candidates.clone()).unwrap_or_default();
     Ok(Diagnosis {
-        start_effects: start.to_vec(),
+        start_effects: start,
         baseline,
         candidates,
         rounds,
