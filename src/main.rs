@@ -160,8 +160,14 @@ enum Cmd {
         #[arg(required = true)]
         logs: Vec<PathBuf>,
         /// Starting effects (RIG.md §6 ids), comma-separated.
-        #[arg(long, default_value = "")]
+        #[arg(long, default_value = "", conflicts_with = "model")]
         effects: String,
+        /// Start from this model file instead (its values and custom effects), refitted.
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Skip the search for physics outside the vocabulary (`verdict.unexplained`).
+        #[arg(long)]
+        no_discover: bool,
         /// Print one JSON object on stdout.
         #[arg(long)]
         json: bool,
@@ -397,9 +403,11 @@ fn real_main() -> Result<()> {
         Some(Cmd::Diagnose {
             logs,
             effects,
+            model,
+            no_discover,
             json,
             out,
-        }) => cmd_diagnose(&logs, &effects, json, out.as_deref()),
+        }) => cmd_diagnose(&logs, &effects, model.as_deref(), !no_discover, json, out.as_deref()),
         Some(Cmd::Compare { logs, model, json, out }) => cmd_compare(&logs, &model, json, out.as_deref()),
         Some(Cmd::Sweep {
             spec,
@@ -683,9 +691,60 @@ fn cmd_fit(logs: &[PathBuf], model_path: &Path, params: &[String], out: &Path, j
     Ok(())
 }
 
-fn cmd_diagnose(logs: &[PathBuf], effects: &str, json: bool, out: Option<&Path>) -> Result<()> {
+/// The unexplained part of a verdict, in words.
+fn print_unexplained(u: &crowntwin::identify::discover::Unexplained) {
+    if !u.structured {
+        say!("unexplained: nothing structured remains beyond the sensors' noise");
+        return;
+    }
+    say!("residual structure: {}", u.signature);
+    for t in &u.tried {
+        say!(
+            "  term {} {:<26} screened {:>8.3}  gain {:>7}  t {:>6}  {}",
+            t.step,
+            t.name,
+            t.screened_gain,
+            t.gain.map_or("-".into(), |g| format!("{:.1} %", 100.0 * g)),
+            t.t_stat.map_or("-".into(), |t| format!("{t:.1}")),
+            if t.significant { "real" } else { "" }
+        );
+    }
+    if !u.significant {
+        say!("unexplained: structured, but no term outside the vocabulary removes it on held-out data");
+        return;
+    }
+    for p in &u.terms {
+        let params: Vec<String> = p
+            .params
+            .iter()
+            .map(|(k, v)| format!("{k} = {v:.4} ± {:.4}", p.std_err.get(k).copied().unwrap_or(f64::NAN)))
+            .collect();
+        say!(
+            "unexplained: significant; proposed {} term {}: {}  [{}]  (gain {:.0} %, t {:.1})",
+            p.kind,
+            p.name,
+            p.expression,
+            params.join(", "),
+            100.0 * p.gain,
+            p.t_stat
+        );
+    }
+    if let Some(p) = &u.proposal {
+        say!("with the proposal, held-out RMS: {}", fmt_rms(&p.heldout_rms));
+    }
+}
+
+fn cmd_diagnose(
+    logs: &[PathBuf],
+    effects: &str,
+    model: Option<&Path>,
+    discover: bool,
+    json: bool,
+    out: Option<&Path>,
+) -> Result<()> {
     use crowntwin::identify::{diagnose, load_experiments};
     let start = crowntwin::sim::effects::parse_list(effects).map_err(anyhow::Error::msg)?;
+    let start_model = model.map(crowntwin::sim::model::Model::load).transpose()?;
     let exps = load_experiments(logs)?;
     let pb = progress_bar(0);
     let report = |m: &str| {
@@ -694,7 +753,14 @@ fn cmd_diagnose(logs: &[PathBuf], effects: &str, json: bool, out: Option<&Path>)
             pb.tick();
         }
     };
-    let d = diagnose::diagnose(&exps, &start, &report)?;
+    let dopts = diagnose::DiagnoseOptions {
+        discover,
+        ..Default::default()
+    };
+    let d = match start_model {
+        Some(m) => diagnose::diagnose_model(&exps, m, &report, &dopts)?,
+        None => diagnose::diagnose_with(&exps, &start, &report, &dopts)?,
+    };
     if let Some(pb) = &pb {
         pb.finish_and_clear();
     }
@@ -744,6 +810,9 @@ fn cmd_diagnose(logs: &[PathBuf], effects: &str, json: bool, out: Option<&Path>)
         }
     }
     say!("missing: [{}]", names(&d.verdict.missing));
+    if let Some(u) = &d.verdict.unexplained {
+        print_unexplained(u);
+    }
     say!(
         "final model: [{}], held-out RMS: {}",
         names(&d.verdict.final_effects),

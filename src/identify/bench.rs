@@ -121,7 +121,15 @@ pub fn bench_diagnose(exps: &[Experiment], start: &[EffectId], repeat: usize) ->
     compare(repeat, |jacobian| {
         let before = WORK.snapshot();
         let t = Instant::now();
-        let d = diagnose::diagnose_with(exps, start, &|_| {}, &DiagnoseOptions { jacobian })?;
+        let d = diagnose::diagnose_with(
+            exps,
+            start,
+            &|_| {},
+            &DiagnoseOptions {
+                jacobian,
+                discover: false,
+            },
+        )?;
         let wall = t.elapsed().as_secs_f64();
         let outcome = format!(
             "verdict {:?}, final held-out cost {:.4}",

@@ -143,6 +143,10 @@ pub struct Verdict {
     pub final_heldout_rms: ChannelRms,
     /// Its normalised held-out cost.
     pub final_heldout_cost: f64,
+    /// What the vocabulary leaves unexplained: the residual's structure and a proposed term
+    /// outside the vocabulary (`identify::discover`); None when discovery was not run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub unexplained: Option<crate::identify::discover::Unexplained>,
 }
 
 /// The whole diagnosis (the `--json` output).
@@ -356,10 +360,22 @@ fn fit_and_score(model: &Model, exps: &[Experiment], opts: &FitOptions) -> Fitte
 }
 
 /// How the diagnosis runs its fits.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct DiagnoseOptions {
     /// The Jacobian of every fit (see [`JacobianUpdate`]).
     pub jacobian: JacobianUpdate,
+    /// After the vocabulary's search, test the residual for structure and search for a term
+    /// outside the vocabulary (`identify::discover`).
+    pub discover: bool,
+}
+
+impl Default for DiagnoseOptions {
+    fn default() -> Self {
+        DiagnoseOptions {
+            jacobian: JacobianUpdate::default(),
+            discover: true,
+        }
+    }
 }
 
 /// Runs the diagnosis from `start` effects on the experiments; `progress(message)` reports.
@@ -516,12 +532,28 @@ pub fn diagnose_model(
         missing.push(best.effect);
         cur = refit;
     }
+    let unexplained = dopts.discover.then(|| {
+        progress("testing what the vocabulary leaves for structure");
+        crate::identify::discover::discover(
+            exps,
+            crate::identify::discover::Current {
+                model: &cur.fit.model,
+                preds: &cur.preds,
+                rms: cur.rms,
+                cost: cur.cost,
+                blocks: &cur.blocks,
+            },
+            &opts,
+            progress,
+        )
+    });
     let final_effects = cur.fit.model.effect_ids();
     let verdict = Verdict {
         missing,
         final_effects,
         final_heldout_rms: rms_map(&cur.rms, exps),
         final_heldout_cost: cur.cost,
+        unexplained,
     };
     let candidates = rounds.first().map(|r| r.candidates.clone()).unwrap_or_default();
     Ok(Diagnosis {

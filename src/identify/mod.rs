@@ -3,6 +3,7 @@
 
 pub mod bench;
 pub mod diagnose;
+pub mod discover;
 pub mod fit;
 pub mod init;
 pub mod metrics;

@@ -11,10 +11,12 @@
 //! for each effect added and the final parameters with standard errors and correlations.
 
 use crate::identify::diagnose::{Candidate, Diagnosis};
+use crate::identify::discover::Unexplained;
 use crate::identify::fit::{self, FitOptions, FitResult, split_of};
 use crate::identify::init::stroke_rate;
 use crate::identify::metrics::{self, Metrics, MetricsOptions, SegmentMetrics};
 use crate::identify::replay::{Experiment, Prediction, out_name};
+use crate::identify::structure::Map;
 use crate::plots::{self, Panel};
 use crate::sim::model::Model;
 use plotters::style::RGBColor;
@@ -29,6 +31,7 @@ const BLACK: RGBColor = RGBColor(20, 20, 20);
 const GREY: RGBColor = RGBColor(150, 150, 150);
 const BEFORE: RGBColor = RGBColor(230, 120, 20);
 const AFTER: RGBColor = RGBColor(31, 119, 180);
+const PROPOSAL: RGBColor = RGBColor(44, 160, 44);
 
 /// One model shown in a report.
 struct Variant<'a> {
@@ -97,6 +100,16 @@ pub fn diagnosis_report(d: &Diagnosis, exps: &[Experiment], dir: &Path) -> Resul
         );
         vec![a, b]
     };
+    let mut variants = variants;
+    if let Some(m) = d.verdict.unexplained.as_ref().and_then(|u| u.model.as_ref()) {
+        let terms: Vec<&str> = m.custom.iter().map(|c| c.name.as_str()).collect();
+        variants.push(Variant::new(
+            format!("with the proposal (+ {})", terms.join(", ")),
+            PROPOSAL,
+            m,
+            exps,
+        ));
+    }
     let mut body = String::new();
     let _ = write!(
         body,
@@ -116,6 +129,9 @@ pub fn diagnosis_report(d: &Diagnosis, exps: &[Experiment], dir: &Path) -> Resul
     body.push_str(&errors_html(&variants));
     body.push_str(&rounds_html(d));
     body.push_str(&evidence_html(d));
+    if let Some(u) = &d.verdict.unexplained {
+        body.push_str(&unexplained_html(u));
+    }
     body.push_str("<h2>Final parameters</h2>");
     body.push_str(&fit_html(&d.final_fit));
     finish(
@@ -619,6 +635,157 @@ fn evidence_html(d: &Diagnosis) -> String {
             })
             .collect();
         s.push_str(&table(&head, &rows));
+    }
+    s
+}
+
+/// What the vocabulary leaves: the structure test per channel, the residual map over stroke ×
+/// stroke rate (before and after the proposal), the terms tried and the proposal.
+fn unexplained_html(u: &Unexplained) -> String {
+    let mut s = String::from("<h2>What the vocabulary cannot name</h2>");
+    if !u.structured {
+        s.push_str(
+            "<p>The residual after the vocabulary's search is not structured beyond the sensors' noise \
+             (block cross-fitted test over stroke, stroke rate, stroke × direction, pressure and time, \
+             every channel): nothing more to find.</p>",
+        );
+        return s;
+    }
+    let _ = write!(
+        s,
+        "<div class=\"verdict\"><b>Unexplained:</b> {}<br><b>Residual structure:</b> {}</div>",
+        if u.significant {
+            "significant — a term outside the vocabulary removes it on held-out data"
+        } else {
+            "structured, but no term of the library removes it on held-out data (the replay's own limit, or a term \
+             the library lacks)"
+        },
+        esc(&u.signature)
+    );
+    let head = ["channel", "RMS / noise", "follows", "t", "explained (noise²)", "real"].map(String::from);
+    let rows: Vec<Vec<String>> = u
+        .structure
+        .channels
+        .iter()
+        .flat_map(|c| {
+            c.groups.iter().take(2).map(move |g| {
+                vec![
+                    esc(&c.channel),
+                    format!("{:.2}", c.rms),
+                    esc(g.group.words()),
+                    format!("{:.1}", g.t),
+                    format!("{:.2}", g.gain),
+                    if g.significant {
+                        "<span class=\"bad\">yes</span>".into()
+                    } else {
+                        "-".into()
+                    },
+                ]
+            })
+        })
+        .collect();
+    s.push_str(&table(&head, &rows));
+    if let Some((ch, map)) = &u.map {
+        let _ = write!(
+            s,
+            "<h3>Held-out residual of {} over stroke × stroke rate (mean, noise units)</h3>",
+            esc(ch)
+        );
+        s.push_str(&map_html(map, u.map_after.as_ref()));
+    }
+    let head = ["step", "term", "kind", "screened gain", "held-out gain", "t", "real"].map(String::from);
+    let rows: Vec<Vec<String>> = u
+        .tried
+        .iter()
+        .map(|t| {
+            vec![
+                t.step.to_string(),
+                esc(&t.name),
+                esc(&t.kind),
+                format!("{:.3}", t.screened_gain),
+                t.gain.map_or("screened out".into(), |g| format!("{:.1} %", 100.0 * g)),
+                t.t_stat.map_or("-".into(), |t| format!("{t:.1}")),
+                if t.significant {
+                    "<span class=\"ok\">yes</span>".into()
+                } else {
+                    "-".into()
+                },
+            ]
+        })
+        .collect();
+    s.push_str("<h3>Terms tried (screened by a linearised step inside the replay, the best fitted)</h3>");
+    s.push_str(&table(&head, &rows));
+    for p in &u.terms {
+        let params: Vec<String> = p
+            .params
+            .iter()
+            .map(|(k, v)| {
+                format!(
+                    "{k} = {} ± {}",
+                    num(*v),
+                    num(p.std_err.get(k).copied().unwrap_or(f64::NAN))
+                )
+            })
+            .collect();
+        let _ = write!(
+            s,
+            "<h3>Proposed {} term <code>{}</code></h3><p>{}<br><code>{}</code><br>{}<br>held-out gain {:.0} % (t = {:.1})</p>\
+             <pre>{}</pre>",
+            esc(&p.kind),
+            esc(&p.name),
+            esc(&p.description),
+            esc(&p.expression),
+            esc(&params.join(", ")),
+            100.0 * p.gain,
+            p.t_stat,
+            esc(&p.toml)
+        );
+    }
+    if u.significant {
+        s.push_str("<p>The figures above overlay the model with the proposal (green) on the measurement and the models before it.</p>");
+    }
+    s
+}
+
+/// A residual map as a coloured table, before and (when given) after.
+fn map_html(before: &Map, after: Option<&Map>) -> String {
+    let one = |m: &Map, title: &str| -> String {
+        let mut s = format!(
+            "<table class=\"map\"><caption>{}</caption><tr><th>stroke \\ rate (m/s)</th>",
+            esc(title)
+        );
+        for w in m.rate_edges.windows(2) {
+            let _ = write!(s, "<th>{:.3}…{:.3}</th>", w[0], w[1]);
+        }
+        s.push_str("</tr>");
+        for (i, row) in m.mean.iter().enumerate() {
+            let _ = write!(
+                s,
+                "<tr><th>{:.3}…{:.3} m</th>",
+                m.stroke_edges[i],
+                m.stroke_edges[i + 1]
+            );
+            for &x in row {
+                if x.is_finite() {
+                    let a = (x.abs() / 3.0).min(1.0);
+                    let (r, g, b) = if x > 0.0 {
+                        (255.0, 255.0 * (1.0 - a), 255.0 * (1.0 - a))
+                    } else {
+                        (255.0 * (1.0 - a), 255.0 * (1.0 - a), 255.0)
+                    };
+                    let _ = write!(s, "<td style=\"background: rgb({r:.0},{g:.0},{b:.0})\">{x:+.1}</td>");
+                } else {
+                    s.push_str("<td></td>");
+                }
+            }
+            s.push_str("</tr>");
+        }
+        s.push_str("</table>");
+        s
+    };
+    let mut s = one(before, "after the vocabulary");
+    if let Some(a) = after {
+        s.push_str(&one(a, "with the proposal"));
     }
     s
 }

@@ -203,7 +203,8 @@ fn cells(group: Group, segs: &[Segment]) -> (Vec<Vec<usize>>, Vec<String>) {
             )
         }
         Group::StrokeByDirection => {
-            let e = edges(all(|s| &s.stroke), BINS / 2);
+            // As fine as the stroke alone: a damaged stretch of rod is a few centimetres.
+            let e = edges(all(|s| &s.stroke), BINS);
             let k = e.len() - 1;
             let c = segs
                 .iter()
