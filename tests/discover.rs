@@ -238,3 +238,31 @@ fn a_load_cell_gain_nobody_coded_is_proposed() {
 fn end_stop_cushions_nobody_coded_are_proposed() {
     check("end-stop cushions");
 }
+
+/// `diagnose` starts from a model file that already has the term (at the data sheet's value,
+/// gain 0): it fits the term with the model, and nothing is left unexplained.
+#[test]
+fn a_start_model_with_the_custom_term_explains_the_data() {
+    let truth = with_custom(
+        &thesis(),
+        "[[custom]]\nname = 'wt002_cal'\nkind = 'sensor'\nchannel = 'wt002_hook_N'\nexpression = '0.96 * x'\n",
+    );
+    let e = exps(&truth, &[(W3, 6.0, 120.0), (SEA, 7.0, 120.0)]);
+    let start = with_custom(
+        &thesis(),
+        "[[custom]]\nname = 'hook_gain'\nkind = 'sensor'\nchannel = 'wt002_hook_N'\nexpression = 'x * (1 + k)'\n[custom.params]\nk = { value = 0, unit = '1', min = -0.2, max = 0.2 }\n",
+    );
+    let d = run(&e, &start);
+    let k = d.models.1.custom[0].params[0].value;
+    assert!((k + 0.04).abs() < 0.004, "fitted gain {k}");
+    assert!(!d.verdict.unexplained.as_ref().unwrap().significant);
+    assert!(
+        d.final_fit
+            .estimates
+            .iter()
+            .any(|x| x.name == "hook_gain.k" && x.std_err > 0.0)
+    );
+    // The JSON carries the verdict's unexplained object.
+    let j = serde_json::to_value(&d).unwrap();
+    assert_eq!(j["verdict"]["unexplained"]["significant"], serde_json::json!(false));
+}

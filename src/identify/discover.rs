@@ -418,7 +418,7 @@ fn proposal_of(model: &Model, c: usize, fit: &fit::FitResult) -> Proposal {
             let full = format!("{}.{}", e.name, p.name);
             fit.estimates
                 .iter()
-                .find(|x| x.name == full || x.name.ends_with(&format!("{}.{}", e.name, p.name)))
+                .find(|x| x.name == full)
                 .map(|x| (p.name.clone(), x.std_err / p.factor))
         })
         .collect();
