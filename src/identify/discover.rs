@@ -36,7 +36,7 @@
 //! Nothing reads names or metadata: the inputs are the logs' samples and the fitted model.
 
 use crate::identify::diagnose::{ChannelRms, MIN_RELATIVE_GAIN, T_CRIT, block_costs, t_stat};
-use crate::identify::fit::{self, FitOptions, split_of};
+use crate::identify::fit::{self, FitOptions, JacobianUpdate, split_of};
 use crate::identify::init::stroke_rate;
 use crate::identify::propose::{self, Context};
 use crate::identify::replay::{Experiment, Prediction, SENSOR_SCALE, out_name};
@@ -53,6 +53,9 @@ pub const SCREEN_KEEP: usize = 4;
 pub const MAX_TERMS: usize = 2;
 /// Probe of the screening columns, as a fraction of a parameter's range.
 const PROBE: f64 = 0.02;
+/// The search's fits take Broyden-updated Jacobians (a fresh finite-difference one every fifth
+/// iteration and before any stop): the held-out test decides, not the last 0.01 N of a fit.
+const SEARCH_JACOBIAN: JacobianUpdate = JacobianUpdate::Broyden { refresh: 5 };
 
 /// One proposed term: a custom effect in the model file's syntax, fitted.
 #[derive(Debug, Clone, Serialize)]
@@ -522,6 +525,7 @@ pub fn discover(
                 let mut o = opts.clone();
                 o.params = refs(m, c);
                 o.max_iter = 12;
+                o.jacobian = SEARCH_JACOBIAN;
                 let s = score(fit::fit(m, exps, &o, |_, _| {}), exps, &o);
                 let t = test_against(&base.rms, base.cost, &base.blocks, &s);
                 (s, t)
@@ -554,6 +558,7 @@ pub fn discover(
         // ones included), kept only if it does not score worse than the term's own fit.
         let full = FitOptions {
             params: fit::default_params(&best.model),
+            jacobian: SEARCH_JACOBIAN,
             ..opts.clone()
         };
         let refit = score(fit::fit(&best.model, exps, &full, |_, _| {}), exps, &full);
