@@ -244,6 +244,7 @@ fn diagnosis_report_shows_ranking_evidence_and_parameters() {
             final_effects: after.effect_ids(),
             final_heldout_rms: rms(26.0),
             final_heldout_cost: 26.0,
+            unexplained: None,
         },
         final_fit: FitResult {
             model: after.clone(),
