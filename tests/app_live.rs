@@ -176,7 +176,7 @@ fn live_mode_mirrors_the_rig_sim_and_runs_the_model_beside_it() {
     }
 
     // The residuals are the stream replay's of the same frames through the same model.
-    let mut reference = StreamReplay::new(scene().model, REPLAY_STEP_S);
+    let mut reference = StreamReplay::with_drive(scene().model, REPLAY_STEP_S);
     let mut pts = Vec::new();
     for f in &sent {
         reference.push(f.t_s, &f.values, &mut pts);

@@ -7,7 +7,7 @@
 
 mod common_rig;
 
-use common_rig::{Recorded, record, record_with_noise, thesis_scene};
+use common_rig::{Recorded, record, record_with, record_with_noise, thesis_scene};
 use crowntwin::data::channels::ix;
 use crowntwin::identify::replay::{
     Experiment, HEAVE_SMOOTH_HALF_S, RackObserver, expected_compensation, hermite_at, simulate, smooth_quadratic,
@@ -44,6 +44,8 @@ struct Opt {
     start_from_log: bool,
     eval_at_stamp: bool,
     step_s: Option<f64>,
+    /// The speed noise the replay's expected compensation assumes, rpm (None: the sensor's).
+    speed_sigma: Option<f64>,
 }
 
 const EXACT: Opt = Opt {
@@ -53,6 +55,7 @@ const EXACT: Opt = Opt {
     start_from_log: false,
     eval_at_stamp: false,
     step_s: None,
+    speed_sigma: None,
 };
 
 /// Hookload of the replay at each log sample, and the truth it should match.
@@ -76,7 +79,7 @@ fn replay(rec: &Recorded, model: &Model, o: Opt) -> (Vec<f64>, Vec<f64>, Vec<f64
     };
     let n0 = log.t.iter().take_while(|&&t| t < log.t[0] + 0.3).count().max(5);
     let speed = log.col(ix::SPEED).unwrap();
-    let sigma = crowntwin::sim::sensors::SPEED_NOISE_RPM;
+    let sigma = o.speed_sigma.unwrap_or(crowntwin::sim::sensors::SPEED_NOISE_RPM);
     let comp_table = Drive::new(DriveParams::default(), 0.0);
     let ctrl: Vec<f64> = sp_log
         .iter()
@@ -297,6 +300,7 @@ fn each_departure_of_the_replay_from_the_run_has_its_share() {
                 start_from_log: true,
                 eval_at_stamp: true,
                 step_s: Some(2e-3),
+                speed_sigma: None,
             },
         ),
         (
@@ -308,6 +312,7 @@ fn each_departure_of_the_replay_from_the_run_has_its_share() {
                 start_from_log: true,
                 eval_at_stamp: false,
                 step_s: Some(2e-3),
+                speed_sigma: None,
             },
         ),
     ];
@@ -376,7 +381,66 @@ fn each_departure_of_the_replay_from_the_run_has_its_share() {
                 (sn / nn.max(1) as f64).sqrt()
             );
         }
+        // The share of the dead band's chatter: the speed sensor's noise off in the run (the
+        // PLC looks its compensation up at the true speed) and so in the replay, which reads
+        // the speed noise off the log's first 0.3 s.
+        let quiet = record_with(&scene, scene.file.sensors.seed, false);
+        let quiet2 = record_with(&scene, scene.file.sensors.seed + 1000, false);
+        let (all, near) = plant_vs_plant(&quiet, &quiet2);
+        println!(
+            "  {:<52} {all:7.2} | {near:7.2}",
+            "speed noise off: plant vs plant"
+        );
+        let mut exp = Experiment::from_log_with_drive(&quiet.log).unwrap();
+        exp.speed_noise_rpm = 0.03; // the RMS of the log's 0.1 rpm rounding
+        let (all, near) = against_truth(&quiet, &simulate(&scene.model, &exp, exp.t.len(), 2e-3));
+        println!("  {:<52} {all:7.2} | {near:7.2}", "speed noise off: replay, drive in the loop");
+        let q = |o: Opt| Opt {
+            speed_sigma: Some(0.03),
+            ..o
+        };
+        for (label, o) in [
+            ("speed noise off: rack: drive + exp. comp. + observer", variants[7].1),
+            ("speed noise off: heave from the log", variants[1].1),
+            ("speed noise off: step 2 ms", variants[10].1),
+            ("speed noise off: heave + drive/observer + start + 2 ms", variants[12].1),
+        ] {
+            let (all, near) = figures(&quiet, &scene.model, q(o));
+            println!("  {label:<52} {all:7.2} | {near:7.2}");
+        }
         // The exact replay is the run: the same plant, inputs and step give the same numbers.
         assert!(exact < 1e-6, "{name}: exact replay off by {exact} N");
     }
+}
+
+/// Hookload of two runs of the same scene against each other at every 15th step, N RMS (whole |
+/// |v| < 0.02 m/s).
+fn plant_vs_plant(a: &Recorded, b: &Recorded) -> (f64, f64) {
+    let (mut se, mut sn, mut n, mut nn) = (0.0, 0.0, 0, 0);
+    for (x, y) in a.steps.iter().zip(&b.steps).step_by(15) {
+        let e = x.out.hook_n - y.out.hook_n;
+        se += e * e;
+        n += 1;
+        if x.out.stroke_rate_mps.abs() < 0.02 {
+            sn += e * e;
+            nn += 1;
+        }
+    }
+    ((se / n.max(1) as f64).sqrt(), (sn / nn.max(1) as f64).sqrt())
+}
+
+/// A replay's hookload against the run's truth at the log's samples, N RMS (whole | near).
+fn against_truth(rec: &Recorded, pred: &crowntwin::identify::replay::Prediction) -> (f64, f64) {
+    let (mut se, mut sn, mut n, mut nn) = (0.0, 0.0, 0, 0);
+    for (i, &k) in rec.step_of_sample.iter().enumerate().take(pred.len) {
+        let tr = rec.out_at(k);
+        let e = pred.out[0][i] - tr.hook_n;
+        se += e * e;
+        n += 1;
+        if tr.stroke_rate_mps.abs() < 0.02 {
+            sn += e * e;
+            nn += 1;
+        }
+    }
+    ((se / n.max(1) as f64).sqrt(), (sn / nn.max(1) as f64).sqrt())
 }

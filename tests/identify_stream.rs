@@ -99,3 +99,73 @@ fn the_stream_with_the_drive_in_the_loop_is_the_batch_replay_with_it() {
         }
     }
 }
+
+/// Residual RMS / noise floor of the stream model against `rig-sim` serving the twin's own
+/// plant (`scenes/bridge/rig-sim-plant.toml`: its scene, one frame per 2 ms PLC cycle, as
+/// the bridge delivers them to the HMI's mirror), over `secs` of rig time: hookload and WOB
+/// (whole | near reversals, |model stroke rate| < 0.02 m/s), stroke about its bias.
+fn live_mirror_floor(with_drive: bool, secs: f64) -> ([f64; 2], [f64; 2], f64) {
+    use crowntwin::bridge::FrameSource;
+    use crowntwin::data::channels::ix;
+    use crowntwin::sim::sensors::noise_floor;
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let cfg = crowntwin::bridge::RigSimConfig::load(root.join("scenes/bridge/rig-sim-plant.toml"))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let scene = crowntwin::scene::Scene::load(&cfg.plant.scene).unwrap_or_else(|e| panic!("{e}"));
+    let mut src = crowntwin::bridge::plant::PlantSource::new(&scene).unwrap_or_else(|e| panic!("{e}"));
+    let model = scene.model.clone();
+    let mut s = if with_drive {
+        StreamReplay::with_drive(model, REPLAY_STEP_S)
+    } else {
+        StreamReplay::new(model, REPLAY_STEP_S)
+    };
+    let mut pts = Vec::new();
+    while let Some(f) = src.next().unwrap_or_else(|e| panic!("{e}")) {
+        if f.t_s > secs {
+            break;
+        }
+        s.push(f.t_s, &f.values, &mut pts);
+    }
+    assert!(s.started() && !s.diverged() && pts.len() as f64 > 0.99 * secs / 2e-3);
+    let rms = |k: usize, near: bool| {
+        let (mut se, mut n) = (0.0, 0usize);
+        for p in &pts {
+            if !near || p.stroke_rate_mps.abs() < 0.02 {
+                se += p.residual(k).powi(2);
+                n += 1;
+            }
+        }
+        (se / n.max(1) as f64).sqrt() / noise_floor(OUT_CHANNELS[k]).unwrap_or(f64::NAN)
+    };
+    let k_stroke = OUT_CHANNELS.iter().position(|&c| c == ix::STROKE).unwrap_or(3);
+    let bias = pts.iter().map(|p| p.residual(k_stroke)).sum::<f64>() / pts.len() as f64;
+    let stroke = (pts.iter().map(|p| (p.residual(k_stroke) - bias).powi(2)).sum::<f64>() / pts.len() as f64).sqrt()
+        / noise_floor(ix::STROKE).unwrap_or(f64::NAN);
+    ([rms(0, false), rms(0, true)], [rms(4, false), rms(4, true)], stroke)
+}
+
+/// The live mirror's floor (issue 15, item 5): the model beside `rig-sim` serving the twin's
+/// own plant is the batch replay on every PLC cycle. With the drive in the loop each frame
+/// holds the setpoint the PLC wrote for the next cycle, compensation and all, so the
+/// dead band's noise-driven switching is in the data; with WT001 as the input (what the HMI's
+/// mirror runs, `StreamReplay::new`) the load cell's noise drives the model. Printed, and
+/// bounded by the replay's own floors (README, "Replay fidelity").
+#[test]
+fn the_live_mirror_against_the_twins_own_plant() {
+    let mut hooks = Vec::new();
+    for (label, drive) in [("WT001 as the input", false), ("drive in the loop (the HMI's mirror)", true)] {
+        let (hook, wob, stroke) = live_mirror_floor(drive, 60.0);
+        println!(
+            "rig-sim plant (follow_wave3_6bar_steel, 60 s, 2 ms frames), {label}: residual / noise floor: \
+             hookload {:.2} (near reversals {:.2}), WOB {:.2} ({:.2}), stroke {stroke:.2}",
+            hook[0], hook[1], wob[0], wob[1]
+        );
+        hooks.push(hook);
+    }
+    // The mirror's replay is at most the batch replay's floor on this scene's 15 ms log
+    // (tests/identify_replay.rs: hookload 2.45 × the noise over the whole log, 3.28 near zero),
+    // and the drive in the loop beats WT001 as the input.
+    let (wt001, drive) = (hooks[0], hooks[1]);
+    assert!(drive[0] <= 2.5 && drive[1] <= 3.3, "drive in the loop: hookload {drive:?} × noise");
+    assert!(drive[0] < wt001[0] && drive[1] < wt001[1], "{drive:?} vs WT001 {wt001:?}");
+}

@@ -108,10 +108,15 @@ pub struct Experiment {
     pub heave_vel: Vec<f64>,
     /// Rack force (WT001), N.
     pub rack: Vec<f64>,
-    /// The controller's part of the drive's torque setpoint (the logged setpoint less the
-    /// PLC's friction compensation at the logged speed), Nm, when the drive runs in the loop
+    /// The drive's torque setpoint at each sample, split into the controller's part and the
+    /// PLC's friction compensation at the logged speed, when the drive runs in the loop
     /// ([`Experiment::from_log_with_drive`]); None: WT001 is the input.
-    pub drive_sp: Option<Vec<f64>>,
+    pub drive_sp: Option<Vec<Setpoint>>,
+    /// The speed sensor's noise, rpm RMS: how the PLC's compensation is spread about its dead
+    /// band when the drive runs in the loop. [`SPEED_NOISE_RPM`], which the rig logs show at
+    /// rest (1.3–2.5 rpm, white from sample to sample; their setpoint in follow mode is
+    /// eq. 6.1 at the logged, noisy speed, zero inside ±5 rpm, to the last digit: §6.4).
+    pub speed_noise_rpm: f64,
     /// Measured outputs (log units) in [`OUT_CHANNELS`] order; None where the log lacks one.
     pub measured: [Option<Vec<f64>>; 5],
     /// Starting equilibrium.
@@ -152,6 +157,7 @@ impl Experiment {
             heave_vel,
             rack,
             drive_sp: None,
+            speed_noise_rpm: SPEED_NOISE_RPM,
             measured,
             setup,
         })
@@ -166,7 +172,12 @@ impl Experiment {
             && sp.iter().chain(rpm).all(|x| x.is_finite())
         {
             let d = Drive::new(DriveParams::default(), 0.0);
-            exp.drive_sp = Some(sp.iter().zip(rpm).map(|(s, r)| s - d.compensation_nm(*r)).collect());
+            let mut split: Vec<Setpoint> = Vec::with_capacity(sp.len());
+            for (s, r) in sp.iter().zip(rpm) {
+                let prev = split.last().map(|p| p.controller_nm);
+                split.push(Setpoint::split(*s, *r, &d, prev));
+            }
+            exp.drive_sp = Some(split);
             exp.setup.drive_inertia_kg = DriveParams::default().reflected_inertia_kg();
         }
         Ok(exp)
@@ -184,7 +195,52 @@ impl Experiment {
             z: self.heave[i],
             zd: self.heave_vel[i],
             rack: self.rack[i],
-            sp: self.drive_sp.as_ref().map_or(f64::NAN, |s| s[i]),
+            sp: self.drive_sp.as_ref().map_or(f64::NAN, |s| s[i].controller_nm),
+            comp: self.drive_sp.as_ref().map_or(f64::NAN, |s| s[i].compensation_nm),
+        }
+    }
+}
+
+/// A logged torque setpoint (`drive_torque_sp_Nm`), split as the PLC made it (§6.4): what the
+/// controller asked for, and the friction compensation the PLC added from its lookup table at
+/// the measured speed (both Nm, at the motor).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Setpoint {
+    /// The controller's part, Nm.
+    pub controller_nm: f64,
+    /// The compensation at the logged speed, Nm.
+    pub compensation_nm: f64,
+}
+
+impl Setpoint {
+    /// Splits a logged setpoint `total_nm` at the logged speed `rpm` with the PLC's table;
+    /// `prev_controller_nm`: the controller's part of the sample before, if any.
+    ///
+    /// The log holds the speed to 0.1 rpm, the PLC looked its table up at the speed itself: a
+    /// logged speed within half a digit of the dead band's edge may have had the
+    /// compensation on or off. Of the two, the split keeps the one whose controller's part is
+    /// nearer the sample before's (the compensation steps by the whole 0.09 Nm, 180 N at the
+    /// rack; taking the wrong one would spread a false step of the controller's over the
+    /// samples either side).
+    pub fn split(total_nm: f64, rpm: f64, table: &Drive, prev_controller_nm: Option<f64>) -> Setpoint {
+        let of = |c: f64| Setpoint {
+            controller_nm: total_nm - c,
+            compensation_nm: c,
+        };
+        let half_digit = 0.5 * 10f64.powi(-(CHANNELS[ix::SPEED].decimals as i32));
+        let db = table.p.deadband_rpm;
+        let here = of(table.compensation_nm(rpm));
+        match prev_controller_nm {
+            Some(prev) if (rpm.abs() - db).abs() <= half_digit + 1e-9 => {
+                let beyond = of(table.compensation_nm(rpm.signum() * (db + half_digit)));
+                let inside = of(0.0);
+                if (beyond.controller_nm - prev).abs() < (inside.controller_nm - prev).abs() {
+                    beyond
+                } else {
+                    inside
+                }
+            }
+            _ => here,
         }
     }
 }
@@ -211,6 +267,8 @@ pub(crate) struct Knot {
     pub rack: f64,
     /// The controller's torque setpoint, Nm (NaN: WT001 is the input).
     pub sp: f64,
+    /// The PLC's compensation at the logged speed, Nm (NaN: WT001 is the input).
+    pub comp: f64,
 }
 
 /// The model's outputs and some states at the log's timestamps (up to the last one simulated).
@@ -299,10 +357,16 @@ impl RackObserver {
 #[derive(Debug, Clone)]
 pub(crate) struct Stepper {
     plant: Plant,
-    drive: Option<(Drive, RackObserver)>,
+    /// The drive, the rack observer and the speed noise the PLC's compensation sees, rpm.
+    drive: Option<(Drive, RackObserver, f64)>,
     h: f64,
     t0: f64,
     k: u64,
+    /// The knot before the present segment's start (the setpoint of a PLC cycle just before a
+    /// sample applies in the step that ends at the sample).
+    knot_before: Option<Knot>,
+    /// The present segment's start.
+    knot_start: Option<Knot>,
     /// Outputs at the previous and the present step's end, and their times.
     pub prev: Outputs,
     pub cur: Outputs,
@@ -314,18 +378,18 @@ pub(crate) struct Stepper {
 
 impl Stepper {
     /// The model at its starting equilibrium at time `t0`; `drive`: the log holds the
-    /// setpoint (the drive runs in the loop).
-    pub fn new(model: &Model, setup: &RigSetup, h: f64, t0: f64, drive: bool) -> Stepper {
+    /// setpoint (the drive runs in the loop), with the speed sensor's noise, rpm RMS.
+    pub fn new(model: &Model, setup: &RigSetup, h: f64, t0: f64, drive: Option<f64>) -> Stepper {
         let plant = Plant::new(model, setup, h);
         let out = *plant.outputs();
-        let drive = drive.then(|| {
+        let drive = drive.map(|sigma| {
             // The drift is what the observer estimates; the model's own drive has none.
             let p = DriveParams {
                 friction_drift_nm: 0.0,
                 ..DriveParams::default()
             };
             // At rest the drive's force is the rack force of the set-up (no friction at v = 0).
-            (Drive::new(p, 0.0), RackObserver::new(setup.rack_force_n, t0))
+            (Drive::new(p, 0.0), RackObserver::new(setup.rack_force_n, t0), sigma)
         });
         Stepper {
             plant,
@@ -333,6 +397,8 @@ impl Stepper {
             h,
             t0,
             k: 0,
+            knot_before: None,
+            knot_start: None,
             prev: out,
             cur: out,
             t_prev: t0,
@@ -353,10 +419,30 @@ impl Stepper {
         self.k += 1;
         let (z, zd) = hermite2(a, b, t);
         let v = self.cur.stroke_rate_mps;
+        if self.knot_start.is_none_or(|k| k.t != a.t) {
+            self.knot_before = self.knot_start;
+            self.knot_start = Some(*a);
+        }
         let rack = match &mut self.drive {
-            Some((drive, obs)) => {
-                let ctrl = lin(a.t, a.sp, b.t, b.sp, t);
-                let comp = expected_compensation(drive, v * rpm_per_mps(&drive.p), SPEED_NOISE_RPM);
+            Some((drive, obs, sigma)) => {
+                // The drive holds the setpoint of the last PLC cycle before t for the whole
+                // cycle (the PLC writes it once per OB34). On the cycle a sample holds, the log
+                // gives it whole, the compensation as the PLC looked it up; on the others the
+                // controller's part is linear between samples and the compensation is its
+                // expectation at the replay's speed over the speed sensor's noise.
+                let tc = ((t - 1e-9) / PLC_CYCLE_S).floor() * PLC_CYCLE_S;
+                let (ka, kb) = match self.knot_before {
+                    Some(before) if tc < a.t - 1e-9 => (before, *a),
+                    _ => (*a, *b),
+                };
+                let (ctrl, comp) = if (tc - ka.t).abs() < 1e-9 && ka.comp.is_finite() {
+                    (ka.sp, ka.comp)
+                } else {
+                    (
+                        lin(ka.t, ka.sp, kb.t, kb.sp, tc),
+                        expected_compensation(drive, v * rpm_per_mps(&drive.p), *sigma),
+                    )
+                };
                 let p = drive.p;
                 drive.step_setpoint(ctrl + comp, v, t, self.h).force_n + obs.force(v, &p)
             }
@@ -418,7 +504,7 @@ impl Stepper {
         };
         let model = self.prev.rack_force_n + w * (self.cur.rack_force_n - self.prev.rack_force_n);
         let v = self.cur.stroke_rate_mps;
-        if let Some((_, obs)) = &mut self.drive
+        if let Some((_, obs, _)) = &mut self.drive
             && rack_measured_n.is_finite()
         {
             obs.update(t, rack_measured_n - model, v);
@@ -438,7 +524,8 @@ pub fn simulate(model: &Model, exp: &Experiment, until: usize, h: f64) -> Predic
         return pred;
     }
     let t0 = exp.t_plc[0];
-    let mut st = Stepper::new(model, &exp.setup, h, t0, exp.drive_sp.is_some());
+    let drive = exp.drive_sp.is_some().then_some(exp.speed_noise_rpm);
+    let mut st = Stepper::new(model, &exp.setup, h, t0, drive);
     let mut i = 0;
     let mut seg = 0usize;
     // The samples at the first instant are the equilibrium itself.

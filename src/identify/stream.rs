@@ -19,11 +19,13 @@
 
 use super::replay::{
     EQUILIBRIUM_S, HEAVE_SMOOTH_HALF_S, Knot, OUT_CHANNELS, Stepper, equilibrium_samples, plc_instant, quadratic_at,
+    Setpoint,
 };
 use crate::data::channels::{N, ix};
 use crate::sim::drive::{Drive, DriveParams};
 use crate::sim::model::Model;
 use crate::sim::plant::RigSetup;
+use crate::sim::sensors::SPEED_NOISE_RPM;
 
 /// A forward jump of rig time longer than this restarts the stream, s.
 pub const MAX_GAP_S: f64 = 2.0;
@@ -77,8 +79,8 @@ pub struct StreamReplay {
     tp: Vec<f64>,
     heave: Vec<f64>,
     rack: Vec<f64>,
-    /// Controller's torque setpoint (logged less the compensation at the logged speed), Nm.
-    sp: Vec<f64>,
+    /// The logged torque setpoints, split into the controller's part and the compensation.
+    sp: Vec<Setpoint>,
     speed: Vec<f64>,
     p_air: Vec<f64>,
     stroke: Vec<f64>,
@@ -177,9 +179,15 @@ impl StreamReplay {
         self.rack.push(v[ix::RACK]);
         // A setpoint or speed the source lacks holds the last controller setpoint.
         let sp = if v[ix::TORQUE_SP].is_finite() && v[ix::SPEED].is_finite() {
-            v[ix::TORQUE_SP] - self.comp.compensation_nm(v[ix::SPEED])
+            let prev = self.sp.last().map(|s| s.controller_nm).filter(|c| c.is_finite());
+            Setpoint::split(v[ix::TORQUE_SP], v[ix::SPEED], &self.comp, prev)
         } else {
-            self.sp.last().copied().unwrap_or(f64::NAN)
+            // Held, with the compensation then unknown (its expectation).
+            let c = self.sp.last().map_or(f64::NAN, |s| s.controller_nm);
+            Setpoint {
+                controller_nm: c,
+                compensation_nm: f64::NAN,
+            }
         };
         self.sp.push(sp);
         self.speed.push(v[ix::SPEED]);
@@ -216,7 +224,8 @@ impl StreamReplay {
             z: self.heave_s[b],
             zd: self.heave_v[b],
             rack: self.rack[b],
-            sp: if drive { self.sp[b] } else { f64::NAN },
+            sp: if drive { self.sp[b].controller_nm } else { f64::NAN },
+            comp: if drive { self.sp[b].compensation_nm } else { f64::NAN },
         }
     }
 
@@ -263,7 +272,9 @@ impl StreamReplay {
             return;
         }
         let mean = |x: &[f64]| x[..n0].iter().sum::<f64>() / n0 as f64;
-        let drive = self.with_drive && self.sp[..n0].iter().chain(&self.speed[..n0]).all(|x| x.is_finite());
+        let drive = self.with_drive
+            && self.sp[..n0].iter().all(|s| s.controller_nm.is_finite())
+            && self.speed[..n0].iter().all(|x| x.is_finite());
         let setup = RigSetup {
             air_pressure_pa: mean(&self.p_air) * 1e5,
             stroke_m: mean(&self.stroke),
@@ -276,7 +287,7 @@ impl StreamReplay {
             },
         };
         let tp0 = self.tp[0];
-        let st = Stepper::new(&self.model, &setup, self.h, tp0, drive);
+        let st = Stepper::new(&self.model, &setup, self.h, tp0, drive.then_some(SPEED_NOISE_RPM));
         let mut run = Running {
             st,
             seg: 0,
@@ -356,13 +367,13 @@ impl StreamReplay {
             &mut self.tp,
             &mut self.heave,
             &mut self.rack,
-            &mut self.sp,
             &mut self.speed,
             &mut self.p_air,
             &mut self.stroke,
         ] {
             v.drain(..n);
         }
+        self.sp.drain(..n);
         self.measured.drain(..n);
         let s = n.min(self.heave_s.len());
         self.heave_s.drain(..s);

@@ -195,7 +195,9 @@ impl Mirror {
             record_cfg: RecorderConfig::default(),
             recorder: None,
             last_frame_clock: None,
-            model: StreamReplay::new(model, REPLAY_STEP_S),
+            // The drive in the loop (WT001 when the frames lack the setpoint or speed): on the
+            // twin's own plant 1.9 × the load cells' noise against 5.9 × with WT001 as the input.
+            model: StreamReplay::with_drive(model, REPLAY_STEP_S),
             pending: std::collections::VecDeque::new(),
             points: Vec::new(),
             trends: Trends::default(),

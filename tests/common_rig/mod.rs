@@ -57,6 +57,13 @@ pub fn record(scene: &Scene) -> Recorded {
 /// [`record`] with the sensors' noise drawn from `noise_seed` (the drive's friction drift and
 /// the logger's timing stay the scene's).
 pub fn record_with_noise(scene: &Scene, noise_seed: u64) -> Recorded {
+    record_with(scene, noise_seed, true)
+}
+
+/// [`record_with_noise`]; `speed_noise` false: the drive-speed channel reads the true motor
+/// speed (the PLC's friction compensation then looks up the true speed), every other sensor
+/// as the scene says (the same draws: the speed's noise is drawn and dropped).
+pub fn record_with(scene: &Scene, noise_seed: u64, speed_noise: bool) -> Recorded {
     let f = &scene.file;
     let h = f.scene.step_s;
     let mut plc = headless::build_plc(scene).unwrap_or_else(|e| panic!("{e}"));
@@ -101,6 +108,9 @@ pub fn record_with_noise(scene: &Scene, noise_seed: u64) -> Recorded {
             continue;
         }
         let mut sample = sensors.read(&Truth::of_plant(t, (z, zd), &o, d.speed_rpm, torque_sp));
+        if !speed_noise {
+            sample.v[ix::SPEED] = d.speed_rpm;
+        }
         measured_rpm = sample.v[ix::SPEED];
         let out = plc.cycle(&Measurements::from_sample(&sample));
         torque_sp = out.torque_sp_nm;
