@@ -34,7 +34,7 @@ use std::collections::BTreeMap;
 const BOUND: f64 = 1.5;
 
 /// On the steel rod: largest residual allowed in units of the plant-vs-plant floor (the
-/// other draw's residual against the log), cell by cell. Measured 1.41–1.74 on the six steel
+/// other draw's residual against the log), cell by cell. Measured 1.41–1.74 on the seven steel
 /// scenes here (README, "Replay fidelity").
 const FLOOR_MULTIPLE: f64 = 2.0;
 
@@ -126,13 +126,18 @@ fn identity(log: &Log, model: &Model) -> (Experiment, Cells) {
     assert!(!pred.diverged && pred.len == exp.t.len());
     let (c, biases) = cells(model, &exp, &pred);
     for b in biases {
-        assert!(b.abs() <= 0.5 * ENCODER_LSB_M, "stroke bias {b} m beyond half an encoder step");
+        assert!(
+            b.abs() <= 0.5 * ENCODER_LSB_M,
+            "stroke bias {b} m beyond half an encoder step"
+        );
     }
     (exp, c)
 }
 
 fn worst(c: &Cells) -> f64 {
-    c.iter().flat_map(|(_, r)| r.iter().flatten()).fold(0.0, |a, &b| a.max(b))
+    c.iter()
+        .flat_map(|(_, r)| r.iter().flatten())
+        .fold(0.0, |a, &b| a.max(b))
 }
 
 fn check(scene: Scene) {
@@ -160,21 +165,23 @@ fn check(scene: Scene) {
 fn plant_vs_plant(scene: &Scene, log: &Log, model: &Model) -> Cells {
     let rec = record(scene);
     // (run.csv holds the stamps and values to their decimals.)
-    let same = |a: &[f64], b: &[f64], tol: f64| a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() <= tol);
+    let same =
+        |a: &[f64], b: &[f64], tol: f64| a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() <= tol);
     assert!(same(&rec.log.t, &log.t, 1e-9), "the recording is the run: stamps");
     let hook = |l: &Log| l.col(ix::HOOK).map(|c| c.to_vec()).unwrap_or_default();
-    assert!(same(&hook(&rec.log), &hook(log), 1e-6), "the recording is the run: hookload");
+    assert!(
+        same(&hook(&rec.log), &hook(log), 1e-6),
+        "the recording is the run: hookload"
+    );
     let other = record_with_noise(scene, scene.file.sensors.seed + 1000);
     let mut pred = Prediction::default();
     for &k in &other.step_of_sample {
         let o = other.out_at(k);
-        for (v, x) in pred.out.iter_mut().zip([
-            o.hook_n,
-            o.p_air_pa * 1e-5,
-            o.p_fluid_pa * 1e-5,
-            o.stroke_m,
-            o.wob_n,
-        ]) {
+        for (v, x) in pred
+            .out
+            .iter_mut()
+            .zip([o.hook_n, o.p_air_pa * 1e-5, o.p_fluid_pa * 1e-5, o.stroke_m, o.wob_n])
+        {
             v.push(x);
         }
         pred.stroke_rate.push(o.stroke_rate_mps);
@@ -193,10 +200,16 @@ fn check_against_floor(scene: Scene) {
     let floor = plant_vs_plant(&scene, &log, &model);
     let name = &scene.file.scene.name;
     print_cells(
-        &format!("\n{name} ({} s): replay, residual RMS / sensor noise floor", scene.file.scene.duration_s),
+        &format!(
+            "\n{name} ({} s): replay, residual RMS / sensor noise floor",
+            scene.file.scene.duration_s
+        ),
         &c,
     );
-    print_cells(&format!("{name}: the plant again, other noise draw (plant-vs-plant floor)"), &floor);
+    print_cells(
+        &format!("{name}: the plant again, other noise draw (plant-vs-plant floor)"),
+        &floor,
+    );
     let mut worst_ratio: f64 = 0.0;
     let mut fails = Vec::new();
     for ((label, r), (_, f)) in c.iter().zip(&floor) {
@@ -205,7 +218,10 @@ fn check_against_floor(scene: Scene) {
             let allowed = (FLOOR_MULTIPLE * fl).max(BOUND);
             worst_ratio = worst_ratio.max(x / fl.max(BOUND / FLOOR_MULTIPLE));
             if x > allowed {
-                fails.push(format!("{label} {}: {x:.2} > {allowed:.2}", CHANNELS[OUT_CHANNELS[k]].name));
+                fails.push(format!(
+                    "{label} {}: {x:.2} > {allowed:.2}",
+                    CHANNELS[OUT_CHANNELS[k]].name
+                ));
             }
         }
     }
@@ -213,7 +229,10 @@ fn check_against_floor(scene: Scene) {
         "  worst {:.2} × noise; worst {worst_ratio:.2} × the plant-vs-plant floor",
         worst(&c)
     );
-    assert!(fails.is_empty(), "{name}: beyond {FLOOR_MULTIPLE} × the floor: {fails:?}");
+    assert!(
+        fails.is_empty(),
+        "{name}: beyond {FLOOR_MULTIPLE} × the floor: {fails:?}"
+    );
 }
 
 /// The thesis scene `base` (wave 2, 6 bar) on a JONSWAP sea instead, 120 s: the same rig,

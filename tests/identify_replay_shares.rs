@@ -387,14 +387,14 @@ fn each_departure_of_the_replay_from_the_run_has_its_share() {
         let quiet = record_with(&scene, scene.file.sensors.seed, false);
         let quiet2 = record_with(&scene, scene.file.sensors.seed + 1000, false);
         let (all, near) = plant_vs_plant(&quiet, &quiet2);
-        println!(
-            "  {:<52} {all:7.2} | {near:7.2}",
-            "speed noise off: plant vs plant"
-        );
+        println!("  {:<52} {all:7.2} | {near:7.2}", "speed noise off: plant vs plant");
         let mut exp = Experiment::from_log_with_drive(&quiet.log).unwrap();
         exp.speed_noise_rpm = 0.03; // the RMS of the log's 0.1 rpm rounding
         let (all, near) = against_truth(&quiet, &simulate(&scene.model, &exp, exp.t.len(), 2e-3));
-        println!("  {:<52} {all:7.2} | {near:7.2}", "speed noise off: replay, drive in the loop");
+        println!(
+            "  {:<52} {all:7.2} | {near:7.2}",
+            "speed noise off: replay, drive in the loop"
+        );
         let q = |o: Opt| Opt {
             speed_sigma: Some(0.03),
             ..o

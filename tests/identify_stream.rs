@@ -153,7 +153,10 @@ fn live_mirror_floor(with_drive: bool, secs: f64) -> ([f64; 2], [f64; 2], f64) {
 #[test]
 fn the_live_mirror_against_the_twins_own_plant() {
     let mut hooks = Vec::new();
-    for (label, drive) in [("WT001 as the input", false), ("drive in the loop (the HMI's mirror)", true)] {
+    for (label, drive) in [
+        ("WT001 as the input", false),
+        ("drive in the loop (the HMI's mirror)", true),
+    ] {
         let (hook, wob, stroke) = live_mirror_floor(drive, 60.0);
         println!(
             "rig-sim plant (follow_wave3_6bar_steel, 60 s, 2 ms frames), {label}: residual / noise floor: \
@@ -166,6 +169,12 @@ fn the_live_mirror_against_the_twins_own_plant() {
     // (tests/identify_replay.rs: hookload 2.45 × the noise over the whole log, 3.28 near zero),
     // and the drive in the loop beats WT001 as the input.
     let (wt001, drive) = (hooks[0], hooks[1]);
-    assert!(drive[0] <= 2.5 && drive[1] <= 3.3, "drive in the loop: hookload {drive:?} × noise");
-    assert!(drive[0] < wt001[0] && drive[1] < wt001[1], "{drive:?} vs WT001 {wt001:?}");
+    assert!(
+        drive[0] <= 2.5 && drive[1] <= 3.3,
+        "drive in the loop: hookload {drive:?} × noise"
+    );
+    assert!(
+        drive[0] < wt001[0] && drive[1] < wt001[1],
+        "{drive:?} vs WT001 {wt001:?}"
+    );
 }

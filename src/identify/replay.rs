@@ -22,18 +22,25 @@
 //!   PLC's ±5 rpm dead band, §6.4). Fed as an input, WT001's noise excites the lightly damped
 //!   string and its 15 ms samples misplace the reversal steps. With the torque setpoint
 //!   (`drive_torque_sp_Nm`) the replay can run the drive model of
-//!   [`crate::sim::drive`] instead, as the run does: the controller's part of the setpoint
-//!   (logged total less the PLC's compensation at the logged speed) linear between samples,
-//!   the compensation the PLC adds at the replay's own speed (its expectation over the speed
-//!   sensor's 2 rpm noise), the gear friction at the replay's stroke
-//!   rate, and the drive's inertia on the stroke coordinate. What the drive model cannot know
+//!   [`crate::sim::drive`] instead, as the run does. The drive holds the setpoint of the last
+//!   PLC cycle for the whole next cycle (OB34 writes it once per cycle). On the cycle a sample
+//!   holds, the log gives that setpoint whole — the controller's part and the compensation the
+//!   PLC looked up at its noisy speed ([`Setpoint::split`]); on the other cycles the
+//!   controller's part is linear between samples and the compensation is its expectation at
+//!   the replay's own speed over the speed sensor's 2 rpm noise. The rig logs show the PLC
+//!   does exactly that lookup: their setpoint in follow mode is eq. 6.1 at the logged speed,
+//!   zero inside ±5 rpm, to the last digit, with no filter or hysteresis (§6.4). Then the
+//!   gear friction at the replay's stroke rate, and the drive's inertia on the stroke
+//!   coordinate. What the drive model cannot know
 //!   — the slow, direction-dependent drift of the gear friction (§6.4: ≈ 50 N) — a
 //!   [`RackObserver`] estimates from WT001: one slowly varying force per stroke direction,
 //!   corrected at every sample by the difference between WT001 and the model's WT001, with a
 //!   time constant ([`RACK_OBSERVER_TAU_S`]) long enough that the load cell's noise averages
-//!   out. It halves the identity replay's hookload error on the rubber hose and the steel
-//!   rod's active runs, but it makes the replayed rack force depend on the model's own
-//!   reversals, and the diagnosis demos lose their verdicts with it (README): opt-in for now.
+//!   out. With the drive in the loop the identity replay's hookload error is a third of
+//!   WT001's on wave 3 on the steel rod and within the plant's own noise-driven spread, but
+//!   the replayed rack force then depends on the model's own reversals, and the diagnosis
+//!   demos lose their verdicts with it (README): opt-in for `compare`, `fit` and `diagnose`;
+//!   the live mirror runs it.
 //! - **Start.** The rig is at rest before the ramp: the starting equilibrium is the mean of
 //!   the first 0.3 s (air pressure, stroke, heave, rack force), with the seals unloaded (the
 //!   bristles undeflected), which is how a crowntwin run starts.

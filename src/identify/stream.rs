@@ -18,8 +18,8 @@
 //! unknown).
 
 use super::replay::{
-    EQUILIBRIUM_S, HEAVE_SMOOTH_HALF_S, Knot, OUT_CHANNELS, Stepper, equilibrium_samples, plc_instant, quadratic_at,
-    Setpoint,
+    EQUILIBRIUM_S, HEAVE_SMOOTH_HALF_S, Knot, OUT_CHANNELS, Setpoint, Stepper, equilibrium_samples, plc_instant,
+    quadratic_at,
 };
 use crate::data::channels::{N, ix};
 use crate::sim::drive::{Drive, DriveParams};

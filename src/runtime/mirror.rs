@@ -196,7 +196,8 @@ impl Mirror {
             recorder: None,
             last_frame_clock: None,
             // The drive in the loop (WT001 when the frames lack the setpoint or speed): on the
-            // twin's own plant 1.9 × the load cells' noise against 5.9 × with WT001 as the input.
+            // twin's own plant 1.9 × the load cells' noise against 5.9 × with WT001 as the input
+            // (tests/identify_stream.rs).
             model: StreamReplay::with_drive(model, REPLAY_STEP_S),
             pending: std::collections::VecDeque::new(),
             points: Vec::new(),
