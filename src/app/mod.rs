@@ -16,6 +16,8 @@
 
 #![warn(missing_docs)]
 
+pub mod custom_editor;
+mod custom_panel;
 pub mod jobs;
 mod mirror_panels;
 mod panels;

@@ -1,6 +1,7 @@
 //! The HMI's panels. Every input has an accessible label (the UI tests drive it by label).
 
 use super::plots::{self, Series, colour};
+use super::workbench::FitScope;
 use super::{CrownApp, FramePerf, LiveSource, Tab};
 use crate::control::Mode;
 use crate::control::config::FilterKind;
@@ -613,10 +614,25 @@ impl CrownApp {
                     self.bench.set_effect(e, on);
                 }
             }
+        });
+        section(ui, "Custom effects");
+        // Writing, importing and saving terms needs no log; ticking one replays it when a log is
+        // loaded.
+        ui.add_enabled_ui(!busy, |ui| self.custom_effects_ui(ui));
+        ui.add_space(4.0);
+        ui.add_enabled_ui(self.bench.loaded.is_some() && !busy, |ui| {
+            let mut only = self.bench.fit_scope == FitScope::CustomOnly;
+            if ui
+                .checkbox(&mut only, "Fit only the custom terms")
+                .on_hover_text("free only the ticked custom terms' parameters, from their values; else the model's identifiable parameters from a guess out of the log")
+                .changed()
+            {
+                self.bench.fit_scope = if only { FitScope::CustomOnly } else { FitScope::All };
+            }
             ui.horizontal(|ui| {
                 if ui
                     .button("Fit")
-                    .on_hover_text("fit the model's parameters to the log")
+                    .on_hover_text("fit the model (with its ticked custom terms) to the log")
                     .clicked()
                 {
                     self.bench.start_fit();
@@ -629,12 +645,19 @@ impl CrownApp {
                     self.bench.start_diagnose();
                 }
             });
+            // A refusal next to the button that met it (the message is also at the top).
+            if let Some(e) = self.bench.error.as_deref().filter(|e| e.contains(" refused: ")) {
+                ui.label(RichText::new(e).color(RED).small());
+            }
             if ui
                 .button("Use this model in the live twin")
                 .on_hover_text("restart the live twin with the model above")
                 .clicked()
             {
-                self.send(Command::SetModel(Box::new(self.bench.model.clone())));
+                match self.bench.model_under_test() {
+                    Ok(m) => self.send(Command::SetModel(Box::new(m))),
+                    Err(e) => self.bench.error = Some(format!("live twin refused: {e}")),
+                }
             }
         });
         ui.add_space(8.0);
@@ -766,7 +789,7 @@ impl CrownApp {
             (Some(l), e) => (l.log.clone(), e.as_ref().map(|e| e.pred.clone())),
             _ => return,
         };
-        columns_with(ui, &[0.36, 0.34, 0.30], |cols| {
+        columns_with(ui, &[0.32, 0.40, 0.28], |cols| {
             // Residual and measured hookload against the model's stroke rate, over the window.
             let t = snap.t_s;
             let a = log.t.partition_point(|&x| x < t - self.window_s);
@@ -806,26 +829,54 @@ impl CrownApp {
 
             let ui = &mut cols[1];
             ui.label(RichText::new("Held-out RMS of each step").strong());
-            egui::ScrollArea::vertical()
+            // The channels some step has, in the units an engineer reads them in.
+            const SHOWN: [(&str, &str, f64, usize); 5] = [
+                ("WT002", "N", 1.0, 1),
+                ("PT001", "mbar", 1e3, 1),
+                ("PT002", "mbar", 1e3, 1),
+                ("GT001", "mm", 1e3, 2),
+                ("WT003", "N", 1.0, 1),
+            ];
+            let present: Vec<usize> = (0..5)
+                .filter(|&k| self.bench.history.iter().any(|s| s.rms[k].is_finite()))
+                .collect();
+            egui::ScrollArea::both()
                 .id_salt("rms-history")
                 .max_height(h - 24.0)
                 .stick_to_bottom(true)
                 .show(ui, |ui| {
                     egui::Grid::new("rms-history-grid")
                         .striped(true)
-                        .num_columns(4)
+                        .num_columns(3 + present.len())
                         .show(ui, |ui| {
-                            ui.label("#");
-                            ui.label("step");
-                            ui.label(out_name(0));
-                            ui.label("cost");
+                            ui.label(RichText::new("#").small());
+                            ui.label(RichText::new("step").small());
+                            for &k in &present {
+                                let (name, unit, _, _) = SHOWN[k];
+                                ui.label(RichText::new(format!("{name} {unit}")).small())
+                                    .on_hover_text(out_name(k));
+                            }
+                            ui.label(RichText::new("cost").small());
                             ui.end_row();
                             for (i, s) in self.bench.history.iter().enumerate() {
-                                ui.label(format!("{}", i + 1));
-                                ui.label(&s.label)
-                                    .on_hover_text(s.effects.iter().map(|e| e.as_str()).collect::<Vec<_>>().join(", "));
-                                ui.label(format!("{:.1} N", s.rms[0]));
-                                ui.label(format!("{:.2}", s.cost));
+                                ui.label(RichText::new(format!("{}", i + 1)).small());
+                                let mut model: Vec<&str> = s.effects.iter().map(|e| e.as_str()).collect();
+                                model.extend(s.custom.iter().map(|c| c.as_str()));
+                                ui.label(RichText::new(&s.label).small())
+                                    .on_hover_text(format!("model: {}", model.join(", ")));
+                                for &k in &present {
+                                    let (_, _, f, d) = SHOWN[k];
+                                    let v = s.rms[k] * f;
+                                    ui.label(
+                                        RichText::new(if v.is_finite() {
+                                            format!("{v:.d$}")
+                                        } else {
+                                            "–".into()
+                                        })
+                                        .small(),
+                                    );
+                                }
+                                ui.label(RichText::new(format!("{:.2}", s.cost)).small());
                                 ui.end_row();
                             }
                         });

@@ -4,7 +4,7 @@
 use super::workbench::RmsStep;
 use crate::runtime::trends::TrendPoint;
 use eframe::egui::{self, Color32};
-use egui_plot::{Bar, BarChart, Legend, Line, Plot, PlotPoints, VLine};
+use egui_plot::{Legend, Line, Plot, PlotPoints, VLine};
 
 /// Colours of the channels (the renderer's force-arrow colours where there is one).
 pub mod colour {
@@ -157,26 +157,45 @@ pub fn xy_plot(ui: &mut egui::Ui, id: &str, height: f32, series: Vec<Series>) {
         });
 }
 
-/// Bars of the held-out hookload RMS of each step.
+/// The held-out RMS of each step, per channel, as a percentage of the first step's (so channels
+/// of different units share one axis and the step where a term is ticked and fitted shows as a
+/// fall; the history's grid beside it has the absolute values).
 pub fn history_plot(ui: &mut egui::Ui, height: f32, history: &[RmsStep]) {
-    let bars: Vec<Bar> = history
-        .iter()
-        .enumerate()
-        .filter(|(_, s)| s.rms[0].is_finite())
-        .map(|(i, s)| Bar::new(i as f64 + 1.0, s.rms[0]).name(&s.label).width(0.7))
+    use crate::identify::replay::out_name;
+    let colours = [colour::HOOK, colour::AIR, colour::FLUID, colour::STROKE, colour::RACK];
+    let lines: Vec<(String, Color32, Vec<[f64; 2]>)> = (0..5)
+        .filter_map(|k| {
+            let first = history.iter().map(|s| s.rms[k]).find(|v| v.is_finite() && *v > 0.0)?;
+            let pts: Vec<[f64; 2]> = history
+                .iter()
+                .enumerate()
+                .filter(|(_, s)| s.rms[k].is_finite())
+                .map(|(i, s)| [i as f64 + 1.0, 100.0 * s.rms[k] / first])
+                .collect();
+            Some((out_name(k).to_string(), colours[k], pts))
+        })
         .collect();
     Plot::new("rms-history")
         .height(height.max(40.0))
+        .legend(legend())
         .x_axis_label("step")
-        .y_axis_label("hook RMS N")
+        .y_axis_label("% of step 1")
         .y_axis_min_width(46.0)
         .show_background(false)
         .include_y(0.0)
+        .include_y(100.0)
         .allow_drag(false)
         .allow_zoom(false)
         .allow_scroll(false)
         .show(ui, |pui| {
-            pui.bar_chart(BarChart::new("held-out hookload RMS", bars).color(colour::HOOK));
+            for (name, c, pts) in lines {
+                pui.points(
+                    egui_plot::Points::new(name.clone(), PlotPoints::new(pts.clone()))
+                        .color(c)
+                        .radius(2.5),
+                );
+                pui.line(Line::new(name, PlotPoints::new(pts)).color(c).width(1.2));
+            }
         });
 }
 

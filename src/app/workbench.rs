@@ -1,25 +1,31 @@
-//! Model versus measurement: open a rig log, replay the model on it, tick effects, fit,
-//! diagnose, and keep the held-out RMS of every step. All the numbers come from
-//! [`crate::identify`]; this module only runs it in background jobs and keeps the results.
+//! Model versus measurement: open a rig log, replay the model on it, tick effects and custom
+//! terms, fit, diagnose, save the model, and keep the held-out RMS of every step. All the numbers
+//! come from [`crate::identify`]; this module only runs it in background jobs and keeps the
+//! results. The custom terms being edited are [`CustomEditor`]'s; the model under test is
+//! [`Workbench::model`] (core and vocabulary effects) with the editor's ticked terms.
 
+use super::custom_editor::{CustomEditor, describe_change};
 use super::jobs::{Job, Poll, Reporter};
 use crate::data::csvlog::Log;
-use crate::identify::diagnose::{ChannelRms, Diagnosis};
+use crate::identify::diagnose::{ChannelRms, DiagnoseOptions, Diagnosis};
 use crate::identify::fit::{self, FitOptions, FitResult};
 use crate::identify::replay::{Experiment, Prediction, REPLAY_STEP_S, out_name, simulate};
 use crate::identify::{diagnose, init};
 use crate::sim::effects::EffectId;
-use crate::sim::model::Model;
+use crate::sim::model::{Model, Section};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 /// One step of the model-building history: which model, its held-out error.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RmsStep {
-    /// What was done ("replay", "fit", "diagnose round 2: + orifice", …).
+    /// What was done or changed ("replay", "+ scored_rod", "edited scored_rod (a)", "fit",
+    /// "diagnose round 2: + orifice", …).
     pub label: String,
     /// Effects of the model.
     pub effects: Vec<EffectId>,
+    /// Names of the model's custom effects.
+    pub custom: Vec<String>,
     /// Held-out RMS per output channel in `identify::replay::OUT_CHANNELS` order (log units;
     /// NaN where the log lacks the channel).
     pub rms: [f64; 5],
@@ -90,18 +96,38 @@ pub fn evaluate(model: &Model, exp: &Experiment, label: &str) -> Evaluated {
         step: RmsStep {
             label: label.to_string(),
             effects: model.effect_ids(),
+            custom: model.custom.iter().map(|c| c.name.clone()).collect(),
             rms,
             cost,
         },
     }
 }
 
-/// Fits the model's identifiable parameters (as `crowntwin fit` does without `--params`).
-pub fn run_fit(model: &Model, exp: &Experiment, r: &Reporter) -> Fitted {
+/// Which parameters a fit frees.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FitScope {
+    /// The model's identifiable parameters from a guess out of the log (as `crowntwin fit`
+    /// does without `--params`): core mass and gas volume, the effects' and every custom
+    /// term's parameters not pinned by its bounds.
+    #[default]
+    All,
+    /// Only the custom terms' parameters (not pinned by their bounds), from the model's values
+    /// (as `crowntwin fit --params term.a,…`).
+    CustomOnly,
+}
+
+/// Fits the model (see [`FitScope`]); the history row is labelled `label`.
+pub fn run_fit(model: &Model, exp: &Experiment, scope: FitScope, label: &str, r: &Reporter) -> Fitted {
     let exps = std::slice::from_ref(exp);
     let mut m = model.clone();
-    init::initial_guess(&mut m, exps);
-    let opts = FitOptions::for_model(&m);
+    let mut opts = FitOptions::for_model(&m);
+    match scope {
+        FitScope::All => {
+            init::initial_guess(&mut m, exps);
+            opts = FitOptions::for_model(&m);
+        }
+        FitScope::CustomOnly => opts.params.retain(|p| matches!(p.section, Section::Custom(_))),
+    }
     let max = opts.max_iter.max(1) as f64;
     r.report(Some(0.0), "fitting");
     let res = fit::fit(&m, exps, &opts, |it, cost| {
@@ -111,18 +137,25 @@ pub fn run_fit(model: &Model, exp: &Experiment, r: &Reporter) -> Fitted {
         );
     });
     r.report(Some(1.0), "replaying the fitted model");
-    let eval = evaluate(&res.model, exp, "fit");
+    let eval = evaluate(&res.model, exp, label);
     Fitted { fit: res, eval }
 }
 
-/// Diagnoses the log starting from `start` effects (as `crowntwin diagnose`).
-pub fn run_diagnose(start: &[EffectId], exp: &Experiment, r: &Reporter) -> Result<Diagnosed, String> {
+/// Diagnoses the log starting from `model`'s effects (as `crowntwin diagnose`), or, when it has
+/// custom terms, from the whole model with them ([`diagnose::diagnose_model`]).
+pub fn run_diagnose(model: &Model, exp: &Experiment, r: &Reporter) -> Result<Diagnosed, String> {
     let exps = std::slice::from_ref(exp);
     let report = |m: &str| r.report(None, m.to_string());
-    let d = diagnose::diagnose(exps, start, &report)?;
+    let d = if model.custom.is_empty() {
+        diagnose::diagnose(exps, &model.effect_ids(), &report)?
+    } else {
+        diagnose::diagnose_model(exps, model.clone(), &report, &DiagnoseOptions::default())?
+    };
+    let custom: Vec<String> = model.custom.iter().map(|c| c.name.clone()).collect();
     let mut steps = vec![RmsStep {
         label: "diagnose: fitted start".into(),
         effects: d.start_effects.clone(),
+        custom: custom.clone(),
         rms: rms_array(&d.baseline.heldout_rms),
         cost: d.baseline.heldout_cost,
     }];
@@ -137,6 +170,7 @@ pub fn run_diagnose(start: &[EffectId], exp: &Experiment, r: &Reporter) -> Resul
         steps.push(RmsStep {
             label: format!("diagnose round {}: + {}", i + 1, added.join(", ")),
             effects: round.effects.clone(),
+            custom: custom.clone(),
             rms: rms_array(&round.heldout_rms),
             cost: round.heldout_cost,
         });
@@ -159,8 +193,17 @@ pub struct Workbench {
     pub found: Vec<PathBuf>,
     /// The loaded log.
     pub loaded: Option<Loaded>,
-    /// The model under test.
+    /// The model under test without its custom terms' edits: core and vocabulary effects (its
+    /// `custom` is the editor's ticked terms as of the last replay, fit or diagnosis).
     pub model: Model,
+    /// The custom terms being edited; the ticked ones are in the model under test.
+    pub editor: CustomEditor,
+    /// Which parameters *Fit* frees.
+    pub fit_scope: FitScope,
+    /// Where *Save model* writes.
+    pub save_path: String,
+    /// Model-file text pasted to import `[[custom]]` terms from.
+    pub import_text: String,
     /// Its latest evaluation.
     pub eval: Option<Evaluated>,
     /// History of steps.
@@ -190,13 +233,19 @@ pub struct Changes {
 }
 
 impl Workbench {
-    /// A workbench testing `model`; lists logs under `search` folders.
+    /// A workbench testing `model` (its custom terms in the editor, ticked); lists logs under
+    /// `search` folders.
     pub fn new(model: Model, search: &[PathBuf]) -> Workbench {
+        let editor = CustomEditor::of_model(&model);
         Workbench {
             path: String::new(),
             found: find_logs(search),
             loaded: None,
+            save_path: format!("out/{}_custom.toml", model.name),
             model,
+            editor,
+            fit_scope: FitScope::All,
+            import_text: String::new(),
             eval: None,
             history: Vec::new(),
             fit: None,
@@ -208,6 +257,27 @@ impl Workbench {
             fit_job: None,
             diag_job: None,
             rerun: None,
+        }
+    }
+
+    /// The model under test: [`Workbench::model`] with the editor's ticked terms, or why a
+    /// ticked term cannot be built (the library's error, with its column).
+    pub fn model_under_test(&self) -> Result<Model, String> {
+        self.editor.apply(&self.model).map_err(|e| e.to_string())
+    }
+
+    /// The model under test, kept as [`Workbench::model`]; on an error, says so (`what` was
+    /// refused) and gives None.
+    fn sync_model(&mut self, what: &str) -> Option<Model> {
+        match self.model_under_test() {
+            Ok(m) => {
+                self.model = m.clone();
+                Some(m)
+            }
+            Err(e) => {
+                self.error = Some(format!("{what} refused: {e}"));
+                None
+            }
         }
     }
 
@@ -239,14 +309,39 @@ impl Workbench {
         self.replay(&label);
     }
 
+    /// Ticks the editor's custom term `i` on or off and replays (refused, with the term's error,
+    /// while a ticked term does not build).
+    pub fn set_custom(&mut self, i: usize, on: bool) {
+        let Some(t) = self.editor.terms.get_mut(i) else { return };
+        t.included = on;
+        let label = format!("{} {}", if on { "+" } else { "-" }, t.name.trim());
+        self.replay(&label);
+    }
+
+    /// Replays the model under test with the change since the last evaluation as its label
+    /// (the editor's *Compare*).
+    pub fn compare(&mut self) {
+        // A term that does not build: `replay` refuses with its error.
+        let label = match (self.model_under_test(), &self.eval) {
+            (Ok(m), Some(ev)) => describe_change(&ev.model, &m),
+            _ => "replay".to_string(),
+        };
+        self.replay(&label);
+    }
+
     /// Replays the model under test (queued if a replay is running).
     pub fn replay(&mut self, label: &str) {
+        if self.loaded.is_none() {
+            return;
+        }
+        let Some(m) = self.sync_model("replay") else { return };
         let Some(l) = &self.loaded else { return };
         if self.eval_job.is_some() {
             self.rerun = Some(label.to_string());
             return;
         }
-        let (m, exp, label) = (self.model.clone(), l.exp.clone(), label.to_string());
+        self.error = None;
+        let (exp, label) = (l.exp.clone(), label.to_string());
         match Job::spawn("replay", move |r| {
             r.report(None, format!("replaying {} samples", exp.t.len()));
             evaluate(&m, &exp, &label)
@@ -256,23 +351,91 @@ impl Workbench {
         }
     }
 
-    /// Starts a fit in the background.
+    /// Starts a fit of the model under test in the background ([`Workbench::fit_scope`]);
+    /// refused while a ticked custom term does not build. Its history row says what changed
+    /// since the last evaluation, then `fit`.
     pub fn start_fit(&mut self) {
+        if self.loaded.is_none() {
+            return;
+        }
+        let Some(m) = self.sync_model("Fit") else { return };
         let Some(l) = &self.loaded else { return };
-        let (m, exp) = (self.model.clone(), l.exp.clone());
-        match Job::spawn("fit", move |r| run_fit(&m, &exp, r)) {
+        if self.fit_scope == FitScope::CustomOnly
+            && !fit::default_params(&m)
+                .iter()
+                .any(|p| matches!(p.section, Section::Custom(_)))
+        {
+            self.error = Some("Fit refused: no ticked custom term has a free parameter".into());
+            return;
+        }
+        self.error = None;
+        let label = match self.eval.as_ref().map(|ev| describe_change(&ev.model, &m)) {
+            Some(c) if c != "unchanged" => format!("{c}; fit"),
+            _ => "fit".to_string(),
+        };
+        let (exp, scope) = (l.exp.clone(), self.fit_scope);
+        match Job::spawn("fit", move |r| run_fit(&m, &exp, scope, &label, r)) {
             Ok(j) => self.fit_job = Some(j),
             Err(e) => self.error = Some(e),
         }
     }
 
-    /// Starts a diagnosis from the model's effects.
+    /// Starts a diagnosis from the model under test (its effects; with its custom terms when it
+    /// has any).
     pub fn start_diagnose(&mut self) {
+        if self.loaded.is_none() {
+            return;
+        }
+        let Some(m) = self.sync_model("Diagnose") else { return };
         let Some(l) = &self.loaded else { return };
-        let (start, exp) = (self.model.effect_ids(), l.exp.clone());
-        match Job::spawn("diagnose", move |r| run_diagnose(&start, &exp, r)) {
+        self.error = None;
+        let exp = l.exp.clone();
+        match Job::spawn("diagnose", move |r| run_diagnose(&m, &exp, r)) {
             Ok(j) => self.diag_job = Some(j),
             Err(e) => self.error = Some(e),
+        }
+    }
+
+    /// Writes the model under test (core, effects, the ticked custom terms) to
+    /// [`Workbench::save_path`] with the library's writer: a file `crowntwin compare/fit/run
+    /// --model` loads.
+    pub fn save_model(&mut self) {
+        let Some(m) = self.sync_model("Save") else { return };
+        let path = PathBuf::from(self.save_path.trim());
+        if self.save_path.trim().is_empty() {
+            self.error = Some("type the path of the model file to write first".into());
+            return;
+        }
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty())
+            && let Err(e) = std::fs::create_dir_all(dir)
+        {
+            self.error = Some(format!("{}: {e}", dir.display()));
+            return;
+        }
+        match m.save(&path) {
+            Ok(()) => {
+                self.error = None;
+                self.notice = Some(format!(
+                    "saved {} ({} custom term{}) to {}",
+                    m.name,
+                    m.custom.len(),
+                    if m.custom.len() == 1 { "" } else { "s" },
+                    path.display()
+                ));
+            }
+            Err(e) => self.error = Some(e.to_string()),
+        }
+    }
+
+    /// Adds the `[[custom]]` terms of [`Workbench::import_text`] to the editor, unticked.
+    pub fn import_terms(&mut self) {
+        match self.editor.import_toml(&self.import_text) {
+            Ok(names) => {
+                self.error = None;
+                self.notice = Some(format!("imported {} (tick to include)", names.join(", ")));
+                self.import_text.clear();
+            }
+            Err(e) => self.error = Some(format!("import: {e}")),
         }
     }
 
@@ -349,6 +512,7 @@ impl Workbench {
                 Poll::Done(f) => {
                     self.fit_job = None;
                     self.model = f.eval.model.clone();
+                    self.editor.write_back(&f.eval.model, &f.fit.estimates);
                     ch.prediction = Some(f.eval.pred.clone());
                     self.history.push(f.eval.step.clone());
                     self.notice = Some(format!("fit: {} iterations", f.fit.iterations));
@@ -367,6 +531,7 @@ impl Workbench {
                 Poll::Done(Ok(d)) => {
                     self.diag_job = None;
                     self.model = d.eval.model.clone();
+                    self.editor.write_back(&d.eval.model, &d.diagnosis.final_fit.estimates);
                     ch.prediction = Some(d.eval.pred.clone());
                     self.history.extend(d.steps);
                     self.history.push(d.eval.step.clone());
