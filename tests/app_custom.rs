@@ -60,7 +60,7 @@ fn wait_for(h: &mut Harness<'_, CrownApp>, what: &str, done: impl Fn(&CrownApp) 
 
 fn set(h: &mut Harness<'_, CrownApp>, label: &str, text: &str) {
     h.get_by_label(label).set_text_value_accesskit(text);
-    h.run_steps(1);
+    h.run_steps(2);
 }
 
 #[test]
@@ -69,8 +69,12 @@ fn write_a_term_tick_it_fit_it_and_see_the_step() {
     std::fs::create_dir_all(dir).unwrap_or_else(|e| panic!("{e}"));
     let log = log_with_hidden_drag(dir);
 
-    // The app on the thesis model (no custom term), no renderer.
-    let mut cfg = AppConfig::new(None);
+    // The app on the thesis model (no custom term), on the software renderer for one image.
+    let rs = egui_kittest::wgpu::create_render_state(
+        egui_kittest::wgpu::default_wgpu_setup(),
+        eframe::egui_wgpu::RendererOptions::PREDICTABLE,
+    );
+    let mut cfg = AppConfig::new(Some(rs.clone()));
     cfg.clock = ManualClock::new().shared();
     cfg.max_lag = None;
     cfg.log_dirs = vec![];
@@ -78,6 +82,8 @@ fn write_a_term_tick_it_fit_it_and_see_the_step() {
     let app = CrownApp::new(&scene, cfg).unwrap_or_else(|e| panic!("{e}"));
     let mut h = Harness::builder()
         .with_size([1024.0, 700.0])
+        .with_pixels_per_point(1.0)
+        .renderer(egui_kittest::wgpu::WgpuTestRenderer::from_render_state(rs))
         .build_ui_state(|ui, app: &mut CrownApp| app.ui(ui), app);
     h.run_steps(1);
     h.get_by_label("Model vs measurement").click();
@@ -91,13 +97,13 @@ fn write_a_term_tick_it_fit_it_and_see_the_step() {
     // Write the term: name, the expression pasted (with a typo), three parameters. The shape
     // (centre, width) is pinned by equal bounds: only the amplitude is fitted.
     h.get_by_label("Add term").click_accesskit();
-    h.run_steps(1);
+    h.run_steps(2);
     set(&mut h, "term_1 name", "scored_rod");
     let typo = DRAG.replace("(v,", "(vel,");
     let expr = h.get_by_label("scored_rod expression");
     expr.set_text_value_accesskit("");
     expr.focus();
-    h.run_steps(1);
+    h.run_steps(2);
     h.event(egui::Event::Paste(typo.clone()));
     h.run_steps(2);
     assert_eq!(
@@ -114,7 +120,7 @@ fn write_a_term_tick_it_fit_it_and_see_the_step() {
     .enumerate()
     {
         h.get_by_label("add a parameter to scored_rod").click_accesskit();
-        h.run_steps(1);
+        h.run_steps(2);
         set(&mut h, &format!("scored_rod parameter #{} name", k + 1), name);
         for (field, v) in [("value", value), ("unit", unit), ("min", min), ("max", max)] {
             set(&mut h, &format!("scored_rod.{name} {field}"), v);
@@ -123,13 +129,25 @@ fn write_a_term_tick_it_fit_it_and_see_the_step() {
 
     // The library's error, live under the box, with the column of the unknown name.
     let column = typo.find("vel").map(|i| i + 1).unwrap_or(0);
-    let text = h
-        .get_by_label_contains("unknown variable 'vel'")
+    let node = h.get_by_label_contains("unknown variable 'vel'");
+    let text = node
         .accesskit_node()
         .label()
+        .or_else(|| node.value())
         .unwrap_or_default();
     assert!(text.contains(&format!("column {column}")), "{text}");
     assert!(h.query_by_label_contains("^").is_some(), "a caret under the column");
+    // The editor with the error, scrolled into view (tolerance as in app_hmi).
+    h.get_by_label("add a parameter to scored_rod").scroll_to_me();
+    h.run_steps(2);
+    h.remove_cursor();
+    h.run_steps(1);
+    h.snapshot_options(
+        "app_custom_editor",
+        &egui_kittest::SnapshotOptions::new()
+            .threshold(0.6)
+            .max_failed_pixels(400),
+    );
     // Ticked with the typo: neither replayed nor fitted.
     h.get_by_label("include scored_rod").click_accesskit();
     h.run_steps(2);
@@ -161,7 +179,7 @@ fn write_a_term_tick_it_fit_it_and_see_the_step() {
 
     // Fit: in the background, the fitted value and its standard error back in the editor.
     h.get_by_label("Fit").click_accesskit();
-    h.run_steps(1);
+    h.run_steps(2);
     assert!(h.state().bench.busy(), "the fit runs in the background");
     wait_for(&mut h, "the fit", |a| a.bench.fit.is_some());
     let st = h.state();
@@ -198,10 +216,10 @@ fn write_a_term_tick_it_fit_it_and_see_the_step() {
     );
     // The step: the unexplained drag (up to 120 N where the rod is scored) leaves a hookload
     // residual well above the load cell's 4.5 N noise; with it fitted the error falls by at
-    // least 30 % and to the floor of replaying a 15 ms PLC log (the noise plus the rack-force
+    // least half and to the floor of replaying a 15 ms PLC log (the noise plus the rack-force
     // spikes at reversals 15 ms sampling of WT001 does not resolve, < 12 N as in app_hmi).
     assert!(
-        hist[2].rms[0] < 0.7 * hist[1].rms[0] && hist[2].rms[0] < 12.0,
+        hist[2].rms[0] < 0.5 * hist[1].rms[0] && hist[2].rms[0] < 12.0,
         "held-out hookload RMS {} N before, {} N after the fit",
         hist[1].rms[0],
         hist[2].rms[0]

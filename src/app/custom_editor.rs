@@ -209,8 +209,11 @@ impl DraftError {
     }
 }
 
-/// The expression with a caret under the failing column (monospace lines), for an error at a
-/// 1-based byte `column`.
+/// Characters of the expression [`caret_line`] shows around the failing column.
+pub const CARET_WINDOW: usize = 36;
+
+/// The expression's line around a 1-based byte `column` (at most [`CARET_WINDOW`] characters,
+/// `…` where cut) with a caret under the column: two monospace lines, for an error.
 pub fn caret_line(expression: &str, column: usize) -> String {
     let mut byte = column.saturating_sub(1).min(expression.len());
     while !expression.is_char_boundary(byte) {
@@ -219,8 +222,16 @@ pub fn caret_line(expression: &str, column: usize) -> String {
     // The line of the expression holding the column (a pasted expression may span lines).
     let start = expression[..byte].rfind('\n').map_or(0, |i| i + 1);
     let end = expression[byte..].find('\n').map_or(expression.len(), |i| byte + i);
-    let pad = expression[start..byte].chars().count();
-    format!("{}\n{}^", &expression[start..end], " ".repeat(pad))
+    let line: Vec<char> = expression[start..end].chars().collect();
+    let at = expression[start..byte].chars().count();
+    // A window that keeps the column at most two thirds in.
+    let from = at
+        .saturating_sub(2 * CARET_WINDOW / 3)
+        .min(line.len().saturating_sub(CARET_WINDOW));
+    let to = (from + CARET_WINDOW).min(line.len());
+    let (pre, post) = (if from > 0 { "…" } else { "" }, if to < line.len() { "…" } else { "" });
+    let shown: String = line[from..to].iter().collect();
+    format!("{pre}{shown}{post}\n{}^", " ".repeat(at - from + pre.chars().count()))
 }
 
 /// One custom effect as typed, and whether it is in the model under test.
@@ -552,6 +563,16 @@ mod tests {
         assert_eq!(err.column(), Some(6), "{err}");
         assert!(err.what().contains("unknown variable 'vel'"), "{err}");
         assert_eq!(caret_line(&t.expression, 6), "-a * vel\n     ^");
+        // A long expression: a window around the column, the caret still under it.
+        let long = format!("{}bad{}", "a + ".repeat(20), " + a".repeat(20));
+        let c = caret_line(&long, 81);
+        let (l1, l2) = c.split_once('\n').unwrap();
+        assert!(
+            l1.starts_with('…') && l1.ends_with('…') && l1.chars().count() <= CARET_WINDOW + 2,
+            "{c}"
+        );
+        let caret = l2.chars().count() - 1;
+        assert_eq!(l1.chars().skip(caret).take(3).collect::<String>(), "bad", "{c}");
         // A wrong unit: a speed where a force is needed.
         t.expression = "a / 1[s] * v".into();
         assert!(t.build().unwrap_err().to_string().contains("N is needed"));

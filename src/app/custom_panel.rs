@@ -58,7 +58,7 @@ impl CrownApp {
         let n = self.bench.editor.terms.len();
         if n == 0 {
             ui.label(
-                RichText::new("none: Add term writes one, or paste [[custom]] tables below")
+                RichText::new("none yet: Add term, or paste [[custom]] tables")
                     .small()
                     .weak(),
             );
@@ -159,7 +159,12 @@ impl CrownApp {
                         Err(e) => match e.column() {
                             Some(c) => {
                                 ui.label(RichText::new(format!("Error at column {c}: {}", e.what())).color(RED));
-                                ui.label(RichText::new(caret_line(&t.expression, c)).monospace().color(RED));
+                                ui.add(
+                                    egui::Label::new(
+                                        RichText::new(caret_line(&t.expression, c)).monospace().color(RED),
+                                    )
+                                    .wrap_mode(egui::TextWrapMode::Extend),
+                                );
                             }
                             None => {
                                 ui.label(RichText::new(format!("Error: {e}")).color(RED));
@@ -280,7 +285,7 @@ impl CrownApp {
             });
         ui.horizontal(|ui| {
             let l = ui.label("Model file");
-            ui.add(egui::TextEdit::singleline(&mut self.bench.save_path).desired_width(130.0))
+            ui.add(egui::TextEdit::singleline(&mut self.bench.save_path).desired_width(100.0))
                 .labelled_by(l.id);
             if ui
                 .button("Save model")

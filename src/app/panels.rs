@@ -614,13 +614,6 @@ impl CrownApp {
                     self.bench.set_effect(e, on);
                 }
             }
-        });
-        section(ui, "Custom effects");
-        // Writing, importing and saving terms needs no log; ticking one replays it when a log is
-        // loaded.
-        ui.add_enabled_ui(!busy, |ui| self.custom_effects_ui(ui));
-        ui.add_space(4.0);
-        ui.add_enabled_ui(self.bench.loaded.is_some() && !busy, |ui| {
             let mut only = self.bench.fit_scope == FitScope::CustomOnly;
             if ui
                 .checkbox(&mut only, "Fit only the custom terms")
@@ -660,6 +653,10 @@ impl CrownApp {
                 }
             }
         });
+        section(ui, "Custom effects");
+        // Writing, importing and saving terms needs no log; ticking one replays it when a log is
+        // loaded.
+        ui.add_enabled_ui(!busy, |ui| self.custom_effects_ui(ui));
         ui.add_space(8.0);
         ui.horizontal(|ui| {
             ui.checkbox(&mut self.viewport.options.show_forces, "Force arrows");
@@ -789,7 +786,7 @@ impl CrownApp {
             (Some(l), e) => (l.log.clone(), e.as_ref().map(|e| e.pred.clone())),
             _ => return,
         };
-        columns_with(ui, &[0.32, 0.40, 0.28], |cols| {
+        columns_with(ui, &[0.26, 0.52, 0.22], |cols| {
             // Residual and measured hookload against the model's stroke rate, over the window.
             let t = snap.t_s;
             let a = log.t.partition_point(|&x| x < t - self.window_s);
@@ -837,6 +834,7 @@ impl CrownApp {
                 ("GT001", "mm", 1e3, 2),
                 ("WT003", "N", 1.0, 1),
             ];
+            let small = |t: String| RichText::new(t).small();
             let present: Vec<usize> = (0..5)
                 .filter(|&k| self.bench.history.iter().any(|s| s.rms[k].is_finite()))
                 .collect();
@@ -847,36 +845,36 @@ impl CrownApp {
                 .show(ui, |ui| {
                     egui::Grid::new("rms-history-grid")
                         .striped(true)
+                        .spacing([6.0, 2.0])
                         .num_columns(3 + present.len())
                         .show(ui, |ui| {
-                            ui.label(RichText::new("#").small());
-                            ui.label(RichText::new("step").small());
+                            // The label last: numbers stay in view, a long label runs on.
+                            ui.label(small("#".into()));
+                            ui.label(small("step: what changed".into()));
                             for &k in &present {
                                 let (name, unit, _, _) = SHOWN[k];
-                                ui.label(RichText::new(format!("{name} {unit}")).small())
+                                ui.label(small(format!("{name}\n{unit}")).color(plots::HISTORY_COLOURS[k]))
                                     .on_hover_text(out_name(k));
                             }
-                            ui.label(RichText::new("cost").small());
+                            ui.label(small("cost".into()));
                             ui.end_row();
                             for (i, s) in self.bench.history.iter().enumerate() {
-                                ui.label(RichText::new(format!("{}", i + 1)).small());
+                                ui.label(small(format!("{}", i + 1)));
                                 let mut model: Vec<&str> = s.effects.iter().map(|e| e.as_str()).collect();
                                 model.extend(s.custom.iter().map(|c| c.as_str()));
-                                ui.label(RichText::new(&s.label).small())
-                                    .on_hover_text(format!("model: {}", model.join(", ")));
+                                // Cut to its column (the whole label and the model on hover).
+                                ui.add_sized([96.0, 14.0], egui::Label::new(small(s.label.clone())).truncate())
+                                    .on_hover_text(format!("{}\nmodel: {}", s.label, model.join(", ")));
                                 for &k in &present {
                                     let (_, _, f, d) = SHOWN[k];
                                     let v = s.rms[k] * f;
-                                    ui.label(
-                                        RichText::new(if v.is_finite() {
-                                            format!("{v:.d$}")
-                                        } else {
-                                            "–".into()
-                                        })
-                                        .small(),
-                                    );
+                                    ui.label(small(if v.is_finite() {
+                                        format!("{v:.d$}")
+                                    } else {
+                                        "–".into()
+                                    }));
                                 }
-                                ui.label(RichText::new(format!("{:.2}", s.cost)).small());
+                                ui.label(small(format!("{:.2}", s.cost)));
                                 ui.end_row();
                             }
                         });

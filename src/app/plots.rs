@@ -157,29 +157,40 @@ pub fn xy_plot(ui: &mut egui::Ui, id: &str, height: f32, series: Vec<Series>) {
         });
 }
 
-/// The held-out RMS of each step, per channel, as a percentage of the first step's (so channels
-/// of different units share one axis and the step where a term is ticked and fitted shows as a
-/// fall; the history's grid beside it has the absolute values).
+/// Colours of the held-out RMS history's channels, in `identify::replay::OUT_CHANNELS` order
+/// (the grid's column headers wear them: the plot needs no legend).
+pub const HISTORY_COLOURS: [Color32; 5] = [colour::HOOK, colour::AIR, colour::FLUID, colour::STROKE, colour::HEAVE];
+
+/// The held-out RMS of each step, per channel, as a percentage of the channel's largest in the
+/// history (so channels of different units share one axis and the step where a term is ticked
+/// and fitted shows as a fall; the history's grid beside it has the absolute values, its
+/// headers the colours).
 pub fn history_plot(ui: &mut egui::Ui, height: f32, history: &[RmsStep]) {
     use crate::identify::replay::out_name;
-    let colours = [colour::HOOK, colour::AIR, colour::FLUID, colour::STROKE, colour::RACK];
+    let colours = HISTORY_COLOURS;
     let lines: Vec<(String, Color32, Vec<[f64; 2]>)> = (0..5)
         .filter_map(|k| {
-            let first = history.iter().map(|s| s.rms[k]).find(|v| v.is_finite() && *v > 0.0)?;
+            let top = history
+                .iter()
+                .map(|s| s.rms[k])
+                .filter(|v| v.is_finite())
+                .fold(0.0, f64::max);
+            if top <= 0.0 {
+                return None;
+            }
             let pts: Vec<[f64; 2]> = history
                 .iter()
                 .enumerate()
                 .filter(|(_, s)| s.rms[k].is_finite())
-                .map(|(i, s)| [i as f64 + 1.0, 100.0 * s.rms[k] / first])
+                .map(|(i, s)| [i as f64 + 1.0, 100.0 * s.rms[k] / top])
                 .collect();
             Some((out_name(k).to_string(), colours[k], pts))
         })
         .collect();
     Plot::new("rms-history")
         .height(height.max(40.0))
-        .legend(legend())
         .x_axis_label("step")
-        .y_axis_label("% of step 1")
+        .y_axis_label("% max")
         .y_axis_min_width(46.0)
         .show_background(false)
         .include_y(0.0)
