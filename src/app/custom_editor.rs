@@ -210,7 +210,7 @@ impl DraftError {
 }
 
 /// Characters of the expression [`caret_line`] shows around the failing column.
-pub const CARET_WINDOW: usize = 36;
+pub const CARET_WINDOW: usize = 28;
 
 /// The expression's line around a 1-based byte `column` (at most [`CARET_WINDOW`] characters,
 /// `…` where cut) with a caret under the column: two monospace lines, for an error.

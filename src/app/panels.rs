@@ -786,7 +786,7 @@ impl CrownApp {
             (Some(l), e) => (l.log.clone(), e.as_ref().map(|e| e.pred.clone())),
             _ => return,
         };
-        columns_with(ui, &[0.26, 0.52, 0.22], |cols| {
+        columns_with(ui, &[0.25, 0.54, 0.21], |cols| {
             // Residual and measured hookload against the model's stroke rate, over the window.
             let t = snap.t_s;
             let a = log.t.partition_point(|&x| x < t - self.window_s);
@@ -845,12 +845,13 @@ impl CrownApp {
                 .show(ui, |ui| {
                     egui::Grid::new("rms-history-grid")
                         .striped(true)
-                        .spacing([6.0, 2.0])
+                        .spacing([5.0, 2.0])
                         .num_columns(3 + present.len())
                         .show(ui, |ui| {
                             // The label last: numbers stay in view, a long label runs on.
                             ui.label(small("#".into()));
-                            ui.label(small("step: what changed".into()));
+                            ui.label(small("step".into()))
+                                .on_hover_text("what changed: + / - a ticked effect or term, edited, fit");
                             for &k in &present {
                                 let (name, unit, _, _) = SHOWN[k];
                                 ui.label(small(format!("{name}\n{unit}")).color(plots::HISTORY_COLOURS[k]))
@@ -863,8 +864,17 @@ impl CrownApp {
                                 let mut model: Vec<&str> = s.effects.iter().map(|e| e.as_str()).collect();
                                 model.extend(s.custom.iter().map(|c| c.as_str()));
                                 // Cut to its column (the whole label and the model on hover).
-                                ui.add_sized([96.0, 14.0], egui::Label::new(small(s.label.clone())).truncate())
-                                    .on_hover_text(format!("{}\nmodel: {}", s.label, model.join(", ")));
+                                ui.allocate_ui_with_layout(
+                                    egui::vec2(80.0, 14.0),
+                                    egui::Layout::left_to_right(egui::Align::Center),
+                                    |ui| ui.add(egui::Label::new(small(s.label.clone())).truncate()),
+                                )
+                                .inner
+                                .on_hover_text(format!(
+                                    "{}\nmodel: {}",
+                                    s.label,
+                                    model.join(", ")
+                                ));
                                 for &k in &present {
                                     let (_, _, f, d) = SHOWN[k];
                                     let v = s.rms[k] * f;
