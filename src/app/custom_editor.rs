@@ -405,6 +405,19 @@ impl CustomEditor {
         Ok(names)
     }
 
+    /// Adds, unticked, the terms whose names the editor does not have yet (e.g. a diagnosis's
+    /// proposal); their names.
+    pub fn add_new_terms(&mut self, effects: &[CustomEffect]) -> Vec<String> {
+        let mut names = Vec::new();
+        for e in effects {
+            if !self.terms.iter().any(|t| t.name.trim() == e.name) {
+                self.terms.push(TermDraft::from_effect(e, false));
+                names.push(e.name.clone());
+            }
+        }
+        names
+    }
+
     /// The ticked terms built by the library, in order, or the first error (a second ticked
     /// term of one name is an error too).
     pub fn included(&self) -> Result<Vec<CustomEffect>, DraftError> {
@@ -655,6 +668,13 @@ mod tests {
                 .unwrap_err()
                 .contains("vel")
         );
+        let mut other = CustomEditor::default();
+        other.terms.push(drag_term("5"));
+        let proposal = other.included().unwrap();
+        assert_eq!(ed.add_new_terms(&proposal), vec!["scored_rod".to_string()]);
+        assert!(ed.add_new_terms(&proposal).is_empty(), "a name already there is kept");
+        assert!(!ed.terms[2].included);
+        ed.terms.truncate(2);
         assert_eq!(ed.add_term(), 2);
         assert_eq!(ed.terms[2].name, "term_1");
     }

@@ -536,11 +536,26 @@ impl Workbench {
                     self.history.extend(d.steps);
                     self.history.push(d.eval.step.clone());
                     let missing: Vec<&str> = d.diagnosis.verdict.missing.iter().map(|e| e.as_str()).collect();
-                    self.notice = Some(if missing.is_empty() {
-                        "diagnose: no missing effect found".into()
+                    let mut notice = if missing.is_empty() {
+                        "diagnose: no missing effect found".to_string()
                     } else {
                         format!("diagnose: missing {}", missing.join(", "))
-                    });
+                    };
+                    // A term outside the vocabulary it proposes goes into the editor, unticked:
+                    // tick it and Fit to see its step in the history.
+                    if let Some(u) = &d.diagnosis.verdict.unexplained
+                        && u.significant
+                        && let Some(m) = &u.model
+                    {
+                        let added = self.editor.add_new_terms(&m.custom);
+                        if !added.is_empty() {
+                            notice.push_str(&format!(
+                                "; something outside the vocabulary: proposed {} (in the editor, tick to include)",
+                                added.join(", ")
+                            ));
+                        }
+                    }
+                    self.notice = Some(notice);
                     self.eval = Some(d.eval);
                     self.diagnosis = Some(d.diagnosis);
                 }
