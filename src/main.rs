@@ -537,34 +537,61 @@ fn cmd_run(
     if let Some(pb) = &pb {
         pb.set_message(scene.file.scene.name.clone());
     }
-    let result = crowntwin::runtime::run_scene_on(&scene, kind, |f| {
-        if let Some(pb) = &pb {
-            pb.set_position((f * 1000.0) as u64);
-        }
-    })?;
+    // The rows stream into the outputs as they come; plots and frames need them all, so only
+    // then are they kept too (a run that keeps them is bounded: runtime::MAX_KEPT_DURATION_S).
+    let keep = plots || scene.file.output.plots || frames.is_some();
+    let rig = crowntwin::runtime::Rig::new(&scene, kind)?;
+    let mut kept = keep.then(|| crowntwin::runtime::Recording::new(&scene, &rig));
+    if keep && scene.file.scene.duration_s > crowntwin::runtime::MAX_KEPT_DURATION_S {
+        bail!(
+            "scene.duration_s = {} s: --plots/--frames keep every row in memory and allow at most {:e} s; run without them to stream the outputs",
+            scene.file.scene.duration_s,
+            crowntwin::runtime::MAX_KEPT_DURATION_S
+        );
+    }
+    let meta = crowntwin::runtime::record::metadata(&scene, &rig);
+    let mut writer = headless::RunWriter::create(&scene, &meta, out)?;
+    let end = crowntwin::runtime::run_rig_into(
+        &scene,
+        rig,
+        |row| {
+            if let Some(k) = kept.as_mut() {
+                k.push(row);
+            }
+            writer.row(row).map_err(Into::into)
+        },
+        |f| {
+            if let Some(pb) = &pb {
+                pb.set_position((f * 1000.0) as u64);
+            }
+        },
+        None,
+    )?;
     if let Some(pb) = &pb {
         pb.finish_and_clear();
     }
-    let mut written = headless::write_outputs(&scene, &result, out)?;
-    if plots || scene.file.output.plots {
-        let files = crowntwin::plots::run_figures(&result.log, out, &scene.file.scene.name, scene.ramp_s)
-            .map_err(anyhow::Error::msg)?;
-        written.extend(files);
+    let mut written = writer.finish(&scene, &end.summary)?;
+    if let Some(rec) = &kept {
+        if plots || scene.file.output.plots {
+            let files = crowntwin::plots::run_figures(&rec.log, out, &scene.file.scene.name, scene.ramp_s)
+                .map_err(anyhow::Error::msg)?;
+            written.extend(files);
+        }
+        if let Some((dir, fps, size)) = frames {
+            let mut renderer = crowntwin::render::OffscreenRenderer::new()?;
+            let files = crowntwin::render::playback::write_frames(
+                &mut renderer,
+                &rec.log,
+                Some(&rec.truth),
+                &crowntwin::render::OrbitCamera::default(),
+                size,
+                fps,
+                &dir,
+            )?;
+            written.push(format!("{} frames in {}", files.len(), dir.display()));
+        }
     }
-    if let Some((dir, fps, size)) = frames {
-        let mut renderer = crowntwin::render::OffscreenRenderer::new()?;
-        let files = crowntwin::render::playback::write_frames(
-            &mut renderer,
-            &result.log,
-            Some(&result.truth),
-            &crowntwin::render::OrbitCamera::default(),
-            size,
-            fps,
-            &dir,
-        )?;
-        written.push(format!("{} frames in {}", files.len(), dir.display()));
-    }
-    let s = &result.summary;
+    let s = &end.summary;
     say!(
         "{} ({} plant): hookload mean {:.0} N, RMS {:.1} N, min {:.0} N, max {:.0} N; {:.0} s simulated in {:.2} s ({:.0}x real time)",
         s.scene,
@@ -644,6 +671,8 @@ fn cmd_fit(logs: &[PathBuf], model_path: &Path, params: &[String], out: &Path, j
         pb.finish_and_clear();
     }
     let preds = fit::predict_all(&res.model, &exps, &opts);
+    // The fitted model must carry every log to its end: one that diverges is not written.
+    diverged(out, &exps, &preds).with_context(|| format!("the fit did not converge; {} not written", out.display()))?;
     let (rms, norm) = fit::heldout_rms(&exps, &preds, &opts);
     if rms.iter().any(|r| !r.is_finite()) {
         bail!(
@@ -753,6 +782,29 @@ fn cmd_diagnose(logs: &[PathBuf], effects: &str, json: bool, out: Option<&Path>)
     Ok(())
 }
 
+/// `Err` naming the log, the time and the cause when the model `model` diverged on one of
+/// the logs (its prediction stops short).
+fn diverged(
+    model: &Path,
+    exps: &[crowntwin::identify::replay::Experiment],
+    preds: &[crowntwin::identify::replay::Prediction],
+) -> Result<()> {
+    for (exp, pred) in exps.iter().zip(preds) {
+        if pred.diverged {
+            let at = exp.t.get(pred.len).or(exp.t.last()).copied().unwrap_or(f64::NAN);
+            bail!(
+                "model {} diverges on {} at t = {at:.3} s (log time, after {} of {} samples){}",
+                model.display(),
+                exp.name,
+                pred.len,
+                exp.t.len(),
+                pred.cause.as_ref().map(|c| format!(": {c}")).unwrap_or_default()
+            );
+        }
+    }
+    Ok(())
+}
+
 fn cmd_compare(logs: &[PathBuf], model_path: &Path, json: bool, out: Option<&Path>) -> Result<()> {
     use crowntwin::identify::metrics::{self, MetricsOptions, SegmentMetrics};
     use crowntwin::identify::replay::out_name;
@@ -761,15 +813,9 @@ fn cmd_compare(logs: &[PathBuf], model_path: &Path, json: bool, out: Option<&Pat
     let exps = load_experiments(logs)?;
     let opts = fit::FitOptions::for_model(&model);
     let preds = fit::predict_all(&model, &exps, &opts);
+    // A model that diverges on a log is an error (never a table of what came before or NaN).
+    diverged(model_path, &exps, &preds)?;
     let m = metrics::analyse(&exps, &preds, &opts, &MetricsOptions::default());
-    for e in &m.experiments {
-        if e.diverged {
-            eprintln!(
-                "warning: the model diverged on {} after {} of {} samples; metrics use the samples before",
-                e.name, e.predicted, e.samples
-            );
-        }
-    }
     if let Some(h) = m.pooled_segment("heldout")
         && h.channels.values().any(|e| !e.rms.is_finite())
     {

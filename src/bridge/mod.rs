@@ -200,6 +200,10 @@ pub enum BridgeError {
     /// A feature is not compiled in.
     #[error("{0} is not available: crowntwin was built without the `bridge` feature")]
     Unavailable(&'static str),
+    /// The simulated plant a rig simulator serves cannot go on (it diverged, or a sensor term
+    /// read a non-finite value): it stops instead of serving NaNs.
+    #[error("simulated plant: {0}")]
+    Plant(#[from] crate::runtime::Fault),
     /// The peer stayed away longer than the configured limit.
     #[error("peer gone: {0}")]
     PeerGone(String),

@@ -117,6 +117,9 @@ fn plc_mode(plc: &Plc) -> Mode {
 impl FrameSource for PlantSource {
     fn next(&mut self) -> Result<Option<Frame>, BridgeError> {
         let c = self.rig.next_cycle();
+        if let Some(f) = self.rig.fault() {
+            return Err(f.into());
+        }
         if c.t_s > self.end_s + 1e-9 {
             return Ok(None);
         }

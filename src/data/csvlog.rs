@@ -134,6 +134,8 @@ impl Log {
 
     /// Parses rig-log CSV text; `file` names it in errors.
     pub fn parse_csv(text: &str, file: &str) -> Result<Log, LogError> {
+        // A byte-order mark (spreadsheet exports write one) is not part of the first line.
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let err = |line: usize, message: String| LogError {
             file: file.to_string(),
             line,
@@ -322,40 +324,16 @@ impl Log {
     /// Streams the log as rig-log CSV to `w` (NaN as an empty cell).
     pub fn write_csv_to(&self, w: &mut dyn std::io::Write) -> std::io::Result<()> {
         let present: Vec<usize> = (0..N).filter(|&i| self.cols[i].is_some()).collect();
-        let mut s = String::with_capacity(256);
-        for (k, v) in &self.meta {
-            let _ = writeln!(s, "# {k}: {v}");
-        }
-        s.push_str(TIME.name);
-        for &i in &present {
-            s.push(',');
-            s.push_str(CHANNELS[i].name);
-        }
-        s.push('\n');
-        s.push_str("# units: ");
-        s.push_str(TIME.unit);
-        for &i in &present {
-            s.push(',');
-            s.push_str(CHANNELS[i].unit);
-        }
-        s.push('\n');
-        w.write_all(s.as_bytes())?;
-        for (r, t) in self.t.iter().enumerate() {
-            s.clear();
-            let _ = write!(s, "{:.*}", TIME.decimals, t);
+        let mut out = CsvWriter::new(w, &self.meta, &present)?;
+        let mut v = [f64::NAN; N];
+        for (r, &t) in self.t.iter().enumerate() {
             for &i in &present {
-                let v = self.cols[i]
+                v[i] = self.cols[i]
                     .as_ref()
                     .and_then(|c| c.get(r).copied())
                     .unwrap_or(f64::NAN);
-                if v.is_finite() {
-                    let _ = write!(s, ",{:.*}", CHANNELS[i].decimals, v);
-                } else {
-                    s.push(',');
-                }
             }
-            s.push('\n');
-            w.write_all(s.as_bytes())?;
+            out.write_row(t, &v)?;
         }
         Ok(())
     }
@@ -369,6 +347,68 @@ impl Log {
             w.flush().map_err(|e| OutputError::io(path, e))?;
         }
         f.commit()
+    }
+}
+
+/// Rig-log CSV written row by row (the format [`Log::read_csv`] reads: metadata comments, the
+/// header, the units line, then one line per sample; NaN as an empty cell), keeping nothing:
+/// a long run streams its log through one.
+pub struct CsvWriter<W: std::io::Write> {
+    w: W,
+    present: Vec<usize>,
+    line: String,
+}
+
+impl<W: std::io::Write> CsvWriter<W> {
+    /// Writes the metadata comments and the header of the channels `present` (log indices).
+    pub fn new(mut w: W, meta: &[(String, String)], present: &[usize]) -> std::io::Result<Self> {
+        let mut s = String::with_capacity(256);
+        for (k, v) in meta {
+            let _ = writeln!(s, "# {k}: {v}");
+        }
+        s.push_str(TIME.name);
+        for &i in present {
+            s.push(',');
+            s.push_str(CHANNELS[i].name);
+        }
+        s.push('\n');
+        s.push_str("# units: ");
+        s.push_str(TIME.unit);
+        for &i in present {
+            s.push(',');
+            s.push_str(CHANNELS[i].unit);
+        }
+        s.push('\n');
+        w.write_all(s.as_bytes())?;
+        Ok(CsvWriter {
+            w,
+            present: present.to_vec(),
+            line: s,
+        })
+    }
+
+    /// Writes one sample (each channel at its log resolution; a non-finite value as an empty
+    /// cell).
+    pub fn write_row(&mut self, t_s: f64, v: &[f64; N]) -> std::io::Result<()> {
+        let s = &mut self.line;
+        s.clear();
+        let _ = write!(s, "{:.*}", TIME.decimals, t_s);
+        for &i in &self.present {
+            let x = v[i];
+            if x.is_finite() {
+                let _ = write!(s, ",{:.*}", CHANNELS[i].decimals, x);
+            } else {
+                s.push(',');
+            }
+        }
+        s.push('\n');
+        self.w.write_all(s.as_bytes())
+    }
+
+    /// Flushes and hands the writer back.
+    pub fn finish(mut self) -> std::io::Result<W> {
+        self.w.flush()?;
+        Ok(self.w)
     }
 }
 

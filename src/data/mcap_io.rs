@@ -86,6 +86,14 @@ fn schema_for(title: &str, fields: &[(&str, &str)]) -> String {
     serde_json::json!({"title": title, "type": "object", "properties": props}).to_string()
 }
 
+/// An extra topic declared in a [`Recorder`] ([`Recorder::add_topic`]).
+#[derive(Debug, Clone)]
+pub struct TopicChannel {
+    id: u16,
+    fields: Vec<String>,
+    seq: u32,
+}
+
 /// MCAP writer for crowntwin topics.
 pub struct Recorder<W: Write + Seek> {
     w: mcap::Writer<W>,
@@ -166,41 +174,54 @@ impl<W: Write + Seek> Recorder<W> {
 
     /// Writes an extra topic.
     pub fn write_topic(&mut self, topic: &ExtraTopic) -> Result<(), McapError> {
-        let fields: Vec<(&str, &str)> = topic.fields.iter().map(|(a, b)| (a.as_str(), b.as_str())).collect();
-        let title = format!("crowntwin{}", topic.topic.replace('/', "."));
-        let schema = self
-            .w
-            .add_schema(&title, "jsonschema", schema_for(&title, &fields).as_bytes())
-            .map_err(|e| self.mcap_err(e))?;
-        let md: BTreeMap<String, String> = topic
-            .fields
-            .iter()
-            .map(|(n, u)| (format!("unit.{n}"), u.clone()))
-            .collect();
-        let ch = self
-            .w
-            .add_channel(schema, &topic.topic, "json", &md)
-            .map_err(|e| self.mcap_err(e))?;
-        for (seq, (t, vals)) in topic.rows.iter().enumerate() {
-            let mut obj = serde_json::Map::new();
-            obj.insert("t_s".into(), serde_json::json!(t));
-            for ((name, _), x) in topic.fields.iter().zip(vals) {
-                if x.is_finite() {
-                    obj.insert(name.clone(), serde_json::json!(x));
-                }
-            }
-            let ns = (t.max(0.0) * 1e9).round() as u64;
-            let hdr = mcap::records::MessageHeader {
-                channel_id: ch,
-                sequence: seq as u32,
-                log_time: ns,
-                publish_time: ns,
-            };
-            self.w
-                .write_to_known_channel(&hdr, serde_json::Value::Object(obj).to_string().as_bytes())
-                .map_err(|e| self.mcap_err(e))?;
+        let mut ch = self.add_topic(&topic.topic, &topic.fields)?;
+        for (t, vals) in &topic.rows {
+            self.write_topic_row(&mut ch, *t, vals)?;
         }
         Ok(())
+    }
+
+    /// Declares an extra topic (fields with units) whose rows come later, interleaved with
+    /// the log's samples ([`Recorder::write_topic_row`]): a run streams its topics this way.
+    pub fn add_topic(&mut self, topic: &str, fields: &[(String, String)]) -> Result<TopicChannel, McapError> {
+        let names: Vec<(&str, &str)> = fields.iter().map(|(a, b)| (a.as_str(), b.as_str())).collect();
+        let title = format!("crowntwin{}", topic.replace('/', "."));
+        let schema = self
+            .w
+            .add_schema(&title, "jsonschema", schema_for(&title, &names).as_bytes())
+            .map_err(|e| self.mcap_err(e))?;
+        let md: BTreeMap<String, String> = fields.iter().map(|(n, u)| (format!("unit.{n}"), u.clone())).collect();
+        let id = self
+            .w
+            .add_channel(schema, topic, "json", &md)
+            .map_err(|e| self.mcap_err(e))?;
+        Ok(TopicChannel {
+            id,
+            fields: fields.iter().map(|(n, _)| n.clone()).collect(),
+            seq: 0,
+        })
+    }
+
+    /// Writes one row of a declared topic (a non-finite value is left out of the message).
+    pub fn write_topic_row(&mut self, ch: &mut TopicChannel, t_s: f64, vals: &[f64]) -> Result<(), McapError> {
+        let mut obj = serde_json::Map::new();
+        obj.insert("t_s".into(), serde_json::json!(t_s));
+        for (name, x) in ch.fields.iter().zip(vals) {
+            if x.is_finite() {
+                obj.insert(name.clone(), serde_json::json!(x));
+            }
+        }
+        let ns = (t_s.max(0.0) * 1e9).round() as u64;
+        let hdr = mcap::records::MessageHeader {
+            channel_id: ch.id,
+            sequence: ch.seq,
+            log_time: ns,
+            publish_time: ns,
+        };
+        ch.seq = ch.seq.wrapping_add(1);
+        self.w
+            .write_to_known_channel(&hdr, serde_json::Value::Object(obj).to_string().as_bytes())
+            .map_err(|e| self.mcap_err(e))
     }
 
     /// Finishes the chunk in progress so the file is readable up to here.

@@ -14,7 +14,7 @@ pub mod table;
 pub use crate::runtime::{PlcCycle, RunError, RunOutput, Summary};
 pub use crate::sim::multibody::PlantKind;
 pub use bench::{BenchError, BenchOptions, BenchTarget, bench_multibody, bench_plant, percentiles, run_bench};
-pub use outputs::{OutputError, topics_csv, write_outputs};
+pub use outputs::{OutputError, RunWriter, topics_csv, write_outputs};
 pub use run::{build_plc, run_plant, run_timed, try_run};
 pub use table::{
     TableCell, TableError, TableOptions, TableReport, TableRow, log_table_figure, run_table, table_figure, thesis_table,

@@ -20,12 +20,7 @@ pub fn try_run(scene: &Scene, progress: impl FnMut(f64)) -> Result<RunOutput, Ru
 /// Runs a scene with a given PLC program on the plant `kind`; says why when the multibody twin
 /// cannot be built for the scene.
 pub fn run_plant(scene: &Scene, plc: Plc, kind: PlantKind, progress: impl FnMut(f64)) -> Result<RunOutput, RunError> {
-    Ok(runtime::run_rig(
-        scene,
-        Rig::with_plc(scene, plc, kind)?,
-        progress,
-        None,
-    ))
+    runtime::run_rig(scene, Rig::with_plc(scene, plc, kind)?, progress, None)
 }
 
 /// Runs a scene on the reduced plant and measures the wall time of every PLC cycle, in seconds,

@@ -226,6 +226,8 @@ pub struct Prediction {
     pub len: usize,
     /// Whether the simulation blew up (non-finite state); the prediction stops there.
     pub diverged: bool,
+    /// The plant's account of it (the state there, the custom term that failed), when it has one.
+    pub cause: Option<crate::sim::plant::Diverged>,
 }
 
 /// Estimates the part of the rack force the drive model cannot know — the gear friction's
@@ -455,6 +457,7 @@ pub fn simulate(model: &Model, exp: &Experiment, until: usize, h: f64) -> Predic
         let (a, b) = (exp.knot(seg), exp.knot((seg + 1).min(n - 1)));
         if !st.step(&a, &b) {
             pred.diverged = true;
+            pred.cause = st.plant.check().err();
             break;
         }
         while i < until && exp.t_plc[i] <= t + 1e-9 {

@@ -26,7 +26,10 @@ pub mod thread;
 pub mod trends;
 
 pub use clock::Clock;
-pub use record::{PlcLog, Recorder, Recording};
-pub use rig::{PlcCycle, Rig, RunError, build_plc, build_plc_with, design, drive_params, rig_setup};
-pub use run::{RunOutput, Summary, run_rig, run_scene, run_scene_on, run_timed};
+pub use record::{LoggedRow, PlcLog, Recorder, Recording, RowSampler};
+pub use rig::{Fault, PlcCycle, Rig, RunError, build_plc, build_plc_with, design, drive_params, rig_setup};
+pub use run::{
+    MAX_KEPT_DURATION_S, RunEnd, RunOutput, SinkError, Summary, run_rig, run_rig_into, run_scene, run_scene_on,
+    run_timed,
+};
 pub use source::{Source, SourceKind};

@@ -15,7 +15,8 @@ use crate::sim::drive::DriveOutput;
 use crate::sim::plant::Outputs;
 use crate::sim::sensors::Logger;
 
-const TRUTH_FIELDS: [(&str, &str); 12] = [
+/// Fields of the plant's truth (`/sim/truth`), with units.
+pub const TRUTH_FIELDS: [(&str, &str); 12] = [
     ("hook_true_N", "N"),
     ("friction_N", "N"),
     ("lift_N", "N"),
@@ -30,7 +31,8 @@ const TRUTH_FIELDS: [(&str, &str); 12] = [
     ("rack_drive_N", "N"),
 ];
 
-const CONTROL_FIELDS: [(&str, &str); 11] = [
+/// Fields of the controller's internals (`/plc/control`), with units.
+pub const CONTROL_FIELDS: [(&str, &str); 11] = [
     ("force_cmd_N", "N"),
     ("ff_N", "N"),
     ("fb_N", "N"),
@@ -44,8 +46,8 @@ const CONTROL_FIELDS: [(&str, &str); 11] = [
     ("alarm", "1"),
 ];
 
-fn control_row(c: &PlcOutput) -> Vec<f64> {
-    vec![
+fn control_row(c: &PlcOutput) -> [f64; CONTROL_FIELDS.len()] {
+    [
         c.force_cmd_n,
         c.ff_n,
         c.fb_n,
@@ -60,8 +62,8 @@ fn control_row(c: &PlcOutput) -> Vec<f64> {
     ]
 }
 
-fn truth_row(o: &Outputs, d: &DriveOutput) -> Vec<f64> {
-    vec![
+fn truth_row(o: &Outputs, d: &DriveOutput) -> [f64; TRUTH_FIELDS.len()] {
+    [
         o.hook_n,
         o.friction_n,
         o.lift_n,
@@ -77,7 +79,8 @@ fn truth_row(o: &Outputs, d: &DriveOutput) -> Vec<f64> {
     ]
 }
 
-fn topic(name: &str, fields: &[(&str, &str)]) -> ExtraTopic {
+/// An empty topic of these fields.
+pub fn topic(name: &str, fields: &[(&str, &str)]) -> ExtraTopic {
     ExtraTopic {
         topic: name.into(),
         fields: fields.iter().map(|(a, b)| (a.to_string(), b.to_string())).collect(),
@@ -122,6 +125,53 @@ impl PlcLog {
     }
 }
 
+/// One row PLC Log wrote: the logged sample, and at its stamp the plant's truth and the
+/// controller's internals (the values of the same PLC cycle the sample holds).
+#[derive(Debug, Clone, Copy)]
+pub struct LoggedRow {
+    /// The logged sample (its stamp and the channels at their resolution).
+    pub sample: Sample,
+    /// The plant's truth ([`TRUTH_FIELDS`]).
+    pub truth: [f64; TRUTH_FIELDS.len()],
+    /// The controller's internals ([`CONTROL_FIELDS`]).
+    pub control: [f64; CONTROL_FIELDS.len()],
+}
+
+/// The rows of a run as PLC Log writes them, one PLC cycle at a time, kept nowhere: what
+/// [`Recorder`] keeps and streamed outputs write as they come.
+#[derive(Debug, Clone)]
+pub struct RowSampler {
+    plc_log: PlcLog,
+    prev: Option<LoggedRow>,
+}
+
+impl RowSampler {
+    /// The sampler of a rig whose sensors are seeded with `seed`.
+    pub fn new(seed: u64) -> RowSampler {
+        RowSampler {
+            plc_log: PlcLog::new(seed),
+            prev: None,
+        }
+    }
+
+    /// Takes one PLC cycle; returns the row PLC Log writes then, if it writes one.
+    pub fn push(&mut self, c: &PlcCycle) -> Option<LoggedRow> {
+        let now = LoggedRow {
+            sample: c.sample,
+            truth: truth_row(&c.outputs, &c.drive),
+            control: control_row(&c.control),
+        };
+        let prev = self.prev.replace(now);
+        let (s, held) = self.plc_log.push(c.t_s, &c.sample)?;
+        // A sample holding the previous cycle's values comes with that cycle's internals.
+        let base = match prev {
+            Some(p) if held => p,
+            _ => now,
+        };
+        Some(LoggedRow { sample: s, ..base })
+    }
+}
+
 /// A run's records: the rig log and the topics beside it.
 #[derive(Debug, Clone)]
 pub struct Recording {
@@ -133,45 +183,81 @@ pub struct Recording {
     pub control: ExtraTopic,
 }
 
-/// Records the PLC cycles of a [`Rig`] as a run's [`Recording`].
+impl Recording {
+    /// An empty recording of `scene` run on `rig`, its metadata filled in.
+    pub fn new(scene: &Scene, rig: &Rig) -> Recording {
+        let mut log = Log::new(&scene.source);
+        log.meta = metadata(scene, rig);
+        Recording {
+            log,
+            truth: topic("/sim/truth", &TRUTH_FIELDS),
+            control: topic("/plc/control", &CONTROL_FIELDS),
+        }
+    }
+
+    /// Keeps one row.
+    pub fn push(&mut self, r: &LoggedRow) {
+        self.log.push(&r.sample);
+        self.truth.rows.push((r.sample.t_s, r.truth.to_vec()));
+        self.control.rows.push((r.sample.t_s, r.control.to_vec()));
+    }
+
+    /// Row `i` as it was logged (None past the end).
+    pub fn row(&self, i: usize) -> Option<LoggedRow> {
+        row_at(&self.log, &self.truth, &self.control, i)
+    }
+}
+
+/// Row `i` of a run's log and its topics (None past the end of the log; NaN where a topic
+/// has no such row).
+pub fn row_at(log: &Log, truth: &ExtraTopic, control: &ExtraTopic, i: usize) -> Option<LoggedRow> {
+    let t_s = *log.t.get(i)?;
+    let mut v = [f64::NAN; crate::data::channels::N];
+    for (k, slot) in v.iter_mut().enumerate() {
+        if let Some(x) = log.col(k).and_then(|c| c.get(i)) {
+            *slot = *x;
+        }
+    }
+    let copy = |t: &ExtraTopic, out: &mut [f64]| {
+        if let Some((_, vals)) = t.rows.get(i) {
+            for (o, x) in out.iter_mut().zip(vals) {
+                *o = *x;
+            }
+        }
+    };
+    let mut tr = [f64::NAN; TRUTH_FIELDS.len()];
+    let mut co = [f64::NAN; CONTROL_FIELDS.len()];
+    copy(truth, &mut tr);
+    copy(control, &mut co);
+    Some(LoggedRow {
+        sample: Sample { t_s, v },
+        truth: tr,
+        control: co,
+    })
+}
+
+/// Records the PLC cycles of a [`Rig`] as a run's [`Recording`] (every row kept).
 #[derive(Debug, Clone)]
 pub struct Recorder {
-    plc_log: PlcLog,
+    sampler: RowSampler,
     rec: Recording,
-    prev_rows: Option<(Vec<f64>, Vec<f64>)>,
 }
 
 impl Recorder {
     /// An empty recording of `scene` run on `rig`, its metadata filled in (scene, wave,
     /// pressure, string, controller and its settings, plant, model effects).
     pub fn new(scene: &Scene, rig: &Rig) -> Recorder {
-        let mut log = Log::new(&scene.source);
-        log.meta = metadata(scene, rig);
         Recorder {
-            plc_log: PlcLog::new(scene.file.sensors.seed),
-            rec: Recording {
-                log,
-                truth: topic("/sim/truth", &TRUTH_FIELDS),
-                control: topic("/plc/control", &CONTROL_FIELDS),
-            },
-            prev_rows: None,
+            sampler: RowSampler::new(scene.file.sensors.seed),
+            rec: Recording::new(scene, rig),
         }
     }
 
     /// Takes one PLC cycle.
     pub fn push(&mut self, c: &PlcCycle) {
-        let row = truth_row(&c.outputs, &c.drive);
-        let crow = control_row(&c.control);
-        if let Some((s, held)) = self.plc_log.push(c.t_s, &c.sample) {
-            let (r, cr) = match &self.prev_rows {
-                Some((pr, pc)) if held => (pr.clone(), pc.clone()),
-                _ => (row.clone(), crow.clone()),
-            };
-            self.rec.log.push(&s);
-            self.rec.truth.rows.push((s.t_s, r));
-            self.rec.control.rows.push((s.t_s, cr));
+        if let Some(r) = self.sampler.push(c) {
+            self.rec.push(&r);
         }
-        self.prev_rows = Some((row, crow));
     }
 
     /// What was recorded so far.
@@ -186,7 +272,7 @@ impl Recorder {
 }
 
 /// The rig log's metadata of a run of `scene` on `rig`.
-fn metadata(scene: &Scene, rig: &Rig) -> Vec<(String, String)> {
+pub fn metadata(scene: &Scene, rig: &Rig) -> Vec<(String, String)> {
     let f = &scene.file;
     let c = &f.controller;
     let mut meta: Vec<(String, String)> = vec![

@@ -17,11 +17,11 @@ use crate::scene::Scene;
 use crate::sim::drive::{Drive, DriveOutput, DriveParams};
 use crate::sim::effects::custom::SensorTerms;
 use crate::sim::multibody::{MultibodyError, PlantKind, Twin};
-use crate::sim::plant::{Inputs, Outputs, RigSetup};
+use crate::sim::plant::{Diverged, Inputs, Outputs, RigSetup};
 use crate::sim::sensors::{Sensors, Truth};
 use crate::sim::waves::Wave;
 
-/// Problems building the rig of a scene.
+/// Problems building the rig of a scene or running it.
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
     /// The controller cannot be built from the scene's `[controller]` section.
@@ -39,6 +39,56 @@ pub enum RunError {
         scene: String,
         /// The cause.
         source: MultibodyError,
+    },
+    /// The run stopped: the plant's state stopped being finite or a sensor term read a
+    /// non-finite value ([`Fault`]).
+    #[error("{scene}: {source}")]
+    Fault {
+        /// Scene name.
+        scene: String,
+        /// What went non-finite, when and where.
+        source: Fault,
+    },
+    /// A run that keeps every row in memory is longer than it may be.
+    #[error(
+        "{scene}: scene.duration_s = {duration_s} s is longer than a run that keeps every row may be ({limit_s:e} s); `crowntwin run` without --plots/--frames streams its rows"
+    )]
+    TooLongToKeep {
+        /// Scene name.
+        scene: String,
+        /// The scene's duration, s.
+        duration_s: f64,
+        /// The limit, s.
+        limit_s: f64,
+    },
+    /// The run's outputs could not be written while it ran (streamed outputs).
+    #[error("{scene}: at t = {t_s:.4} s: {source}")]
+    Output {
+        /// Scene name.
+        scene: String,
+        /// Simulated time of the row that could not be written, s.
+        t_s: f64,
+        /// The cause (the writer's own error).
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+}
+
+/// Why a rig cannot go on: a state or a reading that is no longer a number. The PLC's safety
+/// layer trips on a non-finite measurement and the drive goes safe, but a run that goes on
+/// from there only writes NaNs: callers stop it ([`Rig::fault`]).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Fault {
+    /// The plant's state went non-finite (a model or input the scheme cannot carry, or a
+    /// custom force/flow term whose value went non-finite: named in [`Diverged::term`]).
+    #[error(transparent)]
+    Diverged(#[from] Diverged),
+    /// A sensor term (a custom effect of kind sensor) read a non-finite value.
+    #[error("sensor term failed at t = {t_s:.4} s: {message}")]
+    Sensor {
+        /// Simulated time of the PLC cycle whose reading failed, s.
+        t_s: f64,
+        /// The term, its expression and the true value it read.
+        message: String,
     },
 }
 
@@ -114,6 +164,8 @@ pub struct Rig {
     torque_sp: f64,
     measured_rpm: f64,
     last_drive: DriveOutput,
+    /// The first PLC cycle time at which a sensor term failed.
+    sensor_fault_t: Option<f64>,
 }
 
 impl Rig {
@@ -150,6 +202,7 @@ impl Rig {
             torque_sp: 0.0,
             measured_rpm: 0.0,
             last_drive: DriveOutput::default(),
+            sensor_fault_t: None,
         })
     }
 
@@ -231,6 +284,9 @@ impl Rig {
         let mut sample = self
             .sensors
             .read(&Truth::of_plant(t, (z, zd), &o, drive_out.speed_rpm, self.torque_sp));
+        if self.sensor_fault_t.is_none() && self.sensors.fault().is_some() {
+            self.sensor_fault_t = Some(t);
+        }
         self.measured_rpm = sample.v[ix::SPEED];
         // OB34: the PLC reads the measured channels only.
         let out = cycle(&mut self.plc, &Measurements::from_sample(&sample));
@@ -243,6 +299,29 @@ impl Rig {
             drive: drive_out,
             control: out,
         })
+    }
+
+    /// Why the rig cannot go on, once it cannot: the plant diverged (checked after every
+    /// plant step: one flag) or a sensor term read a non-finite value (at a PLC cycle). The
+    /// first fault stays.
+    pub fn fault(&self) -> Option<Fault> {
+        let plant = match &self.plant {
+            Twin::Reduced(p) => p.check(),
+            Twin::Multibody(m) => m.plant().check(),
+        };
+        if let Err(d) = plant {
+            // A sensor term that failed earlier is the first fault.
+            if self.sensor_fault_t.is_none_or(|t| t > d.t_s) {
+                return Some(Fault::Diverged(d));
+            }
+        }
+        match (self.sensor_fault_t, self.sensors.fault()) {
+            (Some(t_s), Some(m)) => Some(Fault::Sensor {
+                t_s,
+                message: m.to_string(),
+            }),
+            _ => None,
+        }
     }
 
     /// [`Rig::step_with`] running the program as it is.
