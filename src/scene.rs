@@ -428,8 +428,11 @@ fn check_rig(sf: &SceneFile) -> Result<(), String> {
     Ok(())
 }
 
-/// Longest scene [s] (a bit over a day of rig time).
-pub const MAX_DURATION_S: f64 = 1e5;
+/// Longest scene [s]: a year of rig time, as long as the bridge records a live rig
+/// (`bridge::config::MAX_DURATION_S`). `crowntwin run` streams its outputs, so memory does not
+/// bound a run; its length is bounded by the disk (about 8 GB of CSV and MCAP a simulated day
+/// at the log's 15 ms) and a run that keeps every row by `runtime::MAX_KEPT_DURATION_S`.
+pub const MAX_DURATION_S: f64 = 3.2e7;
 /// Smallest integration step [s].
 pub const MIN_STEP_S: f64 = 1e-5;
 /// Largest integration step [s].
@@ -505,6 +508,11 @@ pub fn check_bounds(sf: &SceneFile) -> Result<(), String> {
             "controller.schedule.ident_memory = {} must be in 1..=10000",
             sc.ident_memory
         ));
+    }
+    // The MRU's high-pass period (sim::sensors::Mru): 0 or NaN gives NaN heave channels.
+    let mru = sf.sensors.mru_period_s;
+    if !(1.0..=1e4).contains(&mru) {
+        return Err(format!("sensors.mru_period_s = {mru} must be in [1, 10000] s"));
     }
     Ok(())
 }

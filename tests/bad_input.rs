@@ -26,6 +26,15 @@ struct Outcome {
     stdout: String,
     stderr: String,
     secs: f64,
+    /// The child's peak resident memory [KiB] (`VmHWM`, monotone), as last read while it ran.
+    peak_kib: u64,
+}
+
+/// `VmHWM` of a running process [KiB] (None once it has exited).
+fn vm_hwm_kib(pid: u32) -> Option<u64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
 }
 
 /// Longest a bad input may take before the child is killed and the test fails.
@@ -48,7 +57,12 @@ fn run(args: &[&dyn AsRefOs], dir: &Path) -> Outcome {
         .stderr(std::fs::File::create(&err).expect("stderr file"));
     let t0 = Instant::now();
     let mut child = cmd.spawn().expect("spawn crowntwin");
+    let mut peak_kib = 0;
     let status = loop {
+        // `sh` execs the binary: the pid is crowntwin's once the exec is done.
+        if let Some(k) = vm_hwm_kib(child.id()) {
+            peak_kib = peak_kib.max(k);
+        }
         if let Some(s) = child.try_wait().expect("wait") {
             break s;
         }
@@ -67,6 +81,7 @@ fn run(args: &[&dyn AsRefOs], dir: &Path) -> Outcome {
         stdout: std::fs::read_to_string(&out).unwrap_or_default(),
         stderr: std::fs::read_to_string(&err).unwrap_or_default(),
         secs: t0.elapsed().as_secs_f64(),
+        peak_kib,
     }
 }
 
@@ -347,6 +362,21 @@ fn scene_sizes_steps_and_non_finite_waves_are_refused_by_field() {
             "ident_window_s",
         ),
         ("effect", "model = \"bogus.toml\"", "kind = \"wave1\"", "", "bogus.toml"),
+        // Not in the issue's list (red team, issue 12 "Checked by"): the MRU filter's period.
+        (
+            "mru0",
+            "",
+            "kind = \"wave1\"",
+            "[sensors]\nmru_period_s = 0.0\n",
+            "sensors.mru_period_s",
+        ),
+        (
+            "mrunan",
+            "",
+            "kind = \"wave1\"",
+            "[sensors]\nmru_period_s = nan\n",
+            "sensors.mru_period_s",
+        ),
     ];
     for (name, h, w, x, field) in cases {
         let s = scene_with(d.path(), name, h, w, x);
@@ -495,4 +525,202 @@ fn the_clean_cases_stay_clean() {
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).expect("write");
     let o = run(&[&"convert", &cut, &d.path().join("cut.csv")], d.path());
     assert!(o.code.is_some_and(|c| c != 101 && c != 134), "{o:?}");
+}
+
+/// The thesis model with `extra` appended (custom effects).
+fn model_with(d: &Path, name: &str, extra: &str) -> PathBuf {
+    let p = d.join(format!("{name}.toml"));
+    let text = std::fs::read_to_string(thesis_model()).expect("model");
+    std::fs::write(&p, format!("{text}\n{extra}")).expect("write model");
+    p
+}
+
+/// No output and no temporary file in `dir` (a failed run leaves nothing half-written).
+fn nothing_written(dir: &Path) {
+    let names: Vec<String> = std::fs::read_dir(dir)
+        .map(|r| {
+            r.flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default();
+    assert!(
+        names
+            .iter()
+            .all(|n| !n.starts_with("run.") && !n.ends_with(".tmp") && n != "summary.json"),
+        "{names:?}"
+    );
+}
+
+#[test]
+fn a_run_whose_plant_diverges_or_whose_sensor_term_fails_stops_with_the_time_and_term() {
+    let d = tmp();
+    // A custom force that is a number until t = 1.5 s: ln of a negative after (RIG.md §6: a
+    // term that goes non-finite stops the run, naming the term).
+    let force = model_with(
+        d.path(),
+        "force",
+        "[[custom]]\nname = \"bad_force\"\nkind = \"force\"\nexpression = \"1[N] * ln(1.5 - t / 1[s])\"\n",
+    );
+    // A load-cell reading through a term that fails at t = 2 s.
+    let sensor = model_with(
+        d.path(),
+        "sensor",
+        "[[custom]]\nname = \"bad_gain\"\nkind = \"sensor\"\nchannel = \"wt002_hook_N\"\nexpression = \"x * (1 + 0.01 * ln(2 - t / 1[s]))\"\n",
+    );
+    for (model, needles) in [
+        (&force, vec!["diverged", "bad_force", "t = 1.50"]),
+        (&sensor, vec!["sensor term", "bad_gain", "t = 2.00"]),
+    ] {
+        let s = scene_with(
+            d.path(),
+            "div",
+            &format!("model = \"{}\"", model.display()),
+            "kind = \"wave2\"",
+            "",
+        );
+        let text = std::fs::read_to_string(&s)
+            .expect("scene")
+            .replace("duration_s = 2.0", "duration_s = 5.0");
+        std::fs::write(&s, text).expect("scene");
+        let out = d.path().join("out");
+        refused(&run(&[&"run", &s, &"--out", &out], d.path()), &needles);
+        nothing_written(&out);
+    }
+    // The diverging force on a rig log: compare and fit are errors, never a NaN table.
+    let o = run(&[&"compare", &shared_log(), &"--model", &force], d.path());
+    refused(&o, &["diverge", "bad_force"]);
+    assert!(!o.stdout.contains("NaN"), "{o:?}");
+    let fitted = d.path().join("fitted.toml");
+    let o = run(
+        &[&"fit", &shared_log(), &"--model", &force, &"--out", &fitted],
+        d.path(),
+    );
+    refused(&o, &["diverge"]);
+    assert!(!fitted.exists());
+}
+
+#[test]
+fn a_long_run_streams_its_outputs_in_bounded_memory() {
+    let d = tmp();
+    // Passive runs of 150 s and 1500 s, the outputs streamed: a run that kept its rows would
+    // hold 90 000 more of them (≈ 250 bytes each in memory: 22 MB more).
+    let mut peaks = Vec::new();
+    for secs in [150.0, 1500.0] {
+        let s = scene_with(d.path(), "long", "step_s = 0.002", "kind = \"wave1\"", "");
+        let text = std::fs::read_to_string(&s)
+            .expect("scene")
+            .replace("duration_s = 2.0", &format!("duration_s = {secs}"));
+        std::fs::write(&s, text).expect("scene");
+        let out = d.path().join(format!("o{secs}"));
+        let o = run(&[&"run", &s, &"--out", &out], d.path());
+        assert_eq!(o.code, Some(0), "{o:?}");
+        let log = crowntwin::data::csvlog::Log::read_csv(&out.join("run.csv")).expect("run.csv reads");
+        let rows = log.len();
+        // PLC Log's ≈ 15 ms: every row reached the file.
+        assert!(
+            (rows as f64 - secs / 0.015).abs() < 0.05 * secs / 0.015,
+            "{rows} rows in {secs} s"
+        );
+        let mcap = crowntwin::data::mcap_io::read_log(&out.join("run.mcap")).expect("run.mcap reads");
+        assert_eq!(mcap.len(), rows);
+        // The same rows (the CSV writes time at 0.1 ms).
+        assert!(mcap.t.iter().zip(&log.t).all(|(a, b)| (a - b).abs() <= 5e-5));
+        eprintln!("{secs} s: {rows} rows, peak {} KiB, {:.1} s", o.peak_kib, o.secs);
+        peaks.push((rows, o.peak_kib));
+    }
+    let grown_kib = peaks[1].1.saturating_sub(peaks[0].1);
+    let more_rows = peaks[1].0 - peaks[0].0;
+    // Kept rows would cost ≥ 200 bytes each; streamed, the peak grows by less than a tenth of that.
+    assert!(
+        (grown_kib as f64) * 1024.0 < 20.0 * more_rows as f64,
+        "peak grew {grown_kib} KiB for {more_rows} more rows: {peaks:?}"
+    );
+}
+
+#[test]
+fn a_killed_run_leaves_temporaries_that_read_as_a_cut_log() {
+    let d = tmp();
+    let s = scene_with(d.path(), "kill", "step_s = 0.002", "kind = \"wave1\"", "");
+    let text = std::fs::read_to_string(&s)
+        .expect("scene")
+        .replace("duration_s = 2.0", "duration_s = 20000.0");
+    std::fs::write(&s, text).expect("scene");
+    let out = d.path().join("o");
+    let mut child = std::process::Command::new(exe())
+        .args([
+            std::ffi::OsStr::new("run"),
+            s.as_os_str(),
+            std::ffi::OsStr::new("--out"),
+            out.as_os_str(),
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("spawn");
+    let temp = |prefix: &str| -> Option<PathBuf> {
+        std::fs::read_dir(&out)
+            .ok()?
+            .flatten()
+            .map(|e| e.path())
+            .find(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with(prefix)))
+    };
+    // Until the streamed CSV holds some 10 000 rows (1 MB) and the MCAP some chunks.
+    let t0 = Instant::now();
+    loop {
+        let big = |p: Option<PathBuf>, n: u64| p.and_then(|p| std::fs::metadata(p).ok()).is_some_and(|m| m.len() > n);
+        if big(temp(".run.csv."), 1 << 20) && big(temp(".run.mcap."), 1 << 20) {
+            break;
+        }
+        assert!(t0.elapsed() < LIMIT, "the run wrote nothing in {LIMIT:?}");
+        assert!(child.try_wait().expect("wait").is_none(), "the run ended early");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    child.kill().expect("kill -9");
+    let _ = child.wait();
+    assert!(
+        !out.join("run.csv").exists(),
+        "a killed run left a complete-looking run.csv"
+    );
+    let csv = temp(".run.csv.").expect("the CSV's temporary");
+    let log = crowntwin::data::csvlog::Log::read_csv(&csv).expect("a killed run's CSV reads");
+    assert!(log.len() > 5_000, "{} rows", log.len());
+    let mcap = crowntwin::data::mcap_io::read_log(&temp(".run.mcap.").expect("the MCAP's temporary"))
+        .expect("the cut MCAP reads");
+    assert!(mcap.len() > 1_000, "{} rows", mcap.len());
+    // What the MCAP kept is what the CSV kept, row for row.
+    let n = mcap.len().min(log.len());
+    // (The CSV writes time at 0.1 ms.)
+    assert!(mcap.t[..n].iter().zip(&log.t[..n]).all(|(a, b)| (a - b).abs() <= 5e-5));
+}
+
+/// Red team (issue 12, "Checked by"): inputs of the same kinds as the issue's, not in its list.
+#[test]
+fn red_team_expressions_and_spreadsheet_exports() {
+    let d = tmp();
+    // A custom expression of 100 000 unary minuses, or of 100 000 chained powers: the parser
+    // recursed once per operator and overflowed its stack (abort, 134). Now a message.
+    for (name, expr) in [
+        ("negs", format!("{}1[N]", "-".repeat(100_000))),
+        ("pows", format!("1[N] * {}2", "2^".repeat(100_000))),
+    ] {
+        let m = model_with(
+            d.path(),
+            name,
+            &format!("[[custom]]\nname = \"{name}\"\nkind = \"force\"\nexpression = \"{expr}\"\n"),
+        );
+        refused(
+            &run(&[&"compare", &shared_log(), &"--model", &m], d.path()),
+            &[name, "unary operators and powers"],
+        );
+    }
+    // A CSV with a UTF-8 byte-order mark (spreadsheets write one) reads as without it.
+    let text = std::fs::read_to_string(shared_log()).expect("log");
+    let bom = d.path().join("bom.csv");
+    std::fs::write(&bom, format!("\u{feff}{text}")).expect("write");
+    let a = crowntwin::data::csvlog::Log::read_csv(&bom).expect("a BOM is not a column name");
+    let b = crowntwin::data::csvlog::Log::read_csv(&shared_log()).expect("log");
+    assert_eq!((a.len(), &a.t, &a.cols), (b.len(), &b.t, &b.cols));
+    let o = run(&[&"convert", &bom, &d.path().join("bom.mcap")], d.path());
+    assert_eq!(o.code, Some(0), "{o:?}");
 }
