@@ -384,6 +384,82 @@ fn arming_guard_blocks_writes_unless_armed_confirmed_and_alarm_free() {
     drop(sim);
 }
 
+/// The decision is made where the write leaves (issue 12): a write the operator confirmed
+/// while armed, still queued when the operator disarms (or an alarm arrives, or the
+/// confirmation ages), is refused when it is sent, reported and counted; nothing reaches the
+/// rig's server.
+#[test]
+fn a_write_queued_while_armed_is_refused_if_it_leaves_after_a_disarm() {
+    use crowntwin::bridge::arm::{ArmSwitch, MAX_CONFIRM_AGE_S, RigWrite, WritePath, WriteRequest};
+    let dir = tmp();
+    let sim = RigSim::start(
+        sim_with_users(dir.path()),
+        Box::new(VecSource::default()),
+        StopFlag::new(),
+    )
+    .expect("sim");
+    let server = sim.opcua_server().expect("server");
+    let stop = StopFlag::new();
+    let mut c = OpcUaSource::connect(
+        as_user(
+            client_cfg(dir.path(), sim.opcua_endpoint().expect("endpoint")),
+            "operator",
+            "s3cret",
+        ),
+        server.tag_map().clone(),
+        stop.clone(),
+    )
+    .expect("client");
+    wait_subscribed(&mut c);
+    let switch = ArmSwitch::new(true);
+    let mut path = WritePath::new(switch.clone());
+    let setpoint = |confirmed_at| WriteRequest {
+        write: RigWrite::Setpoint(0.2),
+        confirmed_at,
+    };
+    // Queued while armed and freshly confirmed; the operator disarms before it leaves.
+    path.request(setpoint(Instant::now())).expect("queued");
+    switch.disarm();
+    let out = path.send_pending(Some(&mut c));
+    assert_eq!(out.len(), 1);
+    let e = out[0].1.as_ref().expect_err("sent after the disarm").to_string();
+    assert!(e.contains("disarmed"), "{e}");
+    // A rig alarm that arrives after the request.
+    switch.arm().expect("started armed");
+    path.request(setpoint(Instant::now())).expect("queued");
+    path.observe(&Frame {
+        alarms: 0x2,
+        ..Frame::default()
+    });
+    let e = path.send_pending(Some(&mut c))[0]
+        .1
+        .as_ref()
+        .expect_err("alarm")
+        .to_string();
+    assert!(e.contains("rig alarm"), "{e}");
+    path.observe(&Frame::default());
+    // A confirmation that aged in the queue.
+    let old = Instant::now()
+        .checked_sub(Duration::from_secs_f64(MAX_CONFIRM_AGE_S + 0.5))
+        .expect("clock older than the limit");
+    path.request(setpoint(old)).expect("queued");
+    let e = path.send_pending(Some(&mut c))[0]
+        .1
+        .as_ref()
+        .expect_err("stale")
+        .to_string();
+    assert!(e.contains("old"), "{e}");
+    assert_eq!(path.refused(), 3);
+    assert!(server.writes().setpoints.is_empty(), "a refused write reached the rig");
+    // Armed, fresh, no alarm: it reaches the rig.
+    path.request(setpoint(Instant::now())).expect("queued");
+    let out = path.send_pending(Some(&mut c));
+    assert!(out[0].1.is_ok(), "{out:?}");
+    assert_eq!(server.writes().setpoints, vec![0.2]);
+    stop.stop();
+    drop(sim);
+}
+
 #[test]
 fn example_tagmap_matches_the_simulator() {
     let dir = tmp();

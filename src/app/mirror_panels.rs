@@ -3,10 +3,10 @@
 
 use super::plots::{self, Series, colour};
 use super::{CrownApp, LiveSource};
-use crate::bridge::run::{MAX_TORQUE_SP_NM, RigWriter};
-use crate::bridge::{BridgeError, Mode};
+use crate::bridge::Mode;
+use crate::bridge::run::MAX_TORQUE_SP_NM;
 use crate::identify::replay::out_name;
-use crate::runtime::mirror::{LinkState, MirrorStatus, RigWrite};
+use crate::runtime::mirror::{LinkState, MirrorStatus, RigWrite, WriteRequest};
 use crate::runtime::thread::{Command, Snapshot};
 use crate::runtime::trends::{AlarmKind, TrendPoint};
 use eframe::egui::{self, Color32, RichText};
@@ -17,21 +17,6 @@ const GREEN: Color32 = Color32::from_rgb(0x40, 0xd0, 0x60);
 
 /// Units of the residual channels ([`crate::identify::replay::OUT_CHANNELS`] order).
 const RESIDUAL_UNITS: [&str; 5] = ["N", "bar", "bar", "m", "N"];
-
-/// Hands a write the guard let through to the simulation thread (never blocks); the bridge
-/// thread sends it and the outcome comes back in the snapshot.
-struct Queue<'a>(&'a mut crate::runtime::thread::SimHandle);
-
-impl RigWriter for Queue<'_> {
-    fn write_setpoint(&mut self, torque_nm: f64) -> Result<(), BridgeError> {
-        self.0.send(Command::WriteRig(RigWrite::Setpoint(torque_nm)));
-        Ok(())
-    }
-    fn write_mode(&mut self, mode: Mode) -> Result<(), BridgeError> {
-        self.0.send(Command::WriteRig(RigWrite::Mode(mode)));
-        Ok(())
-    }
-}
 
 /// The colour of a link state.
 fn link_colour(l: &LinkState) -> Color32 {
@@ -106,20 +91,13 @@ impl CrownApp {
             self.rig.note = Some(format!("{} cancelled", w.describe()));
             return;
         }
-        // The guard decides again at the moment of the write, on the latest frame.
-        let snap = self.sim.latest();
-        self.observe_rig(&snap);
-        let guard = &mut self.rig.guard;
-        guard.confirm();
-        let r = match w {
-            RigWrite::Setpoint(nm) => guard.write_setpoint(&mut Queue(&mut self.sim), nm),
-            RigWrite::Mode(m) => guard.write_mode(&mut Queue(&mut self.sim), m),
-        };
-        guard.revoke();
-        self.rig.note = Some(match r {
-            Ok(()) => format!("{} sent", w.describe()),
-            Err(e) => e.to_string(),
-        });
+        // The dialog only requests: the bridge's writer decides when the write leaves (armed
+        // then, this confirmation fresh, no alarm) and reports the outcome in the snapshot.
+        self.send(Command::WriteRig(WriteRequest {
+            write: w,
+            confirmed_at: std::time::Instant::now(),
+        }));
+        self.rig.note = Some(format!("{} requested", w.describe()));
     }
 
     /// Twin or rig, and the bridge config to connect with.

@@ -222,6 +222,9 @@ impl CrownApp {
         opts.publish_every = cfg.publish_every;
         opts.max_lag = cfg.max_lag;
         opts.probe = cfg.probe;
+        // One arming, shared by the dialog (which requests) and the bridge's writer (which decides).
+        let rig_panel = RigPanel::new(cfg.armed, cfg.bridge.as_deref());
+        opts.arm = rig_panel.guard.switch().clone();
         let control = scene.file.controller.clone();
         let mut sim = SimHandle::spawn(scene, cfg.plant, opts)?;
         if let Some(b) = &cfg.bridge {
@@ -243,7 +246,7 @@ impl CrownApp {
             bench: workbench::Workbench::new(model, &cfg.log_dirs),
             perf: FramePerf::default(),
             paint_background: true,
-            rig: RigPanel::new(cfg.armed, cfg.bridge.as_deref()),
+            rig: rig_panel,
             snap,
         })
     }

@@ -17,8 +17,9 @@
 
 use super::clock::Clock;
 use super::source::{Advance, Source, SourceCommand, SourceKind};
-pub use super::source::{LinkState, MirrorStatus, ResidualRms, RigWrite};
-use super::trends::{Alarms, TrendPoint, Trends, measured_view, stroke_end_alarm};
+pub use super::source::{LinkState, MirrorStatus, ResidualRms, RigWrite, WriteRequest};
+use super::trends::{AlarmKind, Alarms, TrendPoint, Trends, measured_view, stroke_end_alarm};
+use crate::bridge::arm::{ArmSwitch, WritePath};
 use crate::bridge::config::BridgeConfig;
 use crate::bridge::record::{McapRecorder, RecorderConfig};
 use crate::bridge::run::open_source;
@@ -38,8 +39,6 @@ use std::time::{Duration, Instant};
 pub const PEER_QUIET: Duration = Duration::from_secs(1);
 /// How long the reader waits for a frame before it looks at the write queue again.
 const WRITE_POLL: Duration = Duration::from_millis(50);
-/// A queued write older than this (the link was down meanwhile) is not sent.
-const WRITE_MAX_AGE: Duration = Duration::from_secs(1);
 /// Frames in flight between the reader and the simulation thread (16 s at 500 Hz).
 const FEED_QUEUE: usize = 8192;
 /// Trend points are kept every this much rig time, s (as the live twin's 10 ms).
@@ -52,20 +51,17 @@ enum Feed {
         record: RecorderConfig,
     },
     Frame(Frame, BridgeStats),
-    Wrote(String),
+    /// A write's outcome, and the writes refused so far.
+    Wrote(String, u64),
     Ended,
     Failed(String),
-}
-
-struct WriteRequest {
-    write: RigWrite,
-    queued: Instant,
 }
 
 /// The mirror: owned by the simulation thread.
 pub struct Mirror {
     feed: Option<Receiver<Feed>>,
     writes: SyncSender<WriteRequest>,
+    arm: ArmSwitch,
     stop: StopFlag,
     reader: Option<JoinHandle<()>>,
     clock: std::sync::Arc<dyn Clock>,
@@ -84,7 +80,7 @@ pub struct Mirror {
     pinion_r: f64,
 }
 
-fn reader(cfg_path: PathBuf, stop: StopFlag, feed: SyncSender<Feed>, writes: Receiver<WriteRequest>) {
+fn reader(cfg_path: PathBuf, stop: StopFlag, feed: SyncSender<Feed>, writes: Receiver<WriteRequest>, arm: ArmSwitch) {
     let opened = BridgeConfig::load(&cfg_path).and_then(|cfg| open_source(&cfg, stop.clone()).map(|s| (s, cfg.record)));
     let (mut source, record) = match opened {
         Ok(s) => s,
@@ -104,16 +100,36 @@ fn reader(cfg_path: PathBuf, stop: StopFlag, feed: SyncSender<Feed>, writes: Rec
     {
         return;
     }
+    // Where the write leaves: each request is decided when it is sent, on the latest frame
+    // this thread received and the arming at that moment.
+    let mut path = WritePath::new(arm);
     loop {
+        let mut notes = Vec::new();
         while let Ok(w) = writes.try_recv() {
-            let note = serve_write(&mut *source, &w);
-            if feed.send(Feed::Wrote(note)).is_err() {
+            if let Err(e) = path.request(w) {
+                notes.push(e.to_string());
+            }
+        }
+        if path.pending() > 0 {
+            let describe = source.describe();
+            for (r, res) in path.send_pending(source.as_writer()) {
+                notes.push(match res {
+                    Ok(()) => format!("wrote {}", r.write.describe()),
+                    Err(e) => format!("{} not sent ({describe}): {e}", r.write.describe()),
+                });
+            }
+        }
+        for note in notes {
+            if feed.send(Feed::Wrote(note, path.refused())).is_err() {
                 return;
             }
         }
         // A bounded wait, so a write confirmed while the rig is quiet goes out at once.
         let msg = match source.next_within(WRITE_POLL) {
-            Ok(Pull::Frame(f)) => Feed::Frame(f, source.stats()),
+            Ok(Pull::Frame(f)) => {
+                path.observe(&f);
+                Feed::Frame(f, source.stats())
+            }
             Ok(Pull::Quiet) => continue,
             Ok(Pull::End) if stop.is_stopped() => return,
             Ok(Pull::End) => Feed::Ended,
@@ -126,37 +142,15 @@ fn reader(cfg_path: PathBuf, stop: StopFlag, feed: SyncSender<Feed>, writes: Rec
     }
 }
 
-fn serve_write(source: &mut dyn FrameSource, w: &WriteRequest) -> String {
-    if w.queued.elapsed() > WRITE_MAX_AGE {
-        return format!(
-            "{} not sent: the link was down when it was confirmed",
-            w.write.describe()
-        );
-    }
-    let Some(writer) = source.as_writer() else {
-        return format!(
-            "{} not sent: {} is read-only (writes need the OPC UA source)",
-            w.write.describe(),
-            source.describe()
-        );
-    };
-    let r = match w.write {
-        RigWrite::Setpoint(nm) => writer.write_setpoint(nm),
-        RigWrite::Mode(m) => writer.write_mode(m),
-    };
-    match r {
-        Ok(()) => format!("wrote {}", w.write.describe()),
-        Err(e) => format!("{} failed: {e}", w.write.describe()),
-    }
-}
-
 impl Mirror {
-    /// Starts reading the bridge config at `config` (on a new thread) with `model` beside it.
+    /// Starts reading the bridge config at `config` (on a new thread) with `model` beside it;
+    /// writes leave through that thread, decided on `arm` when they are sent.
     pub fn start(
         config: &Path,
         model: Model,
         clock: std::sync::Arc<dyn Clock>,
         history_s: f64,
+        arm: ArmSwitch,
     ) -> Result<Mirror, String> {
         let (feed_tx, feed_rx) = std::sync::mpsc::sync_channel(FEED_QUEUE);
         let (write_tx, write_rx) = std::sync::mpsc::sync_channel(4);
@@ -165,12 +159,16 @@ impl Mirror {
         let stop2 = stop.clone();
         let reader = std::thread::Builder::new()
             .name("crowntwin-bridge".into())
-            .spawn(move || reader(path, stop2, feed_tx, write_rx))
+            .spawn({
+                let arm = arm.clone();
+                move || reader(path, stop2, feed_tx, write_rx, arm)
+            })
             .map_err(|e| format!("cannot start the bridge thread: {e}"))?;
         let drive = super::rig::drive_params();
         Ok(Mirror {
             feed: Some(feed_rx),
             writes: write_tx,
+            arm,
             stop,
             reader: Some(reader),
             clock,
@@ -191,6 +189,7 @@ impl Mirror {
                 recording: None,
                 record_note: None,
                 write_note: None,
+                writes_refused: 0,
             },
             record_cfg: RecorderConfig::default(),
             recorder: None,
@@ -231,7 +230,10 @@ impl Mirror {
                     self.record_cfg = record;
                 }
                 Feed::Frame(f, stats) => self.frame(f, stats),
-                Feed::Wrote(note) => self.status.write_note = Some(note),
+                Feed::Wrote(note, refused) => {
+                    self.status.write_note = Some(note);
+                    self.status.writes_refused = refused;
+                }
                 Feed::Ended => self.status.link = LinkState::Ended,
                 Feed::Failed(e) => self.status.link = LinkState::Failed(e),
             }
@@ -283,6 +285,9 @@ impl Mirror {
         }
         let v: [f64; N] = f.values;
         stroke_end_alarm(&mut self.alarms, t, v[ix::STROKE], false);
+        // The writer refuses while the twin shows an alarm: it reads this when a write leaves.
+        self.arm
+            .set_twin_alarm(AlarmKind::ALL.iter().any(|k| self.alarms.is_active(*k)));
         self.status.last_frame = Some(f);
         let restarts = self.model.restarts();
         self.pending.push_back(f);
@@ -369,15 +374,13 @@ impl Mirror {
         });
     }
 
-    /// Queues a write for the reader (sent between frames). The caller has passed the guard.
-    pub fn write(&mut self, write: RigWrite) {
-        let req = WriteRequest {
-            write,
-            queued: Instant::now(),
-        };
+    /// Queues a write request for the reader, which decides on it when it sends it (between
+    /// frames).
+    pub fn write(&mut self, req: WriteRequest) {
+        let w = req.write;
         self.status.write_note = Some(match self.writes.try_send(req) {
-            Ok(()) => format!("{} queued", write.describe()),
-            Err(_) => format!("{} not sent: writes are still pending", write.describe()),
+            Ok(()) => format!("{} queued", w.describe()),
+            Err(_) => format!("{} not sent: writes are still pending", w.describe()),
         });
     }
 

@@ -9,7 +9,7 @@
 use super::record::{Recorder, Recording};
 use super::rig::{PlcCycle, Rig, RunError};
 use super::trends::{AlarmKind, Alarms, RunStats, TREND_EVERY_CYCLES, TrendPoint, Trends, measured_view};
-use crate::bridge::{BridgeStats, Frame, Mode};
+use crate::bridge::{BridgeStats, Frame};
 use crate::control::{Plc, PlcOutput};
 use crate::data::channels::{N, Sample, ix};
 use crate::data::csvlog::Log;
@@ -63,7 +63,7 @@ pub enum SourceCommand {
     /// Finish the recording.
     StopRecording,
     /// Write to the rig (the guard has let it through).
-    WriteRig(RigWrite),
+    WriteRig(WriteRequest),
 }
 
 /// The replay transport's state.
@@ -138,24 +138,7 @@ pub trait Source: Send {
 // ---------------------------------------------------------------------------------------------
 // What the mirror of the live rig shows (its source is `super::mirror`)
 
-/// A write to the rig, sent only after the [`crate::bridge::ArmGuard`] let it through.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum RigWrite {
-    /// Drive torque setpoint, Nm.
-    Setpoint(f64),
-    /// Control mode.
-    Mode(Mode),
-}
-
-impl RigWrite {
-    /// What it writes, for the HMI.
-    pub fn describe(&self) -> String {
-        match self {
-            RigWrite::Setpoint(nm) => format!("torque setpoint {nm:.3} Nm"),
-            RigWrite::Mode(m) => format!("mode {}", m.as_str()),
-        }
-    }
-}
+pub use crate::bridge::arm::{RigWrite, WriteRequest};
 
 /// The state of the link to the rig.
 #[derive(Debug, Clone, PartialEq)]
@@ -242,6 +225,8 @@ pub struct MirrorStatus {
     pub record_note: Option<String>,
     /// The last write outcome reported by the reader.
     pub write_note: Option<String>,
+    /// Writes the bridge's writer refused so far (decided when each was to leave).
+    pub writes_refused: u64,
 }
 
 /// Called after every PLC cycle of the live twin (instrumentation and tests).
@@ -265,6 +250,8 @@ pub struct LiveTwin {
     rpm_per_mps: f64,
     recorder: Option<Recorder>,
     probe: Option<CycleProbe>,
+    /// Why the twin stopped (a diverged plant, a failed sensor term), once it did.
+    fault: Option<super::rig::Fault>,
 }
 
 impl LiveTwin {
@@ -295,6 +282,7 @@ impl LiveTwin {
                 rpm_per_mps,
                 recorder: None,
                 probe: None,
+                fault: None,
             },
             refused,
         ))
@@ -424,9 +412,20 @@ impl Source for LiveTwin {
     fn advance_to(&mut self, to: f64, deadline: Option<Instant>, steps: &AtomicU64) -> Advance {
         let target = ((to / self.rig.step_s()) + 1e-6).floor().max(0.0) as u64;
         let mut n = 0u32;
+        if self.fault.is_some() {
+            // A diverged plant or a failed sensor term stops the twin where it failed.
+            return Advance::Ended;
+        }
         while self.rig.steps() < target {
             if let Some(c) = self.rig.step() {
                 self.cycle(c);
+            }
+            if let Some(f) = self.rig.fault() {
+                let t = self.rig.time();
+                let msg = f.to_string();
+                self.alarms.set(AlarmKind::Controller, true, t, || msg);
+                self.fault = Some(f);
+                return Advance::Ended;
             }
             steps.fetch_add(1, Ordering::Relaxed);
             n += 1;

@@ -19,7 +19,7 @@
 //! with a [`super::clock::ManualClock`] every run takes exactly the same steps.
 
 use super::clock::Clock;
-use super::mirror::{Mirror, MirrorStatus, RigWrite};
+use super::mirror::{Mirror, MirrorStatus, WriteRequest};
 use super::record::Recording;
 use super::rig::RunError;
 use super::source::{Advance, CycleProbe, LiveTwin, LogPlayer, ReplayStatus, Source, SourceCommand, SourceKind};
@@ -107,6 +107,8 @@ pub struct SimOptions {
     pub record: bool,
     /// Called after every PLC cycle of the live twin (instrumentation, tests).
     pub probe: Option<CycleProbe>,
+    /// The operator's arming (`--arm`), read by the bridge's writer when a write leaves.
+    pub arm: crate::bridge::arm::ArmSwitch,
 }
 
 impl SimOptions {
@@ -122,6 +124,7 @@ impl SimOptions {
             paused: false,
             record: false,
             probe: None,
+            arm: crate::bridge::arm::ArmSwitch::new(false),
         }
     }
 }
@@ -168,8 +171,9 @@ pub enum Command {
     StartRecording(PathBuf),
     /// Finish the recording.
     StopRecording,
-    /// Write to the rig (the UI's [`crate::bridge::ArmGuard`] has let it through).
-    WriteRig(RigWrite),
+    /// Write to the rig: a request the operator confirmed; the bridge's writer decides on it
+    /// when it sends it ([`crate::bridge::arm::WritePath`]).
+    WriteRig(WriteRequest),
     /// Acknowledge alarms: clears latched ones.
     AckAlarms,
     /// Reply with the live twin's recording so far (with [`SimOptions::record`]; None
@@ -447,6 +451,7 @@ impl SimThread {
                     self.scene.model.clone(),
                     self.opts.clock.clone(),
                     self.opts.history_s,
+                    self.opts.arm.clone(),
                 ) {
                     Ok(m) => {
                         // The old source (and a previous mirror's reader) goes first.
