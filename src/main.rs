@@ -377,6 +377,20 @@ fn real_main() -> Result<()> {
             repeat,
             scene,
         }) => {
+            // Sizes from arguments are bounded before anything is allocated or looped on (the
+            // bridge bench bounds its own duration and rate).
+            if let Some(s) = seconds
+                && !matches!(what, BenchTarget::Bridge)
+                && !(s > 0.0 && s <= crowntwin::runtime::MAX_KEPT_DURATION_S)
+            {
+                bail!(
+                    "--seconds {s}: must be in (0, {:e}] simulated seconds",
+                    crowntwin::runtime::MAX_KEPT_DURATION_S
+                );
+            }
+            if !(1..=1000).contains(&repeat) {
+                bail!("--repeat {repeat}: must be 1..=1000");
+            }
             let opts = headless::BenchOptions {
                 seconds,
                 rate_hz: rate,

@@ -480,6 +480,19 @@ fn bridge_rig_sim_and_bench_bounds_name_their_field() {
         &run(&[&"bench", &"bridge", &"--seconds", &"1e20"], d.path()),
         &["--seconds"],
     );
+    // Red team: the simulated benchmarks' length (a capacity-overflow panic at 1e300) and
+    // repetitions (1e12 ran forever).
+    refused(
+        &run(&[&"bench", &"plant", &"--seconds", &"1e300"], d.path()),
+        &["--seconds"],
+    );
+    refused(
+        &run(
+            &[&"bench", &"plant", &"--seconds", &"1", &"--repeat", &"1000000000000"],
+            d.path(),
+        ),
+        &["--repeat"],
+    );
     refused(
         &run(
             &[&"bench", &"bridge", &"--seconds", &"3000", &"--rate", &"100000"],

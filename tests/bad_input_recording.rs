@@ -305,3 +305,54 @@ fn a_disk_that_refuses_stops_the_recording_not_the_mirror() {
     let r = read_recording(&rec).expect("what was recorded is readable");
     assert!(!r.frames.is_empty() && r.frames.len() < 7727, "{}", r.frames.len());
 }
+
+/// Red team (issue 12, "Checked by"): CRC-valid datagrams from the peer's address carrying a
+/// time of 1e300 s, channels of ±1e300 or ±inf. They used to be recorded, and one such message
+/// made the whole recording unreadable (`convert`: "t_s = 1e300 is beyond ±1e7 s"). Now the
+/// decoder refuses them where they are read (counted as malformed), every genuine frame around
+/// them is recorded, and the recording converts.
+#[test]
+fn crafted_datagrams_with_absurd_times_or_values_never_spoil_the_recording() {
+    use crowntwin::bridge::datagram::{Datagram, encode};
+    let d = tempfile::tempdir().expect("tempdir");
+    let mut b = start_bridge(d.path(), "");
+    let mut tx = sender(b.port);
+    let mut sent = stream(&mut tx, 0, 200);
+    let evil = std::net::UdpSocket::bind("127.0.0.1:0").expect("socket");
+    let mut frame = synthetic_frame(200, 500.0);
+    let mut crafted = Vec::new();
+    for t in [1e300, -1e300, 2e7] {
+        crafted.push(Frame { t_s: t, ..frame });
+    }
+    for x in [1e300, f64::INFINITY, f64::NEG_INFINITY, -2e6] {
+        frame.values[7] = x;
+        crafted.push(frame);
+    }
+    for (k, f) in crafted.iter().enumerate() {
+        let dg = Datagram {
+            session: 0x5eed,
+            seq: 1_000 + k as u64,
+            sent_unix_ns: 0,
+            frame: *f,
+        };
+        evil.send_to(&encode(&dg), ("127.0.0.1", b.port)).expect("send");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    sent.extend(stream(&mut tx, 200, 200));
+    std::thread::sleep(Duration::from_millis(INTERVAL_MS + 100));
+    signal(&b.child, "-TERM");
+    let s = wait_exit(&mut b.child, Duration::from_secs(20));
+    let err = std::fs::read_to_string(&b.stderr).unwrap_or_default();
+    assert_eq!(s.code(), Some(0), "{s:?} {err}");
+    let (n, complete) = check_prefix(&b.record, &sent, sent.len());
+    assert_eq!(n, sent.len());
+    assert!(complete);
+    let out = d.path().join("rec.csv");
+    let o = Command::new(exe())
+        .arg("convert")
+        .arg(&b.record)
+        .arg(&out)
+        .output()
+        .expect("convert");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}

@@ -22,7 +22,8 @@
 //!
 //! [`decode`] never panics: any byte string gives either a frame or a [`DecodeError`].
 
-use super::{Frame, Mode, N_CHANNELS};
+use super::{CHANNELS, Frame, Mode, N_CHANNELS};
+use crate::data::{MAX_ABS_VALUE, MAX_TIME_S};
 
 /// Magic bytes at offset 0.
 pub const MAGIC: [u8; 4] = *b"CTWN";
@@ -74,9 +75,13 @@ pub enum DecodeError {
     /// Mode byte is not 0..=3.
     #[error("unknown mode {0}")]
     Mode(u8),
-    /// Rig time is NaN or infinite.
-    #[error("rig time is not finite")]
+    /// Rig time is NaN, infinite or beyond ±[`MAX_TIME_S`] (no rig log could hold it).
+    #[error("rig time is not finite or beyond ±{MAX_TIME_S:e} s")]
     Time,
+    /// A channel is infinite or beyond ±[`MAX_ABS_VALUE`] (NaN is "not measured" and passes):
+    /// not a rig measurement, and a recording holding it could not be read back.
+    #[error("channel {} is infinite or beyond ±{MAX_ABS_VALUE:e}", CHANNELS[*.0].0)]
+    Value(usize),
 }
 
 /// Encode a datagram into a fixed-size buffer.
@@ -134,12 +139,15 @@ pub fn decode(b: &[u8]) -> Result<Datagram, DecodeError> {
     }
     let mode = Mode::from_u8(b[5]).ok_or(DecodeError::Mode(b[5]))?;
     let t_s = f64::from_le_bytes(arr(b, 24));
-    if !t_s.is_finite() {
+    if !(t_s.is_finite() && t_s.abs() <= MAX_TIME_S) {
         return Err(DecodeError::Time);
     }
     let mut values = [0.0; N_CHANNELS];
     for (i, v) in values.iter_mut().enumerate() {
         *v = f64::from_le_bytes(arr(b, 40 + 8 * i));
+        if !(v.is_nan() || crate::data::plausible(*v)) {
+            return Err(DecodeError::Value(i));
+        }
     }
     Ok(Datagram {
         session: u32::from_le_bytes(arr(b, 8)),
@@ -182,6 +190,21 @@ mod tests {
         let b = encode(&d);
         assert_eq!(b.len(), DATAGRAM_LEN);
         assert_eq!(decode(&b), Ok(d));
+    }
+
+    #[test]
+    fn absurd_times_and_values_are_refused_and_nan_is_not_measured() {
+        let mut d = sample();
+        d.frame.t_s = 1e300;
+        assert_eq!(decode(&encode(&d)), Err(DecodeError::Time));
+        let mut d = sample();
+        d.frame.values[7] = f64::INFINITY;
+        assert_eq!(decode(&encode(&d)), Err(DecodeError::Value(7)));
+        d.frame.values[7] = -2e6;
+        assert_eq!(decode(&encode(&d)), Err(DecodeError::Value(7)));
+        d.frame.values[7] = f64::NAN;
+        let back = decode(&encode(&d)).expect("NaN is a channel not measured");
+        assert!(back.frame.values[7].is_nan());
     }
 
     #[test]

@@ -249,14 +249,15 @@ impl Notifier {
             return None;
         }
         let x: Vec<f64> = a.values.iter().filter_map(variant_f64).collect();
-        if x.len() != FRAME_ARRAY_LEN || !x[0].is_finite() {
+        if x.len() != FRAME_ARRAY_LEN || !(x[0].is_finite() && x[0].abs() <= crate::data::MAX_TIME_S) {
             return None;
         }
         let mut values = [0.0; N_CHANNELS];
         values.copy_from_slice(&x[1..=N_CHANNELS]);
-        // Infinite values are not measurements: "not measured" (NaN), as in the rig log.
+        // Infinite or absurd values are not measurements: "not measured" (NaN), as in the rig
+        // log (a recording holding them could not be read back).
         for v in &mut values {
-            if v.is_infinite() {
+            if !crate::data::plausible(*v) {
                 *v = f64::NAN;
             }
         }
@@ -399,24 +400,24 @@ impl Assembly {
         match role {
             Role::Channel(i) => {
                 let tag = self.map.channels.iter().find(|c| c.channel == i);
-                // A non-finite value (raw or after scaling) is rejected here, counted, and
+                // A non-finite or absurd value (raw or after scaling; data::plausible) is rejected here, counted, and
                 // stands as "not measured" (NaN) in the frame, as in the rig log.
                 self.current.values[i] = match (v, tag) {
                     (Some(raw), Some(t)) => {
                         let x = t.convert(raw);
-                        if !x.is_finite() {
+                        let ok = crate::data::plausible(x);
+                        if !ok {
                             StatsCounters::bump(&stats.malformed);
                         }
-                        if x.is_finite() { x } else { f64::NAN }
+                        if ok { x } else { f64::NAN }
                     }
                     _ => f64::NAN,
                 };
             }
-            Role::Time => {
-                if let Some(t) = v.filter(|t| t.is_finite()) {
-                    self.current.t_s = t;
-                }
-            }
+            Role::Time => match v.filter(|t| t.is_finite() && t.abs() <= crate::data::MAX_TIME_S) {
+                Some(t) => self.current.t_s = t,
+                None => StatsCounters::bump(&stats.malformed),
+            },
             Role::Mode => match v.filter(|m| (0.0..=3.0).contains(m)) {
                 Some(m) => self.current.mode = Mode::from_u8(m as u8).unwrap_or_default(),
                 None => StatsCounters::bump(&stats.malformed),

@@ -56,7 +56,8 @@ impl CsvSource {
                 Some(Err(e)) => return Err(BridgeError::io(format!("read {p}"), e)),
                 None => return Err(err(line_no, "no header line".into())),
             };
-            let t = l.trim();
+            // A byte-order mark (spreadsheet exports write one) is not part of the first line.
+            let t = l.trim_start_matches('\u{feff}').trim();
             if t.is_empty() {
                 continue;
             }

@@ -472,10 +472,14 @@ struct Parser<'a> {
     used_vars: Vec<bool>,
     /// Nesting of parentheses and calls (bounded: the parser recurses).
     nest: usize,
+    /// Depth of the unary/power recursion (`- - - x`, `2^2^2`), bounded like the nesting.
+    chain: usize,
 }
 
 /// The deepest nesting of parentheses and function calls an expression may have.
 pub const MAX_NESTING: usize = 24;
+/// Most unary operators and powers chained (`- - x`, `a^b^c`), parentheses included.
+pub const MAX_CHAIN: usize = 256;
 
 type PResult = Result<(Node, Ty), (String, usize)>;
 
@@ -571,6 +575,21 @@ impl Parser<'_> {
     }
 
     fn unary(&mut self) -> PResult {
+        // Each unary operator and each exponent recurses: a chain of them is bounded like the
+        // nesting (a long one would overflow the stack).
+        self.chain += 1;
+        if self.chain > MAX_CHAIN {
+            return Err((
+                format!("more than {MAX_CHAIN} unary operators and powers in a row"),
+                self.pos(),
+            ));
+        }
+        let r = self.unary_inner();
+        self.chain -= 1;
+        r
+    }
+
+    fn unary_inner(&mut self) -> PResult {
         match self.peek() {
             Tok::Op("-") => {
                 let p = self.pos();
@@ -1063,6 +1082,7 @@ pub fn compile(src: &str, vars: &[Symbol], params: &[Symbol]) -> Result<Program,
         params,
         used_vars: vec![false; vars.len()],
         nest: 0,
+        chain: 0,
     };
     let (node, ty) = p.or().map_err(err)?;
     if p.peek() != Tok::End {
