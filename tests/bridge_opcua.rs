@@ -306,6 +306,30 @@ fn only_an_authenticated_write_user_writes_and_only_in_range() {
     for v in [1e9, f64::NAN, f64::INFINITY, -0.81] {
         assert!(op.write_raw(&[(node.clone(), double(v))]).is_err(), "{v} accepted");
     }
+    // Red team (issue 12, "Checked by"): the write user on the wrong nodes or with the wrong
+    // types — the read-only alarm word, the frame array, a string or an array as the setpoint,
+    // a mode outside 0–3 — is refused, and nothing reaches the rig.
+    use crowntwin::bridge::opcua::Variant;
+    let served = server.tag_map().clone();
+    let alarms = served.alarms.clone().expect("alarms node");
+    let mode = served.mode_write.clone().expect("mode node");
+    let ns = match &alarms {
+        NodeRef::String(ns, _) => *ns,
+        other => panic!("{other}"),
+    };
+    let frame = NodeRef::String(ns, "Rig.frame".into());
+    for (n, v) in [
+        (alarms, Variant::UInt32(0)),
+        (frame, Variant::from(vec![0.0f64; 14])),
+        (node.clone(), Variant::from("0.1")),
+        (node.clone(), Variant::from(vec![0.1f64, 0.2])),
+        (mode.clone(), Variant::Byte(7)),
+        (mode, Variant::Double(f64::NAN)),
+    ] {
+        let what = format!("{n} = {v:?}");
+        assert!(op.write_raw(&[(n, v)]).is_err(), "{what} accepted");
+    }
+    assert!(server.writes().setpoints.is_empty() && server.writes().modes.is_empty());
     op.write_raw(&[(node.clone(), double(0.2))])
         .expect("in-range write by the write user");
     assert_eq!(server.writes().setpoints, vec![0.2]);
