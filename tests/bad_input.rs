@@ -737,3 +737,47 @@ fn red_team_expressions_and_spreadsheet_exports() {
     let o = run(&[&"convert", &bom, &d.path().join("bom.mcap")], d.path());
     assert_eq!(o.code, Some(0), "{o:?}");
 }
+
+/// Red team: the bridge's CSV replay source counted every row with an empty cell (a channel not
+/// measured, as `convert` writes a recording's `null`) as malformed and dropped it, so a
+/// converted recording replayed with those rows lost. It reads them as crowntwin's own reader
+/// does now, and still skips what no rig log could hold.
+#[test]
+fn the_bridge_replays_a_csv_with_cells_not_measured_row_for_row() {
+    use crowntwin::bridge::FrameSource;
+    use crowntwin::bridge::replay::CsvSource;
+    use crowntwin::data::csvlog::Log;
+    let d = tmp();
+    let mut log = Log::new("gappy");
+    for k in 0..300 {
+        let mut v = [0.0; N];
+        v[3] = 0.5;
+        v[4] = 6.0;
+        v[5] = 6.0;
+        v[7] = if k % 3 == 1 { f64::NAN } else { 1900.0 };
+        log.push(&crowntwin::data::channels::Sample {
+            t_s: 0.01 + k as f64 * 0.015,
+            v,
+        });
+    }
+    let p = d.path().join("gappy.csv");
+    log.write_csv(&p).expect("write");
+    let mut src = CsvSource::open(&p).expect("open");
+    let mut frames = Vec::new();
+    while let Some(f) = src.next().expect("next") {
+        frames.push(f);
+    }
+    assert_eq!(frames.len(), 300, "{:?}", src.stats());
+    assert!(frames[1].values[7].is_nan() && frames[0].values[7] == 1900.0);
+    // A value no rig log could hold is skipped, counted.
+    let text = std::fs::read_to_string(&p)
+        .expect("read")
+        .replacen(",1900.0,", ",1e300,", 1);
+    std::fs::write(&p, text).expect("write");
+    let mut src = CsvSource::open(&p).expect("open");
+    let mut n = 0;
+    while src.next().expect("next").is_some() {
+        n += 1;
+    }
+    assert_eq!((n, src.stats().malformed), (299, 1));
+}

@@ -4,8 +4,10 @@
 //! CSV format (`data/README.md`): `# key: value` metadata comments, one header line of column
 //! names (`t_s` and the 11 channels, any order, extra columns ignored; optional `mode` and
 //! `alarms` columns), a `# units: ...` comment, then comma-separated rows. The mode comes from
-//! a `mode` column, else from the `control_mode` metadata, else `follow`. Rows that fail to
-//! parse are counted as malformed and skipped; the file is streamed, never loaded whole.
+//! a `mode` column, else from the `control_mode` metadata, else `follow`. An empty channel cell is
+//! a value not measured (NaN, as `data::csvlog` reads it); rows that fail to parse, or hold a
+//! time or value no rig log could (`data::MAX_TIME_S`, `data::plausible`), are counted as
+//! malformed and skipped; the file is streamed, never loaded whole.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -142,10 +144,17 @@ impl CsvSource {
             return None;
         }
         let num = |i: usize| f.get(i).and_then(|s| s.parse::<f64>().ok());
-        let t_s = num(self.col_t).filter(|t| t.is_finite())?;
+        let t_s = num(self.col_t).filter(|t| t.is_finite() && t.abs() <= crate::data::MAX_TIME_S)?;
         let mut values = [0.0; N_CHANNELS];
         for (i, v) in values.iter_mut().enumerate() {
-            *v = num(self.col_ch[i])?;
+            // An empty cell is a value not measured (data::csvlog's convention: what a
+            // recording's `null` becomes); anything else must be a plausible number.
+            let cell = f.get(self.col_ch[i])?;
+            *v = if cell.is_empty() {
+                f64::NAN
+            } else {
+                cell.parse::<f64>().ok().filter(|x| crate::data::plausible(*x))?
+            };
         }
         let mode = match self.col_mode {
             Some(c) => f
