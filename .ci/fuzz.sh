@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Coverage-guided fuzzing on stable Rust, a fixed short time per target (issue 12, item 4).
+#
+# The targets in fuzz/ are libFuzzer targets (libfuzzer-sys, the engine cargo-fuzz runs). cargo-fuzz
+# needs nightly only for its sanitizer flags; the coverage instrumentation libFuzzer steers by is
+# LLVM's SanitizerCoverage pass, which stable rustc runs through `-Cpasses=sancov-module` and
+# `-Cllvm-args`. fuzz/rustc-sancov.sh adds those flags to the crates under test only. No
+# AddressSanitizer (nightly only): what is caught is a panic, an abort, an overflow
+# (debug assertions and overflow checks are on), a timeout, or memory beyond -rss_limit_mb.
+#
+# Each target starts from its seeds in fuzz/corpus/<target> (copied: the run's findings stay
+# in a temporary folder) and runs for CROWNTWIN_FUZZ_SECS seconds (default 10; five targets,
+# 50 s in all). A crash fails CI and leaves its input in $CARGO_TARGET_DIR/fuzz/artifacts.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+secs=${CROWNTWIN_FUZZ_SECS:-10}
+tdir=${CARGO_TARGET_DIR:-$PWD/target}/fuzz
+# The versions the main crate is built and tested with; cargo adds libfuzzer-sys to them.
+[ -e fuzz/Cargo.lock ] || cp Cargo.lock fuzz/Cargo.lock
+RUSTC_WRAPPER="$PWD/fuzz/rustc-sancov.sh" cargo build --release --manifest-path fuzz/Cargo.toml --target-dir "$tdir" --bins
+mkdir -p "$tdir/artifacts"
+for t in datagram tagmap csvlog mcap scene; do
+  work=$(mktemp -d)
+  cp -r "fuzz/corpus/$t/." "$work/" 2>/dev/null || true
+  "$tdir/release/$t" "$work" -max_total_time="$secs" -rss_limit_mb=2048 -timeout=10 \
+    -max_len=65536 -print_final_stats=1 -artifact_prefix="$tdir/artifacts/$t-" 2>"$tdir/$t.log" ||
+    { tail -40 "$tdir/$t.log"; echo "fuzz target $t failed: input in $tdir/artifacts"; exit 1; }
+  runs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$tdir/$t.log" | grep -o '[0-9]*$' || echo '?')
+  cov=$(grep -o 'cov: [0-9]*' "$tdir/$t.log" | tail -1 || true)
+  echo "fuzz $t: $runs runs in ${secs} s, $cov, corpus $(ls "$work" | wc -l) inputs"
+  rm -rf "$work"
+done
