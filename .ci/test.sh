@@ -11,6 +11,11 @@ cargo test --release --all-targets
 # The layering rule (sim, control, data, identify, runtime never need the GUI or the OPC UA
 # stack): the library and the binary build without the default features.
 cargo check --release --no-default-features --lib --bins
+# Coverage-guided fuzzing (libFuzzer on stable Rust) of the datagram, tag map, CSV and MCAP
+# readers, scene and model TOML: 10 s a target, 55 s in all, after a build of its own (about
+# 760 CPU-seconds cold: every dependency once more, in $CARGO_TARGET_DIR/fuzz). .ci/fuzz.sh says
+# how and what. CROWNTWIN_FUZZ=0 leaves it out.
+if [ "${CROWNTWIN_FUZZ:-1}" != 0 ]; then bash .ci/fuzz.sh; fi
 # The binary that `cargo test` just built. (A separate `cargo build` would rebuild the egui
 # chain: dev-dependencies unify features differently.)
 export CROWNTWIN_BIN=${CARGO_TARGET_DIR:-target}/release/crowntwin
