@@ -430,7 +430,7 @@ fn check_rig(sf: &SceneFile) -> Result<(), String> {
 
 /// Longest scene [s]: a year of rig time, as long as the bridge records a live rig
 /// (`bridge::config::MAX_DURATION_S`). `crowntwin run` streams its outputs, so memory does not
-/// bound a run; its length is bounded by the disk (about 8 GB of CSV and MCAP a simulated day
+/// bound a run; its length is bounded by the disk (about 3.5 GB of CSV and MCAP a simulated day
 /// at the log's 15 ms) and a run that keeps every row by `runtime::MAX_KEPT_DURATION_S`.
 pub const MAX_DURATION_S: f64 = 3.2e7;
 /// Smallest integration step [s].
