@@ -306,6 +306,30 @@ fn only_an_authenticated_write_user_writes_and_only_in_range() {
     for v in [1e9, f64::NAN, f64::INFINITY, -0.81] {
         assert!(op.write_raw(&[(node.clone(), double(v))]).is_err(), "{v} accepted");
     }
+    // Red team (issue 12, "Checked by"): the write user on the wrong nodes or with the wrong
+    // types — the read-only alarm word, the frame array, a string or an array as the setpoint,
+    // a mode outside 0–3 — is refused, and nothing reaches the rig.
+    use crowntwin::bridge::opcua::Variant;
+    let served = server.tag_map().clone();
+    let alarms = served.alarms.clone().expect("alarms node");
+    let mode = served.mode_write.clone().expect("mode node");
+    let ns = match &alarms {
+        NodeRef::String(ns, _) => *ns,
+        other => panic!("{other}"),
+    };
+    let frame = NodeRef::String(ns, "Rig.frame".into());
+    for (n, v) in [
+        (alarms, Variant::UInt32(0)),
+        (frame, Variant::from(vec![0.0f64; 14])),
+        (node.clone(), Variant::from("0.1")),
+        (node.clone(), Variant::from(vec![0.1f64, 0.2])),
+        (mode.clone(), Variant::Byte(7)),
+        (mode, Variant::Double(f64::NAN)),
+    ] {
+        let what = format!("{n} = {v:?}");
+        assert!(op.write_raw(&[(n, v)]).is_err(), "{what} accepted");
+    }
+    assert!(server.writes().setpoints.is_empty() && server.writes().modes.is_empty());
     op.write_raw(&[(node.clone(), double(0.2))])
         .expect("in-range write by the write user");
     assert_eq!(server.writes().setpoints, vec![0.2]);
@@ -380,6 +404,82 @@ fn arming_guard_blocks_writes_unless_armed_confirmed_and_alarm_free() {
     let w = server.writes();
     assert_eq!(w.setpoints, vec![0.25]);
     assert_eq!(w.modes, vec![1]);
+    stop.stop();
+    drop(sim);
+}
+
+/// The decision is made where the write leaves (issue 12): a write the operator confirmed
+/// while armed, still queued when the operator disarms (or an alarm arrives, or the
+/// confirmation ages), is refused when it is sent, reported and counted; nothing reaches the
+/// rig's server.
+#[test]
+fn a_write_queued_while_armed_is_refused_if_it_leaves_after_a_disarm() {
+    use crowntwin::bridge::arm::{ArmSwitch, MAX_CONFIRM_AGE_S, RigWrite, WritePath, WriteRequest};
+    let dir = tmp();
+    let sim = RigSim::start(
+        sim_with_users(dir.path()),
+        Box::new(VecSource::default()),
+        StopFlag::new(),
+    )
+    .expect("sim");
+    let server = sim.opcua_server().expect("server");
+    let stop = StopFlag::new();
+    let mut c = OpcUaSource::connect(
+        as_user(
+            client_cfg(dir.path(), sim.opcua_endpoint().expect("endpoint")),
+            "operator",
+            "s3cret",
+        ),
+        server.tag_map().clone(),
+        stop.clone(),
+    )
+    .expect("client");
+    wait_subscribed(&mut c);
+    let switch = ArmSwitch::new(true);
+    let mut path = WritePath::new(switch.clone());
+    let setpoint = |confirmed_at| WriteRequest {
+        write: RigWrite::Setpoint(0.2),
+        confirmed_at,
+    };
+    // Queued while armed and freshly confirmed; the operator disarms before it leaves.
+    path.request(setpoint(Instant::now())).expect("queued");
+    switch.disarm();
+    let out = path.send_pending(Some(&mut c));
+    assert_eq!(out.len(), 1);
+    let e = out[0].1.as_ref().expect_err("sent after the disarm").to_string();
+    assert!(e.contains("disarmed"), "{e}");
+    // A rig alarm that arrives after the request.
+    switch.arm().expect("started armed");
+    path.request(setpoint(Instant::now())).expect("queued");
+    path.observe(&Frame {
+        alarms: 0x2,
+        ..Frame::default()
+    });
+    let e = path.send_pending(Some(&mut c))[0]
+        .1
+        .as_ref()
+        .expect_err("alarm")
+        .to_string();
+    assert!(e.contains("rig alarm"), "{e}");
+    path.observe(&Frame::default());
+    // A confirmation that aged in the queue.
+    let old = Instant::now()
+        .checked_sub(Duration::from_secs_f64(MAX_CONFIRM_AGE_S + 0.5))
+        .expect("clock older than the limit");
+    path.request(setpoint(old)).expect("queued");
+    let e = path.send_pending(Some(&mut c))[0]
+        .1
+        .as_ref()
+        .expect_err("stale")
+        .to_string();
+    assert!(e.contains("old"), "{e}");
+    assert_eq!(path.refused(), 3);
+    assert!(server.writes().setpoints.is_empty(), "a refused write reached the rig");
+    // Armed, fresh, no alarm: it reaches the rig.
+    path.request(setpoint(Instant::now())).expect("queued");
+    let out = path.send_pending(Some(&mut c));
+    assert!(out[0].1.is_ok(), "{out:?}");
+    assert_eq!(server.writes().setpoints, vec![0.2]);
     stop.stop();
     drop(sim);
 }
