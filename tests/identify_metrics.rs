@@ -212,6 +212,7 @@ fn synthetic() -> (Experiment, Prediction) {
         friction: vec![0.0; n],
         len: n,
         diverged: false,
+        cause: None,
     };
     (exp, pred)
 }
