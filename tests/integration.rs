@@ -1,5 +1,6 @@
-//! The integration scheme at the stiff corners (issue 2, item 3): convergence at the scheme's
-//! order, energy balances, equilibrium, bitwise repeatability.
+//! The integration schemes at the stiff corners (issue 2, item 3; issue 13): convergence at each
+//! scheme's order (table: README "Model and integration"), energy balances, equilibrium,
+//! bitwise repeatability.
 
 mod common;
 use common::*;
@@ -9,28 +10,33 @@ use crowntwin::sim::model::{GRAVITY, Model, P_ATM_PA, core_ix};
 use crowntwin::sim::plant::{Inputs, Plant, RigSetup, Scheme};
 use crowntwin::sim::waves::Wave;
 
-fn rms_diff(a: &[f64], b: &[f64]) -> f64 {
-    (a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>() / a.len() as f64).sqrt()
-}
+/// The default step (the energy and stiffness checks run the default scheme at it).
+const H: f64 = crowntwin::sim::plant::DEFAULT_STEP_S;
 
-/// Error against a step-halved reference falls at the scheme's order (first order: halving the
-/// step halves the error), for the full thesis model with its stiff orifice node, the LuGre
-/// bristles through reversals and the compliant string.
-#[test]
-fn convergence_is_first_order() {
+/// Hookload RMS error against a step-halved-to-31.25 µs reference (the first-order scheme at
+/// 31.25 µs, whose own error there is ≈ 0.01 N) for the full thesis model with its stiff
+/// orifice node, the LuGre bristles through reversals and the compliant string, wave 2, 25 s,
+/// at h = 4, 2, 1, 0.5 ms.
+fn errors(scheme: Scheme) -> (Vec<f64>, [f64; 4]) {
     let model = thesis();
     let setup = RigSetup::default();
     let wave = Wave::Wave2;
-    let run = |h: f64| -> Vec<f64> {
-        simulate(&model, &setup, &wave, 25.0, h, 0.004)
-            .iter()
-            .map(|o| o.hook_n)
-            .collect()
-    };
+    let run = |h: f64, scheme: Scheme| bench::hook_trace(&model, &setup, &wave, 25.0, h, scheme, 0.004);
+    let reference = run(3.125e-5, Scheme::Euler);
     let steps = [4e-3, 2e-3, 1e-3, 5e-4];
-    let reference = run(3.125e-5);
-    let errs: Vec<f64> = steps.iter().map(|&h| rms_diff(&run(h), &reference)).collect();
-    eprintln!("hookload RMS error against h = 31.25 µs, for h = {steps:?}: {errs:?} N");
+    let errs = steps
+        .iter()
+        .map(|&h| bench::rms_diff(&run(h, scheme), &reference))
+        .collect();
+    (errs, steps)
+}
+
+/// The previous scheme ([`Scheme::Euler`], kept for the benchmarks): first order, halving the
+/// step halves the error — 1.14, 0.57, 0.28, 0.14 N at 4, 2, 1, 0.5 ms.
+#[test]
+fn convergence_euler_is_first_order() {
+    let (errs, steps) = errors(Scheme::Euler);
+    eprintln!("Euler: hookload RMS error against h = 31.25 µs, for h = {steps:?}: {errs:?} N");
     for w in errs.windows(2) {
         let order = (w[0] / w[1]).log2();
         assert!(
@@ -38,29 +44,23 @@ fn convergence_is_first_order() {
             "observed order {order:.2}; errors {errs:?}"
         );
     }
-    // At the default 1 ms step the hookload error is below the load cells' noise (4.5 N RMS).
+    // At its 1 ms step the hookload error is below the load cells' noise (4.5 N RMS).
     assert!(errs[2] < 4.5, "error at 1 ms: {} N", errs[2]);
 }
 
-/// The second-order scheme ([`Scheme::Trapezoid`]): halving the step quarters the error
-/// against the same fine reference (the first-order scheme at 31.25 µs, whose own error there
-/// is ≈ 0.01 N), and at the PLC's 2 ms cycle it is no worse than the first-order scheme at
-/// 1 ms (0.41 N).
+/// The default scheme ([`Scheme::Trapezoid`] at the default 2 ms, one step per PLC cycle):
+/// second order, halving the step quarters the error — 0.155, 0.038, 0.012 N at 4, 2, 1 ms
+/// (0.5 ms reaches the reference's own ≈ 0.01 N) — and at 2 ms it is no worse than the
+/// previous default (Euler at 1 ms, 0.28 N), and within the 0.41 N this README once stated.
 #[test]
-fn convergence_trapezoid_is_second_order() {
-    let model = thesis();
-    let setup = RigSetup::default();
-    let wave = Wave::Wave2;
-    let run = |h: f64, scheme: Scheme| bench::hook_trace(&model, &setup, &wave, 25.0, h, scheme, 0.004);
-    let reference = run(3.125e-5, Scheme::Euler);
-    let steps = [4e-3, 2e-3, 1e-3, 5e-4];
-    let errs: Vec<f64> = steps
-        .iter()
-        .map(|&h| bench::rms_diff(&run(h, Scheme::Trapezoid), &reference))
-        .collect();
-    let euler_1ms = bench::rms_diff(&run(1e-3, Scheme::Euler), &reference);
+fn convergence_default_is_second_order() {
+    assert_eq!(Scheme::default(), Scheme::Trapezoid);
+    assert_eq!(crowntwin::sim::plant::DEFAULT_STEP_S, 2e-3);
+    let (errs, steps) = errors(Scheme::default());
+    let (euler, _) = errors(Scheme::Euler);
     eprintln!(
-        "trapezoid: hookload RMS error against h = 31.25 µs, for h = {steps:?}: {errs:?} N; Euler at 1 ms {euler_1ms} N"
+        "default (trapezoid): hookload RMS error against h = 31.25 µs, for h = {steps:?}: {errs:?} N; Euler at 1 ms {} N",
+        euler[2]
     );
     for w in errs.windows(2).take(2) {
         let order = (w[0] / w[1]).log2();
@@ -70,9 +70,10 @@ fn convergence_trapezoid_is_second_order() {
         );
     }
     assert!(
-        errs[1] <= euler_1ms,
-        "2 ms trapezoid {} N vs 1 ms Euler {euler_1ms} N",
-        errs[1]
+        errs[1] <= euler[2] && errs[1] <= 0.41,
+        "2 ms default {} N vs 1 ms Euler {} N",
+        errs[1],
+        euler[2]
     );
 }
 
@@ -82,7 +83,7 @@ fn convergence_trapezoid_is_second_order() {
 fn equalizer_power_balance() {
     let model = thesis();
     let a2 = model.effects[&EffectId::Equalizer][0];
-    let out = simulate(&model, &RigSetup::default(), &Wave::Wave2, 40.0, 1e-3, 1e-3);
+    let out = simulate(&model, &RigSetup::default(), &Wave::Wave2, 40.0, H, H);
     let (mut w_lift, mut w_fluid, mut w_abs) = (0.0, 0.0, 0.0);
     for w in out.windows(2) {
         let (a, b) = (&w[0], &w[1]);
@@ -111,7 +112,7 @@ fn gas_spring_stores_the_stroke_work() {
         amplitude_m: 0.25,
         freq_hz: 0.05,
     };
-    let out = simulate(&model, &setup, &wave, 15.0, 1e-3, 1e-3);
+    let out = simulate(&model, &setup, &wave, 15.0, H, H);
     let a1 = model.core[core_ix::AREA_MAIN];
     let a2 = model.effects[&EffectId::Equalizer][0];
     let vcyl = |s: f64| a1 * s + a2 * equalizer::stroke(s);
@@ -150,7 +151,7 @@ fn equilibrium_at_rest() {
                 air_pressure_pa: bar * 1e5,
                 ..Default::default()
             };
-            let out = simulate(&model, &setup, &Wave::Still, 5.0, 1e-3, 0.5);
+            let out = simulate(&model, &setup, &Wave::Still, 5.0, H, 0.5);
             let last = out.last().unwrap();
             let lift = bar * 1e5 * (model.core[core_ix::AREA_MAIN] + 0.002287 * equalizer::gearing(0.5));
             let expected = lift - model.core[core_ix::MASS] * GRAVITY;
@@ -194,9 +195,9 @@ fn every_effect_together_stays_finite() {
     ] {
         model.add_effect(e).unwrap();
     }
-    let mut p = Plant::new(&model, &RigSetup::default(), 1e-3);
-    for k in 1..=60_000 {
-        let (z, v) = Wave::Wave3.at(k as f64 * 1e-3, 10.0);
+    let mut p = Plant::new(&model, &RigSetup::default(), H);
+    for k in 1..=30_000 {
+        let (z, v) = Wave::Wave3.at(k as f64 * H, 10.0);
         p.step(&Inputs {
             heave_m: z,
             heave_vel_mps: v,

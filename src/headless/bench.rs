@@ -4,12 +4,12 @@
 use crate::bridge::BridgeError;
 use crate::runtime::RunError;
 use crate::scene::{Scene, SceneError, THESIS_MODEL};
+use crate::sim::bench::time_twin;
 use crate::sim::model::{Model, ModelError};
-use crate::sim::multibody::{Multibody, MultibodyError, Twin};
-use crate::sim::plant::{DEFAULT_STEP_S, Inputs, Plant, RigSetup};
+use crate::sim::multibody::{MultibodyError, PlantKind};
+use crate::sim::plant::DEFAULT_STEP_S;
 use crate::sim::waves::Wave;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 /// What `crowntwin bench` measures.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -101,7 +101,7 @@ pub fn run_bench(target: BenchTarget, opts: &BenchOptions) -> Result<String, Ben
             let model = Model::parse(THESIS_MODEL, "thesis")?;
             let b = crate::sim::bench::bench_plant(&model, &Wave::Wave3, 6.0, seconds, 30.0, repeat);
             let mut lines = Vec::new();
-            for (name, r) in [("old", &b.old), ("new", &b.new)] {
+            for (name, r) in [("old (previous default)", &b.old), ("new (default)", &b.new)] {
                 lines.push(format!(
                     "plant {name} ({:?}, step {} ms), thesis model ({}), wave 3, {seconds} s at 6 bar, one core: {:.0}x real time with the wave generator (median of {}; min {:.0}x, max {:.0}x), {:.0}x the plant alone; hookload RMS error vs h = 31.25 µs over the first {} s: {:.3} N",
                     r.scheme,
@@ -128,8 +128,8 @@ pub fn run_bench(target: BenchTarget, opts: &BenchOptions) -> Result<String, Ben
             let model = Model::parse(THESIS_MODEL, "thesis")?;
             let (mut red, mut mb) = (Vec::new(), Vec::new());
             for _ in 0..repeat {
-                red.push(bench_plant(&model, &Wave::Wave3, 6.0, seconds, h).0);
-                mb.push(bench_multibody(&model, &Wave::Wave3, 6.0, seconds, h)?.0);
+                red.push(time_twin(PlantKind::Reduced, &model, &Wave::Wave3, 6.0, seconds, h)?.0);
+                mb.push(time_twin(PlantKind::Multibody, &model, &Wave::Wave3, 6.0, seconds, h)?.0);
             }
             let ((r, ..), (m, ..)) = (median(red), median(mb));
             Ok(format!(
@@ -236,54 +236,6 @@ fn bench_cycle(path: &Path, seconds: f64, repeat: usize) -> Result<String, Bench
         100.0 * s99 / budget,
         rms
     ))
-}
-
-/// Real-time factor of the bare reduced model (no sensors, no logger) on a wave: simulated
-/// seconds per wall second, and the steps taken.
-pub fn bench_plant(model: &Model, wave: &Wave, pressure_bar: f64, duration_s: f64, h: f64) -> (f64, usize, f64) {
-    let plant = Plant::new(model, &bench_setup(pressure_bar), h);
-    bench_twin(Twin::Reduced(plant), wave, duration_s, h)
-}
-
-/// Real-time factor of the bare multibody twin on a wave, as [`bench_plant`]: simulated seconds
-/// per wall second, the steps taken and the mean hookload.
-pub fn bench_multibody(
-    model: &Model,
-    wave: &Wave,
-    pressure_bar: f64,
-    duration_s: f64,
-    h: f64,
-) -> Result<(f64, usize, f64), MultibodyError> {
-    let mb = Multibody::new(model, &bench_setup(pressure_bar), h)?;
-    Ok(bench_twin(Twin::Multibody(Box::new(mb)), wave, duration_s, h))
-}
-
-/// The benchmarks' rig: at rest at `pressure_bar`, the default stroke, no rack force.
-fn bench_setup(pressure_bar: f64) -> RigSetup {
-    RigSetup {
-        air_pressure_pa: pressure_bar * 1e5,
-        ..Default::default()
-    }
-}
-
-/// Steps a bare plant on a wave (10 s ramp, no rack force) for `duration_s`: real-time factor,
-/// steps taken and the mean hookload (so the work cannot be optimised away).
-fn bench_twin(mut twin: Twin, wave: &Wave, duration_s: f64, h: f64) -> (f64, usize, f64) {
-    let steps = (duration_s / h).round() as usize;
-    let wall = Instant::now();
-    let mut acc = 0.0;
-    for k in 1..=steps {
-        let t = k as f64 * h;
-        let (z, zd) = wave.at(t, 10.0);
-        twin.step(&Inputs {
-            heave_m: z,
-            heave_vel_mps: zd,
-            rack_force_n: 0.0,
-        });
-        acc += twin.outputs().hook_n;
-    }
-    let wall_s = wall.elapsed().as_secs_f64();
-    (duration_s / wall_s, steps, acc / steps as f64)
 }
 
 /// Percentiles of a sample (nearest rank), for timing reports: (p50, p99, max).

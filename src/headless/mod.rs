@@ -4,7 +4,7 @@
 //! - [`run`]: running a scene (the runtime's [`crate::runtime::run_scene`] and its variants).
 //! - [`outputs`]: what a run writes into its output folder.
 //! - [`table`]: the thesis's Tables 7.1 and 7.2.
-//! - [`bench`]: real-time factors of the bare plants, percentiles of timings.
+//! - [`bench`]: the `crowntwin bench` targets (the plant loops are `sim::bench`'s), percentiles of timings.
 
 pub mod bench;
 pub mod outputs;
@@ -13,7 +13,7 @@ pub mod table;
 
 pub use crate::runtime::{PlcCycle, RunError, RunOutput, Summary};
 pub use crate::sim::multibody::PlantKind;
-pub use bench::{BenchError, BenchOptions, BenchTarget, bench_multibody, bench_plant, percentiles, run_bench};
+pub use bench::{BenchError, BenchOptions, BenchTarget, percentiles, run_bench};
 pub use outputs::{OutputError, topics_csv, write_outputs};
 pub use run::{build_plc, run_plant, run_timed, try_run};
 pub use table::{

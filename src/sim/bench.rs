@@ -1,5 +1,5 @@
-//! Benchmarks of the reduced plant: the first-order scheme at its 1 ms step against the
-//! second-order one at the PLC's 2 ms cycle, timed in the same run (alternating, so load on the
+//! Benchmarks of the reduced plant: the previous default (the first-order scheme at 1 ms)
+//! against the default (the second-order one at the PLC's 2 ms cycle), timed in the same run (alternating, so load on the
 //! machine hits both alike), each with its hookload error against a fine reference.
 //!
 //! What is timed, two ways: [`Plant::step`] driven by the wave generator (its heave and heave
@@ -9,6 +9,7 @@
 //! step, its inputs being interpolated from a log). No sensors, no logger.
 
 use crate::sim::model::Model;
+use crate::sim::multibody::{MultibodyError, PlantKind, Twin};
 use crate::sim::plant::{Inputs, Plant, RigSetup, Scheme};
 use crate::sim::waves::Wave;
 use std::time::Instant;
@@ -54,9 +55,9 @@ pub struct PlantBench {
     pub seconds: f64,
     /// Seconds of the accuracy comparison (the first part of the same wave).
     pub accuracy_seconds: f64,
-    /// First-order scheme at 1 ms (the previous method).
+    /// First-order scheme at 1 ms (the previous default).
     pub old: SchemeRun,
-    /// Second-order scheme at 2 ms.
+    /// The default: second-order scheme at the default 2 ms step.
     pub new: SchemeRun,
 }
 
@@ -80,35 +81,84 @@ pub fn bench_setup(pressure_bar: f64) -> RigSetup {
     }
 }
 
-/// Steps a plant on `wave` (10 s ramp, no rack force) for `duration_s`, calling `each` with
-/// the hookload after every step.
-fn drive(plant: &mut Plant, wave: &Wave, duration_s: f64, mut each: impl FnMut(f64, f64)) {
-    let h = plant.step_size();
+/// What the benchmark loops step: the reduced plant, or either twin of the runtime.
+trait Stepped {
+    fn advance(&mut self, inp: &Inputs);
+    fn hook_n(&self) -> f64;
+}
+
+impl Stepped for Plant {
+    #[inline]
+    fn advance(&mut self, inp: &Inputs) {
+        self.step(inp);
+    }
+    #[inline]
+    fn hook_n(&self) -> f64 {
+        self.outputs().hook_n
+    }
+}
+
+impl Stepped for Twin {
+    #[inline]
+    fn advance(&mut self, inp: &Inputs) {
+        self.step(inp);
+    }
+    #[inline]
+    fn hook_n(&self) -> f64 {
+        self.outputs().hook_n
+    }
+}
+
+/// Steps a plant at `h` on `wave` (10 s ramp, no rack force) for `duration_s`, calling `each`
+/// with the hookload after every step; the one loop every benchmark here times.
+fn drive<P: Stepped>(plant: &mut P, h: f64, wave: &Wave, duration_s: f64, mut each: impl FnMut(f64, f64)) {
     let steps = (duration_s / h).round() as usize;
     for k in 1..=steps {
         let t = k as f64 * h;
         let (z, zd) = wave.at(t, RAMP_S);
-        plant.step(&Inputs {
+        plant.advance(&Inputs {
             heave_m: z,
             heave_vel_mps: zd,
             rack_force_n: 0.0,
         });
-        each(t, plant.outputs().hook_n);
+        each(t, plant.hook_n());
     }
+}
+
+/// Real-time factor of `plant` stepped at `h` on `wave` for `duration_s`, the steps taken and
+/// the mean hookload (so the work cannot be optimised away).
+fn time_loop<P: Stepped>(plant: &mut P, h: f64, wave: &Wave, duration_s: f64) -> (f64, usize, f64) {
+    let mut acc = 0.0;
+    let mut n = 0usize;
+    let wall = Instant::now();
+    drive(plant, h, wave, duration_s, |_, hook| {
+        acc += hook;
+        n += 1;
+    });
+    let wall_s = wall.elapsed().as_secs_f64();
+    (duration_s / wall_s, n, acc / n.max(1) as f64)
+}
+
+/// Real-time factor of either twin (the reduced plant or the multibody one, as the runtime
+/// steps them) at step `h` on `wave` at `pressure_bar` for `duration_s`: simulated seconds per
+/// wall second, the steps taken and the mean hookload. The multibody benchmark's loop.
+pub fn time_twin(
+    kind: PlantKind,
+    model: &Model,
+    wave: &Wave,
+    pressure_bar: f64,
+    duration_s: f64,
+    h: f64,
+) -> Result<(f64, usize, f64), MultibodyError> {
+    let mut twin = Twin::new(kind, model, &bench_setup(pressure_bar), h)?;
+    Ok(time_loop(&mut twin, h, wave, duration_s))
 }
 
 /// Real-time factor of one run of `scheme` at step `h`, and the mean hookload.
 pub fn time_plant(model: &Model, setup: &RigSetup, wave: &Wave, duration_s: f64, h: f64, scheme: Scheme) -> (f64, f64) {
     let mut plant = Plant::with_scheme(model, setup, h, scheme);
-    let mut acc = 0.0;
-    let mut n = 0usize;
-    let wall = Instant::now();
-    drive(&mut plant, wave, duration_s, |_, hook| {
-        acc += hook;
-        n += 1;
-    });
-    let wall_s = wall.elapsed().as_secs_f64();
-    (duration_s / wall_s, acc / n.max(1) as f64)
+    let (rtf, _, mean) = time_loop(&mut plant, h, wave, duration_s);
+    (rtf, mean)
 }
 
 /// The inputs of [`time_plant`]'s loop, computed beforehand.
@@ -153,7 +203,7 @@ pub fn hook_trace(
     let stride = (every_s / h).round().max(1.0) as usize;
     let mut out = Vec::new();
     let mut k = 0usize;
-    drive(&mut plant, wave, duration_s, |_, hook| {
+    drive(&mut plant, h, wave, duration_s, |_, hook| {
         k += 1;
         if k % stride == 0 {
             out.push(hook);
@@ -180,7 +230,10 @@ pub fn bench_plant(
     repeat: usize,
 ) -> PlantBench {
     let setup = bench_setup(pressure_bar);
-    let cases = [(Scheme::Euler, 1e-3), (Scheme::Trapezoid, 2e-3)];
+    let cases = [
+        (Scheme::Euler, 1e-3),
+        (Scheme::default(), crate::sim::plant::DEFAULT_STEP_S),
+    ];
     let inputs: Vec<Vec<Inputs>> = cases.iter().map(|&(_, h)| wave_inputs(wave, seconds, h)).collect();
     let mut rtf = [Vec::new(), Vec::new()];
     let mut rtf_plant = [Vec::new(), Vec::new()];
@@ -259,8 +312,8 @@ pub fn bench_custom_term(model: &Model, wave: &Wave, duration_s: f64, repeat: us
     let inputs = wave_inputs(wave, duration_s, h);
     let (mut a, mut b, mut r) = (Vec::new(), Vec::new(), Vec::new());
     for _ in 0..repeat.max(1) {
-        let (x, _) = time_plant_on(&builtin, &setup, &inputs, h, Scheme::Euler);
-        let (y, _) = time_plant_on(&custom, &setup, &inputs, h, Scheme::Euler);
+        let (x, _) = time_plant_on(&builtin, &setup, &inputs, h, Scheme::default());
+        let (y, _) = time_plant_on(&custom, &setup, &inputs, h, Scheme::default());
         a.push(x);
         b.push(y);
         r.push(x / y);

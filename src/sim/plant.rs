@@ -26,12 +26,11 @@
 //! 3. moves the gas by the flow just found: volume exactly, pressure from its equation of
 //!    state (polytropic, or ideal gas with the heat-transfer temperature).
 //!
-//! This scheme ([`Scheme::Euler`], the default) is first order; `tests/integration.rs` shows the
-//! error halving with the step and the energy balance. At the default 1 ms (half the PLC's 2 ms
-//! cycle) the slowest well-resolved mode is the string's 9–10 Hz ringing (ω·h ≈ 0.06), and the
-//! hookload error against a fine reference is 0.28 N, a sixteenth of the load cells' noise.
-//! [`Scheme::Trapezoid`] replaces step 1 by a second-order IMEX step (see
-//! `Plant::mechanics_trapezoid`): 0.038 N at 2 ms, one step per PLC cycle.
+//! This scheme ([`Scheme::Euler`]) is first order; `tests/integration.rs` shows the error
+//! halving with the step and the energy balance; at 1 ms its hookload error against a fine
+//! reference is 0.28 N. The default, [`Scheme::Trapezoid`], replaces step 1 by a second-order
+//! IMEX step (see `Plant::mechanics_trapezoid`): 0.038 N at the default 2 ms, one step per PLC
+//! cycle, where the slowest well-resolved mode is the string's 9–10 Hz ringing (ω·h ≈ 0.12).
 //! Deterministic: no randomness, no clocks, fixed operation order.
 //!
 //! # Cost
@@ -50,8 +49,10 @@ use crate::sim::effects::stribeck::Stribeck;
 use crate::sim::effects::{EffectId, equalizer, smooth_sign};
 use crate::sim::model::{GRAVITY, Model, P_ATM_PA, core_ix};
 
-/// Default integration step, s (half the PLC's OB34 cycle of 2 ms).
-pub const DEFAULT_STEP_S: f64 = 1e-3;
+/// Default integration step, s: the PLC's OB34 cycle of 2 ms, one step per cycle, with the
+/// default [`Scheme::Trapezoid`] (hookload error 0.038 N against a 31.25 µs reference,
+/// `tests/integration.rs`; the first-order scheme needed 1 ms for 0.28 N).
+pub const DEFAULT_STEP_S: f64 = 2e-3;
 /// Smoothing speed of static friction maps when the stroke rate is prescribed, m/s.
 const SIGN_EPS: f64 = 1e-4;
 /// Conductance standing for hard piping where a model has no orifice, m³/(s·Pa).
@@ -69,8 +70,8 @@ const END_DAMPING: f64 = 2e4;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Scheme {
     /// First order: forces at the start of the step, linear damping implicit, set-valued
-    /// stick–slip, LuGre bristles exact for the step's end stroke rate (the module docs).
-    #[default]
+    /// stick–slip, LuGre bristles exact for the step's end stroke rate (the module docs). The
+    /// previous default, kept for the benchmarks' ratio and the convergence tests.
     Euler,
     /// Second order (IMEX): trapezoidal rule on the string's spring and damper, the viscous
     /// slope and the linearised bristle force; the lift extrapolated to the step's midpoint
@@ -79,7 +80,8 @@ pub enum Scheme {
     /// exactly at the step's mean stroke rate; Coulomb/Stribeck stick–slip solved exactly
     /// with the trapezoidal coefficients. The orifice's Newton solve stops one evaluation
     /// earlier (see `solve_monotone`). A rigid string is kinematic and stepped as by `Euler`.
-    /// See `Plant::mechanics_trapezoid`.
+    /// See `Plant::mechanics_trapezoid`. The default.
+    #[default]
     Trapezoid,
 }
 
@@ -416,7 +418,7 @@ impl Plant {
         let mass = c[core_ix::MASS];
         let mut p = Plant {
             h,
-            scheme: Scheme::Euler,
+            scheme: Scheme::default(),
             mass,
             drive_inertia: setup.drive_inertia_kg,
             mass_eff: mass + setup.drive_inertia_kg,
