@@ -356,10 +356,22 @@ fn fit_and_score(model: &Model, exps: &[Experiment], opts: &FitOptions) -> Fitte
 }
 
 /// How the diagnosis runs its fits.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct DiagnoseOptions {
     /// The Jacobian of every fit (see [`JacobianUpdate`]).
     pub jacobian: JacobianUpdate,
+}
+
+/// The diagnosis keeps finite-difference Jacobians at every iteration ([`JacobianUpdate::Full`]),
+/// unlike `fit`'s default: with Broyden's update the verdicts of `tests/diagnose_*.rs` stay the
+/// same but some held-out figures move (hidden accumulator friction's baseline 16.5 → 17.3 N,
+/// the hysteresis demo's refit 15.0 → 15.2 N), and the diagnosis's figures are kept exactly.
+impl Default for DiagnoseOptions {
+    fn default() -> Self {
+        DiagnoseOptions {
+            jacobian: JacobianUpdate::Full,
+        }
+    }
 }
 
 /// Runs the diagnosis from `start` effects on the experiments; `progress(message)` reports.

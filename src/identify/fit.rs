@@ -133,10 +133,10 @@ pub struct FitOptions {
 }
 
 /// How Levenberg–Marquardt gets its Jacobian at each iteration.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum JacobianUpdate {
-    /// Forward differences at every iteration (one replay of every log per parameter).
-    #[default]
+    /// Forward differences at every iteration (one replay of every log per parameter): the
+    /// previous default, kept for the benchmarks' ratio.
     Full,
     /// Forward differences at the first iteration and every `refresh`-th after, Broyden's
     /// rank-one update (the secant condition J·Δθ = Δr of the step just taken) in between.
@@ -151,6 +151,17 @@ pub enum JacobianUpdate {
     },
 }
 
+/// The default of a fit: [`JacobianUpdate::Broyden`] with a finite-difference Jacobian every
+/// fifth iteration (issue 13). With the default plant scheme its held-out figures on the April
+/// log are `Full`'s to the printed precision (`crowntwin bench fit`: hookload 7.24 N, PT001
+/// 3.87 mbar, PT002 10.09 mbar, stroke 0.062 mm, WOB 7.19 N) at 102 replays instead of 229. The
+/// diagnosis keeps `Full` (see `diagnose::DiagnoseOptions`).
+impl Default for JacobianUpdate {
+    fn default() -> Self {
+        JacobianUpdate::Broyden { refresh: 5 }
+    }
+}
+
 impl FitOptions {
     /// Defaults for a model: its identifiable parameters (see [`default_params`]).
     pub fn for_model(model: &Model) -> FitOptions {
@@ -160,7 +171,7 @@ impl FitOptions {
             skip_s: 2.0,
             max_iter: 25,
             step_s: REPLAY_STEP_S,
-            jacobian: JacobianUpdate::Full,
+            jacobian: JacobianUpdate::default(),
         }
     }
 }
