@@ -10,7 +10,7 @@ use crowntwin::sim::model::{GRAVITY, Model, P_ATM_PA, core_ix};
 use crowntwin::sim::plant::{Inputs, Plant, RigSetup, Scheme};
 use crowntwin::sim::waves::Wave;
 
-/// The default step (the energy and stiffness checks run the default scheme at it).
+/// A run's default step (the energy and stiffness checks run the default scheme at it).
 const H: f64 = crowntwin::sim::plant::DEFAULT_STEP_S;
 
 /// Hookload RMS error against a step-halved-to-31.25 µs reference (the first-order scheme at
@@ -48,14 +48,13 @@ fn convergence_euler_is_first_order() {
     assert!(errs[2] < 4.5, "error at 1 ms: {} N", errs[2]);
 }
 
-/// The default scheme ([`Scheme::Trapezoid`] at the default 2 ms, one step per PLC cycle):
+/// The default scheme ([`Scheme::Trapezoid`]; at 2 ms, one step per PLC cycle, the replay's step):
 /// second order, halving the step quarters the error — 0.155, 0.038, 0.012 N at 4, 2, 1 ms
 /// (0.5 ms reaches the reference's own ≈ 0.01 N) — and at 2 ms it is no worse than the
 /// previous default (Euler at 1 ms, 0.28 N), and within the 0.41 N this README once stated.
 #[test]
 fn convergence_default_is_second_order() {
     assert_eq!(Scheme::default(), Scheme::Trapezoid);
-    assert_eq!(crowntwin::sim::plant::DEFAULT_STEP_S, 2e-3);
     let (errs, steps) = errors(Scheme::default());
     let (euler, _) = errors(Scheme::Euler);
     eprintln!(
@@ -196,7 +195,7 @@ fn every_effect_together_stays_finite() {
         model.add_effect(e).unwrap();
     }
     let mut p = Plant::new(&model, &RigSetup::default(), H);
-    for k in 1..=30_000 {
+    for k in 1..=(60.0 / H).round() as usize {
         let (z, v) = Wave::Wave3.at(k as f64 * H, 10.0);
         p.step(&Inputs {
             heave_m: z,

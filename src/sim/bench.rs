@@ -1,6 +1,7 @@
 //! Benchmarks of the reduced plant: the previous default (the first-order scheme at 1 ms)
-//! against the default (the second-order one at the PLC's 2 ms cycle), timed in the same run (alternating, so load on the
-//! machine hits both alike), each with its hookload error against a fine reference.
+//! against the default scheme (second order) at the PLC's 2 ms cycle, the replay's step, timed
+//! in the same run (alternating, so load on the machine hits both alike), each with its
+//! hookload error against a fine reference.
 //!
 //! What is timed, two ways: [`Plant::step`] driven by the wave generator (its heave and heave
 //! velocity at every step: the loop `crowntwin bench plant` has always timed, so figures compare
@@ -57,7 +58,7 @@ pub struct PlantBench {
     pub accuracy_seconds: f64,
     /// First-order scheme at 1 ms (the previous default).
     pub old: SchemeRun,
-    /// The default: second-order scheme at the default 2 ms step.
+    /// The default scheme (second order) at 2 ms, one step per PLC cycle.
     pub new: SchemeRun,
 }
 

@@ -29,8 +29,9 @@
 //! This scheme ([`Scheme::Euler`]) is first order; `tests/integration.rs` shows the error
 //! halving with the step and the energy balance; at 1 ms its hookload error against a fine
 //! reference is 0.28 N. The default, [`Scheme::Trapezoid`], replaces step 1 by a second-order
-//! IMEX step (see `Plant::mechanics_trapezoid`): 0.038 N at the default 2 ms, one step per PLC
-//! cycle, where the slowest well-resolved mode is the string's 9–10 Hz ringing (ω·h ≈ 0.12).
+//! IMEX step (see `Plant::mechanics_trapezoid`): 0.012 N at a run's default 1 ms, 0.038 N at the
+//! replay's 2 ms (one step per PLC cycle), where the slowest well-resolved mode is the string's
+//! 9–10 Hz ringing (ω·h ≈ 0.12).
 //! Deterministic: no randomness, no clocks, fixed operation order.
 //!
 //! # Cost
@@ -49,10 +50,12 @@ use crate::sim::effects::stribeck::Stribeck;
 use crate::sim::effects::{EffectId, equalizer, smooth_sign};
 use crate::sim::model::{GRAVITY, Model, P_ATM_PA, core_ix};
 
-/// Default integration step, s: the PLC's OB34 cycle of 2 ms, one step per cycle, with the
-/// default [`Scheme::Trapezoid`] (hookload error 0.038 N against a 31.25 µs reference,
-/// `tests/integration.rs`; the first-order scheme needed 1 ms for 0.28 N).
-pub const DEFAULT_STEP_S: f64 = 2e-3;
+/// Default integration step of a scene run, s: half the PLC's OB34 cycle of 2 ms. With the
+/// default [`Scheme::Trapezoid`] the hookload error against a 31.25 µs reference is 0.012 N
+/// here and 0.038 N at 2 ms (`tests/integration.rs`), where the replay and the fit step. The
+/// runs stay at 1 ms: at 2 ms a run's identity replay shows a 0.33 mm stroke bias (39 µm at
+/// 1 ms; `tests/identify_replay.rs` bounds it by half an encoder step, 41 µm), not explained yet.
+pub const DEFAULT_STEP_S: f64 = 1e-3;
 /// Smoothing speed of static friction maps when the stroke rate is prescribed, m/s.
 const SIGN_EPS: f64 = 1e-4;
 /// Conductance standing for hard piping where a model has no orifice, m³/(s·Pa).

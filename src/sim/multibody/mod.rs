@@ -249,11 +249,23 @@ enum FollowerKind {
     Prismatic { origin: Vec3, dir: Vec3 },
 }
 
+/// Longest substep of the multibody twin, s: its rapier joints and its explicit coupling to the
+/// hydraulics are first order, and `tests/multibody.rs` validates them against the reduced
+/// model at 1 ms.
+pub const MAX_SUBSTEP_S: f64 = 1e-3;
+
 /// The multibody twin of the rig.
 pub struct Multibody {
     world: PhysicsWorld,
     plant: Plant,
+    /// The caller's step, s.
+    step_s: f64,
+    /// Substeps per step and their length `h`, s (see [`MAX_SUBSTEP_S`]).
+    substeps: usize,
     h: f64,
+    /// Inputs and tilt at the end of the last step (the substeps interpolate from them).
+    last_inp: Inputs,
+    last_tilt: Tilt,
     platform: RigidBodyHandle,
     frame: RigidBodyHandle,
     legs: [RigidBodyHandle; 6],
@@ -356,6 +368,12 @@ impl Multibody {
             setup.drive_inertia_kg >= 0.0,
             "≥ 0",
         )?;
+        // The joints and the explicit coupling of rapier's bodies to the hydraulics are first
+        // order: substeps keep them at ≤ 1 ms, the step they were validated at, whatever step
+        // the caller takes (the runtime's default is the PLC's 2 ms).
+        let step_s = h;
+        let substeps = (step_s / MAX_SUBSTEP_S - 1e-9).ceil().max(1.0) as usize;
+        let h = step_s / substeps as f64;
         let plant = Plant::new(model, setup, h);
         if plant.has_static_friction_map() {
             return Err(MultibodyError::StaticFriction);
@@ -468,7 +486,15 @@ impl Multibody {
         let mut mb = Multibody {
             world,
             plant,
+            step_s,
+            substeps,
             h,
+            last_inp: Inputs {
+                heave_m: setup.heave_m,
+                heave_vel_mps: 0.0,
+                rack_force_n: setup.rack_force_n,
+            },
+            last_tilt: Tilt::default(),
             platform,
             frame,
             legs,
@@ -491,9 +517,9 @@ impl Multibody {
         Ok(mb)
     }
 
-    /// Integration step, s.
+    /// Integration step, s (the caller's; the twin substeps it, see [`MAX_SUBSTEP_S`]).
     pub fn step_size(&self) -> f64 {
-        self.h
+        self.step_s
     }
 
     /// The plant's outputs (hookload, pressures, stroke, ...), as the reduced plant reports them.
@@ -521,8 +547,37 @@ impl Multibody {
         self.step_tilted(inp, Tilt::default());
     }
 
-    /// Advances one step to the inputs `inp` and the platform tilt `tilt` (at the step's end).
+    /// Advances one step to the inputs `inp` and the platform tilt `tilt` (at the step's end):
+    /// [`Multibody::substeps`] substeps, the heave, its velocity and the tilt linear from the
+    /// last step's to these, the rack force held (as the reduced plant holds it over a step).
     pub fn step_tilted(&mut self, inp: &Inputs, tilt: Tilt) {
+        let (a, at) = (self.last_inp, self.last_tilt);
+        let n = self.substeps;
+        for k in 1..=n {
+            let w = k as f64 / n as f64;
+            let lerp = |x: f64, y: f64| if k == n { y } else { x + w * (y - x) };
+            let sub = Inputs {
+                heave_m: lerp(a.heave_m, inp.heave_m),
+                heave_vel_mps: lerp(a.heave_vel_mps, inp.heave_vel_mps),
+                rack_force_n: inp.rack_force_n,
+            };
+            let sub_tilt = Tilt {
+                roll_rad: lerp(at.roll_rad, tilt.roll_rad),
+                pitch_rad: lerp(at.pitch_rad, tilt.pitch_rad),
+            };
+            self.substep(&sub, sub_tilt);
+        }
+        self.last_inp = *inp;
+        self.last_tilt = tilt;
+    }
+
+    /// Substeps per [`Multibody::step`].
+    pub fn substeps(&self) -> usize {
+        self.substeps
+    }
+
+    /// One substep of length `h` to `inp` and `tilt`.
+    fn substep(&mut self, inp: &Inputs, tilt: Tilt) {
         let h = self.h;
         // ---- 1. kinematic platform, frame and legs ----
         self.pose = PlatformPose {
