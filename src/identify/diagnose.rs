@@ -369,15 +369,6 @@ pub struct DiagnoseOptions {
     pub discover: bool,
 }
 
-impl Default for DiagnoseOptions {
-    fn default() -> Self {
-        DiagnoseOptions {
-            jacobian: JacobianUpdate::default(),
-            discover: true,
-        }
-    }
-}
-
 /// The diagnosis keeps finite-difference Jacobians at every iteration ([`JacobianUpdate::Full`]),
 /// unlike `fit`'s default: with Broyden's update the verdicts of `tests/diagnose_*.rs` stay the
 /// same but some held-out figures move (hidden accumulator friction's baseline 16.5 → 17.3 N,
@@ -386,6 +377,7 @@ impl Default for DiagnoseOptions {
     fn default() -> Self {
         DiagnoseOptions {
             jacobian: JacobianUpdate::Full,
+            discover: true,
         }
     }
 }
