@@ -369,10 +369,14 @@ pub struct DiagnoseOptions {
     pub discover: bool,
 }
 
+/// The diagnosis keeps finite-difference Jacobians at every iteration ([`JacobianUpdate::Full`]),
+/// unlike `fit`'s default: with Broyden's update the verdicts of `tests/diagnose_*.rs` stay the
+/// same but some held-out figures move (hidden accumulator friction's baseline 16.5 → 17.3 N,
+/// the hysteresis demo's refit 15.0 → 15.2 N), and the diagnosis's figures are kept exactly.
 impl Default for DiagnoseOptions {
     fn default() -> Self {
         DiagnoseOptions {
-            jacobian: JacobianUpdate::default(),
+            jacobian: JacobianUpdate::Full,
             discover: true,
         }
     }
