@@ -26,6 +26,9 @@ fn check(folder: &str, start: &str, expected: EffectId) {
         "verdict {:?}",
         d.verdict.missing
     );
+    // The missing physics is in the vocabulary: no alarm of physics nobody coded (issue 10).
+    let u = d.verdict.unexplained.as_ref().expect("discovery runs by default");
+    assert!(!u.significant, "false alarm: {} {:?}", u.signature, u.proposal);
     let before = d.baseline.heldout_rms["wt002_hook_N"];
     // Once it is added: the refitted model of the next round (or the final one).
     let after = d.rounds.get(1).map_or(

@@ -89,6 +89,9 @@ fn run_case(hidden: Option<EffectId>, waves: &[(&str, f64, f64)]) -> (Vec<Effect
         .map(|(i, (w, bar, secs))| Experiment::from_log(&make_log(&truth, w, *bar, *secs, 11 + i as u64)).unwrap())
         .collect();
     let d = diagnose(&exps, &start, &|_| {}).unwrap();
+    // Hidden physics of the vocabulary, or none: no alarm of physics nobody coded (issue 10).
+    let u = d.verdict.unexplained.as_ref().expect("discovery runs by default");
+    assert!(!u.significant, "false alarm: {} {:?}", u.signature, u.proposal);
     eprintln!(
         "hidden {:?}: missing {:?}; hookload held-out {:.1} -> {:.1} N; candidates {:?}; {:.1} s",
         hidden,
