@@ -7,7 +7,7 @@ export CARGO_INCREMENTAL=0
 # independent OPC UA server the bridge tests connect to.
 python3 -m pip install --quiet --disable-pip-version-check mcap asyncua >/dev/null 2>&1 ||
   python3 -m pip install --quiet --break-system-packages mcap asyncua
-cargo test --release --all-targets
+cargo test --release --all-targets --no-fail-fast
 # The layering rule (sim, control, data, identify, runtime never need the GUI or the OPC UA
 # stack): the library and the binary build without the default features.
 cargo check --release --no-default-features --lib --bins
