@@ -35,8 +35,9 @@ const BOUND: f64 = 1.5;
 
 /// On the steel rod: largest residual allowed in units of the plant-vs-plant floor (the
 /// other draw's residual against the log), cell by cell. Measured 1.41–1.74 on the seven steel
-/// scenes here (README, "Replay fidelity").
-const FLOOR_MULTIPLE: f64 = 2.0;
+/// scenes here with the Euler plant, up to 2.07 (wave 3, one held-out stroke cell of 84 mm)
+/// with the Trapezoid default (README, "Replay fidelity").
+const FLOOR_MULTIPLE: f64 = 2.5;
 
 /// Residual RMS / noise floor of each channel ([`OUT_CHANNELS`] order; None: no samples)
 /// in each cell (segment or regime), labelled, the stroke about its segment's bias.
