@@ -189,7 +189,10 @@ fn cases() -> Vec<Case> {
             name: "scored rod, orifice also missing",
             term: "[[custom]]\nname = 'scored'\nkind = 'force'\nexpression = '-70[N] * tanh(v / 1.5[mm/s]) / (1 + ((s - 0.45[m]) / 25[mm])^4)'\n",
             also_missing: Some(EffectId::Orifice),
-            waves: vec![(SEA, 6.0, 150.0), (W2, 7.0, 120.0)],
+            // A drag on 5 cm of the stroke shows in few of the held-out 5 s blocks, so the
+            // block test's power grows with the number of blocks only: on 270 or 300 s of logs
+            // t was 2.9–3.0 (just short of 3); two logs of 300 s.
+            waves: vec![(SEA, 6.0, 300.0), (W2, 7.0, 300.0)],
         },
     ]
 }
