@@ -6,25 +6,11 @@
 //! the drive in follow mode, as the rig's logs do.
 
 mod common;
-use common::root;
-use crowntwin::data::csvlog::Log;
+use common::{make_log, root};
 use crowntwin::identify::diagnose::diagnose;
 use crowntwin::identify::replay::Experiment;
-use crowntwin::scene::Scene;
 use crowntwin::sim::effects::EffectId;
 use crowntwin::sim::model::{Model, ParamRef};
-
-/// A log of `secs` seconds made by the plant `truth` on `wave` (scene TOML) at `bar`.
-pub fn make_log(truth: &Model, wave: &str, bar: f64, secs: f64, seed: u64) -> Log {
-    let text = format!(
-        "[scene]\nname = 'synthetic'\nduration_s = {secs}\n[rig]\nair_pressure_bar = {bar}\ndrill_string = 'model'\n[wave]\n{wave}\n[control]\nmode = 'follow'\n[sensors]\nseed = {seed}\n"
-    );
-    let mut scene = Scene::parse(&text, "synthetic", Some(&root().join("scenes"))).unwrap();
-    scene.model = truth.clone();
-    crowntwin::headless::try_run(&scene, |_| {})
-        .unwrap_or_else(|e| panic!("{e}"))
-        .log
-}
 
 fn set(m: &mut Model, name: &str, v: f64) {
     m.set(ParamRef::parse(name).unwrap(), v).unwrap();

@@ -9,28 +9,13 @@
 
 mod common;
 use common::*;
-use crowntwin::data::csvlog::Log;
 use crowntwin::identify::diagnose::{DiagnoseOptions, Diagnosis};
 use crowntwin::identify::discover;
 use crowntwin::identify::fit::{self, FitOptions};
 use crowntwin::identify::replay::Experiment;
 use crowntwin::identify::structure;
-use crowntwin::scene::Scene;
 use crowntwin::sim::effects::EffectId;
 use crowntwin::sim::model::Model;
-
-/// A log of `secs` s made by the plant `truth` on `wave` (scene TOML) at `bar`, passive
-/// (follow mode), full sensor chain.
-fn make_log(truth: &Model, wave: &str, bar: f64, secs: f64, seed: u64) -> Log {
-    let text = format!(
-        "[scene]\nname = 'synthetic'\nduration_s = {secs}\n[rig]\nair_pressure_bar = {bar}\ndrill_string = 'model'\n[wave]\n{wave}\n[control]\nmode = 'follow'\n[sensors]\nseed = {seed}\n"
-    );
-    let mut scene = Scene::parse(&text, "synthetic", Some(&root().join("scenes"))).unwrap();
-    scene.model = truth.clone();
-    crowntwin::headless::try_run(&scene, |_| {})
-        .unwrap_or_else(|e| panic!("{e}"))
-        .log
-}
 
 const W2: &str = "kind = 'wave2'";
 const W3: &str = "kind = 'wave3'";

@@ -361,7 +361,6 @@ fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
 
 /// A scored model.
 struct Scored {
-    model: Model,
     fit: fit::FitResult,
     preds: Vec<Prediction>,
     rms: [f64; 5],
@@ -374,7 +373,6 @@ fn score(fit: fit::FitResult, exps: &[Experiment], opts: &FitOptions) -> Scored 
     let (rms, cost) = fit::heldout_rms(exps, &preds, opts);
     let blocks = block_costs(exps, &preds, opts);
     Scored {
-        model: fit.model.clone(),
         fit,
         preds,
         rms,
@@ -472,7 +470,6 @@ pub fn discover(
     }
     let ctx = context(exps);
     let mut base = Scored {
-        model: cur.model.clone(),
         fit: fit::FitResult {
             model: cur.model.clone(),
             estimates: Vec::new(),
@@ -489,7 +486,7 @@ pub fn discover(
     let mut st_now = st;
     let mut accepted: Vec<(usize, f64, f64, f64)> = Vec::new();
     for step in 1..=MAX_TERMS {
-        let used: Vec<String> = base.model.custom.iter().map(|c| c.name.clone()).collect();
+        let used: Vec<String> = base.fit.model.custom.iter().map(|c| c.name.clone()).collect();
         let cands: Vec<CustomEffect> = propose::candidates(&ctx, &st_now)
             .into_iter()
             .filter(|c| !used.contains(&c.name))
@@ -498,11 +495,11 @@ pub fn discover(
             "unexplained structure: screening {} candidate terms (step {step})",
             cands.len()
         ));
-        let r0 = fit::training_residuals(&base.model, exps, opts);
+        let r0 = fit::training_residuals(&base.fit.model, exps, opts);
         let mut screened: Vec<(f64, Model, &CustomEffect)> = cands
             .par_iter()
             .map(|c| {
-                let (g, m) = screen(&base.model, c, &r0, exps, opts);
+                let (g, m) = screen(&base.fit.model, c, &r0, exps, opts);
                 (g, m, c)
             })
             .collect();
@@ -552,18 +549,18 @@ pub fn discover(
         };
         progress(&format!(
             "adding the term {}",
-            best.model.custom.last().map_or("", |c| c.name.as_str())
+            best.fit.model.custom.last().map_or("", |c| c.name.as_str())
         ));
         // The accepted term refitted with the whole model (every default parameter, custom
         // ones included), kept only if it does not score worse than the term's own fit.
         let full = FitOptions {
-            params: fit::default_params(&best.model),
+            params: fit::default_params(&best.fit.model),
             jacobian: SEARCH_JACOBIAN,
             ..opts.clone()
         };
-        let refit = score(fit::fit(&best.model, exps, &full, |_, _| {}), exps, &full);
+        let refit = score(fit::fit(&best.fit.model, exps, &full, |_, _| {}), exps, &full);
         let best = if refit.cost <= best.cost { refit } else { best };
-        accepted.push((best.model.custom.len() - 1, test.0, test.1, test.2));
+        accepted.push((best.fit.model.custom.len() - 1, test.0, test.1, test.2));
         base = best;
         st_now = structure::test(&segments(exps, &base.preds, opts), &names());
         if !st_now.significant {
@@ -582,17 +579,17 @@ pub fn discover(
             gain,
             channel_gain,
             t_stat: t,
-            ..proposal_of(&base.model, c, &base.fit)
+            ..proposal_of(&base.fit.model, c, &base.fit)
         })
         .collect();
     out.proposal = out.terms.first().cloned();
     out.significant = true;
-    out.model_toml = Some(base.model.to_toml());
+    out.model_toml = Some(base.fit.model.to_toml());
     out.map_after = out.map.as_ref().and_then(|(name, _)| {
         let k = names().iter().position(|x| x == name)?;
         Some(structure::map(&segments(exps, &base.preds, opts), k))
     });
-    out.model = Some(base.model);
+    out.model = Some(base.fit.model.clone());
     out.fit = Some(base.fit);
     out.preds = Some(base.preds);
     out

@@ -41,3 +41,16 @@ pub fn simulate(model: &Model, setup: &RigSetup, wave: &Wave, secs: f64, h: f64,
     }
     out
 }
+
+/// A log of `secs` seconds made by the plant `truth` on `wave` (scene TOML) at `bar`: passive
+/// (follow mode), the full sensor chain and PLC Log sampling, noise seeded by `seed`.
+pub fn make_log(truth: &Model, wave: &str, bar: f64, secs: f64, seed: u64) -> crowntwin::data::csvlog::Log {
+    let text = format!(
+        "[scene]\nname = 'synthetic'\nduration_s = {secs}\n[rig]\nair_pressure_bar = {bar}\ndrill_string = 'model'\n[wave]\n{wave}\n[control]\nmode = 'follow'\n[sensors]\nseed = {seed}\n"
+    );
+    let mut scene = crowntwin::scene::Scene::parse(&text, "synthetic", Some(&root().join("scenes"))).unwrap();
+    scene.model = truth.clone();
+    crowntwin::headless::try_run(&scene, |_| {})
+        .unwrap_or_else(|e| panic!("{e}"))
+        .log
+}
