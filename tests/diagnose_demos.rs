@@ -3,8 +3,10 @@
 //! answer from a file or folder name or the logs' metadata: the logs are only data.
 
 mod common;
-use common::shared_data;
+use common::{Timeline, shared_data};
+use crowntwin::identify::bench::describe_work;
 use crowntwin::identify::diagnose::diagnose;
+use crowntwin::identify::fit::WORK;
 use crowntwin::identify::load_experiments;
 use crowntwin::sim::effects::{EffectId, parse_list};
 
@@ -13,7 +15,11 @@ fn check(folder: &str, start: &str, expected: EffectId) {
     let mut logs: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
     logs.sort();
     let exps = load_experiments(&logs).unwrap();
-    let d = diagnose(&exps, &parse_list(start).unwrap(), &|_| {}).unwrap();
+    let work = WORK.snapshot();
+    let timeline = Timeline::new();
+    let d = diagnose(&exps, &parse_list(start).unwrap(), &|m| timeline.mark(m)).unwrap();
+    let phases = timeline.phases();
+    let work = WORK.snapshot().since(&work);
     assert_eq!(
         d.candidates[0].effect,
         expected,
@@ -40,8 +46,15 @@ fn check(folder: &str, start: &str, expected: EffectId) {
         "held-out hookload RMS {before:.1} N -> {after:.1} N"
     );
     eprintln!(
-        "{folder}: {expected} first; hookload held-out {before:.1} -> {after:.1} N; verdict {:?}; {:.1} s",
-        d.verdict.missing, d.wall_seconds
+        "{folder}: {expected} first; hookload held-out {before:.1} -> {after:.1} N; verdict {:?}; unexplained structured {} significant {}; {:.1} s (start {:.1}, rounds {:.1}, discovery {:.1}); {}",
+        d.verdict.missing,
+        u.structured,
+        u.significant,
+        d.wall_seconds,
+        phases.start_s,
+        phases.rounds_s,
+        phases.discover_s,
+        describe_work(&work)
     );
 }
 

@@ -6,8 +6,10 @@
 //! the drive in follow mode, as the rig's logs do.
 
 mod common;
-use common::{make_log, root};
+use common::{Timeline, make_log, root};
+use crowntwin::identify::bench::describe_work;
 use crowntwin::identify::diagnose::diagnose;
+use crowntwin::identify::fit::WORK;
 use crowntwin::identify::replay::Experiment;
 use crowntwin::sim::effects::EffectId;
 use crowntwin::sim::model::{Model, ParamRef};
@@ -64,7 +66,15 @@ pub fn case(hidden: EffectId) -> (Model, Vec<EffectId>) {
     (truth, start)
 }
 
-fn run_case(hidden: Option<EffectId>, waves: &[(&str, f64, f64)]) -> (Vec<EffectId>, f64, f64) {
+/// What one case gave: the verdict and the row of the sweep's table.
+struct Outcome {
+    missing: Vec<EffectId>,
+    before: f64,
+    after: f64,
+    row: String,
+}
+
+fn run_case(hidden: Option<EffectId>, waves: &[(&str, f64, f64)]) -> Outcome {
     let (truth, start) = match hidden {
         Some(h) => case(h),
         None => (thesis(), thesis().effect_ids()),
@@ -74,16 +84,22 @@ fn run_case(hidden: Option<EffectId>, waves: &[(&str, f64, f64)]) -> (Vec<Effect
         .enumerate()
         .map(|(i, (w, bar, secs))| Experiment::from_log(&make_log(&truth, w, *bar, *secs, 11 + i as u64)).unwrap())
         .collect();
-    let d = diagnose(&exps, &start, &|_| {}).unwrap();
+    let work = WORK.snapshot();
+    let timeline = Timeline::new();
+    let d = diagnose(&exps, &start, &|m| timeline.mark(m)).unwrap();
+    let phases = timeline.phases();
+    let work = WORK.snapshot().since(&work);
     // Hidden physics of the vocabulary, or none: no alarm of physics nobody coded (issue 10).
     let u = d.verdict.unexplained.as_ref().expect("discovery runs by default");
     assert!(!u.significant, "false alarm: {} {:?}", u.signature, u.proposal);
-    eprintln!(
-        "hidden {:?}: missing {:?}; hookload held-out {:.1} -> {:.1} N; candidates {:?}; {:.1} s",
-        hidden,
-        d.verdict.missing,
+    let (before, after) = (
         d.baseline.heldout_rms["wt002_hook_N"],
         d.verdict.final_heldout_rms["wt002_hook_N"],
+    );
+    eprintln!(
+        "hidden {:?}: missing {:?}; hookload held-out {before:.1} -> {after:.1} N; candidates {:?}; {:.1} s; {}",
+        hidden,
+        d.verdict.missing,
         d.candidates
             .iter()
             .map(|c| (
@@ -92,24 +108,45 @@ fn run_case(hidden: Option<EffectId>, waves: &[(&str, f64, f64)]) -> (Vec<Effect
                 (c.t_stat * 10.0).round() / 10.0
             ))
             .collect::<Vec<_>>(),
-        d.wall_seconds
+        d.wall_seconds,
+        describe_work(&work)
     );
-    (
-        d.verdict.missing,
-        d.baseline.heldout_rms["wt002_hook_N"],
-        d.verdict.final_heldout_rms["wt002_hook_N"],
-    )
+    let row = format!(
+        "| {} | {:.1} | {:.1} / {:.1} / {:.1} | {} | {} / {} | {before:.2} → {after:.2} N |",
+        hidden.map_or("(nothing)", |h| h.as_str()),
+        d.wall_seconds,
+        phases.start_s,
+        phases.rounds_s,
+        phases.discover_s,
+        d.verdict
+            .missing
+            .iter()
+            .map(|e| e.as_str())
+            .collect::<Vec<_>>()
+            .join(", "),
+        u.structured,
+        u.significant,
+    );
+    Outcome {
+        missing: d.verdict.missing,
+        before,
+        after,
+        row,
+    }
 }
 
 const W2: &str = "kind = 'wave2'";
 const W3: &str = "kind = 'wave3'";
 const SEA: &str = "kind = 'jonswap'\nhs_full_m = 1.6\ntp_s = 11.0\nseed = 4";
 
-/// Every effect hidden in turn (the full sweep; `cargo test --release -- --ignored sweep`).
+/// Every effect hidden in turn and nothing hidden (the full sweep: `cargo test --release --test
+/// diagnose_synthetic -- --ignored --nocapture sweep`; `SWEEP=orifice,nothing` runs a subset), with a
+/// table of each case's wall time, its phases and its verdict.
 #[test]
 #[ignore]
 fn sweep_every_effect() {
     let mut failures = Vec::new();
+    let mut rows = Vec::new();
     let only: Vec<String> = std::env::var("SWEEP")
         .map(|s| s.split(',').map(String::from).collect())
         .unwrap_or_default();
@@ -122,30 +159,39 @@ fn sweep_every_effect() {
         } else {
             vec![(W2, 6.0, 120.0), (SEA, 7.0, 150.0)]
         };
-        let (missing, ..) = run_case(Some(hidden), &waves);
-        let ok = missing.first() == Some(&hidden);
-        if !ok {
-            failures.push((hidden, missing));
+        let o = run_case(Some(hidden), &waves);
+        rows.push(o.row);
+        if o.missing.first() != Some(&hidden) {
+            failures.push((hidden, o.missing));
         }
     }
-    let (missing, ..) = run_case(None, &[(W2, 6.0, 120.0), (SEA, 7.0, 150.0)]);
-    if !missing.is_empty() {
-        failures.push((EffectId::Lugre, missing));
+    if only.is_empty() || only.iter().any(|o| o == "nothing") {
+        let o = run_case(None, &[(W2, 6.0, 120.0), (SEA, 7.0, 150.0)]);
+        rows.push(o.row);
+        if !o.missing.is_empty() {
+            failures.push((EffectId::Lugre, o.missing));
+        }
     }
+    eprintln!(
+        "\n| hidden | wall s | start / rounds / discovery s | missing | structured / significant | held-out hookload |\n|---|---|---|---|---|---|\n{}",
+        rows.join("\n")
+    );
     assert!(failures.is_empty(), "{failures:?}");
 }
 
 /// Nothing missing: the verdict must be empty.
 #[test]
 fn nothing_missing_gives_an_empty_verdict() {
-    let (missing, ..) = run_case(None, &[(W2, 6.0, 90.0), (W3, 7.0, 120.0)]);
+    let missing = run_case(None, &[(W2, 6.0, 90.0), (W3, 7.0, 120.0)]).missing;
     assert!(missing.is_empty(), "{missing:?}");
 }
 
 /// A hidden orifice on an irregular sea: found, and the error falls.
 #[test]
 fn hidden_orifice_on_an_irregular_sea() {
-    let (missing, before, after) = run_case(Some(EffectId::Orifice), &[(SEA, 6.0, 120.0), (W2, 7.0, 90.0)]);
+    let Outcome {
+        missing, before, after, ..
+    } = run_case(Some(EffectId::Orifice), &[(SEA, 6.0, 120.0), (W2, 7.0, 90.0)]);
     assert_eq!(missing.first(), Some(&EffectId::Orifice), "{missing:?}");
     assert!(after < before, "{before} -> {after}");
 }
@@ -153,16 +199,17 @@ fn hidden_orifice_on_an_irregular_sea() {
 /// A hidden accumulator friction shows mainly in the pressures: found.
 #[test]
 fn hidden_accumulator_friction_is_found_from_the_pressures() {
-    let (missing, ..) = run_case(
+    let missing = run_case(
         Some(EffectId::AccumulatorFriction),
         &[(W2, 6.0, 90.0), (W3, 7.0, 120.0)],
-    );
+    )
+    .missing;
     assert_eq!(missing.first(), Some(&EffectId::AccumulatorFriction), "{missing:?}");
 }
 
 /// A hidden string compliance on the rubber hose (the start has a rigid string): found.
 #[test]
 fn hidden_string_compliance_is_found() {
-    let (missing, ..) = run_case(Some(EffectId::StringCompliance), &[(W2, 6.0, 90.0), (SEA, 6.0, 120.0)]);
+    let missing = run_case(Some(EffectId::StringCompliance), &[(W2, 6.0, 90.0), (SEA, 6.0, 120.0)]).missing;
     assert_eq!(missing.first(), Some(&EffectId::StringCompliance), "{missing:?}");
 }

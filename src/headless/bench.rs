@@ -184,8 +184,8 @@ fn bench_identify(target: BenchTarget, april: &Path, repeat: usize) -> Result<St
     )];
     for (name, r) in [("old", &c.old), ("new", &c.new)] {
         lines.push(format!(
-            "  {name} ({:?}): {:.2} s wall (median of {}); {}; {}",
-            r.jacobian,
+            "  {name} ({}): {:.2} s wall (median of {}); {}; {}",
+            r.method,
             r.median(),
             r.walls.len(),
             r.outcome,

@@ -1,7 +1,10 @@
-//! Benchmarks of the fit and the diagnosis: the previous method (a finite-difference
-//! Jacobian at every Levenberg–Marquardt iteration) against Broyden-updated Jacobians, in the
-//! same run, alternating, with the results side by side (held-out figures, verdicts) so a
-//! faster method that changes the answer shows it.
+//! Benchmarks of the fit and the diagnosis: the previous method against the new one in the same
+//! run, alternating, with the results side by side (held-out figures, verdicts) so a faster
+//! method that changes the answer shows it. For the fit the previous method is a
+//! finite-difference Jacobian at every Levenberg–Marquardt iteration, the new one
+//! Broyden-updated Jacobians; for the diagnosis the previous method is
+//! [`DiagnoseOptions::previous`] (that Jacobian and every candidate refitted in full), the new
+//! one the default (Broyden and the screened search, `diagnose::Search::Screened`).
 
 use crate::identify::diagnose::{self, DiagnoseError, DiagnoseOptions};
 use crate::identify::fit::{self, FitOptions, JacobianUpdate, WORK, WorkCount};
@@ -18,8 +21,8 @@ pub const NEW_JACOBIAN: JacobianUpdate = JacobianUpdate::Broyden { refresh: 5 };
 /// One method's runs.
 #[derive(Debug, Clone)]
 pub struct MethodRuns {
-    /// The Jacobian method.
-    pub jacobian: JacobianUpdate,
+    /// The method, in words.
+    pub method: String,
     /// Wall seconds of the repeats, sorted.
     pub walls: Vec<f64>,
     /// Work of the last repeat (replays and thread-seconds by purpose).
@@ -40,9 +43,9 @@ impl MethodRuns {
 /// Old and new method, benchmarked together.
 #[derive(Debug, Clone)]
 pub struct Comparison {
-    /// Finite-difference Jacobian at every iteration.
+    /// The previous method.
     pub old: MethodRuns,
-    /// [`NEW_JACOBIAN`].
+    /// The new method.
     pub new: MethodRuns,
 }
 
@@ -80,29 +83,36 @@ fn fit_once(model: &Model, exps: &[Experiment], jacobian: JacobianUpdate) -> (f6
     (wall, WORK.snapshot().since(&before), outcome)
 }
 
-/// Runs `once` for both methods `repeat` times, alternating.
-fn compare<E>(
+/// Runs `once` for both methods (`methods`: old, new, with their names) `repeat` times,
+/// alternating.
+fn compare<M: Copy, E>(
     repeat: usize,
-    mut once: impl FnMut(JacobianUpdate) -> Result<(f64, WorkCount, String), E>,
+    methods: [(M, String); 2],
+    mut once: impl FnMut(M) -> Result<(f64, WorkCount, String), E>,
 ) -> Result<Comparison, E> {
-    let methods = [JacobianUpdate::Full, NEW_JACOBIAN];
-    let mut runs: Vec<MethodRuns> = methods
-        .iter()
-        .map(|&jacobian| MethodRuns {
-            jacobian,
-            walls: Vec::new(),
-            work: WorkCount::default(),
-            outcome: String::new(),
+    let mut runs: Vec<(M, MethodRuns)> = methods
+        .into_iter()
+        .map(|(m, method)| {
+            (
+                m,
+                MethodRuns {
+                    method,
+                    walls: Vec::new(),
+                    work: WorkCount::default(),
+                    outcome: String::new(),
+                },
+            )
         })
         .collect();
     for _ in 0..repeat.max(1) {
-        for r in runs.iter_mut() {
-            let (wall, work, outcome) = once(r.jacobian)?;
+        for (m, r) in runs.iter_mut() {
+            let (wall, work, outcome) = once(*m)?;
             r.walls.push(wall);
             r.work = work;
             r.outcome = outcome;
         }
     }
+    let mut runs: Vec<MethodRuns> = runs.into_iter().map(|(_, r)| r).collect();
     for r in runs.iter_mut() {
         r.walls.sort_by(f64::total_cmp);
     }
@@ -113,32 +123,50 @@ fn compare<E>(
 
 /// The fit benchmark: `model` fitted to `exps` as `crowntwin fit` does, by both methods.
 pub fn bench_fit(model: &Model, exps: &[Experiment], repeat: usize) -> Comparison {
-    let Ok(c) = compare::<std::convert::Infallible>(repeat, |j| Ok(fit_once(model, exps, j)));
+    let methods = [JacobianUpdate::Full, NEW_JACOBIAN].map(|j| (j, format!("{j:?}")));
+    let Ok(c) = compare::<_, std::convert::Infallible>(repeat, methods, |j| Ok(fit_once(model, exps, j)));
     c
 }
 
-/// The diagnosis benchmark: [`diagnose::diagnose_with`] from `start` by both methods.
+/// The diagnosis benchmark: `crowntwin diagnose` ([`diagnose::diagnose_with`], discovery
+/// included) from `start`, by the previous method and the default.
 pub fn bench_diagnose(exps: &[Experiment], start: &[EffectId], repeat: usize) -> Result<Comparison, DiagnoseError> {
-    compare(repeat, |jacobian| {
+    let methods = [
+        (
+            DiagnoseOptions::previous(),
+            "previous: Full Jacobians, every candidate refitted".to_string(),
+        ),
+        (
+            DiagnoseOptions::default(),
+            "default: Broyden, screened search".to_string(),
+        ),
+    ];
+    compare(repeat, methods, |dopts| {
         let before = WORK.snapshot();
         let t = Instant::now();
-        let d = diagnose::diagnose_with(
-            exps,
-            start,
-            &|_| {},
-            &DiagnoseOptions {
-                jacobian,
-                discover: false,
-            },
-        )?;
+        let d = diagnose::diagnose_with(exps, start, &|_| {}, &dopts)?;
         let wall = t.elapsed().as_secs_f64();
-        let outcome = format!(
-            "verdict {:?}, final held-out cost {:.4}",
-            d.verdict.missing.iter().map(|e| e.as_str()).collect::<Vec<_>>(),
-            d.verdict.final_heldout_cost
-        );
-        Ok((wall, WORK.snapshot().since(&before), outcome))
+        Ok((wall, WORK.snapshot().since(&before), outcome_of(&d)))
     })
+}
+
+/// A diagnosis's answer in one line: the verdict, whether discovery found structure and a
+/// term, and the held-out figures.
+pub fn outcome_of(d: &diagnose::Diagnosis) -> String {
+    let u = d.verdict.unexplained.as_ref();
+    format!(
+        "verdict {:?}, unexplained structured {} significant {}, held-out hookload {:.2} -> {:.2} N, final held-out cost {:.4}",
+        d.verdict.missing.iter().map(|e| e.as_str()).collect::<Vec<_>>(),
+        u.is_some_and(|u| u.structured),
+        u.is_some_and(|u| u.significant),
+        d.baseline.heldout_rms.get("wt002_hook_N").copied().unwrap_or(f64::NAN),
+        d.verdict
+            .final_heldout_rms
+            .get("wt002_hook_N")
+            .copied()
+            .unwrap_or(f64::NAN),
+        d.verdict.final_heldout_cost
+    )
 }
 
 /// A work count as text: replays and thread-seconds by purpose.

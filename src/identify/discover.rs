@@ -35,7 +35,7 @@
 //!
 //! Nothing reads names or metadata: the inputs are the logs' samples and the fitted model.
 
-use crate::identify::diagnose::{ChannelRms, MIN_RELATIVE_GAIN, T_CRIT, block_costs, t_stat};
+use crate::identify::diagnose::{ChannelRms, MIN_RELATIVE_GAIN, SCREEN_MARGIN, T_CRIT, block_costs, t_stat};
 use crate::identify::fit::{self, FitOptions, JacobianUpdate, split_of};
 use crate::identify::init::stroke_rate;
 use crate::identify::propose::{self, Context};
@@ -157,6 +157,9 @@ pub struct Current<'a> {
     pub cost: f64,
     /// Held-out block costs.
     pub blocks: &'a [f64],
+    /// Fit only the candidate terms whose screened prediction can reach the held-out test's
+    /// gain with a margin (`diagnose::Search::Screened`; see [`discover`]).
+    pub screened: bool,
 }
 
 /// The held-out part of every experiment as the structure test takes it: residuals over the
@@ -259,8 +262,16 @@ fn refs(model: &Model, c: usize) -> Vec<ParamRef> {
 }
 
 /// The linearised screen of one candidate added to `base` (see the module doc): the predicted
-/// training-cost reduction and the clamped step's parameter values.
-fn screen(base: &Model, cand: &CustomEffect, r0: &[f64], exps: &[Experiment], opts: &FitOptions) -> (f64, Model) {
+/// training-cost reduction, the clamped step's parameter values and the predicted residual's
+/// sums of squares per channel (`layout` as `fit::residual_layout`).
+fn screen(
+    base: &Model,
+    cand: &CustomEffect,
+    r0: &[f64],
+    exps: &[Experiment],
+    opts: &FitOptions,
+    layout: &[(usize, usize, usize)],
+) -> (f64, Model, [f64; 5]) {
     let mut m = base.clone();
     m.custom.push(cand.clone());
     let c = m.custom.len() - 1;
@@ -290,8 +301,9 @@ fn screen(base: &Model, cand: &CustomEffect, r0: &[f64], exps: &[Experiment], op
         }
         cols.push((p, h, col));
     }
+    let unchanged = fit::channel_sums(layout, r0);
     if cols.is_empty() {
-        return (0.0, m);
+        return (0.0, m, unchanged);
     }
     // Normal equations of min ‖r0 + J δ‖², a small ridge for conditioning.
     let n = cols.len();
@@ -310,7 +322,7 @@ fn screen(base: &Model, cand: &CustomEffect, r0: &[f64], exps: &[Experiment], op
         row[i] += 1e-300;
     }
     let Some(delta) = solve(a, b) else {
-        return (0.0, m);
+        return (0.0, m, unchanged);
     };
     let mut step = vec![0.0; n];
     for (i, (p, _, _)) in cols.iter().enumerate() {
@@ -330,7 +342,7 @@ fn screen(base: &Model, cand: &CustomEffect, r0: &[f64], exps: &[Experiment], op
         let x = m.custom[c].params[p.index].value + step[i];
         let _ = m.set(*p, x);
     }
-    ((c0 - c1) / r0.len().max(1) as f64, m)
+    ((c0 - c1) / r0.len().max(1) as f64, m, fit::channel_sums(layout, &rr))
 }
 
 /// Gaussian elimination with partial pivoting.
@@ -496,19 +508,29 @@ pub fn discover(
             cands.len()
         ));
         let r0 = fit::training_residuals(&base.fit.model, exps, opts);
-        let mut screened: Vec<(f64, Model, &CustomEffect)> = cands
+        let layout = fit::residual_layout(exps, opts);
+        let reach = fit::GiveUp {
+            base: fit::channel_sums(&layout, &r0),
+            min_gain: MIN_RELATIVE_GAIN / SCREEN_MARGIN,
+        };
+        let mut screened: Vec<(f64, Model, &CustomEffect, [f64; 5])> = cands
             .par_iter()
             .map(|c| {
-                let (g, m) = screen(&base.fit.model, c, &r0, exps, opts);
-                (g, m, c)
+                let (g, m, sums) = screen(&base.fit.model, c, &r0, exps, opts, &layout);
+                (g, m, c, sums)
             })
             .collect();
         screened.sort_by(|a, b| b.0.total_cmp(&a.0));
+        // Screened search: a term whose linearised step (the least-squares optimum of its own
+        // parameters, the ones its fit moves) removes less than MIN_RELATIVE_GAIN /
+        // SCREEN_MARGIN of the training error, overall and averaged over channels, is not fitted
+        // (the argument of `diagnose::round_screened`; here the prediction is over exactly the
+        // fitted parameters).
         let keep: Vec<(f64, Model, &CustomEffect)> = screened
             .iter()
-            .filter(|s| s.0 > 0.0)
+            .filter(|s| s.0 > 0.0 && !(cur.screened && reach.abandons_sums(&s.3)))
             .take(SCREEN_KEEP)
-            .map(|(g, m, c)| (*g, m.clone(), *c))
+            .map(|(g, m, c, _)| (*g, m.clone(), *c))
             .collect();
         progress(&format!(
             "fitting {} terms inside the replay: {}",
@@ -528,7 +550,7 @@ pub fn discover(
                 (s, t)
             })
             .collect();
-        for (g, _, c) in &screened {
+        for (g, _, c, _) in &screened {
             let f = keep.iter().position(|k| k.2.name == c.name).map(|i| &fitted[i].1);
             out.tried.push(Tried {
                 step,

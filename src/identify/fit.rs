@@ -130,6 +130,63 @@ pub struct FitOptions {
     pub step_s: f64,
     /// How the Jacobian is kept between iterations.
     pub jacobian: JacobianUpdate,
+    /// Stop when a fresh finite-difference Jacobian's Gauss–Newton model predicts that the
+    /// undamped step removes less than this fraction of the cost (0: off, the stall test alone
+    /// stops). See [`fit_with`].
+    pub predicted_tol: f64,
+    /// Abandon the fit when it cannot reach a given gain over a baseline (see [`GiveUp`]).
+    pub give_up: Option<GiveUp>,
+}
+
+/// Finite-difference Jacobian columns at one point, in SI units (∂r/∂x for each parameter x),
+/// so that several candidate models that share those parameters can take them (a screen's
+/// Gauss–Newton prediction, [`gauss_newton_prediction`]).
+#[derive(Debug, Clone, Default)]
+pub struct SharedColumns {
+    /// (parameter, its SI value at the point, ∂r/∂x there).
+    pub cols: Vec<(ParamRef, f64, Vec<f64>)>,
+}
+
+/// A baseline a fit must beat by a margin to be worth finishing: the training sum of squares
+/// of the baseline per output channel ([`channel_sums`]), and the least gain worth it as a
+/// fraction of the baseline's cost, overall or averaged over the measured channels (the two
+/// gains of `diagnose`'s held-out test, here on the training part).
+///
+/// At every fresh finite-difference Jacobian, the fit takes the Gauss–Newton model's
+/// unconstrained, undamped minimum ‖r + Jδ‖² — what the linearised model says the whole
+/// parameter set can still remove, bounds and trust region ignored (both only ever shorten a
+/// step) — and splits it by channel. If even that leaves both gains below `min_gain`, the fit
+/// stops ([`FitEnd::GaveUp`]).
+#[derive(Debug, Clone)]
+pub struct GiveUp {
+    /// Baseline training sum of squares per output channel.
+    pub base: [f64; 5],
+    /// Least gain worth finishing the fit for (fraction).
+    pub min_gain: f64,
+}
+
+impl GiveUp {
+    /// Whether a fit whose Gauss–Newton model predicts the residual `predicted` (laid out as
+    /// [`residual_layout`] says) is abandoned: both gains over the baseline below `min_gain`.
+    pub fn abandons(&self, layout: &[(usize, usize, usize)], predicted: &[f64]) -> bool {
+        self.abandons_sums(&channel_sums(layout, predicted))
+    }
+
+    /// [`GiveUp::abandons`] from the predicted residual's channel sums of squares.
+    pub fn abandons_sums(&self, sums: &[f64; 5]) -> bool {
+        let (overall, channel) = gains(&self.base, sums);
+        overall < self.min_gain && channel < self.min_gain
+    }
+}
+
+/// How a fit ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FitEnd {
+    /// Converged (no descent on a fresh Jacobian, stalled, or the predicted decrease below
+    /// `predicted_tol`) or at the iteration limit.
+    Done,
+    /// Abandoned by the [`GiveUp`] rule at the iteration given (0: before any step).
+    GaveUp(usize),
 }
 
 /// How Levenberg–Marquardt gets its Jacobian at each iteration.
@@ -172,6 +229,8 @@ impl FitOptions {
             max_iter: 25,
             step_s: REPLAY_STEP_S,
             jacobian: JacobianUpdate::default(),
+            predicted_tol: 0.0,
+            give_up: None,
         }
     }
 }
@@ -260,8 +319,19 @@ pub fn scanned(model: &Model, r: ParamRef) -> bool {
 /// zero, 0.3 % to 30 % of its upper bound) and keeps the best, one parameter after another.
 /// Returns the improved model.
 pub fn scan_start(model: &Model, exps: &[Experiment], opts: &FitOptions, params: &[ParamRef]) -> Model {
+    scan_start_residuals(model, exps, opts, params).0
+}
+
+/// [`scan_start`], and the training residuals of the model it returns.
+pub fn scan_start_residuals(
+    model: &Model,
+    exps: &[Experiment],
+    opts: &FitOptions,
+    params: &[ParamRef],
+) -> (Model, Vec<f64>) {
     let mut best = model.clone();
-    let mut best_cost = cost(&counted_residuals(&WORK.scan, &best, exps, opts));
+    let mut best_r = counted_residuals(&WORK.scan, &best, exps, opts);
+    let mut best_cost = cost(&best_r);
     for &p in params.iter().filter(|p| scanned(model, **p)) {
         let Some(x0) = best.get(p) else { continue };
         let Some(s) = best.param_info(p) else { continue };
@@ -280,22 +350,24 @@ pub fn scan_start(model: &Model, exps: &[Experiment], opts: &FitOptions, params:
                 .filter(|v| (v - x0).abs() > 1e-12 * x0.abs())
                 .collect()
         };
-        let results: Vec<(f64, Model)> = trials
+        let results: Vec<(f64, Model, Vec<f64>)> = trials
             .par_iter()
             .map(|&v| {
                 let mut m = best.clone();
                 let _ = m.set(p, v);
-                (cost(&counted_residuals(&WORK.scan, &m, exps, opts)), m)
+                let r = counted_residuals(&WORK.scan, &m, exps, opts);
+                (cost(&r), m, r)
             })
             .collect();
-        for (c, m) in results {
+        for (c, m, r) in results {
             if c.is_finite() && c < best_cost {
                 best_cost = c;
                 best = m;
+                best_r = r;
             }
         }
     }
-    best
+    (best, best_r)
 }
 
 /// One estimated parameter.
@@ -442,7 +514,150 @@ fn apply(model: &Model, params: &[ParamRef], coords: &[Coord], theta: &[f64]) ->
 }
 
 /// Fits `opts.params` of `model` to the experiments; `progress(iter, cost)` after each iteration.
-pub fn fit(model: &Model, exps: &[Experiment], opts: &FitOptions, mut progress: impl FnMut(usize, f64)) -> FitResult {
+pub fn fit(model: &Model, exps: &[Experiment], opts: &FitOptions, progress: impl FnMut(usize, f64)) -> FitResult {
+    fit_with(model, exps, opts, progress).0
+}
+
+/// `model` as it is, with its training residuals `r`, reported as a fit that took no step (no
+/// standard errors): what a candidate the screen does not refit reports.
+pub fn evaluate(model: &Model, r: &[f64], opts: &FitOptions) -> FitResult {
+    let (params, coords): (Vec<ParamRef>, Vec<Coord>) = opts
+        .params
+        .iter()
+        .filter_map(|&p| Some((p, Coord::new(&model.param_info(p)?, model.get(p)?))))
+        .unzip();
+    let theta: Vec<f64> = params
+        .iter()
+        .zip(&coords)
+        .map(|(p, c)| c.to_theta(model.get(*p).unwrap_or(0.0)))
+        .collect();
+    finish(model.clone(), &params, &coords, &theta, &[], r, 0, Vec::new())
+}
+
+/// Where each output channel's training residuals sit in [`training_residuals`]' vector:
+/// (channel, first index, one past the last).
+pub fn residual_layout(exps: &[Experiment], opts: &FitOptions) -> Vec<(usize, usize, usize)> {
+    let mut v = Vec::new();
+    let mut at = 0;
+    for exp in exps {
+        let sp = split_of(exp, opts);
+        let n = sp.split.saturating_sub(sp.start);
+        for (k, meas) in exp.measured.iter().enumerate() {
+            if meas.is_some() {
+                v.push((k, at, at + n));
+                at += n;
+            }
+        }
+    }
+    v
+}
+
+/// Sum of squared residuals per output channel of a training residual vector.
+pub fn channel_sums(layout: &[(usize, usize, usize)], r: &[f64]) -> [f64; 5] {
+    let mut s = [0.0; 5];
+    for &(k, a, b) in layout {
+        s[k] += r.get(a..b).map_or(0.0, |x| x.iter().map(|v| v * v).sum::<f64>());
+    }
+    s
+}
+
+/// The two gains of `sums` over a baseline's `base` (channel sums of squares): overall, and
+/// averaged over the channels the baseline has.
+pub fn gains(base: &[f64; 5], sums: &[f64; 5]) -> (f64, f64) {
+    let present: Vec<usize> = (0..5).filter(|&k| base[k] > 0.0 && base[k].is_finite()).collect();
+    let tb: f64 = present.iter().map(|&k| base[k]).sum();
+    let ts: f64 = present.iter().map(|&k| sums[k]).sum();
+    let overall = if tb > 0.0 { 1.0 - ts / tb } else { 0.0 };
+    let channel = present.iter().map(|&k| 1.0 - sums[k] / base[k]).sum::<f64>() / present.len().max(1) as f64;
+    (overall, channel)
+}
+
+/// Finite-difference columns of the training residuals at `model` for `params` (those it has),
+/// in parallel, with the step a fit takes, as ∂r/∂x in SI units; `r` is the residual at `model`.
+pub fn shared_columns(
+    model: &Model,
+    exps: &[Experiment],
+    opts: &FitOptions,
+    params: &[ParamRef],
+    r: &[f64],
+) -> SharedColumns {
+    let cols = params
+        .par_iter()
+        .filter_map(|&p| {
+            let x = model.get(p)?;
+            let info = model.param_info(p)?;
+            let c = Coord::new(&info, x);
+            let th = c.to_theta(x);
+            let (step, dir) = fd_step(c, th);
+            let mut m = model.clone();
+            let _ = m.set(p, c.to_x(th + dir * step).clamp(info.min, info.max));
+            let rj = counted_residuals(&WORK.jacobian, &m, exps, opts);
+            let scale = dir * step * c.dx_dtheta(x);
+            (rj.len() == r.len()).then(|| (p, x, r.iter().zip(&rj).map(|(a, b)| (b - a) / scale).collect()))
+        })
+        .collect();
+    SharedColumns { cols }
+}
+
+/// Forward-difference step in a coordinate and its direction (backwards at the upper bound).
+fn fd_step(c: Coord, th: f64) -> (f64, f64) {
+    let step = if c.log { 0.01 } else { 1e-3 * th.abs().max(1.0) };
+    (step, if th + step > c.hi { -1.0 } else { 1.0 })
+}
+
+/// The residual the Gauss–Newton model predicts at its unconstrained, undamped minimum:
+/// r + Jδ with (JᵀJ)δ = −Jᵀr (a 1e-9 relative ridge for conditioning); None if singular.
+fn gauss_newton_residual(jac: &[Vec<f64>], r: &[f64], jtj: &[Vec<f64>], jtr: &[f64]) -> Option<Vec<f64>> {
+    let mut a = jtj.to_vec();
+    for (i, row) in a.iter_mut().enumerate() {
+        row[i] += 1e-9 * row[i].max(1e-12);
+    }
+    let neg: Vec<f64> = jtr.iter().map(|x| -x).collect();
+    let delta = solve_spd(&a, &neg)?;
+    let mut p = r.to_vec();
+    for (col, d) in jac.iter().zip(&delta) {
+        for (pi, ji) in p.iter_mut().zip(col) {
+            *pi += ji * d;
+        }
+    }
+    p.iter().all(|x| x.is_finite()).then_some(p)
+}
+
+/// The residual the Gauss–Newton model with columns `cols` (∂r/∂x, any units) predicts at its
+/// unconstrained minimum over those parameters, r + Jδ; None if the columns are degenerate.
+/// The columns are scaled to unit norm first (the minimum does not depend on their units).
+pub fn gauss_newton_prediction(cols: &[&[f64]], r: &[f64]) -> Option<Vec<f64>> {
+    let scaled: Vec<Vec<f64>> = cols
+        .iter()
+        .filter_map(|c| {
+            let n = c.iter().map(|x| x * x).sum::<f64>().sqrt();
+            (n > 0.0 && n.is_finite() && c.len() == r.len()).then(|| c.iter().map(|x| x / n).collect())
+        })
+        .collect();
+    if scaled.is_empty() {
+        return Some(r.to_vec());
+    }
+    let (jtj, jtr) = normal_equations(&scaled, r);
+    gauss_newton_residual(&scaled, r, &jtj, &jtr)
+}
+
+/// [`fit`], and how it ended.
+///
+/// Two stops besides the stall test, both taken only on a fresh finite-difference Jacobian
+/// (every iteration's with [`JacobianUpdate::Full`]), so that up to the stop the iterations
+/// are exactly those of a fit without them:
+/// - `predicted_tol`: when the Gauss–Newton model's own minimum lies less than
+///   `predicted_tol`·cost below the current cost, no step can gain more than that to first
+///   order (a damped or bounded step only gains less), so the iterations left would move the
+///   fit's figures by about that fraction — at 1e-4, three orders below anything the
+///   diagnosis's held-out test (a 15 % gain, t ≥ 3) can resolve.
+/// - `give_up` (see [`GiveUp`]).
+pub fn fit_with(
+    model: &Model,
+    exps: &[Experiment],
+    opts: &FitOptions,
+    mut progress: impl FnMut(usize, f64),
+) -> (FitResult, FitEnd) {
     let params: Vec<ParamRef> = opts
         .params
         .iter()
@@ -476,31 +691,24 @@ pub fn fit(model: &Model, exps: &[Experiment], opts: &FitOptions, mut progress: 
     let mut jac: Vec<Vec<f64>> = Vec::new();
     let mut stall = 0;
     let mut warnings = Vec::new();
+    let mut end = FitEnd::Done;
     if np == 0 {
-        return finish(cur, &params, &coords, &theta, &[], &r, 0, warnings);
+        let res = finish(cur, &params, &coords, &theta, &[], &r, 0, warnings);
+        return (res, end);
     }
-    let jacobian_at = |theta: &[f64], r: &[f64]| -> Vec<Vec<f64>> {
-        // Forward-difference Jacobian, columns in parallel.
-        (0..np)
-            .into_par_iter()
-            .map(|j| {
-                let mut th = theta.to_vec();
-                let step = if coords[j].log {
-                    0.01
-                } else {
-                    1e-3 * th[j].abs().max(1.0)
-                };
-                let dir = if th[j] + step > coords[j].hi { -1.0 } else { 1.0 };
-                th[j] += dir * step;
-                let m = apply(model, &params, &coords, &th);
-                let rj = counted_residuals(&WORK.jacobian, &m, exps, opts);
-                r.iter()
-                    .zip(&rj)
-                    .map(|(a, b)| (b - a) / (dir * step))
-                    .collect::<Vec<f64>>()
-            })
-            .collect()
+    let fd_column = |j: usize, theta: &[f64], r: &[f64]| -> Vec<f64> {
+        let mut th = theta.to_vec();
+        let (step, dir) = fd_step(coords[j], th[j]);
+        th[j] += dir * step;
+        let m = apply(model, &params, &coords, &th);
+        let rj = counted_residuals(&WORK.jacobian, &m, exps, opts);
+        r.iter().zip(&rj).map(|(a, b)| (b - a) / (dir * step)).collect()
     };
+    // Forward-difference Jacobian, columns in parallel.
+    let jacobian_at = |theta: &[f64], r: &[f64]| -> Vec<Vec<f64>> {
+        (0..np).into_par_iter().map(|j| fd_column(j, theta, r)).collect()
+    };
+    let layout = opts.give_up.as_ref().map(|_| residual_layout(exps, opts));
     // Broyden: whether `jac` is a finite-difference Jacobian at `theta`, and iterations since one.
     let (mut fresh, mut since_full) = (false, 0usize);
     let (broyden, refresh) = match opts.jacobian {
@@ -515,6 +723,21 @@ pub fn fit(model: &Model, exps: &[Experiment], opts: &FitOptions, mut progress: 
             since_full = 0;
         }
         let (jtj, jtr) = normal_equations(&jac, &r);
+        if fresh && (opts.give_up.is_some() || opts.predicted_tol > 0.0) {
+            if let Some(p) = gauss_newton_residual(&jac, &r, &jtj, &jtr) {
+                if let (Some(g), Some(layout)) = (&opts.give_up, &layout) {
+                    if g.abandons(layout, &p) {
+                        (iterations, end) = (it, FitEnd::GaveUp(it));
+                        break;
+                    }
+                }
+                let decrease = c0 - cost(&p);
+                if opts.predicted_tol > 0.0 && decrease < opts.predicted_tol * c0 {
+                    iterations = it;
+                    break;
+                }
+            }
+        }
         let lambda_start = lambda;
         let mut improved = false;
         for _ in 0..8 {
@@ -573,13 +796,21 @@ pub fn fit(model: &Model, exps: &[Experiment], opts: &FitOptions, mut progress: 
             break;
         }
     }
+    if let FitEnd::GaveUp(_) = end {
+        // An abandoned fit's standard errors are not wanted: no Jacobian for them.
+        let res = finish(cur, &params, &coords, &theta, &[], &r, iterations, warnings);
+        return (res, end);
+    }
     if iterations >= opts.max_iter {
         warnings.push(format!("stopped at the iteration limit ({})", opts.max_iter));
     }
     if broyden && !fresh {
         jac = jacobian_at(&theta, &r);
     }
-    finish(cur, &params, &coords, &theta, &jac, &r, iterations, warnings)
+    (
+        finish(cur, &params, &coords, &theta, &jac, &r, iterations, warnings),
+        end,
+    )
 }
 
 /// Broyden's rank-one update of the Jacobian (columns `jac[j]`) for the step θ0 → θ1 that
@@ -819,4 +1050,119 @@ pub fn heldout_rms(exps: &[Experiment], preds: &[Prediction], opts: &FitOptions)
     let norm = present.iter().map(|&k| (rms[k] / SENSOR_SCALE[k]).powi(2)).sum::<f64>() / present.len().max(1) as f64;
     let _ = OUT_CHANNELS;
     (rms, norm)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A residual that is exactly linear in two candidates' amplitudes, r(a, b) = r₀ + a·g + b·h
+    /// (g, h orthogonal shapes over 400 samples, the data hold a = −3 and b = −1): the
+    /// Gauss–Newton prediction is then the exact optimum, so each candidate's screened gain is
+    /// known by construction — A's share of the cost, 9/(9 + 1 + 0.5) ≈ 86 % (g and h have the
+    /// same norm; the rest, 0.5, is a shape neither explains), B's 1/10.5 ≈ 9.5 %.
+    fn case() -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let n = 400;
+        let g: Vec<f64> = (0..n).map(|i| if i % 2 == 0 { 1.0 } else { -1.0 }).collect();
+        let h: Vec<f64> = (0..n).map(|i| if (i / 2) % 2 == 0 { 1.0 } else { -1.0 }).collect();
+        let e: Vec<f64> = (0..n)
+            .map(|i| {
+                if (i / 4) % 2 == 0 {
+                    0.5f64.sqrt()
+                } else {
+                    -(0.5f64.sqrt())
+                }
+            })
+            .collect();
+        let r0 = (0..n).map(|i| -3.0 * g[i] - h[i] + e[i]).collect();
+        (r0, g, h)
+    }
+
+    fn predicted_gain(r0: &[f64], col: &[f64], layout: &[(usize, usize, usize)], base: &[f64; 5]) -> (f64, f64) {
+        let jac = vec![col.to_vec()];
+        let (jtj, jtr) = normal_equations(&jac, r0);
+        let p = gauss_newton_residual(&jac, r0, &jtj, &jtr).expect("regular");
+        gains(base, &channel_sums(layout, &p))
+    }
+
+    /// The screen ranks by what the whole step removes, not by what a truncated fit reached: A
+    /// needs a = −3; a fit stopped 5 % of the way (a = −0.15) removes 1 − 0.95² = 9.75 % of A's
+    /// share, 8.4 % of the cost, and would rank A below B's complete 9.5 %. The screen gives
+    /// both their exact shares, A first, and abandons neither at a 5 % threshold.
+    #[test]
+    fn screen_takes_the_whole_gauss_newton_step() {
+        let (r0, g, h) = case();
+        let layout = [(0, 0, r0.len())];
+        let base = channel_sums(&layout, &r0);
+        let (a, _) = predicted_gain(&r0, &g, &layout, &base);
+        let (b, _) = predicted_gain(&r0, &h, &layout, &base);
+        assert!((a - 9.0 / 10.5).abs() < 1e-9, "{a}");
+        assert!((b - 1.0 / 10.5).abs() < 1e-9, "{b}");
+        assert!(a > b);
+        let truncated: Vec<f64> = r0.iter().zip(&g).map(|(r, x)| r + 0.15 * x).collect();
+        let (t, _) = gains(&base, &channel_sums(&layout, &truncated));
+        assert!((t - 0.0975 * 9.0 / 10.5).abs() < 1e-9, "{t}");
+        assert!(t < b, "the truncated fit ranks A below B");
+        let rule = GiveUp { base, min_gain: 0.05 };
+        for col in [&g, &h] {
+            let jac = vec![col.clone()];
+            let (jtj, jtr) = normal_equations(&jac, &r0);
+            let p = gauss_newton_residual(&jac, &r0, &jtj, &jtr).expect("regular");
+            assert!(!rule.abandons(&layout, &p));
+        }
+    }
+
+    /// A candidate that removes little of the whole cost but much of one channel's is kept by
+    /// the channel-averaged gain, as the held-out test would accept it; one that removes little
+    /// of every channel is abandoned.
+    #[test]
+    fn screen_keeps_a_one_channel_gain_and_drops_a_small_one() {
+        // Two channels: hookload's residual is large (1000 samples of ±10), a pressure's small
+        // (1000 of ±1, an alternating shape the candidate's column holds exactly).
+        let n = 1000;
+        let mut r0 = vec![0.0; 2 * n];
+        let mut col = vec![0.0; 2 * n];
+        for i in 0..n {
+            r0[i] = if (i / 3) % 2 == 0 { 10.0 } else { -10.0 };
+            r0[n + i] = if i % 2 == 0 { 1.0 } else { -1.0 };
+            col[n + i] = if i % 2 == 0 { -1.0 } else { 1.0 };
+        }
+        let layout = [(0, 0, n), (1, n, 2 * n)];
+        let base = channel_sums(&layout, &r0);
+        // Overall: 1/101 ≈ 1 %; channel-averaged: (0 + 100 %)/2 = 50 %.
+        let (overall, channel) = predicted_gain(&r0, &col, &layout, &base);
+        assert!((overall - 1.0 / 101.0).abs() < 1e-9, "{overall}");
+        assert!((channel - 0.5).abs() < 1e-9, "{channel}");
+        let rule = GiveUp { base, min_gain: 0.05 };
+        let jac = vec![col.clone()];
+        let (jtj, jtr) = normal_equations(&jac, &r0);
+        let p = gauss_newton_residual(&jac, &r0, &jtj, &jtr).expect("regular");
+        assert!(!rule.abandons(&layout, &p));
+        // A column that explains 2 % of the pressure's shape and nothing else: abandoned.
+        let weak: Vec<f64> = (0..2 * n)
+            .map(|i| if i >= n && i % 2 == 0 { -1.0 } else { 0.0 })
+            .collect();
+        let mut r_weak = r0.clone();
+        for i in 0..n {
+            // Only a small part of the pressure residual has the weak column's shape.
+            r_weak[n + i] = if i % 2 == 0 {
+                0.2
+            } else if (i / 2) % 2 == 0 {
+                1.0
+            } else {
+                -1.0
+            };
+        }
+        let base_w = channel_sums(&layout, &r_weak);
+        let rule = GiveUp {
+            base: base_w,
+            min_gain: 0.05,
+        };
+        let jac = vec![weak];
+        let (jtj, jtr) = normal_equations(&jac, &r_weak);
+        let p = gauss_newton_residual(&jac, &r_weak, &jtj, &jtr).expect("regular");
+        let (o, c) = gains(&base_w, &channel_sums(&layout, &p));
+        assert!(o < 0.05 && c < 0.05, "{o} {c}");
+        assert!(rule.abandons(&layout, &p));
+    }
 }

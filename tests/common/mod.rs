@@ -54,3 +54,53 @@ pub fn make_log(truth: &Model, wave: &str, bar: f64, secs: f64, seed: u64) -> cr
         .unwrap_or_else(|e| panic!("{e}"))
         .log
 }
+
+/// Wall time of a diagnosis's phases, read off its progress messages: the starting fit, the
+/// vocabulary's rounds (candidates and the accepted refits) and discovery.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct Phases {
+    /// Until the first round's candidates, s.
+    pub start_s: f64,
+    /// The vocabulary's rounds, s.
+    pub rounds_s: f64,
+    /// Discovery (`identify::discover`), s.
+    pub discover_s: f64,
+}
+
+/// Records the time of every progress message of a diagnosis.
+#[derive(Debug)]
+pub struct Timeline {
+    t0: std::time::Instant,
+    marks: std::sync::Mutex<Vec<(f64, String)>>,
+}
+
+impl Timeline {
+    /// Starts the clock.
+    pub fn new() -> Timeline {
+        Timeline {
+            t0: std::time::Instant::now(),
+            marks: std::sync::Mutex::new(Vec::new()),
+        }
+    }
+    /// The progress callback (printed with the time when `DIAGNOSE_PROGRESS` is set).
+    pub fn mark(&self, msg: &str) {
+        let t = self.t0.elapsed().as_secs_f64();
+        if std::env::var_os("DIAGNOSE_PROGRESS").is_some() {
+            eprintln!("  {t:6.1} s  {msg}");
+        }
+        self.marks.lock().unwrap().push((t, msg.to_string()));
+    }
+    /// The phases, the diagnosis having ended now.
+    pub fn phases(&self) -> Phases {
+        let end = self.t0.elapsed().as_secs_f64();
+        let marks = self.marks.lock().unwrap();
+        let at = |p: &str| marks.iter().find(|m| m.1.starts_with(p)).map(|m| m.0);
+        let first = at("trying").unwrap_or(end);
+        let disc = at("testing what the vocabulary").unwrap_or(end);
+        Phases {
+            start_s: first,
+            rounds_s: disc - first,
+            discover_s: end - disc,
+        }
+    }
+}
