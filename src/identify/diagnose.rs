@@ -388,24 +388,25 @@ pub enum Search {
     Exhaustive,
     /// The same ranking and test, cheaper (issue 13), see [`round_screened`]: warm starts from
     /// the previous round, the baseline's Jacobian columns computed once per round and shared
-    /// by every candidate, candidates screened by their Gauss–Newton prediction and refitted
-    /// only while they can still reach the test's gain, and fits stopped when a fresh
-    /// Jacobian predicts less than [`PREDICTED_TOL`] of their cost left to remove.
+    /// by every candidate's screen, candidates screened by their Gauss–Newton prediction and
+    /// refitted only while they can still reach the test's gain, every fit (the starting one,
+    /// the candidates', the accepted model's) stopped when a fresh Jacobian predicts less than
+    /// [`PREDICTED_TOL`] of its cost left to remove, and discovery's candidate terms fitted only
+    /// when their screen can reach the test's gain (`discover::Current::screened`).
     Screened,
 }
 
-/// The diagnosis takes Broyden-updated Jacobians ([`JacobianUpdate::Broyden`], a fresh one every
-/// fifth iteration and before any stop) and the screened search. The previous method
-/// ([`DiagnoseOptions::previous`]: finite differences at every iteration, every candidate
-/// refitted in full) gives the same verdicts on the demos and the synthetic set
-/// (`tests/diagnose_*.rs`; the README's diagnose-speed table has the held-out figures of both).
+/// The diagnosis keeps finite-difference Jacobians at every iteration ([`JacobianUpdate::Full`])
+/// and takes the screened search. Broyden's update was tried (issue 13) and changes verdicts:
+/// in every fit, hidden coulomb_friction and stribeck then give themselves instead of lugre
+/// (the lugre-over-coulomb block t is 3.2, close to [`T_CRIT`], and depends on how far lugre's
+/// 15 iterations get); in the accepted model's refit only, the verdicts held but the hidden
+/// stribeck case's final held-out hookload moved from 64.3 to 58.7 N. The previous method is
+/// [`DiagnoseOptions::previous`]; the README's diagnose-speed table has both.
 impl Default for DiagnoseOptions {
     fn default() -> Self {
         DiagnoseOptions {
-            jacobian: match std::env::var("CT_JAC").as_deref() {
-                Ok("broyden") => JacobianUpdate::Broyden { refresh: 5 },
-                _ => JacobianUpdate::Full,
-            },
+            jacobian: JacobianUpdate::Full,
             discover: true,
             search: Search::Screened,
         }
@@ -469,11 +470,7 @@ pub fn diagnose_model(
     let screened = dopts.search == Search::Screened;
     let tune = |o: FitOptions| FitOptions {
         jacobian: dopts.jacobian,
-        predicted_tol: if screened && std::env::var("CT_TOL").is_ok() {
-            PREDICTED_TOL
-        } else {
-            0.0
-        },
+        predicted_tol: if screened { PREDICTED_TOL } else { 0.0 },
         ..o
     };
     let opts = tune(FitOptions::for_model(&model));
@@ -560,10 +557,7 @@ pub fn diagnose_model(
         }
         progress(&format!("adding {}", best.effect));
         // Full refit of the accepted model from the candidate's estimates.
-        let mut full = tune(FitOptions::for_model(&best_fit.fit.model));
-        if screened && std::env::var("CT_REFIT_B").is_ok() {
-            full.jacobian = JacobianUpdate::Broyden { refresh: 5 };
-        }
+        let full = tune(FitOptions::for_model(&best_fit.fit.model));
         let refit = fit_and_score(&best_fit.fit.model, exps, &full);
         let refit = if refit.cost <= best_fit.cost { refit } else { best_fit };
         evidence.push(signatures(best.effect, exps, &cur.preds, &refit.preds, &opts));
@@ -747,7 +741,7 @@ fn round_screened(
         .map(|p| {
             let own = fit::effect_params(p.effect);
             let (start, r) = fit::scan_start_residuals(&p.model, exps, &p.opts, &own);
-            let (start, r) = match warm.get(&p.effect).filter(|_| std::env::var("CT_NOWARM").is_err()) {
+            let (start, r) = match warm.get(&p.effect) {
                 Some(values) => {
                     let mut m = p.model.clone();
                     for (q, v) in values {
