@@ -3,9 +3,9 @@
 //! answer from a file or folder name or the logs' metadata: the logs are only data.
 
 mod common;
-use common::{Timeline, shared_data};
+use common::{Timeline, diagnose_options, shared_data};
 use crowntwin::identify::bench::describe_work;
-use crowntwin::identify::diagnose::diagnose;
+use crowntwin::identify::diagnose::diagnose_with;
 use crowntwin::identify::fit::WORK;
 use crowntwin::identify::load_experiments;
 use crowntwin::sim::effects::{EffectId, parse_list};
@@ -17,7 +17,13 @@ fn check(folder: &str, start: &str, expected: EffectId) {
     let exps = load_experiments(&logs).unwrap();
     let work = WORK.snapshot();
     let timeline = Timeline::new();
-    let d = diagnose(&exps, &parse_list(start).unwrap(), &|m| timeline.mark(m)).unwrap();
+    let d = diagnose_with(
+        &exps,
+        &parse_list(start).unwrap(),
+        &|m| timeline.mark(m),
+        &diagnose_options(),
+    )
+    .unwrap();
     let phases = timeline.phases();
     let work = WORK.snapshot().since(&work);
     assert_eq!(

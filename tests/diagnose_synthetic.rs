@@ -6,9 +6,9 @@
 //! the drive in follow mode, as the rig's logs do.
 
 mod common;
-use common::{Timeline, make_log, root};
+use common::{Timeline, diagnose_options, make_log, root};
 use crowntwin::identify::bench::describe_work;
-use crowntwin::identify::diagnose::diagnose;
+use crowntwin::identify::diagnose::diagnose_with;
 use crowntwin::identify::fit::WORK;
 use crowntwin::identify::replay::Experiment;
 use crowntwin::sim::effects::EffectId;
@@ -86,7 +86,7 @@ fn run_case(hidden: Option<EffectId>, waves: &[(&str, f64, f64)]) -> Outcome {
         .collect();
     let work = WORK.snapshot();
     let timeline = Timeline::new();
-    let d = diagnose(&exps, &start, &|m| timeline.mark(m)).unwrap();
+    let d = diagnose_with(&exps, &start, &|m| timeline.mark(m), &diagnose_options()).unwrap();
     let phases = timeline.phases();
     let work = WORK.snapshot().since(&work);
     // Hidden physics of the vocabulary, or none: no alarm of physics nobody coded (issue 10).

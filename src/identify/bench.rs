@@ -138,7 +138,7 @@ pub fn bench_diagnose(exps: &[Experiment], start: &[EffectId], repeat: usize) ->
         ),
         (
             DiagnoseOptions::default(),
-            "default: Broyden, screened search".to_string(),
+            "default: Full Jacobians, screened search".to_string(),
         ),
     ];
     compare(repeat, methods, |dopts| {

@@ -759,7 +759,7 @@ fn round_screened(
                 .cols
                 .iter()
                 .chain(shared.cols.iter().filter(|c| p.opts.params.contains(&c.0) && start.get(c.0).is_some()))
-                .map(|c| c.2.as_slice())
+                .map(|c| c.1.as_slice())
                 .collect();
             let keep = fit::gauss_newton_prediction(&cols, &r).is_none_or(|pred| !give_up.abandons(&layout, &pred));
             if !keep {

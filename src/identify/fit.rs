@@ -143,8 +143,8 @@ pub struct FitOptions {
 /// Gauss–Newton prediction, [`gauss_newton_prediction`]).
 #[derive(Debug, Clone, Default)]
 pub struct SharedColumns {
-    /// (parameter, its SI value at the point, ∂r/∂x there).
-    pub cols: Vec<(ParamRef, f64, Vec<f64>)>,
+    /// (parameter, ∂r/∂x at the point).
+    pub cols: Vec<(ParamRef, Vec<f64>)>,
 }
 
 /// A baseline a fit must beat by a margin to be worth finishing: the training sum of squares
@@ -593,7 +593,7 @@ pub fn shared_columns(
             let _ = m.set(p, c.to_x(th + dir * step).clamp(info.min, info.max));
             let rj = counted_residuals(&WORK.jacobian, &m, exps, opts);
             let scale = dir * step * c.dx_dtheta(x);
-            (rj.len() == r.len()).then(|| (p, x, r.iter().zip(&rj).map(|(a, b)| (b - a) / scale).collect()))
+            (rj.len() == r.len()).then(|| (p, r.iter().zip(&rj).map(|(a, b)| (b - a) / scale).collect()))
         })
         .collect();
     SharedColumns { cols }

@@ -104,3 +104,13 @@ impl Timeline {
         }
     }
 }
+
+/// The diagnosis method of the sweep and demo tests: the default, or the method before issue 13
+/// with `DIAGNOSE_METHOD=previous` (to print both tables on one machine).
+pub fn diagnose_options() -> crowntwin::identify::diagnose::DiagnoseOptions {
+    use crowntwin::identify::diagnose::DiagnoseOptions;
+    match std::env::var("DIAGNOSE_METHOD").as_deref() {
+        Ok("previous") => DiagnoseOptions::previous(),
+        _ => DiagnoseOptions::default(),
+    }
+}
