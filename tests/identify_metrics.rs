@@ -179,6 +179,7 @@ fn synthetic() -> (Experiment, Prediction) {
         name: "synthetic.csv".into(),
         t_plc: t.clone(),
         drive_sp: None,
+        stroke_observer: false,
         speed_noise_rpm: crowntwin::sim::sensors::SPEED_NOISE_RPM,
         t: t.clone(),
         heave_vel: t.iter().map(|&t| 0.1 * TAU * 0.1 * (TAU * 0.1 * t).cos()).collect(),

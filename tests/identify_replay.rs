@@ -266,8 +266,9 @@ fn active_rubber_wave2() {
     check(thesis_scene("ffb_wave2_6bar_rubber", 120.0));
 }
 
+/// After slow reversals on this sea the replay's seals used to stick 60–370 µm off the plant's
+/// (3.2 × the stroke's noise); the stroke observer keeps them on the measured stroke.
 #[test]
-#[ignore = "4.3 × the stroke's noise in the held-out top stroke bin: stick positions 60–130 µm off after slow reversals (README, Replay fidelity)"]
 fn passive_rubber_jonswap() {
     check(jonswap("follow_wave2_6bar_rubber", 1.5, 10.0, 4));
 }
@@ -320,4 +321,53 @@ fn active_steel_wave3_7bar() {
 #[test]
 fn active_steel_jonswap() {
     check_against_floor(jonswap("ffb_wave2_6bar_steel", 1.0, 8.0, 9));
+}
+
+/// The observer's correction (`Plant::shift_stuck_stroke`) moves the stroke along the stuck
+/// equilibrium: held at the same inputs afterwards, the block stays where it was put (no
+/// force pulls it back: the bristles took what the string's tension changed, RIG.md §3), the
+/// hookload moved by the string's ks·Δs (eq. 3.47), and the fluid the cylinders took came out
+/// of the gas (A1·Δs + A2·Δx_eq, eq. 3.46: the gas volume grew by it).
+#[test]
+fn stuck_stroke_shift_is_an_equilibrium() {
+    use crowntwin::sim::plant::{Inputs, Plant, RigSetup};
+    for string in ["rubber", "steel"] {
+        let scene = thesis_scene(&format!("follow_wave2_6bar_{string}"), 1.0);
+        let setup = RigSetup::default();
+        let mut plant = Plant::new(&scene.model, &setup, REPLAY_STEP_S);
+        let inp = Inputs {
+            heave_m: setup.heave_m,
+            heave_vel_mps: 0.0,
+            rack_force_n: setup.rack_force_n,
+        };
+        for _ in 0..100 {
+            plant.step(&inp);
+        }
+        let before = *plant.outputs();
+        let ks = plant.string_stiffness().expect("a compliant string");
+        let ds = 1e-4;
+        assert!(plant.shift_stuck_stroke(ds));
+        let shifted = *plant.outputs();
+        for _ in 0..500 {
+            plant.step(&inp);
+        }
+        let after = *plant.outputs();
+        let moved = after.stroke_m - before.stroke_m;
+        let hook = after.hook_n - before.hook_n;
+        let gas = after.gas_volume_m3 - before.gas_volume_m3;
+        let cyl = scene.model.core[crowntwin::sim::model::core_ix::AREA_MAIN] * ds;
+        println!(
+            "{string}: stroke moved {:.2} µm of {:.0}, after 1 s held {:.2} µm; hookload {hook:.2} N (ks·Δs {:.2} N); \
+             gas volume {:.3e} m³ (A1·Δs {cyl:.3e} m³, with the equalizer's share)",
+            (shifted.stroke_m - before.stroke_m) * 1e6,
+            ds * 1e6,
+            moved * 1e6,
+            ks * ds,
+            gas
+        );
+        assert!((shifted.stroke_m - before.stroke_m - ds).abs() < 1e-12);
+        assert!((moved - ds).abs() < 0.02 * ds, "the block stays where it was put");
+        assert!((hook - ks * ds).abs() < 0.03 * ks * ds, "the string carries ks·Δs");
+        assert!(gas > cyl && gas < 1.5 * cyl, "the cylinders' fluid came from the gas");
+    }
 }

@@ -54,7 +54,7 @@ use crate::sim::drive::{Drive, DriveParams, rpm_per_mps};
 use crate::sim::effects::custom::SensorTerms;
 use crate::sim::model::Model;
 use crate::sim::plant::{Inputs, Outputs, Plant, RigSetup};
-use crate::sim::sensors::SPEED_NOISE_RPM;
+use crate::sim::sensors::{SPEED_NOISE_RPM, noise_floor};
 
 /// Output channels compared with the model, in this order.
 pub const OUT_CHANNELS: [usize; 5] = [ix::HOOK, ix::P_AIR, ix::P_FLUID, ix::STROKE, ix::WOB];
@@ -126,6 +126,9 @@ pub struct Experiment {
     pub speed_noise_rpm: f64,
     /// Measured outputs (log units) in [`OUT_CHANNELS`] order; None where the log lacks one.
     pub measured: [Option<Vec<f64>>; 5],
+    /// Whether the replay keeps the seals' stick position on the measured stroke
+    /// ([`StrokeObserver`]).
+    pub stroke_observer: bool,
     /// Starting equilibrium.
     pub setup: RigSetup,
 }
@@ -166,6 +169,7 @@ impl Experiment {
             drive_sp: None,
             speed_noise_rpm: SPEED_NOISE_RPM,
             measured,
+            stroke_observer: false,
             setup,
         })
     }
@@ -185,6 +189,7 @@ impl Experiment {
                 split.push(Setpoint::split(*s, *r, &d, prev));
             }
             exp.drive_sp = Some(split);
+            exp.stroke_observer = true;
             exp.setup.drive_inertia_kg = DriveParams::default().reflected_inertia_kg();
         }
         Ok(exp)
@@ -360,6 +365,115 @@ impl RackObserver {
     }
 }
 
+/// The [`StrokeObserver`] takes the seals as holding while the model's |stroke rate| is below
+/// this, m/s: the thesis's Stribeck velocity (vs = 2 mm/s, Table 3.2), below which the seals
+/// are in their presliding, breakaway regime.
+pub const STROKE_OBSERVER_HOLD_MPS: f64 = 0.002;
+
+/// The [`StrokeObserver`] learns the replay's stroke offset while the model's |stroke rate|
+/// exceeds this, m/s: at 5 mm/s the stroke crosses an encoder step (82 µm) in 16 ms, about one
+/// log sample, so the readings' quantisation error is spread over the step and averages to
+/// zero (at rest it does not: with the noise a quarter of the step, the mean of readings of a
+/// still stroke is off by up to 8 µm, and one reading by 17–41 µm RMS).
+pub const STROKE_OBSERVER_SLIDE_MPS: f64 = 0.005;
+
+/// Keeps the model's stick position on the measured stroke (issue 15): while the seals hold,
+/// where the stroke sits is set by the forces between the log's samples — inside the PLC's
+/// ±5 rpm dead band the drive's compensation switches every 2 ms cycle on the speed sensor's
+/// noise (§6.4), the log holds one cycle in seven — and no force pulls a model that stopped
+/// elsewhere back: on the rubber hose the replay's seals stuck 60–370 µm off the plant's after
+/// slow reversals and stayed there until the next long slide (README, "Replay fidelity").
+///
+/// A scalar Kalman filter on that stick position, from the stroke (GT001) alone:
+/// - innovation: the measured stroke less the model's, less the replay's constant stroke
+///   offset (the start's equilibrium is the mean of the first 0.3 s of readings, off by up to
+///   half an encoder step), which is learnt as the mean innovation while sliding faster than
+///   [`STROKE_OBSERVER_SLIDE_MPS`] (then the model's stroke has no memory of where it stuck:
+///   LuGre forgets after Fc/σ0 ≈ 0.18 mm of slide);
+/// - measurement noise: the encoder's noise floor, r = 20² + 82²/12 µm² (30.9 µm RMS,
+///   `sim::sensors::noise_floor`);
+/// - process noise: while the model counts as holding, the true stick position may creep at
+///   up to [`STROKE_OBSERVER_HOLD_MPS`], so by q = (vs·Δt)² per sample (30 µm over 15 ms);
+///   holding starts from one sample's creep (a slide erased the memory). At 15 ms the gain
+///   settles at 0.61 and leaves the model's stroke (L·r)^½ ≈ 24 µm from the truth.
+///
+/// Each correction moves the model along its stuck equilibrium
+/// ([`Plant::shift_stuck_stroke`]): the crown block, the bristles, the fluid. On a string as
+/// stiff as the steel rod that is not what the stroke can tell: the 24 µm it leaves are
+/// ks·24 µm of hookload — 31 N on the rod (1.3e6 N/m), 2 N on the rubber hose (8e4 N/m) — and
+/// a stuck steel rod's replay is within 8 µm of the plant's stroke already (its error is in the
+/// force the rod carries, not in where the block sits). So the observer runs only where the
+/// hookload it can inject stays below the load cells' noise floor, ks·(L·r)^½ < 4.5 N, i.e.
+/// ks below ≈ 1.9e5 N/m ([`StrokeObserver::useful_for`]).
+#[derive(Debug, Clone, Copy)]
+pub struct StrokeObserver {
+    /// Variance of the stick position's estimate, m².
+    p: f64,
+    /// Whether the seals held at the last sample.
+    holding: bool,
+    /// The replay's stroke offset (mean innovation while sliding), m, and its sample count.
+    offset_m: f64,
+    n_offset: u32,
+    /// Time of the last sample, s.
+    t_last: f64,
+}
+
+impl StrokeObserver {
+    /// An observer from time `t0`.
+    pub fn new(t0: f64) -> StrokeObserver {
+        StrokeObserver {
+            p: 0.0,
+            holding: false,
+            offset_m: 0.0,
+            n_offset: 0,
+            t_last: t0,
+        }
+    }
+
+    /// The encoder's measurement variance, m².
+    fn r() -> f64 {
+        noise_floor(ix::STROKE).map_or(f64::NAN, |x| x * x)
+    }
+
+    /// Steady-state gain of the filter at a sample interval `dt`: with q = (vs·dt)², the
+    /// prior variance solves P² − q·P − q·r = 0 and L = P/(P + r).
+    pub fn steady_gain(dt: f64) -> f64 {
+        let (q, r) = ((STROKE_OBSERVER_HOLD_MPS * dt).powi(2), Self::r());
+        let p = 0.5 * (q + (q * q + 4.0 * q * r).sqrt());
+        p / (p + r)
+    }
+
+    /// Whether the observer helps on a string of stiffness `ks` (N/m; None: rigid, nothing to
+    /// correct): the hookload its residual stroke error makes at the log's nominal 15 ms,
+    /// ks·(L·r)^½, is below the load cells' noise floor.
+    pub fn useful_for(ks: Option<f64>) -> bool {
+        let residual_m = (Self::steady_gain(0.015) * Self::r()).sqrt();
+        ks.is_some_and(|k| k * residual_m < noise_floor(ix::HOOK).unwrap_or(0.0))
+    }
+
+    /// The stroke correction (m) for a sample at time `t`: the measured stroke less the
+    /// model's, `innovation_m`, at the model's stroke rate; 0 unless the seals hold.
+    pub fn correction(&mut self, t: f64, innovation_m: f64, stroke_rate_mps: f64) -> f64 {
+        let dt = (t - self.t_last).max(0.0);
+        self.t_last = t;
+        let speed = stroke_rate_mps.abs();
+        if speed >= STROKE_OBSERVER_SLIDE_MPS {
+            self.n_offset = self.n_offset.saturating_add(1);
+            self.offset_m += (innovation_m - self.offset_m) / f64::from(self.n_offset);
+        }
+        let q = (STROKE_OBSERVER_HOLD_MPS * dt).powi(2);
+        if speed >= STROKE_OBSERVER_HOLD_MPS {
+            self.holding = false;
+            return 0.0;
+        }
+        self.p = if self.holding { self.p + q } else { q };
+        self.holding = true;
+        let gain = self.p / (self.p + Self::r());
+        self.p *= 1.0 - gain;
+        gain * (innovation_m - self.offset_m)
+    }
+}
+
 /// The model stepping through a log: plant, the drive in the loop when the log has the
 /// setpoint, the rack observer. Batch ([`simulate`]) and stream ([`super::stream`]) replays
 /// both drive one, so they predict the same samples.
@@ -383,13 +497,17 @@ pub(crate) struct Stepper {
     pub t_cur: f64,
     /// The model's sensor terms: the prediction is what the channels read, not the truth.
     terms: SensorTerms,
+    /// The stroke observer, when the replay keeps the seals' stick position on the measured
+    /// stroke.
+    stroke_obs: Option<StrokeObserver>,
 }
 
 impl Stepper {
     /// The model at its starting equilibrium at time `t0`; `drive`: the log holds the
     /// setpoint (the drive runs in the loop), with the speed sensor's noise, rpm RMS.
-    pub fn new(model: &Model, setup: &RigSetup, h: f64, t0: f64, drive: Option<f64>) -> Stepper {
+    pub fn new(model: &Model, setup: &RigSetup, h: f64, t0: f64, drive: Option<f64>, stroke_obs: bool) -> Stepper {
         let plant = Plant::new(model, setup, h);
+        let string_ks = plant.string_stiffness();
         let out = *plant.outputs();
         let drive = drive.map(|sigma| {
             // The drift is what the observer estimates; the model's own drive has none.
@@ -413,6 +531,7 @@ impl Stepper {
             t_prev: t0,
             t_cur: t0,
             terms: SensorTerms::of(&model.custom),
+            stroke_obs: (stroke_obs && StrokeObserver::useful_for(string_ks)).then(|| StrokeObserver::new(t0)),
         }
     }
 
@@ -503,9 +622,9 @@ impl Stepper {
         (out, rate, friction)
     }
 
-    /// Feeds the measured WT001 of a sample at time `t` (within the last step) to the rack
-    /// observer.
-    pub fn observe(&mut self, t: f64, rack_measured_n: f64) {
+    /// Feeds the measured WT001 and stroke of a sample at time `t` (within the last step) to
+    /// the rack observer and the stroke observer.
+    pub fn observe(&mut self, t: f64, rack_measured_n: f64, stroke_measured_m: f64) {
         let w = if self.t_cur > self.t_prev {
             ((t - self.t_prev) / (self.t_cur - self.t_prev)).clamp(0.0, 1.0)
         } else {
@@ -517,6 +636,15 @@ impl Stepper {
             && rack_measured_n.is_finite()
         {
             obs.update(t, rack_measured_n - model, v);
+        }
+        if let Some(so) = &mut self.stroke_obs
+            && stroke_measured_m.is_finite()
+        {
+            let s_model = self.prev.stroke_m + w * (self.cur.stroke_m - self.prev.stroke_m);
+            let ds = so.correction(t, stroke_measured_m - s_model, v);
+            if ds != 0.0 && self.plant.shift_stuck_stroke(ds) {
+                self.cur = *self.plant.outputs();
+            }
         }
     }
 }
@@ -534,7 +662,8 @@ pub fn simulate(model: &Model, exp: &Experiment, until: usize, h: f64) -> Predic
     }
     let t0 = exp.t_plc[0];
     let drive = exp.drive_sp.is_some().then_some(exp.speed_noise_rpm);
-    let mut st = Stepper::new(model, &exp.setup, h, t0, drive);
+    let mut st = Stepper::new(model, &exp.setup, h, t0, drive, exp.stroke_observer);
+    let stroke_meas = exp.measured[3].as_deref();
     let mut i = 0;
     let mut seg = 0usize;
     // The samples at the first instant are the equilibrium itself.
@@ -556,7 +685,7 @@ pub fn simulate(model: &Model, exp: &Experiment, until: usize, h: f64) -> Predic
         }
         while i < until && exp.t_plc[i] <= t + 1e-9 {
             push(&mut pred, st.at(exp.t_plc[i]));
-            st.observe(exp.t_plc[i], exp.rack[i]);
+            st.observe(exp.t_plc[i], exp.rack[i], stroke_meas.map_or(f64::NAN, |s| s[i]));
             i += 1;
         }
     }

@@ -287,7 +287,14 @@ impl StreamReplay {
             },
         };
         let tp0 = self.tp[0];
-        let st = Stepper::new(&self.model, &setup, self.h, tp0, drive.then_some(SPEED_NOISE_RPM));
+        let st = Stepper::new(
+            &self.model,
+            &setup,
+            self.h,
+            tp0,
+            drive.then_some(SPEED_NOISE_RPM),
+            drive,
+        );
         let mut run = Running {
             st,
             seg: 0,
@@ -334,7 +341,8 @@ impl StreamReplay {
             while run.i < self.len() && self.tp_at(run.i) <= t + 1e-9 {
                 let tp = self.tp_at(run.i);
                 out.push(self.point(run.i, Some(run.st.at(tp))));
-                run.st.observe(tp, self.rack[run.i - self.base]);
+                run.st
+                    .observe(tp, self.rack[run.i - self.base], self.stroke[run.i - self.base]);
                 run.i += 1;
             }
         }

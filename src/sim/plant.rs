@@ -1247,3 +1247,74 @@ fn solve_monotone(f: impl Fn(f64) -> (f64, f64), b: f64, guess: f64, quadratic: 
     }
     x
 }
+
+/// State access for observers (issue 15): what a replay that follows a rig log may read and
+/// correct of the plant's state between steps, from the log's measured stroke
+/// (`identify::replay`'s stroke observer). Nothing here runs in a plain simulation.
+impl Plant {
+    /// The string's stiffness ks, N/m (eq. 3.47); None for a rigid string (the stroke is then
+    /// the platform's motion and nothing of it is left to correct).
+    pub fn string_stiffness(&self) -> Option<f64> {
+        self.string.map(|(ks, _)| ks)
+    }
+
+    /// LuGre's bristle stiffness σ0, N/m (eq. 3.37); None without `lugre`.
+    pub fn bristle_stiffness(&self) -> Option<f64> {
+        self.lugre.map(|l| l.sigma0)
+    }
+
+    /// Moves the stroke by `ds_m` along the seals' stuck equilibrium, at the same platform
+    /// heave, velocities and rack force; false (and nothing changed) for a rigid string.
+    ///
+    /// While the seals hold, where the stroke sits is not set by any force: friction holds the
+    /// block wherever it stopped (RIG.md §3: m_e·z̈_c = p2·A1 + f_eq − F_fric − m·g − T + F_rack,
+    /// with F_fric whatever balances it up to the breakaway level). That is the state a replay
+    /// cannot reconstruct from a 15 ms log (it comes from forces between the samples), and
+    /// what this moves, keeping every other balance:
+    /// - the crown block by ds (s = s0 + z_c − (z_p − z_p0), so the stroke by ds), its
+    ///   velocity unchanged: the string's tension T = T_pre + ks·z_c + kd·ż_c (eq. 3.47) by ks·ds;
+    /// - the fluid the cylinders take, ΔV = A1·ds + A2·Δx_eq (eq. 3.46), from the
+    ///   accumulator: the gas volume by +ΔV, its pressure from its equation of state
+    ///   (eq. 3.26) and the fluid nodes by the same pressure change (no flow through the
+    ///   orifice starts); the lift p2·(A1 + A2·k(s)) follows;
+    /// - the seals by what keeps the block balanced, ΔF_fric = ΔL − ks·ds: with LuGre the
+    ///   bristles by ΔF_fric/σ0 (their rate, the σ1 part, unchanged), with a static map its
+    ///   set-valued force (solved again by the next step anyway).
+    pub fn shift_stuck_stroke(&mut self, ds_m: f64) -> bool {
+        let Some((ks, _)) = self.string else {
+            return false;
+        };
+        if ds_m == 0.0 || !ds_m.is_finite() {
+            return ds_m == 0.0;
+        }
+        let st = self.st;
+        let lift_old = self.lift_geared(st.p2, st.gear);
+        let s = st.s + ds_m;
+        let (vcyl, gear) = self.cyl_volume_gear(s);
+        let vg = (st.vg + (vcyl - st.vcyl)).max(1e-6);
+        let pg = self.gas_pressure(vg, st.temp);
+        let dp = pg - st.pg;
+        let p2 = st.p2 + dp;
+        let d_fric = self.lift_geared(p2, gear) - lift_old - ks * ds_m;
+        let area = self.a1 + self.a2 * gear;
+        self.st = State {
+            zc: st.zc + ds_m,
+            s,
+            vcyl,
+            gear,
+            vg,
+            pg,
+            p2,
+            p1: st.p1 + dp,
+            z: st.z + self.lugre.map_or(0.0, |l| d_fric / l.sigma0),
+            friction: st.friction + d_fric,
+            // The lift's history for the trapezoidal extrapolation moves with the state.
+            lift_gas_prev: st.lift_gas_prev + dp * area,
+            ..st
+        };
+        let end_stop = self.out.end_stop;
+        self.out = self.outputs_now(self.out.heave_m, pg, self.out.rack_force_n);
+        self.out.end_stop = end_stop;
+        true
+    }
+}
