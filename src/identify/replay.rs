@@ -41,6 +41,11 @@
 //!   the replayed rack force then depends on the model's own reversals, and the diagnosis
 //!   demos lose their verdicts with it (README): opt-in for `compare`, `fit` and `diagnose`;
 //!   the live mirror runs it.
+//! - **Where the seals stick.** With the drive in the loop, a [`StrokeObserver`] keeps the
+//!   model's stick position on the measured stroke while the seals hold (a scalar Kalman filter
+//!   with the encoder's noise floor as its measurement noise), on strings soft enough that the
+//!   stroke can tell where the block sits better than the load cells can tell the force it
+//!   carries (the rubber hose, not the steel rod: the observer's notes and the README).
 //! - **Start.** The rig is at rest before the ramp: the starting equilibrium is the mean of
 //!   the first 0.3 s (air pressure, stroke, heave, rack force), with the seals unloaded (the
 //!   bristles undeflected), which is how a crowntwin run starts.
@@ -127,7 +132,8 @@ pub struct Experiment {
     /// Measured outputs (log units) in [`OUT_CHANNELS`] order; None where the log lacks one.
     pub measured: [Option<Vec<f64>>; 5],
     /// Whether the replay keeps the seals' stick position on the measured stroke
-    /// ([`StrokeObserver`]).
+    /// ([`StrokeObserver`], where it helps: [`StrokeObserver::useful_for`]); set by
+    /// [`Experiment::from_log_with_drive`].
     pub stroke_observer: bool,
     /// Starting equilibrium.
     pub setup: RigSetup,
@@ -176,7 +182,8 @@ impl Experiment {
 
     /// Prepares a log for a replay with the drive in the loop (see the module's notes): the
     /// controller's setpoint from the log's torque setpoint and speed, the drive's inertia on
-    /// the stroke. Without both channels (or with a non-finite value) WT001 stays the input.
+    /// the stroke, and the [`StrokeObserver`] on the measured stroke. Without both channels (or
+    /// with a non-finite value) WT001 stays the input, without the observer.
     pub fn from_log_with_drive(log: &Log) -> Result<Experiment, LogError> {
         let mut exp = Experiment::from_log(log)?;
         if let (Some(sp), Some(rpm)) = (log.col(ix::TORQUE_SP), log.col(ix::SPEED))
