@@ -74,6 +74,10 @@ fn convergence_default_is_second_order() {
         errs[1],
         euler[2]
     );
+    // The step whose accuracy is stated here is the one the replay, fit and diagnosis run and
+    // `crowntwin bench plant` times as the reduced model's.
+    assert_eq!(bench::REDUCED_STEP_S, 2e-3);
+    assert_eq!(crowntwin::identify::replay::REPLAY_STEP_S, bench::REDUCED_STEP_S);
 }
 
 /// The equalizer's two sides carry the same power (eq. 3.43): the work of the equalizer's

@@ -101,11 +101,16 @@ pub fn run_bench(target: BenchTarget, opts: &BenchOptions) -> Result<String, Ben
             let model = Model::parse(THESIS_MODEL, "thesis")?;
             let b = crate::sim::bench::bench_plant(&model, &Wave::Wave3, 6.0, seconds, 30.0, repeat);
             let mut lines = Vec::new();
-            for (name, r) in [("old (previous default)", &b.old), ("new (default)", &b.new)] {
+            for (name, r) in [
+                ("old (previous default)", &b.old),
+                ("new (default, the replay's, fit's and diagnosis's step)", &b.new),
+                ("new at a scene's step", &b.scene),
+            ] {
                 lines.push(format!(
-                    "plant {name} ({:?}, step {} ms), thesis model ({}), wave 3, {seconds} s at 6 bar, one core: {:.0}x real time with the wave generator (median of {}; min {:.0}x, max {:.0}x), {:.0}x the plant alone; hookload RMS error vs h = 31.25 µs over the first {} s: {:.3} N",
+                    "plant {name} ({:?}, step {} ms, wave {}), thesis model ({}), wave 3, {seconds} s at 6 bar, one core: {:.0}x real time with the wave generator (median of {}; min {:.0}x, max {:.0}x), {:.0}x the plant alone; hookload RMS error vs h = 31.25 µs over the first {} s: {:.3} N",
                     r.scheme,
                     r.step_s * 1e3,
+                    if r.sampled { "sampled" } else { "evaluated" },
                     effects(&model),
                     r.median(),
                     r.rtf.len(),
@@ -117,9 +122,11 @@ pub fn run_bench(target: BenchTarget, opts: &BenchOptions) -> Result<String, Ben
                 ));
             }
             lines.push(format!(
-                "new / old: {:.2}x with the wave generator, {:.2}x the plant alone",
+                "new / old: {:.2}x with the wave generator, {:.2}x the plant alone; at a scene's step {:.2}x ({:.2}x)",
                 b.ratio(),
-                b.ratio_plant()
+                b.ratio_plant(),
+                b.scene.median() / b.old.median(),
+                b.scene.median_plant() / b.old.median_plant()
             ));
             Ok(lines.join("\n"))
         }

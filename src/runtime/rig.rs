@@ -19,7 +19,7 @@ use crate::sim::effects::custom::SensorTerms;
 use crate::sim::multibody::{MultibodyError, PlantKind, Twin};
 use crate::sim::plant::{Diverged, Inputs, Outputs, RigSetup};
 use crate::sim::sensors::{Sensors, Truth};
-use crate::sim::waves::Wave;
+use crate::sim::waves::WaveSampler;
 
 /// Problems building the rig of a scene or running it.
 #[derive(Debug, thiserror::Error)]
@@ -155,7 +155,8 @@ pub struct Rig {
     h: f64,
     k: u64,
     plc_every: u64,
-    wave: Wave,
+    /// The heave input at the plant's steps (the scene's wave and ramp).
+    wave: WaveSampler,
     ramp_s: f64,
     plant: Twin,
     drive: Drive,
@@ -188,7 +189,7 @@ impl Rig {
             h,
             k: 0,
             plc_every: plc_every(&plc, h),
-            wave: scene.wave.clone(),
+            wave: WaveSampler::new(scene.wave.clone(), scene.ramp_s, h),
             ramp_s: scene.ramp_s,
             plant,
             drive: Drive::new(
@@ -263,7 +264,7 @@ impl Rig {
     pub fn step_with(&mut self, cycle: impl FnOnce(&mut Plc, &Measurements) -> PlcOutput) -> Option<PlcCycle> {
         self.k += 1;
         let (h, t) = (self.h, self.k as f64 * self.h);
-        let (z, zd) = self.wave.at(t, self.ramp_s);
+        let (z, zd) = self.wave.at_step(self.k);
         let drive_out = self.drive.step(
             self.torque_sp,
             self.measured_rpm,

@@ -1,24 +1,30 @@
-//! Benchmarks of the reduced plant: the previous default (the first-order scheme at 1 ms)
-//! against the default scheme (second order) at the PLC's 2 ms cycle, the replay's step, timed
-//! in the same run (alternating, so load on the machine hits both alike), each with its
-//! hookload error against a fine reference.
+//! Benchmarks of the reduced plant: the previous default (the first-order scheme at 1 ms, the
+//! wave evaluated at every step) against the default scheme (second order) at the PLC's 2 ms
+//! cycle — the step of the replay, the fit and the diagnosis — and at a scene's 1 ms step, the
+//! wave sampled by [`WaveSampler`], timed in the same run (alternating, so load on the machine
+//! hits all alike), each with its hookload error against a fine reference.
 //!
 //! What is timed, two ways: [`Plant::step`] driven by the wave generator (its heave and heave
 //! velocity at every step: the loop `crowntwin bench plant` has always timed, so figures compare
-//! with earlier ones; wave 3's three sines and cosines cost about a quarter of an Euler step),
-//! and the plant alone on the same inputs computed beforehand (what a replay or a fit pays per
-//! step, its inputs being interpolated from a log). No sensors, no logger.
+//! with earlier ones; evaluated, wave 3's three sines and cosines cost about a quarter of an
+//! Euler step, sampled a few multiplications), and the plant alone on the same inputs computed
+//! beforehand (what a replay or a fit pays per step, its inputs being interpolated from a log).
+//! No sensors, no logger.
 
 use crate::sim::model::Model;
 use crate::sim::multibody::{MultibodyError, PlantKind, Twin};
 use crate::sim::plant::{Inputs, Plant, RigSetup, Scheme};
-use crate::sim::waves::Wave;
+use crate::sim::waves::{Wave, WaveSampler};
 use std::time::Instant;
 
 /// Ramp of the benchmark's wave, s (the platform's start-up, as the scenes).
 const RAMP_S: f64 = 10.0;
 /// Reference step for the accuracy figure, s (the convergence test's, 1/32 ms).
 pub const REFERENCE_STEP_S: f64 = 3.125e-5;
+/// The reduced model's step where it serves fitting: one PLC cycle, the step of the replay,
+/// `fit` and `diagnose` (`identify::replay::REPLAY_STEP_S`, which `tests/integration.rs`
+/// checks is this).
+pub const REDUCED_STEP_S: f64 = 2e-3;
 
 /// One scheme at one step.
 #[derive(Debug, Clone, PartialEq)]
@@ -27,6 +33,8 @@ pub struct SchemeRun {
     pub scheme: Scheme,
     /// Step, s.
     pub step_s: f64,
+    /// Whether the wave was sampled ([`WaveSampler`]) rather than evaluated at every step.
+    pub sampled: bool,
     /// Real-time factors of the repeats with the wave generator in the loop, sorted.
     pub rtf: Vec<f64>,
     /// Real-time factors of the plant alone (inputs computed beforehand), sorted.
@@ -56,10 +64,14 @@ pub struct PlantBench {
     pub seconds: f64,
     /// Seconds of the accuracy comparison (the first part of the same wave).
     pub accuracy_seconds: f64,
-    /// First-order scheme at 1 ms (the previous default).
+    /// First-order scheme at 1 ms, the wave evaluated (the previous default).
     pub old: SchemeRun,
-    /// The default scheme (second order) at 2 ms, one step per PLC cycle.
+    /// The default scheme (second order) at [`REDUCED_STEP_S`], one step per PLC cycle, the
+    /// wave sampled: the reduced model as replay, fit and diagnosis run it.
     pub new: SchemeRun,
+    /// The default scheme at a scene's default step (`sim::plant::DEFAULT_STEP_S`), the wave
+    /// sampled: as `crowntwin run` steps the plant.
+    pub scene: SchemeRun,
 }
 
 impl PlantBench {
@@ -111,12 +123,25 @@ impl Stepped for Twin {
 }
 
 /// Steps a plant at `h` on `wave` (10 s ramp, no rack force) for `duration_s`, calling `each`
-/// with the hookload after every step; the one loop every benchmark here times.
-fn drive<P: Stepped>(plant: &mut P, h: f64, wave: &Wave, duration_s: f64, mut each: impl FnMut(f64, f64)) {
+/// with the hookload after every step; the one loop every benchmark here times. `sampled`:
+/// the wave through a [`WaveSampler`] (as the runtime steps it), else evaluated every step.
+fn drive<P: Stepped>(
+    plant: &mut P,
+    h: f64,
+    wave: &Wave,
+    duration_s: f64,
+    sampled: bool,
+    mut each: impl FnMut(f64, f64),
+) {
     let steps = (duration_s / h).round() as usize;
+    let mut sampler = WaveSampler::new(wave.clone(), RAMP_S, h);
     for k in 1..=steps {
         let t = k as f64 * h;
-        let (z, zd) = wave.at(t, RAMP_S);
+        let (z, zd) = if sampled {
+            sampler.at_step(k as u64)
+        } else {
+            wave.at(t, RAMP_S)
+        };
         plant.advance(&Inputs {
             heave_m: z,
             heave_vel_mps: zd,
@@ -128,11 +153,11 @@ fn drive<P: Stepped>(plant: &mut P, h: f64, wave: &Wave, duration_s: f64, mut ea
 
 /// Real-time factor of `plant` stepped at `h` on `wave` for `duration_s`, the steps taken and
 /// the mean hookload (so the work cannot be optimised away).
-fn time_loop<P: Stepped>(plant: &mut P, h: f64, wave: &Wave, duration_s: f64) -> (f64, usize, f64) {
+fn time_loop<P: Stepped>(plant: &mut P, h: f64, wave: &Wave, duration_s: f64, sampled: bool) -> (f64, usize, f64) {
     let mut acc = 0.0;
     let mut n = 0usize;
     let wall = Instant::now();
-    drive(plant, h, wave, duration_s, |_, hook| {
+    drive(plant, h, wave, duration_s, sampled, |_, hook| {
         acc += hook;
         n += 1;
     });
@@ -152,13 +177,22 @@ pub fn time_twin(
     h: f64,
 ) -> Result<(f64, usize, f64), MultibodyError> {
     let mut twin = Twin::new(kind, model, &bench_setup(pressure_bar), h)?;
-    Ok(time_loop(&mut twin, h, wave, duration_s))
+    Ok(time_loop(&mut twin, h, wave, duration_s, true))
 }
 
-/// Real-time factor of one run of `scheme` at step `h`, and the mean hookload.
-pub fn time_plant(model: &Model, setup: &RigSetup, wave: &Wave, duration_s: f64, h: f64, scheme: Scheme) -> (f64, f64) {
+/// Real-time factor of one run of `scheme` at step `h` (the wave `sampled` or evaluated at
+/// every step), and the mean hookload.
+pub fn time_plant(
+    model: &Model,
+    setup: &RigSetup,
+    wave: &Wave,
+    duration_s: f64,
+    h: f64,
+    scheme: Scheme,
+    sampled: bool,
+) -> (f64, f64) {
     let mut plant = Plant::with_scheme(model, setup, h, scheme);
-    let (rtf, _, mean) = time_loop(&mut plant, h, wave, duration_s);
+    let (rtf, _, mean) = time_loop(&mut plant, h, wave, duration_s, sampled);
     (rtf, mean)
 }
 
@@ -204,7 +238,7 @@ pub fn hook_trace(
     let stride = (every_s / h).round().max(1.0) as usize;
     let mut out = Vec::new();
     let mut k = 0usize;
-    drive(&mut plant, h, wave, duration_s, |_, hook| {
+    drive(&mut plant, h, wave, duration_s, false, |_, hook| {
         k += 1;
         if k % stride == 0 {
             out.push(hook);
@@ -232,16 +266,17 @@ pub fn bench_plant(
 ) -> PlantBench {
     let setup = bench_setup(pressure_bar);
     let cases = [
-        (Scheme::Euler, 1e-3),
-        (Scheme::default(), crate::sim::plant::DEFAULT_STEP_S),
+        (Scheme::Euler, 1e-3, false),
+        (Scheme::default(), REDUCED_STEP_S, true),
+        (Scheme::default(), crate::sim::plant::DEFAULT_STEP_S, true),
     ];
-    let inputs: Vec<Vec<Inputs>> = cases.iter().map(|&(_, h)| wave_inputs(wave, seconds, h)).collect();
-    let mut rtf = [Vec::new(), Vec::new()];
-    let mut rtf_plant = [Vec::new(), Vec::new()];
-    let mut mean = [0.0; 2];
+    let inputs: Vec<Vec<Inputs>> = cases.iter().map(|&(_, h, _)| wave_inputs(wave, seconds, h)).collect();
+    let mut rtf = [Vec::new(), Vec::new(), Vec::new()];
+    let mut rtf_plant = [Vec::new(), Vec::new(), Vec::new()];
+    let mut mean = [0.0; 3];
     for _ in 0..repeat.max(1) {
-        for (i, &(scheme, h)) in cases.iter().enumerate() {
-            let (r, m) = time_plant(model, &setup, wave, seconds, h, scheme);
+        for (i, &(scheme, h, sampled)) in cases.iter().enumerate() {
+            let (r, m) = time_plant(model, &setup, wave, seconds, h, scheme, sampled);
             rtf[i].push(r);
             mean[i] = m;
             rtf_plant[i].push(time_plant_on(model, &setup, &inputs[i], h, scheme).0);
@@ -258,7 +293,7 @@ pub fn bench_plant(
         every,
     );
     let run = |i: usize| {
-        let (scheme, h) = cases[i];
+        let (scheme, h, sampled) = cases[i];
         let sorted = |v: &Vec<f64>| {
             let mut v = v.clone();
             v.sort_by(f64::total_cmp);
@@ -267,6 +302,7 @@ pub fn bench_plant(
         SchemeRun {
             scheme,
             step_s: h,
+            sampled,
             rtf: sorted(&rtf[i]),
             rtf_plant: sorted(&rtf_plant[i]),
             hook_mean_n: mean[i],
@@ -281,6 +317,7 @@ pub fn bench_plant(
         accuracy_seconds,
         old: run(0),
         new: run(1),
+        scene: run(2),
     }
 }
 

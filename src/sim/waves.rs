@@ -139,13 +139,158 @@ impl Wave {
     /// (none for logs: they carry their own).
     pub fn at(&self, t: f64, ramp_s: f64) -> (f64, f64) {
         let (z, v) = self.raw(t);
-        if matches!(self, Wave::Log { .. }) || ramp_s <= 0.0 || t >= ramp_s {
+        if matches!(self, Wave::Log { .. }) {
             return (z, v);
         }
-        let x = (t / ramp_s).max(0.0);
-        let r = x * x * x * (10.0 + x * (-15.0 + 6.0 * x));
-        let dr = 30.0 * x * x * (1.0 - x) * (1.0 - x) / ramp_s;
-        (r * z, r * v + dr * z)
+        ramped(z, v, t, ramp_s)
+    }
+}
+
+/// (z, v) through the start-up ramp: smootherstep r(t/ramp) and its derivative.
+fn ramped(z: f64, v: f64, t: f64, ramp_s: f64) -> (f64, f64) {
+    if ramp_s <= 0.0 || t >= ramp_s {
+        return (z, v);
+    }
+    let x = (t / ramp_s).max(0.0);
+    let r = x * x * x * (10.0 + x * (-15.0 + 6.0 * x));
+    let dr = 30.0 * x * x * (1.0 - x) * (1.0 - x) / ramp_s;
+    (r * z, r * v + dr * z)
+}
+
+/// Steps between exact re-evaluations of a [`WaveSampler`]'s phasors: the rotation's rounding
+/// grows by ≈ 1e-16 per step, so the heave is exact to ≈ 1e-13 of its amplitude.
+const RESYNC_STEPS: u64 = 1024;
+
+/// One sine a·sin(ω·t + φ) of a wave, carried as its phasor (sin, cos of ω·t + φ) and
+/// advanced by one fixed step with the rotation (sin, cos of ω·h): four multiplications
+/// instead of a `sin_cos`.
+#[derive(Debug, Clone, Copy)]
+struct Phasor {
+    a: f64,
+    w: f64,
+    phi: f64,
+    s: f64,
+    c: f64,
+    rs: f64,
+    rc: f64,
+}
+
+impl Phasor {
+    fn new(a: f64, w: f64, phi: f64, h: f64) -> Phasor {
+        let (rs, rc) = (w * h).sin_cos();
+        Phasor {
+            a,
+            w,
+            phi,
+            s: 0.0,
+            c: 1.0,
+            rs,
+            rc,
+        }
+    }
+
+    fn sync(&mut self, t: f64) {
+        (self.s, self.c) = (self.w * t + self.phi).sin_cos();
+    }
+
+    fn advance(&mut self) {
+        (self.s, self.c) = (self.s * self.rc + self.c * self.rs, self.c * self.rc - self.s * self.rs);
+    }
+
+    /// a·sin and its derivative a·ω·cos.
+    fn value(&self) -> (f64, f64) {
+        (self.a * self.s, self.a * self.w * self.c)
+    }
+}
+
+/// How a wave is made of sines.
+#[derive(Debug, Clone)]
+enum Form {
+    /// Not of sines (a log): evaluated by [`Wave::at`].
+    Exact,
+    /// A sum of sines (waves 1 and 2, a sine, an irregular sea; none: still water).
+    Sum(Vec<Phasor>),
+    /// An envelope times a sum of sines (wave 3, eq. 2.5).
+    Product(Phasor, Vec<Phasor>),
+}
+
+fn sum_of(ps: &[Phasor]) -> (f64, f64) {
+    ps.iter().fold((0.0, 0.0), |(z, v), p| {
+        let (a, b) = p.value();
+        (z + a, v + b)
+    })
+}
+
+/// A wave sampled at a fixed step, t_k = k·h: exactly [`Wave::at`]`(k·h, ramp_s)` (to ≈ 1e-13
+/// of the amplitude) at a fraction of its cost — each sine's phasor is rotated by ω·h from
+/// one step to the next instead of evaluated, and re-evaluated exactly every
+/// [`RESYNC_STEPS`] steps and whenever a step is not the one after the last.
+#[derive(Debug, Clone)]
+pub struct WaveSampler {
+    wave: Wave,
+    ramp_s: f64,
+    h: f64,
+    next_k: Option<u64>,
+    form: Form,
+}
+
+impl WaveSampler {
+    /// Samples `wave` (through a `ramp_s` start-up) every `h` seconds.
+    pub fn new(wave: Wave, ramp_s: f64, h: f64) -> WaveSampler {
+        let sine = |a: f64, f: f64| Phasor::new(a, TAU * f, 0.0, h);
+        let form = match &wave {
+            Wave::Still => Form::Sum(Vec::new()),
+            Wave::Wave1 => Form::Sum(vec![sine(0.1, 0.1)]),
+            Wave::Wave2 => Form::Sum(vec![sine(0.26, 0.08)]),
+            Wave::Wave3 => Form::Product(sine(1.0, 1.0 / 600.0), vec![sine(0.15, 0.08), sine(0.1, 0.11)]),
+            Wave::Sine { amplitude_m, freq_hz } => Form::Sum(vec![sine(*amplitude_m, *freq_hz)]),
+            Wave::Irregular(sea) => Form::Sum(
+                sea.amp
+                    .iter()
+                    .zip(&sea.omega)
+                    .zip(&sea.phase)
+                    .map(|((&a, &w), &p)| Phasor::new(a, w, p, h))
+                    .collect(),
+            ),
+            Wave::Log { .. } => Form::Exact,
+        };
+        WaveSampler {
+            wave,
+            ramp_s,
+            h,
+            next_k: None,
+            form,
+        }
+    }
+
+    /// The wave sampled.
+    pub fn wave(&self) -> &Wave {
+        &self.wave
+    }
+
+    /// Heave (m) and heave velocity (m/s) at t = k·h, as [`Wave::at`].
+    pub fn at_step(&mut self, k: u64) -> (f64, f64) {
+        let t = k as f64 * self.h;
+        let sync = self.next_k != Some(k) || k.is_multiple_of(RESYNC_STEPS);
+        self.next_k = Some(k + 1);
+        let (z, v) = match &mut self.form {
+            Form::Exact => return self.wave.at(t, self.ramp_s),
+            Form::Sum(ps) => {
+                for p in ps.iter_mut() {
+                    if sync { p.sync(t) } else { p.advance() }
+                }
+                sum_of(ps)
+            }
+            Form::Product(e, ps) => {
+                for p in std::iter::once(&mut *e).chain(ps.iter_mut()) {
+                    if sync { p.sync(t) } else { p.advance() }
+                }
+                let (ez, ev) = e.value();
+                let (x, dx) = sum_of(ps);
+                (ez * x, ev * x + ez * dx)
+            }
+        };
+        ramped(z, v, t, self.ramp_s)
     }
 }
 
@@ -194,6 +339,37 @@ mod tests {
                 let num = (w.at(t + d, 10.0).0 - w.at(t - d, 10.0).0) / (2.0 * d);
                 assert!((num - w.at(t, 10.0).1).abs() < 1e-7, "{w:?} at {t}");
             }
+        }
+    }
+
+    #[test]
+    fn the_sampler_is_the_wave_at_its_steps() {
+        let waves = [
+            Wave::Still,
+            Wave::Wave1,
+            Wave::Wave2,
+            Wave::Wave3,
+            Wave::Sine {
+                amplitude_m: 0.05,
+                freq_hz: 0.7,
+            },
+            Wave::Irregular(Irregular::jonswap(1.6, 11.0, 3.3, 200, 4)),
+            Wave::Log {
+                t: vec![0.0, 1.0, 2.0],
+                z: vec![0.0, 0.1, -0.1],
+            },
+        ];
+        for w in waves {
+            let h = 2e-3;
+            let mut s = WaveSampler::new(w.clone(), 10.0, h);
+            let mut worst: f64 = 0.0;
+            // 600 s at 2 ms, with a jump back (a restart) in the middle.
+            for k in (1..=150_000u64).chain(1000..=1010).chain(150_001..=300_000) {
+                let (z, v) = s.at_step(k);
+                let (ze, ve) = w.at(k as f64 * h, 10.0);
+                worst = worst.max((z - ze).abs()).max((v - ve).abs());
+            }
+            assert!(worst < 1e-12, "{w:?}: {worst:e}");
         }
     }
 

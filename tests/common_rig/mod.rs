@@ -13,6 +13,7 @@ use crowntwin::scene::Scene;
 use crowntwin::sim::drive::Drive;
 use crowntwin::sim::plant::{Inputs, Outputs, Plant, RigSetup};
 use crowntwin::sim::sensors::{Logger, Sensors, Truth};
+use crowntwin::sim::waves::WaveSampler;
 
 /// One plant step of the run.
 #[derive(Debug, Clone, Copy)]
@@ -92,9 +93,11 @@ pub fn record_with(scene: &Scene, noise_seed: u64, speed_noise: bool) -> Recorde
     let mut steps = Vec::with_capacity(steps_n);
     let mut step_of_sample = Vec::new();
     let mut prev: Option<(Sample, usize)> = None;
+    // The heave as the runtime samples it.
+    let mut wave = WaveSampler::new(scene.wave.clone(), scene.ramp_s, h);
     for k in 1..=steps_n as u64 {
         let t = k as f64 * h;
-        let (z, zd) = scene.wave.at(t, scene.ramp_s);
+        let (z, zd) = wave.at_step(k);
         let d = drive.step(torque_sp, measured_rpm, plant.outputs().stroke_rate_mps, t, h);
         let inputs = Inputs {
             heave_m: z,
