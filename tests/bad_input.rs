@@ -781,3 +781,26 @@ fn the_bridge_replays_a_csv_with_cells_not_measured_row_for_row() {
     }
     assert_eq!((n, src.stats().malformed), (299, 1));
 }
+
+/// A file that is not there is named with its cause once (the library's messages carry their
+/// cause; the binary does not repeat it from the error chain).
+#[test]
+fn a_missing_file_is_named_with_its_cause_once() {
+    let d = tmp();
+    let missing = d.path().join("no_such_model.toml");
+    let o = run(
+        &[
+            &"fit",
+            &"--model",
+            &missing,
+            &"--out",
+            &d.path().join("fit.toml"),
+            &shared_log(),
+        ],
+        d.path(),
+    );
+    refused(&o, &["no_such_model.toml", "cannot read"]);
+    let cause = std::io::Error::from_raw_os_error(2).to_string(); // ENOENT, as the OS says it
+    assert_eq!(o.stderr.matches(&cause).count(), 1, "{}", o.stderr);
+    assert!(!d.path().join("fit.toml").exists());
+}
