@@ -629,18 +629,33 @@ fn cmd_run(
         }
     }
     let s = &end.summary;
-    say!(
-        "{} ({} plant): hookload mean {:.0} N, RMS {:.1} N, min {:.0} N, max {:.0} N; {:.0} s simulated in {:.2} s ({:.0}x real time)",
-        s.scene,
-        s.plant,
-        s.hookload_mean_n,
-        s.hookload_rms_n,
-        s.hookload_min_n,
-        s.hookload_max_n,
-        s.sim_seconds,
-        s.wall_seconds,
-        s.realtime_factor
-    );
+    if !s.hookload_mean_n.is_finite() {
+        // The figures are taken after the platform's start-up ramp; a scene that ends before
+        // it has none.
+        say!(
+            "{} ({} plant): no hookload figures: the scene's {} s end within the platform's {} s start-up ramp; {:.0} s simulated in {:.2} s ({:.0}x real time)",
+            s.scene,
+            s.plant,
+            scene.file.scene.duration_s,
+            scene.ramp_s,
+            s.sim_seconds,
+            s.wall_seconds,
+            s.realtime_factor
+        );
+    } else {
+        say!(
+            "{} ({} plant): hookload mean {:.0} N, RMS {:.1} N, min {:.0} N, max {:.0} N; {:.0} s simulated in {:.2} s ({:.0}x real time)",
+            s.scene,
+            s.plant,
+            s.hookload_mean_n,
+            s.hookload_rms_n,
+            s.hookload_min_n,
+            s.hookload_max_n,
+            s.sim_seconds,
+            s.wall_seconds,
+            s.realtime_factor
+        );
+    }
     if let (Some(sp), Some(rms)) = (s.setpoint_n, s.hookload_rms_setpoint_n) {
         say!(
             "controller {}: RMS about the setpoint {sp:.0} N: {rms:.1} N; rack force {:.0} N RMS",

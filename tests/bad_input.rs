@@ -804,3 +804,16 @@ fn a_missing_file_is_named_with_its_cause_once() {
     assert_eq!(o.stderr.matches(&cause).count(), 1, "{}", o.stderr);
     assert!(!d.path().join("fit.toml").exists());
 }
+
+/// A scene that ends within the platform's start-up ramp runs, and says why it has no hookload
+/// figures instead of printing NaN.
+#[test]
+fn a_scene_shorter_than_its_ramp_says_so_instead_of_nan() {
+    let d = tmp();
+    let scene = scene_with(d.path(), "short", "", "kind = \"wave2\"\nramp_s = 10.0", "");
+    let out = d.path().join("out");
+    let o = run(&[&"run", &scene, &"--out", &out], d.path());
+    assert_eq!(o.code, Some(0), "{o:?}");
+    assert!(!o.stdout.contains("NaN") && !o.stderr.contains("NaN"), "{o:?}");
+    assert!(o.stdout.contains("start-up ramp"), "{o:?}");
+}
