@@ -781,3 +781,39 @@ fn the_bridge_replays_a_csv_with_cells_not_measured_row_for_row() {
     }
     assert_eq!((n, src.stats().malformed), (299, 1));
 }
+
+/// A file that is not there is named with its cause once (the library's messages carry their
+/// cause; the binary does not repeat it from the error chain).
+#[test]
+fn a_missing_file_is_named_with_its_cause_once() {
+    let d = tmp();
+    let missing = d.path().join("no_such_model.toml");
+    let o = run(
+        &[
+            &"fit",
+            &"--model",
+            &missing,
+            &"--out",
+            &d.path().join("fit.toml"),
+            &shared_log(),
+        ],
+        d.path(),
+    );
+    refused(&o, &["no_such_model.toml", "cannot read"]);
+    let cause = std::io::Error::from_raw_os_error(2).to_string(); // ENOENT, as the OS says it
+    assert_eq!(o.stderr.matches(&cause).count(), 1, "{}", o.stderr);
+    assert!(!d.path().join("fit.toml").exists());
+}
+
+/// A scene that ends within the platform's start-up ramp runs, and says why it has no hookload
+/// figures instead of printing NaN.
+#[test]
+fn a_scene_shorter_than_its_ramp_says_so_instead_of_nan() {
+    let d = tmp();
+    let scene = scene_with(d.path(), "short", "", "kind = \"wave2\"\nramp_s = 10.0", "");
+    let out = d.path().join("out");
+    let o = run(&[&"run", &scene, &"--out", &out], d.path());
+    assert_eq!(o.code, Some(0), "{o:?}");
+    assert!(!o.stdout.contains("NaN") && !o.stderr.contains("NaN"), "{o:?}");
+    assert!(o.stdout.contains("start-up ramp"), "{o:?}");
+}
