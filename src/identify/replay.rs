@@ -407,9 +407,10 @@ pub const STROKE_OBSERVER_SLIDE_MPS: f64 = 0.005;
 /// Each correction moves the model along its stuck equilibrium
 /// ([`Plant::shift_stuck_stroke`]): the crown block, the bristles, the fluid. On a string as
 /// stiff as the steel rod that is not what the stroke can tell: the 24 µm it leaves are
-/// ks·24 µm of hookload — 31 N on the rod (1.3e6 N/m), 2 N on the rubber hose (8e4 N/m) — and
-/// a stuck steel rod's replay is within 8 µm of the plant's stroke already (its error is in the
-/// force the rod carries, not in where the block sits). So the observer runs only where the
+/// ks·24 µm of hookload — 31 N on the rod (1.3e6 N/m), 2 N on the rubber hose (8e4 N/m) — while
+/// the steel replay's stroke error with the seals holding is 19 µm RMS on wave 3 (24 N of
+/// hookload, ks times it), below one reading's 31 µm: forced on, the observer makes every steel
+/// case of `tests/identify_replay.rs` worse (README). So the observer runs only where the
 /// hookload it can inject stays below the load cells' noise floor, ks·(L·r)^½ < 4.5 N, i.e.
 /// ks below ≈ 1.9e5 N/m ([`StrokeObserver::useful_for`]).
 #[derive(Debug, Clone, Copy)]
@@ -670,6 +671,7 @@ pub fn simulate(model: &Model, exp: &Experiment, until: usize, h: f64) -> Predic
     let t0 = exp.t_plc[0];
     let drive = exp.drive_sp.is_some().then_some(exp.speed_noise_rpm);
     let mut st = Stepper::new(model, &exp.setup, h, t0, drive, exp.stroke_observer);
+    // OUT_CHANNELS[3] is the stroke (GT001), the stroke observer's measurement.
     let stroke_meas = exp.measured[3].as_deref();
     let mut i = 0;
     let mut seg = 0usize;
