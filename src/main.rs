@@ -287,9 +287,24 @@ macro_rules! say {
 
 fn main() {
     if let Err(e) = real_main() {
-        eprintln!("error: {e:#}");
+        eprintln!("error: {}", error_text(&e));
         std::process::exit(1);
     }
+}
+
+/// The error and its causes, each cause once: most of the library's errors already name their
+/// cause in their own message ("{file}: cannot read: {source}"), so a cause whose text is
+/// already there is not repeated.
+fn error_text(e: &anyhow::Error) -> String {
+    let mut out = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !out.contains(&c) {
+            out.push_str(": ");
+            out.push_str(&c);
+        }
+    }
+    out
 }
 
 fn real_main() -> Result<()> {
@@ -614,18 +629,33 @@ fn cmd_run(
         }
     }
     let s = &end.summary;
-    say!(
-        "{} ({} plant): hookload mean {:.0} N, RMS {:.1} N, min {:.0} N, max {:.0} N; {:.0} s simulated in {:.2} s ({:.0}x real time)",
-        s.scene,
-        s.plant,
-        s.hookload_mean_n,
-        s.hookload_rms_n,
-        s.hookload_min_n,
-        s.hookload_max_n,
-        s.sim_seconds,
-        s.wall_seconds,
-        s.realtime_factor
-    );
+    if !s.hookload_mean_n.is_finite() {
+        // The figures are taken after the platform's start-up ramp; a scene that ends before
+        // it has none.
+        say!(
+            "{} ({} plant): no hookload figures: the scene's {} s end within the platform's {} s start-up ramp; {:.0} s simulated in {:.2} s ({:.0}x real time)",
+            s.scene,
+            s.plant,
+            scene.file.scene.duration_s,
+            scene.ramp_s,
+            s.sim_seconds,
+            s.wall_seconds,
+            s.realtime_factor
+        );
+    } else {
+        say!(
+            "{} ({} plant): hookload mean {:.0} N, RMS {:.1} N, min {:.0} N, max {:.0} N; {:.0} s simulated in {:.2} s ({:.0}x real time)",
+            s.scene,
+            s.plant,
+            s.hookload_mean_n,
+            s.hookload_rms_n,
+            s.hookload_min_n,
+            s.hookload_max_n,
+            s.sim_seconds,
+            s.wall_seconds,
+            s.realtime_factor
+        );
+    }
     if let (Some(sp), Some(rms)) = (s.setpoint_n, s.hookload_rms_setpoint_n) {
         say!(
             "controller {}: RMS about the setpoint {sp:.0} N: {rms:.1} N; rack force {:.0} N RMS",
