@@ -212,13 +212,13 @@ pub fn candidates_for(model: &Model) -> Vec<(EffectId, Vec<EffectId>)> {
 /// adiabatic gas, a near-rigid string, stiff bristles at the Coulomb level it replaces.
 fn neutral_start(m: &mut Model, base: &Model, e: EffectId, exps: &[Experiment]) {
     let set = |m: &mut Model, name: &str, v: f64| {
-        if let Ok(r) = crate::sim::model::ParamRef::parse(name) {
-            if let Some(s) = r.spec() {
-                let _ = m.set(r, v.clamp(s.min, s.max));
-            }
+        if let Ok(r) = ParamRef::parse(name)
+            && let Some(s) = r.spec()
+        {
+            let _ = m.set(r, v.clamp(s.min, s.max));
         }
     };
-    let base_get = |name: &str| crate::sim::model::ParamRef::parse(name).ok().and_then(|r| base.get(r));
+    let base_get = |name: &str| ParamRef::parse(name).ok().and_then(|r| base.get(r));
     match e {
         EffectId::ViscousFriction => set(m, "viscous_friction.kv", 0.0),
         EffectId::PressureFriction => set(m, "pressure_friction.kp", 0.0),

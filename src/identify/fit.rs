@@ -723,19 +723,20 @@ pub fn fit_with(
             since_full = 0;
         }
         let (jtj, jtr) = normal_equations(&jac, &r);
-        if fresh && (opts.give_up.is_some() || opts.predicted_tol > 0.0) {
-            if let Some(p) = gauss_newton_residual(&jac, &r, &jtj, &jtr) {
-                if let (Some(g), Some(layout)) = (&opts.give_up, &layout) {
-                    if g.abandons(layout, &p) {
-                        (iterations, end) = (it, FitEnd::GaveUp(it));
-                        break;
-                    }
-                }
-                let decrease = c0 - cost(&p);
-                if opts.predicted_tol > 0.0 && decrease < opts.predicted_tol * c0 {
-                    iterations = it;
-                    break;
-                }
+        if fresh
+            && (opts.give_up.is_some() || opts.predicted_tol > 0.0)
+            && let Some(p) = gauss_newton_residual(&jac, &r, &jtj, &jtr)
+        {
+            if let (Some(g), Some(layout)) = (&opts.give_up, &layout)
+                && g.abandons(layout, &p)
+            {
+                (iterations, end) = (it, FitEnd::GaveUp(it));
+                break;
+            }
+            let decrease = c0 - cost(&p);
+            if opts.predicted_tol > 0.0 && decrease < opts.predicted_tol * c0 {
+                iterations = it;
+                break;
             }
         }
         let lambda_start = lambda;
