@@ -134,13 +134,12 @@ fn drive<P: Stepped>(
     mut each: impl FnMut(f64, f64),
 ) {
     let steps = (duration_s / h).round() as usize;
-    let mut sampler = WaveSampler::new(wave.clone(), RAMP_S, h);
+    let mut sampler = sampled.then(|| WaveSampler::new(wave.clone(), RAMP_S, h));
     for k in 1..=steps {
         let t = k as f64 * h;
-        let (z, zd) = if sampled {
-            sampler.at_step(k as u64)
-        } else {
-            wave.at(t, RAMP_S)
+        let (z, zd) = match &mut sampler {
+            Some(s) => s.at_step(k as u64),
+            None => wave.at(t, RAMP_S),
         };
         plant.advance(&Inputs {
             heave_m: z,

@@ -1258,11 +1258,6 @@ impl Plant {
         self.string.map(|(ks, _)| ks)
     }
 
-    /// LuGre's bristle stiffness σ0, N/m (eq. 3.37); None without `lugre`.
-    pub fn bristle_stiffness(&self) -> Option<f64> {
-        self.lugre.map(|l| l.sigma0)
-    }
-
     /// Moves the stroke by `ds_m` along the seals' stuck equilibrium, at the same platform
     /// heave, velocities and rack force; false (and nothing changed) for a rigid string.
     ///
