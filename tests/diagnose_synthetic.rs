@@ -141,10 +141,15 @@ const SEA: &str = "kind = 'jonswap'\nhs_full_m = 1.6\ntp_s = 11.0\nseed = 4";
 
 /// Every effect hidden in turn and nothing hidden (the full sweep: `cargo test --release --test
 /// diagnose_synthetic -- --ignored --nocapture sweep`; `SWEEP=orifice,nothing` runs a subset), with a
-/// table of each case's wall time, its phases and its verdict.
+/// table of each case's wall time, its phases and its verdict. `SWEEP_S=300` makes every log that
+/// long (issue 13's diagnosis time is checked on logs of 120–300 s).
 #[test]
 #[ignore]
 fn sweep_every_effect() {
+    let secs: Option<f64> = std::env::var("SWEEP_S").ok().and_then(|s| s.parse().ok());
+    let long = |waves: Vec<(&'static str, f64, f64)>| -> Vec<(&'static str, f64, f64)> {
+        waves.into_iter().map(|(w, bar, s)| (w, bar, secs.unwrap_or(s))).collect()
+    };
     let mut failures = Vec::new();
     let mut rows = Vec::new();
     let only: Vec<String> = std::env::var("SWEEP")
@@ -159,14 +164,14 @@ fn sweep_every_effect() {
         } else {
             vec![(W2, 6.0, 120.0), (SEA, 7.0, 150.0)]
         };
-        let o = run_case(Some(hidden), &waves);
+        let o = run_case(Some(hidden), &long(waves));
         rows.push(o.row);
         if o.missing.first() != Some(&hidden) {
             failures.push((hidden, o.missing));
         }
     }
     if only.is_empty() || only.iter().any(|o| o == "nothing") {
-        let o = run_case(None, &[(W2, 6.0, 120.0), (SEA, 7.0, 150.0)]);
+        let o = run_case(None, &long(vec![(W2, 6.0, 120.0), (SEA, 7.0, 150.0)]));
         rows.push(o.row);
         if !o.missing.is_empty() {
             failures.push((EffectId::Lugre, o.missing));

@@ -476,6 +476,10 @@ pub fn diagnose_model(
     let opts = tune(FitOptions::for_model(&model));
     let model = fit::scan_start(&model, exps, &opts, &opts.params);
     let mut cur = fit_and_score(&model, exps, &opts);
+    progress(&format!(
+        "starting model fitted: {} iterations, training cost {:.4}, held-out cost {:.4}",
+        cur.fit.iterations, cur.fit.train_cost, cur.cost
+    ));
     let baseline = Baseline {
         heldout_rms: rms_map(&cur.rms, exps),
         heldout_cost: cur.cost,
@@ -559,6 +563,10 @@ pub fn diagnose_model(
         // Full refit of the accepted model from the candidate's estimates.
         let full = tune(FitOptions::for_model(&best_fit.fit.model));
         let refit = fit_and_score(&best_fit.fit.model, exps, &full);
+        progress(&format!(
+            "{} refitted in full: {} iterations, training cost {:.4} (the candidate's {:.4}), held-out cost {:.4} (the candidate's {:.4})",
+            best.effect, refit.fit.iterations, refit.fit.train_cost, best_fit.fit.train_cost, refit.cost, best_fit.cost
+        ));
         let refit = if refit.cost <= best_fit.cost { refit } else { best_fit };
         evidence.push(signatures(best.effect, exps, &cur.preds, &refit.preds, &opts));
         missing.push(best.effect);
@@ -727,9 +735,9 @@ fn round_screened(
     base_params.sort();
     base_params.dedup();
     let shared = fit::shared_columns(base, exps, o0, &base_params, &r_base);
-    let refit = |p: &Prepared, start: &Model, screen: bool| -> (Candidate, Fitted, fit::FitEnd) {
+    let refit = |p: &Prepared, start: &Model, give_up: Option<fit::GiveUp>| -> (Candidate, Fitted, fit::FitEnd) {
         let o = FitOptions {
-            give_up: screen.then(|| give_up.clone()),
+            give_up,
             ..p.opts.clone()
         };
         let (f, end) = fit::fit_with(start, exps, &o, |_, _| {});
@@ -755,12 +763,23 @@ fn round_screened(
             };
             // The screen: its own columns at its start, the baseline's shared ones.
             let mine = fit::shared_columns(&start, exps, &p.opts, &own, &r);
-            let cols: Vec<&[f64]> = mine
+            let theirs: Vec<&[f64]> = shared
                 .cols
                 .iter()
-                .chain(shared.cols.iter().filter(|c| p.opts.params.contains(&c.0) && start.get(c.0).is_some()))
+                .filter(|c| p.opts.params.contains(&c.0) && start.get(c.0).is_some())
                 .map(|c| c.1.as_slice())
                 .collect();
+            let cols: Vec<&[f64]> = mine.cols.iter().map(|c| c.1.as_slice()).chain(theirs.iter().copied()).collect();
+            // The gain is the effect's own: measured from what the baseline's parameters among
+            // the candidate's could still remove by themselves, to first order (their
+            // Gauss–Newton minimum at the baseline). A baseline fit that stopped short of its
+            // minimum (a stalled or iteration-limited fit) leaves that much to every candidate's
+            // refit, which would otherwise read it as the effect's.
+            let give_up = fit::GiveUp {
+                base: fit::gauss_newton_prediction(&theirs, &r_base)
+                    .map_or(give_up.base, |pred| fit::channel_sums(&layout, &pred)),
+                ..give_up.clone()
+            };
             let keep = fit::gauss_newton_prediction(&cols, &r).is_none_or(|pred| !give_up.abandons(&layout, &pred));
             if !keep {
                 progress(&format!(
@@ -772,11 +791,12 @@ fn round_screened(
                 let (c, f) = candidate_of(p, score(unfitted, exps, &p.opts), cur, exps);
                 return (c, f, Some(start));
             }
-            let (c, f, end) = refit(p, &start, true);
+            let (c, f, end) = refit(p, &start, Some(give_up.clone()));
             progress(&format!(
-                "{}: refitted, {} iterations, held-out gain {:.1} %, t {:.2}",
+                "{}: refitted, {} iterations, training cost {:.4}, held-out gain {:.1} %, t {:.2}",
                 p.effect,
                 f.fit.iterations,
+                f.fit.train_cost,
                 100.0 * c.gain,
                 c.t_stat
             ));
@@ -819,7 +839,7 @@ fn round_screened(
                     "{}: refitted in full (it scores where the screen stopped it)",
                     p.effect
                 ));
-                let (c, f, _) = refit(p, start, false);
+                let (c, f, _) = refit(p, start, None);
                 Some((i, (c, f)))
             })
             .collect();

@@ -741,26 +741,26 @@ pub fn fit_with(
         }
         let lambda_start = lambda;
         let mut improved = false;
+        // Trust region: no coordinate moves more than MAX_STEP per iteration (a factor
+        // e^0.7 ≈ 2 for log-scaled parameters, 70 % of the starting value otherwise), so a
+        // poorly determined direction cannot throw the fit into a degenerate corner; halved
+        // with each failed trial, as the damping grows.
+        let mut radius = MAX_STEP;
         for _ in 0..8 {
             let mut a = jtj.clone();
             for i in 0..np {
                 a[i][i] += lambda * jtj[i][i].max(1e-9);
             }
             let neg: Vec<f64> = jtr.iter().map(|x| -x).collect();
-            let Some(delta) = solve_spd(&a, &neg) else {
+            let Some(delta) = box_step(&a, &neg, &theta, &coords, radius) else {
                 lambda *= 10.0;
                 continue;
             };
-            // Trust region: no coordinate moves more than MAX_STEP per iteration (a factor
-            // e^0.7 ≈ 2 for log-scaled parameters, 70 % of the starting value otherwise), so
-            // a poorly determined direction cannot throw the fit into a degenerate corner.
-            let biggest = delta.iter().fold(0.0f64, |m, d| m.max(d.abs()));
-            let shrink = if biggest > MAX_STEP { MAX_STEP / biggest } else { 1.0 };
             let trial: Vec<f64> = theta
                 .iter()
                 .zip(&delta)
                 .zip(&coords)
-                .map(|((t, d), c)| (t + shrink * d).clamp(c.lo, c.hi))
+                .map(|((t, d), c)| (t + d).clamp(c.lo, c.hi))
                 .collect();
             let m = apply(model, &params, &coords, &trial);
             let rt = counted_residuals(&WORK.trial, &m, exps, opts);
@@ -782,6 +782,7 @@ pub fn fit_with(
                 break;
             }
             lambda *= 4.0;
+            radius *= 0.5;
         }
         progress(iterations, c0 / nr as f64);
         if !improved || stall >= 3 {
@@ -812,6 +813,53 @@ pub fn fit_with(
         finish(cur, &params, &coords, &theta, &jac, &r, iterations, warnings),
         end,
     )
+}
+
+/// The damped Gauss–Newton step: the minimum of the quadratic model ½δᵀ·a·δ − negᵀ·δ over the
+/// box that the bounds and the trust region leave each coordinate, |δ_i| ≤ `radius` and
+/// θ_i + δ_i within its bounds (a rectangular trust region, as scipy's `dogbox`), by active
+/// set: a coordinate whose step leaves its box is held at the box's edge and the others are
+/// solved again for that, until every free one is inside. None if singular.
+///
+/// Why a box and not the whole step scaled to `radius` (before issue 13): a coordinate pinned
+/// at a bound, or one in a direction the data barely determine, can have a step of 10⁴–10⁶; the
+/// scaled step then moved every other parameter by 10⁻⁵–10⁻⁷ of its own Gauss–Newton step and
+/// the fit crept at 10⁻⁵ per iteration with a 46 % decrease predicted (a seal level at zero,
+/// the Stribeck velocity in a flat direction; 300 s logs), twenty iterations to the limit.
+fn box_step(a: &[Vec<f64>], neg: &[f64], theta: &[f64], coords: &[Coord], radius: f64) -> Option<Vec<f64>> {
+    let np = neg.len();
+    let lo: Vec<f64> = (0..np).map(|i| (coords[i].lo - theta[i]).max(-radius).min(0.0)).collect();
+    let hi: Vec<f64> = (0..np).map(|i| (coords[i].hi - theta[i]).min(radius).max(0.0)).collect();
+    let mut fixed: Vec<Option<f64>> = vec![None; np];
+    loop {
+        let free: Vec<usize> = (0..np).filter(|&i| fixed[i].is_none()).collect();
+        let mut delta: Vec<f64> = fixed.iter().map(|f| f.unwrap_or(0.0)).collect();
+        if free.is_empty() {
+            return Some(delta);
+        }
+        let sub: Vec<Vec<f64>> = free.iter().map(|&i| free.iter().map(|&j| a[i][j]).collect()).collect();
+        let rhs: Vec<f64> = free
+            .iter()
+            .map(|&i| neg[i] - (0..np).filter_map(|j| fixed[j].map(|d| a[i][j] * d)).sum::<f64>())
+            .collect();
+        let d = solve_spd(&sub, &rhs)?;
+        for (&i, di) in free.iter().zip(&d) {
+            delta[i] = *di;
+        }
+        let mut moved = false;
+        for &i in &free {
+            if delta[i] < lo[i] {
+                fixed[i] = Some(lo[i]);
+                moved = true;
+            } else if delta[i] > hi[i] {
+                fixed[i] = Some(hi[i]);
+                moved = true;
+            }
+        }
+        if !moved {
+            return Some(delta);
+        }
+    }
 }
 
 /// Broyden's rank-one update of the Jacobian (columns `jac[j]`) for the step θ0 → θ1 that
@@ -1056,6 +1104,49 @@ pub fn heldout_rms(exps: &[Experiment], preds: &[Prediction], opts: &FitOptions)
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn free_coord() -> Coord {
+        Coord {
+            log: false,
+            scale: 1.0,
+            lo: -10.0,
+            hi: 10.0,
+        }
+    }
+
+    /// The quadratic model ½δᵀAδ − bᵀδ with A = [[2, 1], [1, 2]]: unconstrained minimum
+    /// δ = A⁻¹b. With b = (3, −3) that is (3, −3), inside a radius of 5, so the box leaves it.
+    /// With the second coordinate at its lower bound (θ = lo), its step −3 leaves the box and is
+    /// held at 0; the first then minimises ½·2·δ₁² − 3·δ₁, δ₁ = 1.5 (not the 3 of the
+    /// unconstrained step with the held coordinate merely clamped).
+    #[test]
+    fn box_step_holds_a_coordinate_at_its_bound_and_solves_the_rest() {
+        let a = vec![vec![2.0, 1.0], vec![1.0, 2.0]];
+        let b = [3.0, -3.0];
+        let coords = [free_coord(), free_coord()];
+        let d = box_step(&a, &b, &[0.0, 0.0], &coords, 5.0).unwrap();
+        assert!((d[0] - 3.0).abs() < 1e-12 && (d[1] + 3.0).abs() < 1e-12, "{d:?}");
+        let d = box_step(&a, &b, &[0.0, -10.0], &coords, 5.0).unwrap();
+        assert!((d[0] - 1.5).abs() < 1e-12 && d[1] == 0.0, "{d:?}");
+    }
+
+    /// A direction the data barely determine (A₂₂ = 10⁻⁸) has an unconstrained step of 10⁸: it
+    /// is held at the trust radius and the well-determined coordinate keeps its own minimum
+    /// (0.5, or the radius when that is shorter) — where scaling the whole step to the radius
+    /// would have moved it by 10⁻⁸ of that.
+    #[test]
+    fn box_step_holds_a_flat_direction_at_the_radius() {
+        let a = vec![vec![1.0, 0.0], vec![0.0, 1e-8]];
+        let b = [2.0, 1.0];
+        let coords = [free_coord(), free_coord()];
+        let d = box_step(&a, &b, &[0.0, 0.0], &coords, 0.7).unwrap();
+        assert!((d[0] - 0.7).abs() < 1e-12, "{d:?}");
+        assert!((d[1] - 0.7).abs() < 1e-12, "{d:?}");
+        let a = vec![vec![1.0, 0.0], vec![0.0, 1e-8]];
+        let b = [0.5, 1.0];
+        let d = box_step(&a, &b, &[0.0, 0.0], &coords, 0.7).unwrap();
+        assert!((d[0] - 0.5).abs() < 1e-12 && (d[1] - 0.7).abs() < 1e-12, "{d:?}");
+    }
 
     /// A residual that is exactly linear in two candidates' amplitudes, r(a, b) = r₀ + a·g + b·h
     /// (g, h orthogonal shapes over 400 samples, the data hold a = −3 and b = −1): the

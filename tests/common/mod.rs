@@ -111,6 +111,10 @@ pub fn diagnose_options() -> crowntwin::identify::diagnose::DiagnoseOptions {
     use crowntwin::identify::diagnose::DiagnoseOptions;
     match std::env::var("DIAGNOSE_METHOD").as_deref() {
         Ok("previous") => DiagnoseOptions::previous(),
+        Ok("broyden") => DiagnoseOptions {
+            jacobian: crowntwin::identify::fit::JacobianUpdate::default(),
+            ..DiagnoseOptions::default()
+        },
         _ => DiagnoseOptions::default(),
     }
 }
