@@ -134,11 +134,11 @@ pub fn bench_diagnose(exps: &[Experiment], start: &[EffectId], repeat: usize) ->
     let methods = [
         (
             DiagnoseOptions::previous(),
-            "previous: Full Jacobians, every candidate refitted".to_string(),
+            "previous: Full Jacobians, every candidate refitted, steps scaled to the trust region".to_string(),
         ),
         (
             DiagnoseOptions::default(),
-            "default: Full Jacobians, screened search".to_string(),
+            "default: Full Jacobians, screened search, box trust region".to_string(),
         ),
     ];
     compare(repeat, methods, |dopts| {

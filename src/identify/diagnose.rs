@@ -20,7 +20,7 @@
 //! every candidate only shaves the noise. Among significant candidates the simplest one that
 //! the best does not beat significantly is taken (parsimony).
 
-use crate::identify::fit::{self, FitOptions, FitResult, JacobianUpdate, split_of};
+use crate::identify::fit::{self, FitOptions, FitResult, JacobianUpdate, TrustRegion, split_of};
 use crate::identify::init::{initial_guess, stroke_rate};
 use crate::identify::replay::{Experiment, Prediction, SENSOR_SCALE, out_name};
 use crate::sim::effects::EffectId;
@@ -378,6 +378,8 @@ pub struct DiagnoseOptions {
     pub discover: bool,
     /// How each round's candidates are refitted.
     pub search: Search,
+    /// How every fit keeps its steps within the trust region and the bounds.
+    pub trust_region: TrustRegion,
 }
 
 /// How a round refits its candidates.
@@ -396,19 +398,23 @@ pub enum Search {
     Screened,
 }
 
-/// The diagnosis keeps finite-difference Jacobians at every iteration ([`JacobianUpdate::Full`])
-/// and takes the screened search. Broyden's update was tried (issue 13) and changes verdicts:
-/// in every fit, hidden coulomb_friction and stribeck then give themselves instead of lugre
-/// (the lugre-over-coulomb block t is 3.2, close to [`T_CRIT`], and depends on how far lugre's
-/// 15 iterations get); in the accepted model's refit only, the verdicts held but the hidden
-/// stribeck case's final held-out hookload moved from 64.3 to 58.7 N. The previous method is
-/// [`DiagnoseOptions::previous`]; the README's diagnose-speed table has both.
+/// The diagnosis keeps finite-difference Jacobians at every iteration ([`JacobianUpdate::Full`]),
+/// takes the screened search and the box trust region ([`TrustRegion::Box`]). With the box every
+/// hidden effect of the synthetic sweep is found as itself, the three seal laws included: with
+/// the step scaled as a whole, fits crept where a seal level sat at its bound or the Stribeck
+/// velocity in a flat direction (the starting fit of hidden viscous_friction on 300 s logs went
+/// to its 25-iteration limit at 10⁻⁵ per iteration), and hidden coulomb_friction and stribeck
+/// gave lugre, lugre gave coulomb_friction. Broyden's update with the box gives the same verdicts
+/// on the sweep at no gain in time (100.9 against 105.3 s for the sweep); with the scaled step it
+/// changed them. The previous method is [`DiagnoseOptions::previous`]; the README's
+/// diagnose-speed table has both.
 impl Default for DiagnoseOptions {
     fn default() -> Self {
         DiagnoseOptions {
             jacobian: JacobianUpdate::Full,
             discover: true,
             search: Search::Screened,
+            trust_region: TrustRegion::Box,
         }
     }
 }
@@ -421,6 +427,7 @@ impl DiagnoseOptions {
             jacobian: JacobianUpdate::Full,
             discover: true,
             search: Search::Exhaustive,
+            trust_region: TrustRegion::Scaled,
         }
     }
 }
@@ -471,6 +478,7 @@ pub fn diagnose_model(
     let tune = |o: FitOptions| FitOptions {
         jacobian: dopts.jacobian,
         predicted_tol: if screened { PREDICTED_TOL } else { 0.0 },
+        trust_region: dopts.trust_region,
         ..o
     };
     let opts = tune(FitOptions::for_model(&model));

@@ -136,6 +136,23 @@ pub struct FitOptions {
     pub predicted_tol: f64,
     /// Abandon the fit when it cannot reach a given gain over a baseline (see [`GiveUp`]).
     pub give_up: Option<GiveUp>,
+    /// How a step is kept within the trust region and the bounds.
+    pub trust_region: TrustRegion,
+}
+
+/// How a Levenberg–Marquardt step is kept within MAX_STEP per coordinate and the bounds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TrustRegion {
+    /// A box of MAX_STEP in every coordinate, its radius halved at each failed trial, the
+    /// quadratic model minimised over it with the bounds by active set (`box_step`): a
+    /// coordinate pinned at a bound or in a flat direction is held at its edge and the others
+    /// take their own step (issue 13; the default).
+    #[default]
+    Box,
+    /// The whole step scaled down until no coordinate moves more than MAX_STEP, then clamped
+    /// to the bounds (the method before issue 13, kept for `crowntwin bench diagnose`'s
+    /// previous method).
+    Scaled,
 }
 
 /// Finite-difference Jacobian columns at one point, in SI units (∂r/∂x for each parameter x),
@@ -231,6 +248,7 @@ impl FitOptions {
             jacobian: JacobianUpdate::default(),
             predicted_tol: 0.0,
             give_up: None,
+            trust_region: TrustRegion::default(),
         }
     }
 }
@@ -743,8 +761,8 @@ pub fn fit_with(
         let mut improved = false;
         // Trust region: no coordinate moves more than MAX_STEP per iteration (a factor
         // e^0.7 ≈ 2 for log-scaled parameters, 70 % of the starting value otherwise), so a
-        // poorly determined direction cannot throw the fit into a degenerate corner; halved
-        // with each failed trial, as the damping grows.
+        // poorly determined direction cannot throw the fit into a degenerate corner; the box's
+        // radius halved with each failed trial, as the damping grows (see [`TrustRegion`]).
         let mut radius = MAX_STEP;
         for _ in 0..8 {
             let mut a = jtj.clone();
@@ -752,7 +770,15 @@ pub fn fit_with(
                 a[i][i] += lambda * jtj[i][i].max(1e-9);
             }
             let neg: Vec<f64> = jtr.iter().map(|x| -x).collect();
-            let Some(delta) = box_step(&a, &neg, &theta, &coords, radius) else {
+            let step = match opts.trust_region {
+                TrustRegion::Box => box_step(&a, &neg, &theta, &coords, radius),
+                TrustRegion::Scaled => solve_spd(&a, &neg).map(|d| {
+                    let biggest = d.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+                    let shrink = if biggest > MAX_STEP { MAX_STEP / biggest } else { 1.0 };
+                    d.iter().map(|x| shrink * x).collect()
+                }),
+            };
+            let Some(delta) = step else {
                 lambda *= 10.0;
                 continue;
             };
