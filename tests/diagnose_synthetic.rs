@@ -139,16 +139,19 @@ const W2: &str = "kind = 'wave2'";
 const W3: &str = "kind = 'wave3'";
 const SEA: &str = "kind = 'jonswap'\nhs_full_m = 1.6\ntp_s = 11.0\nseed = 4";
 
-/// Every effect hidden in turn and nothing hidden (the full sweep: `cargo test --release --test
-/// diagnose_synthetic -- --ignored --nocapture sweep`; `SWEEP=orifice,nothing` runs a subset), with a
-/// table of each case's wall time, its phases and its verdict. `SWEEP_S=300` makes every log that
-/// long (issue 13's diagnosis time is checked on logs of 120–300 s).
+/// Every effect hidden in turn and nothing hidden, each found as itself (in CI since the fit's box
+/// trust region made the three seal laws come out as themselves; `cargo test --release --test
+/// diagnose_synthetic -- --nocapture sweep` prints a table of each case's wall time, its phases
+/// and its verdict; `SWEEP=orifice,nothing` runs a subset, `SWEEP_S=300` makes every log that
+/// long — issue 13's diagnosis time is checked on logs of 120–300 s).
 #[test]
-#[ignore]
 fn sweep_every_effect() {
     let secs: Option<f64> = std::env::var("SWEEP_S").ok().and_then(|s| s.parse().ok());
     let long = |waves: Vec<(&'static str, f64, f64)>| -> Vec<(&'static str, f64, f64)> {
-        waves.into_iter().map(|(w, bar, s)| (w, bar, secs.unwrap_or(s))).collect()
+        waves
+            .into_iter()
+            .map(|(w, bar, s)| (w, bar, secs.unwrap_or(s)))
+            .collect()
     };
     let mut failures = Vec::new();
     let mut rows = Vec::new();

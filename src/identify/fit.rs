@@ -854,8 +854,12 @@ pub fn fit_with(
 /// the Stribeck velocity in a flat direction; 300 s logs), twenty iterations to the limit.
 fn box_step(a: &[Vec<f64>], neg: &[f64], theta: &[f64], coords: &[Coord], radius: f64) -> Option<Vec<f64>> {
     let np = neg.len();
-    let lo: Vec<f64> = (0..np).map(|i| (coords[i].lo - theta[i]).max(-radius).min(0.0)).collect();
-    let hi: Vec<f64> = (0..np).map(|i| (coords[i].hi - theta[i]).min(radius).max(0.0)).collect();
+    let lo: Vec<f64> = (0..np)
+        .map(|i| (coords[i].lo - theta[i]).max(-radius).min(0.0))
+        .collect();
+    let hi: Vec<f64> = (0..np)
+        .map(|i| (coords[i].hi - theta[i]).min(radius).max(0.0))
+        .collect();
     let mut fixed: Vec<Option<f64>> = vec![None; np];
     loop {
         let free: Vec<usize> = (0..np).filter(|&i| fixed[i].is_none()).collect();
