@@ -699,22 +699,34 @@ fn candidate_of(p: &Prepared, f: Fitted, cur: &Fitted, exps: &[Experiment]) -> (
 /// 3. **Screen and early stop.** The Gauss–Newton model over the candidate's parameters (its
 ///    own columns and the shared ones) predicts what the refit can remove; when even its
 ///    unconstrained minimum leaves less than `MIN_RELATIVE_GAIN / SCREEN_MARGIN` of training
-///    gain over the baseline, overall and averaged over the channels, the candidate is not
-///    refitted. A refit that goes ahead is the exhaustive search's own fit, stopped only when
-///    a fresh Jacobian says the same (`fit::GiveUp`): up to that point its iterations are
-///    exactly the exhaustive search's.
+///    gain, overall and averaged over the channels, the candidate is not refitted. The gain is
+///    counted from what the baseline's own parameters among the candidate's could remove by
+///    themselves (their Gauss–Newton minimum at the baseline, from the shared columns): that
+///    much any refit of those parameters removes, with the effect or without it. A refit that
+///    goes ahead is the exhaustive search's own fit, stopped only when a fresh Jacobian says
+///    the same (`fit::GiveUp`): up to that point its iterations are exactly the exhaustive
+///    search's.
+///
+/// Why counting from the baseline's own minimum: a baseline fit that stopped short of its
+/// minimum hands every candidate's refit the same slack (on two 300 s logs, after
+/// viscous_friction was added, four unrelated candidates all gained 14–17 % held-out by moving
+/// the shared parameters on, and a spurious friction_drift was added); measured from the
+/// baseline's own minimum they predict under 5 % and the round ends. With a converged baseline
+/// that minimum is the baseline itself and nothing changes.
 ///
 /// Why the screen cannot drop the winner: the winner must remove `MIN_RELATIVE_GAIN` (15 %) of
 /// the held-out error (overall or averaged over channels); the prediction is what the whole
 /// parameter set can remove to first order, from a start the scan already placed at the
 /// effect's level, and the training and held-out parts are the same logs' same waves, so a
 /// candidate predicted to remove under 5 % of the training error is three times short of the
-/// test's gain. Two guards make a wrong drop visible rather than silent: a dropped candidate is
-/// still scored on the held-out part where it stopped, and it is refitted in full if that
-/// score alone is significant or ranks ahead of a significant candidate — so every
-/// significant candidate and every one that could outrank it are fully fitted, and the
-/// ranking, the parsimony rule and the test see for them exactly what [`Search::Exhaustive`]
-/// gives; when no candidate is significant the round ends, as it would.
+/// test's gain beyond what the baseline alone could still reach. Two guards make a wrong drop
+/// visible rather than silent: a dropped candidate is still scored on the held-out part where
+/// it stopped, and it is refitted in full if that score alone is significant or ranks ahead of
+/// a significant candidate — so every significant candidate and every one that could outrank
+/// it are fully fitted, and the ranking, the parsimony rule and the test see for them exactly
+/// what [`Search::Exhaustive`] gives; when no candidate is significant the round ends, as it
+/// would. (Where the baseline stopped short, [`Search::Exhaustive`] can still add a candidate
+/// whose whole gain is that slack; the screen does not.)
 fn round_screened(
     base: &Model,
     cur: &Fitted,
