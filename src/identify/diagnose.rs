@@ -411,7 +411,7 @@ pub enum Search {
 impl Default for DiagnoseOptions {
     fn default() -> Self {
         DiagnoseOptions {
-            jacobian: JacobianUpdate::Full,
+            jacobian: JacobianUpdate::default(),
             discover: true,
             search: Search::Screened,
             trust_region: TrustRegion::Box,

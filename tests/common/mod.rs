@@ -106,14 +106,15 @@ impl Timeline {
 }
 
 /// The diagnosis method of the sweep and demo tests: the default, or the method before issue 13
-/// with `DIAGNOSE_METHOD=previous` (to print both tables on one machine), or Broyden's update in
-/// every fit with `DIAGNOSE_METHOD=broyden` (the measurement behind `DiagnoseOptions`' default).
+/// with `DIAGNOSE_METHOD=previous` (to print both tables on one machine), or finite-difference
+/// Jacobians at every iteration with `DIAGNOSE_METHOD=full` (the measurement behind
+/// `DiagnoseOptions`' default).
 pub fn diagnose_options() -> crowntwin::identify::diagnose::DiagnoseOptions {
     use crowntwin::identify::diagnose::DiagnoseOptions;
     match std::env::var("DIAGNOSE_METHOD").as_deref() {
         Ok("previous") => DiagnoseOptions::previous(),
-        Ok("broyden") => DiagnoseOptions {
-            jacobian: crowntwin::identify::fit::JacobianUpdate::default(),
+        Ok("full") => DiagnoseOptions {
+            jacobian: crowntwin::identify::fit::JacobianUpdate::Full,
             ..DiagnoseOptions::default()
         },
         _ => DiagnoseOptions::default(),
