@@ -398,15 +398,17 @@ pub enum Search {
     Screened,
 }
 
-/// The diagnosis keeps finite-difference Jacobians at every iteration ([`JacobianUpdate::Full`]),
-/// takes the screened search and the box trust region ([`TrustRegion::Box`]). With the box every
-/// hidden effect of the synthetic sweep is found as itself, the three seal laws included: with
-/// the step scaled as a whole, fits crept where a seal level sat at its bound or the Stribeck
-/// velocity in a flat direction (the starting fit of hidden viscous_friction on 300 s logs went
-/// to its 25-iteration limit at 10⁻⁵ per iteration), and hidden coulomb_friction and stribeck
-/// gave lugre, lugre gave coulomb_friction. Broyden's update with the box gives the same verdicts
-/// on the sweep at no gain in time (100.9 against 105.3 s for the sweep); with the scaled step it
-/// changed them. The previous method is [`DiagnoseOptions::previous`]; the README's
+/// The diagnosis takes `fit`'s default Jacobian ([`JacobianUpdate::Broyden`], a fresh
+/// finite-difference one every fifth iteration and before any stop), the screened search and the
+/// box trust region ([`TrustRegion::Box`]). With the box every hidden effect of the synthetic
+/// sweep is found as itself, the three seal laws included: with the step scaled as a whole, fits
+/// crept where a seal level sat at its bound or the Stribeck velocity in a flat direction (the
+/// starting fit of hidden viscous_friction on 300 s logs went to its 25-iteration limit at 10⁻⁵
+/// per iteration), and hidden coulomb_friction and stribeck gave lugre, lugre gave
+/// coulomb_friction — and Broyden's update changed verdicts because of it. With the box, Broyden
+/// and finite differences at every iteration give the same verdicts on the sweep (120–150 s and
+/// 300 s logs) and both demos; Broyden's sweep took 216 s against 236 s at 300 s, 100.9 against
+/// 105.3 s at 120–150 s. The previous method is [`DiagnoseOptions::previous`]; the README's
 /// diagnose-speed table has both.
 impl Default for DiagnoseOptions {
     fn default() -> Self {
