@@ -138,7 +138,7 @@ pub fn bench_diagnose(exps: &[Experiment], start: &[EffectId], repeat: usize) ->
         ),
         (
             DiagnoseOptions::default(),
-            "default: Full Jacobians, screened search, box trust region".to_string(),
+            "default: Broyden Jacobians, screened search, box trust region".to_string(),
         ),
     ];
     compare(repeat, methods, |dopts| {
