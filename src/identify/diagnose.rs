@@ -742,10 +742,7 @@ fn round_screened(
     };
     let r_base = fit::training_residuals(base, exps, o0);
     let layout = fit::residual_layout(exps, o0);
-    let give_up = fit::GiveUp {
-        base: fit::channel_sums(&layout, &r_base),
-        min_gain: MIN_RELATIVE_GAIN / SCREEN_MARGIN,
-    };
+    let min_gain = MIN_RELATIVE_GAIN / SCREEN_MARGIN;
     let mut base_params: Vec<ParamRef> = prepared
         .iter()
         .flat_map(|p| {
@@ -797,11 +794,7 @@ fn round_screened(
             // Gauss–Newton minimum at the baseline). A baseline fit that stopped short of its
             // minimum (a stalled or iteration-limited fit) leaves that much to every candidate's
             // refit, which would otherwise read it as the effect's.
-            let give_up = fit::GiveUp {
-                base: fit::gauss_newton_prediction(&theirs, &r_base)
-                    .map_or(give_up.base, |pred| fit::channel_sums(&layout, &pred)),
-                ..give_up.clone()
-            };
+            let give_up = fit::GiveUp::beyond_baseline_minimum(&theirs, &r_base, &layout, min_gain);
             let keep = fit::gauss_newton_prediction(&cols, &r).is_none_or(|pred| !give_up.abandons(&layout, &pred));
             if !keep {
                 progress(&format!(
@@ -813,7 +806,7 @@ fn round_screened(
                 let (c, f) = candidate_of(p, score(unfitted, exps, &p.opts), cur, exps);
                 return (c, f, Some(start));
             }
-            let (c, f, end) = refit(p, &start, Some(give_up.clone()));
+            let (c, f, end) = refit(p, &start, Some(give_up));
             progress(&format!(
                 "{}: refitted, {} iterations, training cost {:.4}, held-out gain {:.1} %, t {:.2}",
                 p.effect,
@@ -827,7 +820,7 @@ fn round_screened(
                     progress(&format!(
                         "{}: refit stopped after {it} iterations, its Gauss–Newton prediction below {:.0} % of the training error",
                         p.effect,
-                        100.0 * give_up.min_gain
+                        100.0 * min_gain
                     ));
                     Some(start)
                 }

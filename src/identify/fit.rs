@@ -189,6 +189,24 @@ impl GiveUp {
         self.abandons_sums(&channel_sums(layout, predicted))
     }
 
+    /// The rule against a baseline that may have stopped short of its minimum: the reference is
+    /// the residual the baseline's own parameters could still reach by themselves, to first
+    /// order (the Gauss–Newton minimum over their columns `baseline_cols` at the baseline's
+    /// residual `r_base`), so a candidate is credited only with what it removes beyond that
+    /// (`diagnose::round_screened` argues it). With no usable columns, the baseline itself.
+    pub fn beyond_baseline_minimum(
+        baseline_cols: &[&[f64]],
+        r_base: &[f64],
+        layout: &[(usize, usize, usize)],
+        min_gain: f64,
+    ) -> GiveUp {
+        let reachable = gauss_newton_prediction(baseline_cols, r_base);
+        GiveUp {
+            base: channel_sums(layout, reachable.as_deref().unwrap_or(r_base)),
+            min_gain,
+        }
+    }
+
     /// [`GiveUp::abandons`] from the predicted residual's channel sums of squares.
     pub fn abandons_sums(&self, sums: &[f64; 5]) -> bool {
         let (overall, channel) = gains(&self.base, sums);
@@ -1232,6 +1250,40 @@ mod tests {
             let p = gauss_newton_residual(&jac, &r0, &jtj, &jtr).expect("regular");
             assert!(!rule.abandons(&layout, &p));
         }
+    }
+
+    /// A baseline that stopped short: its own parameter (column h) could still remove h's share,
+    /// 1/10.5 ≈ 9.5 % of the cost. A candidate whose own column k explains nothing (a shape
+    /// orthogonal to the residual) predicts that 9.5 % through the shared column alone: kept
+    /// against the baseline itself (above 5 %), abandoned against the baseline's own minimum
+    /// (0 %). Candidate A (its own column g) removes 9/9.5 ≈ 95 % beyond that minimum: kept by both.
+    #[test]
+    fn screen_credits_only_the_gain_beyond_the_baselines_own_minimum() {
+        let (r0, g, h) = case();
+        let n = r0.len();
+        let k: Vec<f64> = (0..n).map(|i| if (i / 8) % 2 == 0 { 1.0 } else { -1.0 }).collect();
+        let layout = [(0, 0, n)];
+        let against_baseline = GiveUp {
+            base: channel_sums(&layout, &r0),
+            min_gain: 0.05,
+        };
+        let against_minimum = GiveUp::beyond_baseline_minimum(&[&h], &r0, &layout, 0.05);
+        // Σr0² = n·(9 + 1 + 0.5); the baseline's own column removes h's n·1.
+        assert!(
+            (against_minimum.base[0] - 9.5 * n as f64).abs() < 1e-9 * n as f64,
+            "{:?}",
+            against_minimum.base
+        );
+        let empty = gauss_newton_prediction(&[&k, &h], &r0).expect("regular");
+        assert!(
+            !against_baseline.abandons(&layout, &empty),
+            "the slack passes the old rule"
+        );
+        assert!(against_minimum.abandons(&layout, &empty), "and not the new one");
+        let a = gauss_newton_prediction(&[&g, &h], &r0).expect("regular");
+        let (overall, _) = gains(&against_minimum.base, &channel_sums(&layout, &a));
+        assert!((overall - 9.0 / 9.5).abs() < 1e-9, "{overall}");
+        assert!(!against_minimum.abandons(&layout, &a) && !against_baseline.abandons(&layout, &a));
     }
 
     /// A candidate that removes little of the whole cost but much of one channel's is kept by
