@@ -319,6 +319,73 @@ fn a_tiny_mcap_claiming_a_huge_record_is_refused_without_an_allocation() {
     );
 }
 
+#[test]
+fn corrupt_records_a_log_does_not_need_lose_none_of_its_messages() {
+    // The `mcap` crate (0.26) panics on an attachment record shorter than its header and CRC,
+    // found by the fuzzer. crowntwin's readers parse only channels, messages and metadata, so
+    // corrupt schemas, attachments, indexes or statistics cost nothing: every message reads.
+    use crowntwin::data::csvlog::Log;
+    let d = tmp();
+    let mut log = Log::new("whole");
+    for k in 0..200 {
+        let mut v = [0.0; N];
+        v[3] = 0.5 + 0.01 * k as f64;
+        v[7] = 1900.0;
+        log.push(&crowntwin::data::channels::Sample {
+            t_s: 0.01 + k as f64 * 0.015,
+            v,
+        });
+    }
+    let m = d.path().join("whole.mcap");
+    crowntwin::data::mcap_io::write_log(&log, &[], &m).expect("write mcap");
+    let bytes = std::fs::read(&m).expect("read");
+    // After the magic (8 bytes) and the header record (opcode, u64 length, body).
+    let header_len = u64::from_le_bytes(bytes[9..17].try_into().expect("8 bytes")) as usize;
+    let at = 17 + header_len;
+    let want = crowntwin::data::mcap_io::read_log(&m).expect("the whole file reads");
+    assert_eq!(want.len(), 200);
+    let (schema, message_index, chunk_index, attachment, attachment_index) = (0x03, 0x07, 0x08, 0x09, 0x0a);
+    let (statistics, metadata_index, summary_offset) = (0x0b, 0x0d, 0x0e);
+    for opcode in [
+        schema,
+        message_index,
+        chunk_index,
+        attachment,
+        attachment_index,
+        statistics,
+        metadata_index,
+        summary_offset,
+    ] {
+        for body_len in [0usize, 3, 8, 20, 31, 40] {
+            for fill in [0x00u8, 0x18, 0xff] {
+                let mut b = bytes[..at].to_vec();
+                b.push(opcode);
+                b.extend_from_slice(&(body_len as u64).to_le_bytes());
+                b.extend(std::iter::repeat_n(fill, body_len));
+                b.extend_from_slice(&bytes[at..]);
+                let case = format!("opcode {opcode:#04x}, {body_len} bytes of {fill:#04x}");
+                let got = crowntwin::data::mcap_io::read_log_from(&b[..], "spliced.mcap")
+                    .unwrap_or_else(|e| panic!("{case}: {e}"));
+                assert_eq!(got.t, want.t, "{case}");
+                assert_eq!(got.col(3), want.col(3), "{case}");
+                if fill == 0x18 && body_len == 20 {
+                    // The bridge's replay source reads the same way.
+                    let p = d.path().join(format!("spliced_{opcode}.mcap"));
+                    std::fs::write(&p, &b).expect("write");
+                    let r = crowntwin::bridge::record::read_recording(&p).expect("opens");
+                    assert!(r.complete, "{case}: {:?}", r.error);
+                    assert_eq!(r.frames.len(), 200, "{case}");
+                }
+            }
+        }
+    }
+    // The fuzzer's input itself: refused with the file's name, no panic.
+    let found = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus/mcap/regress_short_attachment.mcap");
+    let bytes = std::fs::read(&found).expect("the fuzzer's input");
+    let e = crowntwin::data::mcap_io::read_log_from(&bytes[..], "found.mcap").expect_err("no messages");
+    assert!(e.to_string().contains("found.mcap"), "{e}");
+}
+
 fn scene_with(d: &Path, name: &str, header_extra: &str, wave: &str, extra: &str) -> PathBuf {
     let p = d.join(format!("{name}.toml"));
     std::fs::write(

@@ -535,7 +535,7 @@ pub fn read_recording(path: impl AsRef<Path>) -> Result<Recovered, BridgeError> 
 /// [`super::replay::Paced`] for real-time playback.
 pub struct McapSource {
     path: PathBuf,
-    reader: mcap::io::MessageReader<BufReader<File>>,
+    reader: crate::data::mcap_io::Records<BufReader<File>>,
     units: BTreeMap<String, String>,
     stats_msgs: Vec<BridgeStats>,
     keep_stats: bool,
@@ -551,11 +551,7 @@ impl McapSource {
         let path = path.as_ref().to_path_buf();
         let file = File::open(&path).map_err(|e| BridgeError::io(format!("open {}", path.display()), e))?;
         Ok(McapSource {
-            reader: mcap::io::MessageReader::new_with_options(
-                BufReader::new(file),
-                mcap::sans_io::LinearReaderOptions::default()
-                    .with_record_length_limit(crate::data::mcap_io::MAX_RECORD_BYTES),
-            ),
+            reader: crate::data::mcap_io::Records::new(BufReader::new(file)),
             path,
             units: BTreeMap::new(),
             stats_msgs: Vec::new(),
@@ -573,52 +569,62 @@ impl McapSource {
     }
 
     fn next_frame_lenient(&mut self) -> Option<Frame> {
+        use crate::data::mcap_io::{RecordsError, StreamRecord};
         loop {
-            match self.reader.next()? {
-                Err(e) => {
+            let (header, data) = match self.reader.next_record()? {
+                Err(RecordsError::Io(e)) => {
                     self.error = Some(e.to_string());
                     return None;
                 }
-                Ok(m) => {
-                    self.received += 1;
-                    if m.channel.topic == FRAME_TOPIC {
-                        if self.units.is_empty() {
-                            for (k, v) in &m.channel.metadata {
-                                if let Some(ch) = k.strip_prefix("units.") {
-                                    self.units.insert(ch.to_string(), v.clone());
-                                }
-                            }
-                        }
-                        match decode_frame_json(&m.data) {
-                            Ok(f) => {
-                                self.delivered += 1;
-                                return Some(f);
-                            }
-                            Err(_) => self.malformed += 1,
-                        }
-                    } else if m.channel.topic == crate::data::mcap_io::LOG_TOPIC {
-                        // A run's log: the same channels; mode and alarms are not logged.
-                        match crate::data::mcap_io::decode_sample_json(&m.data) {
-                            Ok((t_s, values, _)) if t_s.is_finite() => {
-                                self.delivered += 1;
-                                return Some(Frame {
-                                    t_s,
-                                    values,
-                                    mode: Mode::Follow,
-                                    alarms: 0,
-                                });
-                            }
-                            _ => self.malformed += 1,
-                        }
-                    } else if m.channel.topic == STATS_TOPIC && self.keep_stats {
-                        if let Ok(s) = serde_json::from_slice::<BridgeStats>(&m.data) {
-                            self.stats_msgs.push(s);
-                        }
-                        // Bounded: replay keeps only the last few.
-                        if self.stats_msgs.len() > 4096 {
-                            self.stats_msgs.drain(..2048);
+                Err(RecordsError::Mcap(e)) => {
+                    self.error = Some(e);
+                    return None;
+                }
+                Ok(StreamRecord::Metadata(_)) => continue,
+                Ok(StreamRecord::Message { header, data }) => (header, data),
+            };
+            self.received += 1;
+            let Some(channel) = self.reader.channel(header.channel_id) else {
+                // A message before (or without) its channel: not ours to interpret.
+                self.malformed += 1;
+                continue;
+            };
+            if channel.topic == FRAME_TOPIC {
+                if self.units.is_empty() {
+                    for (k, v) in &channel.metadata {
+                        if let Some(ch) = k.strip_prefix("units.") {
+                            self.units.insert(ch.to_string(), v.clone());
                         }
                     }
+                }
+                match decode_frame_json(&data) {
+                    Ok(f) => {
+                        self.delivered += 1;
+                        return Some(f);
+                    }
+                    Err(_) => self.malformed += 1,
+                }
+            } else if channel.topic == crate::data::mcap_io::LOG_TOPIC {
+                // A run's log: the same channels; mode and alarms are not logged.
+                match crate::data::mcap_io::decode_sample_json(&data) {
+                    Ok((t_s, values, _)) if t_s.is_finite() => {
+                        self.delivered += 1;
+                        return Some(Frame {
+                            t_s,
+                            values,
+                            mode: Mode::Follow,
+                            alarms: 0,
+                        });
+                    }
+                    _ => self.malformed += 1,
+                }
+            } else if channel.topic == STATS_TOPIC && self.keep_stats {
+                if let Ok(s) = serde_json::from_slice::<BridgeStats>(&data) {
+                    self.stats_msgs.push(s);
+                }
+                // Bounded: replay keeps only the last few.
+                if self.stats_msgs.len() > 4096 {
+                    self.stats_msgs.drain(..2048);
                 }
             }
         }

@@ -293,88 +293,59 @@ pub fn read_log(path: &Path) -> Result<Log, McapError> {
 }
 
 /// [`read_log`] from any reader; `file` names it in errors.
-pub fn read_log_from(mut input: impl Read, file: &str) -> Result<Log, McapError> {
+pub fn read_log_from(input: impl Read, file: &str) -> Result<Log, McapError> {
     let file = file.to_string();
     let content = |message: String| McapError::Content {
         file: file.clone(),
         message,
     };
-    let mut reader = mcap::sans_io::LinearReader::new_with_options(
-        mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(MAX_RECORD_BYTES),
-    );
-    let mut topics: BTreeMap<u16, String> = BTreeMap::new();
+    let mut records = Records::new(input);
     let mut meta: Vec<(String, String)> = Vec::new();
     let mut log_rows: Vec<(f64, [f64; N])> = Vec::new();
     let mut frame_rows: Vec<(f64, [f64; N])> = Vec::new();
     let mut mode: Option<String> = None;
     let mut cut: Option<String> = None;
     let mut n_msg = 0u64;
-    while let Some(event) = reader.next_event() {
-        let event = match event {
-            Ok(e) => e,
-            Err(e) => {
-                cut = Some(e.to_string());
+    while let Some(event) = records.next_record() {
+        match event {
+            Err(RecordsError::Io(source)) => {
+                return Err(McapError::Io {
+                    file: file.clone(),
+                    source,
+                });
+            }
+            Err(RecordsError::Mcap(e)) => {
+                cut = Some(e);
                 break;
             }
-        };
-        match event {
-            mcap::sans_io::LinearReadEvent::ReadRequest(need) => {
-                let n = loop {
-                    match input.read(reader.insert(need)) {
-                        Ok(n) => break n,
-                        Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
-                        Err(source) => {
-                            return Err(McapError::Io {
-                                file: file.clone(),
-                                source,
-                            });
-                        }
-                    }
-                };
-                reader.notify_read(n);
+            Ok(StreamRecord::Metadata(m)) if m.name == META_NAME => {
+                meta = m.metadata.into_iter().collect();
             }
-            mcap::sans_io::LinearReadEvent::Record { opcode, data } => {
-                let rec = match mcap::parse_record(opcode, data) {
-                    Ok(r) => r,
-                    Err(e) => {
-                        cut = Some(e.to_string());
-                        break;
-                    }
+            Ok(StreamRecord::Metadata(_)) => {}
+            Ok(StreamRecord::Message { header, data }) => {
+                n_msg += 1;
+                let rows = match records.channel(header.channel_id).map(|c| c.topic.as_str()) {
+                    Some(LOG_TOPIC) => &mut log_rows,
+                    Some(FRAME_TOPIC) => &mut frame_rows,
+                    _ => continue,
                 };
-                match rec {
-                    mcap::records::Record::Channel(c) => {
-                        topics.insert(c.id, c.topic);
-                    }
-                    mcap::records::Record::Metadata(m) if m.name == META_NAME => {
-                        meta = m.metadata.into_iter().collect();
-                    }
-                    mcap::records::Record::Message { header, data } => {
-                        n_msg += 1;
-                        let rows = match topics.get(&header.channel_id).map(String::as_str) {
-                            Some(LOG_TOPIC) => &mut log_rows,
-                            Some(FRAME_TOPIC) => &mut frame_rows,
-                            _ => continue,
-                        };
-                        let (t, row, m) = decode_sample_json(&data)
-                            .map_err(|e| content(format!("message {n_msg} (sequence {}): {e}", header.sequence)))?;
-                        if !(t.is_finite() && t.abs() <= MAX_TIME_S) {
-                            return Err(content(format!(
-                                "message {n_msg}: t_s = {t} is beyond ±{MAX_TIME_S:e} s"
-                            )));
-                        }
-                        if let Some((i, x)) = row.iter().enumerate().find(|(_, x)| x.abs() > MAX_ABS_VALUE) {
-                            return Err(content(format!(
-                                "message {n_msg} at t = {t} s: {} = {x} is beyond ±{MAX_ABS_VALUE:e}: not a rig measurement",
-                                CHANNELS[i].name
-                            )));
-                        }
-                        if mode.is_none() {
-                            mode = m;
-                        }
-                        rows.push((t, row));
-                    }
-                    _ => {}
+                let (t, row, m) = decode_sample_json(&data)
+                    .map_err(|e| content(format!("message {n_msg} (sequence {}): {e}", header.sequence)))?;
+                if !(t.is_finite() && t.abs() <= MAX_TIME_S) {
+                    return Err(content(format!(
+                        "message {n_msg}: t_s = {t} is beyond ±{MAX_TIME_S:e} s"
+                    )));
                 }
+                if let Some((i, x)) = row.iter().enumerate().find(|(_, x)| x.abs() > MAX_ABS_VALUE) {
+                    return Err(content(format!(
+                        "message {n_msg} at t = {t} s: {} = {x} is beyond ±{MAX_ABS_VALUE:e}: not a rig measurement",
+                        CHANNELS[i].name
+                    )));
+                }
+                if mode.is_none() {
+                    mode = m;
+                }
+                rows.push((t, row));
             }
         }
     }
@@ -413,4 +384,102 @@ pub fn read_log_from(mut input: impl Read, file: &str) -> Result<Log, McapError>
     }
     log.t = rows.iter().map(|r| r.0).collect();
     Ok(log)
+}
+
+/// A record of an MCAP file that crowntwin reads: a message (its header and payload) or a
+/// metadata record. Channels are kept by [`Records`] itself.
+pub enum StreamRecord {
+    /// A message; its channel is [`Records::channel`] of `header.channel_id`, if declared.
+    Message {
+        /// Channel, sequence and times.
+        header: mcap::records::MessageHeader,
+        /// The payload.
+        data: Vec<u8>,
+    },
+    /// A metadata record.
+    Metadata(mcap::records::Metadata),
+}
+
+/// Why [`Records`] stopped.
+#[derive(Debug)]
+pub enum RecordsError {
+    /// The input could not be read.
+    Io(std::io::Error),
+    /// The bytes are not (or no longer) MCAP: a cut or corrupt file. The reader's message.
+    Mcap(String),
+}
+
+/// The records of an MCAP stream that a rig log or a recording needs — channels, messages and
+/// metadata — streamed and bounded by [`MAX_RECORD_BYTES`] (chunks are decompressed and
+/// checked by the `mcap` crate's linear reader).
+///
+/// Every other record (schemas, attachments, indexes, statistics, the summary) is skipped
+/// unparsed: crowntwin needs none of them, and the `mcap` crate's parser panics on some corrupt
+/// ones (0.26: an attachment record shorter than its header plus CRC slices out of bounds),
+/// which a reader of files from the field must not.
+pub struct Records<R> {
+    input: R,
+    reader: mcap::sans_io::LinearReader,
+    channels: BTreeMap<u16, mcap::records::Channel>,
+}
+
+impl<R: Read> Records<R> {
+    /// Read `input` from its start (the magic).
+    pub fn new(input: R) -> Self {
+        Records {
+            input,
+            reader: mcap::sans_io::LinearReader::new_with_options(
+                mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(MAX_RECORD_BYTES),
+            ),
+            channels: BTreeMap::new(),
+        }
+    }
+
+    /// The channel of `id`, once its record has been read.
+    pub fn channel(&self, id: u16) -> Option<&mcap::records::Channel> {
+        self.channels.get(&id)
+    }
+
+    /// The next message or metadata record; `None` at the file's proper end. After an error the
+    /// stream is over (the caller keeps what it has read).
+    pub fn next_record(&mut self) -> Option<Result<StreamRecord, RecordsError>> {
+        use mcap::records::{Record, op};
+        loop {
+            let event = match self.reader.next_event()? {
+                Ok(e) => e,
+                Err(e) => return Some(Err(RecordsError::Mcap(e.to_string()))),
+            };
+            match event {
+                mcap::sans_io::LinearReadEvent::ReadRequest(need) => {
+                    let n = loop {
+                        match self.input.read(self.reader.insert(need)) {
+                            Ok(n) => break n,
+                            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                            Err(e) => return Some(Err(RecordsError::Io(e))),
+                        }
+                    };
+                    self.reader.notify_read(n);
+                }
+                mcap::sans_io::LinearReadEvent::Record { opcode, data } => {
+                    if !matches!(opcode, op::CHANNEL | op::MESSAGE | op::METADATA) {
+                        continue;
+                    }
+                    match mcap::parse_record(opcode, data) {
+                        Ok(Record::Channel(c)) => {
+                            self.channels.insert(c.id, c);
+                        }
+                        Ok(Record::Message { header, data }) => {
+                            return Some(Ok(StreamRecord::Message {
+                                header,
+                                data: data.into_owned(),
+                            }));
+                        }
+                        Ok(Record::Metadata(m)) => return Some(Ok(StreamRecord::Metadata(m))),
+                        Ok(_) => {}
+                        Err(e) => return Some(Err(RecordsError::Mcap(e.to_string()))),
+                    }
+                }
+            }
+        }
+    }
 }
