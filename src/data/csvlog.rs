@@ -321,10 +321,31 @@ impl Log {
         String::from_utf8(out).unwrap_or_default()
     }
 
+    /// Decimals the time column needs to read back with increasing times: the logger's 0.1 ms
+    /// ([`TIME`]), more for samples closer than that (which [`Log::parse_csv`] accepts), `None`
+    /// (the shortest exact text) when no fixed count up to 12 tells them apart.
+    pub fn time_decimals(&self) -> Option<usize> {
+        let increasing = |d: usize| {
+            let mut last = f64::NEG_INFINITY;
+            self.t.iter().all(|t| {
+                let r = format!("{t:.d$}").parse::<f64>().unwrap_or(f64::NAN);
+                let up = r > last;
+                last = r;
+                up
+            })
+        };
+        let spacing = self.t.windows(2).map(|w| w[1] - w[0]).fold(f64::INFINITY, f64::min);
+        if spacing >= 2.0 * 10f64.powi(-(TIME.decimals as i32)) {
+            // Rounding moves a time by at most half a unit: no two can meet.
+            return Some(TIME.decimals);
+        }
+        (TIME.decimals..=12).find(|&d| increasing(d))
+    }
+
     /// Streams the log as rig-log CSV to `w` (NaN as an empty cell).
     pub fn write_csv_to(&self, w: &mut dyn std::io::Write) -> std::io::Result<()> {
         let present: Vec<usize> = (0..N).filter(|&i| self.cols[i].is_some()).collect();
-        let mut out = CsvWriter::new(w, &self.meta, &present)?;
+        let mut out = CsvWriter::new(w, &self.meta, &present)?.with_time_decimals(self.time_decimals());
         let mut v = [f64::NAN; N];
         for (r, &t) in self.t.iter().enumerate() {
             for &i in &present {
@@ -357,6 +378,8 @@ pub struct CsvWriter<W: std::io::Write> {
     w: W,
     present: Vec<usize>,
     line: String,
+    /// Decimals of the time column; `None`: the shortest text that reads back exactly.
+    time_decimals: Option<usize>,
 }
 
 impl<W: std::io::Write> CsvWriter<W> {
@@ -384,7 +407,14 @@ impl<W: std::io::Write> CsvWriter<W> {
             w,
             present: present.to_vec(),
             line: s,
+            time_decimals: Some(TIME.decimals),
         })
+    }
+
+    /// The time column at `decimals` (`None`: in full) instead of the logger's 0.1 ms.
+    pub fn with_time_decimals(mut self, decimals: Option<usize>) -> Self {
+        self.time_decimals = decimals;
+        self
     }
 
     /// Writes one sample (each channel at its log resolution; a non-finite value as an empty
@@ -392,7 +422,14 @@ impl<W: std::io::Write> CsvWriter<W> {
     pub fn write_row(&mut self, t_s: f64, v: &[f64; N]) -> std::io::Result<()> {
         let s = &mut self.line;
         s.clear();
-        let _ = write!(s, "{:.*}", TIME.decimals, t_s);
+        match self.time_decimals {
+            Some(d) => {
+                let _ = write!(s, "{t_s:.d$}");
+            }
+            None => {
+                let _ = write!(s, "{t_s}");
+            }
+        }
         for &i in &self.present {
             let x = v[i];
             if x.is_finite() {
@@ -437,6 +474,26 @@ mod tests {
         let back = Log::parse_csv(&log.to_csv(), "b.csv").unwrap();
         assert_eq!(back.t, log.t);
         assert_eq!(back.cols, log.cols);
+    }
+
+    #[test]
+    fn samples_closer_than_the_loggers_resolution_read_back_in_order() {
+        // Found by the fuzzer: times 20 µs apart were written at 0.1 ms and read back repeated.
+        for times in [
+            vec![0.0, 2e-5, 3e-5, 0.0151, 0.0301],
+            vec![1.0, 1.0 + 1e-13, 2.0],
+            vec![0.0168, 0.0347],
+        ] {
+            let rows: String = times.iter().map(|t| format!("{t},{ROW}\n")).collect();
+            let log = Log::parse_csv(&format!("{}{rows}", head()), "a.csv").unwrap();
+            let back = Log::parse_csv(&log.to_csv(), "b.csv").unwrap();
+            assert_eq!(back.len(), times.len());
+            assert!(
+                back.t.iter().zip(&times).all(|(b, t)| (b - t).abs() <= 0.5e-4),
+                "{:?}",
+                back.t
+            );
+        }
     }
 
     #[test]
