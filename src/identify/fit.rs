@@ -776,6 +776,9 @@ pub fn fit_with(
             }
         }
         let lambda_start = lambda;
+        // Whether this iteration's step comes from a finite-difference Jacobian at `theta`
+        // (Broyden's update makes `jac` stale once the step is taken).
+        let was_fresh = fresh;
         let mut improved = false;
         // Trust region: no coordinate moves more than MAX_STEP per iteration (a factor
         // e^0.7 ≈ 2 for log-scaled parameters, 70 % of the starting value otherwise), so a
@@ -830,7 +833,12 @@ pub fn fit_with(
         }
         progress(iterations, c0 / nr as f64);
         if !improved || stall >= 3 {
-            if broyden && !fresh {
+            // Three steps in a row that removed less than 10⁻⁵ of the cost each, or a failed
+            // one, end the fit when the last step came from a fresh Jacobian; from an updated
+            // one, the fit decides on a fresh Jacobian first. (Before, a successful step always
+            // left an updated Jacobian behind, so tiny steps never ended a Broyden fit: a fresh
+            // Jacobian at every iteration, each step removing 10⁻⁹ of the cost, to the limit.)
+            if broyden && !was_fresh {
                 // The updated Jacobian may be what failed: decide on a fresh one.
                 since_full = refresh;
                 stall = stall.min(2);

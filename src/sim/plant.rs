@@ -287,6 +287,8 @@ pub struct Plant {
     acc: Option<AccumulatorFriction>,
     orifice: Option<Orifice>,
     heat_tau: Option<f64>,
+    /// exp(−h/τ) of `heat_tau`: the gas temperature's relaxation over one step.
+    heat_decay: f64,
     a2: f64,
     string: Option<(f64, f64)>,
     // set-up constants
@@ -439,6 +441,7 @@ impl Plant {
             acc: eff(EffectId::AccumulatorFriction).map(|v| AccumulatorFriction { dp_pa: v[0] }),
             orifice: eff(EffectId::Orifice).map(|v| Orifice { ko: v[0] }),
             heat_tau: eff(EffectId::GasHeatTransfer).map(|v| v[0]),
+            heat_decay: eff(EffectId::GasHeatTransfer).map_or(1.0, |v| (-h / v[0]).exp()),
             a2: eff(EffectId::Equalizer).map_or(0.0, |v| v[0]),
             string: eff(EffectId::StringCompliance).map(|v| (v[0], v[1])),
             s0: setup.stroke_m,
@@ -1013,14 +1016,22 @@ impl Plant {
         // ---- 3. gas: volume from the flow, pressure from the equation of state ----
         let vg = (st.vg - h * q_gas).max(1e-6);
         let temp = match self.heat_tau {
-            Some(tau) => {
+            Some(_) => {
                 // Adiabatic compression over the step, then exact relaxation to ambient.
-                let t_ad = st.temp * (st.vg / vg).powf(self.n - 1.0);
-                T_AMBIENT + (t_ad - T_AMBIENT) * (-h / tau).exp()
+                let t_ad = st.temp * pow_near_one(st.vg / vg, self.n - 1.0);
+                T_AMBIENT + (t_ad - T_AMBIENT) * self.heat_decay
             }
             None => st.temp,
         };
-        let pg = self.gas_pressure(vg, temp);
+        let pg = if self.heat_tau.is_none() {
+            // Polytropic (eq. 3.26) from the step's start: p'·V'^n = p·V^n, so
+            // p' = p·(V/V')^n with p = pg_ref·(V_ref/V)^n the state's own pressure (every
+            // state's pg is its vg's, see gas_pressure); V/V' is within 10⁻³ of one on every
+            // step but a violent one, where the series below is exact to rounding.
+            (st.pg + P_ATM_PA) * pow_near_one(st.vg / vg, self.n) - P_ATM_PA
+        } else {
+            self.gas_pressure(vg, temp)
+        };
         let (p2, p1) = if self.acc.is_none() {
             // The free piston makes node 1 the gas: anchor to the exact equation of state.
             (pg + (p2 - p1), pg)
@@ -1094,16 +1105,15 @@ impl Plant {
                     }
                     None => b / (1.0 + k * HARD_PIPE),
                 };
-                let d = solve_monotone(
+                let (_, qa) = solve_monotone(
                     |d| {
                         let (q, dq) = link_a(d);
-                        (d - b + k * q, 1.0 + k * dq)
+                        (d - b + k * q, 1.0 + k * dq, q, dq)
                     },
                     b,
                     guess,
                     self.scheme == Scheme::Trapezoid,
                 );
-                let (qa, _) = link_a(d);
                 let p2n = p2 - h * (qa + q_cyl) / c2;
                 let p1n = p1 + h * qa / c1;
                 // The gas takes what the node-1 fluid does not store.
@@ -1125,8 +1135,10 @@ impl Plant {
                     let rp = dp - bp - k1 * qa + (k1 + kg) * qp;
                     (ra, rp, dqa, dqp, qa, qp)
                 };
+                // The evaluation at (da, dp): the accepted trial's, carried to the next iteration.
+                let mut at = resid(da, dp);
                 for _ in 0..30 {
-                    let (ra, rp, dqa, dqp, _, _) = resid(da, dp);
+                    let (ra, rp, dqa, dqp, _, _) = at;
                     let j11 = 1.0 + (ka2 + k1) * dqa;
                     let j12 = -k1 * dqp;
                     let j21 = -k1 * dqa;
@@ -1139,10 +1151,11 @@ impl Plant {
                     let mut lam = 1.0;
                     loop {
                         let (na, np_) = (da - lam * sa, dp - lam * sp);
-                        let (ra2, rp2, ..) = resid(na, np_);
-                        if ra2.abs() + rp2.abs() < norm0 || lam < 1e-3 {
+                        let trial = resid(na, np_);
+                        if trial.0.abs() + trial.1.abs() < norm0 || lam < 1e-3 {
                             da = na;
                             dp = np_;
+                            at = trial;
                             break;
                         }
                         lam *= 0.5;
@@ -1151,7 +1164,7 @@ impl Plant {
                         break;
                     }
                 }
-                let (_, _, _, _, qa, qp) = resid(da, dp);
+                let (_, _, _, _, qa, qp) = at;
                 let p2n = p2 - h * (qa + q_cyl) / c2;
                 let p1n = p1 + h * (qa - qp) / c1f;
                 (p2n, p1n, qp)
@@ -1212,15 +1225,29 @@ fn end_stop_force(s: f64, v: f64) -> (f64, f64, bool) {
     }
 }
 
+/// ρⁿ for ρ near one: the binomial series 1 + nε + n(n−1)ε²/2 + … (ε = ρ − 1) to ε⁴, whose
+/// remainder for |ε| < 10⁻³ is below 10⁻¹⁷ relative; `powf` otherwise. A gas step changes the
+/// volume by 10⁻⁵–10⁻⁴ of itself, so the plant's one transcendental call per step is gone.
+#[inline]
+fn pow_near_one(rho: f64, n: f64) -> f64 {
+    let e = rho - 1.0;
+    if e.abs() < 1e-3 {
+        1.0 + n * e * (1.0 + (n - 1.0) * e / 2.0 * (1.0 + (n - 2.0) * e / 3.0 * (1.0 + (n - 3.0) * e / 4.0)))
+    } else {
+        rho.powf(n)
+    }
+}
+
 /// Root of an increasing function f(x) = x − b + k·q(x) (q increasing, q(0) = 0), whose root
 /// lies between 0 and b: Newton from `guess`, falling back to bisection inside that bracket.
+/// `f` returns (f, f', q, q'); the result is the root and q there.
 ///
 /// Stops when a step is below 1e-10 relative, or — with `quadratic` — when a Newton step is
 /// below 1e-6 relative: Newton's error after a step of size e is ≈ |f''/(2f')|·e², and for the
 /// orifice law (q ∝ x/(x² + Δp_lin²)^¼, f''/f' of order 1/|x| or 1/Δp_lin) that is ≈ 1e-12
 /// relative, below the 1e-10 the full test asks for, one evaluation of the law earlier.
 #[inline]
-fn solve_monotone(f: impl Fn(f64) -> (f64, f64), b: f64, guess: f64, quadratic: bool) -> f64 {
+fn solve_monotone(f: impl Fn(f64) -> (f64, f64, f64, f64), b: f64, guess: f64, quadratic: bool) -> (f64, f64) {
     let (mut lo, mut hi) = if b >= 0.0 { (0.0, b) } else { (b, 0.0) };
     let mut x = if guess > lo && guess < hi {
         guess
@@ -1228,7 +1255,7 @@ fn solve_monotone(f: impl Fn(f64) -> (f64, f64), b: f64, guess: f64, quadratic: 
         0.5 * (lo + hi)
     };
     for _ in 0..60 {
-        let (fx, dfx) = f(x);
+        let (fx, dfx, q, dq) = f(x);
         if fx > 0.0 {
             hi = x;
         } else {
@@ -1241,11 +1268,16 @@ fn solve_monotone(f: impl Fn(f64) -> (f64, f64), b: f64, guess: f64, quadratic: 
         }
         let dx = (xn - x).abs();
         if dx <= 1e-10 * (1.0 + x.abs()) || hi - lo < 1e-9 || (quadratic && newton && dx <= 1e-6 * (1.0 + x.abs())) {
-            return xn;
+            if newton {
+                // The flow at the root from the last evaluation: its error, ½·q''·dx², is of
+                // the root's own (above), so the law is not evaluated once more.
+                return (xn, q + dq * (xn - x));
+            }
+            return (xn, f(xn).2);
         }
         x = xn;
     }
-    x
+    (x, f(x).2)
 }
 
 /// State access for observers (issue 15): what a replay that follows a rig log may read and
