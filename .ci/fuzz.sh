@@ -11,9 +11,17 @@
 # Each target starts from its seeds in fuzz/corpus/<target> (copied: the run's findings stay
 # in a temporary folder) and runs for CROWNTWIN_FUZZ_SECS seconds (default 10; five targets,
 # 50 s in all). A crash fails CI and leaves its input in $CARGO_TARGET_DIR/fuzz/artifacts.
+#
+# The mutations follow a fixed seed (CROWNTWIN_FUZZ_SEED, default 1): CI's short run is then
+# the first part of what a longer local run with the same seed covered, so a commit that passed
+# `CROWNTWIN_FUZZ_SECS=120 bash .ci/fuzz.sh` cannot fail CI by the luck of the draw (a random
+# seed did, once, on the mcap crate's attachment parser). Exploratory runs take another seed or
+# 0 (libFuzzer's random one) and a longer time; what they find goes into fuzz/corpus as a
+# regression input with the fix.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 secs=${CROWNTWIN_FUZZ_SECS:-10}
+seed=${CROWNTWIN_FUZZ_SEED:-1}
 tdir=${CARGO_TARGET_DIR:-$PWD/target}/fuzz
 # The versions the main crate is built and tested with; cargo adds libfuzzer-sys to them.
 [ -e fuzz/Cargo.lock ] || cp Cargo.lock fuzz/Cargo.lock
@@ -22,7 +30,7 @@ mkdir -p "$tdir/artifacts"
 for t in datagram tagmap csvlog mcap scene; do
   work=$(mktemp -d)
   cp -r "fuzz/corpus/$t/." "$work/" 2>/dev/null || true
-  "$tdir/release/$t" "$work" -max_total_time="$secs" -rss_limit_mb=2048 -timeout=10 \
+  "$tdir/release/$t" "$work" -max_total_time="$secs" -seed="$seed" -rss_limit_mb=2048 -timeout=10 \
     -max_len=65536 -print_final_stats=1 -artifact_prefix="$tdir/artifacts/$t-" 2>"$tdir/$t.log" ||
     { tail -40 "$tdir/$t.log"; echo "fuzz target $t failed: input in $tdir/artifacts"; exit 1; }
   runs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$tdir/$t.log" | grep -o '[0-9]*$' || echo '?')
