@@ -43,6 +43,9 @@ pub const SCREEN_MARGIN: f64 = 3.0;
 /// The diagnosis's fits stop when a fresh Jacobian predicts less than this fraction of the
 /// cost left to remove ([`Search::Screened`]; see `fit::fit_with`).
 pub const PREDICTED_TOL: f64 = 1e-4;
+/// The diagnosis's fits stop when their last `fit::PROGRESS_WINDOW` iterations removed less
+/// than this fraction of the cost together ([`Search::Screened`]; see `fit::fit_with`).
+pub const PROGRESS_TOL: f64 = 1e-3;
 /// Why a diagnosis cannot run.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DiagnoseError {
@@ -480,6 +483,7 @@ pub fn diagnose_model(
     let tune = |o: FitOptions| FitOptions {
         jacobian: dopts.jacobian,
         predicted_tol: if screened { PREDICTED_TOL } else { 0.0 },
+        progress_tol: if screened { PROGRESS_TOL } else { 0.0 },
         trust_region: dopts.trust_region,
         ..o
     };

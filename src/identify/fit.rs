@@ -20,6 +20,9 @@ use crate::sim::model::{Model, ParamRef, Section, core_ix};
 use rayon::prelude::*;
 use serde::Serialize;
 
+/// Iterations over which `FitOptions::progress_tol` measures a fit's progress.
+pub const PROGRESS_WINDOW: usize = 5;
+
 /// Largest move of one optimiser coordinate per iteration.
 const MAX_STEP: f64 = 0.7;
 
@@ -134,6 +137,9 @@ pub struct FitOptions {
     /// undamped step removes less than this fraction of the cost (0: off, the stall test alone
     /// stops). See [`fit_with`].
     pub predicted_tol: f64,
+    /// Stop when the last [`PROGRESS_WINDOW`] iterations together removed less than this
+    /// fraction of the cost (0: off). See [`fit_with`].
+    pub progress_tol: f64,
     /// Abandon the fit when it cannot reach a given gain over a baseline (see [`GiveUp`]).
     pub give_up: Option<GiveUp>,
     /// How a step is kept within the trust region and the bounds.
@@ -265,6 +271,7 @@ impl FitOptions {
             step_s: REPLAY_STEP_S,
             jacobian: JacobianUpdate::default(),
             predicted_tol: 0.0,
+            progress_tol: 0.0,
             give_up: None,
             trust_region: TrustRegion::default(),
         }
@@ -688,6 +695,17 @@ pub fn gauss_newton_prediction(cols: &[&[f64]], r: &[f64]) -> Option<Vec<f64>> {
 ///   fit's figures by about that fraction — at 1e-4, three orders below anything the
 ///   diagnosis's held-out test (a 15 % gain, t ≥ 3) can resolve.
 /// - `give_up` (see [`GiveUp`]).
+///
+/// And one on the fit's own record, `progress_tol`: when the last [`PROGRESS_WINDOW`]
+/// iterations together removed less than `progress_tol`·cost, the fit is creeping along a
+/// valley that its quadratic model does not see (stick–slip friction makes the objective rough
+/// below the finite-difference step, so a fresh Jacobian keeps predicting more than 10⁻⁴ while
+/// the steps remove 10⁻⁵ each: on 300 s logs the accepted effect's full refit spent its last ten
+/// of 25 iterations on 3·10⁻⁴ of the cost). At 10⁻³ per five iterations, what is left to gain
+/// at that pace is two orders below the held-out test's 15 % gain. A creep can still end in a
+/// drop (once, 2 % in the last three of 25 iterations, string_compliance's full refit at 300 s):
+/// the stop is checked against the verdicts of the demos and of the synthetic sweep at 120–150 s
+/// and 300 s, which are the same with it.
 pub fn fit_with(
     model: &Model,
     exps: &[Experiment],
@@ -724,6 +742,8 @@ pub fn fit_with(
     let mut c0 = cost(&r);
     let mut lambda = 0.1;
     let mut iterations = 0;
+    // The cost after each iteration (the start first), for `progress_tol`.
+    let mut record = vec![c0];
     let mut jac: Vec<Vec<f64>> = Vec::new();
     let mut stall = 0;
     let mut warnings = Vec::new();
@@ -832,6 +852,14 @@ pub fn fit_with(
             radius *= 0.5;
         }
         progress(iterations, c0 / nr as f64);
+        record.push(c0);
+        if opts.progress_tol > 0.0
+            && improved
+            && record.len() > PROGRESS_WINDOW
+            && record[record.len() - 1 - PROGRESS_WINDOW] - c0 < opts.progress_tol * c0
+        {
+            break;
+        }
         if !improved || stall >= 3 {
             // Three steps in a row that removed less than 10⁻⁵ of the cost each, or a failed
             // one, end the fit when the last step came from a fresh Jacobian; from an updated
