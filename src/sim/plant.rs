@@ -1026,8 +1026,8 @@ impl Plant {
         let pg = if self.heat_tau.is_none() {
             // Polytropic (eq. 3.26) from the step's start: p'·V'^n = p·V^n, so
             // p' = p·(V/V')^n with p = pg_ref·(V_ref/V)^n the state's own pressure (every
-            // state's pg is its vg's, see gas_pressure); V/V' is within 10⁻³ of one on every
-            // step but a violent one, where the series below is exact to rounding.
+            // state's pg is its vg's, see gas_pressure). V/V' is within 10⁻³ of one on all
+            // but violent steps, where the series is exact to rounding; those take powf.
             (st.pg + P_ATM_PA) * pow_near_one(st.vg / vg, self.n) - P_ATM_PA
         } else {
             self.gas_pressure(vg, temp)
