@@ -142,32 +142,6 @@ fn gas_spring_stores_the_stroke_work() {
     );
 }
 
-/// The gas stays on its polytropic curve p·Vⁿ = p0·V0ⁿ (eq. 3.26) to rounding over a long run:
-/// the plant steps the pressure from the step's start (p' = p·(V/V')ⁿ, a series near one)
-/// rather than from the reference state, and that must not drift.
-#[test]
-fn gas_pressure_stays_on_its_polytropic_curve() {
-    let model = thesis();
-    let n = model.core[core_ix::POLY_N];
-    let setup = RigSetup::default();
-    let wave = Wave::Sine {
-        amplitude_m: 0.3,
-        freq_hz: 0.125,
-    };
-    let out = simulate(&model, &setup, &wave, 300.0, 2e-3, 0.1);
-    let c0 = (setup.air_pressure_pa + P_ATM_PA) * model.core[core_ix::GAS_VOLUME].powf(n);
-    let worst = out
-        .iter()
-        .map(|o| ((o.p_air_pa + P_ATM_PA) * o.gas_volume_m3.powf(n) / c0 - 1.0).abs())
-        .fold(0.0, f64::max);
-    let swing = out
-        .iter()
-        .map(|o| (o.p_air_pa - setup.air_pressure_pa).abs())
-        .fold(0.0, f64::max);
-    assert!(swing > 1e4, "the wave moved the gas: {swing} Pa");
-    assert!(worst < 1e-12, "p·Vⁿ drifted by {worst:e} relative");
-}
-
 /// At rest the hookload equals lift − weight at the set pressure, for rigid and compliant
 /// strings and several pressures.
 #[test]

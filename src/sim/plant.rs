@@ -1018,20 +1018,12 @@ impl Plant {
         let temp = match self.heat_tau {
             Some(_) => {
                 // Adiabatic compression over the step, then exact relaxation to ambient.
-                let t_ad = st.temp * pow_near_one(st.vg / vg, self.n - 1.0);
+                let t_ad = st.temp * (st.vg / vg).powf(self.n - 1.0);
                 T_AMBIENT + (t_ad - T_AMBIENT) * self.heat_decay
             }
             None => st.temp,
         };
-        let pg = if self.heat_tau.is_none() {
-            // Polytropic (eq. 3.26) from the step's start: p'·V'^n = p·V^n, so
-            // p' = p·(V/V')^n with p = pg_ref·(V_ref/V)^n the state's own pressure (every
-            // state's pg is its vg's, see gas_pressure). V/V' is within 10⁻³ of one on all
-            // but violent steps, where the series is exact to rounding; those take powf.
-            (st.pg + P_ATM_PA) * pow_near_one(st.vg / vg, self.n) - P_ATM_PA
-        } else {
-            self.gas_pressure(vg, temp)
-        };
+        let pg = self.gas_pressure(vg, temp);
         let (p2, p1) = if self.acc.is_none() {
             // The free piston makes node 1 the gas: anchor to the exact equation of state.
             (pg + (p2 - p1), pg)
@@ -1222,19 +1214,6 @@ fn end_stop_force(s: f64, v: f64) -> (f64, f64, bool) {
         )
     } else {
         (0.0, 0.0, false)
-    }
-}
-
-/// ρⁿ for ρ near one: the binomial series 1 + nε + n(n−1)ε²/2 + … (ε = ρ − 1) to ε⁴, whose
-/// remainder for |ε| < 10⁻³ is below 10⁻¹⁷ relative; `powf` otherwise. A gas step changes the
-/// volume by 10⁻⁵–10⁻⁴ of itself, so the plant's one transcendental call per step is gone.
-#[inline]
-fn pow_near_one(rho: f64, n: f64) -> f64 {
-    let e = rho - 1.0;
-    if e.abs() < 1e-3 {
-        1.0 + n * e * (1.0 + (n - 1.0) * e / 2.0 * (1.0 + (n - 2.0) * e / 3.0 * (1.0 + (n - 3.0) * e / 4.0)))
-    } else {
-        rho.powf(n)
     }
 }
 
