@@ -141,6 +141,20 @@ fn log_text(n: usize, dt: f64) -> String {
     s
 }
 
+/// A log of `n` samples from t = 0.01 s every `dt`, each filled by `fill(k, values)` from zeros.
+fn synthetic_log(name: &str, n: usize, dt: f64, fill: impl Fn(usize, &mut [f64; N])) -> crowntwin::data::csvlog::Log {
+    let mut log = crowntwin::data::csvlog::Log::new(name);
+    for k in 0..n {
+        let mut v = [0.0; N];
+        fill(k, &mut v);
+        log.push(&crowntwin::data::channels::Sample {
+            t_s: 0.01 + k as f64 * dt,
+            v,
+        });
+    }
+    log
+}
+
 fn thesis_model() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/models/thesis.toml")
 }
@@ -188,10 +202,7 @@ fn mcap_with_a_channel_missing_in_some_messages_converts_to_csv_that_reads_back(
     use crowntwin::data::csvlog::Log;
     let d = tmp();
     // A run MCAP whose heave and hookload are absent from every third message.
-    let mut log = Log::new("gappy");
-    for k in 0..300 {
-        let t = 0.01 + k as f64 * 0.015;
-        let mut v = [0.0; N];
+    let log = synthetic_log("gappy", 300, 0.015, |k, v| {
         v[3] = 0.5;
         v[4] = 6.0;
         v[5] = 6.0;
@@ -200,8 +211,7 @@ fn mcap_with_a_channel_missing_in_some_messages_converts_to_csv_that_reads_back(
             v[0] = f64::NAN;
             v[7] = f64::NAN;
         }
-        log.push(&crowntwin::data::channels::Sample { t_s: t, v });
-    }
+    });
     let m = d.path().join("gappy.mcap");
     crowntwin::data::mcap_io::write_log(&log, &[], &m).expect("write mcap");
     let c = d.path().join("gappy.csv");
@@ -324,18 +334,11 @@ fn corrupt_records_a_log_does_not_need_lose_none_of_its_messages() {
     // The `mcap` crate (0.26) panics on an attachment record shorter than its header and CRC,
     // found by the fuzzer. crowntwin's readers parse only channels, messages and metadata, so
     // corrupt schemas, attachments, indexes or statistics cost nothing: every message reads.
-    use crowntwin::data::csvlog::Log;
     let d = tmp();
-    let mut log = Log::new("whole");
-    for k in 0..200 {
-        let mut v = [0.0; N];
+    let log = synthetic_log("whole", 200, 0.015, |k, v| {
         v[3] = 0.5 + 0.01 * k as f64;
         v[7] = 1900.0;
-        log.push(&crowntwin::data::channels::Sample {
-            t_s: 0.01 + k as f64 * 0.015,
-            v,
-        });
-    }
+    });
     let m = d.path().join("whole.mcap");
     crowntwin::data::mcap_io::write_log(&log, &[], &m).expect("write mcap");
     let bytes = std::fs::read(&m).expect("read");
@@ -484,21 +487,14 @@ fn scene_sizes_steps_and_non_finite_waves_are_refused_by_field() {
 
 #[test]
 fn a_wave_log_without_heave_in_one_message_is_refused_with_its_time() {
-    use crowntwin::data::csvlog::Log;
     let d = tmp();
-    let mut log = Log::new("w");
-    for k in 0..400 {
-        let mut v = [0.0; N];
+    let log = synthetic_log("w", 400, 0.01, |k, v| {
         v[0] = if k == 123 { f64::NAN } else { 0.01 };
         v[3] = 0.5;
         v[4] = 6.0;
         v[5] = 6.0;
         v[7] = 1900.0;
-        log.push(&crowntwin::data::channels::Sample {
-            t_s: 0.01 + k as f64 * 0.01,
-            v,
-        });
-    }
+    });
     let m = d.path().join("w.mcap");
     crowntwin::data::mcap_io::write_log(&log, &[], &m).expect("mcap");
     let s = scene_with(
@@ -813,20 +809,13 @@ fn red_team_expressions_and_spreadsheet_exports() {
 fn the_bridge_replays_a_csv_with_cells_not_measured_row_for_row() {
     use crowntwin::bridge::FrameSource;
     use crowntwin::bridge::replay::CsvSource;
-    use crowntwin::data::csvlog::Log;
     let d = tmp();
-    let mut log = Log::new("gappy");
-    for k in 0..300 {
-        let mut v = [0.0; N];
+    let log = synthetic_log("gappy", 300, 0.015, |k, v| {
         v[3] = 0.5;
         v[4] = 6.0;
         v[5] = 6.0;
         v[7] = if k % 3 == 1 { f64::NAN } else { 1900.0 };
-        log.push(&crowntwin::data::channels::Sample {
-            t_s: 0.01 + k as f64 * 0.015,
-            v,
-        });
-    }
+    });
     let p = d.path().join("gappy.csv");
     log.write_csv(&p).expect("write");
     let mut src = CsvSource::open(&p).expect("open");

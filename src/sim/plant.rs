@@ -1015,13 +1015,12 @@ impl Plant {
 
         // ---- 3. gas: volume from the flow, pressure from the equation of state ----
         let vg = (st.vg - h * q_gas).max(1e-6);
-        let temp = match self.heat_tau {
-            Some(_) => {
-                // Adiabatic compression over the step, then exact relaxation to ambient.
-                let t_ad = st.temp * (st.vg / vg).powf(self.n - 1.0);
-                T_AMBIENT + (t_ad - T_AMBIENT) * self.heat_decay
-            }
-            None => st.temp,
+        let temp = if self.heat_tau.is_some() {
+            // Adiabatic compression over the step, then exact relaxation to ambient.
+            let t_ad = st.temp * (st.vg / vg).powf(self.n - 1.0);
+            T_AMBIENT + (t_ad - T_AMBIENT) * self.heat_decay
+        } else {
+            st.temp
         };
         let pg = self.gas_pressure(vg, temp);
         let (p2, p1) = if self.acc.is_none() {
