@@ -254,3 +254,263 @@ fn a_start_model_with_the_custom_term_explains_the_data() {
     let j = serde_json::to_value(&d).unwrap();
     assert_eq!(j["verdict"]["unexplained"]["significant"], serde_json::json!(false));
 }
+
+// ---- The proof set and the calibration set (tests/cases/) ----
+//
+// `cargo test --release --test discover -- --nocapture proof_cases` runs the cases marked `ci`
+// and prints their table; `PROOF=all` (or `PROOF=f1,s3`: names that start so) runs others too.
+// `calibration_logs` does the same for the calibration set (`CALIBRATION=all`).
+
+mod proof_cases;
+use proof_cases::{CalibrationSet, calibration_sets, describe_logs, discovery_cases, owned};
+
+/// The diagnosis of a set of logs from a list of effects, as `crowntwin diagnose --effects`.
+fn diagnose_effects(exps: &[Experiment], start: &[EffectId], label: &str) -> Diagnosis {
+    let timeline = Timeline::new();
+    let d = crowntwin::identify::diagnose::diagnose_with(exps, start, &|m| timeline.mark(m), &diagnose_options())
+        .unwrap_or_else(|e| panic!("{label}: {e}"));
+    let p = timeline.phases();
+    let secs: f64 = exps.iter().map(|e| e.t.last().unwrap_or(&0.0) - e.t[0]).sum();
+    // The time of a diagnosis is printed, never asserted (it depends on the machine's load).
+    eprintln!(
+        "  {label}: {:.1} s for {} log(s), {secs:.0} s of logs (start {:.1} / rounds {:.1} / discovery {:.1} s)",
+        d.wall_seconds,
+        exps.len(),
+        p.start_s,
+        p.rounds_s,
+        p.discover_s
+    );
+    d
+}
+
+/// Which of `names` (case or set names) a selection variable picks: those marked `ci` by
+/// default, every one with `all`, the others with `others`, else those starting with one of its
+/// comma-separated words.
+fn selected(var: &str, name: &str, ci: bool) -> bool {
+    match std::env::var(var) {
+        Err(_) => ci,
+        Ok(s) if s == "all" => true,
+        Ok(s) if s == "others" => !ci,
+        Ok(s) => s.split(',').any(|w| !w.is_empty() && name.starts_with(w)),
+    }
+}
+
+/// What one discovery case gave, with its control's.
+struct ProofOutcome {
+    significant: bool,
+    missing: Vec<EffectId>,
+    control_significant: bool,
+    control_missing: Vec<EffectId>,
+    /// All-channel held-out error of the vocabulary's final model.
+    before: f64,
+    /// The same of the proposed model (`model_toml`; `before` without one).
+    after: f64,
+    /// The control's floor: its final model on the control's logs.
+    floor: f64,
+    proposal: String,
+    wall: (f64, f64),
+}
+
+impl ProofOutcome {
+    fn cut(&self) -> f64 {
+        1.0 - self.after / self.before
+    }
+    fn of_excess(&self) -> f64 {
+        (self.before - self.after) / (self.before - self.floor)
+    }
+    /// The bar: a cut of 30 % of the error, or of 60 % of its excess over the control's floor.
+    fn cuts_enough(&self) -> bool {
+        self.after <= 0.7 * self.before || (self.before > self.floor && self.of_excess() >= 0.6)
+    }
+}
+
+fn proof_run(c: &proof_cases::Case) -> ProofOutcome {
+    eprintln!("case {}: {} ({})", c.name, c.hidden, describe_logs(&c.logs));
+    let exps = owned(&c.experiments(true));
+    let d = diagnose_effects(&exps, &c.start(), &c.name);
+    let u = d.verdict.unexplained.as_ref().expect("discovery runs by default");
+    let before = all_channel(&d.models.1, &exps);
+    let after = u
+        .model_toml
+        .as_ref()
+        .map(|t| {
+            let m = Model::parse(t, "proposal").unwrap_or_else(|e| panic!("{}: model_toml does not load: {e}", c.name));
+            all_channel(&m, &exps)
+        })
+        .unwrap_or(before);
+    let proposal = u
+        .terms
+        .iter()
+        .map(|p| format!("{} `{}`", p.name, p.expression))
+        .collect::<Vec<_>>()
+        .join("; ");
+    eprintln!(
+        "  significant {} (structured {}), missing {:?}: {}; proposal {proposal}",
+        u.significant, u.structured, d.verdict.missing, u.signature
+    );
+    let cexps = owned(&c.experiments(false));
+    let dc = diagnose_effects(&cexps, &c.start(), &format!("{} control", c.name));
+    let cu = dc.verdict.unexplained.as_ref().expect("discovery runs by default");
+    let floor = all_channel(&dc.models.1, &cexps);
+    let o = ProofOutcome {
+        significant: u.significant,
+        missing: d.verdict.missing.clone(),
+        control_significant: cu.significant,
+        control_missing: dc.verdict.missing.clone(),
+        before,
+        after,
+        floor,
+        proposal,
+        wall: (d.wall_seconds, dc.wall_seconds),
+    };
+    eprintln!(
+        "  all-channel held-out {before:.2} -> {after:.2} (control floor {floor:.2}): cut {:.0} %, {:.0} % of the excess; control: significant {}, missing {:?}",
+        100.0 * o.cut(),
+        100.0 * o.of_excess(),
+        o.control_significant,
+        o.control_missing
+    );
+    o
+}
+
+fn names(v: &[EffectId]) -> String {
+    if v.is_empty() {
+        "—".into()
+    } else {
+        v.iter().map(|e| e.as_str()).collect::<Vec<_>>().join(", ")
+    }
+}
+
+/// Each selected case: `significant`, the vocabulary effect the start lacks named (and no other),
+/// and the final model cutting the all-channel held-out error by 30 %, or by 60 % of its excess
+/// over the control's floor; the control (same logs without the hidden term) raises no alarm.
+#[test]
+#[ignore = "the proof set: PROOF=all runs every case, PROOF=f1,s3 some"]
+fn proof_cases() {
+    let mut rows = Vec::new();
+    let mut failures = Vec::new();
+    for c in discovery_cases().iter().filter(|c| selected("PROOF", &c.name, c.ci)) {
+        let o = proof_run(c);
+        let want: Vec<EffectId> = c.also_missing.into_iter().collect();
+        let mut why = Vec::new();
+        if !o.significant {
+            why.push("not significant".to_string());
+        }
+        if o.missing != want {
+            why.push(format!("missing {:?}, truth {:?}", o.missing, want));
+        }
+        if !o.cuts_enough() {
+            why.push(format!(
+                "held-out {:.2} -> {:.2} (floor {:.2})",
+                o.before, o.after, o.floor
+            ));
+        }
+        if o.control_significant || o.control_missing != want {
+            why.push(format!(
+                "control: significant {}, missing {:?}",
+                o.control_significant, o.control_missing
+            ));
+        }
+        rows.push(format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {:.2} → {:.2} ({:.2}) | {:.0} % / {:.0} % | {} | {:.1} / {:.1} |",
+            c.name,
+            c.kind,
+            describe_logs(&c.logs),
+            names(&want),
+            o.significant,
+            names(&o.missing),
+            if o.proposal.is_empty() { "—" } else { &o.proposal },
+            o.before,
+            o.after,
+            o.floor,
+            100.0 * o.cut(),
+            100.0 * o.of_excess(),
+            o.control_significant,
+            o.wall.0,
+            o.wall.1
+        ));
+        if !why.is_empty() {
+            failures.push(format!("{}: {}", c.name, why.join("; ")));
+        }
+    }
+    eprintln!(
+        "\n| case | kind | logs | start lacks | significant | missing | proposal | all-channel held-out before → after (control floor) | cut / of excess | control alarms | wall s case / control |\n|---|---|---|---|---|---|---|---|---|---|---|\n{}",
+        rows.join("\n")
+    );
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+fn calibration_run(s: &CalibrationSet) -> (bool, bool, Vec<EffectId>, f64, String) {
+    let exps = owned(&s.experiments());
+    let start = proof_cases::complete_model(s.string).effect_ids();
+    let d = diagnose_effects(&exps, &start, &s.name);
+    let u = d.verdict.unexplained.as_ref().expect("discovery runs by default");
+    eprintln!(
+        "  significant {} (structured {}), missing {:?}: {}",
+        u.significant, u.structured, d.verdict.missing, u.signature
+    );
+    (
+        u.significant,
+        u.structured,
+        d.verdict.missing.clone(),
+        d.wall_seconds,
+        u.signature.clone(),
+    )
+}
+
+/// Complete-model logs (`tests/cases/calibration.toml`): no alarm, nothing missing. The rate
+/// of `verdict.unexplained.significant` over the selected sets is printed.
+#[test]
+fn calibration_logs() {
+    let mut rows = Vec::new();
+    let mut alarms = Vec::new();
+    let sets: Vec<CalibrationSet> = calibration_sets()
+        .into_iter()
+        .filter(|s| selected("CALIBRATION", &s.name, s.ci))
+        .collect();
+    for s in &sets {
+        eprintln!("calibration set {}: {}", s.name, describe_logs(&s.logs));
+        let (sig, structured, missing, wall, signature) = calibration_run(s);
+        rows.push(format!(
+            "| {} | {} | {structured} | {sig} | {} | {wall:.1} |",
+            s.name,
+            describe_logs(&s.logs),
+            names(&missing)
+        ));
+        if sig || !missing.is_empty() {
+            alarms.push(format!(
+                "{}: significant {sig}, missing {missing:?}: {signature}",
+                s.name
+            ));
+        }
+    }
+    eprintln!(
+        "\n| set | logs | structured | significant | missing | wall s |\n|---|---|---|---|---|---|\n{}\nfalse alarms: {} of {}",
+        rows.join("\n"),
+        alarms.len(),
+        sets.len()
+    );
+    assert!(alarms.is_empty(), "{alarms:#?}");
+}
+
+/// Every case file loads, its hidden term compiles into the truth, and the term is visible: on
+/// the case's logs the control model (without it) leaves at least 1.15 times the truth's
+/// all-channel held-out error. Replays only, no fit.
+#[test]
+fn every_case_hides_a_visible_term() {
+    let cases = discovery_cases();
+    assert!(cases.len() >= 12, "{} cases", cases.len());
+    for kind in ["force", "flow", "sensor"] {
+        assert!(cases.iter().any(|c| c.kind == kind), "no {kind} case");
+    }
+    let mut weak = Vec::new();
+    for c in &cases {
+        let exps = owned(&c.experiments(true));
+        let (truth, control) = (all_channel(&c.truth(), &exps), all_channel(&c.control(), &exps));
+        eprintln!("{}: truth {truth:.2}, control {control:.2}", c.name);
+        if control < 1.15 * truth {
+            weak.push((c.name.clone(), truth, control));
+        }
+    }
+    assert!(weak.is_empty(), "{weak:?}");
+}
