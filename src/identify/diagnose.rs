@@ -22,24 +22,17 @@
 
 use crate::identify::fit::{self, FitOptions, FitResult, JacobianUpdate, TrustRegion, split_of};
 use crate::identify::init::{initial_guess, stroke_rate};
-use crate::identify::replay::{Experiment, Prediction, SENSOR_SCALE, out_name};
+use crate::identify::replay::{Experiment, Prediction, out_name};
+pub use crate::identify::significance::{BLOCK_S, ChannelRms, MIN_RELATIVE_GAIN, SCREEN_MARGIN, T_CRIT};
+pub(crate) use crate::identify::significance::{block_costs, t_stat};
 use crate::sim::effects::EffectId;
 use crate::sim::model::{Model, ParamRef};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
-/// Smallest held-out improvement worth an effect, as a fraction of the baseline's cost.
-pub const MIN_RELATIVE_GAIN: f64 = 0.15;
-/// Critical t-statistic of the block test.
-pub const T_CRIT: f64 = 3.0;
-/// Block length of the test, s.
-pub const BLOCK_S: f64 = 5.0;
 /// Most effects added in one diagnosis.
 pub const MAX_ADDED: usize = 4;
-/// The screen's margin ([`Search::Screened`]): a candidate's refit is abandoned when the
-/// Gauss–Newton model predicts less than `MIN_RELATIVE_GAIN / SCREEN_MARGIN` of training gain.
-pub const SCREEN_MARGIN: f64 = 3.0;
 /// The diagnosis's fits stop when a fresh Jacobian predicts less than this fraction of the
 /// cost left to remove ([`Search::Screened`]; see `fit::fit_with`).
 pub const PREDICTED_TOL: f64 = 1e-4;
@@ -68,9 +61,6 @@ impl From<DiagnoseError> for String {
         e.to_string()
     }
 }
-
-/// Held-out RMS per output channel, keyed by channel name (log units).
-pub type ChannelRms = BTreeMap<String, f64>;
 
 /// One candidate tried.
 #[derive(Debug, Clone, Serialize)]
@@ -292,58 +282,6 @@ fn candidate_params(m: &Model, e: EffectId) -> Vec<crate::sim::model::ParamRef> 
     v.sort();
     v.dedup();
     v
-}
-
-/// Held-out squared normalised residuals summed over channels, per 5 s block.
-pub(crate) fn block_costs(exps: &[Experiment], preds: &[Prediction], opts: &FitOptions) -> Vec<f64> {
-    let mut blocks = Vec::new();
-    for (exp, pred) in exps.iter().zip(preds) {
-        let sp = split_of(exp, opts);
-        let mut i = sp.split;
-        while i < sp.end {
-            let t_end = exp.t[i] + BLOCK_S;
-            let j = exp.t.partition_point(|&t| t < t_end).min(sp.end);
-            if j - i < 20 {
-                break;
-            }
-            let (mut s, mut n) = (0.0, 0usize);
-            for (k, meas) in exp.measured.iter().enumerate() {
-                let Some(meas) = meas else { continue };
-                for q in i..j {
-                    let e = if q < pred.len {
-                        (pred.out[k][q] - meas[q]) / SENSOR_SCALE[k]
-                    } else {
-                        1e3
-                    };
-                    s += e * e;
-                    n += 1;
-                }
-            }
-            blocks.push(s / n.max(1) as f64);
-            i = j;
-        }
-    }
-    blocks
-}
-
-pub(crate) fn t_stat(base: &[f64], cand: &[f64]) -> (f64, f64) {
-    let d: Vec<f64> = base.iter().zip(cand).map(|(a, b)| a - b).collect();
-    let n = d.len() as f64;
-    if n < 2.0 {
-        return (0.0, 0.0);
-    }
-    let mean = d.iter().sum::<f64>() / n;
-    let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
-    (
-        mean,
-        if var > 0.0 {
-            mean / (var / n).sqrt()
-        } else if mean > 0.0 {
-            f64::INFINITY
-        } else {
-            0.0
-        },
-    )
 }
 
 struct Fitted {

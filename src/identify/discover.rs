@@ -35,11 +35,11 @@
 //!
 //! Nothing reads names or metadata: the inputs are the logs' samples and the fitted model.
 
-use crate::identify::diagnose::{ChannelRms, MIN_RELATIVE_GAIN, SCREEN_MARGIN, T_CRIT, block_costs, t_stat};
 use crate::identify::fit::{self, FitOptions, JacobianUpdate, split_of};
 use crate::identify::init::stroke_rate;
 use crate::identify::propose::{self, Context};
 use crate::identify::replay::{Experiment, Prediction, SENSOR_SCALE, out_name};
+use crate::identify::significance::{ChannelRms, MIN_RELATIVE_GAIN, SCREEN_MARGIN, T_CRIT, block_costs, t_stat};
 use crate::identify::structure::{self, Map, Segment, Structure};
 use crate::sim::effects::custom::{CustomEffect, CustomKind};
 use crate::sim::model::{Model, ParamRef, Section};

@@ -10,6 +10,7 @@ pub mod metrics;
 pub mod propose;
 pub mod replay;
 pub mod report;
+pub mod significance;
 pub mod stream;
 pub mod structure;
 

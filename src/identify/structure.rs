@@ -24,16 +24,13 @@
 //!   significance alone flags tiny effects on long logs, size alone flags chance on short ones.
 //! - Cell means are shrunk towards zero by n/(n + [`SHRINK_N`]): sparse cells predict little.
 
+pub use crate::identify::significance::{BLOCK_S, T_CRIT};
 use std::fmt::Write as _;
 
-/// Significance threshold of the block t-statistic (as the candidates' test in `diagnose`).
-pub const T_CRIT: f64 = 3.0;
 /// Minimum out-of-fold explained mean square, in units of the noise floor squared.
 pub const MIN_GAIN: f64 = 0.25;
 /// Shrinkage of cell means: a cell of n samples predicts n/(n + SHRINK_N) of its mean.
 pub const SHRINK_N: f64 = 20.0;
-/// Block length of the cross-fitting, s.
-pub const BLOCK_S: f64 = 5.0;
 /// Bins per state variable.
 pub const BINS: usize = 8;
 /// Time bins per experiment (a drift through the run).
