@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Coverage-guided fuzzing on stable Rust, a fixed short time per target (issue 12, item 4).
+# Coverage-guided fuzzing on stable Rust, a fixed short time per target.
 #
 # The targets in fuzz/ are libFuzzer targets (libfuzzer-sys, the engine cargo-fuzz runs). cargo-fuzz
 # needs nightly only for its sanitizer flags; the coverage instrumentation libFuzzer steers by is

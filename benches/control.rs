@@ -1,4 +1,4 @@
-//! Criterion benchmarks of the controllers' per-cycle cost (issue 4, item 4a: the MPC's solve
+//! Criterion benchmarks of the controllers' per-cycle cost (the nonlinear MPC's solve
 //! time per 2 ms PLC cycle). The state comes from a closed-loop run on the richer plant, so the
 //! solver works on a realistic, warm-started problem. `crowntwin bench mpc` reports p50/p99 of
 //! the cycle time in the loop.

@@ -3,7 +3,7 @@
 //!
 //! Layers (lower never imports higher; `sim`, `control`, `data`, `identify` never touch a GUI):
 //! - [`sim`]: the pure, deterministic plant: core hydraulics and mechanics, the effect
-//!   vocabulary of RIG.md §6 as plug-ins, waves, sensors, the drive; and the multibody twin
+//!   vocabulary of docs/rig.md §6 as plug-ins, waves, sensors, the drive; and the multibody twin
 //!   (`sim::multibody`, rapier3d) coupled to the same hydraulics.
 //! - [`control`]: the PLC's controllers (follow, fb, ff, ffb as the thesis; MPC, adaptive and
 //!   stiffness-scheduled beyond it), the Chebyshev filter, scan scheduling, safety.

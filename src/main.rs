@@ -159,7 +159,7 @@ enum Cmd {
         /// Rig logs (CSV or MCAP), fitted jointly.
         #[arg(required = true)]
         logs: Vec<PathBuf>,
-        /// Starting effects (RIG.md §6 ids), comma-separated.
+        /// Starting effects (docs/rig.md §6 ids), comma-separated.
         #[arg(long, default_value = "", conflicts_with = "model")]
         effects: String,
         /// Start from this model file instead (its values and custom effects), refitted.

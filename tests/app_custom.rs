@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 const LONG: Duration = Duration::from_secs(600);
 
 /// The scored rod of `tests/custom_effects.rs`: a drag of amplitude `a` (N, opposing the stroke
-/// rate: −smooth_sign(v), RIG.md §3 up +) on a Gaussian stretch of the stroke around 0.55 m.
+/// rate: −smooth_sign(v), docs/rig.md §3 up +) on a Gaussian stretch of the stroke around 0.55 m.
 const DRAG: &str = "-a * smooth_sign(v, 1[mm/s]) * exp(-((s - s0) / w)^2)";
 const TRUE_A: f64 = 120.0;
 

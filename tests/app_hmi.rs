@@ -89,7 +89,7 @@ fn hmi_commands_reach_the_simulation() {
 
     // Mode: pick the friction feed-forward, apply, step: the PLC runs it every cycle, and the
     // torque setpoint in the samples is the program's plus the drive's friction compensation
-    // (RIG.md §4), as the rig logs it.
+    // (docs/rig.md §4), as the rig logs it.
     h.get_by_label("Mode").click();
     h.run_steps(2);
     h.get_by_label(Mode::Ff.label()).click();

@@ -2,7 +2,7 @@
 //! with egui_kittest and the app's clock mocked: the frames the rig-sim sends arrive, the 3D
 //! view and the trends follow them, the model runs beside them and its residuals are the
 //! stream replay's; a lost peer shows as "disconnected, reconnecting" and the mirror resumes
-//! with the next session; the GUI's recording holds what was received; and a write to the rig
+//! when the sender comes back; the GUI's recording holds what was received; and a write to the rig
 //! needs `--arm`, the confirmation, and no alarm.
 
 #![cfg(feature = "gui")]
@@ -210,7 +210,7 @@ fn live_mode_mirrors_the_rig_sim_and_runs_the_model_beside_it() {
     );
     let before = s.mirror.as_ref().map_or(0, |m| m.stats.reconnects);
 
-    // Record from the GUI, and the rig comes back (a new sender session, its clock from zero).
+    // Record from the GUI, and the rig comes back (a restarted sender, its clock from zero).
     let rec = dir.path().join("live.mcap");
     h.get_by_label("Recording file")
         .set_text_value_accesskit(&rec.display().to_string());
@@ -221,13 +221,13 @@ fn live_mode_mirrors_the_rig_sim_and_runs_the_model_beside_it() {
     });
     let again = plant_frames(500);
     let sim = udp_rig_sim(port, Box::new(VecSource::new(again.clone())));
-    let s = wait(&mut h, "the second session", |s| {
+    let s = wait(&mut h, "the second run", |s| {
         s.mirror.as_ref().is_some_and(|m| m.frames == (n + 500) as u64)
     });
     assert_eq!(sim.join().map(|x| x.udp_sent).ok(), Some(500));
     let m = s.mirror.clone().unwrap_or_else(|| panic!("no mirror"));
     assert_eq!(m.link, LinkState::Connected);
-    assert!(m.stats.reconnects > before, "the new session counts as a reconnect");
+    assert!(m.stats.reconnects > before, "a restarted sender is a reconnect");
     assert_eq!(m.model_restarts, 1, "rig time went back: the model starts again");
     assert_eq!(m.last_frame, Some(again[499]));
     h.get_by_label("Stop recording").click();

@@ -1,4 +1,4 @@
-//! The bad-input suite (issue 12, item 4): malformed files, arguments and configs given to the
+//! The bad-input suite: malformed files, arguments and configs given to the
 //! release binary. Every case must end in bounded time (60 s, the child is killed otherwise)
 //! under a 4 GB address-space limit, with a non-zero exit that is not a panic (101) or an abort
 //! (134), and a message naming the field, line or time at fault. The clean cases are here too,
@@ -432,7 +432,7 @@ fn scene_sizes_steps_and_non_finite_waves_are_refused_by_field() {
             "ident_window_s",
         ),
         ("effect", "model = \"bogus.toml\"", "kind = \"wave1\"", "", "bogus.toml"),
-        // Not in the issue's list (red team, issue 12 "Checked by"): the MRU filter's period.
+        // Beyond the kinds above: the MRU filter's period.
         (
             "mru0",
             "",
@@ -543,7 +543,7 @@ fn bridge_rig_sim_and_bench_bounds_name_their_field() {
         &run(&[&"bench", &"bridge", &"--seconds", &"1e20"], d.path()),
         &["--seconds"],
     );
-    // Red team: the simulated benchmarks' length (a capacity-overflow panic at 1e300) and
+    // The simulated benchmarks' length (a capacity-overflow panic at 1e300) and
     // repetitions (1e12 ran forever).
     refused(
         &run(&[&"bench", &"plant", &"--seconds", &"1e300"], d.path()),
@@ -631,7 +631,7 @@ fn nothing_written(dir: &Path) {
 #[test]
 fn a_run_whose_plant_diverges_or_whose_sensor_term_fails_stops_with_the_time_and_term() {
     let d = tmp();
-    // A custom force that is a number until t = 1.5 s: ln of a negative after (RIG.md §6: a
+    // A custom force that is a number until t = 1.5 s: ln of a negative after (docs/rig.md §6: a
     // term that goes non-finite stops the run, naming the term).
     let force = model_with(
         d.path(),
@@ -770,7 +770,7 @@ fn a_killed_run_leaves_temporaries_that_read_as_a_cut_log() {
     assert!(mcap.t[..n].iter().zip(&log.t[..n]).all(|(a, b)| (a - b).abs() <= 5e-5));
 }
 
-/// Red team (issue 12, "Checked by"): inputs of the same kinds as the issue's, not in its list.
+/// More inputs of the same kinds as the cases above: expressions and spreadsheet exports.
 #[test]
 fn red_team_expressions_and_spreadsheet_exports() {
     let d = tmp();
@@ -801,7 +801,7 @@ fn red_team_expressions_and_spreadsheet_exports() {
     assert_eq!(o.code, Some(0), "{o:?}");
 }
 
-/// Red team: the bridge's CSV replay source counted every row with an empty cell (a channel not
+/// The bridge's CSV replay source once counted every row with an empty cell (a channel not
 /// measured, as `convert` writes a recording's `null`) as malformed and dropped it, so a
 /// converted recording replayed with those rows lost. It reads them as crowntwin's own reader
 /// does now, and still skips what no rig log could hold.

@@ -1,4 +1,4 @@
-//! Nothing measured is lost (issue 12, items 1 and 4): `crowntwin bridge --record` on a UDP
+//! Nothing measured is lost: `crowntwin bridge --record` on a UDP
 //! peer that streams or goes quiet, ended by kill -9, SIGTERM or SIGINT; the run's limits
 //! honoured while the peer is quiet; recordings never overwrite; a disk that refuses stops the
 //! recording, not the mirror. Frames are compared bit for bit with what was sent.
@@ -306,7 +306,7 @@ fn a_disk_that_refuses_stops_the_recording_not_the_mirror() {
     assert!(!r.frames.is_empty() && r.frames.len() < 7727, "{}", r.frames.len());
 }
 
-/// Red team (issue 12, "Checked by"): CRC-valid datagrams from the peer's address carrying a
+/// CRC-valid datagrams from the peer's address carrying a
 /// time of 1e300 s, channels of ±1e300 or ±inf. They used to be recorded, and one such message
 /// made the whole recording unreadable (`convert`: "t_s = 1e300 is beyond ±1e7 s"). Now the
 /// decoder refuses them where they are read (counted as malformed), every genuine frame around

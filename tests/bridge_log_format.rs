@@ -1,4 +1,4 @@
-//! One log format (issue 11, item 4): a bridge recording is a rig log. A demo log replayed
+//! One log format: a bridge recording is a rig log. A demo log replayed
 //! through `crowntwin bridge --record` gives a recording that `load_log`, `convert` and
 //! `diagnose` open like the log itself — same samples bit for bit, same verdict — and a run's
 //! MCAP replays through the bridge like a recording.

@@ -306,7 +306,7 @@ fn only_an_authenticated_write_user_writes_and_only_in_range() {
     for v in [1e9, f64::NAN, f64::INFINITY, -0.81] {
         assert!(op.write_raw(&[(node.clone(), double(v))]).is_err(), "{v} accepted");
     }
-    // Red team (issue 12, "Checked by"): the write user on the wrong nodes or with the wrong
+    // The write user on the wrong nodes or with the wrong
     // types — the read-only alarm word, the frame array, a string or an array as the setpoint,
     // a mode outside 0–3 — is refused, and nothing reaches the rig.
     use crowntwin::bridge::opcua::Variant;
@@ -408,7 +408,7 @@ fn arming_guard_blocks_writes_unless_armed_confirmed_and_alarm_free() {
     drop(sim);
 }
 
-/// The decision is made where the write leaves (issue 12): a write the operator confirmed
+/// The decision is made where the write leaves: a write the operator confirmed
 /// while armed, still queued when the operator disarms (or an alarm arrives, or the
 /// confirmation ages), is refused when it is sent, reported and counted; nothing reaches the
 /// rig's server.

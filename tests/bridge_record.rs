@@ -193,7 +193,7 @@ fn rig_log_csv_replays_at_real_time_on_a_mock_clock() {
         last = f;
         n += 1;
     }
-    // Rows = lines minus 9 metadata, header and units lines (data README format).
+    // Rows = lines minus 9 metadata, header and units lines (docs/rig.md §7).
     let lines = std::fs::read_to_string(rig_log()).expect("read").lines().count() as u64;
     let comments = std::fs::read_to_string(rig_log())
         .expect("read")

@@ -1,4 +1,4 @@
-//! `crowntwin run SCENE --out DIR` (issue 2, item 5): the files, their content, the summary.
+//! `crowntwin run SCENE --out DIR`: the files, their content, the summary.
 
 mod common;
 use common::root;

@@ -1,9 +1,9 @@
-//! The controllers beyond the thesis (issue 4, item 4) on the richer plant
+//! The controllers beyond the thesis on the richer plant
 //! (`scenes/models/rich_plant.toml`: effects the controllers' design model lacks, friction
 //! levels off their assumptions, §4.4), from the shipped `scenes/beyond/` files.
 //!
 //! Short tests: the scenes on 60 s of wave 2 (full amplitude after the 10 s ramp), RMS about the
-//! setpoint from 25 s (after the engagement). The goal of the issue on wave 3 at full length is
+//! setpoint from 25 s (after the engagement). The design goal on wave 3 at full length is
 //! `wave3_goal_on_the_richer_plant` (ignored by default; run it with `--release -- --ignored`).
 
 mod control_util;
@@ -24,7 +24,7 @@ fn beyond(controller: &str, string: &str, wave2_secs: Option<f64>) -> crowntwin:
     run_scene(&s)
 }
 
-/// Nonlinear MPC: within the issue's 20 N on both strings, many times better than the thesis's
+/// Nonlinear MPC: within the design goal's 20 N on both strings, many times better than the thesis's
 /// PLC on the same plant.
 #[test]
 fn mpc_on_the_richer_plant() {
@@ -91,7 +91,7 @@ fn mpc_run_is_bitwise_repeatable() {
     assert_eq!(a.log.to_csv(), b.log.to_csv());
 }
 
-/// The issue's goal: hookload RMS about the setpoint ≤ 20 N on wave 3 at 6 bar, steel, MRU in
+/// The design goal: hookload RMS about the setpoint ≤ 20 N on wave 3 at 6 bar, steel, MRU in
 /// the loop, on the richer plant; no loss of stability on rubber.
 #[test]
 #[ignore = "300 s of wave 3 per controller; use --release"]

@@ -1,4 +1,4 @@
-//! The drive (issue 4, item 1): with it, the model runs from the logged torque setpoint instead
+//! The drive: with it, the model runs from the logged torque setpoint instead
 //! of the measured rack force.
 
 mod control_util;

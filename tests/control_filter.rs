@@ -1,4 +1,4 @@
-//! The hookload filter of §6.4 (issue 4, item 2): a Chebyshev type I low-pass, 2 poles, 1 %
+//! The hookload filter of §6.4: a Chebyshev type I low-pass, 2 poles, 1 %
 //! ripple, 5 Hz at 50 Hz, designed in code. Checked against the analytic Chebyshev response
 //! |H| = 1/√(1 + ε²·T_n²(Ω/Ω_r)) at the prewarped frequency, and against Fig. 6.18.
 

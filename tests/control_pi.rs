@@ -1,5 +1,5 @@
 //! FB3041, the PI of eq. 4.1 in its ideal discrete form C(z) = P·(1 + (Ts/Ti)·z/(z − 1)), and
-//! its anti-windup (issue 4, item 2).
+//! its anti-windup.
 
 use crowntwin::control::pi::{AntiWindup, Pi};
 

@@ -1,4 +1,4 @@
-//! Safety in the loop (issue 4, item 5): the instability detector drops a deliberately unstable
+//! Safety in the loop: the instability detector drops a deliberately unstable
 //! loop to follow with an alarm; the thesis's settings never trip it; the limits hold.
 
 mod control_util;

@@ -1,4 +1,4 @@
-//! Gain scheduling on drill-string stiffness (issue 4, item 4c): the design rule's physics.
+//! Gain scheduling on drill-string stiffness: the design rule's physics.
 
 use crowntwin::control::chebyshev::{Chebyshev, ChebyshevSpec};
 use crowntwin::control::schedule::{GainTable, LoopModel, ScheduleParams};

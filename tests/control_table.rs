@@ -1,5 +1,5 @@
 //! Tables 7.1 and 7.2 reproduced by the shipped `scenes/thesis/` scenes on the thesis model
-//! (issue 4, item 3): the structure the thesis found and its numbers within a stated tolerance.
+//!: the structure the thesis found and its numbers within a stated tolerance.
 //!
 //! Tolerance: ±35 % of the thesis's RMS for every cell but one. The exception is feed-forward
 //! alone on the steel string (thesis 99 N), where the twin gives about twice that: the MRU's heave

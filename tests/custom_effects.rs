@@ -1,4 +1,4 @@
-//! Custom effects in the plant (RIG.md §6, physics outside the vocabulary): a force term on the
+//! Custom effects in the plant (docs/rig.md §6, physics outside the vocabulary): a force term on the
 //! crown block and a flow term into the cylinder node, checked against physics — the built-in
 //! law they restate, a static balance, a volume balance — and a bad term is a clear error.
 
@@ -61,7 +61,7 @@ fn a_custom_viscous_force_restates_the_built_in_one() {
 }
 
 /// A force F switched on at rest on a frictionless block on the steel string: after the
-/// transient, the string carries it. Static balance of the block (RIG.md §3, F up +):
+/// transient, the string carries it. Static balance of the block (docs/rig.md §3, F up +):
 /// ks·δ + k_gas·δ = F, and the hook tension rises by ks·δ = F·ks/(ks + k_gas), k_gas the gas
 /// spring's stiffness p·n·A²/V_g (≈ 0.1 % of ks).
 #[test]

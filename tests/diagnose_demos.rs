@@ -1,4 +1,4 @@
-//! Proof on the published demos (issue 3, item 5): the named effect ranks first and the
+//! Proof on the published demos: the named effect ranks first and the
 //! held-out hookload RMS falls by at least 40 % once it is added. Nothing here reads the
 //! answer from a file or folder name or the logs' metadata: the logs are only data.
 
@@ -38,7 +38,7 @@ fn check(folder: &str, start: &str, expected: EffectId) {
         "verdict {:?}",
         d.verdict.missing
     );
-    // The missing physics is in the vocabulary: no alarm of physics nobody coded (issue 10).
+    // The missing physics is in the vocabulary: no alarm of physics nobody coded.
     let u = d.verdict.unexplained.as_ref().expect("discovery runs by default");
     assert!(!u.significant, "false alarm: {} {:?}", u.signature, u.proposal);
     let before = d.baseline.heldout_rms["wt002_hook_N"];

@@ -1,4 +1,4 @@
-//! Diagnosis on logs made with crowntwin's own plant (issue 3, item 5): every effect of the
+//! Diagnosis on logs made with crowntwin's own plant: every effect of the
 //! vocabulary hidden in turn, irregular seas, and logs where nothing is missing.
 //!
 //! The truth is the thesis model plus the hidden effect at a level the rig could have; the
@@ -89,7 +89,7 @@ fn run_case(hidden: Option<EffectId>, waves: &[(&str, f64, f64)]) -> Outcome {
     let d = diagnose_with(&exps, &start, &|m| timeline.mark(m), &diagnose_options()).unwrap();
     let phases = timeline.phases();
     let work = WORK.snapshot().since(&work);
-    // Hidden physics of the vocabulary, or none: no alarm of physics nobody coded (issue 10).
+    // Hidden physics of the vocabulary, or none: no alarm of physics nobody coded.
     let u = d.verdict.unexplained.as_ref().expect("discovery runs by default");
     assert!(!u.significant, "false alarm: {} {:?}", u.signature, u.proposal);
     let (before, after) = (
@@ -143,7 +143,7 @@ const SEA: &str = "kind = 'jonswap'\nhs_full_m = 1.6\ntp_s = 11.0\nseed = 4";
 /// trust region made the three seal laws come out as themselves; `cargo test --release --test
 /// diagnose_synthetic -- --nocapture sweep` prints a table of each case's wall time, its phases
 /// and its verdict; `SWEEP=orifice,nothing` runs a subset, `SWEEP_S=300` makes every log that
-/// long — issue 13's diagnosis time is checked on logs of 120–300 s).
+/// long — the diagnosis time is measured on logs of 120–300 s).
 #[test]
 fn sweep_every_effect() {
     let secs: Option<f64> = std::env::var("SWEEP_S").ok().and_then(|s| s.parse().ok());

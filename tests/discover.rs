@@ -1,4 +1,4 @@
-//! Physics nobody coded (issue 10, items 2–5): on logs made with crowntwin's own plant whose
+//! Physics nobody coded: on logs made with crowntwin's own plant whose
 //! hidden physics is outside the vocabulary, `diagnose` says "unexplained: significant",
 //! proposes a custom term and the final model with it cuts the all-channel held-out error; on
 //! logs whose missing physics is in the vocabulary, or where nothing is missing, no alarm.
@@ -33,7 +33,7 @@ fn exps(truth: &Model, waves: &[(&str, f64, f64)]) -> Vec<Experiment> {
         .collect()
 }
 
-/// All-channel held-out error over fixed sensor scales (the issue's measure): the normalised
+/// All-channel held-out error over fixed sensor scales: the normalised
 /// held-out cost of `model` replayed on `exps`.
 fn all_channel(model: &Model, exps: &[Experiment]) -> f64 {
     let o = FitOptions::for_model(model);

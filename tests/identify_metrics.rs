@@ -1,4 +1,4 @@
-//! Residual metrics (issue 3, item 2) on analytic cases: NRMSE fit % as MATLAB `compare`,
+//! Residual metrics on analytic cases: NRMSE fit % as MATLAB `compare`,
 //! whiteness with the 99 % band as MATLAB `resid`, the Hann spectrum, binned residuals, and
 //! the regime split of a whole analysis.
 

@@ -1,4 +1,4 @@
-//! Identity replay (issue 15): a log made by crowntwin's own plant and sensors, replayed
+//! Identity replay: a log made by crowntwin's own plant and sensors, replayed
 //! through the model the run wrote beside it (`model.toml`), without fitting, matches the log
 //! to the sensors' noise — on every channel, over the whole log, the held-out part and every
 //! regime `compare` reports (near zero and sliding, extending and retracting, each stroke
@@ -36,9 +36,9 @@ const BOUND: f64 = 1.5;
 /// On the steel rod: largest residual allowed in units of the plant-vs-plant floor (the RMS
 /// of [`FLOOR_DRAWS`] other draws' residuals against the log), cell by cell. Measured 1.09–1.68
 /// on six of the seven steel scenes here and 2.64 on wave 3 (hookload and WOB in the held-out
-/// 0.455–0.539 m stroke cell, 3.77 × the noise against a floor of 1.43) once main's fixed-step
-/// wave sampler (04a504a) was merged; 2.07 before it, with one draw (README, "Replay
-/// fidelity"). The stroke observer does not run on the rod (`StrokeObserver::useful_for`).
+/// 0.455–0.539 m stroke cell, 3.77 × the noise against a floor of 1.43) with the fixed-step
+/// wave sampler (docs/replay.md, "Identity replay"). The stroke observer does not run on the
+/// rod (`StrokeObserver::useful_for`).
 const FLOOR_MULTIPLE: f64 = 3.0;
 
 /// Other draws of the sensors' noise the plant-vs-plant floor is the RMS over.
@@ -353,7 +353,7 @@ fn active_steel_jonswap() {
 
 /// The observer's correction (`Plant::shift_stuck_stroke`) moves the stroke along the stuck
 /// equilibrium: held at the same inputs afterwards, the block stays where it was put (no
-/// force pulls it back: the bristles took what the string's tension changed, RIG.md §3), the
+/// force pulls it back: the bristles took what the string's tension changed, docs/rig.md §3), the
 /// hookload moved by the string's ks·Δs (eq. 3.47), and the fluid the cylinders took came out
 /// of the gas (A1·Δs + A2·Δx_eq, eq. 3.46: the gas volume grew by it).
 #[test]

@@ -1,9 +1,9 @@
-//! Where the replay departs from the run (issue 15, item 1): an exact replay — the run's own
+//! Where the replay departs from the run: an exact replay — the run's own
 //! inputs at every plant step, its set-up, its step, evaluated at the PLC cycles the log's
-//! samples hold — reproduces the plant to rounding; then each of the old replay's departures
-//! is switched on alone and its share of the hookload error measured against the plant's
-//! truth (noise-free). `cargo test --release --test identify_replay_shares -- --nocapture`
-//! prints the table of the README's "Model versus measurement".
+//! samples hold — reproduces the plant to rounding; then each departure of a simple replay
+//! (heave and WT001 at the stamps) is switched on alone and its share of the hookload error
+//! measured against the plant's truth (noise-free). `cargo test --release --test identify_replay_shares -- --nocapture`
+//! prints the table of docs/replay.md.
 
 mod common_rig;
 
@@ -23,7 +23,7 @@ enum Rack {
     /// WT001 without noise (the plant's rack-sensor force) at the log's samples, linear in
     /// between, no drive inertia (the load cell's view).
     TrueSampled,
-    /// WT001 as logged (noise, 0.1 N), linear in between (the old replay).
+    /// WT001 as logged (noise, 0.1 N), linear in between (the simple replay).
     Logged,
     /// The drive in the loop from the logged torque setpoint (linear in between), without the
     /// drive's unknown friction drift.
@@ -292,7 +292,7 @@ fn each_departure_of_the_replay_from_the_run_has_its_share() {
             },
         ),
         (
-            "old replay (heave, WT001, start, stamps, 2 ms)",
+            "simple replay (heave, WT001, start, stamps, 2 ms)",
             Opt {
                 heave_from_log: true,
                 inputs_at_stamp: true,

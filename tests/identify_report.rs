@@ -1,4 +1,4 @@
-//! `crowntwin compare` and the HTML reports (issue 3, items 2 and 4): the CLI on a rig log,
+//! `crowntwin compare` and the HTML reports: the CLI on a rig log,
 //! its JSON, its report, its errors; the diagnosis report from a hand-made diagnosis.
 
 use crowntwin::identify::diagnose::{Baseline, Candidate, Diagnosis, Evidence, Round, SignatureMetric, Verdict};

@@ -75,10 +75,10 @@ fn a_rig_restart_starts_the_model_again_from_a_new_equilibrium() {
     let mut s = StreamReplay::new(thesis(), REPLAY_STEP_S);
     let first = feed(&mut s, &log, n);
     assert_eq!(s.restarts(), 0);
-    // The rig's clock starts again (a new PLC session): the same data give the same model.
+    // The rig's clock starts again (the PLC restarted): the same data give the same model.
     let second = feed(&mut s, &log, n);
     assert_eq!(s.restarts(), 1);
-    // (The first pass's tail, still in its smoothing window, went with the old session.)
+    // (The first pass's tail, still in its smoothing window, went with the first run.)
     assert_eq!(second, first);
 }
 
@@ -144,7 +144,7 @@ fn live_mirror_floor(with_drive: bool, secs: f64) -> ([f64; 2], [f64; 2], f64) {
     ([rms(0, false), rms(0, true)], [rms(4, false), rms(4, true)], stroke)
 }
 
-/// The live mirror's floor (issue 15, item 5): the model beside `rig-sim` serving the twin's
+/// The live mirror's floor: the model beside `rig-sim` serving the twin's
 /// own plant is the batch replay on every PLC cycle. With the drive in the loop each frame
 /// holds the setpoint the PLC wrote for the next cycle, compensation and all, so the
 /// dead band's noise-driven switching is in the data; with WT001 as the input (what the HMI's

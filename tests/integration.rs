@@ -1,4 +1,4 @@
-//! The integration schemes at the stiff corners (issue 2, item 3; issue 13): convergence at each
+//! The integration schemes at the stiff corners: convergence at each
 //! scheme's order (table: README "Model and integration"), energy balances, equilibrium,
 //! bitwise repeatability.
 
@@ -51,7 +51,7 @@ fn convergence_euler_is_first_order() {
 /// The default scheme ([`Scheme::Trapezoid`]; at 2 ms, one step per PLC cycle, the replay's step):
 /// second order, halving the step quarters the error — 0.155, 0.038, 0.012 N at 4, 2, 1 ms
 /// (0.5 ms reaches the reference's own ≈ 0.01 N) — and at 2 ms it is no worse than the
-/// previous default (Euler at 1 ms, 0.28 N), and within the 0.41 N this README once stated.
+/// first-order scheme at a scene's 1 ms (Euler, 0.28 N).
 #[test]
 fn convergence_default_is_second_order() {
     assert_eq!(Scheme::default(), Scheme::Trapezoid);
@@ -215,7 +215,7 @@ fn every_effect_together_stays_finite() {
     }
 }
 
-/// A non-finite state is reported by the plant itself (issue 11): a step on a non-finite input
+/// A non-finite state is reported by the plant itself: a step on a non-finite input
 /// is an error with the time of the divergence, and stays one; finite steps are not.
 #[test]
 fn divergence_is_reported() {

@@ -1,4 +1,4 @@
-//! Rig-log I/O (issue 2, item 6): every CSV of ../shared/data reads; CSV ↔ MCAP round trip;
+//! Rig-log I/O: every CSV of ../shared/data reads; CSV ↔ MCAP round trip;
 //! malformed input gives an error with file and line and a non-zero exit, never a panic.
 
 mod common;

@@ -1,4 +1,4 @@
-//! The multibody twin (issue 5, item 1): agreement with the reduced model on wave 3 at 6 bar,
+//! The multibody twin: agreement with the reduced model on wave 3 at 6 bar,
 //! its own physics against an analytic mass-spring, the Stewart platform's kinematics, and
 //! clear errors for what it cannot model.
 

@@ -1,5 +1,5 @@
 //! `crowntwin render SCENE --time T --out FILE.png` and `crowntwin run SCENE --frames DIR --fps N`
-//! (issue 5, item 5): off-screen renders of a scene through the CLI, checked for meaning — the
+//!: off-screen renders of a scene through the CLI, checked for meaning — the
 //! crown block is drawn where the simulated stroke and heave put it, at two different times.
 //!
 //! Needs a software renderer (Mesa llvmpipe on GL is on a fresh machine).

@@ -121,7 +121,7 @@ fn the_ci_sweep_shows_the_physics_of_compensation() {
         for seed in [1, 2] {
             let (p1, p2) = (find("passive", 1.0, tp, seed), find("passive", 2.0, tp, seed));
             // A higher sea moves the compensator further: a longer stroke range (the stroke
-            // follows the heave, RIG.md §2) and a larger hookload variation from the gas spring
+            // follows the heave, docs/rig.md §2) and a larger hookload variation from the gas spring
             // and the seal friction.
             assert!(
                 f(p2, "stroke_range_m") > 1.5 * f(p1, "stroke_range_m"),

@@ -1,4 +1,4 @@
-//! It behaves like the rig (issue 2, item 7): passive runs of the shipped thesis scenes
+//! It behaves like the rig: passive runs of the shipped thesis scenes
 //! against Table 7.2 and the thesis's observations of §7.2, Fig. 3.6/3.7 and Fig. 7.6.
 
 mod common;

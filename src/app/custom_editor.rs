@@ -1,4 +1,4 @@
-//! The editor of custom effects in *Model vs measurement* (RIG.md §6, README "Custom effects"):
+//! The editor of custom effects in *Model vs measurement* (docs/rig.md §6, README "Custom effects"):
 //! the terms as the user types them, which are ticked, the model they make, what changed between
 //! two models (the RMS history's labels). No egui here: the panel in `panels.rs` only draws these
 //! drafts, and the tests drive them without a window.
@@ -36,7 +36,7 @@ impl TermKind {
         }
     }
 
-    /// What the term's value is, with its sign convention (RIG.md §3).
+    /// What the term's value is, with its sign convention (docs/rig.md §3).
     pub fn meaning(self) -> &'static str {
         match self {
             TermKind::Force => "force on the crown block, N, up + (a drag: -a * smooth_sign(v, eps))",

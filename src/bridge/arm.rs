@@ -28,7 +28,7 @@ pub const MIN_WRITE_INTERVAL_S: f64 = 0.05;
 /// Largest setpoint slew [Nm/s]: full scale ±[`MAX_TORQUE_SP_NM`] in 0.5 s.
 pub const MAX_SLEW_NM_PER_S: f64 = 2.0 * MAX_TORQUE_SP_NM / 0.5;
 
-/// Largest torque setpoint accepted [Nm]: 1.6 kN max rack force (RIG.md §1) through the
+/// Largest torque setpoint accepted [Nm]: 1.6 kN max rack force (docs/rig.md §1) through the
 /// 50 mm pinion (r = 0.025 m) and gear 50: 1600 · 0.025 / 50 = 0.8 Nm.
 pub const MAX_TORQUE_SP_NM: f64 = 1600.0 * 0.025 / 50.0;
 

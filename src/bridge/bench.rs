@@ -62,7 +62,7 @@ impl std::fmt::Display for BenchReport {
     }
 }
 
-/// A synthetic frame k of a `rate_hz` stream: wave 2 (RIG.md §2) on every channel, so values
+/// A synthetic frame k of a `rate_hz` stream: wave 2 (docs/rig.md §2) on every channel, so values
 /// differ from frame to frame.
 pub fn synthetic_frame(k: u64, rate_hz: f64) -> Frame {
     // Frame 0 is at 1/rate, not 0, so that it differs from a server's initial zeros.

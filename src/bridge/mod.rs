@@ -1,8 +1,8 @@
-//! Hardware bridge (issue 6): mirror live rig data into the twin, record it, never lose it.
+//! Hardware bridge: mirror live rig data into the twin, record it, never lose it.
 //!
 //! # Pieces
 //! - [`Frame`] and [`CHANNELS`]: one sample of the rig, the 11 channels of the rig log in
-//!   log order and units (`/work/shared/data/README.md`).
+//!   log order and units (docs/rig.md §7).
 //! - [`FrameSource`]: the one trait every source implements — the UDP stream
 //!   ([`udp::UdpSource`]), the OPC UA client ([`opcua::OpcUaSource`], feature `bridge`),
 //!   rig-log CSV and MCAP replay ([`replay`]) and the twin's own plant ([`plant`]).
@@ -54,7 +54,7 @@ pub use run::{ArmGuard, BridgeSummary, RigSimSummary, run_bridge, run_rig_sim};
 /// Number of measured channels in a frame.
 pub const N_CHANNELS: usize = crate::data::channels::N;
 
-/// The 11 channels of the rig log, in log order, with their units (`data/README.md`): the
+/// The 11 channels of the rig log, in log order, with their units (docs/rig.md §7): the
 /// names and units of the one channel table, [`crate::data::channels::CHANNELS`].
 pub const CHANNELS: [(&str, &str); N_CHANNELS] = {
     let mut a = [("", ""); N_CHANNELS];
@@ -74,7 +74,7 @@ pub fn channel_index(name: &str) -> Option<usize> {
     CHANNELS.iter().position(|(n, _)| *n == name)
 }
 
-/// Control mode of the PLC (RIG.md §4, data README `control_mode`).
+/// Control mode of the PLC (docs/rig.md §4, the log's `control_mode`, §7).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 #[repr(u8)]

@@ -1,7 +1,7 @@
 //! Replay of rig logs: the PLC-logger CSV format ([`CsvSource`]), recordings
 //! ([`super::record::McapSource`]), and real-time pacing of any source ([`Paced`]).
 //!
-//! CSV format (`data/README.md`): `# key: value` metadata comments, one header line of column
+//! CSV format (docs/rig.md §7): `# key: value` metadata comments, one header line of column
 //! names (`t_s` and the 11 channels, any order, extra columns ignored; optional `mode` and
 //! `alarms` columns), a `# units: ...` comment, then comma-separated rows. The mode comes from
 //! a `mode` column, else from the `control_mode` metadata, else `follow`. An empty channel cell is

@@ -1,7 +1,7 @@
 //! Friction feed-forward, the PLC's FB3002 (thesis §4.2, §6.4, Fig. 4.4) and its adaptive
 //! successor (§7.3's first recommendation).
 //!
-//! Sign convention: v is the stroke rate (extending +, RIG.md §3), the estimate F has the sign
+//! Sign convention: v is the stroke rate (extending +, docs/rig.md §3), the estimate F has the sign
 //! of the seal friction (it opposes the stroke, entering the crown block balance as −F), so the
 //! feed-forward rack force that cancels it is +F. Fed by the MRU, v = −(heave velocity): the
 //! crown block is assumed still ("Gain −1" in front of the estimator in Fig. 4.4).
@@ -417,7 +417,7 @@ impl AdaptiveLugre {
 
     /// One regression update (at the filter task's rate) from the measured forces, the stroke,
     /// the MRU's heave velocity and the velocity estimate of the moment. The block's inertia
-    /// m·z̈_c, z_c = s + z_p (RIG.md §3), is taken out of the balance with accelerations from the
+    /// m·z̈_c, z_c = s + z_p (docs/rig.md §3), is taken out of the balance with accelerations from the
     /// low-passed stroke and MRU velocity (the same low-pass as the regression's, so the
     /// filtered balance is consistent).
     #[allow(clippy::needless_range_loop)] // the RLS update is written as its matrix algebra

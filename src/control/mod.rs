@@ -1,4 +1,4 @@
-//! Controllers, filters and the PLC's scan scheduling (thesis §4.2–4.4, §6.4; RIG.md §4).
+//! Controllers, filters and the PLC's scan scheduling (thesis §4.2–4.4, §6.4; docs/rig.md §4).
 //! Pure and deterministic: no GUI, no clocks; the caller owns the loop and calls
 //! [`plc::Plc::cycle`] once per OB34 cycle with the *measured* channels, and holds the torque
 //! setpoint it returns until the next cycle (zero-order hold).
@@ -15,7 +15,7 @@
 //! - [`tune`]: tuning the friction estimator on a passive log, as §7.2 did on the rig.
 //! - [`config`]: the scene file's `[controller]` section.
 //!
-//! Sign conventions (RIG.md §3): rack force up + (it stretches the string: + hookload), stroke
+//! Sign conventions (docs/rig.md §3): rack force up + (it stretches the string: + hookload), stroke
 //! rate extending +, hookload error e = setpoint − WT002.
 
 #![warn(missing_docs)]

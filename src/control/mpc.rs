@@ -2,7 +2,7 @@
 //! (thesis §4.3: "a nonlinear MPC ... such as the one employed by ACADO, a reduced amplitude of
 //! the load variations is to be expected").
 //!
-//! # Reduced model (the controller's own, from its design model; RIG.md §3, eq. 3.37–3.39,
+//! # Reduced model (the controller's own, from its design model; docs/rig.md §3, eq. 3.37–3.39,
 //! 3.47, 3.56)
 //! States x = [T, v_c, z_b, d]: hook tension T (N), crown block velocity v_c (m/s, up +), LuGre
 //! bristle z_b (m), a lumped slowly varying force d (N, offset-free tracking: weight, lift and

@@ -2,7 +2,7 @@
 //! may be automatically adjusted according to the length of the drill string"; §7.3).
 //!
 //! # Design rule (numbers from physics, not a lookup of the thesis's two settings)
-//! The loop from rack force u to hookload T while the seals slide (RIG.md §3, eq. 3.47, 3.56,
+//! The loop from rack force u to hookload T while the seals slide (docs/rig.md §3, eq. 3.47, 3.56,
 //! linearised: the gas spring is nearly flat thanks to the equalizer):
 //!
 //!   G(s) = (ks + kd·s) / (m_e·s² + (kd + c)·s + ks)

@@ -1,6 +1,6 @@
 //! Stroke-rate estimates for the friction feed-forward, from measured signals only.
 //!
-//! Sign convention: the stroke rate v = ż_c − ż_p, extending + (RIG.md §3). The MRU measures
+//! Sign convention: the stroke rate v = ż_c − ż_p, extending + (docs/rig.md §3). The MRU measures
 //! the platform heave velocity ż_p; the wire encoder GT001 the stroke s.
 //!
 //! - `mru` (the thesis's PLC, Fig. 4.4): v = −ż_p,MRU, the crown block assumed still. The MRU's

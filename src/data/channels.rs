@@ -1,4 +1,4 @@
-//! The rig-log channels (`../shared/data/README.md`): names, units, meaning.
+//! The rig-log channels (docs/rig.md §7): names, units, meaning.
 
 /// Number of channels after `t_s`.
 pub const N: usize = 11;
@@ -120,7 +120,7 @@ pub mod ix {
     pub const TORQUE_SP: usize = 10;
 }
 
-/// Model outputs compared with measurements (README: outputs to compare).
+/// Model outputs compared with measurements (docs/rig.md §7: the outputs to compare).
 pub const OUTPUTS: [usize; 5] = [ix::HOOK, ix::P_AIR, ix::P_FLUID, ix::STROKE, ix::WOB];
 
 /// Index of a channel by name.

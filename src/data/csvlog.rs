@@ -1,4 +1,4 @@
-//! Rig-log CSV (PLC Log export, `../shared/data/README.md`): reading with errors that name
+//! Rig-log CSV (PLC Log export, docs/rig.md §7): reading with errors that name
 //! file and line, and writing in the same format.
 //!
 //! Format: `# key: value` metadata comments, one header line of column names, one

@@ -22,7 +22,7 @@ use channels::CHANNELS;
 use std::path::Path;
 
 /// Largest magnitude of a logged value, in its log unit. No channel of this rig comes near it
-/// (1.6 kN rack force, 25 bar transmitters, 1.27 m stroke, 3000 rpm; `data/README.md`); a value
+/// (1.6 kN rack force, 25 bar transmitters, 1.27 m stroke, 3000 rpm; docs/rig.md §1, §7); a value
 /// beyond it is a corrupt file, and replaying it would only produce NaN tables.
 pub const MAX_ABS_VALUE: f64 = 1e6;
 /// Largest logged time [s] (115 days).

@@ -96,8 +96,8 @@ pub fn run_bench(target: BenchTarget, opts: &BenchOptions) -> Result<String, Ben
             Ok(r.to_string())
         }
         BenchTarget::Plant => {
-            // The previous scheme beside the new one in the same run (issue 13: ratios, not
-            // absolute times, on this noisy machine).
+            // The previous scheme beside the new one in the same run (ratios, not
+            // absolute times, mean something on a shared machine).
             let model = Model::parse(THESIS_MODEL, "thesis")?;
             let b = crate::sim::bench::bench_plant(&model, &Wave::Wave3, 6.0, seconds, 30.0, repeat);
             let mut lines = Vec::new();

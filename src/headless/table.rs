@@ -1,4 +1,4 @@
-//! The thesis's Tables 7.1 and 7.2 (RIG.md §5): the cells (data, `scenes/tables.toml`), the
+//! The thesis's Tables 7.1 and 7.2 (docs/rig.md §5): the cells (data, `scenes/tables.toml`), the
 //! figure each reports, and the run of every cell beside the thesis's number and the May rig
 //! log's (`crowntwin run --table`).
 
@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 /// The cells of Tables 7.1 and 7.2 with the thesis's numbers, embedded.
 pub const TABLES_TOML: &str = include_str!("../../scenes/tables.toml");
 
-/// One cell of the thesis's Tables 7.1 and 7.2 (RIG.md §5).
+/// One cell of the thesis's Tables 7.1 and 7.2 (docs/rig.md §5).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TableCell {

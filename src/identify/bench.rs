@@ -14,7 +14,7 @@ use crate::sim::effects::EffectId;
 use crate::sim::model::Model;
 use std::time::Instant;
 
-/// The new method (the default since issue 13): a finite-difference Jacobian every fifth
+/// The default method: a finite-difference Jacobian every fifth
 /// iteration, Broyden in between.
 pub const NEW_JACOBIAN: JacobianUpdate = JacobianUpdate::Broyden { refresh: 5 };
 

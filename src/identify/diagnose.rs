@@ -90,7 +90,7 @@ pub struct Candidate {
 pub struct Evidence {
     /// Effect id.
     pub effect: EffectId,
-    /// What the effect leaves in data when missing (RIG.md §6).
+    /// What the effect leaves in data when missing (docs/rig.md §6).
     pub signature: String,
     /// Each signature metric: name, value before, value after, share removed.
     pub metrics: Vec<SignatureMetric>,
@@ -327,9 +327,9 @@ pub struct DiagnoseOptions {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Search {
     /// Every candidate from its neutral start, refitted to the iteration limit or the stall
-    /// test (the method before issue 13, kept for `crowntwin bench diagnose`).
+    /// test (the slower method, kept as `crowntwin bench diagnose`'s baseline).
     Exhaustive,
-    /// The same ranking and test, cheaper (issue 13), see [`round_screened`]: warm starts from
+    /// The same ranking and test, cheaper, see [`round_screened`]: warm starts from
     /// the previous round, the baseline's Jacobian columns computed once per round and shared
     /// by every candidate's screen, candidates screened by their Gauss–Newton prediction and
     /// refitted only while they can still reach the test's gain, every fit (the starting one,
@@ -363,7 +363,7 @@ impl Default for DiagnoseOptions {
 }
 
 impl DiagnoseOptions {
-    /// The method before issue 13's speed-up: a finite-difference Jacobian at every
+    /// The baseline of `crowntwin bench diagnose`: a finite-difference Jacobian at every
     /// Levenberg–Marquardt iteration and every candidate refitted in full.
     pub fn previous() -> DiagnoseOptions {
         DiagnoseOptions {
@@ -807,7 +807,7 @@ fn round_screened(
     out.into_iter().map(|(c, f, _)| (c, f)).collect()
 }
 
-/// Residual signatures (RIG.md §6) on the held-out samples of every log, before and after.
+/// Residual signatures (docs/rig.md §6) on the held-out samples of every log, before and after.
 fn signatures(
     effect: EffectId,
     exps: &[Experiment],
@@ -838,7 +838,7 @@ fn signatures(
     }
 }
 
-/// The residual signatures of RIG.md §6, each as one number (larger = more of it).
+/// The residual signatures of docs/rig.md §6, each as one number (larger = more of it).
 pub fn signature_values(exps: &[Experiment], preds: &[Prediction], opts: &FitOptions) -> Vec<(String, f64)> {
     let mut acc: BTreeMap<&str, (f64, f64)> = BTreeMap::new();
     let mut add = |k: &'static str, v: f64, w: f64| {

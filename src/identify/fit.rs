@@ -152,12 +152,11 @@ pub enum TrustRegion {
     /// A box of MAX_STEP in every coordinate, its radius halved at each failed trial, the
     /// quadratic model minimised over it with the bounds by active set (`box_step`): a
     /// coordinate pinned at a bound or in a flat direction is held at its edge and the others
-    /// take their own step (issue 13; the default).
+    /// take their own step (the default).
     #[default]
     Box,
     /// The whole step scaled down until no coordinate moves more than MAX_STEP, then clamped
-    /// to the bounds (the method before issue 13, kept for `crowntwin bench diagnose`'s
-    /// previous method).
+    /// to the bounds (kept as the baseline of `crowntwin bench diagnose`).
     Scaled,
 }
 
@@ -250,7 +249,7 @@ pub enum JacobianUpdate {
 }
 
 /// The default of a fit: [`JacobianUpdate::Broyden`] with a finite-difference Jacobian every
-/// fifth iteration (issue 13). With the default plant scheme its held-out figures on the April
+/// fifth iteration. With the default plant scheme its held-out figures on the April
 /// log are `Full`'s to the printed precision (`crowntwin bench fit`: hookload 7.24 N, PT001
 /// 3.87 mbar, PT002 10.09 mbar, stroke 0.062 mm, WOB 7.19 N) at 102 replays instead of 229. The
 /// diagnosis keeps `Full` (see `diagnose::DiagnoseOptions`).
@@ -901,7 +900,7 @@ pub fn fit_with(
 /// set: a coordinate whose step leaves its box is held at the box's edge and the others are
 /// solved again for that, until every free one is inside. None if singular.
 ///
-/// Why a box and not the whole step scaled to `radius` (before issue 13): a coordinate pinned
+/// Why a box and not the whole step scaled to `radius` (the `Scaled` option): a coordinate pinned
 /// at a bound, or one in a direction the data barely determine, can have a step of 10⁴–10⁶; the
 /// scaled step then moved every other parameter by 10⁻⁵–10⁻⁷ of its own Gauss–Newton step and
 /// the fit crept at 10⁻⁵ per iteration with a 46 % decrease predicted (a seal level at zero,

@@ -1,5 +1,5 @@
 //! Starting values for a fit, read off the measurements with the quasi-static balance of the
-//! crown block (RIG.md §3 with z̈_c ≈ 0): hookload ≈ p2·(A1 + A2·k(s)) + F_rack − m·g − F_fric.
+//! crown block (docs/rig.md §3 with z̈_c ≈ 0): hookload ≈ p2·(A1 + A2·k(s)) + F_rack − m·g − F_fric.
 //! Good starting values keep Levenberg–Marquardt out of the wrong minima (the thesis's
 //! experience, §3.3) and make fits short.
 

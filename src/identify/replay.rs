@@ -17,7 +17,7 @@
 //!   what `compare`, `fit` and `diagnose` use) the input is WT001, linear between the samples'
 //!   PLC cycles. [`Experiment::from_log_with_drive`] runs the drive instead. WT001 carries the load cell's 4.5 N noise and
 //!   is sampled every 15 ms, while the force on the block has fast content: the drive's own
-//!   inertia (≈ 108 kg reflected, RIG.md §3) reacting to the stroke acceleration at the
+//!   inertia (≈ 108 kg reflected, docs/rig.md §3) reacting to the stroke acceleration at the
 //!   string's 10 Hz, and the gear friction switching at every reversal (eq. 6.1, inside the
 //!   PLC's ±5 rpm dead band, §6.4). Fed as an input, WT001's noise excites the lightly damped
 //!   string and its 15 ms samples misplace the reversal steps. With the torque setpoint
@@ -384,7 +384,7 @@ pub const STROKE_OBSERVER_HOLD_MPS: f64 = 0.002;
 /// still stroke is off by up to 8 µm, and one reading by 17–41 µm RMS).
 pub const STROKE_OBSERVER_SLIDE_MPS: f64 = 0.005;
 
-/// Keeps the model's stick position on the measured stroke (issue 15): while the seals hold,
+/// Keeps the model's stick position on the measured stroke: while the seals hold,
 /// where the stroke sits is set by the forces between the log's samples — inside the PLC's
 /// ±5 rpm dead band the drive's compensation switches every 2 ms cycle on the speed sensor's
 /// noise (§6.4), the log holds one cycle in seven — and no force pulls a model that stopped

@@ -610,7 +610,7 @@ fn evidence_html(d: &Diagnosis) -> String {
     for ev in &d.evidence {
         let _ = write!(
             s,
-            "<h3>{}</h3><p>Signature when missing (RIG.md §6): {}</p>",
+            "<h3>{}</h3><p>Signature when missing (docs/rig.md §6): {}</p>",
             esc(ev.effect.as_str()),
             esc(&ev.signature)
         );
@@ -876,7 +876,7 @@ fn model_params_html(m: &Model) -> String {
         .collect();
     let mut s = table(&head, &rows);
     if !m.custom.is_empty() {
-        // Custom effects (RIG.md §6): the term as the model file writes it.
+        // Custom effects (docs/rig.md §6): the term as the model file writes it.
         let head = ["custom effect", "kind", "expression"].map(String::from);
         let rows: Vec<Vec<String>> = m
             .custom

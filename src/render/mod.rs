@@ -7,7 +7,7 @@
 //!
 //! # What is drawn
 //!
-//! The 1:7 scale test rig of RIG.md §1: the Stewart platform (base plate, six legs, top plate),
+//! The 1:7 scale test rig of docs/rig.md §1: the Stewart platform (base plate, six legs, top plate),
 //! the crown-mounted compensator on its deck (two main plunger cylinders with their piston rods,
 //! guide posts and a top frame), the crown block riding in the guides, two pairs of eccentric hubs
 //! on the top frame with chains to the crown block and to the two equalizing cylinders, the rack on
@@ -25,14 +25,14 @@
 //!   `T = translate(0, 0, heave) · Rx(roll) · Ry(pitch)` (roll about the lab x axis, pitch about the
 //!   lab y axis, right-handed, applied to points in the platform frame).
 //! - **Main stroke** `stroke_m` = s is the crown block position along the CMC axis relative to its
-//!   fully retracted position (s = 0: crown block resting on the rods, 1.27 m: full stroke; RIG.md
+//!   fully retracted position (s = 0: crown block resting on the rods, 1.27 m: full stroke; docs/rig.md
 //!   §1, GT001). The crown block's underside is at height
 //!   [`rig::CROWN_BASE_Z`] + s above the top plate, in the platform frame.
 //!   The operating point is s = 0.5 m ([`RigView::default`]).
-//! - `crown_m` is the crown block height in the lab frame (z_c of RIG.md §3); it is shown as a
+//! - `crown_m` is the crown block height in the lab frame (z_c of docs/rig.md §3); it is shown as a
 //!   readout only: the drawing places the crown block from the platform pose and the stroke so the
 //!   picture cannot disagree with the encoder reading.
-//! - Forces use the signs of the crown-block equation of RIG.md §3,
+//! - Forces use the signs of the crown-block equation of docs/rig.md §3,
 //!   `m·z̈_c = p2·A1 + f_eq − F_fric − m·g − T + F_rack`:
 //!   `lift_n` = p2·A1 + f_eq (up when positive), `friction_n` = F_fric (positive opposes a
 //!   positive stroke rate, so its arrow points down), `rack_n` = F_rack (up when positive),
@@ -80,7 +80,7 @@ pub struct RigView {
     pub stroke_m: f64,
     /// Crown block height in the lab frame (z_c), m. Readout only.
     pub crown_m: f64,
-    /// Rotation angle θ of the eccentric hubs of the equalizing system, rad (RIG.md §3, θ0 = 1.65).
+    /// Rotation angle θ of the eccentric hubs of the equalizing system, rad (docs/rig.md §3, θ0 = 1.65).
     pub hub_angle_rad: f64,
     /// Rotation angle of the drive pinion, rad.
     pub pinion_angle_rad: f64,
@@ -104,11 +104,11 @@ pub struct RigView {
 }
 
 impl Default for RigView {
-    /// The rig at rest at the operating point: heave 0, stroke 0.5 m, 7.07 bar (RIG.md §3 initial
+    /// The rig at rest at the operating point: heave 0, stroke 0.5 m, 7.07 bar (docs/rig.md §3 initial
     /// oil pressure), hook tension balancing a plausible lift, no friction, no rack force.
     fn default() -> Self {
         let p_fluid_pa = 7.07e5;
-        // Lift of the two plungers alone (A1 = 0.0056549 m², RIG.md §1).
+        // Lift of the two plungers alone (A1 = 0.0056549 m², docs/rig.md §1).
         let lift_n = p_fluid_pa * 0.005_654_9;
         Self {
             heave_m: 0.0,

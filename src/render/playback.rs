@@ -16,11 +16,11 @@ use crate::sim::drive::DriveParams;
 
 /// Operating point of the stroke (m) at which the hubs stand at θ0 and the pinion at angle 0.
 const S_MID: f64 = 0.5;
-/// Hub angle at the operating point, rad (RIG.md §3, θ0 = 1.65).
+/// Hub angle at the operating point, rad (docs/rig.md §3, θ0 = 1.65).
 const THETA0: f64 = 1.65;
 
 /// Hub angle θ(s) of the equalizer for a main stroke s: integrates dθ/ds = 1/r1(θ) from the
-/// operating point (RIG.md §3, eq. 3.40: θ̇ = v / r1(θ); θ grows as the stroke extends).
+/// operating point (docs/rig.md §3, eq. 3.40: θ̇ = v / r1(θ); θ grows as the stroke extends).
 pub fn hub_angle_for_stroke(stroke_m: f64) -> f64 {
     let n = 16;
     let ds = (stroke_m.clamp(-0.5, 1.8) - S_MID) / n as f64;
@@ -35,7 +35,7 @@ pub fn hub_angle_for_stroke(stroke_m: f64) -> f64 {
 }
 
 /// Pinion angle for a stroke: the rack moves with the crown block, so the pinion turns by
-/// (s − s_mid) / r_pinion (50 mm pitch diameter, RIG.md §1).
+/// (s − s_mid) / r_pinion (50 mm pitch diameter, docs/rig.md §1).
 pub fn pinion_angle_for_stroke(stroke_m: f64) -> f64 {
     (stroke_m - S_MID) / DriveParams::default().pinion_radius_m
 }

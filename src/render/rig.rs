@@ -1,7 +1,7 @@
 //! The rig as a list of coloured, transformed unit meshes: pure CPU geometry, no GPU.
 //!
 //! [`build_scene`] turns a [`RigView`] into [`Part`]s. The dimensions below are those of the 1:7
-//! model where RIG.md gives them (stroke 1.27 m, rod radius 30 mm, hub radii r1(θ), r2(θ),
+//! model where docs/rig.md gives them (stroke 1.27 m, rod radius 30 mm, hub radii r1(θ), r2(θ),
 //! pinion pitch diameter 50 mm, x_eq(s)) and plausible drawing sizes elsewhere. All heights
 //! marked "platform frame" are above the top plate surface, before the platform pose.
 
@@ -11,7 +11,7 @@ use glam::{Mat3, Mat4, Quat, Vec3};
 
 /// Lab floor ("seabed") height, m.
 pub const FLOOR_Z: f32 = -1.3;
-/// Full main stroke, m (RIG.md §1).
+/// Full main stroke, m (docs/rig.md §1).
 pub const STROKE_MAX: f32 = crate::sim::rig::STROKE_M as f32;
 /// Height of the crown block's underside above the top plate at zero stroke, m (platform frame).
 pub const CROWN_BASE_Z: f32 = 2.12;
@@ -23,7 +23,7 @@ pub const CROWN_HALF: (f32, f32) = (0.40, 0.20);
 pub const MAIN_CYL_X: f32 = 0.30;
 /// Main cylinder barrel radius, m.
 pub const BARREL_R: f32 = 0.075;
-/// Main piston rod radius, m (RIG.md §1: 30 mm).
+/// Main piston rod radius, m (docs/rig.md §1: 30 mm).
 pub const ROD_R: f32 = 0.03;
 /// Top of the deck the CMC stands on, m (platform frame).
 pub const DECK_TOP: f32 = 0.12;
@@ -184,7 +184,7 @@ pub mod palette {
     pub const STRING: u32 = 0xb8bec6;
 }
 
-/// Equalizer hub radii r1(θ) (large hub) and r2(θ) (small hub), m (RIG.md §3, eq. 2.1, 2.2).
+/// Equalizer hub radii r1(θ) (large hub) and r2(θ) (small hub), m (docs/rig.md §3, eq. 2.1, 2.2).
 pub fn hub_radii(theta: f64) -> (f64, f64) {
     let t = theta;
     let r1 = 0.0003 * t * t - 0.0137 * t + 0.3143;
@@ -192,7 +192,7 @@ pub fn hub_radii(theta: f64) -> (f64, f64) {
     (r1, r2)
 }
 
-/// Equalizing cylinder travel x_eq(s), m, as a function of the main stroke (RIG.md §3, eq. 3.14).
+/// Equalizing cylinder travel x_eq(s), m, as a function of the main stroke (docs/rig.md §3, eq. 3.14).
 pub fn x_eq(s: f64) -> f64 {
     -0.0472 * s.powi(4) + 0.1292 * s.powi(3) + 0.1846 * s * s + 0.1988 * s + 0.0005
 }

@@ -282,7 +282,7 @@ impl Mirror {
         }
         let t = f.t_s;
         if self.status.last_frame.is_some_and(|p| t < p.t_s) {
-            // A new rig session: its clock starts again, and so do the trends.
+            // The rig restarted: its clock starts again, and so do the trends.
             self.trends = Trends::default();
             self.last_trend_t = f64::NEG_INFINITY;
         }
@@ -297,7 +297,7 @@ impl Mirror {
         self.points.clear();
         self.model.push(t, &v, &mut self.points);
         if self.model.restarts() != restarts {
-            // The samples still waiting belong to the old rig session.
+            // The samples still waiting belong to the rig's run before the restart.
             self.pending.drain(..self.pending.len() - 1);
         }
         let points = std::mem::take(&mut self.points);

@@ -1,5 +1,5 @@
 //! What a run records: the rig log as the PLC's Log writes it (about every 15 ms, irregular,
-//! holding the PLC's latest values, each channel at its own resolution; RIG.md §5, thesis §7.1),
+//! holding the PLC's latest values, each channel at its own resolution; docs/rig.md §1 and §7, thesis §7.1),
 //! the plant's truth and the controller's internals beside it at the same timestamps.
 //!
 //! `crowntwin run` and the app's live twin record through the same [`Recorder`], so their logs

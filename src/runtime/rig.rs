@@ -1,10 +1,10 @@
 //! The rig of a scene, stepped by its caller: heave input (a wave or a measured motion), drive,
 //! plant (reduced or multibody), sensors, and the scene's PLC program at its cycle.
 //!
-//! Rates (RIG.md §4): the plant and the drive step at the scene's step (1 ms); the PLC cycle
+//! Rates (docs/rig.md §4): the plant and the drive step at the scene's step (1 ms); the PLC cycle
 //! (OB34, `controller.cycle_s`, 2 ms on the rig) reads the *measured* channels and commands
 //! the drive with a zero-order hold on its torque setpoint. The torque setpoint the rig logs
-//! is the controller's plus the drive's gear-friction compensation (RIG.md §4: the drive
+//! is the controller's plus the drive's gear-friction compensation (docs/rig.md §4: the drive
 //! cancels its own friction in every mode), as the PLC sends it.
 //!
 //! This is the one place a plant is stepped with a controller: `crowntwin run`
@@ -92,7 +92,7 @@ pub enum Fault {
     },
 }
 
-/// The drive of every rig (the thesis's servo, gear and pinion, RIG.md §1).
+/// The drive of every rig (the thesis's servo, gear and pinion, docs/rig.md §1).
 pub fn drive_params() -> DriveParams {
     DriveParams::default()
 }
@@ -194,10 +194,10 @@ impl Rig {
             plant,
             drive: Drive::new(
                 *plc.drive(),
-                // The gear's friction ripple starts at a phase of the seed (RIG.md §4).
+                // The gear's friction ripple starts at a phase of the seed (docs/rig.md §4).
                 (f.sensors.seed as f64 * 0.618_034).fract() * std::f64::consts::TAU,
             ),
-            // The model's sensor terms (custom effects, RIG.md §6) sit between truth and reading.
+            // The model's sensor terms (custom effects, docs/rig.md §6) sit between truth and reading.
             sensors: Sensors::with_terms(f.sensors, SensorTerms::of(&scene.model.custom)),
             plc,
             torque_sp: 0.0,

@@ -16,7 +16,7 @@ const CHUNK: usize = 512;
 const ALARM_LOG: usize = 100;
 /// Stroke-end warning band, m from either end of the 1.27 m stroke (raise / clear).
 const STROKE_WARN_M: (f64, f64) = (0.05, 0.08);
-/// Full stroke, m (RIG.md §1).
+/// Full stroke, m (docs/rig.md §1).
 const STROKE_FULL_M: f64 = crate::sim::rig::STROKE_M;
 
 /// Alarm kinds on the HMI.

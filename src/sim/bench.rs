@@ -320,7 +320,7 @@ pub fn bench_plant(
     }
 }
 
-/// The cost of a custom force term against the same law built in (issue 10: under 1.5×): the
+/// The cost of a custom force term against the same law built in (the target: under 1.5×): the
 /// thesis model's viscous friction `kv·v` (built in, implicit) against the model without it and
 /// the custom force `-kv * v` (an interpreted expression, explicit), on the same precomputed wave
 /// inputs, alternating the two runs `repeat` times. Returns (median built-in real-time factor,

@@ -1,4 +1,4 @@
-//! The active drive (RIG.md §1, §4; thesis §5.3, Table 5.1, §6.4): Siemens 1FT6 servo motor,
+//! The active drive (docs/rig.md §1, §4; thesis §5.3, Table 5.1, §6.4): Siemens 1FT6 servo motor,
 //! two-stage planetary gear 50, pinion of 50 mm pitch diameter on a rack fixed to the crown
 //! block.
 //!
@@ -303,7 +303,7 @@ mod tests {
         // §5.3: rated 0.3 Nm → 564 N at the rack; max 40 Nm gearbox → 1.6 kN.
         assert!((p.force_for_torque(0.3) - 564.0).abs() < 2.0);
         assert!((p.force_for_torque(Drive::new(p, 0.0).torque_limit_nm()) - 1600.0).abs() < 1e-9);
-        // RIG.md §3: ≈100 kg reflected.
+        // docs/rig.md §3: ≈100 kg reflected.
         assert!((p.reflected_inertia_kg() - 108.0).abs() < 0.5);
         // Eq. 6.1 at 0 rpm: 0.0896 Nm ≈ 179 N at the rack.
         assert!((gear_friction_nm(0.0) * p.force_per_torque() - 179.1).abs() < 0.5);

@@ -1,7 +1,7 @@
 //! Expressions of custom effects: parsed, checked for physical dimension, compiled once to a
 //! flat postfix program and evaluated without allocation.
 //!
-//! A custom effect (RIG.md §6, "the vocabulary is not closed") is written in the model file as
+//! A custom effect (docs/rig.md §6, "the vocabulary is not closed") is written in the model file as
 //! an expression over the plant's documented states and the effect's own parameters, e.g.
 //! `-k * sign(v) * exp(-((s - s0) / w)^2)`. The expression is compiled when the model is built,
 //! so a typo, an unknown variable or a wrong unit is an error at load time that names the term

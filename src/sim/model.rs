@@ -25,7 +25,7 @@ pub const P_ATM_PA: f64 = 1.01325e5;
 /// Gravity, m/s².
 pub const GRAVITY: f64 = 9.81;
 
-/// Core parameters (always present, RIG.md §3), in the order `Core` reads them.
+/// Core parameters (always present, docs/rig.md §3), in the order `Core` reads them.
 pub const CORE_PARAMS: &[ParamSpec] = &[
     ParamSpec {
         key: "mass",
@@ -42,7 +42,7 @@ pub const CORE_PARAMS: &[ParamSpec] = &[
         min: 1e-4,
         max: 0.05,
         default: 0.0056549,
-        source: "RIG.md §1: A1 = 2·π·0.03² (both plunger cylinders)",
+        source: "docs/rig.md §1: A1 = 2·π·0.03² (both plunger cylinders)",
         description: "plunger area of the two main cylinders together",
     },
     ParamSpec {
@@ -520,7 +520,7 @@ impl Model {
     /// Writes the model as TOML with every parameter, its unit and range as comments.
     pub fn to_toml(&self) -> String {
         let mut s = String::new();
-        s.push_str("# crowntwin model file: core + effects (RIG.md §3, §6). Values in SI units unless a unit string is given.\n");
+        s.push_str("# crowntwin model file: core + effects (docs/rig.md §3, §6). Values in SI units unless a unit string is given.\n");
         s.push_str("[model]\n");
         s.push_str(&format!("name = {}\n", toml_str(&self.name)));
         if !self.description.is_empty() {

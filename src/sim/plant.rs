@@ -1,7 +1,7 @@
-//! The reduced plant: the compensator of RIG.md §3 with the effects of §6, stepped at a fixed
+//! The reduced plant: the compensator of docs/rig.md §3 with the effects of §6, stepped at a fixed
 //! step by the caller (`Plant::step`).
 //!
-//! # Sign convention (RIG.md §3)
+//! # Sign convention (docs/rig.md §3)
 //! Platform heave z_p (up +, input), crown block z_c in the lab frame (up +, from its start),
 //! main stroke s = s0 + z_c − (z_p − z_p0), stroke rate v = ż_c − ż_p (extending +). Gauge
 //! pressures for forces, absolute for the gas law. Friction F opposes v; rack force F_rack up
@@ -244,7 +244,7 @@ pub struct StrokeForces {
     pub eq_n: f64,
     /// Seal friction, opposing the stroke rate (eq. 3.37).
     pub friction_n: f64,
-    /// Custom force terms of the model, up + (RIG.md §6, custom effects).
+    /// Custom force terms of the model, up + (docs/rig.md §6, custom effects).
     pub custom_n: f64,
 }
 
@@ -297,7 +297,7 @@ pub struct Plant {
     t_pre: f64,
     pg_ref_abs: f64,
     vg_ref: f64,
-    /// Custom force and flow terms (RIG.md §6: physics outside the vocabulary), None for
+    /// Custom force and flow terms (docs/rig.md §6: physics outside the vocabulary), None for
     /// models without them: the path then costs one branch per step.
     custom: Option<Box<CustomTerms>>,
     // state
@@ -645,7 +645,7 @@ impl Plant {
     /// Advances the plant by one step to the inputs `inp` (taken at the end of the step).
     pub fn step(&mut self, inp: &Inputs) {
         let h = self.h;
-        // Custom terms (RIG.md §6), explicit from the state at the start of the step.
+        // Custom terms (docs/rig.md §6), explicit from the state at the start of the step.
         let (f_custom, q_custom) = self.custom_terms(inp.rack_force_n);
         let st = self.st;
         let extra = self.level_extra(st.p2, st.t);
@@ -676,7 +676,7 @@ impl Plant {
                 // The drive's inertia reacts to the stroke acceleration z̈_c − z̈_p: its z̈_p part
                 // is a force on the block, its z̈_c part sits in m_e.
                 let f_drive_platform = self.drive_inertia * (vp_new - st.vp) / h;
-                // m·z̈_c = p2·A1 + f_eq − F_fric − m·g − T + F_rack (+ custom forces), RIG.md §3.
+                // m·z̈_c = p2·A1 + f_eq − F_fric − m·g − T + F_rack (+ custom forces), docs/rig.md §3.
                 let f_nf = lift - self.mass * GRAVITY - tension + inp.rack_force_n + f_drive_platform + f_end
                     - self.kv * st.v
                     + f_custom;
@@ -1004,7 +1004,7 @@ impl Plant {
         let st = self.st;
         // ---- 2. fluid nodes: implicit Euler ----
         let (vcyl, gear) = self.cyl_volume_gear(s);
-        // Fluid the cylinders take, m³/s, less what custom terms bring into the node (RIG.md
+        // Fluid the cylinders take, m³/s, less what custom terms bring into the node (docs/rig.md
         // §3: C2·ṗ2 = −Qa − A1·v − A2·ẋ_eq + Q_custom, into the node +).
         let q_cyl = (vcyl - st.vcyl) / h - q_custom;
         let c2 = (self.v20 + vcyl) / self.beta;
@@ -1258,7 +1258,7 @@ fn solve_monotone(f: impl Fn(f64) -> (f64, f64, f64, f64), b: f64, guess: f64, q
     (x, f(x).2)
 }
 
-/// State access for observers (issue 15): what a replay that follows a rig log may read and
+/// State access for observers: what a replay that follows a rig log may read and
 /// correct of the plant's state between steps, from the log's measured stroke
 /// (`identify::replay`'s stroke observer). Nothing here runs in a plain simulation.
 impl Plant {
@@ -1272,7 +1272,7 @@ impl Plant {
     /// heave, velocities and rack force; false (and nothing changed) for a rigid string.
     ///
     /// While the seals hold, where the stroke sits is not set by any force: friction holds the
-    /// block wherever it stopped (RIG.md §3: m_e·z̈_c = p2·A1 + f_eq − F_fric − m·g − T + F_rack,
+    /// block wherever it stopped (docs/rig.md §3: m_e·z̈_c = p2·A1 + f_eq − F_fric − m·g − T + F_rack,
     /// with F_fric whatever balances it up to the breakaway level). That is the state a replay
     /// cannot reconstruct from a 15 ms log (it comes from forces between the samples), and
     /// what this moves, keeping every other balance:

@@ -1,4 +1,4 @@
-//! The rig's constants, defined once (RIG.md §1, thesis §2.1, §5.3 and Table 5.1); the plant,
+//! The rig's constants, defined once (docs/rig.md §1, thesis §2.1, §5.3 and Table 5.1); the plant,
 //! the drive, the multibody twin, the renderer and the HMI derive what they need from these.
 
 /// Full main stroke, m (the main cylinders' stroke, §2.1).

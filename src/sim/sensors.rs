@@ -190,7 +190,7 @@ impl Sensors {
     }
 
     /// Sensors whose channels read through the model's sensor terms (a gain error, an offset,
-    /// a lag: custom effects of kind sensor, RIG.md §6).
+    /// a lag: custom effects of kind sensor, docs/rig.md §6).
     pub fn with_terms(cfg: SensorConfig, terms: SensorTerms) -> Sensors {
         Sensors {
             terms,

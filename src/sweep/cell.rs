@@ -11,8 +11,8 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::time::Instant;
 
-/// Length of the main cylinders' stroke between the mechanical end stops, m (RIG.md §1:
-/// "stroke 1.27 m"; GT001 reads 0 fully retracted).
+/// Length of the main cylinders' stroke between the mechanical end stops, m (docs/rig.md §1:
+/// 1.27 m; GT001 reads 0 fully retracted).
 pub const STROKE_LENGTH_M: f64 = 1.27;
 
 /// Figures of a scene cell, taken after the scene's start-up ramp.

@@ -35,7 +35,7 @@ pub struct FleetHeader {
 pub struct RigGroup {
     /// Rig name (the row's label).
     pub name: String,
-    /// Effects the diagnosis starts from (RIG.md §6 ids); the bare core when empty.
+    /// Effects the diagnosis starts from (docs/rig.md §6 ids); the bare core when empty.
     #[serde(default)]
     pub effects: Vec<String>,
     /// Log files (CSV or MCAP), relative to the manifest.

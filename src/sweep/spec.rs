@@ -131,7 +131,7 @@ impl Values {
     }
 }
 
-/// `[sea.jonswap]`: a JONSWAP grid (RIG.md §5 / `sim::waves`: Hs at full scale, scaled 1:7).
+/// `[sea.jonswap]`: a JONSWAP grid (docs/rig.md §2 / `sim::waves`: Hs at full scale, scaled 1:7).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct JonswapAxis {

@@ -27,7 +27,7 @@ pub const METRICS: [&str; 15] = [
     "error",
 ];
 
-/// The output channels a diagnosis reports held-out errors for (RIG.md §4's outputs).
+/// The output channels a diagnosis reports held-out errors for (docs/rig.md §7's outputs).
 pub const DIAGNOSIS_CHANNELS: [&str; 5] = [
     "wt002_hook_N",
     "wt003_wob_N",

@@ -9,7 +9,7 @@ use std::time::Duration;
 use crowntwin::bridge::replay::CsvSource;
 use crowntwin::bridge::{BridgeError, Frame, FrameSource};
 
-/// `../shared/data/` beside the project checkout (data README).
+/// `../shared/data/` beside the project checkout (format: docs/rig.md §7).
 pub fn data_dir() -> PathBuf {
     let here = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     for base in [here.join("../shared/data"), here.join("../../shared/data")] {

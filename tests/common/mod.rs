@@ -105,7 +105,7 @@ impl Timeline {
     }
 }
 
-/// The diagnosis method of the sweep and demo tests: the default, or the method before issue 13
+/// The diagnosis method of the sweep and demo tests: the default, or the slower baseline method
 /// with `DIAGNOSE_METHOD=previous` (to print both tables on one machine), or finite-difference
 /// Jacobians at every iteration with `DIAGNOSE_METHOD=full` (the measurement behind
 /// `DiagnoseOptions`' default).

@@ -1,6 +1,6 @@
 //! `coulomb_friction`: constant-magnitude seal friction opposing the stroke rate.
 //!
-//! F = Fc·sign(v) (RIG.md §3, the Fc term of eq. 3.19), v = stroke rate (extending +), F
+//! F = Fc·sign(v) (docs/rig.md §3, the Fc term of eq. 3.19), v = stroke rate (extending +), F
 //! opposes v: it enters the crown-block balance as −F. Missing from a model it leaves a jump
 //! of 2·Fc in hookload at every velocity reversal. With a compliant string the plant
 //! integrates it as a set-valued stick/slip law (see `plant.rs`), so sticking is exact.

@@ -1,4 +1,4 @@
-//! Custom effects: physics outside the vocabulary of RIG.md §6, written in the model file as an
+//! Custom effects: physics outside the vocabulary of docs/rig.md §6, written in the model file as an
 //! expression over the plant's documented states (see [`crate::sim::expr`] for the syntax).
 //!
 //! ```toml
@@ -13,7 +13,7 @@
 //! w = { value = 50, unit = "mm", min = 5, max = 500 }
 //! ```
 //!
-//! Sign convention (RIG.md §3 and §6):
+//! Sign convention (docs/rig.md §3 and §6):
 //! - **force**: a force on the crown block, **positive up** (it enters
 //!   m·z̈_c = p2·A1 + f_eq − F_fric − m·g − T + F_rack **+ F_custom**). A drag that opposes the
 //!   stroke rate is therefore written with `-sign(v)`.
@@ -744,7 +744,7 @@ mod tests {
     }
 }
 
-/// The model's sensor terms: what each mapped channel reads given its truth (RIG.md §6), with
+/// The model's sensor terms: what each mapped channel reads given its truth (docs/rig.md §6), with
 /// the state of their lags. Used where a reading is made from the truth: the simulated rig's
 /// sensors and the replay's prediction of what a channel shows.
 #[derive(Debug, Clone, Default)]

@@ -21,7 +21,7 @@ pub const PARAMS: &[ParamSpec] = &[ParamSpec {
     min: 0.0,
     max: 0.01,
     default: 0.002287,
-    source: "RIG.md §1 (A2, both equalizing cylinders)",
+    source: "docs/rig.md §1 (A2, both equalizing cylinders)",
     description: "piston area of the two equalizing cylinders together",
 }];
 

@@ -1,4 +1,4 @@
-//! The effect vocabulary of RIG.md §6: one file per effect id, and a registry keyed by id.
+//! The effect vocabulary of docs/rig.md §6: one file per effect id, and a registry keyed by id.
 //!
 //! An effect is a term a model either has or lacks. Each has a stable snake_case id, its
 //! parameters (SI unit, bounds, description, thesis default), the states it adds and one law
@@ -23,7 +23,7 @@ use crate::sim::params::ParamSpec;
 use std::fmt;
 use std::str::FromStr;
 
-/// Identifier of an effect (RIG.md §6). The order here is the registry order.
+/// Identifier of an effect (docs/rig.md §6). The order here is the registry order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum EffectId {
     /// Constant-magnitude seal friction opposing the stroke rate.
@@ -57,7 +57,7 @@ pub struct EffectSpec {
     pub id: EffectId,
     /// The physics in one line.
     pub physics: &'static str,
-    /// What it leaves in data when a model lacks it (RIG.md §6).
+    /// What it leaves in data when a model lacks it (docs/rig.md §6).
     pub signature: &'static str,
     /// Its parameters, in the order the plant reads them.
     pub params: &'static [ParamSpec],

@@ -6,7 +6,7 @@
 //!   r1(θ) = 0.0003θ² − 0.0137θ + 0.3143                                     (eq. 2.1, large hub)
 //!   r2(θ) = −0.0003θ⁵ + 0.0036θ⁴ − 0.017θ³ + 0.0362θ² + 0.0131θ + 0.0673     (eq. 2.2, small hub)
 //!
-//! θ in rad, r in m, v = stroke rate (extending +, RIG.md §3): the crown block pays out the
+//! θ in rad, r in m, v = stroke rate (extending +, docs/rig.md §3): the crown block pays out the
 //! large hub's chain as it rises, so θ grows with the stroke. θ0 = 1.65 rad (Fig. 3.10,
 //! Appendix B) is taken at stroke 0.
 //!

@@ -2,7 +2,7 @@
 //! plant's hydraulics and seal laws ([`Plant::step_coupled`]), so the physics of the fluid,
 //! the gas and the friction is written once.
 //!
-//! # Bodies and joints (RIG.md §1)
+//! # Bodies and joints (docs/rig.md §1)
 //! - **Stewart platform**: a kinematic body posed from the heave input (plus optional roll and
 //!   pitch); its six **legs** are kinematic bodies posed by inverse kinematics ([`stewart`]).
 //! - **CMC frame**: fixed on the platform (a kinematic body with the platform's motion).
@@ -26,7 +26,7 @@
 //! gravity scale removes it), and its reaction to the platform's acceleration is a force, as in
 //! the reduced model.
 //!
-//! # Coupling, every step h (sign convention of RIG.md §3: up +, stroke extending +)
+//! # Coupling, every step h (sign convention of docs/rig.md §3: up +, stroke extending +)
 //! 1. Platform, frame and legs are posed kinematically at the step's end.
 //! 2. Forces on the bodies, from the plant's state at the start of the step
 //!    ([`Plant::stroke_forces`]), along the frame's guide axis a:
@@ -608,7 +608,7 @@ impl Multibody {
         let forces = [
             (self.rods[0], along(0.5 * (f.main_n - f.friction_n))),
             (self.rods[1], along(0.5 * (f.main_n - f.friction_n))),
-            // The equalizer lift and the model's custom force terms (up +, RIG.md §6) act on
+            // The equalizer lift and the model's custom force terms (up +, docs/rig.md §6) act on
             // the crown block.
             (self.crown, along(f.eq_n + f.custom_n)),
             (self.rack, along(inp.rack_force_n + f_drive_platform)),

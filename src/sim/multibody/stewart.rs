@@ -4,7 +4,7 @@
 //!
 //! Frames: the base (floor) frame has z up (+), the platform frame rides on the platform's top
 //! plate, at height [`NEUTRAL_HEIGHT_M`] above the base when the heave is zero. Pose: heave
-//! z_p (up +, RIG.md §3), roll about x, pitch about y (right-handed), applied as
+//! z_p (up +, docs/rig.md §3), roll about x, pitch about y (right-handed), applied as
 //! R = R_y(pitch)·R_x(roll); surge, sway and yaw are held at zero by the rig's controller but
 //! the forward solve recovers all six.
 //!
