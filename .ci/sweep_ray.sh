@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Sweeps through Ray (README "Sweeps"): installs Ray in a venv, starts a head on loopback with
+# Sweeps through Ray (docs/sweeps.md): installs Ray in a venv, starts a head on loopback with
 # 2 CPUs, runs the CI sweep locally and through Ray and requires identical tables; kills a Ray
 # worker mid-sweep and requires every cell exactly once; stops the head it started.
 set -euo pipefail

@@ -2,7 +2,7 @@
 //!
 //! `cargo bench --bench bridge_udp` runs the codec micro-benchmarks, then the UDP path at
 //! 500 Hz and the OPC UA path at its subscription rate for `CROWNTWIN_BENCH_SECS` seconds
-//! (default 10; the README figure uses 600), printing loss and latency p50/p99.
+//! (default 10; docs/performance.md's figure uses 600), printing loss and latency p50/p99.
 //! `CROWNTWIN_BENCH_ONLY=udp` or `=opcua` runs one path; `CROWNTWIN_BENCH_OPCUA_RATES=50,500`
 //! sets the OPC UA rates [Hz].
 

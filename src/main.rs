@@ -216,7 +216,7 @@ enum Cmd {
     },
     /// Run a sweep (a base scene and axes: sea states, controllers, pressures, strings, models,
     /// ...) or a fleet diagnosis (a manifest of rigs and their logs): every cell once, in
-    /// parallel, resumable; writes table.csv, table.json and report.html (README "Sweeps").
+    /// parallel, resumable; writes table.csv, table.json and report.html (docs/sweeps.md).
     Sweep {
         /// Sweep spec or fleet manifest (scenes/sweeps/*.toml).
         spec: PathBuf,

@@ -1,4 +1,4 @@
-//! The custom-effects editor of *Model vs measurement* (README "Custom effects"), driven through
+//! The custom-effects editor of *Model vs measurement* (docs/custom-effects.md), driven through
 //! the real HMI by accessible names with egui_kittest, its clock mocked: a term is written (the
 //! expression pasted), a bad expression shows the library's error with its column and Fit is
 //! refused; the good term, ticked and fitted on a log made with it hidden, brings the held-out

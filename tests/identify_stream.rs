@@ -149,7 +149,7 @@ fn live_mirror_floor(with_drive: bool, secs: f64) -> ([f64; 2], [f64; 2], f64) {
 /// holds the setpoint the PLC wrote for the next cycle, compensation and all, so the
 /// dead band's noise-driven switching is in the data; with WT001 as the input (what the HMI's
 /// mirror runs, `StreamReplay::new`) the load cell's noise drives the model. Printed, and
-/// bounded by the replay's own floors (README, "Replay fidelity").
+/// bounded by the replay's own floors (docs/replay.md).
 #[test]
 fn the_live_mirror_against_the_twins_own_plant() {
     let mut hooks = Vec::new();

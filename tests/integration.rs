@@ -1,5 +1,5 @@
 //! The integration schemes at the stiff corners: convergence at each
-//! scheme's order (table: README "Model and integration"), energy balances, equilibrium,
+//! scheme's order (table: docs/validation.md), energy balances, equilibrium,
 //! bitwise repeatability.
 
 mod common;

@@ -1,4 +1,4 @@
-//! The editor of custom effects in *Model vs measurement* (docs/rig.md §6, README "Custom effects"):
+//! The editor of custom effects in *Model vs measurement* (docs/rig.md §6, docs/custom-effects.md):
 //! the terms as the user types them, which are ticked, the model they make, what changed between
 //! two models (the RMS history's labels). No egui here: the panel in `panels.rs` only draws these
 //! drafts, and the tests drive them without a window.

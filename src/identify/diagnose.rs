@@ -349,8 +349,8 @@ pub enum Search {
 /// coulomb_friction — and Broyden's update changed verdicts because of it. With the box, Broyden
 /// and finite differences at every iteration give the same verdicts on the sweep (120–150 s and
 /// 300 s logs) and both demos; Broyden's sweep took 216 s against 236 s at 300 s, 100.9 against
-/// 105.3 s at 120–150 s. The previous method is [`DiagnoseOptions::previous`]; the README's
-/// diagnose-speed table has both.
+/// 105.3 s at 120–150 s. The previous method is [`DiagnoseOptions::previous`]; `crowntwin bench diagnose`
+/// runs both (docs/performance.md).
 impl Default for DiagnoseOptions {
     fn default() -> Self {
         DiagnoseOptions {

@@ -31,7 +31,7 @@
 //! `significant` in the verdict means both that the residual is structured and that a term
 //! outside the vocabulary removes a real share of it: a structure that no physical term can
 //! reduce on held-out data is the replay's own limit (the 15 ms log of a force with faster
-//! content, see the README's replay section), reported as a signature but not as missing physics.
+//! content, see docs/replay.md), reported as a signature but not as missing physics.
 //!
 //! Nothing reads names or metadata: the inputs are the logs' samples and the fitted model.
 

@@ -2,7 +2,7 @@
 //! were taken. Used by `compare`, `fit`, `diagnose` and, sample by sample, by the model beside
 //! the live rig ([`super::stream`]): one [`Stepper`] for all of them.
 //!
-//! How the replay reproduces the run (the README's "Model versus measurement" measures each
+//! How the replay reproduces the run (docs/replay.md measures each
 //! choice against the plant's truth, `tests/identify_replay_shares.rs`):
 //!
 //! - **When a sample was taken.** The PLC Log stamps a sample with its own clock but holds the
@@ -39,13 +39,13 @@
 //!   out. With the drive in the loop the identity replay's hookload error is a third of
 //!   WT001's on wave 3 on the steel rod and within the plant's own noise-driven spread, but
 //!   the replayed rack force then depends on the model's own reversals, and the diagnosis
-//!   demos lose their verdicts with it (README): opt-in for `compare`, `fit` and `diagnose`;
+//!   demos lose their verdicts with it (docs/replay.md): opt-in for `compare`, `fit` and `diagnose`;
 //!   the live mirror runs it.
 //! - **Where the seals stick.** With the drive in the loop, a [`StrokeObserver`] keeps the
 //!   model's stick position on the measured stroke while the seals hold (a scalar Kalman filter
 //!   with the encoder's noise floor as its measurement noise), on strings soft enough that the
 //!   stroke can tell where the block sits better than the load cells can tell the force it
-//!   carries (the rubber hose, not the steel rod: the observer's notes and the README).
+//!   carries (the rubber hose, not the steel rod: the observer's notes and docs/replay.md).
 //! - **Start.** The rig is at rest before the ramp: the starting equilibrium is the mean of
 //!   the first 0.3 s (air pressure, stroke, heave, rack force), with the seals unloaded (the
 //!   bristles undeflected), which is how a crowntwin run starts.
@@ -389,7 +389,7 @@ pub const STROKE_OBSERVER_SLIDE_MPS: f64 = 0.005;
 /// ±5 rpm dead band the drive's compensation switches every 2 ms cycle on the speed sensor's
 /// noise (§6.4), the log holds one cycle in seven — and no force pulls a model that stopped
 /// elsewhere back: on the rubber hose the replay's seals stuck 60–370 µm off the plant's after
-/// slow reversals and stayed there until the next long slide (README, "Replay fidelity").
+/// slow reversals and stayed there until the next long slide (docs/replay.md, "The stroke observer").
 ///
 /// A scalar Kalman filter on that stick position, from the stroke (GT001) alone:
 /// - innovation: the measured stroke less the model's, less the replay's constant stroke
@@ -410,7 +410,7 @@ pub const STROKE_OBSERVER_SLIDE_MPS: f64 = 0.005;
 /// ks·24 µm of hookload — 31 N on the rod (1.3e6 N/m), 2 N on the rubber hose (8e4 N/m) — while
 /// the steel replay's stroke error with the seals holding is 19 µm RMS on wave 3 (24 N of
 /// hookload, ks times it), below one reading's 31 µm: forced on, the observer makes every steel
-/// case of `tests/identify_replay.rs` worse (README). So the observer runs only where the
+/// case of `tests/identify_replay.rs` worse (docs/replay.md). So the observer runs only where the
 /// hookload it can inject stays below the load cells' noise floor, ks·(L·r)^½ < 4.5 N, i.e.
 /// ks below ≈ 1.9e5 N/m ([`StrokeObserver::useful_for`]).
 #[derive(Debug, Clone, Copy)]
