@@ -34,11 +34,10 @@ use std::collections::BTreeMap;
 const BOUND: f64 = 1.5;
 
 /// On the steel rod: largest residual allowed in units of the plant-vs-plant floor (the RMS
-/// of [`FLOOR_DRAWS`] other draws' residuals against the log), cell by cell. Measured 1.09–1.68
-/// on six of the seven steel scenes here and 2.64 on wave 3 (hookload and WOB in the held-out
-/// 0.455–0.539 m stroke cell, 3.77 × the noise against a floor of 1.43) with the fixed-step
-/// wave sampler (docs/replay.md, "Identity replay"). The stroke observer does not run on the
-/// rod (`StrokeObserver::useful_for`).
+/// of [`FLOOR_DRAWS`] other draws' residuals against the log), cell by cell. Measured 1.08–1.97
+/// on six of the seven steel scenes here and 2.22 on wave 3, whose single worst stroke cell moves
+/// with any perturbation of the run (docs/replay.md, "Identity replay"). The stroke observer does
+/// not run on the rod (`StrokeObserver::useful_for`).
 const FLOOR_MULTIPLE: f64 = 3.0;
 
 /// Other draws of the sensors' noise the plant-vs-plant floor is the RMS over.
