@@ -23,6 +23,9 @@ export CROWNTWIN_BIN=${CARGO_TARGET_DIR:-target}/release/crowntwin
 out=$(mktemp -d)
 "$CROWNTWIN_BIN" run scenes/thesis/follow_wave1_6bar_steel.toml --out "$out" >/dev/null
 python3 .ci/check_mcap.py "$out/run.mcap"
+# The FMU of the plant (FMI 2.0 co-simulation) through FMPy, installed in a venv: validation,
+# crowntwin's own plant to 1e-9 at every step, Table 7.2 passive, the C ABI on bad calls.
+bash .ci/fmu.sh
 # The CI sweep through a Ray head on loopback against the local engine (Ray installed in a venv).
 bash .ci/sweep_ray.sh
 bash .ci/gui_smoke.sh

@@ -15,6 +15,8 @@
 //! - [`headless`]: scenario → runtime → CSV/MCAP/JSON/plots, the thesis tables, benchmarks.
 //! - `bridge`: live rig adapters (OPC UA, UDP), recording, the rig simulator (OPC UA behind feature `bridge`).
 //! - [`sweep`]: sweeps and fleet diagnoses, on this machine's cores or a Ray cluster.
+//! - [`cosim`]: the plant behind an FMI 2.0 co-simulation interface (variables, stepping,
+//!   `modelDescription.xml`, the `.fmu` archive, reference traces); the C ABI is `fmu/`.
 //! - [`render`]: wgpu 3D view of the rig, drawn into any texture view (window or off-screen).
 //! - `app` (feature `gui`, on by default): the egui HMI, drawing and editing only; it runs the
 //!   runtime's simulation thread.
@@ -27,6 +29,7 @@
 pub mod app;
 pub mod bridge;
 pub mod control;
+pub mod cosim;
 pub mod data;
 pub mod dsp;
 pub mod headless;

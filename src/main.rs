@@ -191,6 +191,27 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Write an FMI 2.0 co-simulation FMU of the reduced plant with a model's effects and custom
+    /// terms (docs/fmu-and-python.md); with --reference, also the plant's own inputs and outputs
+    /// at every internal step on a rig log or a scene (<out>_in.csv, <out>_ref.csv,
+    /// <out>_par.json: what an importer's results must reproduce).
+    Fmu {
+        /// Model file.
+        #[arg(long, required_unless_present = "scene", conflicts_with = "scene")]
+        model: Option<PathBuf>,
+        /// Take the model of this scene instead (its drill-string preset applied).
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// Where to write the .fmu.
+        #[arg(long)]
+        out: PathBuf,
+        /// A rig log (CSV, MCAP) or a scene whose plant inputs and outputs to write beside the FMU.
+        #[arg(long)]
+        reference: Option<PathBuf>,
+        /// Seconds of the reference from its start.
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+    },
     /// Mirror live rig data (OPC UA, UDP) or a replayed log, and record it to MCAP.
     Bridge {
         /// Bridge configuration (scenes/bridge/*.toml).
@@ -438,6 +459,14 @@ fn real_main() -> Result<()> {
             out,
         }) => cmd_diagnose(&logs, &effects, model.as_deref(), !no_discover, json, out.as_deref()),
         Some(Cmd::Compare { logs, model, json, out }) => cmd_compare(&logs, &model, json, out.as_deref()),
+        Some(Cmd::Fmu {
+            model,
+            scene,
+            out,
+            reference,
+            seconds,
+        }) => cmd_fmu(model.as_deref(), scene.as_deref(), &out, reference.as_deref(), seconds),
+
         Some(Cmd::Sweep {
             spec,
             out,
@@ -1141,5 +1170,54 @@ fn cmd_tune_ff(log_path: &Path, src: VelocitySource, ramp: f64) -> Result<()> {
     say!("fc = {:.1}", p.fc);
     say!("fs = {:.1}", p.fs);
     say!("vs = {}", p.vs);
+    Ok(())
+}
+
+fn cmd_fmu(
+    model: Option<&Path>,
+    scene: Option<&Path>,
+    out: &Path,
+    reference: Option<&Path>,
+    seconds: f64,
+) -> Result<()> {
+    use crowntwin::cosim::{package, trace};
+    let text = match (model, scene) {
+        (Some(m), _) => std::fs::read_to_string(m).with_context(|| format!("{}: cannot read", m.display()))?,
+        (None, Some(s)) => Scene::load(s)?.model.to_toml(),
+        (None, None) => bail!("give --model or --scene"),
+    };
+    let lib = package::locate_library()?;
+    let m = package::write_fmu(&text, &lib, out)?;
+    say!(
+        "{}: FMU of model {} ({} variables)",
+        out.display(),
+        m.name,
+        crowntwin::cosim::CoSim::variables(&m).len()
+    );
+    if let Some(src) = reference {
+        let tr = if src.extension().is_some_and(|e| e == "toml") {
+            trace::of_scene(&Scene::load(src)?, &m, seconds)?
+        } else {
+            trace::of_log(&m, &data::load_log(src)?, seconds)?
+        };
+        let dir = out
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        let stem = out
+            .file_stem()
+            .map_or("rig".into(), |s| s.to_string_lossy().into_owned());
+        tr.write(dir, &stem)
+            .with_context(|| format!("{}: cannot write the reference", dir.display()))?;
+        say!(
+            "{}/{stem}_in.csv, _ref.csv, _par.json: {} rows of {}",
+            dir.display(),
+            tr.t.len(),
+            src.display()
+        );
+        if let Some(d) = &tr.diverged {
+            bail!("the reference stops early: {d}");
+        }
+    }
     Ok(())
 }

@@ -508,6 +508,8 @@ pub(crate) struct Stepper {
     /// The stroke observer, when the replay keeps the seals' stick position on the measured
     /// stroke.
     stroke_obs: Option<StrokeObserver>,
+    /// The plant's inputs of the last step (what a reference trace records).
+    pub last_inputs: Inputs,
 }
 
 impl Stepper {
@@ -540,6 +542,7 @@ impl Stepper {
             t_cur: t0,
             terms: SensorTerms::of(&model.custom),
             stroke_obs: (stroke_obs && StrokeObserver::useful_for(string_ks)).then(|| StrokeObserver::new(t0)),
+            last_inputs: Inputs::default(),
         }
     }
 
@@ -585,11 +588,12 @@ impl Stepper {
             // Between log samples WT001 is linear: the sample is the force at its PLC cycle.
             None => lin(a.t, a.rack, b.t, b.rack, t),
         };
-        self.plant.step(&Inputs {
+        self.last_inputs = Inputs {
             heave_m: z,
             heave_vel_mps: zd,
             rack_force_n: rack,
-        });
+        };
+        self.plant.step(&self.last_inputs);
         self.prev = self.cur;
         self.t_prev = self.t_cur;
         self.cur = *self.plant.outputs();
