@@ -10,7 +10,7 @@
 //! # The plant and its inputs
 //! The plant is [`identify::replay`](crate::identify::replay)'s: [`Plant`] with the model
 //! file's effects and custom terms, stepped at a fixed internal step (`internal_step`, default
-//! [`REPLAY_STEP_S`]) on a grid from the start time. Signs and units are RIG.md §3's (heave up
+//! [`REPLAY_STEP_S`]) on a grid from the start time. Signs and units are docs/rig.md §3's (heave up
 //! +, rack force up + on the crown block, stroke extending +, gauge pressures).
 //!
 //! Inputs set at a communication point t apply from there on: the platform's heave at an
@@ -318,7 +318,7 @@ pub fn cosim_drive() -> Drive {
 }
 
 /// The seven output channels (log units, [`OUTPUT_CHANNELS`]) of plant outputs `o`, before
-/// sensor terms; the drive speed is the true motor speed of the stroke rate (RIG.md §1 gearing).
+/// sensor terms; the drive speed is the true motor speed of the stroke rate (docs/rig.md §1 gearing).
 pub fn channel_values(o: &Outputs) -> [f64; 7] {
     let rpm = o.stroke_rate_mps * rpm_per_mps(&DriveParams::default());
     [
