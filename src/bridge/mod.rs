@@ -144,6 +144,11 @@ impl Frame {
         channel_index(name).map(|i| self.values[i])
     }
 
+    /// The hookload (WT002, the load cell under the crown block), N.
+    pub fn hookload_n(&self) -> f64 {
+        self.values[crate::data::channels::ix::HOOK]
+    }
+
     /// True when any alarm bit is set.
     pub fn alarm_active(&self) -> bool {
         self.alarms != 0

@@ -44,6 +44,42 @@ pub struct TuneResult {
     pub iterations: usize,
 }
 
+/// A tuning with what it was tuned on. Its text view is a comment line with the figures and
+/// the `[controller.lugre]` block to paste into a scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tuned {
+    /// The log tuned on (its file).
+    pub log: String,
+    /// The velocity source the estimator runs on.
+    pub source: VelocitySource,
+    /// The tuning.
+    pub result: TuneResult,
+}
+
+impl std::fmt::Display for Tuned {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let r = &self.result;
+        let p = &r.params;
+        writeln!(
+            f,
+            "# LuGre estimator tuned on {} ({} velocity): hookload − (c − F̂) RMS {:.1} N → {:.1} N, c = {:.0} N, {} iterations",
+            self.log,
+            self.source.as_str(),
+            r.rms_start_n,
+            r.rms_tuned_n,
+            r.offset_n,
+            r.iterations
+        )?;
+        writeln!(f, "[controller.lugre]")?;
+        writeln!(f, "sigma0 = {:.4e}", p.sigma0)?;
+        writeln!(f, "sigma1 = {:.4e}", p.sigma1)?;
+        writeln!(f, "sigma2 = {:.1}", p.sigma2)?;
+        writeln!(f, "fc = {:.1}", p.fc)?;
+        writeln!(f, "fs = {:.1}", p.fs)?;
+        writeln!(f, "vs = {}", p.vs)
+    }
+}
+
 struct Data {
     dt: Vec<f64>,
     v: Vec<f64>,

@@ -14,6 +14,7 @@
 //! bridge, and when it is too long.
 
 pub mod channels;
+pub mod convert;
 pub mod csvlog;
 pub mod mcap_io;
 pub mod output;

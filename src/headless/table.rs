@@ -60,6 +60,15 @@ pub enum TableError {
     /// The estimator cannot be re-tuned.
     #[error("re-tuning the estimator: {0}")]
     Tune(#[from] TuneError),
+    /// The tables' JSON cannot be written.
+    #[error("{}", path.display())]
+    Write {
+        /// The file or folder.
+        path: PathBuf,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
 }
 
 /// Every cell of Tables 7.1 and 7.2 with the thesis's numbers (§7.2). Table 7.2's "active"
@@ -118,6 +127,21 @@ pub struct TableOptions {
     /// Re-tune the LuGre estimator of every scene on this plant's passive run (wave 2, 6 bar,
     /// steel) as §7.2 did on the rig, instead of the scene files' estimator.
     pub retune: bool,
+}
+
+impl TableOptions {
+    /// The plant model the tables run when none is given: the model fitted to the April logs
+    /// beside the scenes' folder (`<scenes>/../models/april_fitted.toml`) when it exists, else
+    /// the thesis's model there (`<scenes>/../models/thesis.toml`).
+    pub fn default_model(scenes: &Path) -> PathBuf {
+        let models = scenes.parent().unwrap_or(Path::new("")).join("models");
+        let fitted = models.join("april_fitted.toml");
+        if fitted.exists() {
+            fitted
+        } else {
+            models.join("thesis.toml")
+        }
+    }
 }
 
 /// The tables run on one plant.
@@ -279,6 +303,22 @@ impl TableReport {
             })
             .collect();
         serde_json::json!({ "plant_model": self.plant_model, "cells": cells })
+    }
+
+    /// Writes [`TableReport::json`] to `table.json` in the folder `out` (made if missing);
+    /// gives the file.
+    pub fn write_json(&self, out: &Path) -> Result<PathBuf, TableError> {
+        std::fs::create_dir_all(out).map_err(|source| TableError::Write {
+            path: out.to_path_buf(),
+            source,
+        })?;
+        let p = out.join("table.json");
+        let text = serde_json::to_string_pretty(&self.json()).unwrap_or_default() + "\n";
+        std::fs::write(&p, text).map_err(|source| TableError::Write {
+            path: p.clone(),
+            source,
+        })?;
+        Ok(p)
     }
 }
 

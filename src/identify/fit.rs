@@ -118,6 +118,9 @@ fn counted_residuals(counter: &Counter, model: &Model, exps: &[Experiment], opts
     r
 }
 
+/// Levenberg–Marquardt iterations a fit takes at most ([`FitOptions::for_model`]).
+pub const MAX_ITER: usize = 25;
+
 /// Options of a fit.
 #[derive(Debug, Clone)]
 pub struct FitOptions {
@@ -266,7 +269,7 @@ impl FitOptions {
             params: default_params(model),
             train_fraction: 0.7,
             skip_s: 2.0,
-            max_iter: 25,
+            max_iter: MAX_ITER,
             step_s: REPLAY_STEP_S,
             jacobian: JacobianUpdate::default(),
             predicted_tol: 0.0,

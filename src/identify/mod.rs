@@ -13,6 +13,7 @@ pub mod report;
 pub mod significance;
 pub mod stream;
 pub mod structure;
+pub mod usecase;
 
 use crate::data::load_replayable;
 use replay::Experiment;

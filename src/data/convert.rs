@@ -1,0 +1,78 @@
+//! Converting a rig log between CSV and MCAP (by the output's extension), never onto its
+//! input and never over an existing file unless asked ([`output::check_output`]).
+
+use super::output::{self, OutputError};
+use super::{LoadError, load_log, mcap_io};
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// Why a log was not converted.
+#[derive(Debug, thiserror::Error)]
+pub enum ConvertError {
+    /// The output is the input, exists without `force`, or cannot be written.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    /// The input cannot be read.
+    #[error(transparent)]
+    Load(#[from] LoadError),
+    /// The MCAP output cannot be written.
+    #[error(transparent)]
+    Mcap(#[from] mcap_io::McapError),
+    /// The output's extension names no log format.
+    #[error("{}: output must end in .mcap or .csv", path.display())]
+    Extension {
+        /// The output.
+        path: PathBuf,
+    },
+}
+
+/// A log converted.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Converted {
+    /// The input file.
+    pub input: PathBuf,
+    /// The output file.
+    pub output: PathBuf,
+    /// Samples written.
+    pub samples: usize,
+    /// Gaps in the log's time.
+    pub gaps: usize,
+    /// What the reader recovered from a cut file, when it did.
+    pub recovered: Option<String>,
+}
+
+/// Converts the log `input` into `output` (`.csv` or `.mcap`); `force` replaces an existing
+/// output.
+pub fn convert_log(input: &Path, output: &Path, force: bool) -> Result<Converted, ConvertError> {
+    output::check_output(Some(input), output, force)?;
+    let log = load_log(input)?;
+    match output.extension().and_then(|e| e.to_str()) {
+        Some("mcap") => mcap_io::write_log(&log, &[], output)?,
+        Some("csv") => log.write_csv(output)?,
+        _ => {
+            return Err(ConvertError::Extension {
+                path: output.to_path_buf(),
+            });
+        }
+    }
+    Ok(Converted {
+        input: input.to_path_buf(),
+        output: output.to_path_buf(),
+        samples: log.len(),
+        gaps: log.gaps(),
+        recovered: log.meta_value("recovered").map(str::to_string),
+    })
+}
+
+impl fmt::Display for Converted {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{} samples, {} gaps: {} -> {}",
+            self.samples,
+            self.gaps,
+            self.input.display(),
+            self.output.display()
+        )
+    }
+}
