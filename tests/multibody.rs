@@ -94,7 +94,7 @@ fn pinion_hubs_and_legs_follow_the_stroke() {
         "pinion {} vs {pin}",
         st.pinion_angle_rad
     );
-    let theta = crowntwin::sim::multibody::hubs::angle_at(o.stroke_m);
+    let theta = crowntwin::sim::kinematics::hub_angle(o.stroke_m);
     assert!(
         (st.hub_angle_rad - theta).abs() < 1e-3,
         "hub θ {} vs {theta}",
@@ -117,6 +117,74 @@ fn pinion_hubs_and_legs_follow_the_stroke() {
         20,
         "platform, frame, 6 legs, crown block, 2 rods, rack, travelling block, pinion, 4 hubs, 2 equalizer rods"
     );
+}
+
+/// The 3D view shows the hubs and the equalizing cylinders where the twin turns and moves them:
+/// over the whole stroke (set-ups from the bottom to the top end, each riding a wave), the
+/// rendered pose of the twin's stroke (`render::playback::view_at` on the twin's log) has the
+/// twin's hub angle θ (eq. 3.40 from θ0 at stroke 0) and its equalizer travel x_eq (eq. 3.16
+/// integrated, as the plant integrates it).
+#[test]
+fn the_rendered_hubs_and_equalizer_are_the_twins_over_the_whole_stroke() {
+    use crowntwin::data::channels::ix;
+    let model = Model::parse(crowntwin::scene::THESIS_MODEL, "thesis").unwrap();
+    let wave = crowntwin::sim::waves::Wave::Wave2;
+    let mut log = crowntwin::data::csvlog::Log::new("twin");
+    let mut twin = Vec::new();
+    for k in 0..12 {
+        let setup = RigSetup {
+            air_pressure_pa: 6e5,
+            stroke_m: 0.05 + 0.1 * k as f64,
+            ..Default::default()
+        };
+        let mut mb = Multibody::new(&model, &setup, 1e-3).unwrap();
+        for i in 1..=400 {
+            let (z, zd) = wave.at(i as f64 * 1e-3, 1.0);
+            mb.step(&Inputs {
+                heave_m: z,
+                heave_vel_mps: zd,
+                rack_force_n: 0.0,
+            });
+            if i % 20 == 0 {
+                let (o, st) = (*mb.outputs(), *mb.state());
+                log.t.push(twin.len() as f64 * 0.015);
+                for (c, col) in log.cols.iter_mut().enumerate() {
+                    if let Some(v) = col.as_mut() {
+                        v.push(if c == ix::STROKE { o.stroke_m } else { 0.0 });
+                    }
+                }
+                twin.push((o.stroke_m, st));
+            }
+        }
+    }
+    let strokes: Vec<f64> = twin.iter().map(|(s, _)| *s).collect();
+    let (lo, hi) = strokes
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), &s| (a.min(s), b.max(s)));
+    assert!(lo < 0.1 && hi > 1.1, "the set-ups cover the stroke: {lo}..{hi} m");
+    for (i, (s, st)) in twin.iter().enumerate() {
+        let v = crowntwin::render::playback::view_at(&log, None, i as f64 * 0.015 + 1e-6);
+        assert_eq!(v.stroke_m, *s);
+        assert!(
+            (v.hub_angle_rad - st.hub_angle_rad).abs() < 1e-6,
+            "s = {s}: rendered θ {} vs the twin's {}",
+            v.hub_angle_rad,
+            st.hub_angle_rad
+        );
+        for a in st.hub_joint_angles_rad {
+            assert!(
+                (a - v.hub_angle_rad).abs() < 0.01,
+                "s = {s}: hub joint {a} vs {}",
+                v.hub_angle_rad
+            );
+        }
+        assert!(
+            (v.equalizer_travel_m - st.eq_stroke_m).abs() < 1e-3,
+            "s = {s}: rendered x_eq {} vs the twin's {}",
+            v.equalizer_travel_m,
+            st.eq_stroke_m
+        );
+    }
 }
 
 /// Physics of the multibody alone, platform still, no seal friction: a rack force step ΔF on

@@ -27,7 +27,7 @@
 //! - **Main stroke** `stroke_m` = s is the crown block position along the CMC axis relative to its
 //!   fully retracted position (s = 0: crown block resting on the rods, 1.27 m: full stroke; docs/rig.md
 //!   §1, GT001). The crown block's underside is at height
-//!   [`rig::CROWN_BASE_Z`] + s above the top plate, in the platform frame.
+//!   [`crate::sim::kinematics::CROWN_BASE_Z_M`] + s above the top plate, in the platform frame.
 //!   The operating point is s = 0.5 m ([`RigView::default`]).
 //! - `crown_m` is the crown block height in the lab frame (z_c of docs/rig.md §3); it is shown as a
 //!   readout only: the drawing places the crown block from the platform pose and the stroke so the
@@ -65,70 +65,7 @@ pub use camera::OrbitCamera;
 pub use headless::{BenchResult, OffscreenRenderer, RgbaImage, bench, bench_with_samples, render_png};
 pub use renderer::{DEPTH_FORMAT, RenderOptions, RigRenderer};
 
-/// Everything the renderer needs to know about the rig for one frame: plain data, SI units.
-///
-/// See the module docs for the geometry and sign conventions.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RigView {
-    /// Platform heave: height of the Stewart platform's top plate surface in the lab frame, m.
-    pub heave_m: f64,
-    /// Platform roll about the lab x axis, rad.
-    pub roll_rad: f64,
-    /// Platform pitch about the lab y axis, rad.
-    pub pitch_rad: f64,
-    /// Main stroke s (GT001): crown block position above its fully retracted position, m.
-    pub stroke_m: f64,
-    /// Crown block height in the lab frame (z_c), m. Readout only.
-    pub crown_m: f64,
-    /// Rotation angle θ of the eccentric hubs of the equalizing system, rad (docs/rig.md §3, θ0 = 1.65).
-    pub hub_angle_rad: f64,
-    /// Rotation angle of the drive pinion, rad.
-    pub pinion_angle_rad: f64,
-    /// Lift on the crown block, p2·A1 + f_eq, N (positive up).
-    pub lift_n: f64,
-    /// Seal friction F_fric, N (positive opposes a positive stroke rate: force on the crown block
-    /// is −`friction_n` along the stroke axis).
-    pub friction_n: f64,
-    /// Rack force F_rack on the crown block (WT001), N (positive up).
-    pub rack_n: f64,
-    /// Hookload T (WT002), N (positive = tension in the drill string).
-    pub hook_n: f64,
-    /// Air pressure at the top of the accumulator (PT001), gauge, Pa.
-    pub p_air_pa: f64,
-    /// Fluid pressure at the cylinders (PT002), gauge, Pa.
-    pub p_fluid_pa: f64,
-    /// Whether the seals are stuck (presliding) rather than sliding.
-    pub stuck: bool,
-    /// Simulation or log time, s.
-    pub time_s: f64,
-}
-
-impl Default for RigView {
-    /// The rig at rest at the operating point: heave 0, stroke 0.5 m, 7.07 bar (docs/rig.md §3 initial
-    /// oil pressure), hook tension balancing a plausible lift, no friction, no rack force.
-    fn default() -> Self {
-        let p_fluid_pa = 7.07e5;
-        // Lift of the two plungers alone (A1 = 0.0056549 m², docs/rig.md §1).
-        let lift_n = p_fluid_pa * 0.005_654_9;
-        Self {
-            heave_m: 0.0,
-            roll_rad: 0.0,
-            pitch_rad: 0.0,
-            stroke_m: 0.5,
-            crown_m: rig::CROWN_BASE_Z as f64 + 0.5,
-            hub_angle_rad: 1.65,
-            pinion_angle_rad: 0.0,
-            lift_n,
-            friction_n: 0.0,
-            rack_n: 0.0,
-            hook_n: 2600.0,
-            p_air_pa: p_fluid_pa,
-            p_fluid_pa,
-            stuck: false,
-            time_s: 0.0,
-        }
-    }
-}
+pub use crate::sim::view::RigView;
 
 /// Why a frame could not be rendered. Nothing here panics: a machine without a GPU or a
 /// software rasterizer gets [`RenderError::NoAdapter`].

@@ -7,38 +7,11 @@
 
 use std::path::{Path, PathBuf};
 
-use super::rig::{CROWN_BASE_Z, hub_radii};
 use super::{OffscreenRenderer, OrbitCamera, RenderError, RigView};
 use crate::data::channels::ix;
 use crate::data::csvlog::Log;
 use crate::data::mcap_io::ExtraTopic;
-use crate::sim::drive::DriveParams;
-
-/// Operating point of the stroke (m) at which the hubs stand at θ0 and the pinion at angle 0.
-const S_MID: f64 = 0.5;
-/// Hub angle at the operating point, rad (docs/rig.md §3, θ0 = 1.65).
-const THETA0: f64 = 1.65;
-
-/// Hub angle θ(s) of the equalizer for a main stroke s: integrates dθ/ds = 1/r1(θ) from the
-/// operating point (docs/rig.md §3, eq. 3.40: θ̇ = v / r1(θ); θ grows as the stroke extends).
-pub fn hub_angle_for_stroke(stroke_m: f64) -> f64 {
-    let n = 16;
-    let ds = (stroke_m.clamp(-0.5, 1.8) - S_MID) / n as f64;
-    let mut th = THETA0;
-    for _ in 0..n {
-        // Midpoint rule.
-        let k1 = 1.0 / hub_radii(th).0;
-        let k2 = 1.0 / hub_radii(th + 0.5 * ds * k1).0;
-        th += ds * k2;
-    }
-    th
-}
-
-/// Pinion angle for a stroke: the rack moves with the crown block, so the pinion turns by
-/// (s − s_mid) / r_pinion (50 mm pitch diameter, docs/rig.md §1).
-pub fn pinion_angle_for_stroke(stroke_m: f64) -> f64 {
-    (stroke_m - S_MID) / DriveParams::default().pinion_radius_m
-}
+use crate::sim::view::OPERATING_STROKE_M;
 
 /// The log sample at or just before `t` (the first sample before the log starts).
 fn index_at(log: &Log, t: f64) -> Option<usize> {
@@ -66,15 +39,12 @@ pub fn view_at(log: &Log, truth: Option<&ExtraTopic>, t: f64) -> RigView {
         row.1.get(k).copied().filter(|x| x.is_finite())
     };
     let heave = value(ix::HEAVE).unwrap_or(0.0);
-    let stroke = value(ix::STROKE).unwrap_or(S_MID);
+    let stroke = value(ix::STROKE).unwrap_or(OPERATING_STROKE_M);
+    let posed = RigView::default().posed(heave, stroke);
     RigView {
-        heave_m: heave,
         roll_rad: 0.0,
         pitch_rad: 0.0,
-        stroke_m: stroke,
-        crown_m: field("crown_m").unwrap_or(CROWN_BASE_Z as f64 + heave + stroke),
-        hub_angle_rad: hub_angle_for_stroke(stroke),
-        pinion_angle_rad: pinion_angle_for_stroke(stroke),
+        crown_m: field("crown_m").unwrap_or(posed.crown_m),
         lift_n: field("lift_N").unwrap_or(0.0),
         friction_n: field("friction_N").unwrap_or(0.0),
         rack_n: value(ix::RACK).unwrap_or(0.0),
@@ -83,6 +53,7 @@ pub fn view_at(log: &Log, truth: Option<&ExtraTopic>, t: f64) -> RigView {
         p_fluid_pa: value(ix::P_FLUID).unwrap_or(0.0) * 1e5,
         stuck: field("stuck").is_some_and(|s| s > 0.5),
         time_s: t,
+        ..posed
     }
 }
 
@@ -152,12 +123,16 @@ mod tests {
     }
 
     #[test]
-    fn hub_angle_grows_with_stroke_at_the_rate_of_eq_3_40() {
-        assert!((hub_angle_for_stroke(S_MID) - THETA0).abs() < 1e-12);
-        let d = 1e-4;
-        let slope = (hub_angle_for_stroke(S_MID + d) - hub_angle_for_stroke(S_MID - d)) / (2.0 * d);
-        assert!((slope - 1.0 / hub_radii(THETA0).0).abs() < 1e-6, "{slope}");
-        assert!(hub_angle_for_stroke(0.9) > hub_angle_for_stroke(0.1));
+    fn the_view_poses_the_hubs_pinion_and_equalizer_by_the_rigs_kinematics() {
+        use crate::sim::kinematics;
+        let log = log_with(&[0.0, 0.6, 1.2]);
+        for (t, s) in [(0.0, 0.0), (0.016, 0.6), (0.031, 1.2)] {
+            let v = view_at(&log, None, t);
+            assert_eq!(v.hub_angle_rad, kinematics::hub_angle(s));
+            assert_eq!(v.equalizer_travel_m, kinematics::equalizer_travel(s));
+            assert_eq!(v.pinion_angle_rad, kinematics::pinion_angle(s));
+        }
+        assert_eq!(view_at(&log, None, 0.0).hub_angle_rad, kinematics::THETA0_RAD);
     }
 
     #[test]
@@ -168,7 +143,7 @@ mod tests {
         assert_eq!(view_at(&log, None, 9.0).stroke_m, 0.6);
         log.cols[ix::STROKE].as_mut().unwrap()[1] = f64::NAN;
         let v = view_at(&log, None, 0.016);
-        assert_eq!(v.stroke_m, S_MID);
+        assert_eq!(v.stroke_m, OPERATING_STROKE_M);
         assert!(v.hub_angle_rad.is_finite());
         let empty = Log::new("empty");
         assert_eq!(view_at(&empty, None, 1.0).stroke_m, RigView::default().stroke_m);

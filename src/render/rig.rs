@@ -2,19 +2,22 @@
 //!
 //! [`build_scene`] turns a [`RigView`] into [`Part`]s. The dimensions below are those of the 1:7
 //! model where docs/rig.md gives them (stroke 1.27 m, rod radius 30 mm, hub radii r1(θ), r2(θ),
-//! pinion pitch diameter 50 mm, x_eq(s)) and plausible drawing sizes elsewhere. All heights
+//! pinion pitch diameter 50 mm) and plausible drawing sizes elsewhere. The view's angles and
+//! travels come posed ([`crate::sim::kinematics`]); nothing here computes them. All heights
 //! marked "platform frame" are above the top plate surface, before the platform pose.
 
 use super::RigView;
 use super::mesh::MeshKind;
+use crate::sim::kinematics;
 use glam::{Mat3, Mat4, Quat, Vec3};
 
 /// Lab floor ("seabed") height, m.
 pub const FLOOR_Z: f32 = -1.3;
 /// Full main stroke, m (docs/rig.md §1).
 pub const STROKE_MAX: f32 = crate::sim::rig::STROKE_M as f32;
-/// Height of the crown block's underside above the top plate at zero stroke, m (platform frame).
-pub const CROWN_BASE_Z: f32 = 2.12;
+/// Height of the crown block's underside above the top plate at zero stroke, m (platform frame;
+/// the rig's kinematics, [`crate::sim::kinematics::CROWN_BASE_Z_M`]).
+pub const CROWN_BASE_Z: f32 = crate::sim::kinematics::CROWN_BASE_Z_M as f32;
 /// Height of the crown block body, m.
 pub const CROWN_HEIGHT: f32 = 0.26;
 /// Half extents of the crown block body (x, y), m.
@@ -182,19 +185,6 @@ pub mod palette {
     pub const MOTOR: u32 = 0x2f5d8a;
     /// Drill string (steel rod).
     pub const STRING: u32 = 0xb8bec6;
-}
-
-/// Equalizer hub radii r1(θ) (large hub) and r2(θ) (small hub), m (docs/rig.md §3, eq. 2.1, 2.2).
-pub fn hub_radii(theta: f64) -> (f64, f64) {
-    let t = theta;
-    let r1 = 0.0003 * t * t - 0.0137 * t + 0.3143;
-    let r2 = -0.0003 * t.powi(5) + 0.0036 * t.powi(4) - 0.017 * t.powi(3) + 0.0362 * t * t + 0.0131 * t + 0.0673;
-    (r1, r2)
-}
-
-/// Equalizing cylinder travel x_eq(s), m, as a function of the main stroke (docs/rig.md §3, eq. 3.14).
-pub fn x_eq(s: f64) -> f64 {
-    -0.0472 * s.powi(4) + 0.1292 * s.powi(3) + 0.1846 * s * s + 0.1988 * s + 0.0005
 }
 
 /// Platform pose: `translate(0, 0, heave) · Rx(roll) · Ry(pitch)` (module docs of `render`).
@@ -520,8 +510,8 @@ pub fn build_scene(view: &RigView) -> Vec<Part> {
         // Equalizer: hub shaft on two pedestals, large hub (chain down to the crown block, inner
         // tangent) and small hub (chain down to the equalizing cylinder, outer tangent).
         let hx = sx * HUB_X;
-        let (r1, r2) = hub_radii(view.hub_angle_rad);
-        let (r1, r2) = (r1 as f32, r2 as f32);
+        let theta = view.hub_angle_rad;
+        let (r1, r2) = (kinematics::r1(theta) as f32, kinematics::r2(theta) as f32);
         // Both hub pairs turn the same way as the crown block rises (chains wind on the inner side).
         let angle = -sx * view.hub_angle_rad as f32;
         for py in [-0.28f32, 0.28] {
@@ -574,11 +564,11 @@ pub fn build_scene(view: &RigView) -> Vec<Part> {
             palette::BLACK,
             Role::Equalizer,
         );
-        // Equalizing cylinder (pull cylinder standing on the deck): its rod retracts by x_eq(s)
-        // while the chain from the small hub's outer tangent pays out.
+        // Equalizing cylinder (pull cylinder standing on the deck): its rod retracts by x_eq
+        // (the view's equalizer travel) while the chain from the small hub's outer tangent pays out.
         let ex = hx + sx * r2;
         let eq_barrel_top = DECK_TOP + 1.6;
-        let eq_rod_top = DECK_TOP + 2.4 - x_eq(s as f64) as f32;
+        let eq_rod_top = DECK_TOP + 2.4 - view.equalizer_travel_m as f32;
         b.rod(
             Vec3::new(ex, small_y, DECK_TOP),
             Vec3::new(ex, small_y, eq_barrel_top),
@@ -966,6 +956,7 @@ mod tests {
                 crown_m: x,
                 hub_angle_rad: x,
                 pinion_angle_rad: x,
+                equalizer_travel_m: x,
                 lift_n: x,
                 friction_n: x,
                 rack_n: x,
@@ -998,21 +989,5 @@ mod tests {
         );
         assert_eq!(stuck.len(), 2);
         assert!(stuck[0].color.x > stuck[0].color.y && slide[0].color.y > slide[0].color.x);
-    }
-
-    #[test]
-    fn hub_radii_match_the_thesis_at_theta0() {
-        // r1(1.65) and r2(1.65) from eq. 2.1/2.2 evaluated by hand. The stroke polynomials
-        // x_eq(s) (eq. 3.14) and k(s) (eq. 3.16) are separate fits of the same gearing
-        // (dx_eq/ds = k); at mid stroke they agree to about 6 %.
-        let (r1, r2) = hub_radii(1.65);
-        assert!((r1 - 0.29251).abs() < 1e-4, "{r1}");
-        assert!((r2 - 0.13412).abs() < 1e-4, "{r2}");
-        let k = |s: f64| -0.4380 * s.powi(4) + 1.4809 * s.powi(3) - 2.0204 * s * s + 1.3912 * s + 0.1385;
-        // dx_eq/ds = k(s) (eq. 3.14 is the integral of eq. 3.16).
-        let s = 0.5;
-        let h = 1e-4;
-        let dxds = (x_eq(s + h) - x_eq(s - h)) / (2.0 * h);
-        assert!((dxds - k(s)).abs() / k(s) < 0.1, "{dxds} vs {}", k(s));
     }
 }

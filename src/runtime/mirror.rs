@@ -27,9 +27,9 @@ use crate::bridge::{BridgeStats, Frame, FrameSource, Pull, StopFlag};
 use crate::data::channels::{N, Sample, ix};
 use crate::identify::replay::REPLAY_STEP_S;
 use crate::identify::stream::{StreamPoint, StreamReplay};
-use crate::render::RigView;
 use crate::sim::drive::rpm_per_mps;
 use crate::sim::model::Model;
+use crate::sim::view::RigView;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, SyncSender, TryRecvError};
 use std::thread::JoinHandle;
@@ -77,7 +77,6 @@ pub struct Mirror {
     last_trend_t: f64,
     alarms: Alarms,
     rpm_per_mps: f64,
-    pinion_r: f64,
 }
 
 fn reader(cfg_path: PathBuf, stop: StopFlag, feed: SyncSender<Feed>, writes: Receiver<WriteRequest>, arm: ArmSwitch) {
@@ -205,7 +204,6 @@ impl Mirror {
             last_trend_t: f64::NEG_INFINITY,
             alarms: Alarms::default(),
             rpm_per_mps: rpm_per_mps(&drive),
-            pinion_r: drive.pinion_radius_m,
         })
     }
 
@@ -415,7 +413,7 @@ impl Mirror {
             return RigView::default();
         };
         let model = self.status.last_point.map(|p| (p.friction_n, p.stroke_rate_mps));
-        measured_view(|c| f.values[c], f.t_s, model, self.pinion_r)
+        measured_view(|c| f.values[c], f.t_s, model)
     }
 }
 

@@ -15,12 +15,10 @@ use crate::data::channels::{N, Sample, ix};
 use crate::data::csvlog::Log;
 use crate::identify::replay::Prediction;
 use crate::identify::stream::StreamPoint;
-use crate::render::RigView;
-use crate::render::playback::hub_angle_for_stroke;
-use crate::render::rig::CROWN_BASE_Z;
 use crate::scene::Scene;
 use crate::sim::drive::rpm_per_mps;
 use crate::sim::multibody::PlantKind;
+use crate::sim::view::RigView;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
@@ -449,13 +447,8 @@ impl Source for LiveTwin {
     fn view(&self) -> RigView {
         let o = self.rig.outputs();
         RigView {
-            heave_m: o.heave_m,
             roll_rad: 0.0,
             pitch_rad: 0.0,
-            stroke_m: o.stroke_m,
-            crown_m: CROWN_BASE_Z as f64 + o.heave_m + o.stroke_m,
-            hub_angle_rad: hub_angle_for_stroke(o.stroke_m),
-            pinion_angle_rad: (o.stroke_m - 0.5) / self.rig.drive_params().pinion_radius_m,
             lift_n: o.lift_n,
             friction_n: o.friction_n,
             rack_n: o.rack_force_n,
@@ -464,6 +457,7 @@ impl Source for LiveTwin {
             p_fluid_pa: o.p_fluid_pa,
             stuck: o.stuck,
             time_s: self.rig.time(),
+            ..RigView::default().posed(o.heave_m, o.stroke_m)
         }
     }
 
@@ -498,7 +492,6 @@ pub struct LogPlayer {
     t: f64,
     range: (f64, f64),
     looping: bool,
-    pinion_r: f64,
 }
 
 impl LogPlayer {
@@ -514,7 +507,6 @@ impl LogPlayer {
             t: range.0,
             range,
             looping: false,
-            pinion_r: super::rig::drive_params().pinion_radius_m,
         }
     }
 
@@ -586,7 +578,7 @@ impl Source for LogPlayer {
             )),
             _ => None,
         };
-        measured_view(|c| self.value(c, i), self.t, model, self.pinion_r)
+        measured_view(|c| self.value(c, i), self.t, model)
     }
 
     fn sample(&self) -> Sample {

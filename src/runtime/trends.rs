@@ -2,9 +2,7 @@
 //! view of measured channels. Pure data, no GUI.
 
 use crate::data::channels::ix;
-use crate::render::RigView;
-use crate::render::playback::hub_angle_for_stroke;
-use crate::render::rig::CROWN_BASE_Z;
+use crate::sim::view::{OPERATING_STROKE_M, RigView};
 use std::collections::VecDeque;
 use std::sync::Arc;
 
@@ -243,19 +241,14 @@ pub fn stroke_end_alarm(alarms: &mut Alarms, t: f64, s: f64, end_stop: bool) {
 
 /// The 3D view of measured channels (`value(channel)`, rig-log units) at time `t_s`; the seal
 /// friction and stroke rate from a model beside the measurement, if there is one.
-pub fn measured_view(value: impl Fn(usize) -> f64, t_s: f64, model: Option<(f64, f64)>, pinion_r: f64) -> RigView {
+pub fn measured_view(value: impl Fn(usize) -> f64, t_s: f64, model: Option<(f64, f64)>) -> RigView {
     let finite_or = |x: f64, d: f64| if x.is_finite() { x } else { d };
     let heave = finite_or(value(ix::HEAVE), 0.0);
-    let stroke = finite_or(value(ix::STROKE), 0.5);
+    let stroke = finite_or(value(ix::STROKE), OPERATING_STROKE_M);
     let (friction, rate) = model.map_or((0.0, 1.0), |(f, r)| (finite_or(f, 0.0), finite_or(r, 1.0)));
     RigView {
-        heave_m: heave,
         roll_rad: 0.0,
         pitch_rad: 0.0,
-        stroke_m: stroke,
-        crown_m: CROWN_BASE_Z as f64 + heave + stroke,
-        hub_angle_rad: hub_angle_for_stroke(stroke),
-        pinion_angle_rad: (stroke - 0.5) / pinion_r,
         // The log has no lift channel; the arrow is left out.
         lift_n: 0.0,
         friction_n: friction,
@@ -266,6 +259,7 @@ pub fn measured_view(value: impl Fn(usize) -> f64, t_s: f64, model: Option<(f64,
         // "Stuck" when the model's stroke rate is below 0.5 mm/s.
         stuck: rate.abs() < 5e-4,
         time_s: t_s,
+        ..RigView::default().posed(heave, stroke)
     }
 }
 

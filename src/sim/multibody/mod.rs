@@ -12,11 +12,12 @@
 //!   (wires taken rigid; their stretch is in the string's ks, §7.2) are fixed to it: they move
 //!   with the stroke, and the rack's prismatic motion along its guide is the crown block's.
 //! - **Pinion** (pitch diameter 50 mm, §5.3): on a revolute joint on the frame, turned by a
-//!   joint motor to θ_p = (s − s_start)/r_p (rack up → θ_p +).
+//!   joint motor to θ_p = (s − s_start)/r_p (rack up → θ_p +, [`kinematics::pinion_angle`]).
 //! - **Eccentric hubs**, two pairs (large r1, small r2): on revolute joints on the frame, turned
-//!   by joint motors to θ with θ̇ = v/r1(θ) (eq. 3.40, [`hubs`]).
+//!   by joint motors to θ with θ̇ = v/r1(θ) (eq. 3.40, [`kinematics`]).
 //! - **Equalizing cylinder rods**: on prismatic joints on the frame, moved by joint motors to
-//!   x_eq(s) (eq. 3.41–3.43, the same law as the reduced model's fluid volume).
+//!   x_eq(s) (eq. 3.41–3.43, the same law as the reduced model's fluid volume,
+//!   [`kinematics::equalizer_travel`]).
 //! - **Drill string**: a spring-damper T = T_pre + ks·z_h + kd·ż_h (eq. 3.47) from the
 //!   travelling block to the floor, z_h the hook's vertical displacement from its start (up +).
 //!
@@ -44,10 +45,10 @@
 //! is the string's spring). Rapier is single precision (f32); positions near 1 m carry
 //! ≈ 0.1 µm, i.e. ≈ 0.1 N of string force on steel.
 
-pub mod hubs;
 pub mod stewart;
 
-use crate::sim::effects::{EffectId, equalizer};
+use crate::sim::effects::EffectId;
+use crate::sim::kinematics;
 use crate::sim::model::{GRAVITY, Model};
 use crate::sim::plant::{Inputs, Mechanics, Outputs, Plant, RigSetup};
 use glam::{DQuat, Quat, Vec3};
@@ -463,7 +464,7 @@ impl Multibody {
             }
         };
         let pinion = follower(&mut world, PINION_AT, Vec3::X, true);
-        let theta = hubs::angle_at(setup.stroke_m);
+        let theta = kinematics::hub_angle(setup.stroke_m);
         let hubs_f: Vec<Follower> = HUBS_AT
             .iter()
             .map(|&at| {
@@ -472,7 +473,7 @@ impl Multibody {
                 f
             })
             .collect();
-        let x_eq0 = equalizer::stroke(setup.stroke_m);
+        let x_eq0 = kinematics::equalizer_travel(setup.stroke_m);
         let eq_rods: Vec<Follower> = EQ_RODS_AT
             .iter()
             .map(|&at| {
@@ -624,9 +625,9 @@ impl Multibody {
         let out = *self.plant.outputs();
         let (s0, v0) = (out.stroke_m, out.stroke_rate_mps);
         let s_pred = s0 + h * v0;
-        let theta_pred = hubs::advance(self.theta, s_pred - s0);
-        let pin_ref = (s_pred - self.s_start) / PINION_RADIUS_M;
-        let eq_ref = equalizer::stroke(s_pred);
+        let theta_pred = kinematics::advance_hub(self.theta, s_pred - s0);
+        let pin_ref = kinematics::pinion_angle(s_pred - self.s_start);
+        let eq_ref = kinematics::equalizer_travel(s_pred);
         Self::drive_follower(&mut self.world, &self.pinion, pin_ref, h);
         for f in &self.hubs {
             Self::drive_follower(&mut self.world, f, theta_pred - f.start, h);
@@ -656,7 +657,7 @@ impl Multibody {
             end_stop: s <= END_STOP_TOL || s >= STROKE_MAX_M - END_STOP_TOL,
         };
         self.plant.step_coupled(&m, inp);
-        self.theta = hubs::advance(self.theta, s - s0);
+        self.theta = kinematics::advance_hub(self.theta, s - s0);
         self.heave_vel_prev = inp.heave_vel_mps;
         self.update_state();
     }
@@ -699,7 +700,7 @@ impl Multibody {
             leg_lengths_m: stewart::leg_lengths(&self.pose),
             hub_angle_rad: self.theta,
             hub_joint_angles_rad: std::array::from_fn(|i| self.hubs[i].start + self.hubs[i].measured),
-            hub_gearing: hubs::r2(self.theta) / hubs::r1(self.theta),
+            hub_gearing: kinematics::hub_gearing(self.theta),
             pinion_angle_rad: self.pinion.measured,
             eq_stroke_m: self.eq_rods[0].start + self.eq_rods[0].measured,
         };
