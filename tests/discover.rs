@@ -258,8 +258,9 @@ fn a_start_model_with_the_custom_term_explains_the_data() {
 // ---- The proof set and the calibration set (tests/cases/) ----
 //
 // `cargo test --release --test discover -- --nocapture proof_cases` runs the cases marked `ci`
-// and prints their table; `PROOF=all` (or `PROOF=f1,s3`: names that start so) runs others too.
-// `calibration_logs` does the same for the calibration set (`CALIBRATION=all`).
+// (the normal test run) and prints their table; `PROOF=all` runs every case, `PROOF=others` the
+// rest, `PROOF=f1,s3` those whose names start so. `calibration_logs` does the same for the
+// calibration set (`CALIBRATION=...`). docs/discovery-proof.md has the figures.
 
 mod proof_cases;
 use proof_cases::{CalibrationSet, calibration_sets, describe_logs, discovery_cases, owned};
@@ -308,6 +309,8 @@ struct ProofOutcome {
     /// The control's floor: its final model on the control's logs.
     floor: f64,
     proposal: String,
+    /// The largest structured component of the case's and of the control's residual.
+    structure: (String, String),
     wall: (f64, f64),
 }
 
@@ -361,6 +364,7 @@ fn proof_run(c: &proof_cases::Case) -> ProofOutcome {
         after,
         floor,
         proposal,
+        structure: (largest_structure(u), largest_structure(cu)),
         wall: (d.wall_seconds, dc.wall_seconds),
     };
     eprintln!(
@@ -371,6 +375,18 @@ fn proof_run(c: &proof_cases::Case) -> ProofOutcome {
         o.control_missing
     );
     o
+}
+
+/// The largest structured component the structure test saw (t above its threshold): channel,
+/// explained mean square in noise-floor² units, t. "—" when none.
+fn largest_structure(u: &discover::Unexplained) -> String {
+    u.structure
+        .channels
+        .iter()
+        .flat_map(|c| c.groups.iter().map(move |g| (c.channel.as_str(), g)))
+        .filter(|(_, g)| g.t > structure::T_CRIT)
+        .max_by(|a, b| a.1.gain.total_cmp(&b.1.gain))
+        .map_or("—".into(), |(c, g)| format!("{c} {:.2} (t {:.1})", g.gain, g.t))
 }
 
 fn names(v: &[EffectId]) -> String {
@@ -385,7 +401,6 @@ fn names(v: &[EffectId]) -> String {
 /// and the final model cutting the all-channel held-out error by 30 %, or by 60 % of its excess
 /// over the control's floor; the control (same logs without the hidden term) raises no alarm.
 #[test]
-#[ignore = "the proof set: PROOF=all runs every case, PROOF=f1,s3 some"]
 fn proof_cases() {
     let mut rows = Vec::new();
     let mut failures = Vec::new();
@@ -412,7 +427,7 @@ fn proof_cases() {
             ));
         }
         rows.push(format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {:.2} → {:.2} ({:.2}) | {:.0} % / {:.0} % | {} | {:.1} / {:.1} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {:.2} → {:.2} ({:.2}) | {:.0} % / {:.0} % | {} / {} | {} | {:.1} / {:.1} |",
             c.name,
             c.kind,
             describe_logs(&c.logs),
@@ -425,6 +440,8 @@ fn proof_cases() {
             o.floor,
             100.0 * o.cut(),
             100.0 * o.of_excess(),
+            o.structure.0,
+            o.structure.1,
             o.control_significant,
             o.wall.0,
             o.wall.1
@@ -434,20 +451,27 @@ fn proof_cases() {
         }
     }
     eprintln!(
-        "\n| case | kind | logs | start lacks | significant | missing | proposal | all-channel held-out before → after (control floor) | cut / of excess | control alarms | wall s case / control |\n|---|---|---|---|---|---|---|---|---|---|---|\n{}",
+        "\n| case | kind | logs | start lacks | significant | missing | proposal | all-channel held-out before → after (control floor) | cut / of excess | largest structure case / control | control alarms | wall s case / control |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n{}",
         rows.join("\n")
     );
     assert!(failures.is_empty(), "{failures:#?}");
 }
 
-fn calibration_run(s: &CalibrationSet) -> (bool, bool, Vec<EffectId>, f64, String) {
+fn calibration_run(s: &CalibrationSet) -> (bool, bool, Vec<EffectId>, f64, String, String) {
     let exps = owned(&s.experiments());
     let start = proof_cases::complete_model(s.string).effect_ids();
     let d = diagnose_effects(&exps, &start, &s.name);
     let u = d.verdict.unexplained.as_ref().expect("discovery runs by default");
     eprintln!(
-        "  significant {} (structured {}), missing {:?}: {}",
-        u.significant, u.structured, d.verdict.missing, u.signature
+        "  significant {} (structured {}), missing {:?}: {}; proposal {:?}",
+        u.significant,
+        u.structured,
+        d.verdict.missing,
+        u.signature,
+        u.terms
+            .iter()
+            .map(|p| (&p.name, &p.expression, p.gain, p.t_stat))
+            .collect::<Vec<_>>()
     );
     (
         u.significant,
@@ -455,6 +479,7 @@ fn calibration_run(s: &CalibrationSet) -> (bool, bool, Vec<EffectId>, f64, Strin
         d.verdict.missing.clone(),
         d.wall_seconds,
         u.signature.clone(),
+        largest_structure(u),
     )
 }
 
@@ -470,9 +495,9 @@ fn calibration_logs() {
         .collect();
     for s in &sets {
         eprintln!("calibration set {}: {}", s.name, describe_logs(&s.logs));
-        let (sig, structured, missing, wall, signature) = calibration_run(s);
+        let (sig, structured, missing, wall, signature, largest) = calibration_run(s);
         rows.push(format!(
-            "| {} | {} | {structured} | {sig} | {} | {wall:.1} |",
+            "| {} | {} | {structured} | {largest} | {sig} | {} | {wall:.1} |",
             s.name,
             describe_logs(&s.logs),
             names(&missing)
@@ -485,7 +510,7 @@ fn calibration_logs() {
         }
     }
     eprintln!(
-        "\n| set | logs | structured | significant | missing | wall s |\n|---|---|---|---|---|---|\n{}\nfalse alarms: {} of {}",
+        "\n| set | logs | structured | largest structure | significant | missing | wall s |\n|---|---|---|---|---|---|---|\n{}\nfalse alarms: {} of {}",
         rows.join("\n"),
         alarms.len(),
         sets.len()
