@@ -245,3 +245,189 @@ fn fit_recovers_a_load_cell_gain() {
     eprintln!("hook_cell.gain = {:.4} ± {:.4} (truth 0.03)", est.value, est.std_err);
     assert!((est.value - 0.03).abs() < (3.0 * est.std_err).max(0.003), "{est:?}");
 }
+
+/// A table term over v whose values are an analytic drag (−k·v sampled on a grid that holds
+/// every point the run visits, linear interpolation of a linear law is exact) reproduces the
+/// expression term's run; a table over (s, v) of a bilinear law the same; the table's values
+/// are fittable parameters, and the model file round-trips.
+#[test]
+fn a_table_equal_to_an_expression_reproduces_its_run() {
+    let base = thesis().to_toml();
+    let k = 900.0;
+    let grid: Vec<f64> = (0..9).map(|i| -0.8 + 0.2 * i as f64).collect();
+    let vals: Vec<String> = grid.iter().map(|v| format!("{}", -k * v)).collect();
+    let gs: Vec<String> = grid.iter().map(|v| format!("{v}")).collect();
+    let expr_model = with_custom(
+        &base,
+        &format!(
+            "[[custom]]\nname = \"drag\"\nkind = \"force\"\nexpression = \"-k * v\"\nparams = {{ k = \"{k} N*s/m\" }}\n"
+        ),
+    );
+    let table_model = with_custom(
+        &base,
+        &format!(
+            "[[custom]]\nname = \"drag\"\nkind = \"force\"\n[custom.table]\nover = [\"v\"]\nunit = \"N\"\ngrid = {{ v = [{}] }}\nvalues = [{}]\n",
+            gs.join(", "),
+            vals.join(", ")
+        ),
+    );
+    // Bilinear in (s, v): f = −k·v·(1 + s/1 m) on a grid in mm (grid_units).
+    let sgrid = [-100.0, 400.0, 900.0, 1400.0];
+    let rows: Vec<String> = sgrid
+        .iter()
+        .map(|s| {
+            let r: Vec<String> = grid
+                .iter()
+                .map(|v| format!("{}", -k * v * (1.0 + s / 1000.0)))
+                .collect();
+            format!("[{}]", r.join(", "))
+        })
+        .collect();
+    let sg: Vec<String> = sgrid.iter().map(|s| format!("{s}")).collect();
+    let expr2 = with_custom(
+        &base,
+        &format!(
+            "[[custom]]\nname = \"drag\"\nkind = \"force\"\nexpression = \"-k * v * (1 + s / 1[m])\"\nparams = {{ k = \"{k} N*s/m\" }}\n"
+        ),
+    );
+    let table2 = with_custom(
+        &base,
+        &format!(
+            "[[custom]]\nname = \"drag\"\nkind = \"force\"\n[custom.table]\nover = [\"s\", \"v\"]\nunit = \"N\"\ngrid = {{ s = [{}], v = [{}] }}\ngrid_units = {{ s = \"mm\" }}\nvalues = [{}]\n",
+            sg.join(", "),
+            gs.join(", "),
+            rows.join(", ")
+        ),
+    );
+    let setup = RigSetup::default();
+    let hook = |m: &Model| -> Vec<f64> {
+        simulate(m, &setup, &Wave::Wave3, 20.0, 2e-3, 0.01)
+            .iter()
+            .map(|o| o.hook_n)
+            .collect()
+    };
+    let none = hook(&thesis());
+    for (e, t) in [(&expr_model, &table_model), (&expr2, &table2)] {
+        let (a, b) = (hook(e), hook(t));
+        let diff: Vec<f64> = a.iter().zip(&b).map(|(x, y)| x - y).collect();
+        let off: Vec<f64> = a.iter().zip(&none).map(|(x, y)| x - y).collect();
+        eprintln!(
+            "table vs expression {:.2e} N RMS, the term itself {:.1} N RMS",
+            rms(&diff),
+            rms(&off)
+        );
+        assert!(
+            rms(&diff) < 1e-3 * rms(&off),
+            "{} vs {}",
+            rms(&diff),
+            rms(&off)
+        );
+        assert!(rms(&off) > 1.0, "the term moves the hookload: {}", rms(&off));
+        // Round trip through the model file, values and grid in their units.
+        let back = Model::parse(&t.to_toml(), "back").unwrap_or_else(|e| panic!("{e}\n{}", t.to_toml()));
+        assert_eq!(back.custom, t.custom, "{}", t.to_toml());
+        // The values are the term's parameters, named after their grid point.
+        let c = &t.custom[0];
+        assert_eq!(c.params.len(), c.table().unwrap().len());
+        assert!(t.param_ref("drag.c3").is_ok() || t.param_ref("drag.c0_3").is_ok());
+    }
+}
+
+/// A sensor table holds the reading's deviation: y = x + T(x); over x it reads the channel's
+/// truth in its own unit, cubic interpolation passes through its values.
+#[test]
+fn a_sensor_table_adds_to_the_truth() {
+    let m = with_custom(
+        &thesis().to_toml(),
+        "[[custom]]\nname = \"wt002_ends\"\nkind = \"sensor\"\nchannel = \"wt002_hook_N\"\n[custom.table]\nover = [\"x\"]\ninterpolation = \"cubic\"\nunit = \"N\"\ngrid = { x = [0, 1000, 2000, 3000] }\nvalues = [30, 0, 5, 40]\n",
+    );
+    let e = &m.custom[0];
+    let mut x = [0.0; crowntwin::sim::effects::custom::var::N];
+    for (truth, want) in [
+        (0.0, 30.0),
+        (1000.0, 1000.0),
+        (2000.0, 2005.0),
+        (3000.0, 3040.0),
+        (5000.0, 5040.0),
+    ] {
+        x[crowntwin::sim::effects::custom::var::X] = truth;
+        assert!((e.eval(&x) - want).abs() < 1e-9, "{truth}: {}", e.eval(&x));
+    }
+    x[crowntwin::sim::effects::custom::var::X] = 1500.0;
+    let mid = e.eval(&x) - 1500.0;
+    assert!(
+        mid > -5.0 && mid < 10.0,
+        "between 0 and 5 N, a little under or over: {mid}"
+    );
+    let back = Model::parse(&m.to_toml(), "back").unwrap();
+    assert_eq!(back.custom, m.custom);
+}
+
+/// Bad tables are clear errors naming the term and the key.
+#[test]
+fn bad_tables_name_what_and_where() {
+    let head = "[[custom]]\nname = \"t\"\nkind = \"force\"\n[custom.table]\n";
+    let cases = [
+        (
+            "over = [\"v\"]\nunit = \"N\"\ngrid = { v = [0, 1, 2] }\nvalues = [1, 2]",
+            "table.values",
+        ),
+        (
+            "over = [\"v\"]\nunit = \"N\"\ngrid = { v = [0, 2, 1] }\nvalues = [1, 2, 3]",
+            "strictly increasing",
+        ),
+        (
+            "over = [\"vel\"]\nunit = \"N\"\ngrid = { vel = [0, 1] }\nvalues = [1, 2]",
+            "unknown state 'vel'",
+        ),
+        (
+            "over = [\"x\"]\nunit = \"N\"\ngrid = { x = [0, 1] }\nvalues = [1, 2]",
+            "only in sensor terms",
+        ),
+        (
+            "over = [\"v\"]\nunit = \"Pa\"\ngrid = { v = [0, 1] }\nvalues = [1, 2]",
+            "table.unit",
+        ),
+        (
+            "over = [\"s\", \"v\"]\nunit = \"N\"\ngrid = { s = [0, 1], v = [0, 1] }\nvalues = [[1, 2], [3]]",
+            "values[2]",
+        ),
+        (
+            "over = [\"s\", \"v\", \"p2\"]\nunit = \"N\"\ngrid = { s = [0, 1] }\nvalues = [1, 2]",
+            "one or two",
+        ),
+        (
+            "over = [\"v\"]\nunit = \"N\"\ngrid = { v = [0, 1] }\nvalues = [1, 2]\nmax = 1.5",
+            "outside",
+        ),
+        (
+            "over = [\"v\"]\nunit = \"N\"\ngrid = { s = [0, 1] }\nvalues = [1, 2]",
+            "grid.s",
+        ),
+        (
+            "over = [\"v\"]\nunit = \"N\"\ngrid = { v = [0, 1] }\nvalues = [1, 2]\ninterpolation = \"spline\"",
+            "linear or cubic",
+        ),
+        (
+            "over = [\"v\"]\nunit = \"N\"\ngrid = { v = [0, 1] }\ngrid_units = { v = \"bar\" }\nvalues = [1, 2]",
+            "not a unit of v",
+        ),
+    ];
+    for (body, want) in cases {
+        let text = format!("{}\n{head}{body}\n", thesis().to_toml());
+        let e = Model::parse(&text, "bad.toml").unwrap_err().to_string();
+        assert!(e.contains(want), "{body}\n→ {e}");
+        assert!(e.contains("custom effect 't'"), "names the term: {e}");
+    }
+    // An expression and a table together is an error too.
+    let text = format!(
+        "{}\n[[custom]]\nname = \"t\"\nkind = \"force\"\nexpression = \"0\"\n[custom.table]\nover = [\"v\"]\nunit = \"N\"\ngrid = {{ v = [0, 1] }}\nvalues = [1, 2]\n",
+        thesis().to_toml()
+    );
+    assert!(
+        Model::parse(&text, "bad.toml")
+            .unwrap_err()
+            .to_string()
+            .contains("expression")
+    );
+}

@@ -25,6 +25,7 @@
 //!
 //! Parameters are SI inside; bounds are given in the parameter's own unit.
 
+use crate::sim::effects::table::{self, Table, TableSpec};
 use crate::sim::expr::{self, Dimension, ExprError, Program, Symbol};
 
 /// A state variable an expression may read.
@@ -248,9 +249,19 @@ pub struct CustomEffect {
     pub expression: String,
     /// Free text.
     pub description: String,
-    /// Its parameters, in the order the expression's program reads them.
+    /// Its parameters, in the order the expression's program reads them (a table term: its
+    /// values, named `c<i>` or `c<i>_<j>` after their grid point, see [`table`]).
     pub params: Vec<CustomParam>,
-    program: Program,
+    form: Form,
+}
+
+/// How a custom effect computes its value.
+#[derive(Debug, Clone)]
+enum Form {
+    /// A compiled expression.
+    Expression(Program),
+    /// A grid of values interpolated over one or two states (`sim::effects::table`).
+    Table(Table),
 }
 
 impl PartialEq for CustomEffect {
@@ -260,6 +271,7 @@ impl PartialEq for CustomEffect {
             && self.expression == o.expression
             && self.description == o.description
             && self.params == o.params
+            && self.table() == o.table()
     }
 }
 
@@ -284,6 +296,48 @@ pub enum CustomError {
         /// What and where.
         source: ExprError,
     },
+}
+
+/// The checks every custom effect's name and kind pass: a snake_case name outside the
+/// vocabulary, a known channel for a sensor term. Returns the dimension of the term's value
+/// and, for a sensor term, of its truth `x`.
+fn check_header(name: &str, kind: &CustomKind) -> Result<(Dimension, Option<Dimension>), CustomError> {
+    let key_err = |key: &str, message: String| CustomError::Key {
+        name: name.to_string(),
+        key: key.to_string(),
+        message,
+    };
+    if name.is_empty()
+        || !name
+            .chars()
+            .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_')
+    {
+        return Err(key_err("name", "must be snake_case (a–z, 0–9, _)".into()));
+    }
+    if name.parse::<super::EffectId>().is_ok() {
+        return Err(key_err(
+            "name",
+            "is an effect of the vocabulary; list it in model.effects".into(),
+        ));
+    }
+    match kind {
+        CustomKind::Force => Ok((Dimension::FORCE, None)),
+        CustomKind::Flow => Ok((Dimension::FLOW, None)),
+        CustomKind::Sensor { channel, .. } => {
+            let d = SENSOR_CHANNELS
+                .iter()
+                .find(|(c, _)| c == channel)
+                .map(|(_, d)| *d)
+                .ok_or_else(|| {
+                    let known: Vec<&str> = SENSOR_CHANNELS.iter().map(|(c, _)| *c).collect();
+                    key_err(
+                        "channel",
+                        format!("unknown channel '{channel}' (known: {})", known.join(", ")),
+                    )
+                })?;
+            Ok((d, Some(d)))
+        }
+    }
 }
 
 impl CustomEffect {
@@ -312,19 +366,7 @@ impl CustomEffect {
             key: key.to_string(),
             message,
         };
-        if name.is_empty()
-            || !name
-                .chars()
-                .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_')
-        {
-            return Err(key_err("name", "must be snake_case (a–z, 0–9, _)".into()));
-        }
-        if name.parse::<super::EffectId>().is_ok() {
-            return Err(key_err(
-                "name",
-                "is an effect of the vocabulary; list it in model.effects".into(),
-            ));
-        }
+        let (want, x_dim) = check_header(name, &kind)?;
         for (i, p) in params.iter().enumerate() {
             if STATE_VARS.iter().any(|v| v.name == p.name) || ["pi", "g"].contains(&p.name.as_str()) {
                 return Err(key_err(
@@ -341,35 +383,17 @@ impl CustomEffect {
             p.check(p.value)
                 .map_err(|m| key_err(&format!("params.{}", p.name), m))?;
         }
-        let (want, x_dim) = match &kind {
-            CustomKind::Force => (Dimension::FORCE, None),
-            CustomKind::Flow => (Dimension::FLOW, None),
-            CustomKind::Sensor { channel, lag } => {
-                let d = SENSOR_CHANNELS
-                    .iter()
-                    .find(|(c, _)| c == channel)
-                    .map(|(_, d)| *d)
-                    .ok_or_else(|| {
-                        let known: Vec<&str> = SENSOR_CHANNELS.iter().map(|(c, _)| *c).collect();
-                        key_err(
-                            "channel",
-                            format!("unknown channel '{channel}' (known: {})", known.join(", ")),
-                        )
-                    })?;
-                if let Some(l) = lag {
-                    let p = params
-                        .get(*l)
-                        .ok_or_else(|| key_err("lag", "names no parameter".into()))?;
-                    if p.dim != Dimension::TIME || p.min < 0.0 {
-                        return Err(key_err(
-                            "lag",
-                            format!("'{}' must be a time ≥ 0 (unit s or ms)", p.name),
-                        ));
-                    }
-                }
-                (d, Some(d))
+        if let CustomKind::Sensor { lag: Some(l), .. } = &kind {
+            let p = params
+                .get(*l)
+                .ok_or_else(|| key_err("lag", "names no parameter".into()))?;
+            if p.dim != Dimension::TIME || p.min < 0.0 {
+                return Err(key_err(
+                    "lag",
+                    format!("'{}' must be a time ≥ 0 (unit s or ms)", p.name),
+                ));
             }
-        };
+        }
         // `x` exists in sensor terms only; it is the last state variable, so leaving it out
         // keeps every other variable's index.
         let vars: Vec<Symbol> = STATE_VARS
@@ -412,8 +436,104 @@ impl CustomEffect {
             expression: expression.to_string(),
             description: description.to_string(),
             params,
-            program,
+            form: Form::Expression(program),
         })
+    }
+
+    /// Builds a table term (`sim::effects::table`): its values become its parameters, named
+    /// after their grid point, bounded by the table's bounds.
+    pub fn new_table(
+        name: &str,
+        kind: CustomKind,
+        description: &str,
+        spec: TableSpec,
+    ) -> Result<CustomEffect, CustomError> {
+        let key_err = |key: &str, message: String| CustomError::Key {
+            name: name.to_string(),
+            key: key.to_string(),
+            message,
+        };
+        let (want, x_dim) = check_header(name, &kind)?;
+        if let CustomKind::Sensor { lag: Some(_), .. } = kind {
+            return Err(key_err("lag", "a table term has no lag".into()));
+        }
+        if spec.dim != want {
+            return Err(key_err(
+                "table.unit",
+                format!("'{}' is not a unit of this kind's values", spec.unit),
+            ));
+        }
+        if spec.axes.is_empty() || spec.axes.len() > 2 {
+            return Err(key_err("table.over", "a table has one or two states".into()));
+        }
+        for a in &spec.axes {
+            if a.state == "x" && x_dim.is_none() {
+                return Err(key_err(
+                    "table.over",
+                    "'x' (the true channel value) exists only in sensor terms".into(),
+                ));
+            }
+        }
+        let shape: Vec<usize> = spec.axes.iter().map(|a| a.grid.len()).collect();
+        let n: usize = shape.iter().product();
+        if spec.values.len() != n {
+            return Err(key_err(
+                "table.values",
+                format!("has {} values for a grid of {n} points", spec.values.len()),
+            ));
+        }
+        let mut names = Vec::with_capacity(n);
+        for k in 0..n {
+            let idx: Vec<usize> = if shape.len() == 1 {
+                vec![k]
+            } else {
+                vec![k / shape[1], k % shape[1]]
+            };
+            names.push(table::value_name(&idx));
+        }
+        let mut params: Vec<CustomParam> = names
+            .iter()
+            .zip(&spec.values)
+            .map(|(nm, &v)| CustomParam {
+                name: nm.clone(),
+                value: v,
+                min: spec.min,
+                max: spec.max,
+                unit: spec.unit.clone(),
+                factor: spec.factor,
+                dim: spec.dim,
+            })
+            .collect();
+        params.sort_by(|a, b| a.name.cmp(&b.name));
+        for p in &params {
+            p.check(p.value)
+                .map_err(|m| key_err(&format!("table.values ({})", p.name), m))?;
+        }
+        let slots = names
+            .iter()
+            .map(|nm| params.iter().position(|p| &p.name == nm).unwrap_or(0))
+            .collect();
+        let t = Table {
+            axes: spec.axes,
+            interpolation: spec.interpolation,
+            slots,
+        };
+        Ok(CustomEffect {
+            name: name.to_string(),
+            kind,
+            expression: t.signature(),
+            description: description.to_string(),
+            params,
+            form: Form::Table(t),
+        })
+    }
+
+    /// The grid of a table term (None for an expression term).
+    pub fn table(&self) -> Option<&Table> {
+        match &self.form {
+            Form::Table(t) => Some(t),
+            Form::Expression(_) => None,
+        }
     }
 
     /// Reads one `[[custom]]` table of a model file.
@@ -441,14 +561,28 @@ impl CustomEffect {
             }
         };
         for k in t.keys() {
-            if !["name", "kind", "expression", "description", "params", "channel", "lag"].contains(&k.as_str()) {
+            if ![
+                "name",
+                "kind",
+                "expression",
+                "description",
+                "params",
+                "channel",
+                "lag",
+                "table",
+            ]
+            .contains(&k.as_str())
+            {
                 return Err(key_err(
                     k,
-                    "unknown key (expected name, kind, expression, description, params, channel, lag)".into(),
+                    "unknown key (expected name, kind, expression, description, params, channel, lag, table)".into(),
                 ));
             }
         }
-        let expression = get_str("expression")?.ok_or_else(|| key_err("expression", "missing".into()))?;
+        if let Some(tv) = t.get("table") {
+            return Self::table_from_toml(t, tv, &name);
+        }
+        let expression = get_str("expression")?.ok_or_else(|| key_err("expression", "missing (or a table)".into()))?;
         let description = get_str("description")?.unwrap_or_default();
         let mut params = Vec::new();
         match t.get("params") {
@@ -498,6 +632,58 @@ impl CustomEffect {
         CustomEffect::new(&name, kind, &expression, &description, params)
     }
 
+    /// A `[[custom]]` with a `[custom.table]` instead of an expression.
+    fn table_from_toml(t: &toml::Table, tv: &toml::Value, name: &str) -> Result<CustomEffect, CustomError> {
+        let key_err = |key: &str, message: String| CustomError::Key {
+            name: name.to_string(),
+            key: key.to_string(),
+            message,
+        };
+        let get_str = |k: &str| -> Result<Option<String>, CustomError> {
+            match t.get(k) {
+                None => Ok(None),
+                Some(toml::Value::String(s)) => Ok(Some(s.clone())),
+                Some(_) => Err(key_err(k, "must be a string".into())),
+            }
+        };
+        for k in ["expression", "params", "lag"] {
+            if t.contains_key(k) {
+                return Err(key_err(
+                    k,
+                    "a table term has none (its values are its parameters)".into(),
+                ));
+            }
+        }
+        let tt = tv
+            .as_table()
+            .ok_or_else(|| key_err("table", "must be a table ([custom.table])".into()))?;
+        let kind = match get_str("kind")?.as_deref() {
+            Some("force") => CustomKind::Force,
+            Some("flow") => CustomKind::Flow,
+            Some("sensor") => CustomKind::Sensor {
+                channel: get_str("channel")?
+                    .ok_or_else(|| key_err("channel", "a sensor term names its channel".into()))?,
+                lag: None,
+            },
+            Some(other) => {
+                return Err(key_err(
+                    "kind",
+                    format!("'{other}' is not a kind (force, flow, sensor)"),
+                ));
+            }
+            None => return Err(key_err("kind", "missing (force, flow or sensor)".into())),
+        };
+        if kind == CustomKind::Force || kind == CustomKind::Flow {
+            if t.contains_key("channel") {
+                return Err(key_err("channel", "only sensor terms have it".into()));
+            }
+        }
+        let (want, x_dim) = check_header(name, &kind)?;
+        let spec = table::from_toml(tt, want, x_dim).map_err(|(k, m)| key_err(&k, m))?;
+        let description = get_str("description")?.unwrap_or_default();
+        CustomEffect::new_table(name, kind, &description, spec)
+    }
+
     /// Writes the effect as a `[[custom]]` table of a model file (values in their own units).
     pub fn to_toml(&self) -> String {
         let q = |s: &str| toml::Value::String(s.to_string()).to_string();
@@ -509,6 +695,20 @@ impl CustomEffect {
             if let Some(l) = lag {
                 s.push_str(&format!("lag = {}\n", q(&self.params[*l].name)));
             }
+        }
+        if let Form::Table(t) = &self.form {
+            if !self.description.is_empty() {
+                s.push_str(&format!("description = {}\n", q(&self.description)));
+            }
+            let values: Vec<f64> = self.params.iter().map(|p| p.value).collect();
+            let (unit, factor, min, max) = self
+                .params
+                .first()
+                .map_or(("1", 1.0, f64::NEG_INFINITY, f64::INFINITY), |p| {
+                    (p.unit.as_str(), p.factor, p.min, p.max)
+                });
+            s.push_str(&table::to_toml(t, &values, unit, factor, min, max));
+            return s;
         }
         s.push_str(&format!("expression = {}\n", q(&self.expression)));
         if !self.description.is_empty() {
@@ -536,16 +736,38 @@ impl CustomEffect {
     /// The term's value for the state `vars` ([`var`] order) and the current parameter values.
     #[inline]
     pub fn eval(&self, vars: &[f64; var::N]) -> f64 {
+        let program = match &self.form {
+            Form::Expression(p) => p,
+            Form::Table(t) => return self.eval_table(t, vars),
+        };
         // Parameters are few; a small stack copy keeps `params` free to be edited by a fit.
         let mut p = [0.0f64; 16];
         for (slot, q) in p.iter_mut().zip(&self.params) {
             *slot = q.value;
         }
         if self.params.len() <= 16 {
-            self.program.eval(vars, &p[..self.params.len()])
+            program.eval(vars, &p[..self.params.len()])
         } else {
             let v: Vec<f64> = self.params.iter().map(|q| q.value).collect();
-            self.program.eval(vars, &v)
+            program.eval(vars, &v)
+        }
+    }
+
+    /// A table term's value; a sensor table adds to the truth (y = x + T, see `table`).
+    fn eval_table(&self, t: &Table, vars: &[f64; var::N]) -> f64 {
+        let mut p = [0.0f64; 128];
+        let v = if self.params.len() <= p.len() {
+            for (slot, q) in p.iter_mut().zip(&self.params) {
+                *slot = q.value;
+            }
+            t.eval(vars, &p[..self.params.len()])
+        } else {
+            let v: Vec<f64> = self.params.iter().map(|q| q.value).collect();
+            t.eval(vars, &v)
+        };
+        match self.kind {
+            CustomKind::Sensor { .. } => vars[var::X] + v,
+            _ => v,
         }
     }
 

@@ -17,6 +17,7 @@ pub mod orifice;
 pub mod pressure_friction;
 pub mod stribeck;
 pub mod string_compliance;
+pub mod table;
 pub mod viscous_friction;
 
 use crate::sim::params::ParamSpec;
