@@ -37,8 +37,10 @@
 
 use crate::identify::fit::{self, FitOptions, JacobianUpdate, split_of};
 use crate::identify::init::stroke_rate;
+use crate::identify::learned;
 use crate::identify::propose::{self, Context};
 use crate::identify::replay::{Experiment, Prediction, SENSOR_SCALE, out_name};
+use crate::identify::shape::Shape;
 use crate::identify::significance::{ChannelRms, MIN_RELATIVE_GAIN, SCREEN_MARGIN, T_CRIT, block_costs, t_stat};
 use crate::identify::structure::{self, Map, Segment, Structure};
 use crate::sim::effects::custom::{CustomEffect, CustomKind};
@@ -123,8 +125,13 @@ pub struct Unexplained {
     pub terms: Vec<Proposal>,
     /// The whole final model with the proposal as custom effects (loadable as `--model`).
     pub model_toml: Option<String>,
-    /// The candidates the search screened and fitted.
+    /// The candidates the search screened and fitted (templates and learned functions).
     pub tried: Vec<Tried>,
+    /// The learned functions fitted through the replay (`learned`), the accepted one first:
+    /// their shape over the range the logs cover, with its band and the unvisited regions.
+    pub shapes: Vec<Shape>,
+    /// The verdict on what is left, in words.
+    pub summary: String,
     /// The structure test of the residual before the proposal.
     #[serde(skip)]
     pub structure: Structure,
@@ -470,6 +477,12 @@ pub fn discover(
         terms: Vec::new(),
         model_toml: None,
         tried: Vec::new(),
+        shapes: Vec::new(),
+        summary: if st.significant {
+            String::new()
+        } else {
+            "nothing outside the vocabulary is missing: the residual is not structured beyond the sensors' noise".into()
+        },
         structure: st.clone(),
         map,
         map_after: None,
@@ -589,7 +602,31 @@ pub fn discover(
             break;
         }
     }
+    // No template removes the structure (or some is left): learn the missing term as a
+    // function through the replay (`learned`).
+    let mut learned_terms: Vec<(usize, Vec<Vec<f64>>)> = Vec::new();
+    if accepted.is_empty() || st_now.significant {
+        let step = accepted.len() + 1;
+        if let Some((scored, l, test)) = learn(exps, &base, opts, step, &mut out, progress) {
+            if test.3 {
+                progress(&format!("adding the learned term {}", l.family.name));
+                let c = scored.fit.model.custom.len() - 1;
+                accepted.push((c, test.0, test.1, test.2));
+                learned_terms.push((c, l.cov));
+                base = scored;
+            }
+        }
+    }
     if accepted.is_empty() {
+        out.summary = if out.shapes.is_empty() {
+            "structured, but no term outside the vocabulary removes it on held-out data".into()
+        } else {
+            format!(
+                "structured, but neither a template nor a learned function removes it on held-out data (best function: {}, held-out gain {:.0} %)",
+                out.shapes[0].term,
+                100.0 * out.shapes[0].gain
+            )
+        };
         return out;
     }
     let heldout = rms_map(&base.rms, exps);
@@ -604,8 +641,48 @@ pub fn discover(
             ..proposal_of(&base.fit.model, c, &base.fit)
         })
         .collect();
+    for (c, cov) in &learned_terms {
+        let e = &base.fit.model.custom[*c];
+        if let Some(p) = out.terms.iter_mut().find(|p| p.name == e.name) {
+            p.std_err = e
+                .params
+                .iter()
+                .enumerate()
+                .map(|(i, q)| (q.name.clone(), cov[i][i].max(0.0).sqrt() / q.factor))
+                .collect();
+        }
+    }
     out.proposal = out.terms.first().cloned();
     out.significant = true;
+    let compact: Vec<&str> = out
+        .terms
+        .iter()
+        .filter(|p| {
+            !learned_terms
+                .iter()
+                .any(|(c, _)| base.fit.model.custom[*c].name == p.name)
+        })
+        .map(|p| p.name.as_str())
+        .collect();
+    out.summary = if compact.len() == out.terms.len() {
+        format!("missing physics outside the vocabulary: {}", compact.join(", "))
+    } else {
+        let shapes: Vec<String> = out
+            .shapes
+            .iter()
+            .filter(|s| s.significant)
+            .map(|s| format!("{} — {}", s.term, s.words))
+            .collect();
+        format!(
+            "structure beyond what the vocabulary leaves{}; no compact term found for it, the learned function is proposed as a table term: {}",
+            if compact.is_empty() {
+                String::new()
+            } else {
+                format!(" (besides {})", compact.join(", "))
+            },
+            shapes.join("; ")
+        )
+    };
     out.model_toml = Some(base.fit.model.to_toml());
     out.map_after = out.map.as_ref().and_then(|(name, _)| {
         let k = names().iter().position(|x| x == name)?;
@@ -615,4 +692,73 @@ pub fn discover(
     out.fit = Some(base.fit);
     out.preds = Some(base.preds);
     out
+}
+
+/// The learned-function search (`learned`): screen every family by cross-validation on the
+/// linearised system, fit the best through the replay, test on the held-out part as a template
+/// is tested. Records the families in `out.tried` and the fitted shapes in `out.shapes` (best
+/// first); returns the best fitted one with its test.
+fn learn(
+    exps: &[Experiment],
+    base: &Scored,
+    opts: &FitOptions,
+    step: usize,
+    out: &mut Unexplained,
+    progress: &(dyn Fn(&str) + Sync),
+) -> Option<(Scored, learned::Learned, (f64, f64, f64, bool))> {
+    let r0 = fit::training_residuals(&base.fit.model, exps, opts);
+    let vocab = learned::vocabulary_columns(&base.fit.model, exps, opts, &r0);
+    let screened = learned::screen(&base.fit.model, exps, opts, &base.preds, &r0, &vocab, progress);
+    let keep: Vec<&learned::Screened> = screened
+        .iter()
+        .filter(|s| learned::promising(s))
+        .take(learned::KEEP)
+        .collect();
+    progress(&format!(
+        "fitting {} learned functions inside the replay: {}",
+        keep.len(),
+        keep.iter()
+            .map(|k| k.family.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    ));
+    let mut fitted: Vec<(Scored, learned::Learned, (f64, f64, f64, bool))> = keep
+        .par_iter()
+        .filter_map(|s| {
+            let l = learned::fit_through_replay(s, &base.fit.model, exps, opts, &r0, &vocab)?;
+            let r = fit::training_residuals(&l.model, exps, opts);
+            let sc = score(fit::evaluate(&l.model, &r, opts), exps, opts);
+            let t = test_against(&base.rms, base.cost, &base.blocks, &sc);
+            progress(&format!(
+                "{}: held-out gain {:.1} % (channels {:.1} %), t {:.2}",
+                s.family.name,
+                100.0 * t.0,
+                100.0 * t.1,
+                t.2
+            ));
+            Some((sc, l, t))
+        })
+        .collect();
+    for s in &screened {
+        let f = fitted.iter().find(|f| f.1.family.name == s.family.name).map(|f| f.2);
+        out.tried.push(Tried {
+            step,
+            name: s.family.name.clone(),
+            kind: s.family.kind.as_str().to_string(),
+            screened_gain: s.cv_gain.0.max(s.cv_gain.1),
+            gain: f.map(|x| x.0),
+            t_stat: f.map(|x| x.2),
+            significant: f.is_some_and(|x| x.3),
+        });
+    }
+    // Best first: significant before not, then the lower held-out cost.
+    fitted.sort_by(|a, b| b.2.3.cmp(&a.2.3).then(a.0.cost.total_cmp(&b.0.cost)));
+    for (_, l, t) in &fitted {
+        let mut sh = l.shape.clone();
+        sh.gain = t.0;
+        sh.t_stat = t.2;
+        sh.significant = t.3;
+        out.shapes.push(sh);
+    }
+    fitted.into_iter().next()
 }

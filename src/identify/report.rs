@@ -741,9 +741,156 @@ fn unexplained_html(u: &Unexplained) -> String {
             esc(&p.toml)
         );
     }
+    if !u.summary.is_empty() {
+        let _ = write!(s, "<p><b>In words:</b> {}</p>", esc(&u.summary));
+    }
+    for sh in &u.shapes {
+        s.push_str(&shape_html(sh));
+    }
     if u.significant {
         s.push_str("<p>The figures above overlay the model with the proposal (green) on the measurement and the models before it.</p>");
     }
+    s
+}
+
+/// A learned function: one axis as a curve with its ±1 standard error band (unvisited ranges
+/// greyed, not drawn), two axes as a coloured table (unvisited cells empty).
+fn shape_html(sh: &crate::identify::shape::Shape) -> String {
+    let mut s = format!(
+        "<h3>Learned {} <code>{}</code>{}: {} ({})</h3><p>{}<br>held-out gain {:.0} % (t = {:.1}){}</p>",
+        esc(&sh.kind),
+        esc(&sh.term),
+        sh.channel.as_ref().map_or(String::new(), |c| format!(" on {}", esc(c))),
+        esc(&sh.quantity),
+        esc(&sh.unit),
+        esc(&sh.words),
+        100.0 * sh.gain,
+        sh.t_stat,
+        if sh.significant { "" } else { " — not significant" }
+    );
+    if sh.axes.len() == 1 {
+        let ax = &sh.axes[0];
+        let (w, h, m) = (640.0, 260.0, 50.0);
+        let pts: Vec<(f64, f64, f64)> = (0..ax.points.len())
+            .filter_map(|k| Some((ax.points[k], sh.value[k]?, sh.band[k].unwrap_or(0.0))))
+            .collect();
+        if pts.is_empty() {
+            s.push_str("<p>The logs visit too little of its range to draw it.</p>");
+            return s;
+        }
+        let (x0, x1) = (ax.points[0], ax.points[ax.points.len() - 1]);
+        let lo = pts.iter().map(|p| p.1 - p.2).fold(0.0f64, f64::min);
+        let hi = pts.iter().map(|p| p.1 + p.2).fold(0.0f64, f64::max);
+        let (lo, hi) = if hi > lo { (lo, hi) } else { (lo - 1.0, hi + 1.0) };
+        let px = |x: f64| m + (w - 2.0 * m) * (x - x0) / (x1 - x0).max(1e-300);
+        let py = |y: f64| h - m - (h - 2.0 * m) * (y - lo) / (hi - lo);
+        let _ = write!(s, "<svg width=\"{w}\" height=\"{h}\" style=\"background:#fff\">");
+        // Unvisited stretches.
+        let step = (x1 - x0) / (ax.points.len().max(2) - 1) as f64;
+        for (k, x) in ax.points.iter().enumerate() {
+            if !sh.visited[k] {
+                let _ = write!(
+                    s,
+                    "<rect x=\"{:.1}\" y=\"{m}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"#eee\"/>",
+                    px(x - step / 2.0).max(m),
+                    px(x0 + step) - px(x0),
+                    h - 2.0 * m
+                );
+            }
+        }
+        let up: Vec<String> = pts
+            .iter()
+            .map(|p| format!("{:.1},{:.1}", px(p.0), py(p.1 + p.2)))
+            .collect();
+        let down: Vec<String> = pts
+            .iter()
+            .rev()
+            .map(|p| format!("{:.1},{:.1}", px(p.0), py(p.1 - p.2)))
+            .collect();
+        let _ = write!(
+            s,
+            "<polygon points=\"{} {}\" fill=\"#9ecae1\" opacity=\"0.6\"/>",
+            up.join(" "),
+            down.join(" ")
+        );
+        let mid: Vec<String> = pts.iter().map(|p| format!("{:.1},{:.1}", px(p.0), py(p.1))).collect();
+        let _ = write!(
+            s,
+            "<polyline points=\"{}\" fill=\"none\" stroke=\"#08519c\" stroke-width=\"2\"/>",
+            mid.join(" ")
+        );
+        let _ = write!(
+            s,
+            "<line x1=\"{m}\" x2=\"{:.1}\" y1=\"{:.1}\" y2=\"{:.1}\" stroke=\"#888\"/>",
+            w - m,
+            py(0.0),
+            py(0.0)
+        );
+        let _ = write!(
+            s,
+            "<text x=\"{m}\" y=\"{:.1}\" font-size=\"12\">{} … {} {} ({})</text>\
+             <text x=\"4\" y=\"{:.1}\" font-size=\"12\">{}</text><text x=\"4\" y=\"{:.1}\" font-size=\"12\">{}</text></svg>",
+            h - 15.0,
+            num(x0),
+            num(x1),
+            esc(&ax.unit),
+            esc(&ax.label),
+            m,
+            num(hi),
+            h - m,
+            num(lo)
+        );
+        s.push_str("<p>Blue: the learned function, band ±1 standard error; grey: not visited by the logs.</p>");
+        return s;
+    }
+    let (a0, a1) = (&sh.axes[0], &sh.axes[1]);
+    let m = a1.points.len();
+    let top = sh
+        .value
+        .iter()
+        .flatten()
+        .fold(0.0f64, |a, v| a.max(v.abs()))
+        .max(1e-300);
+    let _ = write!(
+        s,
+        "<table class=\"map\"><caption>{} ({}) over {} × {}</caption><tr><th>{} ({}) \\ {} ({})</th>",
+        esc(&sh.quantity),
+        esc(&sh.unit),
+        esc(&a0.label),
+        esc(&a1.label),
+        esc(&a0.state),
+        esc(&a0.unit),
+        esc(&a1.state),
+        esc(&a1.unit)
+    );
+    for x in &a1.points {
+        let _ = write!(s, "<th>{}</th>", num(*x));
+    }
+    s.push_str("</tr>");
+    for (i, x) in a0.points.iter().enumerate() {
+        let _ = write!(s, "<tr><th>{}</th>", num(*x));
+        for j in 0..m {
+            match sh.value[i * m + j] {
+                Some(v) => {
+                    let a = (v.abs() / top).min(1.0);
+                    let (r, g, b) = if v > 0.0 {
+                        (255.0, 255.0 * (1.0 - a), 255.0 * (1.0 - a))
+                    } else {
+                        (255.0 * (1.0 - a), 255.0 * (1.0 - a), 255.0)
+                    };
+                    let _ = write!(
+                        s,
+                        "<td style=\"background: rgb({r:.0},{g:.0},{b:.0})\" title=\"± {}\">{}</td>",
+                        num(sh.band[i * m + j].unwrap_or(f64::NAN)),
+                        num(v)
+                    );
+                }
+                None => s.push_str("<td></td>"),
+            }
+        }
+        s.push_str("</tr>");
+    }
+    s.push_str("</table><p>Empty cells: not visited by the logs (not extrapolated); hover a cell for its ±1 standard error.</p>");
     s
 }
 
