@@ -18,7 +18,7 @@
 //! max = 5000
 //! ```
 //!
-//! Meaning and sign convention (RIG.md §3 and §6, as `custom`'s expression terms):
+//! Meaning and sign convention (docs/rig.md §3 and §6, as `custom`'s expression terms):
 //! - **force**: the table's value is a force on the crown block, N, **positive up**; a drag
 //!   opposing extension (v > 0) has negative values at v > 0.
 //! - **flow**: a volume flow into the cylinders' fluid node, m³/s, positive in.
