@@ -316,12 +316,7 @@ fn a_table_equal_to_an_expression_reproduces_its_run() {
             rms(&diff),
             rms(&off)
         );
-        assert!(
-            rms(&diff) < 1e-3 * rms(&off),
-            "{} vs {}",
-            rms(&diff),
-            rms(&off)
-        );
+        assert!(rms(&diff) < 1e-3 * rms(&off), "{} vs {}", rms(&diff), rms(&off));
         assert!(rms(&off) > 1.0, "the term moves the hookload: {}", rms(&off));
         // Round trip through the model file, values and grid in their units.
         let back = Model::parse(&t.to_toml(), "back").unwrap_or_else(|e| panic!("{e}\n{}", t.to_toml()));

@@ -536,6 +536,7 @@ pub fn diagnose_model(
                 cost: cur.cost,
                 blocks: &cur.blocks,
                 screened,
+                learn: false,
             },
             &opts,
             progress,

@@ -167,6 +167,11 @@ pub struct Current<'a> {
     /// Fit only the candidate terms whose screened prediction can reach the held-out test's
     /// gain with a margin (`diagnose::Search::Screened`; see [`discover`]).
     pub screened: bool,
+    /// Also learn the missing term as a function through the replay (`learned`) when no
+    /// template removes the structure. Off in `diagnose`'s default: on the pressure-friction
+    /// demo (a rig log) a learned f(s, v) of ≈ 1 500 N, traded against the fitted mass, passed
+    /// the held-out test (gain 28 %, t 12.7), a false alarm that a guard must remove first.
+    pub learn: bool,
 }
 
 /// The held-out part of every experiment as the structure test takes it: residuals over the
@@ -605,7 +610,7 @@ pub fn discover(
     // No template removes the structure (or some is left): learn the missing term as a
     // function through the replay (`learned`).
     let mut learned_terms: Vec<(usize, Vec<Vec<f64>>)> = Vec::new();
-    if accepted.is_empty() || st_now.significant {
+    if cur.learn && (accepted.is_empty() || st_now.significant) {
         let step = accepted.len() + 1;
         if let Some((scored, l, test)) = learn(exps, &base, opts, step, &mut out, progress) {
             if test.3 {
