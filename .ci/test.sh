@@ -7,12 +7,28 @@ export CARGO_INCREMENTAL=0
 # independent OPC UA server the bridge tests connect to.
 python3 -m pip install --quiet --disable-pip-version-check mcap asyncua >/dev/null 2>&1 ||
   python3 -m pip install --quiet --break-system-packages mcap asyncua
-cargo test --release --all-targets --no-fail-fast
+# Every target built once, then the bad-input suites under an address-space limit (`ulimit -v`,
+# 16 GiB: the machine has 24): an unbounded read or an allocation sized from input fails the
+# build instead of swapping the machine (each case's child runs under 4 GiB of its own too).
+# Then every other target, as `--all-targets` would.
+cargo test --release --all-targets --no-run
+bad_input_suites=(bad_input bad_input_recording)
+(
+  ulimit -v $((16 * 1024 * 1024))
+  cargo test --release --no-fail-fast $(printf -- '--test %s ' "${bad_input_suites[@]}")
+)
+others=()
+for f in tests/*.rs; do
+  n=$(basename "$f" .rs)
+  [[ " ${bad_input_suites[*]} " == *" $n "* ]] || others+=(--test "$n")
+done
+cargo test --release --no-fail-fast --lib --bins --benches "${others[@]}"
 # The layering rule (sim, control, data, identify, runtime never need the GUI or the OPC UA
 # stack): the library and the binary build without the default features.
 cargo check --release --no-default-features --lib --bins
 # Coverage-guided fuzzing (libFuzzer on stable Rust) of the datagram, tag map, CSV and MCAP
-# readers, scene and model TOML: 10 s a target, 55 s in all, after a build of its own (about
+# readers, scene and model TOML, expressions and units, sweep specs: 8 s a target, 56 s in all,
+# after a build of its own (about
 # 760 CPU-seconds cold: every dependency once more, in $CARGO_TARGET_DIR/fuzz). .ci/fuzz.sh says
 # how and what. CROWNTWIN_FUZZ=0 leaves it out.
 if [ "${CROWNTWIN_FUZZ:-1}" != 0 ]; then bash .ci/fuzz.sh; fi

@@ -54,15 +54,21 @@ enum Cmd {
         /// under an alarm; read-only without it).
         #[arg(long)]
         arm: bool,
+        /// Replace existing --screenshot and --perf files.
+        #[arg(long)]
+        force: bool,
     },
     /// Run a scenario headless and write run.csv, run.mcap and summary.json; with --table, run
     /// every cell of the thesis's Tables 7.1 and 7.2 and print them beside the thesis's numbers.
     Run {
         /// Scene file (scenes/*.toml); the embedded default scene if omitted.
         scene: Option<PathBuf>,
-        /// Output folder.
+        /// Output folder: new or empty, or an existing one with --force.
         #[arg(long, default_value = "out/run")]
         out: PathBuf,
+        /// Write into an existing non-empty output folder, replacing files of the same names.
+        #[arg(long)]
+        force: bool,
         /// Also write the PNG figures (hookload loops and spectrum).
         #[arg(long)]
         plots: bool,
@@ -105,9 +111,12 @@ enum Cmd {
         /// Simulated time to show, s.
         #[arg(long, default_value_t = 0.0)]
         time: f64,
-        /// PNG file to write.
+        /// PNG file to write (an existing file only with --force).
         #[arg(long)]
         out: PathBuf,
+        /// Replace an existing output file.
+        #[arg(long)]
+        force: bool,
         /// Image size, WxH pixels.
         #[arg(long, default_value = "1280x720")]
         size: String,
@@ -146,9 +155,12 @@ enum Cmd {
         /// Parameters to fit (`core.mass,lugre.fc`); the model's identifiable ones if omitted.
         #[arg(long, value_delimiter = ',')]
         params: Vec<String>,
-        /// Where to write the fitted model.
+        /// Where to write the fitted model (never an input; an existing file only with --force).
         #[arg(long)]
         out: PathBuf,
+        /// Replace an existing output file.
+        #[arg(long)]
+        force: bool,
         /// Print the result as JSON.
         #[arg(long)]
         json: bool,
@@ -171,9 +183,12 @@ enum Cmd {
         /// Print one JSON object on stdout.
         #[arg(long)]
         json: bool,
-        /// Write report.html with PNG figures into this folder.
+        /// Write report.html with PNG figures into this folder (new or empty, or --force).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Write the report into an existing non-empty folder.
+        #[arg(long)]
+        force: bool,
     },
     /// Replay logs through a model (no fitting) and measure where it fails: per output channel
     /// RMS, NRMSE fit %, bias and max error on the held-out part, by regime, whiteness, spectra.
@@ -187,9 +202,12 @@ enum Cmd {
         /// Print one JSON object with every metric on stdout.
         #[arg(long)]
         json: bool,
-        /// Write report.html with PNG figures into this folder.
+        /// Write report.html with PNG figures into this folder (new or empty, or --force).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Write the report into an existing non-empty folder.
+        #[arg(long)]
+        force: bool,
     },
     /// Write an FMI 2.0 co-simulation FMU of the reduced plant with a model's effects and custom
     /// terms (docs/fmu-and-python.md); with --reference, also the plant's own inputs and outputs
@@ -241,9 +259,13 @@ enum Cmd {
     Sweep {
         /// Sweep spec or fleet manifest (scenes/sweeps/*.toml).
         spec: PathBuf,
-        /// Output folder (cells/, rows/, table.csv, table.json, report.html).
+        /// Output folder (cells/, rows/, table.csv, table.json, report.html): new, empty, this
+        /// sweep's own (resumed), or any with --force.
         #[arg(long, default_value = "out/sweep")]
         out: PathBuf,
+        /// Write into an existing non-empty folder that is not this sweep's.
+        #[arg(long)]
+        force: bool,
         /// Where the cells run: `local` (the cores of this machine) or `ray` (a Ray cluster).
         #[arg(long, default_value = "local")]
         engine: crowntwin::sweep::Engine,
@@ -334,12 +356,12 @@ fn real_main() -> Result<()> {
         #[cfg(feature = "gui")]
         None if std::env::var_os("DISPLAY").is_none_or(|d| d.is_empty()) => {
             eprintln!("no display (DISPLAY is not set): running the default scene headless, as `crowntwin run`");
-            cmd_run(None, Path::new("out/run"), false, None, PlantKind::Reduced)
+            cmd_run(None, &default_run_folder(), false, false, None, PlantKind::Reduced)
         }
         #[cfg(feature = "gui")]
         None => cmd_gui(None, crowntwin::app::GuiOptions::default()),
         #[cfg(not(feature = "gui"))]
-        None => cmd_run(None, Path::new("out/run"), false, None, PlantKind::Reduced),
+        None => cmd_run(None, &default_run_folder(), false, false, None, PlantKind::Reduced),
         #[cfg(feature = "gui")]
         Some(Cmd::Gui {
             scene,
@@ -351,8 +373,21 @@ fn real_main() -> Result<()> {
             log,
             bridge,
             arm,
+            force,
         }) => {
             let (w, h) = parse_size(&size)?;
+            // The window's files (written when it closes) are checked now, under the output rule.
+            let mut inputs: Vec<PathBuf> = log.iter().chain(bridge.iter()).cloned().collect();
+            if let Some(s) = &scene {
+                inputs.push(s.clone());
+                if let Ok(sc) = Scene::load(s) {
+                    inputs.extend(sc.input_files());
+                }
+            }
+            let policy = data::output::Policy::new(&inputs, force);
+            for p in screenshot.iter().chain(perf.iter()) {
+                policy.file(p)?;
+            }
             let opts = crowntwin::app::GuiOptions {
                 size: (w as f32, h as f32),
                 speed,
@@ -371,6 +406,7 @@ fn real_main() -> Result<()> {
             scenes,
             rig,
             out,
+            force,
             retune,
             plant,
             ..
@@ -381,11 +417,12 @@ fn real_main() -> Result<()> {
                     plant.as_str()
                 );
             }
-            cmd_table(model.as_deref(), &scenes, &rig, &out, retune)
+            cmd_table(model.as_deref(), &scenes, &rig, &out, force, retune)
         }
         Some(Cmd::Run {
             scene,
             out,
+            force,
             plots,
             frames,
             fps,
@@ -400,9 +437,15 @@ fn real_main() -> Result<()> {
                 Some(dir) => Some((dir, fps, parse_size(&size)?)),
                 None => None,
             };
-            cmd_run(scene.as_deref(), &out, plots, frames, plant)
+            cmd_run(scene.as_deref(), &out, force, plots, frames, plant)
         }
-        Some(Cmd::Render { scene, time, out, size }) => cmd_render(scene.as_deref(), time, &out, parse_size(&size)?),
+        Some(Cmd::Render {
+            scene,
+            time,
+            out,
+            force,
+            size,
+        }) => cmd_render(scene.as_deref(), time, &out, force, parse_size(&size)?),
         Some(Cmd::Convert { input, output, force }) => cmd_convert(&input, &output, force),
         Some(Cmd::Bridge {
             config,
@@ -448,8 +491,9 @@ fn real_main() -> Result<()> {
             model,
             params,
             out,
+            force,
             json,
-        }) => cmd_fit(&logs, &model, &params, &out, json),
+        }) => cmd_fit(&logs, &model, &params, &out, force, json),
         Some(Cmd::Diagnose {
             logs,
             effects,
@@ -457,8 +501,23 @@ fn real_main() -> Result<()> {
             no_discover,
             json,
             out,
-        }) => cmd_diagnose(&logs, &effects, model.as_deref(), !no_discover, json, out.as_deref()),
-        Some(Cmd::Compare { logs, model, json, out }) => cmd_compare(&logs, &model, json, out.as_deref()),
+            force,
+        }) => {
+            let inputs = logs.iter().chain(model.iter());
+            let out = out.map(|d| (d, data::output::Policy::new(inputs, force)));
+            cmd_diagnose(&logs, &effects, model.as_deref(), !no_discover, json, out.as_ref())
+        }
+        Some(Cmd::Compare {
+            logs,
+            model,
+            json,
+            out,
+            force,
+        }) => {
+            let inputs = logs.iter().chain(std::iter::once(&model));
+            let out = out.map(|d| (d, data::output::Policy::new(inputs, force)));
+            cmd_compare(&logs, &model, json, out.as_ref())
+        }
         Some(Cmd::Fmu {
             model,
             scene,
@@ -466,10 +525,10 @@ fn real_main() -> Result<()> {
             reference,
             seconds,
         }) => cmd_fmu(model.as_deref(), scene.as_deref(), &out, reference.as_deref(), seconds),
-
         Some(Cmd::Sweep {
             spec,
             out,
+            force,
             engine,
             address,
             jobs,
@@ -486,6 +545,7 @@ fn real_main() -> Result<()> {
             let progress = std::io::stderr().is_terminal();
             let opts = crowntwin::sweep::Options {
                 out,
+                force,
                 engine,
                 jobs,
                 progress,
@@ -552,11 +612,13 @@ fn progress_bar(len: u64) -> Option<indicatif::ProgressBar> {
 }
 
 /// Renders the scene's 3D view at simulated time `t` (the scene runs up to `t` first).
-fn cmd_render(scene_path: Option<&Path>, t: f64, out: &Path, (w, h): (u32, u32)) -> Result<()> {
+fn cmd_render(scene_path: Option<&Path>, t: f64, out: &Path, force: bool, (w, h): (u32, u32)) -> Result<()> {
     let mut scene = match scene_path {
         Some(p) => Scene::load(p)?,
         None => Scene::default_scene()?,
     };
+    let policy = data::output::Policy::new(scene.input_files(), force);
+    policy.file(out)?;
     if !(t.is_finite() && t >= 0.0) {
         bail!("--time {t}: must be a time in seconds, ≥ 0");
     }
@@ -569,7 +631,7 @@ fn cmd_render(scene_path: Option<&Path>, t: f64, out: &Path, (w, h): (u32, u32))
     let view = crowntwin::render::playback::view_at(&result.log, Some(&result.truth), t);
     let mut renderer = crowntwin::render::OffscreenRenderer::new()?;
     let png = renderer.render_png(&view, &crowntwin::render::OrbitCamera::default(), w, h)?;
-    std::fs::write(out, png).with_context(|| format!("cannot write {}", out.display()))?;
+    policy.write(out, &png)?;
     say!(
         "{}: t = {t} s, stroke {:.3} m, hookload {:.0} N; wrote {} ({w}x{h}, {})",
         scene.file.scene.name,
@@ -581,9 +643,24 @@ fn cmd_render(scene_path: Option<&Path>, t: f64, out: &Path, (w, h): (u32, u32))
     Ok(())
 }
 
+/// The bare command's run folder: `out/run`, or the first free `out/run.1`, `out/run.2`, ...
+/// (a repeated `cargo run` never writes over an earlier run).
+fn default_run_folder() -> PathBuf {
+    let base = Path::new("out/run");
+    let free = |p: &Path| std::fs::read_dir(p).map_or(true, |mut d| d.next().is_none());
+    if free(base) {
+        return base.to_path_buf();
+    }
+    (1u32..10_000)
+        .map(|k| PathBuf::from(format!("out/run.{k}")))
+        .find(|p| free(p))
+        .unwrap_or_else(|| base.to_path_buf())
+}
+
 fn cmd_run(
     scene_path: Option<&Path>,
     out: &Path,
+    force: bool,
     plots: bool,
     frames: Option<(PathBuf, f64, (u32, u32))>,
     kind: PlantKind,
@@ -592,6 +669,11 @@ fn cmd_run(
         Some(p) => Scene::load(p)?,
         None => Scene::default_scene()?,
     };
+    let policy = data::output::Policy::new(scene.input_files(), force);
+    policy.folder(out)?;
+    if let Some((dir, ..)) = &frames {
+        policy.folder(dir)?;
+    }
     if let Some((_, fps, _)) = &frames {
         // Every frame is rendered and written: bound the count before the run.
         let n = scene.file.scene.duration_s * fps;
@@ -704,8 +786,24 @@ fn cmd_run(
 }
 
 fn cmd_convert(input: &Path, output: &Path, force: bool) -> Result<()> {
-    data::output::check_output(Some(input), output, force)?;
+    data::output::Policy::new([input], force).file(output)?;
     let log = data::load_log(input)?;
+    // Nothing is dropped silently: a column or message field that is no rig-log channel would
+    // not be in the output.
+    if !log.unknown.is_empty() {
+        bail!(
+            "{}: has {} that {} no rig-log channel and would be lost in the conversion: {} (the channels are {})",
+            input.display(),
+            if log.unknown.len() == 1 { "a column" } else { "columns" },
+            if log.unknown.len() == 1 { "is" } else { "are" },
+            log.unknown.join(", "),
+            data::channels::CHANNELS
+                .iter()
+                .map(|c| c.name)
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
     if let Some(note) = log.meta_value("recovered") {
         eprintln!("{}: {note}", input.display());
     }
@@ -724,11 +822,12 @@ fn cmd_convert(input: &Path, output: &Path, force: bool) -> Result<()> {
     Ok(())
 }
 
-fn cmd_fit(logs: &[PathBuf], model_path: &Path, params: &[String], out: &Path, json: bool) -> Result<()> {
-    use crowntwin::identify::{fit, init, load_experiments};
-    // The fitted model never replaces the model it started from.
-    data::output::check_output(Some(model_path), out, true)?;
-    let exps = load_experiments(logs)?;
+fn cmd_fit(logs: &[PathBuf], model_path: &Path, params: &[String], out: &Path, force: bool, json: bool) -> Result<()> {
+    use crowntwin::identify::{evidence, fit, init};
+    // The fitted model never replaces a log or the model it started from.
+    let policy = data::output::Policy::new(logs.iter().map(PathBuf::as_path).chain([model_path]), force);
+    policy.file(out)?;
+    let exps = load_noted(logs)?;
     let mut model = Model::load(model_path)?;
     let mut opts = fit::FitOptions::for_model(&model);
     if !params.is_empty() {
@@ -737,7 +836,9 @@ fn cmd_fit(logs: &[PathBuf], model_path: &Path, params: &[String], out: &Path, j
             .map(|p| model.param_ref(p))
             .collect::<Result<_, _>>()
             .map_err(anyhow::Error::msg)?;
-    } else {
+    }
+    evidence::check_fit(&exps, &opts)?;
+    if params.is_empty() {
         init::initial_guess(&mut model, &exps);
     }
     let pb = progress_bar(opts.max_iter as u64);
@@ -761,7 +862,7 @@ fn cmd_fit(logs: &[PathBuf], model_path: &Path, params: &[String], out: &Path, j
             out.display()
         );
     }
-    res.model.save(out).with_context(|| format!("{}", out.display()))?;
+    policy.write(out, res.model.to_toml().as_bytes())?;
     if json {
         let heldout: serde_json::Map<String, serde_json::Value> = (0..5)
             .map(|k| {
@@ -842,12 +943,16 @@ fn cmd_diagnose(
     model: Option<&Path>,
     discover: bool,
     json: bool,
-    out: Option<&Path>,
+    out: Option<&(PathBuf, data::output::Policy)>,
 ) -> Result<()> {
-    use crowntwin::identify::{diagnose, load_experiments};
+    use crowntwin::identify::diagnose;
+    if let Some((dir, policy)) = out {
+        policy.folder(dir)?;
+    }
+    let out = out.map(|(d, _)| d.as_path());
     let start = crowntwin::sim::effects::parse_list(effects).map_err(anyhow::Error::msg)?;
     let start_model = model.map(crowntwin::sim::model::Model::load).transpose()?;
-    let exps = load_experiments(logs)?;
+    let exps = load_noted(logs)?;
     let pb = progress_bar(0);
     let report = |m: &str| {
         if let Some(pb) = &pb {
@@ -911,9 +1016,24 @@ fn cmd_diagnose(
             );
         }
     }
-    say!("missing: [{}]", names(&d.verdict.missing));
+    if d.verdict.power.sufficient {
+        say!("missing: [{}]", names(&d.verdict.missing));
+        if d.verdict.missing.is_empty() {
+            say!("  ({})", d.verdict.power.describe());
+        }
+    } else {
+        say!(
+            "missing: not enough data to tell (found: [{}]); {}",
+            names(&d.verdict.missing),
+            d.verdict.power.describe()
+        );
+    }
     if let Some(u) = &d.verdict.unexplained {
-        print_unexplained(u);
+        if !u.structured && !d.verdict.power.sufficient {
+            say!("unexplained: not enough data to tell whether structure remains");
+        } else {
+            print_unexplained(u);
+        }
     }
     say!(
         "final model: [{}], held-out RMS: {}",
@@ -947,13 +1067,23 @@ fn diverged(
     Ok(())
 }
 
-fn cmd_compare(logs: &[PathBuf], model_path: &Path, json: bool, out: Option<&Path>) -> Result<()> {
+fn cmd_compare(
+    logs: &[PathBuf],
+    model_path: &Path,
+    json: bool,
+    out: Option<&(PathBuf, data::output::Policy)>,
+) -> Result<()> {
     use crowntwin::identify::metrics::{self, MetricsOptions, SegmentMetrics};
+    if let Some((dir, policy)) = out {
+        policy.folder(dir)?;
+    }
+    let out = out.map(|(d, _)| d.as_path());
     use crowntwin::identify::replay::out_name;
-    use crowntwin::identify::{fit, load_experiments, report};
+    use crowntwin::identify::{evidence, fit, report};
     let model = Model::load(model_path).with_context(|| "cannot use the model".to_string())?;
-    let exps = load_experiments(logs)?;
+    let exps = load_noted(logs)?;
     let opts = fit::FitOptions::for_model(&model);
+    evidence::check_heldout(&exps, &opts)?;
     let preds = fit::predict_all(&model, &exps, &opts);
     // A model that diverges on a log is an error (never a table of what came before or NaN).
     diverged(model_path, &exps, &preds)?;
@@ -1057,6 +1187,16 @@ fn cmd_compare(logs: &[PathBuf], model_path: &Path, json: bool, out: Option<&Pat
     Ok(())
 }
 
+/// The logs as experiments (the same log twice refused), with the notes on logs that disagree
+/// on the rig printed to stderr.
+fn load_noted(logs: &[PathBuf]) -> Result<Vec<crowntwin::identify::replay::Experiment>> {
+    let (exps, notes) = crowntwin::identify::load_experiments_noted(logs)?;
+    for n in notes {
+        eprintln!("warning: {n}");
+    }
+    Ok(exps)
+}
+
 fn fmt_rms(m: &std::collections::BTreeMap<String, f64>) -> String {
     m.iter()
         .map(|(k, v)| format!("{k} {v:.4}"))
@@ -1086,11 +1226,18 @@ fn cmd_bridge(config: &Path, record: Option<&Path>, arm: bool, force: bool) -> R
     use crowntwin::bridge::{config::BridgeConfig, run::open_source, run::run_bridge_recording};
     let mut cfg = BridgeConfig::load(config)?;
     cfg.armed |= arm;
+    // The recording never replaces the config, the tag map or the replayed log (checked before
+    // the source is opened, so nothing is read from a file about to be replaced).
+    let policy = data::output::Policy::new(std::iter::once(config.to_path_buf()).chain(cfg.input_files()), force);
+    if let Some(p) = record {
+        policy.file_numbered(p)?;
+    }
     let stop = stop_on_ctrl_c()?;
     let source = open_source(&cfg, stop.clone())?;
+    // The bound address (a port given as 0 shows the one the system chose).
+    say!("mirroring {}", source.describe());
     let rec = match record {
-        Some(p) if force => Some(McapRecorder::create_replacing(p, cfg.record.clone())?),
-        Some(p) => Some(McapRecorder::create(p, cfg.record.clone())?),
+        Some(p) => Some(McapRecorder::create_under(p, cfg.record.clone(), &policy)?),
         None => None,
     };
     if let Some(f) = rec.as_ref().and_then(|r| r.files().first()) {
@@ -1121,7 +1268,7 @@ fn cmd_rig_sim(config: &Path) -> Result<()> {
     Ok(())
 }
 
-fn cmd_table(model: Option<&Path>, scenes: &Path, rig: &Path, out: &Path, retune: bool) -> Result<()> {
+fn cmd_table(model: Option<&Path>, scenes: &Path, rig: &Path, out: &Path, force: bool, retune: bool) -> Result<()> {
     let model = match model {
         Some(p) => p.to_path_buf(),
         None => {
@@ -1133,6 +1280,8 @@ fn cmd_table(model: Option<&Path>, scenes: &Path, rig: &Path, out: &Path, retune
             }
         }
     };
+    let policy = data::output::Policy::new([&model], force);
+    policy.folder(out)?;
     let report = headless::run_table(&headless::TableOptions {
         model,
         scenes: scenes.to_path_buf(),
@@ -1140,10 +1289,8 @@ fn cmd_table(model: Option<&Path>, scenes: &Path, rig: &Path, out: &Path, retune
         retune,
     })?;
     say!("{}", report.text().trim_end());
-    std::fs::create_dir_all(out).with_context(|| format!("{}", out.display()))?;
     let p = out.join("table.json");
-    std::fs::write(&p, serde_json::to_string_pretty(&report.json())? + "\n")
-        .with_context(|| format!("{}", p.display()))?;
+    policy.write_in_folder(&p, (serde_json::to_string_pretty(&report.json())? + "\n").as_bytes())?;
     say!("wrote {}", p.display());
     Ok(())
 }

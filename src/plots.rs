@@ -278,15 +278,19 @@ pub fn stacked(path: &Path, title: &str, xlabel: &str, panels: &[Panel], panel_h
     write_png(path, w, h, &buf)
 }
 
-/// Writes an RGB buffer as a compressed PNG.
+/// Writes an RGB buffer as a compressed PNG, atomically (a temporary sibling renamed over
+/// `path`: `crate::data::output::AtomicFile`).
 pub fn write_png(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<(), String> {
-    let file = std::fs::File::create(path).map_err(err(path))?;
-    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    enc.set_compression(png::Compression::Balanced);
-    let mut writer = enc.write_header().map_err(err(path))?;
-    writer.write_image_data(rgb).map_err(err(path))?;
-    writer.finish().map_err(err(path))?;
-    Ok(())
+    let mut out = crate::data::output::AtomicFile::create(path).map_err(|e| e.to_string())?;
+    {
+        let file = out.file().try_clone().map_err(err(path))?;
+        let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        enc.set_compression(png::Compression::Balanced);
+        let mut writer = enc.write_header().map_err(err(path))?;
+        writer.write_image_data(rgb).map_err(err(path))?;
+        writer.finish().map_err(err(path))?;
+    }
+    out.commit().map_err(|e| e.to_string())
 }

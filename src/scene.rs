@@ -309,12 +309,16 @@ impl Scene {
     /// Writes the scene as a scene file at `path` that [`Scene::load`] reads back to the same
     /// scene: relative paths (model, design model, wave log) become absolute so the file runs
     /// from wherever it is saved, and a plant model that is no file (a fitted one) is written
-    /// beside it (`<name>.model.toml`). Returns the files written.
+    /// beside it (`<name>.model.toml`). Returns the files written. Under the output rule
+    /// (`crate::data::output::Policy`): neither file may exist yet (the app has no `--force`;
+    /// an existing name is refused, never replaced) and each is written atomically.
     pub fn save(&self, path: &Path) -> Result<Vec<PathBuf>, SceneError> {
         let err = |message: String| SceneError {
             file: path.display().to_string(),
             message,
         };
+        let policy = crate::data::output::Policy::new(self.input_files(), false);
+        policy.file(path).map_err(|e| err(e.to_string()))?;
         let absolute = |p: &str| -> Option<String> {
             let full = self.dir.as_deref().map_or_else(|| PathBuf::from(p), |d| d.join(p));
             std::fs::canonicalize(full).ok().map(|c| c.display().to_string())
@@ -326,8 +330,9 @@ impl Scene {
                 Some(a) => f.scene.model = a,
                 None => {
                     let mp = path.with_extension("model.toml");
-                    std::fs::write(&mp, self.base_model.to_toml())
-                        .map_err(|e| err(format!("{}: {e}", mp.display())))?;
+                    policy
+                        .write(&mp, self.base_model.to_toml().as_bytes())
+                        .map_err(|e| err(e.to_string()))?;
                     f.scene.model = mp
                         .file_name()
                         .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
@@ -347,9 +352,31 @@ impl Scene {
             *lp = a;
         }
         let text = toml::to_string(&f).map_err(|e| err(e.to_string()))?;
-        std::fs::write(path, text).map_err(|e| err(format!("cannot write: {e}")))?;
+        policy.write(path, text.as_bytes()).map_err(|e| err(e.to_string()))?;
         written.push(path.to_path_buf());
         Ok(written)
+    }
+
+    /// The files this scene reads: the scene file itself (when it is one), its plant model,
+    /// its design model and its wave log (what an output must never replace).
+    pub fn input_files(&self) -> Vec<PathBuf> {
+        let resolve = |p: &str| self.dir.as_deref().map_or_else(|| PathBuf::from(p), |d| d.join(p));
+        let mut v = Vec::new();
+        if self.dir.is_some() {
+            v.push(PathBuf::from(&self.source));
+        }
+        if self.file.scene.model != "thesis" {
+            v.push(resolve(&self.file.scene.model));
+        }
+        if let Some(d) = self.file.controller.design_model.as_deref()
+            && d != "thesis"
+        {
+            v.push(resolve(d));
+        }
+        if let WaveSection::Log { path } = &self.file.wave {
+            v.push(resolve(path));
+        }
+        v
     }
 
     fn error(&self, message: String) -> SceneError {
@@ -362,9 +389,9 @@ impl Scene {
     /// Loads a scene file.
     pub fn load(path: &Path) -> Result<Scene, SceneError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| SceneError {
+        let text = crate::data::input::read_text(path).map_err(|e| SceneError {
             file: file.clone(),
-            message: format!("cannot read: {e}"),
+            message: e.detail(),
         })?;
         Scene::parse(&text, &file, path.parent())
     }

@@ -873,3 +873,410 @@ fn a_scene_shorter_than_its_ramp_says_so_instead_of_nan() {
     assert!(!o.stdout.contains("NaN") && !o.stderr.contains("NaN"), "{o:?}");
     assert!(o.stdout.contains("start-up ramp"), "{o:?}");
 }
+
+/// Makes a FIFO at `p` (a reader that opened it would block until a writer came).
+fn fifo(p: &Path) {
+    let c = std::ffi::CString::new(p.as_os_str().as_encoded_bytes()).expect("path");
+    // SAFETY: a valid NUL-terminated path.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0, "mkfifo");
+}
+
+/// Every reader opens through one bounded function: a device, a FIFO or a folder given as any
+/// input (log, model, scene, a scene's model or wave log, bridge config, tag map, sweep spec) is
+/// refused at once with its path, never read until the kernel kills the process.
+#[test]
+fn endless_and_special_sources_are_refused_by_path_for_every_reader() {
+    let d = tmp();
+    let pipe = d.path().join("pipe.csv");
+    fifo(&pipe);
+    let folder = d.path().join("folder.toml");
+    std::fs::create_dir(&folder).expect("dir");
+    let zero = PathBuf::from("/dev/zero");
+    let (tm, sl) = (thesis_model(), shared_log());
+    for bad in [&zero, &pipe, &folder] {
+        let name = bad.display().to_string();
+        let s_model = scene_with(d.path(), "sm", &format!("model = \"{name}\""), "kind = \"wave1\"", "");
+        let s_wave = scene_with(d.path(), "sw", "", &format!("kind = \"log\"\npath = \"{name}\""), "");
+        let bridge = d.path().join("bridge.toml");
+        std::fs::write(&bridge, format!("source = \"replay\"\n[replay]\npath = \"{name}\"\n")).expect("cfg");
+        let opc = d.path().join("opc.toml");
+        std::fs::write(
+            &opc,
+            format!("source = \"opcua\"\n[opcua]\nendpoint = \"opc.tcp://127.0.0.1:1\"\ntagmap = \"{name}\"\n"),
+        )
+        .expect("cfg");
+        let out = d.path().join("out");
+        let cases: Vec<Vec<&dyn AsRefOs>> = vec![
+            vec![&"compare", bad, &"--model", &tm],
+            vec![&"compare", &sl, &"--model", bad],
+            vec![&"fit", bad, &"--model", &tm, &"--out", &out],
+            vec![&"diagnose", bad],
+            vec![&"tune-ff", bad],
+            vec![&"run", bad, &"--out", &out],
+            vec![&"run", &s_model, &"--out", &out],
+            vec![&"run", &s_wave, &"--out", &out],
+            vec![&"bridge", &"--config", bad],
+            vec![&"bridge", &"--config", &bridge],
+            vec![&"bridge", &"--config", &opc],
+            vec![&"rig-sim", &"--config", bad],
+            vec![&"sweep", bad, &"--out", &out],
+        ];
+        for c in &cases {
+            let o = run(c, d.path());
+            refused(&o, &[&name, "not a regular file"]);
+            assert!(o.peak_kib < 1024 * 1024, "{c:?} read {} KiB", o.peak_kib);
+        }
+        let conv = d.path().join("c.csv");
+        refused(
+            &run(&[&"convert", bad, &conv], d.path()),
+            &[&name, "not a regular file"],
+        );
+        assert!(!conv.exists());
+    }
+}
+
+/// The unit and expression parsers are bounded whatever the text: deep parentheses, endless
+/// sums and exponents beyond any dimension are messages naming the parameter, never a stack
+/// overflow (134) or a wrapped dimension — also inside a sweep worker's thread.
+#[test]
+fn deep_units_long_expressions_and_huge_exponents_fail_cleanly() {
+    let d = tmp();
+    let k = "params = { k = \"1 N\" }".to_string();
+    let cases: Vec<(&str, String, String, &str)> = vec![
+        (
+            "deep_unit",
+            format!(
+                "params = {{ k = \"1 {}N{}\" }}",
+                "(".repeat(100_000),
+                ")".repeat(100_000)
+            ),
+            "-k".into(),
+            "unit",
+        ),
+        (
+            "nested_unit",
+            format!("params = {{ k = \"1 {}N{}\" }}", "(".repeat(9), ")".repeat(9)),
+            "-k".into(),
+            "nest",
+        ),
+        (
+            "wrap_unit",
+            format!("params = {{ k = \"1 {}\" }}", vec!["m"; 130].join("*")),
+            "-k".into(),
+            "beyond",
+        ),
+        ("long_sum", k.clone(), format!("k{}", "+k".repeat(50_000)), "characters"),
+        ("wrap_expr", k, format!("k{} / k^2", "*s".repeat(60)), "beyond"),
+    ];
+    for (name, params, expr, needle) in &cases {
+        let m = model_with(
+            d.path(),
+            name,
+            &format!("[[custom]]\nname = \"{name}\"\nkind = \"force\"\nexpression = \"{expr}\"\n{params}\n"),
+        );
+        refused(
+            &run(&[&"compare", &shared_log(), &"--model", &m], d.path()),
+            &[name, needle],
+        );
+    }
+    // The same unit inside a sweep: its workers are threads with small stacks.
+    let m = d.path().join("deep_unit.toml");
+    let base = scene_with(
+        d.path(),
+        "base",
+        &format!("model = \"{}\"", m.display()),
+        "kind = \"wave1\"",
+        "",
+    );
+    let spec = d.path().join("spec.toml");
+    std::fs::write(
+        &spec,
+        format!(
+            "[sweep]\nname = \"deep\"\nbase = \"{}\"\n[[axis]]\nkey = \"rig.air_pressure_bar\"\nvalues = [6.0, 7.0]\n",
+            base.display()
+        ),
+    )
+    .expect("spec");
+    refused(
+        &run(&[&"sweep", &spec, &"--out", &d.path().join("sw")], d.path()),
+        &["deep_unit", "unit"],
+    );
+}
+
+/// A sweep's cell count is the product of its axes and is checked when the spec is read:
+/// nothing is allocated for or written of a sweep over the bound.
+#[test]
+fn a_sweep_of_too_many_cells_is_refused_before_anything_is_written() {
+    let d = tmp();
+    let base = scene_with(d.path(), "base", "", "kind = \"wave1\"", "");
+    for n in [1_000usize, 100_000] {
+        let spec = d.path().join(format!("big{n}.toml"));
+        std::fs::write(
+            &spec,
+            format!(
+                "[sweep]\nname = \"big\"\nbase = \"{}\"\n[[axis]]\nkey = \"rig.air_pressure_bar\"\nvalues = {{ from = 5.0, to = 7.0, n = {n} }}\n[[axis]]\nkey = \"scene.duration_s\"\nvalues = {{ from = 1.0, to = 2.0, n = {n} }}\n",
+                base.display()
+            ),
+        )
+        .expect("spec");
+        let out = d.path().join(format!("out{n}"));
+        let o = run(&[&"sweep", &spec, &"--out", &out], d.path());
+        refused(&o, &["cells", "10000", "axis rig.air_pressure_bar"]);
+        let written = std::fs::read_dir(&out).map(|r| r.count()).unwrap_or(0);
+        assert_eq!(written, 0, "a refused sweep wrote {written} files");
+    }
+}
+
+/// Bytes of every file under `dir` (the inputs a table case must not touch).
+fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut v = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(p) = stack.pop() {
+        for e in std::fs::read_dir(&p).expect("dir").flatten() {
+            let q = e.path();
+            match e.file_type() {
+                Ok(t) if t.is_dir() => stack.push(q),
+                Ok(t) if t.is_file() => v.push((q.clone(), std::fs::read(&q).expect("read"))),
+                _ => {}
+            }
+        }
+    }
+    v.sort();
+    v
+}
+
+/// One output rule for every writer, as a table: each subcommand × {its input as the output,
+/// an existing output, an impossible place}. Each case is refused before any work, names the
+/// path, and leaves every input (and the existing output) byte for byte as it was.
+#[test]
+fn every_writer_follows_one_output_rule() {
+    let d = tmp();
+    let inp = d.path().join("in");
+    std::fs::create_dir(&inp).expect("dir");
+    let log = inp.join("log.csv");
+    std::fs::copy(shared_log(), &log).expect("copy");
+    let model = inp.join("model.toml");
+    std::fs::copy(thesis_model(), &model).expect("copy");
+    let scene = inp.join("scene.toml");
+    std::fs::write(
+        &scene,
+        "[scene]\nname = \"s\"\nduration_s = 2.0\nmodel = \"model.toml\"\n[rig]\nair_pressure_bar = 6.0\n[wave]\nkind = \"wave1\"\n",
+    )
+    .expect("scene");
+    let bridge = inp.join("bridge.toml");
+    std::fs::write(
+        &bridge,
+        "source = \"replay\"\nduration_s = 1.0\n[replay]\npath = \"log.csv\"\nspeed = inf\n",
+    )
+    .expect("cfg");
+    let spec = inp.join("spec.toml");
+    std::fs::write(
+        &spec,
+        "[sweep]\nname = \"t\"\nbase = \"scene.toml\"\n[[axis]]\nkey = \"rig.air_pressure_bar\"\nvalues = [6.0]\n",
+    )
+    .expect("spec");
+    let existing = d.path().join("existing");
+    std::fs::create_dir(&existing).expect("dir");
+    let old = existing.join("old.txt");
+    std::fs::write(&old, "keep").expect("write");
+    let ex_file = d.path().join("existing.out");
+    std::fs::write(&ex_file, "keep").expect("write");
+    // A path under a regular file: no place can be made there (root or not).
+    let nowhere = log.join("sub").join("out");
+    let before_in = snapshot(&inp);
+    // (subcommand, arguments before the output, output flag, what is written: file or folder)
+    type Case<'a> = (&'a str, Vec<&'a dyn AsRefOs>, Option<&'a str>, bool, &'a Path);
+    let cases: Vec<Case> = vec![
+        ("convert", vec![&"convert", &log], None, true, &log),
+        (
+            "fit",
+            vec![&"fit", &log, &"--model", &model, &"--params", &"core.mass"],
+            Some("--out"),
+            true,
+            &model,
+        ),
+        ("render", vec![&"render", &scene], Some("--out"), true, &scene),
+        ("run", vec![&"run", &scene], Some("--out"), false, &inp),
+        (
+            "table",
+            vec![&"run", &"--table", &"--model", &model],
+            Some("--out"),
+            false,
+            &inp,
+        ),
+        (
+            "compare",
+            vec![&"compare", &log, &"--model", &model],
+            Some("--out"),
+            false,
+            &inp,
+        ),
+        (
+            "diagnose",
+            vec![&"diagnose", &log, &"--model", &model],
+            Some("--out"),
+            false,
+            &inp,
+        ),
+        ("sweep", vec![&"sweep", &spec], Some("--out"), false, &inp),
+        (
+            "bridge",
+            vec![&"bridge", &"--config", &bridge],
+            Some("--record"),
+            true,
+            &log,
+        ),
+        (
+            "gui",
+            vec![&"gui", &scene, &"--exit-after", &"1"],
+            Some("--screenshot"),
+            true,
+            &scene,
+        ),
+    ];
+    for (name, args, flag, file, input) in &cases {
+        let with = |out: &Path, force: bool| -> Outcome {
+            let mut a: Vec<&dyn AsRefOs> = args.clone();
+            let out = out.to_path_buf();
+            let f: &dyn AsRefOs = &"--force";
+            if let Some(fl) = flag {
+                a.push(fl);
+            }
+            a.push(&out);
+            if force {
+                a.push(f);
+            }
+            run(&a, d.path())
+        };
+        // 1. The input as the output: refused even with --force (a folder output holding an input
+        // is refused too).
+        let o = with(input, true);
+        refused(&o, &[&input.display().to_string()]);
+        assert!(
+            o.stderr.contains("is the input") || o.stderr.contains("holds the input"),
+            "{name}: {o:?}"
+        );
+        assert_eq!(snapshot(&inp), before_in, "{name}: an input changed");
+        // 2. An existing output without --force.
+        let target = if *file { ex_file.clone() } else { existing.clone() };
+        let o = with(&target, false);
+        if *name == "bridge" {
+            // A recording takes the next free name instead of failing.
+            assert_eq!(o.code, Some(0), "{o:?}");
+            assert!(
+                d.path().join("existing.1.out").exists() || o.stdout.contains("existing.1"),
+                "{o:?}"
+            );
+        } else {
+            refused(&o, &[&target.display().to_string()]);
+            assert!(
+                o.stderr.contains("exists") || o.stderr.contains("not empty"),
+                "{name}: {o:?}"
+            );
+        }
+        assert_eq!(std::fs::read(&ex_file).expect("read"), b"keep", "{name}");
+        assert_eq!(std::fs::read(&old).expect("read"), b"keep", "{name}");
+        // 3. A place that cannot be written: refused at once, naming where.
+        let o = with(&nowhere, false);
+        refused(&o, &["log.csv"]);
+        assert!(
+            o.secs < 30.0,
+            "{name}: the work ran before the place was tried ({} s)",
+            o.secs
+        );
+        assert_eq!(snapshot(&inp), before_in, "{name}: an input changed");
+    }
+}
+
+/// Statistics on thin or repeated evidence: a log too short for the block test, the same log
+/// twice under two names, and a log sampled faster than the PLC can log are each refused with
+/// "not enough data" or the reason, never an empty verdict or a table of NaN.
+#[test]
+fn thin_or_repeated_evidence_is_said_instead_of_a_confident_answer() {
+    let d = tmp();
+    // 8 s of a real log.
+    let text = std::fs::read_to_string(shared_log()).expect("log");
+    let mut short = String::new();
+    for l in text.lines() {
+        let t: Option<f64> = l.split(',').next().and_then(|c| c.parse().ok());
+        if t.is_none_or(|t| t < 8.0) {
+            short.push_str(l);
+            short.push('\n');
+        }
+    }
+    let s8 = d.path().join("short8.csv");
+    std::fs::write(&s8, &short).expect("write");
+    refused(
+        &run(&[&"diagnose", &s8, &"--effects", &"coulomb_friction"], d.path()),
+        &["not enough data", "block"],
+    );
+    // The same log twice, by content.
+    let copy = d.path().join("copy.csv");
+    std::fs::copy(shared_log(), &copy).expect("copy");
+    let sl = shared_log();
+    for cmd in ["compare", "fit", "diagnose"] {
+        let out = d.path().join(format!("{cmd}.toml"));
+        let mut a: Vec<&dyn AsRefOs> = vec![&cmd, &sl, &copy, &"--model"];
+        let m = thesis_model();
+        a.push(&m);
+        if cmd == "fit" {
+            a.push(&"--out");
+            a.push(&out);
+        }
+        refused(&run(&a, d.path()), &["same samples", "copy.csv"]);
+    }
+    // Sampled every 1 µs.
+    let fast = d.path().join("fast.csv");
+    let mut text = header();
+    for k in 0..5000 {
+        let t = 0.01 + k as f64 * 1e-6;
+        let r = row(t);
+        text.push_str(&format!("{t:.7}{}\n", &r[r.find(',').expect("row")..]));
+    }
+    std::fs::write(&fast, text).expect("write");
+    for cmd in ["compare", "tune-ff"] {
+        let mut a: Vec<&dyn AsRefOs> = vec![&cmd, &fast];
+        let m = thesis_model();
+        if cmd == "compare" {
+            a.push(&"--model");
+            a.push(&m);
+        }
+        refused(&run(&a, d.path()), &["fast.csv", "faster than the PLC"]);
+    }
+    // Few samples for the parameters asked.
+    let few = d.path().join("few.csv");
+    std::fs::write(&few, log_text(40, 0.015)).expect("write");
+    refused(
+        &run(
+            &[
+                &"fit",
+                &few,
+                &"--model",
+                &thesis_model(),
+                &"--out",
+                &d.path().join("f.toml"),
+            ],
+            d.path(),
+        ),
+        &["not enough data"],
+    );
+    assert!(!d.path().join("f.toml").exists());
+}
+
+/// A live bridge whose peer never sends says so within seconds on stderr, and exits non-zero
+/// at its duration with the counters; its port 0 is reported as the port it got.
+#[test]
+fn a_bridge_that_never_gets_a_frame_says_so_and_fails() {
+    let d = tmp();
+    let cfg = d.path().join("udp.toml");
+    std::fs::write(
+        &cfg,
+        "source = \"udp\"\nduration_s = 3.0\n[udp]\nbind = \"127.0.0.1:0\"\npeer = \"127.0.0.1\"\n",
+    )
+    .expect("cfg");
+    let o = run(&[&"bridge", &"--config", &cfg], d.path());
+    refused(&o, &["no frame from udp 127.0.0.1:", "reconnects"]);
+    assert!(o.stderr.contains("no frame for"), "no notice while waiting: {o:?}");
+    assert!(!o.stdout.contains("127.0.0.1:0 "), "port 0 not resolved: {o:?}");
+    assert!(o.stdout.contains("mirroring udp 127.0.0.1:"), "{o:?}");
+}

@@ -245,6 +245,7 @@ fn diagnosis_report_shows_ranking_evidence_and_parameters() {
             final_heldout_rms: rms(26.0),
             final_heldout_cost: 26.0,
             unexplained: None,
+            power: crowntwin::identify::evidence::Power::of(&[1.0, 1.1, 0.9, 1.0, 1.05], &rms(26.0)),
         },
         final_fit: FitResult {
             model: after.clone(),

@@ -27,6 +27,7 @@ fn a_fleet_manifest_diagnoses_each_rig_and_tables_its_verdict() {
     let out = dir.path().join("out");
     let opts = sweep::Options {
         out: out.clone(),
+        force: false,
         engine: sweep::Engine::Local,
         jobs: None,
         progress: false,

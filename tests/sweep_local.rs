@@ -103,6 +103,7 @@ fn the_ci_sweep_shows_the_physics_of_compensation() {
     let out = tempfile::tempdir().unwrap();
     let opts = sweep::Options {
         out: out.path().to_path_buf(),
+        force: false,
         engine: sweep::Engine::Local,
         jobs: None,
         progress: false,

@@ -467,8 +467,8 @@ impl NativeApp {
         };
         match serde_json::to_string_pretty(&r) {
             Ok(j) => {
-                if let Err(e) = std::fs::write(path, j + "\n") {
-                    eprintln!("error: {}: {e}", path.display());
+                if let Err(e) = crate::data::output::write_bytes(path, (j + "\n").as_bytes(), true) {
+                    eprintln!("error: {e}");
                 }
             }
             Err(e) => eprintln!("error: perf report: {e}"),
@@ -521,15 +521,20 @@ impl eframe::App for NativeApp {
 
 /// Writes an egui screenshot as PNG.
 pub fn save_png(path: &std::path::Path, img: &egui::ColorImage) -> Result<(), String> {
-    let file = std::fs::File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let [w, h] = img.size;
-    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w as u32, h as u32);
-    enc.set_color(png::ColorType::Rgba);
-    enc.set_depth(png::BitDepth::Eight);
-    let mut wr = enc.write_header().map_err(|e| e.to_string())?;
-    let bytes: Vec<u8> = img.pixels.iter().flat_map(|c| c.to_srgba_unmultiplied()).collect();
-    wr.write_image_data(&bytes).map_err(|e| e.to_string())?;
-    wr.finish().map_err(|e| e.to_string())
+    let mut png_bytes = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut png_bytes, w as u32, h as u32);
+        enc.set_color(png::ColorType::Rgba);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut wr = enc.write_header().map_err(|e| e.to_string())?;
+        let bytes: Vec<u8> = img.pixels.iter().flat_map(|c| c.to_srgba_unmultiplied()).collect();
+        wr.write_image_data(&bytes).map_err(|e| e.to_string())?;
+        wr.finish().map_err(|e| e.to_string())?;
+    }
+    // Checked when the window opened (`crowntwin gui --screenshot`, the output rule); written
+    // atomically here.
+    crate::data::output::write_bytes(path, &png_bytes, true).map_err(|e| e.to_string())
 }
 
 /// Opens the HMI in a native window on `scene` (blocks until the window closes).

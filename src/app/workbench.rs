@@ -406,10 +406,10 @@ impl Workbench {
             self.error = Some("type the path of the model file to write first".into());
             return;
         }
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty())
-            && let Err(e) = std::fs::create_dir_all(dir)
-        {
-            self.error = Some(format!("{}: {e}", dir.display()));
+        // The output rule (data::output::Policy): an existing file is refused, never replaced
+        // (the app has no --force); the folder is made and tried first.
+        if let Err(e) = crate::data::output::Policy::default().file(&path) {
+            self.error = Some(e.to_string());
             return;
         }
         match m.save(&path) {

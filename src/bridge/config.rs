@@ -292,7 +292,7 @@ pub struct RigSimConfig {
 }
 
 fn read(path: &Path) -> Result<String, BridgeError> {
-    std::fs::read_to_string(path).map_err(|e| BridgeError::io(format!("read {}", path.display()), e))
+    Ok(crate::data::input::read_text(path)?)
 }
 
 fn resolve(base: &Path, p: &mut PathBuf) {
@@ -358,6 +358,16 @@ impl BridgeConfig {
         Ok(())
     }
 
+    /// The files this config makes a bridge read (tag map, replay log, identity files): what a
+    /// recording must never replace.
+    pub fn input_files(&self) -> Vec<PathBuf> {
+        let mut v = vec![self.opcua.tagmap.clone(), self.replay.path.clone()];
+        v.extend(self.opcua.user_cert.iter().cloned());
+        v.extend(self.opcua.user_key.iter().cloned());
+        v.retain(|p| !p.as_os_str().is_empty());
+        v
+    }
+
     /// Load a file and resolve its relative paths against its directory.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, BridgeError> {
         let path = path.as_ref();
@@ -401,6 +411,40 @@ impl RigSimConfig {
     /// Checks every bound of the config; errors name the field.
     pub fn validate(&self) -> Result<(), BridgeError> {
         check_duration("<rig-sim>", self.duration_s)?;
+        // One name, one user: a login must not depend on which of two entries is found first.
+        // A name may have a password and a certificate identity, with one role.
+        let mut names: std::collections::BTreeMap<(&str, &str), ()> = std::collections::BTreeMap::new();
+        let mut roles: std::collections::BTreeMap<&str, (UserRole, &str)> = std::collections::BTreeMap::new();
+        let all = self
+            .opcua
+            .users
+            .iter()
+            .map(|u| (u.user.as_str(), u.role, "[[opcua.users]]"))
+            .chain(
+                self.opcua
+                    .x509_users
+                    .iter()
+                    .map(|u| (u.user.as_str(), u.role, "[[opcua.x509_users]]")),
+            );
+        for (name, role, table) in all {
+            let bad = |message: String| BridgeError::Config {
+                path: table.into(),
+                message,
+            };
+            if name.trim().is_empty() {
+                return Err(bad("user must not be empty".into()));
+            }
+            if names.insert((name, table), ()).is_some() {
+                return Err(bad(format!("user {name:?} is defined twice")));
+            }
+            if let Some((r, prev)) = roles.insert(name, (role, table))
+                && r != role
+            {
+                return Err(bad(format!(
+                    "user {name:?} has role {role:?} here and {r:?} in {prev}: one user, one role"
+                )));
+            }
+        }
         check_speed("[replay]", "speed", self.replay.speed)?;
         check_speed("[plant]", "speed", self.plant.speed)?;
         Ok(())

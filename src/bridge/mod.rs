@@ -204,9 +204,29 @@ pub enum BridgeError {
     /// read a non-finite value): it stops instead of serving NaNs.
     #[error("simulated plant: {0}")]
     Plant(#[from] crate::runtime::Fault),
+    /// A live source delivered no frame in the whole run.
+    #[error(
+        "no frame from {peer} in {waited_s:.1} s ({reconnects} reconnects, {peer_timeouts} peer timeouts){}",
+        problem.as_ref().map(|p| format!("; last problem: {p}")).unwrap_or_default()
+    )]
+    NoFrames {
+        /// The source.
+        peer: String,
+        /// How long the run waited, s.
+        waited_s: f64,
+        /// Reconnects counted.
+        reconnects: u64,
+        /// Peer timeouts counted.
+        peer_timeouts: u64,
+        /// The source's last problem.
+        problem: Option<String>,
+    },
     /// The peer stayed away longer than the configured limit.
     #[error("peer gone: {0}")]
     PeerGone(String),
+    /// An input file is not a regular file, too large or unreadable.
+    #[error(transparent)]
+    Input(#[from] crate::data::input::InputError),
     /// An output file could not be written (exists, same as the input, file system).
     #[error(transparent)]
     Output(#[from] crate::data::output::OutputError),
@@ -250,6 +270,18 @@ pub trait FrameSource: Send {
 
     /// Human-readable description (`udp 127.0.0.1:40000`, `csv run.csv`, ...).
     fn describe(&self) -> String;
+
+    /// Whether frames come from a peer over the network (UDP, OPC UA) rather than a file or the
+    /// twin's own plant: a live source that never delivers a frame is a failed run.
+    fn is_live(&self) -> bool {
+        false
+    }
+
+    /// The source's latest connection problem, if it has one now (the OPC UA client's last
+    /// connect or session error).
+    fn problem(&self) -> Option<String> {
+        None
+    }
 
     /// The write path to the rig, for a source that has one (the OPC UA client); every write
     /// still goes through a [`run::ArmGuard`].

@@ -756,6 +756,16 @@ impl FrameSource for OpcUaSource {
     fn describe(&self) -> String {
         format!("opc ua {}", self.endpoint)
     }
+    fn is_live(&self) -> bool {
+        true
+    }
+    fn problem(&self) -> Option<String> {
+        if self.connected() {
+            None
+        } else {
+            Some(self.last_error().unwrap_or_else(|| "not connected yet".into()))
+        }
+    }
     fn as_writer(&mut self) -> Option<&mut dyn super::arm::RigWriter> {
         Some(self)
     }

@@ -227,6 +227,8 @@ impl std::io::Seek for SyncFile {
 
 /// Writes frames (and stats) to MCAP, chunk by chunk.
 pub struct McapRecorder {
+    /// The output rule: the files opened are never its inputs.
+    policy: output::Policy,
     cfg: RecorderConfig,
     base: PathBuf,
     file_index: u64,
@@ -264,9 +266,27 @@ impl McapRecorder {
         Self::open(path.as_ref(), cfg, true)
     }
 
+    /// A recorder under the output rule `policy` ([`output::Policy`]): `--force` replaces an
+    /// existing file, else the next free name is taken; no file it opens (the first or a
+    /// roll-over) is ever one of the policy's inputs, such as the bridge's own replay source.
+    pub fn create_under(
+        path: impl AsRef<Path>,
+        cfg: RecorderConfig,
+        policy: &output::Policy,
+    ) -> Result<Self, BridgeError> {
+        let path = path.as_ref();
+        policy.file_numbered(path)?;
+        Self::open_with(path, cfg, policy.force(), policy.clone())
+    }
+
     fn open(path: &Path, cfg: RecorderConfig, replace: bool) -> Result<Self, BridgeError> {
+        Self::open_with(path, cfg, replace, output::Policy::default())
+    }
+
+    fn open_with(path: &Path, cfg: RecorderConfig, replace: bool, policy: output::Policy) -> Result<Self, BridgeError> {
         cfg.validate()?;
         let mut r = McapRecorder {
+            policy,
             replace,
             cfg,
             base: path.to_path_buf(),
@@ -301,6 +321,7 @@ impl McapRecorder {
     fn open_file(&mut self) -> Result<(), BridgeError> {
         let wanted = self.file_path();
         let (path, file) = if self.replace {
+            self.policy.not_an_input(&wanted)?;
             let f = File::create(&wanted).map_err(|e| BridgeError::io(format!("create {}", wanted.display()), e))?;
             (wanted, f)
         } else {
@@ -535,7 +556,7 @@ pub fn read_recording(path: impl AsRef<Path>) -> Result<Recovered, BridgeError> 
 /// [`super::replay::Paced`] for real-time playback.
 pub struct McapSource {
     path: PathBuf,
-    reader: crate::data::mcap_io::Records<BufReader<File>>,
+    reader: crate::data::mcap_io::Records<BufReader<crate::data::input::Bounded<File>>>,
     units: BTreeMap<String, String>,
     stats_msgs: Vec<BridgeStats>,
     keep_stats: bool,
@@ -549,7 +570,7 @@ impl McapSource {
     /// Open a recording for replay.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, BridgeError> {
         let path = path.as_ref().to_path_buf();
-        let file = File::open(&path).map_err(|e| BridgeError::io(format!("open {}", path.display()), e))?;
+        let file = crate::data::input::open(&path, crate::data::input::Kind::Log)?;
         Ok(McapSource {
             reader: crate::data::mcap_io::Records::new(BufReader::new(file)),
             path,

@@ -22,7 +22,7 @@ use super::{BridgeError, BridgeStats, CHANNELS, Frame, FrameSource, Mode, N_CHAN
 /// Streams a rig-log CSV file as frames.
 pub struct CsvSource {
     path: PathBuf,
-    lines: std::io::Lines<BufReader<File>>,
+    lines: std::io::Lines<BufReader<crate::data::input::Bounded<File>>>,
     line_no: usize,
     metadata: BTreeMap<String, String>,
     /// column index of t_s, each channel, mode, alarms
@@ -41,7 +41,7 @@ impl CsvSource {
     pub fn open(path: impl AsRef<Path>) -> Result<Self, BridgeError> {
         let path = path.as_ref().to_path_buf();
         let p = path.display().to_string();
-        let file = File::open(&path).map_err(|e| BridgeError::io(format!("open {p}"), e))?;
+        let file = crate::data::input::open(&path, crate::data::input::Kind::Log)?;
         let mut lines = BufReader::new(file).lines();
         let mut line_no = 0;
         let mut metadata = BTreeMap::new();

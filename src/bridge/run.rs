@@ -51,6 +51,31 @@ pub struct BridgeSummary {
 /// (a quiet peer still ends the run on time and still gets its frames onto the disk).
 pub const POLL: Duration = Duration::from_millis(100);
 
+/// A live source quiet this long is reported (on stderr, with its counters and last problem),
+/// and again every [`QUIET_REPEAT`] while it stays quiet: a peer that cannot be reached or
+/// stopped answering is said within seconds, never a silent wait.
+pub const QUIET_NOTICE: Duration = Duration::from_secs(2);
+/// Interval of the repeated notice while a live source stays quiet.
+pub const QUIET_REPEAT: Duration = Duration::from_secs(10);
+
+/// The quiet notice for `source`, quiet for `quiet`.
+pub fn quiet_message(source: &dyn FrameSource, quiet: Duration, frames: u64) -> String {
+    let s = source.stats();
+    format!(
+        "{}: no frame for {:.1} s ({}; {} reconnects, {} peer timeouts){}",
+        source.describe(),
+        quiet.as_secs_f64(),
+        if frames == 0 {
+            "none received yet".to_string()
+        } else {
+            format!("{frames} received before")
+        },
+        s.reconnects,
+        s.peer_timeouts,
+        source.problem().map(|p| format!("; {p}")).unwrap_or_default()
+    )
+}
+
 /// `crowntwin bridge --config bridge.toml [--record OUT.mcap] [--arm]`: read the configured
 /// source, record it, and hand each frame to `on_frame` (the GUI, the model beside it).
 ///
@@ -100,6 +125,8 @@ pub fn run_bridge_recording(
     let mut rec_failed: Option<BridgeError> = None;
     let mut failed_files = Vec::new();
     let mut failed_frames = 0;
+    let mut last_frame = Instant::now();
+    let mut next_notice = QUIET_NOTICE;
     let result = loop {
         if stop.is_stopped()
             || cfg.max_frames.is_some_and(|m| frames >= m)
@@ -114,8 +141,21 @@ pub fn run_bridge_recording(
             None => POLL,
         };
         let pulled = source.next_within(wait);
+        if source.is_live() && !matches!(pulled, Ok(Pull::Frame(_))) && last_frame.elapsed() >= next_notice {
+            eprintln!("{}", quiet_message(source.as_ref(), last_frame.elapsed(), frames));
+            next_notice = last_frame.elapsed() + QUIET_REPEAT;
+        }
         let written = match pulled {
             Ok(Pull::Frame(f)) => {
+                if source.is_live() && last_frame.elapsed() >= QUIET_NOTICE && frames > 0 {
+                    eprintln!(
+                        "{}: frames again after {:.1} s",
+                        source.describe(),
+                        last_frame.elapsed().as_secs_f64()
+                    );
+                }
+                last_frame = Instant::now();
+                next_notice = QUIET_NOTICE;
                 frames += 1;
                 let stats = source.stats();
                 let w = rec.as_mut().map(|r| {
@@ -151,6 +191,15 @@ pub fn run_bridge_recording(
         None => None,
     };
     result?;
+    if frames == 0 && source.is_live() {
+        return Err(BridgeError::NoFrames {
+            peer: source.describe(),
+            waited_s: start.elapsed().as_secs_f64(),
+            reconnects: stats.reconnects,
+            peer_timeouts: stats.peer_timeouts,
+            problem: source.problem(),
+        });
+    }
     if let Some(cause) = rec_failed {
         return Err(BridgeError::Recording {
             frames: failed_frames,

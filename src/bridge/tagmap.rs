@@ -315,13 +315,31 @@ impl TagMap {
                 return Err(err(format!("node {n} is mapped twice ({prev} and {what})")));
             }
         }
+        // A write target is never a measured tag (a setpoint written onto a measurement would
+        // corrupt what the bridge reads), and the two write targets are not one node.
+        let writes = m
+            .mode_write
+            .iter()
+            .map(|n| ("mode.write_node", n))
+            .chain(m.setpoint.iter().map(|n| ("setpoint", n)));
+        let mut written = BTreeMap::new();
+        for (what, n) in writes {
+            if let Some(read) = seen.get(n) {
+                return Err(err(format!(
+                    "{what} {n} is also the read node of {read}: a write target must not be a measured tag"
+                )));
+            }
+            if let Some(prev) = written.insert(n.clone(), what) {
+                return Err(err(format!("node {n} is the write target of both {prev} and {what}")));
+            }
+        }
         Ok(m)
     }
 
     /// Read and parse a tag-map file.
     pub fn load(path: impl AsRef<std::path::Path>) -> Result<TagMap, BridgeError> {
         let p = path.as_ref();
-        let text = std::fs::read_to_string(p).map_err(|e| BridgeError::io(format!("read {}", p.display()), e))?;
+        let text = crate::data::input::read_text(p)?;
         TagMap::parse(&text, &p.display().to_string())
     }
 

@@ -424,6 +424,9 @@ impl FrameSource for UdpSource {
     fn stats(&self) -> BridgeStats {
         self.stats.snapshot()
     }
+    fn is_live(&self) -> bool {
+        true
+    }
     fn describe(&self) -> String {
         match self.socket.local_addr() {
             Ok(a) => format!("udp {a}"),

@@ -25,8 +25,42 @@ pub enum TuneError {
     #[error("the log has no {0} channel")]
     Missing(&'static str),
     /// Too little data after the ramp.
-    #[error("only {0} samples after the ramp; need at least 200")]
+    #[error("not enough data: only {0} samples after the ramp; need at least 200")]
     TooShort(usize),
+    /// The stroke reverses too seldom for friction's shape to be seen.
+    #[error(
+        "not enough data: the velocity reverses {0} time(s) after the ramp (|v| beyond {REVERSAL_MPS} m/s either way); the friction's shape needs at least {MIN_REVERSALS} reversals (two wave periods)"
+    )]
+    TooFewReversals(usize),
+}
+
+/// Velocity either side of zero that counts as a reversal of the stroke, m/s (beyond the
+/// LuGre Stribeck velocity and the MRU's noise).
+pub const REVERSAL_MPS: f64 = 0.01;
+/// Fewest reversals a tuning needs: the Coulomb level, the Stribeck peak and the presliding
+/// slope each show at a reversal, in both directions.
+pub const MIN_REVERSALS: usize = 4;
+
+/// Reversals of `v` (sign changes between |v| > [`REVERSAL_MPS`]).
+fn reversals(v: &[f64]) -> usize {
+    let mut last = 0i8;
+    let mut n = 0;
+    for &x in v {
+        let s = if x > REVERSAL_MPS {
+            1
+        } else if x < -REVERSAL_MPS {
+            -1
+        } else {
+            0
+        };
+        if s != 0 {
+            if last != 0 && s != last {
+                n += 1;
+            }
+            last = s;
+        }
+    }
+    n
 }
 
 /// Result of a tuning.
@@ -155,6 +189,10 @@ pub fn tune_estimator(
     let n_used = log.len() - d.use_from;
     if n_used < 200 {
         return Err(TuneError::TooShort(n_used));
+    }
+    let rev = reversals(&d.v[d.use_from..]);
+    if rev < MIN_REVERSALS {
+        return Err(TuneError::TooFewReversals(rev));
     }
     let mut th = [
         start.sigma0.ln(),

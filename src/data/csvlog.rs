@@ -53,6 +53,9 @@ pub struct Log {
     pub t: Vec<f64>,
     /// Channel columns (units of the log); None where the file has no such column.
     pub cols: [Option<Vec<f64>>; N],
+    /// Columns (CSV) or message fields (MCAP) of the file that are no rig-log channel: not
+    /// kept in the log, named so that a conversion refuses to drop them silently.
+    pub unknown: Vec<String>,
 }
 
 impl Log {
@@ -63,6 +66,7 @@ impl Log {
             meta: Vec::new(),
             t: Vec::new(),
             cols: std::array::from_fn(|_| Some(Vec::new())),
+            unknown: Vec::new(),
         }
     }
 
@@ -119,10 +123,10 @@ impl Log {
     /// Reads a rig-log CSV file.
     pub fn read_csv(path: &Path) -> Result<Log, LogError> {
         let file = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|e| LogError {
+        let bytes = crate::data::input::read(path, crate::data::input::Kind::Log).map_err(|e| LogError {
             file: file.clone(),
             line: 0,
-            message: format!("cannot read: {e}"),
+            message: e.detail(),
         })?;
         let text = String::from_utf8(bytes).map_err(|e| LogError {
             file: file.clone(),
@@ -146,6 +150,7 @@ impl Log {
             meta: Vec::new(),
             t: Vec::new(),
             cols: std::array::from_fn(|_| None),
+            unknown: Vec::new(),
         };
         // Column position → channel index (None for time, Some(i) for channels, usize::MAX for extra columns).
         let mut layout: Option<Vec<Option<usize>>> = None;
@@ -194,7 +199,7 @@ impl Log {
                 } else if layout.is_none()
                     && let Some((k, v)) = comment.split_once(':')
                 {
-                    log.meta.push((k.trim().to_string(), v.trim().to_string()));
+                    log.meta.push((unescape_meta(k.trim()), unescape_meta(v.trim())));
                 }
                 continue;
             }
@@ -217,7 +222,11 @@ impl Log {
                         if *name == TIME.name {
                             lay.push(None);
                         } else {
-                            lay.push(Some(index_of(name).unwrap_or(usize::MAX)));
+                            let i = index_of(name);
+                            if i.is_none() {
+                                log.unknown.push(name.to_string());
+                            }
+                            lay.push(Some(i.unwrap_or(usize::MAX)));
                         }
                     }
                     for req in REQUIRED {
@@ -371,6 +380,93 @@ impl Log {
     }
 }
 
+/// Escapes a metadata key or value for a `# key: value` line that [`Log::read_csv`] reads back
+/// to the same text: `\` and line breaks, a key's `:` (the separator) and a key `units` (the
+/// units line's marker) and leading or trailing white space (trimmed on reading) as `\xHH`.
+pub fn escape_meta(s: &str, key: bool) -> String {
+    let mut out = String::with_capacity(s.len());
+    let n = s.chars().count();
+    for (i, c) in s.chars().enumerate() {
+        let edge = i == 0 || i + 1 == n;
+        match c {
+            '\\' => out.push_str("\\\\"),
+            '\n' => out.push_str("\\n"),
+            '\r' => out.push_str("\\r"),
+            '\t' => out.push_str("\\t"),
+            ':' if key => out.push_str("\\x3a"),
+            'u' if key && i == 0 && s == "units" => out.push_str("\\x75"),
+            c if edge && c.is_whitespace() && (c as u32) < 0x80 => {
+                let _ = write!(out, "\\x{:02x}", c as u32);
+            }
+            c if edge && c.is_whitespace() => {
+                let _ = write!(out, "\\u{{{:x}}}", c as u32);
+            }
+            c if c.is_control() => {
+                let _ = write!(out, "\\u{{{:x}}}", c as u32);
+            }
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+/// Reverses [`escape_meta`]; text without escapes (every PLC log) reads as written.
+pub fn unescape_meta(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    let mut it = s.chars().peekable();
+    while let Some(c) = it.next() {
+        if c != '\\' {
+            out.push(c);
+            continue;
+        }
+        match it.peek().copied() {
+            Some('\\') => {
+                it.next();
+                out.push('\\');
+            }
+            Some('n') => {
+                it.next();
+                out.push('\n');
+            }
+            Some('r') => {
+                it.next();
+                out.push('\r');
+            }
+            Some('t') => {
+                it.next();
+                out.push('\t');
+            }
+            Some('x') => {
+                let mut look = it.clone();
+                look.next();
+                let h: String = look.by_ref().take(2).collect();
+                match u8::from_str_radix(&h, 16) {
+                    Ok(b) if h.len() == 2 && b < 0x80 => {
+                        it = look;
+                        out.push(b as char);
+                    }
+                    _ => out.push('\\'),
+                }
+            }
+            Some('u') => {
+                let mut look = it.clone();
+                look.next();
+                if look.next() == Some('{') {
+                    let h: String = look.by_ref().take_while(|&c| c != '}').collect();
+                    if let Some(ch) = u32::from_str_radix(&h, 16).ok().and_then(char::from_u32) {
+                        it = look;
+                        out.push(ch);
+                        continue;
+                    }
+                }
+                out.push('\\');
+            }
+            _ => out.push('\\'),
+        }
+    }
+    out
+}
+
 /// Rig-log CSV written row by row (the format [`Log::read_csv`] reads: metadata comments, the
 /// header, the units line, then one line per sample; NaN as an empty cell), keeping nothing:
 /// a long run streams its log through one.
@@ -387,7 +483,7 @@ impl<W: std::io::Write> CsvWriter<W> {
     pub fn new(mut w: W, meta: &[(String, String)], present: &[usize]) -> std::io::Result<Self> {
         let mut s = String::with_capacity(256);
         for (k, v) in meta {
-            let _ = writeln!(s, "# {k}: {v}");
+            let _ = writeln!(s, "# {}: {}", escape_meta(k, true), escape_meta(v, false));
         }
         s.push_str(TIME.name);
         for &i in present {
@@ -452,6 +548,24 @@ impl<W: std::io::Write> CsvWriter<W> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(128))]
+        /// Whatever metadata a log carries (from an MCAP file: any text, line breaks, `:`, a key
+        /// `units`, edge spaces), the CSV written reads back to the same metadata and samples.
+        #[test]
+        fn any_metadata_reads_back_as_written(
+            meta in proptest::collection::vec(("\\PC{0,12}|units|\\s*:\\s*", "(\\PC|\n|\r|\t|\\\\){0,16}"), 0..6),
+        ) {
+            let mut log = Log::new("p");
+            log.meta = meta.clone();
+            log.push(&Sample { t_s: 0.01, v: [0.0; N] });
+            let text = log.to_csv();
+            let back = Log::parse_csv(&text, "p").map_err(|e| proptest::test_runner::TestCaseError::fail(e.to_string()))?;
+            proptest::prop_assert_eq!(back.meta, meta);
+            proptest::prop_assert_eq!(back.t, log.t);
+        }
+    }
 
     fn head() -> String {
         let names: Vec<&str> = CHANNELS.iter().map(|c| c.name).collect();

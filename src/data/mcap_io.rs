@@ -12,6 +12,7 @@
 
 use crate::data::channels::{CHANNELS, N, TIME};
 use crate::data::csvlog::Log;
+use crate::data::input::{self, InputError};
 use crate::data::output::{AtomicFile, OutputError};
 use crate::data::{MAX_ABS_VALUE, MAX_TIME_S};
 use std::collections::BTreeMap;
@@ -55,6 +56,9 @@ pub enum McapError {
         /// Message.
         message: String,
     },
+    /// The input is not a regular file or is too large.
+    #[error(transparent)]
+    Input(#[from] InputError),
     /// The output could not be written.
     #[error(transparent)]
     Output(#[from] OutputError),
@@ -262,6 +266,18 @@ pub fn write_log(log: &Log, extras: &[ExtraTopic], path: &Path) -> Result<(), Mc
     Ok(out.commit()?)
 }
 
+/// The fields of a message that a rig log does not hold (not `t_s`, a channel, `mode` or
+/// `alarms`).
+fn unknown_fields(data: &[u8]) -> Vec<String> {
+    let Ok(serde_json::Value::Object(o)) = serde_json::from_slice::<serde_json::Value>(data) else {
+        return Vec::new();
+    };
+    o.keys()
+        .filter(|k| !matches!(k.as_str(), "t_s" | "mode" | "alarms") && !CHANNELS.iter().any(|c| c.name == k.as_str()))
+        .cloned()
+        .collect()
+}
+
 /// One message of [`LOG_TOPIC`] or [`FRAME_TOPIC`]: time, the channels (NaN where absent or
 /// `null`) and the mode a frame carries. `Err` names what is wrong.
 pub fn decode_sample_json(data: &[u8]) -> Result<(f64, [f64; N], Option<String>), String> {
@@ -282,14 +298,18 @@ pub fn decode_sample_json(data: &[u8]) -> Result<(f64, [f64; N], Option<String>)
 /// Reads the rig log of an MCAP file: topic [`LOG_TOPIC`] (a run's file) or, when it has none,
 /// [`FRAME_TOPIC`] (a bridge recording). Streams the file; a file cut off (no footer) gives the
 /// messages of its complete chunks and a `recovered` metadata entry with the reader's message.
-/// Messages are put in time order; a repeated time keeps the first message.
+/// Time must increase strictly from message to message of a topic, as in a CSV log; a repeated
+/// or backward stamp is an error naming the message. Fields of a message that are no channel
+/// (nor `t_s`, `mode`, `alarms`) are named in [`Log::unknown`].
 pub fn read_log(path: &Path) -> Result<Log, McapError> {
     let file = path.display().to_string();
-    let f = std::fs::File::open(path).map_err(|source| McapError::Io {
-        file: file.clone(),
-        source,
-    })?;
-    read_log_from(std::io::BufReader::new(f), &file)
+    let f = input::open(path, input::Kind::Log)?;
+    read_log_from(std::io::BufReader::new(f), &file).map_err(|e| match e {
+        McapError::Io { source, .. } if source.kind() == std::io::ErrorKind::FileTooLarge => {
+            McapError::Input(input::read_error(path, input::Kind::Log, source))
+        }
+        e => e,
+    })
 }
 
 /// [`read_log`] from any reader; `file` names it in errors.
@@ -306,6 +326,8 @@ pub fn read_log_from(input: impl Read, file: &str) -> Result<Log, McapError> {
     let mut mode: Option<String> = None;
     let mut cut: Option<String> = None;
     let mut n_msg = 0u64;
+    let mut unknown: Vec<String> = Vec::new();
+    let mut last_t = [f64::NEG_INFINITY; 2];
     while let Some(event) = records.next_record() {
         match event {
             Err(RecordsError::Io(source)) => {
@@ -324,13 +346,29 @@ pub fn read_log_from(input: impl Read, file: &str) -> Result<Log, McapError> {
             Ok(StreamRecord::Metadata(_)) => {}
             Ok(StreamRecord::Message { header, data }) => {
                 n_msg += 1;
-                let rows = match records.channel(header.channel_id).map(|c| c.topic.as_str()) {
-                    Some(LOG_TOPIC) => &mut log_rows,
-                    Some(FRAME_TOPIC) => &mut frame_rows,
+                let (rows, topic) = match records.channel(header.channel_id).map(|c| c.topic.as_str()) {
+                    Some(LOG_TOPIC) => (&mut log_rows, 0),
+                    Some(FRAME_TOPIC) => (&mut frame_rows, 1),
                     _ => continue,
                 };
                 let (t, row, m) = decode_sample_json(&data)
                     .map_err(|e| content(format!("message {n_msg} (sequence {}): {e}", header.sequence)))?;
+                if unknown.len() < 64 {
+                    for k in unknown_fields(&data) {
+                        if !unknown.contains(&k) {
+                            unknown.push(k);
+                        }
+                    }
+                }
+                // As the CSV reader: time must increase strictly (a repeated or backward stamp is
+                // an error naming the message, never silently reordered or dropped).
+                if t <= last_t[topic] {
+                    return Err(content(format!(
+                        "message {n_msg} (sequence {}): time goes backwards or repeats: {t} s after {} s",
+                        header.sequence, last_t[topic]
+                    )));
+                }
+                last_t[topic] = t;
                 if !(t.is_finite() && t.abs() <= MAX_TIME_S) {
                     return Err(content(format!(
                         "message {n_msg}: t_s = {t} is beyond ±{MAX_TIME_S:e} s"
@@ -357,10 +395,9 @@ pub fn read_log_from(input: impl Read, file: &str) -> Result<Log, McapError> {
             None => format!("no messages on {LOG_TOPIC} or {FRAME_TOPIC}"),
         }));
     }
-    rows.sort_by(|a, b| a.0.total_cmp(&b.0));
-    rows.dedup_by(|b, a| a.0 == b.0);
     let mut log = Log::new(&file);
     log.meta = meta;
+    log.unknown = unknown;
     if from_frames {
         log.meta.push(("source".into(), "bridge recording".into()));
         if let Some(m) = mode

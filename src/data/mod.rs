@@ -15,6 +15,7 @@
 
 pub mod channels;
 pub mod csvlog;
+pub mod input;
 pub mod mcap_io;
 pub mod output;
 
@@ -32,6 +33,14 @@ pub const MAX_TIME_S: f64 = 1e7;
 pub const MAX_REPLAY_GAP_S: f64 = 1.0;
 /// Longest log a replay runs through [s] (24 h: 4.3·10⁷ model steps).
 pub const MAX_REPLAY_SPAN_S: f64 = 86_400.0;
+/// Shortest median interval between a log's samples [s]: the PLC's OB34 cycle (2 ms, RIG.md
+/// "PLC"), the fastest anything on the rig is measured; the PLC Log itself records at about
+/// 15 ms (§7.1). A log sampled faster (a µs time base, a unit slip) holds no rig data a replay
+/// could use, and its statistics would count the same cycle many times.
+pub const MIN_SAMPLE_INTERVAL_S: f64 = 2e-3;
+/// Tolerance on [`MIN_SAMPLE_INTERVAL_S`] for a logger's jitter (a bridge recording's 2 ms
+/// frames are stamped within it).
+const SAMPLE_INTERVAL_TOLERANCE: f64 = 0.9;
 
 /// Why a log could not be loaded or replayed.
 #[derive(Debug, thiserror::Error)]
@@ -68,6 +77,28 @@ pub enum LoadError {
         /// The limit, [`MAX_REPLAY_GAP_S`].
         limit_s: f64,
     },
+    /// Two logs given together hold the same samples.
+    #[error(
+        "{first} and {second} hold the same samples: the same log twice is no new evidence (it would count every sample twice); give it once"
+    )]
+    SameLog {
+        /// The first file.
+        first: String,
+        /// The one that repeats it.
+        second: String,
+    },
+    /// The log is sampled faster than the PLC can measure.
+    #[error(
+        "{file}: samples every {median_s:.3e} s (median), faster than the PLC's {limit_s} s cycle can log: not rig data a replay can use (a time base in ms or µs?)"
+    )]
+    TooFast {
+        /// The file.
+        file: String,
+        /// Median interval between samples.
+        median_s: f64,
+        /// The limit, [`MIN_SAMPLE_INTERVAL_S`].
+        limit_s: f64,
+    },
     /// The log spans more time than a replay runs through.
     #[error("{file}: spans {span_s:.0} s, more than the {limit_s} s a replay runs through")]
     TooLong {
@@ -99,7 +130,8 @@ pub fn check_replayable(log: &csvlog::Log) -> Result<(), LoadError> {
     check_channels(log, &needed)
 }
 
-/// [`check_replayable`] for the given channels only (a wave log needs only `heave_cmd_m`).
+/// [`check_replayable`] for the given channels only (a wave log needs only `heave_cmd_m`); the
+/// sampling ([`MIN_SAMPLE_INTERVAL_S`]), gaps and span are checked for every log.
 pub fn check_channels(log: &csvlog::Log, needed: &[usize]) -> Result<(), LoadError> {
     for &i in needed {
         if let Some(c) = log.col(i)
@@ -119,6 +151,19 @@ pub fn check_channels(log: &csvlog::Log, needed: &[usize]) -> Result<(), LoadErr
             gap_s: w[1] - w[0],
             limit_s: MAX_REPLAY_GAP_S,
         });
+    }
+    let mut d: Vec<f64> = log.t.windows(2).map(|w| w[1] - w[0]).collect();
+    if !d.is_empty() {
+        let mid = d.len() / 2;
+        let (_, median, _) = d.select_nth_unstable_by(mid, f64::total_cmp);
+        let median = *median;
+        if median < SAMPLE_INTERVAL_TOLERANCE * MIN_SAMPLE_INTERVAL_S {
+            return Err(LoadError::TooFast {
+                file: log.source.clone(),
+                median_s: median,
+                limit_s: MIN_SAMPLE_INTERVAL_S,
+            });
+        }
     }
     if let (Some(a), Some(b)) = (log.t.first(), log.t.last())
         && b - a > MAX_REPLAY_SPAN_S

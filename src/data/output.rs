@@ -3,6 +3,22 @@
 //! file is only replaced when the caller was told to (`--force`, [`refuse_overwrite`]), a new
 //! recording never takes an existing name ([`next_free`]) and a conversion never writes over
 //! its own input ([`same_file`]).
+//!
+//! # The rule every writer follows ([`Policy`])
+//! Every command that writes (run, render, convert, fit, compare and diagnose reports, sweeps,
+//! the thesis table, bridge recordings, the app's screenshots, figures and saves) makes one
+//! [`Policy`] from the files it reads and `--force`, and checks each output with it before any
+//! work is done:
+//! - an output is never one of the command's inputs: the same file by identity (device and
+//!   inode: links, `./a.csv` against `a.csv`, hard links), `--force` or not; an output folder
+//!   never holds an input;
+//! - an existing file is replaced, and an existing non-empty folder written into, only with
+//!   `--force` (a sweep resuming into its own folder excepted, and a recording, which takes the
+//!   next free name `NAME.1.mcap` instead);
+//! - the place is tried first: missing parent folders are made and a probe file is created and
+//!   removed there, so a read-only or impossible place (a path under a file, `/proc`) fails
+//!   before the work with the path and the OS error;
+//! - files are written atomically ([`AtomicFile`]): a temporary sibling renamed over the target.
 
 use std::fs::File;
 use std::io::{self, Write};
@@ -11,6 +27,30 @@ use std::path::{Path, PathBuf};
 /// Why an output was not written.
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
+    /// An output folder holds one of the inputs.
+    #[error("{folder} holds the input {input}: write the results to another folder")]
+    HoldsInput {
+        /// The input.
+        input: String,
+        /// The output folder.
+        folder: String,
+    },
+    /// The output folder exists and holds files.
+    #[error("{path}: folder exists and is not empty; pass --force to write into it, or give a new folder")]
+    NotEmpty {
+        /// The folder.
+        path: String,
+    },
+    /// A file was given where a folder is written, or a folder where a file is.
+    #[error("{path}: is a {what}; {want}")]
+    WrongKind {
+        /// The path.
+        path: String,
+        /// What it is.
+        what: &'static str,
+        /// What is needed.
+        want: &'static str,
+    },
     /// The target exists and overwriting was not asked for.
     #[error("{path}: exists; pass --force to replace it")]
     Exists {
@@ -201,6 +241,193 @@ pub fn write_bytes(path: &Path, bytes: &[u8], force: bool) -> Result<(), OutputE
     f.commit()
 }
 
+/// Identity of an existing file: (device, inode) on Unix, the canonical path elsewhere.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct Id(#[cfg(unix)] (u64, u64), #[cfg(not(unix))] PathBuf);
+
+fn id_of(path: &Path) -> Option<Id> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        std::fs::metadata(path).ok().map(|m| Id((m.dev(), m.ino())))
+    }
+    #[cfg(not(unix))]
+    {
+        path.canonicalize().ok().map(Id)
+    }
+}
+
+/// The one output rule (module header): made from the command's inputs and `--force`, it checks
+/// every output before the work and again where a file is opened.
+#[derive(Debug, Clone, Default)]
+pub struct Policy {
+    inputs: Vec<(PathBuf, Id)>,
+    force: bool,
+}
+
+impl Policy {
+    /// A policy for a command that reads `inputs` (files that do not exist are nobody's input)
+    /// and was given `force`.
+    pub fn new<P: AsRef<Path>>(inputs: impl IntoIterator<Item = P>, force: bool) -> Policy {
+        let mut p = Policy {
+            inputs: Vec::new(),
+            force,
+        };
+        for i in inputs {
+            p.add_input(i.as_ref());
+        }
+        p
+    }
+
+    /// Adds an input found later (a scene's model or wave log, a replay source).
+    pub fn add_input(&mut self, path: &Path) {
+        if let Some(id) = id_of(path)
+            && !self.inputs.iter().any(|(_, j)| *j == id)
+        {
+            self.inputs.push((path.to_path_buf(), id));
+        }
+    }
+
+    /// Whether `--force` was given.
+    pub fn force(&self) -> bool {
+        self.force
+    }
+
+    /// The input that `path` is (by identity), if any.
+    pub fn input_at(&self, path: &Path) -> Option<&Path> {
+        let id = id_of(path)?;
+        self.inputs.iter().find(|(_, j)| *j == id).map(|(p, _)| p.as_path())
+    }
+
+    /// `Err(SameFile)` when `path` is one of the inputs; nothing else is checked (a writer that
+    /// opens a file checks this at the open, whatever was checked before).
+    pub fn not_an_input(&self, path: &Path) -> Result<(), OutputError> {
+        match self.input_at(path) {
+            Some(i) => Err(OutputError::SameFile {
+                input: i.display().to_string(),
+                output: path.display().to_string(),
+            }),
+            None => Ok(()),
+        }
+    }
+
+    /// Checks a file output before the work: not an input, not a folder, not existing unless
+    /// `--force`; its folder made and tried with a probe file.
+    pub fn file(&self, path: &Path) -> Result<(), OutputError> {
+        self.not_an_input(path)?;
+        if let Ok(m) = std::fs::metadata(path)
+            && m.is_dir()
+        {
+            return Err(OutputError::WrongKind {
+                path: path.display().to_string(),
+                what: "folder",
+                want: "give a file name",
+            });
+        }
+        refuse_overwrite(path, self.force)?;
+        let dir = parent_of(path);
+        std::fs::create_dir_all(&dir).map_err(|e| OutputError::io(&dir, e))?;
+        probe(&dir)
+    }
+
+    /// Checks a file output that may exist already (a recording taking the next free name, a
+    /// file a writer keeps appending to): not an input, not a folder, its place writable.
+    pub fn file_numbered(&self, path: &Path) -> Result<(), OutputError> {
+        Policy {
+            inputs: self.inputs.clone(),
+            force: true,
+        }
+        .file(path)
+    }
+
+    /// Checks a folder output before the work: not a file, holding no input, new or empty
+    /// unless `--force`; made and tried with a probe file.
+    pub fn folder(&self, dir: &Path) -> Result<(), OutputError> {
+        self.folder_where(dir, |_| false)
+    }
+
+    /// [`Policy::folder`] for a writer that resumes its own earlier output: a non-empty folder
+    /// for which `is_own` holds is written into without `--force` (a sweep's folder with its
+    /// plan).
+    pub fn folder_where(&self, dir: &Path, is_own: impl Fn(&Path) -> bool) -> Result<(), OutputError> {
+        self.not_an_input(dir)?;
+        match std::fs::metadata(dir) {
+            Ok(m) if !m.is_dir() => {
+                return Err(OutputError::WrongKind {
+                    path: dir.display().to_string(),
+                    what: "file",
+                    want: "give a folder",
+                });
+            }
+            Ok(_) => {
+                if let Some(input) = self.input_inside(dir) {
+                    return Err(OutputError::HoldsInput {
+                        input: input.display().to_string(),
+                        folder: dir.display().to_string(),
+                    });
+                }
+                let empty = std::fs::read_dir(dir)
+                    .map_err(|e| OutputError::io(dir, e))?
+                    .next()
+                    .is_none();
+                if !empty && !self.force && !is_own(dir) {
+                    return Err(OutputError::NotEmpty {
+                        path: dir.display().to_string(),
+                    });
+                }
+            }
+            Err(_) => {}
+        }
+        std::fs::create_dir_all(dir).map_err(|e| OutputError::io(dir, e))?;
+        probe(dir)
+    }
+
+    /// The first input that lies somewhere under `dir` (by the identity of its folders).
+    fn input_inside(&self, dir: &Path) -> Option<&Path> {
+        let d = id_of(dir)?;
+        self.inputs.iter().map(|(p, _)| p.as_path()).find(|p| {
+            let Ok(full) = p.canonicalize() else { return false };
+            full.ancestors().skip(1).any(|a| id_of(a).as_ref() == Some(&d))
+        })
+    }
+
+    /// Writes `bytes` to the file `path` under this policy: checked ([`Policy::file`] without the
+    /// probe) and written atomically.
+    pub fn write(&self, path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
+        self.not_an_input(path)?;
+        write_bytes(path, bytes, self.force)
+    }
+
+    /// Writes `bytes` to a file inside an output folder already checked with
+    /// [`Policy::folder`]: never an input, replaced atomically.
+    pub fn write_in_folder(&self, path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
+        self.not_an_input(path)?;
+        write_bytes(path, bytes, true)
+    }
+}
+
+/// The folder a file is written in (`.` for a bare name).
+fn parent_of(path: &Path) -> PathBuf {
+    match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    }
+}
+
+/// Creates and removes a probe file in `dir`: a place that cannot be written fails here, with
+/// its OS error, before the work.
+fn probe(dir: &Path) -> Result<(), OutputError> {
+    let p = dir.join(format!(".crowntwin-probe.{}", std::process::id()));
+    match std::fs::OpenOptions::new().write(true).create_new(true).open(&p) {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&p);
+            Ok(())
+        }
+        Err(e) if e.kind() == io::ErrorKind::AlreadyExists => Ok(()),
+        Err(e) => Err(OutputError::io(dir, e)),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -232,6 +459,62 @@ mod tests {
         }
         assert_eq!(std::fs::read(&p).expect("read"), b"old");
         assert_eq!(std::fs::read_dir(d.path()).expect("dir").count(), 1);
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(48))]
+        /// The output rule over random folders: whatever the inputs, the target (an input, an
+        /// existing file, a link to one, a folder or a new name) and `--force`, a file is written
+        /// only where the rule allows, and no file other than the target ever changes.
+        #[test]
+        fn nothing_but_the_allowed_target_changes(
+            n_files in 1usize..5,
+            inputs in proptest::collection::vec(proptest::prelude::any::<bool>(), 5),
+            pick in 0usize..8,
+            force in proptest::prelude::any::<bool>(),
+            via_link in proptest::prelude::any::<bool>(),
+        ) {
+            let d = tempfile::tempdir().expect("tempdir");
+            let files: Vec<PathBuf> = (0..n_files).map(|k| d.path().join(format!("f{k}.csv"))).collect();
+            for (k, f) in files.iter().enumerate() {
+                std::fs::write(f, format!("content {k}")).expect("write");
+            }
+            let sub = d.path().join("sub");
+            std::fs::create_dir(&sub).expect("dir");
+            let ins: Vec<&PathBuf> = files.iter().zip(&inputs).filter(|(_, i)| **i).map(|(f, _)| f).collect();
+            let policy = Policy::new(ins.iter().copied(), force);
+            let mut target = match pick {
+                k if k < n_files => files[k].clone(),
+                5 => sub.clone(),
+                _ => d.path().join(format!("new{pick}.out")),
+            };
+            if via_link && pick < n_files {
+                let l = d.path().join("link.csv");
+                #[cfg(unix)]
+                std::os::unix::fs::symlink(&target, &l).expect("link");
+                target = l;
+            }
+            let before: Vec<(PathBuf, Vec<u8>)> = files.iter().map(|f| (f.clone(), std::fs::read(f).expect("read"))).collect();
+            let allowed = policy.file(&target).and_then(|()| policy.write(&target, b"written"));
+            let is_input = pick < n_files && inputs[pick];
+            let existed = pick < n_files || pick == 5 || via_link && pick < n_files;
+            if is_input || pick == 5 || (existed && !force) {
+                proptest::prop_assert!(allowed.is_err(), "{:?} written (input {}, force {})", target, is_input, force);
+            } else {
+                proptest::prop_assert!(allowed.is_ok(), "{:?}: {:?}", target, allowed);
+                proptest::prop_assert_eq!(std::fs::read(&target).expect("read"), b"written");
+            }
+            for (f, bytes) in &before {
+                let changed = std::fs::read(f).expect("read") != *bytes;
+                let is_target = allowed.is_ok() && same_file(f, &target);
+                proptest::prop_assert!(!changed || is_target, "{:?} changed", f);
+                if changed {
+                    proptest::prop_assert!(!ins.contains(&f), "input {:?} changed", f);
+                }
+            }
+            let tmp_left = std::fs::read_dir(d.path()).expect("dir").flatten().any(|e| e.file_name().to_string_lossy().ends_with(".tmp"));
+            proptest::prop_assert!(!tmp_left);
+        }
     }
 
     #[test]

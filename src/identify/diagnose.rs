@@ -45,6 +45,9 @@ pub enum DiagnoseError {
     /// No log was given.
     #[error("no logs to diagnose")]
     NoLogs,
+    /// The logs are too short for the block test (`identify::evidence::check_diagnose`).
+    #[error(transparent)]
+    NotEnoughData(#[from] crate::identify::evidence::NotEnoughData),
     /// The starting effects do not make a model (e.g. two seal laws that exclude each other).
     #[error("the starting effects {effects:?} do not make a model: {reason}")]
     StartModel {
@@ -146,6 +149,9 @@ pub struct Verdict {
     /// outside the vocabulary (`identify::discover`); None when discovery was not run.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub unexplained: Option<crate::identify::discover::Unexplained>,
+    /// What the block test could have seen on the final model: an empty `missing` means
+    /// "nothing missing of at least this size" only where `power.sufficient`.
+    pub power: crate::identify::evidence::Power,
 }
 
 /// The whole diagnosis (the `--json` output).
@@ -426,6 +432,7 @@ pub fn diagnose_model(
         ..o
     };
     let opts = tune(FitOptions::for_model(&model));
+    crate::identify::evidence::check_diagnose(exps, &opts)?;
     let model = fit::scan_start(&model, exps, &opts, &opts.params);
     let mut cur = fit_and_score(&model, exps, &opts);
     progress(&format!(
@@ -543,12 +550,15 @@ pub fn diagnose_model(
         )
     });
     let final_effects = cur.fit.model.effect_ids();
+    let final_heldout_rms = rms_map(&cur.rms, exps);
+    let power = crate::identify::evidence::Power::of(&cur.blocks, &final_heldout_rms);
     let verdict = Verdict {
         missing,
         final_effects,
-        final_heldout_rms: rms_map(&cur.rms, exps),
+        final_heldout_rms,
         final_heldout_cost: cur.cost,
         unexplained,
+        power,
     };
     let candidates = rounds.first().map(|r| r.candidates.clone()).unwrap_or_default();
     Ok(Diagnosis {

@@ -116,8 +116,13 @@ pub fn diagnosis_report(d: &Diagnosis, exps: &[Experiment], dir: &Path) -> Resul
         "<h1>crowntwin diagnosis</h1>{}<div class=\"verdict\"><b>Missing:</b> {}<br><b>Final model:</b> {}<br>\
          <b>Started from:</b> {}<br>Wall time {:.1} s.</div>",
         logs_html(exps),
-        if d.verdict.missing.is_empty() {
-            "nothing — no candidate effect gave a real held-out improvement".to_string()
+        if !d.verdict.power.sufficient {
+            format!("not enough data to tell — {}", esc(&d.verdict.power.describe()))
+        } else if d.verdict.missing.is_empty() {
+            format!(
+                "nothing — no candidate effect gave a real held-out improvement; {}",
+                esc(&d.verdict.power.describe())
+            )
         } else {
             esc(&names(&d.verdict.missing))
         },
@@ -251,15 +256,15 @@ fn finish(
         env!("CARGO_PKG_VERSION")
     );
     let p = dir.join("report.html");
-    std::fs::write(&p, html).map_err(|source| ReportError::Io {
+    crate::data::output::write_bytes(&p, html.as_bytes(), true).map_err(|e| ReportError::Io {
         path: p.clone(),
-        source,
+        source: std::io::Error::other(e.to_string()),
     })?;
     let jp = dir.join("metrics.json");
     let text = serde_json::to_string(&json)?;
-    std::fs::write(&jp, text).map_err(|source| ReportError::Io {
+    crate::data::output::write_bytes(&jp, text.as_bytes(), true).map_err(|e| ReportError::Io {
         path: jp.clone(),
-        source,
+        source: std::io::Error::other(e.to_string()),
     })?;
     Ok(p.display().to_string())
 }

@@ -110,7 +110,8 @@ pub fn write_frames(
         let view = view_at(log, truth, t0 + k as f64 / fps);
         let png = renderer.render_png(&view, camera, width, height)?;
         let path = dir.join(format!("frame_{k:05}.png"));
-        std::fs::write(&path, png).map_err(|e| FramesError::Io(path.clone(), e))?;
+        crate::data::output::write_bytes(&path, &png, true)
+            .map_err(|e| FramesError::Io(path.clone(), std::io::Error::other(e.to_string())))?;
         files.push(path);
     }
     Ok(files)

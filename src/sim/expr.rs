@@ -60,12 +60,36 @@ impl Dimension {
         Dimension(std::array::from_fn(|i| self.0[i] - o.0[i]))
     }
 
-    /// This dimension to the power `p`, if the result has half-integer exponents.
+    /// The product, if every exponent stays within ±[`MAX_EXPONENT`] (no wrapping: `m*m*...*m`
+    /// a hundred times is an error, not a wrong dimension).
+    pub fn checked_mul(self, o: Dimension) -> Option<Dimension> {
+        Dimension::combine(self, o, 1)
+    }
+
+    /// The quotient, within ±[`MAX_EXPONENT`] like [`Dimension::checked_mul`].
+    pub fn checked_div(self, o: Dimension) -> Option<Dimension> {
+        Dimension::combine(self, o, -1)
+    }
+
+    fn combine(a: Dimension, b: Dimension, sign: i16) -> Option<Dimension> {
+        let mut e = [0i8; 4];
+        for i in 0..4 {
+            let x = i16::from(a.0[i]) + sign * i16::from(b.0[i]);
+            if x.abs() > 2 * MAX_EXPONENT {
+                return None;
+            }
+            e[i] = x as i8;
+        }
+        Some(Dimension(e))
+    }
+
+    /// This dimension to the power `p`, if the result has half-integer exponents within
+    /// ±[`MAX_EXPONENT`].
     pub fn powf(self, p: f64) -> Option<Dimension> {
         let mut e = [0i8; 4];
         for i in 0..4 {
             let x = f64::from(self.0[i]) * p;
-            if (x - x.round()).abs() > 1e-9 || x.abs() > 100.0 {
+            if (x - x.round()).abs() > 1e-9 || x.abs() > f64::from(2 * MAX_EXPONENT) {
                 return None;
             }
             e[i] = x.round() as i8;
@@ -118,6 +142,19 @@ impl fmt::Display for Dimension {
     }
 }
 
+/// Largest magnitude of a dimension's exponent (kg^50 ... kg^-50); stored doubled in an `i8`,
+/// so no product or power of two checked dimensions can wrap.
+pub const MAX_EXPONENT: i16 = 50;
+/// The deepest nesting of parentheses in a unit (`m^3/(s*Pa^0.5)` has one).
+pub const MAX_UNIT_NESTING: usize = 8;
+/// The longest unit text, characters.
+pub const MAX_UNIT_LEN: usize = 256;
+/// The longest expression, characters. The parser recurses into parentheses, calls and unary
+/// chains (each bounded below) and folds and compiles the tree recursively; a bounded length
+/// bounds the tree's depth (a chain of `n` binary operators is `n` deep), so no thread's stack
+/// can overflow, whatever the expression.
+pub const MAX_EXPR_LEN: usize = 4096;
+
 /// Named units with their factor to SI and dimension.
 const UNITS: &[(&str, f64, Dimension)] = &[
     ("1", 1.0, Dimension::ONE),
@@ -154,7 +191,19 @@ const UNITS: &[(&str, f64, Dimension)] = &[
 /// dimension.
 pub fn parse_unit(text: &str) -> Result<(f64, Dimension), String> {
     let toks: Vec<char> = text.chars().collect();
-    let mut p = UnitParser { t: &toks, i: 0, text };
+    if toks.len() > MAX_UNIT_LEN {
+        return Err(format!(
+            "unit '{}...': {} characters, more than the {MAX_UNIT_LEN} a unit may have",
+            toks[..16].iter().collect::<String>(),
+            toks.len()
+        ));
+    }
+    let mut p = UnitParser {
+        t: &toks,
+        i: 0,
+        text,
+        nest: 0,
+    };
     p.skip_ws();
     if p.i >= toks.len() {
         return Ok((1.0, Dimension::ONE));
@@ -175,6 +224,8 @@ struct UnitParser<'a> {
     t: &'a [char],
     i: usize,
     text: &'a str,
+    /// Parentheses open (bounded: the parser recurses into them).
+    nest: usize,
 }
 
 impl UnitParser<'_> {
@@ -193,23 +244,33 @@ impl UnitParser<'_> {
                     self.i += 1;
                     let (g, e) = self.power()?;
                     f *= g;
-                    d = d.mul(e);
+                    d = self.checked(d.checked_mul(e))?;
                 }
                 Some('/') => {
                     self.i += 1;
                     let (g, e) = self.power()?;
                     f /= g;
-                    d = d.div(e);
+                    d = self.checked(d.checked_div(e))?;
                 }
                 // "N s/m": a space between two units multiplies.
                 Some(c) if c.is_alphabetic() && self.i > 0 && self.t[self.i - 1] == ' ' => {
                     let (g, e) = self.power()?;
                     f *= g;
-                    d = d.mul(e);
+                    d = self.checked(d.checked_mul(e))?;
                 }
                 _ => return Ok((f, d)),
             }
         }
+    }
+
+    fn checked(&self, d: Option<Dimension>) -> Result<Dimension, String> {
+        d.ok_or_else(|| {
+            format!(
+                "unit '{}': an exponent beyond ±{MAX_EXPONENT} at column {}",
+                self.text,
+                self.i.min(self.t.len())
+            )
+        })
     }
 
     fn power(&mut self) -> Result<(f64, Dimension), String> {
@@ -226,9 +287,12 @@ impl UnitParser<'_> {
             let p: f64 = s
                 .parse()
                 .map_err(|_| format!("unit '{}': bad exponent '{s}' at column {}", self.text, start + 1))?;
-            let dp = d
-                .powf(p)
-                .ok_or_else(|| format!("unit '{}': exponent {p} gives a fractional dimension", self.text))?;
+            let dp = d.powf(p).ok_or_else(|| {
+                format!(
+                    "unit '{}': exponent {p} gives a fractional dimension or one beyond ±{MAX_EXPONENT}",
+                    self.text
+                )
+            })?;
             return Ok((f.powf(p), dp));
         }
         Ok((f, d))
@@ -237,8 +301,18 @@ impl UnitParser<'_> {
     fn atom(&mut self) -> Result<(f64, Dimension), String> {
         self.skip_ws();
         if self.t.get(self.i) == Some(&'(') {
+            if self.nest >= MAX_UNIT_NESTING {
+                return Err(format!(
+                    "unit '{}': parentheses nest deeper than {MAX_UNIT_NESTING} levels at column {}",
+                    self.text,
+                    self.i + 1
+                ));
+            }
             self.i += 1;
-            let r = self.product()?;
+            self.nest += 1;
+            let r = self.product();
+            self.nest -= 1;
+            let r = r?;
             self.skip_ws();
             if self.t.get(self.i) != Some(&')') {
                 return Err(format!("unit '{}': missing ')'", self.text));
@@ -564,10 +638,14 @@ impl Parser<'_> {
             let (a, b) = (num(l.1, p, o)?, num(r.1, p, o)?);
             let ty = if l.1 == Ty::Zero && o == "*" {
                 Ty::Zero
-            } else if o == "*" {
-                Ty::Num(a.mul(b))
             } else {
-                Ty::Num(a.div(b))
+                let d = if o == "*" { a.checked_mul(b) } else { a.checked_div(b) };
+                Ty::Num(d.ok_or_else(|| {
+                    (
+                        format!("{a} {o} {b}: an exponent of the dimension beyond ±{MAX_EXPONENT}"),
+                        p,
+                    )
+                })?)
             };
             l = (Node::Bin(o, Box::new(l.0), Box::new(r.0)), ty);
         }
@@ -1073,6 +1151,14 @@ pub fn compile(src: &str, vars: &[Symbol], params: &[Symbol]) -> Result<Program,
         column: at + 1,
         expression: src.to_string(),
     };
+    let len = src.chars().count();
+    if len > MAX_EXPR_LEN {
+        return Err(ExprError {
+            message: format!("{len} characters, more than the {MAX_EXPR_LEN} an expression may have"),
+            column: MAX_EXPR_LEN + 1,
+            expression: src.chars().take(64).collect::<String>() + "...",
+        });
+    }
     let toks = lex(src).map_err(err)?;
     let mut p = Parser {
         src,
@@ -1431,5 +1517,62 @@ mod tests {
         assert_eq!(parse_unit("1").unwrap().1, Dimension::ONE);
         assert!(parse_unit("N/").is_err());
         assert!(parse_unit("parsec").unwrap_err().contains("unknown unit"));
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(256))]
+        /// Any sequence of the grammar's tokens compiles or is an error with a column; the
+        /// dimension of what compiles stays within ±MAX_EXPONENT (never wrapped).
+        #[test]
+        fn any_token_soup_compiles_or_errs(toks in proptest::collection::vec(0usize..24, 0..400)) {
+            const T: [&str; 24] = [
+                "s", "v", "k", "1", "2.5", "[N]", "[m/s]", "+", "-", "*", "/", "^", "(", ")", ",",
+                "abs(", "sqrt(", "if(", "clamp(", "<", "&&", "!", "pi", "0",
+            ];
+            let src: String = toks.iter().map(|&i| T[i]).collect::<Vec<_>>().join(" ");
+            let (vars, params) = syms();
+            match compile(&src, &vars, &params) {
+                Ok(p) => {
+                    let d = p.dimension();
+                    proptest::prop_assert!(d.0.iter().all(|e| i16::from(*e).abs() <= 2 * MAX_EXPONENT));
+                }
+                Err(e) => proptest::prop_assert!(e.column >= 1),
+            }
+        }
+
+        /// Any unit text of unit names, operators, exponents and parentheses (nested at random
+        /// depth, far beyond the limit too) parses within the exponent bound or is an error.
+        #[test]
+        fn any_unit_parses_within_bounds_or_errs(toks in proptest::collection::vec(0usize..12, 0..300), depth in 0usize..2000) {
+            const T: [&str; 12] = ["m", "kg", "s", "N", "Pa", "*", "/", "^2", "^0.5", "^-3", " ", "bar"];
+            let body: String = toks.iter().map(|&i| T[i]).collect();
+            let text = format!("{}{body}{}", "(".repeat(depth), ")".repeat(depth));
+            if let Ok((f, d)) = parse_unit(&text) {
+                proptest::prop_assert!(depth <= MAX_UNIT_NESTING);
+                proptest::prop_assert!(d.0.iter().all(|e| i16::from(*e).abs() <= 2 * MAX_EXPONENT));
+                proptest::prop_assert!(!f.is_nan() || body.is_empty());
+            }
+        }
+    }
+
+    #[test]
+    fn deep_or_long_texts_fail_on_a_small_stack() {
+        // A sweep worker or an app job: 256 KiB of stack must be enough for any text.
+        let h = std::thread::Builder::new()
+            .stack_size(256 * 1024)
+            .spawn(|| {
+                let (vars, params) = syms();
+                let deep = format!("{}s{}", "(".repeat(100_000), ")".repeat(100_000));
+                let long = format!("s{}", " + s".repeat(100_000));
+                let unit = format!("{}N{}", "(".repeat(100_000), ")".repeat(100_000));
+                (
+                    compile(&deep, &vars, &params).is_err(),
+                    compile(&long, &vars, &params).is_err(),
+                    parse_unit(&unit).is_err(),
+                    compile(&format!("s{}", "*s".repeat(60)), &vars, &params).is_err(),
+                )
+            })
+            .expect("spawn");
+        assert_eq!(h.join().expect("no overflow"), (true, true, true, true));
     }
 }

@@ -121,6 +121,12 @@ pub enum ModelError {
         /// The cause.
         source: std::io::Error,
     },
+    /// The file is not a regular file, too large or unreadable.
+    #[error(transparent)]
+    Input(#[from] crate::data::input::InputError),
+    /// The file could not be written.
+    #[error(transparent)]
+    Output(#[from] crate::data::output::OutputError),
     /// The TOML does not parse.
     #[error("{file}: not valid TOML: {message}")]
     Toml {
@@ -402,10 +408,7 @@ impl Model {
     /// Reads a model file.
     pub fn load(path: &Path) -> Result<Model, ModelError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
-            file: file.clone(),
-            source,
-        })?;
+        let text = crate::data::input::read_text(path)?;
         Model::parse(&text, &file)
     }
 
@@ -552,12 +555,10 @@ impl Model {
         s
     }
 
-    /// Writes the model file ([`Model::load`] reads back the same model, to the bit).
+    /// Writes the model file ([`Model::load`] reads back the same model, to the bit),
+    /// atomically (`crate::data::output::write_bytes`), replacing `path`.
     pub fn save(&self, path: &Path) -> Result<(), ModelError> {
-        std::fs::write(path, self.to_toml()).map_err(|source| ModelError::Io {
-            file: path.display().to_string(),
-            source,
-        })
+        Ok(crate::data::output::write_bytes(path, self.to_toml().as_bytes(), true)?)
     }
 }
 

@@ -157,7 +157,7 @@ pub fn write_fleet_plan(manifest_path: &Path, text: &str, cells_dir: &Path) -> R
         );
         let file = format!("{id}.toml");
         let path = cells_dir.join(&file);
-        if std::fs::read_to_string(&path).ok().as_deref() != Some(text.as_str()) {
+        if crate::data::input::read_text(&path).ok().as_deref() != Some(text.as_str()) {
             write_atomic(&path, &text)?;
         }
         cells.push(PlanCell { id, index, file, axes });
@@ -196,10 +196,7 @@ pub struct DiagnosisMetrics {
 
 /// Diagnoses one group cell file.
 pub fn diagnose_group(path: &Path) -> Result<DiagnosisMetrics, SweepError> {
-    let text = std::fs::read_to_string(path).map_err(|e| SweepError::Io {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })?;
+    let text = crate::data::input::read_text(path)?;
     let bad = |message: String| SweepError::Spec {
         what: path.display().to_string(),
         message,

@@ -104,6 +104,9 @@ pub struct RayOptions {
 pub struct Options {
     /// Output folder.
     pub out: PathBuf,
+    /// Write into an existing non-empty folder that holds no sweep plan (`--force`); a folder
+    /// with a plan is this sweep's (or an earlier spec's) and is resumed without it.
+    pub force: bool,
     /// Engine.
     pub engine: Engine,
     /// Threads of the local engine (all cores when absent).
@@ -131,12 +134,23 @@ pub struct Outcome {
     pub report: String,
 }
 
+impl From<crate::data::input::InputError> for SweepError {
+    fn from(e: crate::data::input::InputError) -> Self {
+        let path = match &e {
+            crate::data::input::InputError::NotAFile { path, .. }
+            | crate::data::input::InputError::TooLarge { path, .. }
+            | crate::data::input::InputError::Io { path, .. } => PathBuf::from(path),
+        };
+        SweepError::Io {
+            path,
+            message: e.detail(),
+        }
+    }
+}
+
 /// Writes the plan of a spec or fleet manifest into `out/cells`.
 pub fn plan(spec_path: &Path, out: &Path) -> Result<Plan, SweepError> {
-    let text = std::fs::read_to_string(spec_path).map_err(|e| SweepError::Io {
-        path: spec_path.to_path_buf(),
-        message: e.to_string(),
-    })?;
+    let text = crate::data::input::read_text(spec_path)?;
     let cells_dir = out.join("cells");
     if fleet::is_manifest(&text) {
         return fleet::write_fleet_plan(spec_path, &text, &cells_dir);
@@ -260,6 +274,14 @@ fn run_ray(cells_dir: &Path, rows_dir: &Path, pending: &[&PlanCell], opts: &Opti
 /// Runs a sweep (or a fleet diagnosis): plan, run the cells without rows, write the table and
 /// the report.
 pub fn run(spec_path: &Path, opts: &Options) -> Result<Outcome, SweepError> {
+    // The output rule (data::output::Policy): never over the spec, into a new or empty folder,
+    // a sweep's own folder (resumed), or any with --force.
+    crate::data::output::Policy::new([spec_path], opts.force)
+        .folder_where(&opts.out, |d| d.join("cells").join("plan.json").is_file())
+        .map_err(|e| SweepError::Spec {
+            what: "--out".into(),
+            message: e.to_string(),
+        })?;
     let plan = plan(spec_path, &opts.out)?;
     let cells_dir = opts.out.join("cells");
     let rows_dir = opts.out.join("rows");

@@ -95,7 +95,7 @@ pub fn write_atomic(path: &Path, text: &str) -> Result<(), SweepError> {
 /// Copies a file a cell reads into `cells/files/` under a name from its content, and returns
 /// the path to write in the cell (relative to the cells folder).
 pub fn copy_input(src: &Path, cells_dir: &Path) -> Result<String, SweepError> {
-    let bytes = std::fs::read(src).map_err(io(src))?;
+    let bytes = crate::data::input::read(src, crate::data::input::Kind::Log)?;
     let stem = src
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
@@ -199,7 +199,7 @@ pub fn write_scene_plan(
         );
         let file = format!("{id}.toml");
         let path = cells_dir.join(&file);
-        if std::fs::read_to_string(&path).ok().as_deref() != Some(text.as_str()) {
+        if crate::data::input::read_text(&path).ok().as_deref() != Some(text.as_str()) {
             write_atomic(&path, &text)?;
         }
         out.push(PlanCell {
@@ -232,7 +232,7 @@ pub fn write_plan(plan: &Plan, cells_dir: &Path) -> Result<(), SweepError> {
 /// Reads `plan.json` from a cells folder.
 pub fn read_plan(cells_dir: &Path) -> Result<Plan, SweepError> {
     let p: PathBuf = cells_dir.join("plan.json");
-    let text = std::fs::read_to_string(&p).map_err(io(&p))?;
+    let text = crate::data::input::read_text(&p)?;
     serde_json::from_str(&text).map_err(|e| SweepError::Spec {
         what: p.display().to_string(),
         message: e.to_string(),

@@ -86,6 +86,10 @@ pub struct Grid {
 
 /// Most values one axis may expand to (a typo such as `step = 1e-9` should not fill a disk).
 pub const MAX_AXIS_VALUES: usize = 100_000;
+/// Most cells a sweep may have: the product of its axes (controllers × sea states × every
+/// `[[axis]]`), checked before a cell is built or a file written. Ten thousand 300 s runs are
+/// about a day on this project's 2-core machines; a larger study is several sweeps.
+pub const MAX_CELLS: usize = 10_000;
 
 impl Values {
     /// The values, grids expanded.
@@ -309,10 +313,7 @@ pub fn label(v: &Value) -> String {
 impl Spec {
     /// Loads a spec and its base scene.
     pub fn load(path: &Path) -> Result<Spec, SweepError> {
-        let text = std::fs::read_to_string(path).map_err(|e| SweepError::Io {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
+        let text = crate::data::input::read_text(path)?;
         let dir = path.parent().map_or_else(|| PathBuf::from("."), Path::to_path_buf);
         Spec::parse(&text, &path.display().to_string(), &dir)
     }
@@ -349,10 +350,7 @@ impl Spec {
             return Err(bad(format!("report.limit_N = {} must be a positive force", r.limit_n)));
         }
         let base_path = dir.join(&file.sweep.base);
-        let base_text = std::fs::read_to_string(&base_path).map_err(|e| SweepError::Io {
-            path: base_path.clone(),
-            message: e.to_string(),
-        })?;
+        let base_text = crate::data::input::read_text(&base_path)?;
         let mut base: Table = toml::from_str(&base_text).map_err(|e| SweepError::Spec {
             what: base_path.display().to_string(),
             message: e.to_string(),
@@ -382,11 +380,17 @@ impl Spec {
                 return Err(bad(format!("axis `{}` and [sea] both set the wave", a.key)));
             }
         }
-        Ok(Spec {
+        let spec = Spec {
             file,
             dir: dir.to_path_buf(),
             base,
-        })
+        };
+        // The cell count is bounded before anything is expanded or written.
+        spec.cell_count().map_err(|e| match e {
+            SweepError::Spec { message, .. } => bad(message),
+            e => e,
+        })?;
+        Ok(spec)
     }
 
     /// The sea states: (label, `[wave]` table, JONSWAP Hs/Tp/γ/seed when it is one).
@@ -483,8 +487,61 @@ impl Spec {
         Ok(out)
     }
 
-    /// Every cell, in order.
+    /// The number of cells, the product of the axes' lengths, or an error naming each axis's
+    /// length when it is above [`MAX_CELLS`] (computed without building a cell).
+    pub fn cell_count(&self) -> Result<usize, SweepError> {
+        let mut factors: Vec<(String, usize)> = Vec::new();
+        if !self.file.controller.is_empty() {
+            factors.push(("controller".into(), self.file.controller.len()));
+        }
+        if let Some(sea) = &self.file.sea {
+            let mut n = sea.thesis.len();
+            if let Some(j) = &sea.jonswap {
+                let len = |v: Option<&Values>, what: &str| v.map_or(Ok(1), |v| v.expand(what).map(|x| x.len()));
+                let k = [
+                    len(Some(&j.hs_full_m), "sea.jonswap.hs_full_m")?,
+                    len(Some(&j.tp_s), "sea.jonswap.tp_s")?,
+                    len(j.gamma.as_ref(), "sea.jonswap.gamma")?,
+                    len(j.seeds.as_ref(), "sea.jonswap.seeds")?,
+                ]
+                .iter()
+                .fold(1usize, |a, &b| a.saturating_mul(b));
+                n = n.saturating_add(k);
+            }
+            factors.push(("sea states".into(), n));
+        }
+        for a in &self.file.axis {
+            let values = match &a.values {
+                AxisValues::Values(v) => Values::List(v.clone()),
+                AxisValues::Grid(g) => Values::Grid(*g),
+            };
+            factors.push((
+                format!("axis {}", a.key),
+                values.expand(&format!("axis {}", a.key))?.len(),
+            ));
+        }
+        let total = factors.iter().fold(1usize, |a, (_, n)| a.saturating_mul(*n));
+        if total > MAX_CELLS {
+            let parts: Vec<String> = factors.iter().map(|(k, n)| format!("{k}: {n}")).collect();
+            return Err(SweepError::Spec {
+                what: "sweep".into(),
+                message: format!(
+                    "{} cells ({}), more than the {MAX_CELLS} a sweep may have; split it or use fewer values",
+                    if total == usize::MAX {
+                        ">1.8e19".to_string()
+                    } else {
+                        total.to_string()
+                    },
+                    parts.join(" × ")
+                ),
+            });
+        }
+        Ok(total)
+    }
+
+    /// Every cell, in order (at most [`MAX_CELLS`], checked first).
     pub fn cells(&self) -> Result<Vec<CellScene>, SweepError> {
+        self.cell_count()?;
         let mut base = self.base.clone();
         if let Some(d) = self.file.sweep.duration_s {
             set_path(&mut base, "scene.duration_s", Value::Float(d)).map_err(|m| SweepError::Spec {

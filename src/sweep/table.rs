@@ -61,7 +61,7 @@ pub fn read_rows(rows_dir: &Path) -> BTreeMap<String, Row> {
             p.extension().is_some_and(|x| x == "json")
                 && !p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.'))
         })
-        .filter_map(|p| std::fs::read_to_string(&p).ok())
+        .filter_map(|p| crate::data::input::read_text(&p).ok())
         .filter_map(|t| serde_json::from_str::<Row>(&t).ok())
         .map(|r| (r.id.clone(), r))
         .collect()
