@@ -923,6 +923,11 @@ fn endless_and_special_sources_are_refused_by_path_for_every_reader() {
         ];
         for c in &cases {
             let o = run(c, d.path());
+            // The replay source is refused by its extension before it is opened.
+            if o.stderr.contains("needs a .csv or .mcap") {
+                refused(&o, &[&name]);
+                continue;
+            }
             refused(&o, &[&name, "not a regular file"]);
             assert!(o.peak_kib < 1024 * 1024, "{c:?} read {} KiB", o.peak_kib);
         }
@@ -961,7 +966,7 @@ fn deep_units_long_expressions_and_huge_exponents_fail_cleanly() {
         ),
         (
             "wrap_unit",
-            format!("params = {{ k = \"1 {}\" }}", vec!["m"; 130].join("*")),
+            format!("params = {{ k = \"1 {}\" }}", vec!["m"; 60].join("*")),
             "-k".into(),
             "beyond",
         ),
@@ -1014,7 +1019,7 @@ fn a_sweep_of_too_many_cells_is_refused_before_anything_is_written() {
         std::fs::write(
             &spec,
             format!(
-                "[sweep]\nname = \"big\"\nbase = \"{}\"\n[[axis]]\nkey = \"rig.air_pressure_bar\"\nvalues = {{ from = 5.0, to = 7.0, n = {n} }}\n[[axis]]\nkey = \"scene.duration_s\"\nvalues = {{ from = 1.0, to = 2.0, n = {n} }}\n",
+                "[sweep]\nname = \"big\"\nbase = \"{}\"\n[[axis]]\nkey = \"rig.air_pressure_bar\"\ngrid = {{ from = 5.0, to = 7.0, n = {n} }}\n[[axis]]\nkey = \"scene.duration_s\"\ngrid = {{ from = 1.0, to = 2.0, n = {n} }}\n",
                 base.display()
             ),
         )

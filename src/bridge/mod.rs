@@ -323,6 +323,12 @@ impl FrameSource for Box<dyn FrameSource> {
     fn describe(&self) -> String {
         (**self).describe()
     }
+    fn is_live(&self) -> bool {
+        (**self).is_live()
+    }
+    fn problem(&self) -> Option<String> {
+        (**self).problem()
+    }
     fn as_writer(&mut self) -> Option<&mut dyn arm::RigWriter> {
         (**self).as_writer()
     }

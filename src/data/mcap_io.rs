@@ -388,7 +388,7 @@ pub fn read_log_from(input: impl Read, file: &str) -> Result<Log, McapError> {
         }
     }
     let from_frames = log_rows.is_empty();
-    let mut rows = if from_frames { frame_rows } else { log_rows };
+    let rows = if from_frames { frame_rows } else { log_rows };
     if rows.is_empty() {
         return Err(content(match cut {
             Some(e) => format!("no messages on {LOG_TOPIC} or {FRAME_TOPIC} before the file ends ({e})"),

@@ -18,9 +18,9 @@
 //!   i.e. a residual component of RMS √0.15·r in a channel whose held-out RMS is r
 //!   (r² − a² = (1 − g)·r²). That RMS is the size the report states.
 
-use crate::identify::diagnose::{BLOCK_S, MIN_RELATIVE_GAIN, T_CRIT};
 use crate::identify::fit::{FitOptions, split_of};
 use crate::identify::replay::{Experiment, out_name};
+use crate::identify::significance::{BLOCK_S, MIN_RELATIVE_GAIN, T_CRIT};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -88,7 +88,7 @@ pub fn check_fit(exps: &[Experiment], opts: &FitOptions) -> Result<(), NotEnough
     check_heldout(exps, opts)
 }
 
-/// Held-out blocks the diagnosis's test will have (the rule of `diagnose::block_costs`: blocks
+/// Held-out blocks the diagnosis's test will have (the rule of `significance::block_costs`: blocks
 /// of [`BLOCK_S`] with at least 20 samples, from the split to the end of each log).
 pub fn heldout_blocks(exps: &[Experiment], opts: &FitOptions) -> usize {
     let mut n = 0;
