@@ -776,9 +776,20 @@ fn red_team_expressions_and_spreadsheet_exports() {
     let d = tmp();
     // A custom expression of 100 000 unary minuses, or of 100 000 chained powers: the parser
     // recursed once per operator and overflowed its stack (abort, 134). Now a message.
-    for (name, expr) in [
-        ("negs", format!("{}1[N]", "-".repeat(100_000))),
-        ("pows", format!("1[N] * {}2", "2^".repeat(100_000))),
+    // Beyond the expression length the length limit answers first; within it, the chain limit.
+    for (name, expr, says) in [
+        ("negs", format!("{}1[N]", "-".repeat(100_000)), "characters"),
+        ("pows", format!("1[N] * {}2", "2^".repeat(100_000)), "characters"),
+        (
+            "negs_short",
+            format!("{}1[N]", "-".repeat(300)),
+            "unary operators and powers",
+        ),
+        (
+            "pows_short",
+            format!("1[N] * {}2", "2^".repeat(300)),
+            "unary operators and powers",
+        ),
     ] {
         let m = model_with(
             d.path(),
@@ -787,7 +798,7 @@ fn red_team_expressions_and_spreadsheet_exports() {
         );
         refused(
             &run(&[&"compare", &shared_log(), &"--model", &m], d.path()),
-            &[name, "unary operators and powers"],
+            &[name, says],
         );
     }
     // A CSV with a UTF-8 byte-order mark (spreadsheets write one) reads as without it.
@@ -906,10 +917,11 @@ fn endless_and_special_sources_are_refused_by_path_for_every_reader() {
         )
         .expect("cfg");
         let out = d.path().join("out");
+        let fit_out = d.path().join("fit.toml");
         let cases: Vec<Vec<&dyn AsRefOs>> = vec![
             vec![&"compare", bad, &"--model", &tm],
             vec![&"compare", &sl, &"--model", bad],
-            vec![&"fit", bad, &"--model", &tm, &"--out", &out],
+            vec![&"fit", bad, &"--model", &tm, &"--out", &fit_out],
             vec![&"diagnose", bad],
             vec![&"tune-ff", bad],
             vec![&"run", bad, &"--out", &out],
@@ -1002,10 +1014,13 @@ fn deep_units_long_expressions_and_huge_exponents_fail_cleanly() {
         ),
     )
     .expect("spec");
-    refused(
-        &run(&[&"sweep", &spec, &"--out", &d.path().join("sw")], d.path()),
-        &["deep_unit", "unit"],
-    );
+    // Each cell fails with the message in its row; the sweep itself survives (no abort).
+    let sw = d.path().join("sw");
+    let o = run(&[&"sweep", &spec, &"--out", &sw], d.path());
+    assert_eq!(o.code, Some(0), "{o:?}");
+    assert!(o.stdout.contains("2 with errors"), "{o:?}");
+    let table = std::fs::read_to_string(sw.join("table.json")).expect("table");
+    assert!(table.contains("deep_unit") && table.contains("unit"), "{table}");
 }
 
 /// A sweep's cell count is the product of its axes and is checked when the spec is read:
