@@ -33,7 +33,7 @@ pub const MAX_TIME_S: f64 = 1e7;
 pub const MAX_REPLAY_GAP_S: f64 = 1.0;
 /// Longest log a replay runs through [s] (24 h: 4.3·10⁷ model steps).
 pub const MAX_REPLAY_SPAN_S: f64 = 86_400.0;
-/// Shortest median interval between a log's samples [s]: the PLC's OB34 cycle (2 ms, RIG.md
+/// Shortest median interval between a log's samples [s]: the PLC's OB34 cycle (2 ms, docs/rig.md
 /// "PLC"), the fastest anything on the rig is measured; the PLC Log itself records at about
 /// 15 ms (§7.1). A log sampled faster (a µs time base, a unit slip) holds no rig data a replay
 /// could use, and its statistics would count the same cycle many times.

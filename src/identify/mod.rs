@@ -28,7 +28,7 @@ pub fn load_experiments(paths: &[impl AsRef<Path>]) -> Result<Vec<Experiment>, c
 }
 
 /// Metadata keys on which logs fitted or compared together must agree: they describe the rig
-/// (the rig itself and the drill string, RIG.md); pressures, waves and dates may differ.
+/// (the rig itself and the drill string, docs/rig.md); pressures, waves and dates may differ.
 pub const RIG_KEYS: [&str; 2] = ["rig", "drill_string"];
 
 /// [`load_experiments`], and the notes a user must see: logs that disagree on the rig
