@@ -233,7 +233,10 @@ fn duration_and_max_frames_hold_while_the_peer_is_quiet() {
             stream(&mut tx, 0, 10);
         }
         let s = wait_exit(&mut b.child, Duration::from_secs(10));
-        assert_eq!(s.code(), Some(0), "{extra}");
+        // A live source that never delivered a frame is a failed run (exit 1, after the
+        // recording is finished); one that did ends cleanly.
+        let want = if extra.starts_with("max_frames") { 0 } else { 1 };
+        assert_eq!(s.code(), Some(want), "{extra}");
         assert!(t0.elapsed() < Duration::from_secs(8), "{extra}: {:?}", t0.elapsed());
         let r = read_recording(&b.record).expect("read");
         assert!(r.complete);
@@ -265,7 +268,8 @@ fn a_recording_never_overwrites_an_existing_file() {
             .expect("spawn")
     };
     let s = wait_exit(&mut b, Duration::from_secs(15));
-    assert_eq!(s.code(), Some(0));
+    // No sender: the frameless run ends with exit 1, its (empty) recording finished.
+    assert_eq!(s.code(), Some(1));
     assert_eq!(std::fs::read(&old).expect("read"), b"an earlier recording");
     assert!(read_recording(d.path().join("rec.1.mcap")).expect("numbered").complete);
 }
