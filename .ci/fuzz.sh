@@ -9,9 +9,11 @@
 # (debug assertions and overflow checks are on), a timeout, or memory beyond -rss_limit_mb.
 #
 # Each target starts from its seeds in fuzz/corpus/<target> (copied: the run's findings stay
-# in a temporary folder) and runs for CROWNTWIN_FUZZ_SECS seconds (default 8; seven targets:
-# the datagram, tag map, CSV, MCAP, scene/model, expression/unit and sweep-spec parsers, 56 s in
-# all). A crash fails CI and leaves its input in $CARGO_TARGET_DIR/fuzz/artifacts.
+# in a temporary folder) and runs for CROWNTWIN_FUZZ_SECS seconds (default 8) each: the datagram,
+# tag map, CSV, MCAP and scene/model parsers (40 s in all). The expression/unit and sweep-spec
+# targets are built with the rest but run only when named in CROWNTWIN_FUZZ_TARGETS (they have
+# not yet had the longer seeded run the others passed before joining CI's list). A crash fails
+# CI and leaves its input in $CARGO_TARGET_DIR/fuzz/artifacts.
 #
 # The mutations follow a fixed seed (CROWNTWIN_FUZZ_SEED, default 1): CI's short run is then
 # the first part of what a longer local run with the same seed covered, so a commit that passed
@@ -28,7 +30,7 @@ tdir=${CARGO_TARGET_DIR:-$PWD/target}/fuzz
 [ -e fuzz/Cargo.lock ] || cp Cargo.lock fuzz/Cargo.lock
 RUSTC_WRAPPER="$PWD/fuzz/rustc-sancov.sh" cargo build --release --manifest-path fuzz/Cargo.toml --target-dir "$tdir" --bins
 mkdir -p "$tdir/artifacts"
-for t in datagram tagmap csvlog mcap scene expr sweepspec; do
+for t in ${CROWNTWIN_FUZZ_TARGETS:-datagram tagmap csvlog mcap scene}; do
   work=$(mktemp -d)
   cp -r "fuzz/corpus/$t/." "$work/" 2>/dev/null || true
   "$tdir/release/$t" "$work" -max_total_time="$secs" -seed="$seed" -rss_limit_mb=2048 -timeout=10 \
