@@ -49,15 +49,21 @@ pub enum Cmd {
         /// under an alarm; read-only without it).
         #[arg(long)]
         arm: bool,
+        /// Replace existing --screenshot and --perf files.
+        #[arg(long)]
+        force: bool,
     },
     /// Run a scenario headless and write run.csv, run.mcap and summary.json; with --table, run
     /// every cell of the thesis's Tables 7.1 and 7.2 and print them beside the thesis's numbers.
     Run {
         /// Scene file (scenes/*.toml); the embedded default scene if omitted.
         scene: Option<PathBuf>,
-        /// Output folder.
+        /// Output folder: new or empty, or an existing one with --force.
         #[arg(long, default_value = "out/run")]
         out: PathBuf,
+        /// Write into an existing non-empty output folder, replacing files of the same names.
+        #[arg(long)]
+        force: bool,
         /// Also write the PNG figures (hookload loops and spectrum).
         #[arg(long)]
         plots: bool,
@@ -100,9 +106,12 @@ pub enum Cmd {
         /// Simulated time to show, s.
         #[arg(long, default_value_t = 0.0)]
         time: f64,
-        /// PNG file to write.
+        /// PNG file to write (an existing file only with --force).
         #[arg(long)]
         out: PathBuf,
+        /// Replace an existing output file.
+        #[arg(long)]
+        force: bool,
         /// Image size, WxH pixels.
         #[arg(long, default_value = "1280x720")]
         size: String,
@@ -141,9 +150,12 @@ pub enum Cmd {
         /// Parameters to fit (`core.mass,lugre.fc`); the model's identifiable ones if omitted.
         #[arg(long, value_delimiter = ',')]
         params: Vec<String>,
-        /// Where to write the fitted model.
+        /// Where to write the fitted model (never an input; an existing file only with --force).
         #[arg(long)]
         out: PathBuf,
+        /// Replace an existing output file.
+        #[arg(long)]
+        force: bool,
         /// Print the result as JSON.
         #[arg(long)]
         json: bool,
@@ -166,9 +178,12 @@ pub enum Cmd {
         /// Print one JSON object on stdout.
         #[arg(long)]
         json: bool,
-        /// Write report.html with PNG figures into this folder.
+        /// Write report.html with PNG figures into this folder (new or empty, or --force).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Write the report into an existing non-empty folder.
+        #[arg(long)]
+        force: bool,
     },
     /// Replay logs through a model (no fitting) and measure where it fails: per output channel
     /// RMS, NRMSE fit %, bias and max error on the held-out part, by regime, whiteness, spectra.
@@ -182,9 +197,12 @@ pub enum Cmd {
         /// Print one JSON object with every metric on stdout.
         #[arg(long)]
         json: bool,
-        /// Write report.html with PNG figures into this folder.
+        /// Write report.html with PNG figures into this folder (new or empty, or --force).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Write the report into an existing non-empty folder.
+        #[arg(long)]
+        force: bool,
     },
     /// Write an FMI 2.0 co-simulation FMU of the reduced plant with a model's effects and custom
     /// terms (docs/fmu-and-python.md); with --reference, also the plant's own inputs and outputs
@@ -236,9 +254,13 @@ pub enum Cmd {
     Sweep {
         /// Sweep spec or fleet manifest (scenes/sweeps/*.toml).
         spec: PathBuf,
-        /// Output folder (cells/, rows/, table.csv, table.json, report.html).
+        /// Output folder (cells/, rows/, table.csv, table.json, report.html): new, empty, this
+        /// sweep's own (resumed), or any with --force.
         #[arg(long, default_value = "out/sweep")]
         out: PathBuf,
+        /// Write into an existing non-empty folder that is not this sweep's.
+        #[arg(long)]
+        force: bool,
         /// Where the cells run: `local` (the cores of this machine) or `ray` (a Ray cluster).
         #[arg(long, default_value = "local")]
         engine: crowntwin::sweep::Engine,

@@ -9,10 +9,10 @@ use clap::Parser;
 use crowntwin::control::velocity::VelocitySource;
 use crowntwin::data;
 use crowntwin::headless::{self, BenchTarget, FramesRequest, PlantKind, RunRequest};
-use crowntwin::identify::usecase::{self, DiagnoseStart, FitParams};
+use crowntwin::identify::usecase::{self, FitParams};
 use crowntwin::scene::Scene;
 use std::io::IsTerminal;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Prints a line to stdout, ignoring a closed pipe (`crowntwin ... | head` must not panic).
 macro_rules! say {
@@ -68,12 +68,12 @@ fn real_main() -> Result<()> {
         #[cfg(feature = "gui")]
         None if std::env::var_os("DISPLAY").is_none_or(|d| d.is_empty()) => {
             eprintln!("no display (DISPLAY is not set): running the default scene headless, as `crowntwin run`");
-            cmd_run(None, RunRequest::new("out/run"))
+            cmd_run(None, RunRequest::new(default_run_folder()))
         }
         #[cfg(feature = "gui")]
         None => cmd_gui(None, crowntwin::app::GuiOptions::default()),
         #[cfg(not(feature = "gui"))]
-        None => cmd_run(None, RunRequest::new("out/run")),
+        None => cmd_run(None, RunRequest::new(default_run_folder())),
         #[cfg(feature = "gui")]
         Some(Cmd::Gui {
             scene,
@@ -85,8 +85,21 @@ fn real_main() -> Result<()> {
             log,
             bridge,
             arm,
+            force,
         }) => {
             let (w, h) = parse_size(&size)?;
+            // The window's files (written when it closes) are checked now, under the output rule.
+            let mut inputs: Vec<PathBuf> = log.iter().chain(bridge.iter()).cloned().collect();
+            if let Some(s) = &scene {
+                inputs.push(s.clone());
+                if let Ok(sc) = Scene::load(s) {
+                    inputs.extend(sc.input_files());
+                }
+            }
+            let policy = data::output::Policy::new(&inputs, force);
+            for p in screenshot.iter().chain(perf.iter()) {
+                policy.file(p)?;
+            }
             let opts = crowntwin::app::GuiOptions {
                 size: (w as f32, h as f32),
                 speed,
@@ -105,6 +118,7 @@ fn real_main() -> Result<()> {
             scenes,
             rig,
             out,
+            force,
             retune,
             plant,
             ..
@@ -115,19 +129,23 @@ fn real_main() -> Result<()> {
                     plant.as_str()
                 );
             }
+            let model = model.unwrap_or_else(|| headless::TableOptions::default_model(&scenes));
+            let policy = data::output::Policy::new([&model], force);
+            policy.folder(&out)?;
             let report = headless::run_table(&headless::TableOptions {
-                model: model.unwrap_or_else(|| headless::TableOptions::default_model(&scenes)),
+                model,
                 scenes,
                 rig,
                 retune,
             })?;
             say!("{}", report.text().trim_end());
-            say!("wrote {}", report.write_json(&out)?.display());
+            say!("wrote {}", report.write_json(&out, &policy)?.display());
             Ok(())
         }
         Some(Cmd::Run {
             scene,
             out,
+            force,
             plots,
             frames,
             fps,
@@ -153,12 +171,22 @@ fn real_main() -> Result<()> {
                     plots,
                     frames,
                     plant,
+                    force,
                 },
             )
         }
-        Some(Cmd::Render { scene, time, out, size }) => {
+        Some(Cmd::Render {
+            scene,
+            time,
+            out,
+            force,
+            size,
+        }) => {
             let scene = load_scene(scene.as_deref())?;
-            say!("{}", headless::render_still(&scene, time, &out, parse_size(&size)?)?);
+            say!(
+                "{}",
+                headless::render_still(&scene, time, &out, force, parse_size(&size)?)?
+            );
             Ok(())
         }
         Some(Cmd::Convert { input, output, force }) => cmd_convert(&input, &output, force),
@@ -207,10 +235,11 @@ fn real_main() -> Result<()> {
             model,
             params,
             out,
+            force,
             json,
         }) => {
             let pb = progress_bar(crowntwin::identify::fit::MAX_ITER as u64);
-            let fitted = usecase::fit_files(&logs, &model, &FitParams::Named(params), &out, |it, c| {
+            let fitted = usecase::fit_files(&logs, &model, &FitParams::Named(params), &out, force, |it, c| {
                 if let Some(pb) = &pb {
                     pb.set_position(it as u64);
                     pb.set_message(format!("cost {c:.4}"));
@@ -220,6 +249,7 @@ fn real_main() -> Result<()> {
                 pb.finish_and_clear();
             }
             let fitted = fitted?;
+            print_notes(&fitted.notes);
             show(&fitted, json.then_some(&fitted))
         }
         Some(Cmd::Diagnose {
@@ -229,9 +259,8 @@ fn real_main() -> Result<()> {
             no_discover,
             json,
             out,
+            force,
         }) => {
-            let start = DiagnoseStart::from_args(&effects, model.as_deref())?;
-            let exps = crowntwin::identify::load_experiments(&logs)?;
             let pb = progress_bar(0);
             let report = |m: &str| {
                 if let Some(pb) = &pb {
@@ -243,15 +272,23 @@ fn real_main() -> Result<()> {
                 discover: !no_discover,
                 ..Default::default()
             };
-            let d = usecase::diagnose_logs(&exps, start, &opts, &report, out.as_deref());
+            let d = usecase::diagnose_files(&logs, &effects, model.as_deref(), &opts, &report, out.as_deref(), force);
             if let Some(pb) = &pb {
                 pb.finish_and_clear();
             }
             let d = d?;
+            print_notes(&d.notes);
             show(&d, json.then_some(&d))
         }
-        Some(Cmd::Compare { logs, model, json, out }) => {
-            let c = usecase::compare_files(&logs, &model, out.as_deref())?;
+        Some(Cmd::Compare {
+            logs,
+            model,
+            json,
+            out,
+            force,
+        }) => {
+            let c = usecase::compare_files(&logs, &model, out.as_deref(), force)?;
+            print_notes(&c.notes);
             show(&c, json.then_some(&c))
         }
         Some(Cmd::Fmu {
@@ -264,6 +301,7 @@ fn real_main() -> Result<()> {
         Some(Cmd::Sweep {
             spec,
             out,
+            force,
             engine,
             address,
             jobs,
@@ -280,6 +318,7 @@ fn real_main() -> Result<()> {
             let progress = std::io::stderr().is_terminal();
             let opts = crowntwin::sweep::Options {
                 out,
+                force,
                 engine,
                 jobs,
                 progress,
@@ -302,6 +341,27 @@ fn real_main() -> Result<()> {
             Ok(())
         }
     }
+}
+
+/// The notes on the logs a use case read together (they disagree on the rig), on stderr.
+fn print_notes(notes: &[String]) {
+    for n in notes {
+        eprintln!("warning: {n}");
+    }
+}
+
+/// The bare command's run folder: `out/run`, or the first free `out/run.1`, `out/run.2`, ...
+/// (a repeated `cargo run` never writes over an earlier run).
+fn default_run_folder() -> PathBuf {
+    let base = Path::new("out/run");
+    let free = |p: &Path| std::fs::read_dir(p).map_or(true, |mut d| d.next().is_none());
+    if free(base) {
+        return base.to_path_buf();
+    }
+    (1u32..10_000)
+        .map(|k| PathBuf::from(format!("out/run.{k}")))
+        .find(|p| free(p))
+        .unwrap_or_else(|| base.to_path_buf())
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32)> {
@@ -389,11 +449,18 @@ fn cmd_bridge(config: &Path, record: Option<&Path>, arm: bool, force: bool) -> R
     use crowntwin::bridge::{config::BridgeConfig, run::open_source, run::run_bridge_recording};
     let mut cfg = BridgeConfig::load(config)?;
     cfg.armed |= arm;
+    // The recording never replaces the config, the tag map or the replayed log (checked before
+    // the source is opened, so nothing is read from a file about to be replaced).
+    let policy = data::output::Policy::new(std::iter::once(config.to_path_buf()).chain(cfg.input_files()), force);
+    if let Some(p) = record {
+        policy.file_numbered(p)?;
+    }
     let stop = stop_on_ctrl_c()?;
     let source = open_source(&cfg, stop.clone())?;
+    // The bound address (a port given as 0 shows the one the system chose).
+    say!("mirroring {}", source.describe());
     let rec = match record {
-        Some(p) if force => Some(McapRecorder::create_replacing(p, cfg.record.clone())?),
-        Some(p) => Some(McapRecorder::create(p, cfg.record.clone())?),
+        Some(p) => Some(McapRecorder::create_under(p, cfg.record.clone(), &policy)?),
         None => None,
     };
     if let Some(f) = rec.as_ref().and_then(|r| r.files().first()) {

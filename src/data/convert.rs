@@ -1,5 +1,7 @@
 //! Converting a rig log between CSV and MCAP (by the output's extension), never onto its
-//! input and never over an existing file unless asked ([`output::check_output`]).
+//! input and never over an existing file unless asked (the output rule, [`output::Policy`]),
+//! and never dropping what it cannot carry: a column or message field that is no rig-log
+//! channel is refused, not lost.
 
 use super::output::{self, OutputError};
 use super::{LoadError, load_log, mcap_io};
@@ -18,6 +20,21 @@ pub enum ConvertError {
     /// The MCAP output cannot be written.
     #[error(transparent)]
     Mcap(#[from] mcap_io::McapError),
+    /// The input has columns that are no rig-log channel: the output would lose them.
+    #[error(
+        "{}: has {} that {} no rig-log channel and would be lost in the conversion: {} (the channels are {})",
+        input.display(),
+        if unknown.len() == 1 { "a column" } else { "columns" },
+        if unknown.len() == 1 { "is" } else { "are" },
+        unknown.join(", "),
+        super::channels::CHANNELS.iter().map(|c| c.name).collect::<Vec<_>>().join(", ")
+    )]
+    Unknown {
+        /// The input.
+        input: PathBuf,
+        /// The columns or fields that are no channel.
+        unknown: Vec<String>,
+    },
     /// The output's extension names no log format.
     #[error("{}: output must end in .mcap or .csv", path.display())]
     Extension {
@@ -44,8 +61,14 @@ pub struct Converted {
 /// Converts the log `input` into `output` (`.csv` or `.mcap`); `force` replaces an existing
 /// output.
 pub fn convert_log(input: &Path, output: &Path, force: bool) -> Result<Converted, ConvertError> {
-    output::check_output(Some(input), output, force)?;
+    output::Policy::new([input], force).file(output)?;
     let log = load_log(input)?;
+    if !log.unknown.is_empty() {
+        return Err(ConvertError::Unknown {
+            input: input.to_path_buf(),
+            unknown: log.unknown.clone(),
+        });
+    }
     match output.extension().and_then(|e| e.to_str()) {
         Some("mcap") => mcap_io::write_log(&log, &[], output)?,
         Some("csv") => log.write_csv(output)?,

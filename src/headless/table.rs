@@ -60,15 +60,9 @@ pub enum TableError {
     /// The estimator cannot be re-tuned.
     #[error("re-tuning the estimator: {0}")]
     Tune(#[from] TuneError),
-    /// The tables' JSON cannot be written.
-    #[error("{}", path.display())]
-    Write {
-        /// The file or folder.
-        path: PathBuf,
-        /// The OS error.
-        #[source]
-        source: std::io::Error,
-    },
+    /// The tables' JSON is refused by the output rule or cannot be written.
+    #[error(transparent)]
+    Write(#[from] crate::data::output::OutputError),
 }
 
 /// Every cell of Tables 7.1 and 7.2 with the thesis's numbers (§7.2). Table 7.2's "active"
@@ -305,19 +299,12 @@ impl TableReport {
         serde_json::json!({ "plant_model": self.plant_model, "cells": cells })
     }
 
-    /// Writes [`TableReport::json`] to `table.json` in the folder `out` (made if missing);
-    /// gives the file.
-    pub fn write_json(&self, out: &Path) -> Result<PathBuf, TableError> {
-        std::fs::create_dir_all(out).map_err(|source| TableError::Write {
-            path: out.to_path_buf(),
-            source,
-        })?;
+    /// Writes [`TableReport::json`] to `table.json` in the folder `out`, a folder checked with
+    /// `policy` ([`crate::data::output::Policy::folder`]) before the run; gives the file.
+    pub fn write_json(&self, out: &Path, policy: &crate::data::output::Policy) -> Result<PathBuf, TableError> {
         let p = out.join("table.json");
         let text = serde_json::to_string_pretty(&self.json()).unwrap_or_default() + "\n";
-        std::fs::write(&p, text).map_err(|source| TableError::Write {
-            path: p.clone(),
-            source,
-        })?;
+        policy.write_in_folder(&p, text.as_bytes())?;
         Ok(p)
     }
 }

@@ -1,9 +1,12 @@
 //! Running a scene into an output folder: the rig log, MCAP and summary streamed as the rows
 //! come, then the figures and the off-screen frames of the 3D view when asked for
 //! ([`run_to_dir`]); and one still of the 3D view at a time ([`render_still`]). The result's
-//! text view is its `Display`, its JSON view its `Serialize`.
+//! text view is its `Display`, its JSON view its `Serialize`. Both follow the output rule
+//! ([`crate::data::output::Policy`]): the outputs are checked before the run, never one of the
+//! scene's files, an existing non-empty folder or file only with `force`.
 
 use super::outputs::{OutputError, RunWriter};
+use crate::data::output::{OutputError as PolicyError, Policy};
 use crate::render::playback::FramesError;
 use crate::render::{OffscreenRenderer, OrbitCamera, RenderError};
 use crate::runtime::{self, MAX_KEPT_DURATION_S, Recording, Rig, RunError, Summary};
@@ -41,6 +44,9 @@ pub struct RunRequest {
     pub frames: Option<FramesRequest>,
     /// The plant stepped.
     pub plant: PlantKind,
+    /// Write into an existing non-empty output folder (and frames folder), replacing files of
+    /// the same names.
+    pub force: bool,
 }
 
 impl RunRequest {
@@ -51,6 +57,7 @@ impl RunRequest {
             plots: false,
             frames: None,
             plant: PlantKind::Reduced,
+            force: false,
         }
     }
 }
@@ -84,6 +91,10 @@ pub enum RunToDirError {
     /// An output could not be written.
     #[error(transparent)]
     Output(#[from] OutputError),
+    /// An output folder is refused by the output rule (an input, not empty without `force`, or
+    /// not writable).
+    #[error(transparent)]
+    Refused(#[from] PolicyError),
     /// A figure could not be drawn or written.
     #[error("{0}")]
     Plots(String),
@@ -113,6 +124,11 @@ pub struct RunReport {
 /// [`MAX_KEPT_DURATION_S`]). `progress` is called with the fraction done now and then.
 pub fn run_to_dir(scene: &Scene, req: &RunRequest, mut progress: impl FnMut(f64)) -> Result<RunReport, RunToDirError> {
     let duration_s = scene.file.scene.duration_s;
+    let policy = Policy::new(scene.input_files(), req.force);
+    policy.folder(&req.out)?;
+    if let Some(f) = &req.frames {
+        policy.folder(&f.dir)?;
+    }
     if let Some(f) = &req.frames {
         // Every frame is rendered and written: bound the count before the run.
         let n = duration_s * f.fps;
@@ -242,15 +258,9 @@ pub enum StillError {
     /// The off-screen renderer could not start or draw.
     #[error(transparent)]
     Render(#[from] RenderError),
-    /// The PNG could not be written.
-    #[error("cannot write {}", file.display())]
-    Write {
-        /// The PNG file.
-        file: PathBuf,
-        /// The OS error.
-        #[source]
-        source: std::io::Error,
-    },
+    /// The PNG file is refused by the output rule or cannot be written.
+    #[error(transparent)]
+    Output(#[from] PolicyError),
 }
 
 /// A still of the 3D view written to a PNG file.
@@ -273,8 +283,11 @@ pub struct Still {
 }
 
 /// Runs `scene` up to `t` (plus one log interval, so a sample at `t` exists) and renders its 3D
-/// view at `t` off-screen into the PNG file `out`.
-pub fn render_still(scene: &Scene, t: f64, out: &Path, (w, h): (u32, u32)) -> Result<Still, StillError> {
+/// view at `t` off-screen into the PNG file `out` (checked first: never a scene's file, an
+/// existing file only with `force`).
+pub fn render_still(scene: &Scene, t: f64, out: &Path, force: bool, (w, h): (u32, u32)) -> Result<Still, StillError> {
+    let policy = Policy::new(scene.input_files(), force);
+    policy.file(out)?;
     if !(t.is_finite() && t >= 0.0) {
         return Err(StillError::BadTime { t });
     }
@@ -288,10 +301,7 @@ pub fn render_still(scene: &Scene, t: f64, out: &Path, (w, h): (u32, u32)) -> Re
     let view = crate::render::playback::view_at(&result.log, Some(&result.truth), t);
     let mut renderer = OffscreenRenderer::new()?;
     let png = renderer.render_png(&view, &OrbitCamera::default(), w, h)?;
-    std::fs::write(out, png).map_err(|source| StillError::Write {
-        file: out.to_path_buf(),
-        source,
-    })?;
+    policy.write(out, &png)?;
     Ok(Still {
         scene: scene.file.scene.name.clone(),
         time_s: t,

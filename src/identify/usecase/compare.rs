@@ -1,14 +1,20 @@
 //! Compare: logs replayed through a model without fitting, and where it fails — per output
 //! channel RMS, NRMSE fit %, bias and max error on the held-out part and the training part,
 //! by regime, the residuals' whiteness and spectra ([`crate::identify::metrics`]). A model
-//! that diverges on a log is an error, never a table of what came before it or of NaN.
+//! that diverges on a log is an error, never a table of what came before it or of NaN; logs
+//! with too few held-out samples for the figures are refused
+//! ([`crate::identify::evidence::check_heldout`]). The report's folder follows the output rule
+//! ([`crate::data::output::Policy`]): checked before the work, never holding an input, new or
+//! empty unless `force`.
 
 use super::{Divergence, check_divergence};
 use crate::data::LoadError;
+use crate::data::output::{OutputError, Policy};
+use crate::identify::evidence::{self, NotEnoughData};
 use crate::identify::metrics::{self, Metrics, MetricsOptions, SegmentMetrics};
 use crate::identify::replay::{Experiment, out_name};
 use crate::identify::report::{self, ReportError};
-use crate::identify::{fit, load_experiments};
+use crate::identify::{fit, load_experiments_noted};
 use crate::sim::model::{Model, ModelError};
 use serde::Serialize;
 use std::fmt;
@@ -32,6 +38,12 @@ pub enum CompareError {
         /// The model (its file, or its name).
         model: String,
     },
+    /// The logs are too short for held-out figures.
+    #[error(transparent)]
+    NotEnoughData(#[from] NotEnoughData),
+    /// The report's folder is refused by the output rule or cannot be written.
+    #[error(transparent)]
+    Output(#[from] OutputError),
     /// The HTML report could not be written.
     #[error(transparent)]
     Report(#[from] ReportError),
@@ -61,6 +73,10 @@ pub struct Comparison {
     /// The HTML report written, when one was asked for.
     #[serde(skip)]
     pub report: Option<String>,
+    /// What the user must know about the logs compared together (they disagree on the rig,
+    /// [`crate::identify::load_experiments_noted`]).
+    #[serde(skip)]
+    pub notes: Vec<String>,
 }
 
 /// Replays `exps` through `model` (from the file `model_file`, when it came from one) and
@@ -73,6 +89,7 @@ pub fn compare(
 ) -> Result<Comparison, CompareError> {
     let label = model_file.map_or_else(|| model.name.clone(), |p| p.display().to_string());
     let opts = fit::FitOptions::for_model(model);
+    evidence::check_heldout(exps, &opts)?;
     let preds = fit::predict_all(model, exps, &opts);
     check_divergence(&label, exps, &preds)?;
     let m = metrics::analyse(exps, &preds, &opts, &MetricsOptions::default());
@@ -94,18 +111,27 @@ pub fn compare(
         logs: exps.iter().map(|e| e.name.clone()).collect(),
         metrics: m,
         report,
+        notes: Vec::new(),
     })
 }
 
-/// [`compare`] of the model file `model_path` on the log files `logs`.
+/// [`compare`] of the model file `model_path` on the log files `logs`; the report's folder
+/// `report_dir`, if given, is checked first under the output rule (`force`: write into an
+/// existing non-empty folder).
 pub fn compare_files(
     logs: &[PathBuf],
     model_path: &Path,
     report_dir: Option<&Path>,
+    force: bool,
 ) -> Result<Comparison, CompareError> {
+    if let Some(dir) = report_dir {
+        Policy::new(logs.iter().map(PathBuf::as_path).chain([model_path]), force).folder(dir)?;
+    }
     let model = Model::load(model_path).map_err(CompareError::Model)?;
-    let exps = load_experiments(logs)?;
-    compare(&model, Some(model_path), &exps, report_dir)
+    let (exps, notes) = load_experiments_noted(logs)?;
+    let mut c = compare(&model, Some(model_path), &exps, report_dir)?;
+    c.notes = notes;
+    Ok(c)
 }
 
 fn segment_table(f: &mut fmt::Formatter<'_>, s: &SegmentMetrics) -> fmt::Result {

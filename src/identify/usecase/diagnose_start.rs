@@ -1,10 +1,15 @@
 //! Diagnose: the physical effect a model is missing, found on logs
 //! ([`crate::identify::diagnose`]), from a start chosen as effect ids (values guessed from the
 //! logs) or a whole model (its values and custom effects, refitted). The diagnosis's text view
-//! is `Display` on [`Diagnosed`]; its JSON view is the [`Diagnosis`] itself.
+//! is `Display` on [`Diagnosed`]; its JSON view is the [`Diagnosis`] itself. Logs too short
+//! for the block test are refused (`identify::evidence::check_diagnose`), and a verdict of
+//! "nothing missing" says what size of effect the test could have seen
+//! ([`crate::identify::evidence::Power`]). The report's folder follows the output rule
+//! ([`crate::data::output::Policy`]).
 
 use super::fmt_rms;
 use crate::data::LoadError;
+use crate::data::output::{OutputError, Policy};
 use crate::identify::diagnose::{self, DiagnoseError, DiagnoseOptions, Diagnosis};
 use crate::identify::discover::Unexplained;
 use crate::identify::replay::Experiment;
@@ -13,7 +18,7 @@ use crate::sim::effects::{self, EffectId};
 use crate::sim::model::{Model, ModelError};
 use serde::Serialize;
 use std::fmt;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Why a diagnosis was not made.
 #[derive(Debug, thiserror::Error)]
@@ -30,6 +35,9 @@ pub enum DiagnoseRunError {
     /// The diagnosis could not start.
     #[error(transparent)]
     Diagnose(#[from] DiagnoseError),
+    /// The report's folder is refused by the output rule or cannot be written.
+    #[error(transparent)]
+    Output(#[from] OutputError),
     /// The HTML report could not be written.
     #[error(transparent)]
     Report(#[from] ReportError),
@@ -73,6 +81,9 @@ pub struct Diagnosed {
     pub diagnosis: Diagnosis,
     /// The HTML report written, when one was asked for.
     pub report: Option<String>,
+    /// What the user must know about the logs diagnosed together (they disagree on the rig,
+    /// [`crate::identify::load_experiments_noted`]).
+    pub notes: Vec<String>,
 }
 
 impl Serialize for Diagnosed {
@@ -99,7 +110,34 @@ pub fn diagnose_logs(
         Some(dir) => Some(report::diagnosis_report(&diagnosis, exps, dir)?),
         None => None,
     };
-    Ok(Diagnosed { diagnosis, report })
+    Ok(Diagnosed {
+        diagnosis,
+        report,
+        notes: Vec::new(),
+    })
+}
+
+/// The command line's diagnosis: the report's folder `report_dir` checked first under the
+/// output rule (never holding a log or the model; `force`: an existing non-empty folder), the
+/// start from `effects` or the model file `model` ([`DiagnoseStart::from_args`]), the log
+/// files `logs` loaded, then [`diagnose_logs`].
+pub fn diagnose_files(
+    logs: &[PathBuf],
+    effects: &str,
+    model: Option<&Path>,
+    opts: &DiagnoseOptions,
+    progress: &(dyn Fn(&str) + Sync),
+    report_dir: Option<&Path>,
+    force: bool,
+) -> Result<Diagnosed, DiagnoseRunError> {
+    if let Some(dir) = report_dir {
+        Policy::new(logs.iter().map(PathBuf::as_path).chain(model), force).folder(dir)?;
+    }
+    let start = DiagnoseStart::from_args(effects, model)?;
+    let (exps, notes) = crate::identify::load_experiments_noted(logs)?;
+    let mut d = diagnose_logs(&exps, start, opts, progress, report_dir)?;
+    d.notes = notes;
+    Ok(d)
 }
 
 fn names(v: &[EffectId]) -> String {
@@ -158,9 +196,28 @@ impl fmt::Display for Diagnosis {
                 )?;
             }
         }
-        writeln!(f, "missing: [{}]", names(&d.verdict.missing))?;
+        // An empty verdict means "nothing of at least the size the test can see" only where
+        // the blocks had the power to see it.
+        let power = &d.verdict.power;
+        if power.sufficient {
+            writeln!(f, "missing: [{}]", names(&d.verdict.missing))?;
+            if d.verdict.missing.is_empty() {
+                writeln!(f, "  ({})", power.describe())?;
+            }
+        } else {
+            writeln!(
+                f,
+                "missing: not enough data to tell (found: [{}]); {}",
+                names(&d.verdict.missing),
+                power.describe()
+            )?;
+        }
         if let Some(u) = &d.verdict.unexplained {
-            write!(f, "{u}")?;
+            if !u.structured && !power.sufficient {
+                writeln!(f, "unexplained: not enough data to tell whether structure remains")?;
+            } else {
+                write!(f, "{u}")?;
+            }
         }
         writeln!(
             f,

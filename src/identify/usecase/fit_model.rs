@@ -4,8 +4,11 @@
 //!
 //! - it carries every log to its end (a fit whose model diverges on a log is refused), and its
 //!   held-out RMS is finite on every channel;
-//! - it is never written over the model it started from (the same file by identity, not by
-//!   name: [`crate::data::output::check_output`]).
+//! - the logs hold enough training samples for the parameters freed
+//!   ([`crate::identify::evidence::check_fit`]), checked before the work;
+//! - it is never written over a log or the model it started from (the same file by identity,
+//!   not by name), nor over an existing file unless asked: the output rule
+//!   ([`crate::data::output::Policy`]), checked before the work and written atomically.
 //!
 //! [`fit_model`] fits a model in memory; [`fit_files`] is the command line's fit of a model
 //! file on log files into another file, checked before the work; [`save_fitted`] is the save of
@@ -13,10 +16,11 @@
 
 use super::{Divergence, check_divergence};
 use crate::data::LoadError;
-use crate::data::output::{OutputError, check_output};
+use crate::data::output::{OutputError, Policy};
+use crate::identify::evidence::{self, NotEnoughData};
 use crate::identify::fit::{self, FitOptions, FitResult};
 use crate::identify::replay::{Experiment, OUT_CHANNELS, Prediction, out_name};
-use crate::identify::{init, load_experiments};
+use crate::identify::{init, load_experiments_noted};
 use crate::sim::model::{Model, ModelError, ParamRef, Section};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -49,9 +53,13 @@ pub enum FitError {
     /// The model file cannot be read or written.
     #[error(transparent)]
     Model(#[from] ModelError),
-    /// The output is the starting model, or cannot be written.
+    /// The output is an input (a log or the starting model), exists without `force`, or
+    /// cannot be written.
     #[error(transparent)]
     Output(#[from] OutputError),
+    /// The logs are too short for the parameters freed.
+    #[error(transparent)]
+    NotEnoughData(#[from] NotEnoughData),
     /// The fitted model diverges on a log.
     #[error("the fit did not converge{}", not_written(out))]
     NotConverged {
@@ -115,6 +123,10 @@ pub struct FittedModel {
     /// Where the fitted model was written, when it was.
     #[serde(skip)]
     pub saved: Option<PathBuf>,
+    /// What the user must know about the logs fitted together (they disagree on the rig,
+    /// [`crate::identify::load_experiments_noted`]).
+    #[serde(skip)]
+    pub notes: Vec<String>,
 }
 
 impl FittedModel {
@@ -124,31 +136,34 @@ impl FittedModel {
     }
 }
 
-/// The parameters `which` selects for `model` (after its first guess, for
-/// [`FitParams::Identifiable`]).
-fn select(model: &mut Model, exps: &[Experiment], which: &FitParams) -> Result<Vec<ParamRef>, FitError> {
+/// The parameters `which` selects for `model`, and whether they start from a first guess out
+/// of the logs ([`FitParams::Identifiable`]).
+fn select(model: &Model, which: &FitParams) -> Result<(Vec<ParamRef>, bool), FitError> {
     let default = fit::default_params(model);
     match which {
-        FitParams::Identifiable => {
-            init::initial_guess(model, exps);
-            Ok(default)
-        }
-        FitParams::Named(names) if names.is_empty() => select(model, exps, &FitParams::Identifiable),
-        FitParams::Named(names) => names
-            .iter()
-            .map(|p| model.param_ref(p))
-            .collect::<Result<_, _>>()
-            .map_err(FitError::Param),
-        FitParams::CustomTerms => Ok(default
-            .into_iter()
-            .filter(|p| matches!(p.section, Section::Custom(_)))
-            .collect()),
+        FitParams::Identifiable => Ok((default, true)),
+        FitParams::Named(names) if names.is_empty() => select(model, &FitParams::Identifiable),
+        FitParams::Named(names) => Ok((
+            names
+                .iter()
+                .map(|p| model.param_ref(p))
+                .collect::<Result<_, _>>()
+                .map_err(FitError::Param)?,
+            false,
+        )),
+        FitParams::CustomTerms => Ok((
+            default
+                .into_iter()
+                .filter(|p| matches!(p.section, Section::Custom(_)))
+                .collect(),
+            false,
+        )),
     }
 }
 
 /// Fits `which` parameters of `model` to `exps`; `progress` is called with each iteration and
-/// its cost. The fitted model is refused when it diverges on a log or its held-out error is
-/// not finite.
+/// its cost. Logs too short for the parameters are refused before the work; the fitted model
+/// is refused when it diverges on a log or its held-out error is not finite.
 pub fn fit_model(
     model: &Model,
     exps: &[Experiment],
@@ -157,7 +172,12 @@ pub fn fit_model(
 ) -> Result<FittedModel, FitError> {
     let mut model = model.clone();
     let mut opts = FitOptions::for_model(&model);
-    opts.params = select(&mut model, exps, which)?;
+    let (params, guess) = select(&model, which)?;
+    opts.params = params;
+    evidence::check_fit(exps, &opts)?;
+    if guess {
+        init::initial_guess(&mut model, exps);
+    }
     let t0 = std::time::Instant::now();
     let res = fit::fit(&model, exps, &opts, progress);
     let preds = fit::predict_all(&res.model, exps, &opts);
@@ -177,32 +197,37 @@ pub fn fit_model(
         wall_seconds: t0.elapsed().as_secs_f64(),
         preds,
         saved: None,
+        notes: Vec::new(),
     })
 }
 
-/// Writes the fitted model `model` to `out`, never over the model file it started from
-/// (`start`); any other existing file is replaced.
-pub fn save_fitted(model: &Model, start: Option<&Path>, out: &Path) -> Result<(), FitError> {
-    check_output(start, out, true)?;
-    model.save(out)?;
+/// Writes the fitted model `model` to `out` under the output rule `policy` (made from the
+/// inputs: the logs and the model file it started from, which are never written over; an
+/// existing file replaced only with `force`), atomically.
+pub fn save_fitted(model: &Model, policy: &Policy, out: &Path) -> Result<(), FitError> {
+    policy.write(out, model.to_toml().as_bytes())?;
     Ok(())
 }
 
 /// Fits the model file `model_path` to the log files `logs` ([`fit_model`]) and writes the
-/// fitted model to `out`. `out` is checked before the work: never the starting model.
+/// fitted model to `out`. `out` is checked before the work: never a log or the starting model,
+/// an existing file only with `force`, its folder writable.
 pub fn fit_files(
     logs: &[PathBuf],
     model_path: &Path,
     which: &FitParams,
     out: &Path,
+    force: bool,
     progress: impl FnMut(usize, f64),
 ) -> Result<FittedModel, FitError> {
-    check_output(Some(model_path), out, true)?;
-    let exps = load_experiments(logs)?;
+    let policy = Policy::new(logs.iter().map(PathBuf::as_path).chain([model_path]), force);
+    policy.file(out)?;
+    let (exps, notes) = load_experiments_noted(logs)?;
     let model = Model::load(model_path)?;
     let mut fitted = fit_model(&model, &exps, which, progress).map_err(|e| e.for_file(out))?;
-    save_fitted(&fitted.fit.model, Some(model_path), out)?;
+    save_fitted(&fitted.fit.model, &policy, out)?;
     fitted.saved = Some(out.to_path_buf());
+    fitted.notes = notes;
     Ok(fitted)
 }
 

@@ -14,7 +14,7 @@ pub mod diagnose_start;
 pub mod fit_model;
 
 pub use compare::{CompareError, Comparison, ModelInfo, compare, compare_files};
-pub use diagnose_start::{DiagnoseRunError, DiagnoseStart, Diagnosed, diagnose_logs};
+pub use diagnose_start::{DiagnoseRunError, DiagnoseStart, Diagnosed, diagnose_files, diagnose_logs};
 pub use fit_model::{FitError, FitParams, FittedModel, fit_files, fit_model, save_fitted};
 
 use crate::identify::replay::{Experiment, Prediction};
