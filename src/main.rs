@@ -552,6 +552,9 @@ fn real_main() -> Result<()> {
                 ray,
             };
             let o = crowntwin::sweep::run(&spec, &opts)?;
+            for (p, why) in &o.replaced {
+                say!("row file {} could not be read ({why}); its cell ran again", p.display());
+            }
             say!(
                 "{} cells: {} run now in {:.1} s, {} already done, {} with errors; wrote {}",
                 o.cells,

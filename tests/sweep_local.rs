@@ -96,6 +96,23 @@ fn a_killed_sweep_resumes_to_the_same_table_with_every_cell_once() {
     let mut want: Vec<String> = p.cells.iter().map(|c| format!("{}.json", c.id)).collect();
     want.sort();
     assert_eq!(files, want);
+
+    // A row file damaged on disk is named and its cell runs again; the others are kept.
+    let damaged = rows_dir.join(&want[0]);
+    std::fs::write(&damaged, "{ not a row").unwrap();
+    let (_, unreadable) = table::read_rows_noting(&rows_dir);
+    assert_eq!(unreadable.len(), 1, "{unreadable:?}");
+    assert_eq!(unreadable[0].0, damaged);
+    assert!(unreadable[0].1.contains("not a sweep row"), "{unreadable:?}");
+    let o = sweep(cut.path());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(said.contains("1 run now"), "{said}");
+    assert!(
+        said.contains(&want[0]) || String::from_utf8_lossy(&o.stderr).contains(&want[0]),
+        "{said}"
+    );
+    assert_eq!(rows_of(&cut.path().join("table.json")), reference);
 }
 
 #[test]

@@ -52,12 +52,21 @@ pub enum SweepError {
     #[error("ray engine: {0}")]
     Ray(String),
     /// Cells still without a row after the engine returned.
-    #[error("{missing} of {total} cells have no row after the run; run the sweep again to continue")]
+    #[error(
+        "{missing} of {total} cells have no row after the run; run the sweep again to continue{}",
+        unreadable.first().map_or(String::new(), |(p, why)| format!(
+            " ({} row file(s) could not be read, e.g. {}: {why})",
+            unreadable.len(),
+            p.display()
+        ))
+    )]
     Incomplete {
         /// Cells without a row.
         missing: usize,
         /// Cells in the plan.
         total: usize,
+        /// Row files that exist but could not be read, with the reason.
+        unreadable: Vec<(PathBuf, String)>,
     },
     /// A cell id that the plan does not have.
     #[error("cell {0} is not in the plan")]
@@ -126,6 +135,8 @@ pub struct Outcome {
     pub ran: usize,
     /// Cells whose rows were already there (a resumed sweep).
     pub reused: usize,
+    /// Row files found at the start that could not be read (their cells ran again), with the reason.
+    pub replaced: Vec<(PathBuf, String)>,
     /// Rows that carry an error instead of figures.
     pub errors: usize,
     /// Wall time of running the cells, s.
@@ -285,7 +296,7 @@ pub fn run(spec_path: &Path, opts: &Options) -> Result<Outcome, SweepError> {
     let plan = plan(spec_path, &opts.out)?;
     let cells_dir = opts.out.join("cells");
     let rows_dir = opts.out.join("rows");
-    let have = table::read_rows(&rows_dir);
+    let (have, unreadable_before) = table::read_rows_noting(&rows_dir);
     let pending: Vec<&PlanCell> = plan.cells.iter().filter(|c| !have.contains_key(&c.id)).collect();
     let reused = plan.cells.len() - pending.len();
     let wall = Instant::now();
@@ -296,12 +307,13 @@ pub fn run(spec_path: &Path, opts: &Options) -> Result<Outcome, SweepError> {
         }
     }
     let run_wall_s = wall.elapsed().as_secs_f64();
-    let rows = table::read_rows(&rows_dir);
+    let (rows, unreadable) = table::read_rows_noting(&rows_dir);
     let missing = plan.cells.iter().filter(|c| !rows.contains_key(&c.id)).count();
     if missing > 0 {
         return Err(SweepError::Incomplete {
             missing,
             total: plan.cells.len(),
+            unreadable,
         });
     }
     let recs = table::records(&plan, &rows);
@@ -316,6 +328,7 @@ pub fn run(spec_path: &Path, opts: &Options) -> Result<Outcome, SweepError> {
         cells: plan.cells.len(),
         ran: pending.len(),
         reused,
+        replaced: unreadable_before,
         errors,
         run_wall_s,
         report,

@@ -6,7 +6,7 @@ use super::cell::Row;
 use super::plan::{CellKind, Plan, write_atomic};
 use serde_json::{Map, Value};
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Metric columns of a scene sweep, in table order (the names of [`super::cell::SceneMetrics`]).
 pub const METRICS: [&str; 15] = [
@@ -52,19 +52,36 @@ pub fn write_row(rows_dir: &Path, row: &Row) -> Result<(), SweepError> {
 /// Reads the rows in a folder, keyed by id (files that are not rows are skipped: a temporary
 /// file of a killed writer, or anything else).
 pub fn read_rows(rows_dir: &Path) -> BTreeMap<String, Row> {
+    read_rows_noting(rows_dir).0
+}
+
+/// [`read_rows`], and the row files (`*.json`) that could not be read or parsed, each with its
+/// reason (too large, not JSON, not a row). Their cells count as not run: a resumed sweep runs
+/// them again and replaces the file.
+pub fn read_rows_noting(rows_dir: &Path) -> (BTreeMap<String, Row>, Vec<(PathBuf, String)>) {
+    let mut rows = BTreeMap::new();
+    let mut unreadable = Vec::new();
     let Ok(rd) = std::fs::read_dir(rows_dir) else {
-        return BTreeMap::new();
+        return (rows, unreadable);
     };
-    rd.filter_map(|e| e.ok())
-        .map(|e| e.path())
-        .filter(|p| {
-            p.extension().is_some_and(|x| x == "json")
-                && !p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.'))
-        })
-        .filter_map(|p| crate::data::input::read_text(&p).ok())
-        .filter_map(|t| serde_json::from_str::<Row>(&t).ok())
-        .map(|r| (r.id.clone(), r))
-        .collect()
+    for p in rd.filter_map(|e| e.ok()).map(|e| e.path()) {
+        if !p.extension().is_some_and(|x| x == "json")
+            || p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.'))
+        {
+            continue;
+        }
+        match crate::data::input::read_text(&p)
+            .map_err(|e| e.to_string())
+            .and_then(|t| serde_json::from_str::<Row>(&t).map_err(|e| format!("not a sweep row: {e}")))
+        {
+            Ok(r) => {
+                rows.insert(r.id.clone(), r);
+            }
+            Err(why) => unreadable.push((p, why)),
+        }
+    }
+    unreadable.sort();
+    (rows, unreadable)
 }
 
 /// The table: one JSON object per planned cell in order, axes first, then the figures, then
