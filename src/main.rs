@@ -774,12 +774,10 @@ fn cmd_fit(logs: &[PathBuf], model_path: &Path, params: &[String], out: &Path, j
         let v = serde_json::json!({"fit": res, "heldout_rms": heldout, "heldout_normalised_mse": norm, "wall_seconds": t0.elapsed().as_secs_f64()});
         say!("{}", serde_json::to_string_pretty(&v)?);
     } else {
-        for e in &res.estimates {
-            say!("{:<32} {:>12.5e} ± {:<10.2e} {}", e.name, e.value, e.std_err, e.unit);
-        }
-        for w in &res.warnings {
-            say!("warning: {w}");
-        }
+        say!(
+            "{}",
+            crowntwin::identify::explain::EstimatesText(&res).to_string().trim_end()
+        );
         for (k, r) in rms.iter().enumerate() {
             say!("held-out RMS {:<18} {:.4}", crowntwin::identify::replay::out_name(k), r);
         }
@@ -791,49 +789,6 @@ fn cmd_fit(logs: &[PathBuf], model_path: &Path, params: &[String], out: &Path, j
         );
     }
     Ok(())
-}
-
-/// The unexplained part of a verdict, in words.
-fn print_unexplained(u: &crowntwin::identify::discover::Unexplained) {
-    if !u.structured {
-        say!("unexplained: nothing structured remains beyond the sensors' noise");
-        return;
-    }
-    say!("residual structure: {}", u.signature);
-    for t in &u.tried {
-        say!(
-            "  term {} {:<26} screened {:>8.3}  gain {:>7}  t {:>6}  {}",
-            t.step,
-            t.name,
-            t.screened_gain,
-            t.gain.map_or("-".into(), |g| format!("{:.1} %", 100.0 * g)),
-            t.t_stat.map_or("-".into(), |t| format!("{t:.1}")),
-            if t.significant { "real" } else { "" }
-        );
-    }
-    if !u.significant {
-        say!("unexplained: structured, but no term outside the vocabulary removes it on held-out data");
-        return;
-    }
-    for p in &u.terms {
-        let params: Vec<String> = p
-            .params
-            .iter()
-            .map(|(k, v)| format!("{k} = {v:.4} ± {:.4}", p.std_err.get(k).copied().unwrap_or(f64::NAN)))
-            .collect();
-        say!(
-            "unexplained: significant; proposed {} term {}: {}  [{}]  (gain {:.0} %, t {:.1})",
-            p.kind,
-            p.name,
-            p.expression,
-            params.join(", "),
-            100.0 * p.gain,
-            p.t_stat
-        );
-    }
-    if let Some(p) = &u.proposal {
-        say!("with the proposal, held-out RMS: {}", fmt_rms(&p.heldout_rms));
-    }
 }
 
 fn cmd_diagnose(
@@ -876,51 +831,7 @@ fn cmd_diagnose(
         say!("{}", serde_json::to_string_pretty(&d)?);
         return Ok(());
     }
-    let names = |v: &[crowntwin::sim::effects::EffectId]| v.iter().map(|e| e.as_str()).collect::<Vec<_>>().join(", ");
-    say!("start: {}", names(&d.start_effects));
-    say!("baseline held-out RMS: {}", fmt_rms(&d.baseline.heldout_rms));
-    for (i, r) in d.rounds.iter().enumerate() {
-        say!(
-            "round {}: model [{}], held-out cost {:.3}",
-            i + 1,
-            names(&r.effects),
-            r.heldout_cost
-        );
-        for c in &r.candidates {
-            say!(
-                "  {:<22} cost {:>8.3}  gain {:>6.1} %  per channel {:>6.1} %  t {:>6.1}  {}  {}",
-                c.effect.as_str(),
-                c.heldout_cost,
-                100.0 * c.gain,
-                100.0 * c.channel_gain,
-                c.t_stat,
-                if c.significant { "real" } else { "-" },
-                fmt_rms(&c.heldout_rms)
-            );
-        }
-    }
-    for ev in &d.evidence {
-        say!("evidence for {} ({}):", ev.effect, ev.signature);
-        for m in ev.metrics.iter().take(3) {
-            say!(
-                "  {:<60} {:>10.4} -> {:>10.4} ({:.0} % removed)",
-                m.name,
-                m.before,
-                m.after,
-                100.0 * m.removed
-            );
-        }
-    }
-    say!("missing: [{}]", names(&d.verdict.missing));
-    if let Some(u) = &d.verdict.unexplained {
-        print_unexplained(u);
-    }
-    say!(
-        "final model: [{}], held-out RMS: {}",
-        names(&d.verdict.final_effects),
-        fmt_rms(&d.verdict.final_heldout_rms)
-    );
-    say!("wall time {:.1} s", d.wall_seconds);
+    say!("{d}");
     Ok(())
 }
 
@@ -1055,13 +966,6 @@ fn cmd_compare(logs: &[PathBuf], model_path: &Path, json: bool, out: Option<&Pat
         say!("wrote {file}");
     }
     Ok(())
-}
-
-fn fmt_rms(m: &std::collections::BTreeMap<String, f64>) -> String {
-    m.iter()
-        .map(|(k, v)| format!("{k} {v:.4}"))
-        .collect::<Vec<_>>()
-        .join(", ")
 }
 
 /// A stop flag raised by Ctrl-C (SIGINT), SIGTERM (systemd, `docker stop`) or SIGHUP (ctrlc's

@@ -65,6 +65,12 @@ fn settle(h: &mut Harness<'_, CrownApp>) -> Arc<Snapshot> {
     s
 }
 
+/// Clicks the widget labelled `label` through accesskit: the left panel's lower controls sit
+/// under the status bar in a 600 px window until scrolled to.
+fn press(h: &mut Harness<'_, CrownApp>, label: &str) {
+    h.get_by_label(label).click_accesskit();
+}
+
 #[test]
 fn hmi_commands_reach_the_simulation() {
     let clock = ManualClock::new();
@@ -80,7 +86,7 @@ fn hmi_commands_reach_the_simulation() {
     assert!((s.t_s - 20.0).abs() < 1e-9 && !s.paused);
 
     // Pause.
-    h.get_by_label("Pause").click();
+    press(&mut h, "Pause");
     let s = settle(&mut h);
     assert!(s.paused, "Pause reached the simulation");
     clock.advance(Duration::from_secs(1));
@@ -94,10 +100,10 @@ fn hmi_commands_reach_the_simulation() {
     h.run_steps(2);
     h.get_by_label(Mode::Ff.label()).click();
     h.run_steps(2);
-    h.get_by_label("Apply control").click();
+    press(&mut h, "Apply control");
     let s = settle(&mut h);
     assert_eq!(s.control.mode, Mode::Ff);
-    h.get_by_label("Step").click();
+    press(&mut h, "Step");
     let s = settle(&mut h);
     assert!((s.t_s - 20.02).abs() < 1e-9, "one 20 ms step: t = {}", s.t_s);
     assert!(
@@ -116,15 +122,15 @@ fn hmi_commands_reach_the_simulation() {
     h.get_by_role_and_label(eframe::egui::accesskit::Role::Slider, "Air pressure")
         .set_value_accesskit(7.0);
     h.run_steps(2);
-    h.get_by_label("wave 2").click();
+    press(&mut h, "wave 2");
     h.run_steps(2);
-    h.get_by_label("Apply rig settings").click();
+    press(&mut h, "Apply rig settings");
     let s = settle(&mut h);
     assert_eq!(s.setup.rig.air_pressure_bar, 7.0);
     assert!(matches!(s.setup.wave, WaveSection::Wave2 { .. }), "{:?}", s.setup.wave);
     assert_eq!(s.t_s, 0.0, "the twin restarted");
     // PT001 reads the new setting at rest (gauge, bar; transmitter noise 3 mbar).
-    h.get_by_label("Step").click();
+    press(&mut h, "Step");
     let s = settle(&mut h);
     assert!(
         (s.sample.v[ix::P_AIR] - 7.0).abs() < 0.02,
@@ -133,11 +139,11 @@ fn hmi_commands_reach_the_simulation() {
     );
 
     // Run on to a picture with some motion, then pause for a still image.
-    h.get_by_label("Run").click();
+    press(&mut h, "Run");
     settle(&mut h);
     clock.advance(Duration::from_secs(2));
     settle(&mut h);
-    h.get_by_label("Pause").click();
+    press(&mut h, "Pause");
     let s = settle(&mut h);
     assert!(s.paused && (s.t_s - 20.02).abs() < 1e-9, "t = {}", s.t_s);
     h.remove_cursor();
@@ -179,7 +185,10 @@ fn model_vs_measurement_opens_a_log_and_reports_a_bad_one() {
     h.run_steps(1);
     h.get_by_label("Open").click();
     wait_for(&mut h, |a| a.bench.error.is_some());
-    assert!(h.query_by_label_contains("Error:").is_some(), "the error is shown");
+    assert!(
+        h.query_all_by_label_contains("Error:").next().is_some(),
+        "the error is shown (beside the log and in the status bar)"
+    );
     let missing = dir.join("missing.mcap");
     h.get_by_label("Log file")
         .set_text_value_accesskit(&missing.display().to_string());
@@ -297,4 +306,199 @@ fn fit_runs_in_the_background_and_adds_a_step_to_the_history() {
         before.cost,
         hist[1].cost
     );
+}
+
+/// A diagnosis with the demo's figures (two rounds, lugre added, a structured residual that no
+/// term outside the vocabulary removes), built by hand so the evidence view's image depends on
+/// nothing but the view.
+fn demo_diagnosis() -> crowntwin::identify::diagnose::Diagnosis {
+    use crowntwin::identify::diagnose::*;
+    use crowntwin::identify::discover::{Tried, Unexplained};
+    use crowntwin::identify::structure::{ChannelStructure, Group, GroupTest, Map, Structure};
+    use crowntwin::sim::effects::EffectId as E;
+    let rms = |h: f64, pa: f64, pf: f64| -> ChannelRms {
+        [("pt001_air_bar", pa), ("pt002_fluid_bar", pf), ("wt002_hook_N", h)]
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), v))
+            .collect()
+    };
+    let cand = |e: E, replaces: Vec<E>, cost: f64, gain: f64, cg: f64, t: f64, h: f64| Candidate {
+        effect: e,
+        replaces,
+        heldout_rms: rms(h, 0.0034, 0.0063),
+        heldout_cost: cost,
+        gain,
+        channel_gain: cg,
+        t_stat: t,
+        significant: t >= T_CRIT && (gain >= MIN_RELATIVE_GAIN || cg >= MIN_RELATIVE_GAIN),
+        params: Default::default(),
+    };
+    let start = vec![E::CoulombFriction, E::ViscousFriction, E::Orifice];
+    let after = vec![E::Lugre, E::ViscousFriction, E::Orifice];
+    let r1 = Round {
+        effects: start.clone(),
+        heldout_rms: rms(33.6, 0.0034, 0.0063),
+        heldout_cost: 25.0,
+        candidates: vec![
+            cand(E::Lugre, vec![E::CoulombFriction], 17.7, 0.29, 0.08, 4.0, 25.9),
+            cand(E::Stribeck, vec![], 23.9, 0.044, 0.023, 1.2, 32.5),
+        ],
+    };
+    let r2 = Round {
+        effects: after.clone(),
+        heldout_rms: rms(15.5, 0.0031, 0.0055),
+        heldout_cost: 4.2,
+        candidates: vec![cand(E::AccumulatorFriction, vec![], 4.19, 0.004, 0.058, 0.9, 15.6)],
+    };
+    let metric = |name: &str, before: f64, after: f64| SignatureMetric {
+        name: name.into(),
+        before,
+        after,
+        removed: 1.0 - after / before,
+    };
+    let map = |k: f64| Map {
+        stroke_edges: vec![0.40, 0.45, 0.50, 0.55],
+        rate_edges: vec![-0.1, -0.03, 0.0, 0.03, 0.1],
+        mean: vec![
+            vec![1.3 * k, 0.4 * k, -0.2 * k, -1.2 * k],
+            vec![1.0 * k, 0.1 * k, f64::NAN, -0.9 * k],
+            vec![0.6 * k, 0.0, -0.1 * k, -0.5 * k],
+        ],
+    };
+    let structure = Structure {
+        significant: true,
+        channels: vec![ChannelStructure {
+            channel: "pt002_fluid_bar".into(),
+            rms: 1.1,
+            groups: vec![GroupTest {
+                group: Group::StrokeRate,
+                t: 5.5,
+                gain: 0.54,
+                significant: true,
+                cells: vec![],
+            }],
+        }],
+        signature: "pt002_fluid_bar: residual RMS 1.1× the noise floor follows the stroke rate".into(),
+        blocks: 12,
+    };
+    let model = crowntwin::sim::model::Model::new("demo", &after).unwrap_or_else(|e| panic!("{e}"));
+    Diagnosis {
+        start_effects: start,
+        baseline: Baseline {
+            heldout_rms: rms(33.6, 0.0034, 0.0063),
+            heldout_cost: 25.0,
+        },
+        candidates: r1.candidates.clone(),
+        rounds: vec![r1, r2],
+        evidence: vec![Evidence {
+            effect: E::Lugre,
+            signature: "a loop in friction against velocity near zero speed".into(),
+            metrics: vec![
+                metric("friction-level residual (residual·sign v), mean |N|", 1.275, 0.514),
+                metric("hookload residual near reversal (|v| < 2 cm/s), RMS N", 50.2, 22.2),
+            ],
+        }],
+        verdict: Verdict {
+            missing: vec![E::Lugre],
+            final_effects: after,
+            final_heldout_rms: rms(15.5, 0.0031, 0.0055),
+            final_heldout_cost: 4.2,
+            unexplained: Some(Unexplained {
+                significant: false,
+                structured: true,
+                signature: structure.signature.clone(),
+                proposal: None,
+                terms: vec![],
+                model_toml: None,
+                tried: vec![Tried {
+                    step: 1,
+                    name: "rack_dead_zone".into(),
+                    kind: "force".into(),
+                    screened_gain: 0.05,
+                    gain: None,
+                    t_stat: None,
+                    significant: false,
+                }],
+                structure,
+                map: Some(("pt002_fluid_bar".into(), map(1.0))),
+                map_after: Some(map(0.4)),
+                model: None,
+                fit: None,
+                preds: None,
+            }),
+        },
+        final_fit: crowntwin::identify::fit::FitResult {
+            model: model.clone(),
+            estimates: vec![],
+            correlation: vec![],
+            train_cost: 1.0,
+            iterations: 7,
+            warnings: vec![],
+        },
+        wall_seconds: 6.5,
+        models: (model.clone(), model),
+    }
+}
+
+#[test]
+fn the_evidence_view_shows_each_round_and_its_show_me_names_the_regime() {
+    use crowntwin::app::evidence::{ShowMe, evidence_ui};
+    use crowntwin::identify::explain::{NEAR_REVERSAL_MPS, Regime};
+    let d = demo_diagnosis();
+    // The history rows name what each step added and why.
+    let steps = d.steps();
+    assert_eq!(steps.len(), 2);
+    assert!(steps[0].label.contains("fitted start"), "{}", steps[0].label);
+    assert_eq!(
+        steps[1].label,
+        "diagnose round 1: + lugre (replacing coulomb_friction), gain 29 %, t 4.0"
+    );
+    assert!(
+        (steps[1].heldout_rms["wt002_hook_N"] - 15.5).abs() < 1e-12,
+        "after round 1: round 2's start"
+    );
+    // The CLI's text is the same library text.
+    let text = d.to_string();
+    assert!(
+        text.contains("→ nothing added; the best candidate, accumulator_friction, is not real"),
+        "{text}"
+    );
+    assert!(
+        text.contains("hookload residual near reversal (|v| < 2 cm/s), RMS N: 50.20 → 22.20 (56 % removed)"),
+        "{text}"
+    );
+
+    let rs = render_state();
+    let mut h = Harness::builder()
+        .with_size([760.0, 900.0])
+        .with_pixels_per_point(1.0)
+        .renderer(egui_kittest::wgpu::WgpuTestRenderer::from_render_state(rs))
+        .build_ui_state(
+            |ui, asked: &mut Option<ShowMe>| {
+                if let Some(s) = evidence_ui(ui, &d) {
+                    *asked = Some(s);
+                }
+            },
+            None,
+        );
+    h.run_steps(2);
+    assert!(h.query_by_label_contains("Missing: lugre").is_some());
+    assert!(h.query_by_label_contains("Round 2: nothing added").is_some());
+    assert!(
+        h.query_by_label_contains("structured, but no term outside the vocabulary removes it")
+            .is_some()
+    );
+    h.get_all_by_label("Show me")
+        .next()
+        .unwrap_or_else(|| panic!("no Show me"))
+        .click();
+    h.run_steps(1);
+    assert_eq!(
+        h.state().as_ref().map(|s| s.regime),
+        Some(Regime::Moving(NEAR_REVERSAL_MPS)),
+        "lugre's evidence is the friction level while sliding"
+    );
+    h.remove_cursor();
+    h.run_steps(1);
+    h.snapshot_options("app_evidence", &snapshot_options());
 }

@@ -1,6 +1,8 @@
 //! Background jobs (load a log, replay the model, fit, diagnose): one thread each, a progress
-//! report the UI reads every frame, a result it polls without blocking.
+//! report the UI reads every frame, a result it polls without blocking, and a cancel token the
+//! work's replays look at ([`crate::identify::cancel`]).
 
+use crate::identify::cancel::Token;
 use std::sync::mpsc::{Receiver, TryRecvError};
 use std::sync::{Arc, Mutex};
 
@@ -13,11 +15,17 @@ pub struct Progress {
     pub message: String,
 }
 
-/// A handle the job writes its progress through.
+/// A handle the job writes its progress through (and reads its cancel token from).
 #[derive(Debug, Clone, Default)]
-pub struct Reporter(Arc<Mutex<Progress>>);
+pub struct Reporter(Arc<Mutex<Progress>>, Token);
 
 impl Reporter {
+    /// The job's cancel token: work run under [`crate::identify::cancel::run`] with it stops
+    /// when the job is cancelled.
+    pub fn token(&self) -> &Token {
+        &self.1
+    }
+
     /// Reports a message and optionally a fraction.
     pub fn report(&self, fraction: Option<f64>, message: impl Into<String>) {
         let p = Progress {
@@ -44,6 +52,8 @@ pub struct Job<T> {
     pub title: String,
     rx: Receiver<T>,
     reporter: Reporter,
+    /// When it started (the app's clock).
+    pub started: std::time::Duration,
 }
 
 /// Where a job stands.
@@ -57,8 +67,12 @@ pub enum Poll<T> {
 }
 
 impl<T: Send + 'static> Job<T> {
-    /// Starts `work` on a new thread.
-    pub fn spawn(title: &str, work: impl FnOnce(&Reporter) -> T + Send + 'static) -> Result<Job<T>, String> {
+    /// Starts `work` on a new thread at `now` (the app's clock).
+    pub fn spawn(
+        title: &str,
+        now: std::time::Duration,
+        work: impl FnOnce(&Reporter) -> T + Send + 'static,
+    ) -> Result<Job<T>, String> {
         let (tx, rx) = std::sync::mpsc::sync_channel(1);
         let reporter = Reporter::default();
         let r = reporter.clone();
@@ -73,7 +87,18 @@ impl<T: Send + 'static> Job<T> {
             title: title.to_string(),
             rx,
             reporter,
+            started: now,
         })
+    }
+
+    /// Asks the work to stop (it ends at its next replay step).
+    pub fn cancel(&self) {
+        self.reporter.1.cancel();
+    }
+
+    /// Whether [`Job::cancel`] was called.
+    pub fn cancelling(&self) -> bool {
+        self.reporter.1.is_cancelled()
     }
 
     /// What the job last reported (does not look at the result).

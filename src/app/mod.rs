@@ -18,10 +18,12 @@
 
 pub mod custom_editor;
 mod custom_panel;
+pub mod evidence;
 pub mod jobs;
 mod mirror_panels;
 mod panels;
 pub mod plots;
+mod status;
 pub mod view3d;
 pub mod workbench;
 
@@ -45,6 +47,27 @@ pub enum Tab {
     Live,
     /// Model versus measurement (log replay, fit, diagnose).
     Replay,
+}
+
+/// What the centre of *Model vs measurement* shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Centre {
+    /// The 3D rig.
+    Rig3d,
+    /// The last diagnosis's evidence ([`evidence::evidence_ui`]).
+    Evidence,
+}
+
+/// The regime *Show me* put the trends and the x-y plot on.
+#[derive(Debug, Clone)]
+pub struct Focus {
+    /// What was asked for.
+    pub show: evidence::ShowMe,
+    /// For each sample of the loaded log, whether it is in the regime (measured stroke and
+    /// stroke rate).
+    pub mask: Arc<Vec<bool>>,
+    /// The log time the playhead was put at, s.
+    pub t_s: f64,
 }
 
 /// Frame-time statistics (clock of the app; zero under a mocked clock).
@@ -157,6 +180,10 @@ pub struct CrownApp {
     pub paint_background: bool,
     /// The live rig: bridge config, recording, guarded writes.
     pub rig: RigPanel,
+    /// What the centre of *Model vs measurement* shows.
+    pub centre: Centre,
+    /// The regime the evidence's *Show me* put the views on (None: everything).
+    pub focus: Option<Focus>,
     snap: Arc<Snapshot>,
 }
 
@@ -237,7 +264,7 @@ impl CrownApp {
             sim,
             viewport: view3d::Viewport3d::new(cfg.render_state.as_ref()),
             render_state: cfg.render_state,
-            clock: cfg.clock,
+            clock: cfg.clock.clone(),
             tab: Tab::Live,
             control_edit: control,
             save_path: format!("out/{}_tuned.toml", scene.file.scene.name),
@@ -245,10 +272,16 @@ impl CrownApp {
             speed_edit: cfg.speed,
             step_ms: 20.0,
             window_s: 30.0,
-            bench: workbench::Workbench::new(model, &cfg.log_dirs),
+            bench: {
+                let mut b = workbench::Workbench::new(model, &cfg.log_dirs);
+                b.clock = cfg.clock.clone();
+                b
+            },
             perf: FramePerf::default(),
             paint_background: true,
             rig: rig_panel,
+            centre: Centre::Rig3d,
+            focus: None,
             snap,
         })
     }
@@ -292,6 +325,12 @@ impl CrownApp {
         self.perf.frames += 1;
 
         let ch = self.bench.poll();
+        if ch.diagnosed {
+            self.centre = Centre::Evidence;
+        }
+        if ch.loaded.is_some() {
+            self.focus = None;
+        }
         if self.tab == Tab::Replay {
             if let Some(log) = ch.loaded {
                 self.send(Command::Replay(log));
@@ -315,6 +354,11 @@ impl CrownApp {
         egui::Panel::top("crowntwin-top")
             .frame(frame)
             .show(ui, |ui| self.top_bar(ui, &snap));
+        egui::Panel::bottom("crowntwin-status")
+            .frame(frame)
+            .resizable(false)
+            .exact_size(24.0)
+            .show(ui, |ui| self.status_bar(ui));
         egui::Panel::left("crowntwin-hmi")
             .frame(frame)
             .resizable(true)
@@ -345,13 +389,28 @@ impl CrownApp {
             });
         self.confirm_dialog(ui);
         egui::CentralPanel::default().frame(egui::Frame::NONE).show(ui, |ui| {
+            if self.tab == Tab::Replay && self.bench.diagnosis.is_some() {
+                ui.horizontal(|ui| {
+                    ui.selectable_value(&mut self.centre, Centre::Rig3d, "3D view");
+                    ui.selectable_value(&mut self.centre, Centre::Evidence, "Diagnosis evidence");
+                });
+                if self.centre == Centre::Evidence {
+                    self.evidence_centre(ui);
+                    return;
+                }
+            }
             let t0 = self.clock.now();
             self.viewport.ui(ui, self.render_state.as_ref(), &snap.view);
             self.viewport.last_ms = self.clock.now().saturating_sub(t0).as_secs_f64() * 1e3;
         });
 
-        if !snap.paused || self.bench.busy() || self.sim.pending() > 0 {
+        if !snap.paused || self.sim.pending() > 0 {
             ui.ctx().request_repaint();
+        } else if self.bench.busy() || !self.bench.running().is_empty() {
+            // A background job shares the cores with the renderer (a software rasteriser
+            // fills every frame on them): four frames a second keep its progress and elapsed
+            // time moving without slowing it.
+            ui.ctx().request_repaint_after(Duration::from_millis(250));
         } else {
             ui.ctx().request_repaint_after(Duration::from_millis(100));
         }

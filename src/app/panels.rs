@@ -548,20 +548,12 @@ impl CrownApp {
                 self.bench.open();
             }
         }
+        // Wrapped to the panel's width (the status bar has the running job and the last note).
         if let Some(e) = &self.bench.error {
-            ui.label(RichText::new(format!("Error: {e}")).color(RED));
+            ui.add(egui::Label::new(RichText::new(format!("Error: {e}")).color(RED)).wrap());
         }
         if let Some(n) = &self.bench.notice {
-            ui.label(RichText::new(n).small());
-        }
-        for (title, p) in self.bench.running() {
-            ui.horizontal(|ui| {
-                ui.spinner();
-                ui.label(format!("{title}: {}", p.message));
-            });
-            if let Some(f) = p.fraction {
-                ui.add(egui::ProgressBar::new(f as f32).desired_width(200.0));
-            }
+            ui.add(egui::Label::new(RichText::new(n).small()).wrap());
         }
 
         section(ui, "Transport");
@@ -800,8 +792,12 @@ impl CrownApp {
                 } else {
                     0.0
                 };
+                // Only the regime's samples while *Show me* is on.
+                let mask = self.focus.as_ref().map(|f| f.mask.clone());
+                let keep = |i: usize| mask.as_ref().is_none_or(|m| m.get(i).copied().unwrap_or(false));
                 let xy = |f: &dyn Fn(usize) -> Option<f64>| -> Vec<[f64; 2]> {
                     (a..b)
+                        .filter(|&i| keep(i))
                         .filter_map(|i| Some([1e3 * p.stroke_rate.get(i).copied()?, f(i)?]))
                         .collect()
                 };
@@ -821,7 +817,22 @@ impl CrownApp {
                     points: xy(&|i| p.friction.get(i).copied()),
                 });
             }
-            cols[0].label(RichText::new("vs model stroke rate (window)").small());
+            let mut clear = false;
+            match &self.focus {
+                Some(f) => {
+                    cols[0].horizontal(|ui| {
+                        ui.label(RichText::new(format!("{}: {}", f.show.what, f.show.regime)).small())
+                            .on_hover_text("only these samples are drawn");
+                        clear = ui.small_button("Show all").clicked();
+                    });
+                }
+                None => {
+                    cols[0].label(RichText::new("vs model stroke rate (window)").small());
+                }
+            }
+            if clear {
+                self.focus = None;
+            }
             plots::xy_plot(&mut cols[0], "xy-replay", h - 22.0, series);
 
             let ui = &mut cols[1];
@@ -892,16 +903,38 @@ impl CrownApp {
             let ui = &mut cols[2];
             plots::history_plot(ui, (h * 0.55).max(60.0), &self.bench.history);
             if let Some(d) = &self.bench.diagnosis {
-                let names = |v: &[EffectId]| v.iter().map(|e| e.as_str()).collect::<Vec<_>>().join(", ");
-                ui.label(RichText::new(format!("missing: [{}]", names(&d.verdict.missing))).strong());
-                ui.label(RichText::new(format!("final: [{}]", names(&d.verdict.final_effects))).small());
+                use crate::identify::explain::names;
+                let verdict = if d.verdict.missing.is_empty() {
+                    "nothing missing from the vocabulary".to_string()
+                } else {
+                    format!("missing: {}", names(&d.verdict.missing))
+                };
+                ui.label(RichText::new(verdict).strong());
+                if let Some(u) = &d.verdict.unexplained {
+                    ui.label(RichText::new(format!("unexplained: {}", u.verdict())).small());
+                }
+                if ui.small_button("Diagnosis evidence").clicked() {
+                    self.centre = super::Centre::Evidence;
+                }
             } else if let Some(f) = &self.bench.fit {
                 egui::ScrollArea::vertical().id_salt("fit-estimates").show(ui, |ui| {
                     for e in f.estimates.iter().take(12) {
-                        ui.label(
-                            RichText::new(format!("{} = {:.4e} +/- {:.1e} {}", e.name, e.value, e.std_err, e.unit))
-                                .small(),
-                        );
+                        let text = RichText::new(format!(
+                            "{} = {} ± {} {}{}",
+                            e.name,
+                            crate::identify::explain::num(e.value),
+                            crate::identify::explain::num(e.std_err),
+                            e.unit,
+                            if e.at_bound { " (on its bound)" } else { "" }
+                        ))
+                        .small();
+                        let l = ui.label(if e.at_bound { text.color(Color32::from_rgb(0xff, 0x9f, 0x40)) } else { text });
+                        if e.at_bound {
+                            l.on_hover_text("the fit stopped on this parameter's bound: the log does not pin it, or the bound is wrong");
+                        }
+                    }
+                    for w in &f.warnings {
+                        ui.label(RichText::new(format!("warning: {w}")).small().color(Color32::from_rgb(0xff, 0x9f, 0x40)));
                     }
                 });
             }

@@ -11,6 +11,7 @@ use crate::identify::diagnose::{ChannelRms, DiagnoseOptions, Diagnosis};
 use crate::identify::fit::{self, FitOptions, FitResult};
 use crate::identify::replay::{Experiment, Prediction, REPLAY_STEP_S, out_name, simulate};
 use crate::identify::{diagnose, init};
+use crate::runtime::clock::{Clock, SystemClock};
 use crate::sim::effects::EffectId;
 use crate::sim::model::{Model, Section};
 use std::path::{Path, PathBuf};
@@ -116,8 +117,10 @@ pub enum FitScope {
     CustomOnly,
 }
 
-/// Fits the model (see [`FitScope`]); the history row is labelled `label`.
-pub fn run_fit(model: &Model, exp: &Experiment, scope: FitScope, label: &str, r: &Reporter) -> Fitted {
+/// Fits the model (see [`FitScope`]); the history row is labelled `label`. Stops, with
+/// "cancelled", when the job is cancelled; refuses a fitted model that diverges on the log (as
+/// `crowntwin fit` does not write one).
+pub fn run_fit(model: &Model, exp: &Experiment, scope: FitScope, label: &str, r: &Reporter) -> Result<Fitted, String> {
     let exps = std::slice::from_ref(exp);
     let mut m = model.clone();
     let mut opts = FitOptions::for_model(&m);
@@ -130,15 +133,27 @@ pub fn run_fit(model: &Model, exp: &Experiment, scope: FitScope, label: &str, r:
     }
     let max = opts.max_iter.max(1) as f64;
     r.report(Some(0.0), "fitting");
-    let res = fit::fit(&m, exps, &opts, |it, cost| {
-        r.report(
-            Some((it as f64 / max).min(1.0)),
-            format!("iteration {it}, cost {cost:.4}"),
-        );
-    });
+    let res = crate::identify::cancel::run(r.token(), 0, || {
+        fit::fit(&m, exps, &opts, |it, cost| {
+            r.report(
+                Some((it as f64 / max).min(1.0)),
+                format!("iteration {it} of at most {}, cost {cost:.4}", opts.max_iter),
+            );
+        })
+    })
+    .map_err(|_| "cancelled".to_string())?;
     r.report(Some(1.0), "replaying the fitted model");
-    let eval = evaluate(&res.model, exp, label);
-    Fitted { fit: res, eval }
+    let eval = crate::identify::cancel::run(r.token(), 0, || evaluate(&res.model, exp, label))
+        .map_err(|_| "cancelled".to_string())?;
+    if eval.pred.diverged || !eval.step.cost.is_finite() {
+        let at = exp.t.get(eval.pred.len).or(exp.t.last()).copied().unwrap_or(f64::NAN);
+        return Err(format!(
+            "Fit refused: the fitted model diverges on {} at t = {at:.3} s{}; the model is unchanged",
+            exp.name,
+            eval.pred.cause.as_ref().map(|c| format!(" ({c})")).unwrap_or_default()
+        ));
+    }
+    Ok(Fitted { fit: res, eval })
 }
 
 /// Diagnoses the log starting from `model`'s effects (as `crowntwin diagnose`), or, when it has
@@ -146,38 +161,32 @@ pub fn run_fit(model: &Model, exp: &Experiment, scope: FitScope, label: &str, r:
 pub fn run_diagnose(model: &Model, exp: &Experiment, r: &Reporter) -> Result<Diagnosed, String> {
     let exps = std::slice::from_ref(exp);
     let report = |m: &str| r.report(None, m.to_string());
-    let d = if model.custom.is_empty() {
-        diagnose::diagnose(exps, &model.effect_ids(), &report)?
-    } else {
-        diagnose::diagnose_model(exps, model.clone(), &report, &DiagnoseOptions::default())?
-    };
+    let d = crate::identify::cancel::run(r.token(), 0, || {
+        if model.custom.is_empty() {
+            diagnose::diagnose(exps, &model.effect_ids(), &report)
+        } else {
+            diagnose::diagnose_model(exps, model.clone(), &report, &DiagnoseOptions::default())
+        }
+    })
+    .map_err(|_| "cancelled".to_string())??;
     let custom: Vec<String> = model.custom.iter().map(|c| c.name.clone()).collect();
-    let mut steps = vec![RmsStep {
-        label: "diagnose: fitted start".into(),
-        effects: d.start_effects.clone(),
-        custom: custom.clone(),
-        rms: rms_array(&d.baseline.heldout_rms),
-        cost: d.baseline.heldout_cost,
-    }];
-    let mut prev: Vec<EffectId> = d.start_effects.clone();
-    for (i, round) in d.rounds.iter().enumerate() {
-        let added: Vec<&str> = round
-            .effects
-            .iter()
-            .filter(|e| !prev.contains(e))
-            .map(|e| e.as_str())
-            .collect();
-        steps.push(RmsStep {
-            label: format!("diagnose round {}: + {}", i + 1, added.join(", ")),
-            effects: round.effects.clone(),
+    // The library's rows: the fitted start, then each effect added, naming what and why.
+    let steps = d
+        .steps()
+        .into_iter()
+        .map(|st| RmsStep {
+            label: st.label,
+            effects: st.effects,
             custom: custom.clone(),
-            rms: rms_array(&round.heldout_rms),
-            cost: round.heldout_cost,
-        });
-        prev = round.effects.clone();
-    }
+            rms: rms_array(&st.heldout_rms),
+            cost: st.heldout_cost,
+        })
+        .collect();
     r.report(None, "replaying the final model");
-    let eval = evaluate(&d.models.1, exp, "diagnose: final model");
+    let eval = crate::identify::cancel::run(r.token(), 0, || {
+        evaluate(&d.models.1, exp, "diagnose: final model replayed")
+    })
+    .map_err(|_| "cancelled".to_string())?;
     Ok(Diagnosed {
         diagnosis: Arc::new(d),
         eval,
@@ -216,11 +225,33 @@ pub struct Workbench {
     pub error: Option<String>,
     /// A notice (e.g. what a job finished).
     pub notice: Option<String>,
+    /// The clock jobs are timed by (the app's).
+    pub clock: Arc<dyn Clock>,
+    /// Wall time of the last finished job of each kind on each log, s: the estimate of the next.
+    last_wall: std::collections::BTreeMap<(String, String), f64>,
     load_job: Option<Job<Result<Loaded, String>>>,
     eval_job: Option<Job<Evaluated>>,
-    fit_job: Option<Job<Fitted>>,
+    fit_job: Option<Job<Result<Fitted, String>>>,
     diag_job: Option<Job<Result<Diagnosed, String>>>,
     rerun: Option<String>,
+}
+
+/// A running job as the status bar shows it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Running {
+    /// What it is ("fit", "diagnose", …).
+    pub title: String,
+    /// Its last report.
+    pub progress: super::jobs::Progress,
+    /// Time since it started, s (the app's clock).
+    pub elapsed_s: f64,
+    /// Time it should still take, s: from its fraction done, or the last run of the same job on
+    /// the same log; None when neither is known.
+    pub remaining_s: Option<f64>,
+    /// Whether it can be cancelled (fit, diagnose).
+    pub cancellable: bool,
+    /// Whether cancel was asked for.
+    pub cancelling: bool,
 }
 
 /// What changed after [`Workbench::poll`], for the simulation thread.
@@ -230,6 +261,8 @@ pub struct Changes {
     pub loaded: Option<Arc<Log>>,
     /// A new prediction for the replayed log.
     pub prediction: Option<Arc<Prediction>>,
+    /// A diagnosis finished.
+    pub diagnosed: bool,
 }
 
 impl Workbench {
@@ -252,6 +285,8 @@ impl Workbench {
             diagnosis: None,
             error: None,
             notice: None,
+            clock: Arc::new(SystemClock::new()),
+            last_wall: Default::default(),
             load_job: None,
             eval_job: None,
             fit_job: None,
@@ -289,7 +324,7 @@ impl Workbench {
             return;
         }
         self.error = None;
-        match Job::spawn("load log", move |_| load(&p)) {
+        match Job::spawn("load log", self.clock.now(), move |_| load(&p)) {
             Ok(j) => self.load_job = Some(j),
             Err(e) => self.error = Some(e),
         }
@@ -342,7 +377,7 @@ impl Workbench {
         }
         self.error = None;
         let (exp, label) = (l.exp.clone(), label.to_string());
-        match Job::spawn("replay", move |r| {
+        match Job::spawn("replay", self.clock.now(), move |r| {
             r.report(None, format!("replaying {} samples", exp.t.len()));
             evaluate(&m, &exp, &label)
         }) {
@@ -374,7 +409,7 @@ impl Workbench {
             _ => "fit".to_string(),
         };
         let (exp, scope) = (l.exp.clone(), self.fit_scope);
-        match Job::spawn("fit", move |r| run_fit(&m, &exp, scope, &label, r)) {
+        match Job::spawn("fit", self.clock.now(), move |r| run_fit(&m, &exp, scope, &label, r)) {
             Ok(j) => self.fit_job = Some(j),
             Err(e) => self.error = Some(e),
         }
@@ -390,7 +425,7 @@ impl Workbench {
         let Some(l) = &self.loaded else { return };
         self.error = None;
         let exp = l.exp.clone();
-        match Job::spawn("diagnose", move |r| run_diagnose(&m, &exp, r)) {
+        match Job::spawn("diagnose", self.clock.now(), move |r| run_diagnose(&m, &exp, r)) {
             Ok(j) => self.diag_job = Some(j),
             Err(e) => self.error = Some(e),
         }
@@ -439,21 +474,60 @@ impl Workbench {
         }
     }
 
-    /// The running jobs' titles and progress.
-    pub fn running(&self) -> Vec<(String, super::jobs::Progress)> {
+    fn log_name(&self) -> String {
+        self.loaded.as_ref().map(|l| l.log.source.clone()).unwrap_or_default()
+    }
+
+    /// The running jobs: what each is doing, since when, how long it should still take.
+    pub fn running(&self) -> Vec<Running> {
+        let now = self.clock.now();
+        let log = self.log_name();
         let mut v = Vec::new();
         macro_rules! peek {
-            ($j:expr) => {
+            ($j:expr, $cancel:expr) => {
                 if let Some(j) = &$j {
-                    v.push((j.title.clone(), j.progress()));
+                    let progress = j.progress();
+                    let elapsed_s = now.saturating_sub(j.started).as_secs_f64();
+                    let remaining_s = match progress.fraction {
+                        Some(f) if f >= 0.05 && f < 1.0 => Some(elapsed_s * (1.0 - f) / f),
+                        _ => self
+                            .last_wall
+                            .get(&(j.title.clone(), log.clone()))
+                            .map(|w| (w - elapsed_s).max(0.0)),
+                    };
+                    v.push(Running {
+                        title: j.title.clone(),
+                        progress,
+                        elapsed_s,
+                        remaining_s,
+                        cancellable: $cancel,
+                        cancelling: j.cancelling(),
+                    });
                 }
             };
         }
-        peek!(self.load_job);
-        peek!(self.eval_job);
-        peek!(self.fit_job);
-        peek!(self.diag_job);
+        peek!(self.load_job, false);
+        peek!(self.eval_job, false);
+        peek!(self.fit_job, true);
+        peek!(self.diag_job, true);
         v
+    }
+
+    /// Cancels the running fit and diagnosis (they stop at their next replay step, the model
+    /// and the history unchanged).
+    pub fn cancel(&mut self) {
+        if let Some(j) = &self.fit_job {
+            j.cancel();
+        }
+        if let Some(j) = &self.diag_job {
+            j.cancel();
+        }
+    }
+
+    fn finished(&mut self, title: &str, started: std::time::Duration) {
+        let wall = self.clock.now().saturating_sub(started).as_secs_f64();
+        let key = (title.to_string(), self.log_name());
+        self.last_wall.insert(key, wall);
     }
 
     /// Whether a fit or diagnosis is running.
@@ -507,15 +581,38 @@ impl Workbench {
             }
         }
         if let Some(j) = &self.fit_job {
+            let started = j.started;
             match j.poll() {
                 Poll::Running(_) => {}
-                Poll::Done(f) => {
+                Poll::Done(Err(e)) => {
                     self.fit_job = None;
+                    if e == "cancelled" {
+                        self.notice = Some("fit cancelled; the model is unchanged".into());
+                    } else {
+                        self.error = Some(e);
+                    }
+                }
+                Poll::Done(Ok(f)) => {
+                    self.fit_job = None;
+                    self.finished("fit", started);
                     self.model = f.eval.model.clone();
                     self.editor.write_back(&f.eval.model, &f.fit.estimates);
                     ch.prediction = Some(f.eval.pred.clone());
                     self.history.push(f.eval.step.clone());
-                    self.notice = Some(format!("fit: {} iterations", f.fit.iterations));
+                    let on_bound = f.fit.estimates.iter().filter(|e| e.at_bound).count();
+                    self.notice = Some(format!(
+                        "fit: {}{}",
+                        crate::identify::explain::plural(f.fit.iterations, "iteration", "iterations"),
+                        if on_bound > 0 {
+                            format!(
+                                "; {} on {} bound (see the estimates)",
+                                crate::identify::explain::plural(on_bound, "parameter", "parameters"),
+                                if on_bound == 1 { "its" } else { "their" }
+                            )
+                        } else {
+                            String::new()
+                        }
+                    ));
                     self.eval = Some(f.eval);
                     self.fit = Some(f.fit);
                 }
@@ -526,10 +623,17 @@ impl Workbench {
             }
         }
         if let Some(j) = &self.diag_job {
+            let started = j.started;
             match j.poll() {
                 Poll::Running(_) => {}
+                Poll::Done(Err(e)) if e == "cancelled" => {
+                    self.diag_job = None;
+                    self.notice = Some("diagnosis cancelled; the model is unchanged".into());
+                }
                 Poll::Done(Ok(d)) => {
                     self.diag_job = None;
+                    self.finished("diagnose", started);
+                    ch.diagnosed = true;
                     self.model = d.eval.model.clone();
                     self.editor.write_back(&d.eval.model, &d.diagnosis.final_fit.estimates);
                     ch.prediction = Some(d.eval.pred.clone());

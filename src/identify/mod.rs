@@ -2,8 +2,10 @@
 //! parameters, and find the physical effect a model is missing. No GUI.
 
 pub mod bench;
+pub mod cancel;
 pub mod diagnose;
 pub mod discover;
+pub mod explain;
 pub mod fit;
 pub mod init;
 pub mod metrics;

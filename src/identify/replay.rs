@@ -686,6 +686,10 @@ pub fn simulate(model: &Model, exp: &Experiment, until: usize, h: f64) -> Predic
     }
     let n = exp.t.len();
     while i < until {
+        // A cancelled fit or diagnosis stops here (`identify::cancel`).
+        if st.k % 256 == 0 {
+            crate::identify::cancel::check();
+        }
         let t = st.next_t();
         while seg + 1 < n && exp.t_plc[seg + 1] <= t {
             seg += 1;
