@@ -4,7 +4,7 @@
 //! Everything here reads a [`Diagnosis`] (the `--json` object) and adds no number of its own:
 //! the round outcomes say which candidate was added and why (the block t-statistic against
 //! [`T_CRIT`], the held-out gain against [`MIN_RELATIVE_GAIN`], `diagnose`'s rules), the
-//! evidence says which residual signature (RIG.md §6) the added effect removed, and
+//! evidence says which residual signature (docs/rig.md §6) the added effect removed, and
 //! [`Regime`] names the samples a signature is measured on, so a view can show them.
 
 use crate::identify::diagnose::{
