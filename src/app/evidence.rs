@@ -297,7 +297,7 @@ pub fn map_ui(ui: &mut egui::Ui, title: &str, m: &Map, scale: f64) {
             ui.label("empty");
             return;
         }
-        let cell = 18.0;
+        let cell = 26.0;
         let left = 52.0;
         let size = egui::vec2(left + cell * nr as f32, cell * ns as f32 + 30.0);
         let (rect, resp) = ui.allocate_exact_size(size, egui::Sense::hover());
