@@ -10,7 +10,7 @@ use crate::data::csvlog::Log;
 use crate::identify::diagnose::{ChannelRms, DiagnoseOptions, Diagnosis};
 use crate::identify::fit::{self, FitOptions, FitResult};
 use crate::identify::replay::{Experiment, Prediction, REPLAY_STEP_S, out_name, simulate};
-use crate::identify::{diagnose, init};
+use crate::runtime::clock::{Clock, SystemClock};
 use crate::sim::effects::EffectId;
 use crate::sim::model::{Model, Section};
 use std::path::{Path, PathBuf};
@@ -116,68 +116,103 @@ pub enum FitScope {
     CustomOnly,
 }
 
-/// Fits the model (see [`FitScope`]); the history row is labelled `label`.
-pub fn run_fit(model: &Model, exp: &Experiment, scope: FitScope, label: &str, r: &Reporter) -> Fitted {
+/// Fits the model (see [`FitScope`]) through the library's fit use case
+/// ([`crate::identify::usecase::fit_model`], the one `crowntwin fit` calls), so it obeys the
+/// same rules: logs too short for the parameters and a fitted model that diverges on the log or
+/// has no finite held-out error are refused, the model unchanged. The history row is labelled
+/// `label`. Stops, with "cancelled", when the job is cancelled.
+pub fn run_fit(model: &Model, exp: &Experiment, scope: FitScope, label: &str, r: &Reporter) -> Result<Fitted, String> {
+    use crate::identify::usecase::{self, FitParams};
     let exps = std::slice::from_ref(exp);
-    let mut m = model.clone();
-    let mut opts = FitOptions::for_model(&m);
-    match scope {
-        FitScope::All => {
-            init::initial_guess(&mut m, exps);
-            opts = FitOptions::for_model(&m);
-        }
-        FitScope::CustomOnly => opts.params.retain(|p| matches!(p.section, Section::Custom(_))),
-    }
-    let max = opts.max_iter.max(1) as f64;
+    let which = match scope {
+        FitScope::All => FitParams::Identifiable,
+        FitScope::CustomOnly => FitParams::CustomTerms,
+    };
+    let max_iter = FitOptions::for_model(model).max_iter;
+    let max = max_iter.max(1) as f64;
     r.report(Some(0.0), "fitting");
-    let res = fit::fit(&m, exps, &opts, |it, cost| {
-        r.report(
-            Some((it as f64 / max).min(1.0)),
-            format!("iteration {it}, cost {cost:.4}"),
-        );
+    let fitted = crate::identify::cancel::run(r.token(), 0, || {
+        usecase::fit_model(model, exps, &which, |it, cost| {
+            r.report(
+                Some((it as f64 / max).min(1.0)),
+                format!("iteration {it} of at most {max_iter}, cost {cost:.4}"),
+            );
+        })
+    })
+    .map_err(|_| "cancelled".to_string())?
+    .map_err(|e| format!("Fit refused: {}; the model is unchanged", error_chain(&e)))?;
+    // The use case replayed the fitted model on the log to check it: that replay is the view's.
+    let fitted_model = fitted.fit.model.clone();
+    let pred = fitted.preds.into_iter().next().unwrap_or_else(|| {
+        simulate(
+            &fitted_model,
+            exp,
+            exp.t.len(),
+            FitOptions::for_model(&fitted_model).step_s,
+        )
     });
-    r.report(Some(1.0), "replaying the fitted model");
-    let eval = evaluate(&res.model, exp, label);
-    Fitted { fit: res, eval }
+    let eval = Evaluated {
+        step: RmsStep {
+            label: label.to_string(),
+            effects: fitted_model.effect_ids(),
+            custom: fitted_model.custom.iter().map(|c| c.name.clone()).collect(),
+            rms: std::array::from_fn(|k| fitted.heldout_rms.get(out_name(k)).copied().unwrap_or(f64::NAN)),
+            cost: fitted.heldout_normalised_mse,
+        },
+        model: fitted_model,
+        pred: Arc::new(pred),
+    };
+    Ok(Fitted { fit: fitted.fit, eval })
+}
+
+/// An error and its causes, each once ("the fit did not converge: model … diverges on …").
+fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut out = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        let t = c.to_string();
+        if !out.contains(&t) {
+            out.push_str(": ");
+            out.push_str(&t);
+        }
+        cause = c.source();
+    }
+    out
 }
 
 /// Diagnoses the log starting from `model`'s effects (as `crowntwin diagnose`), or, when it has
-/// custom terms, from the whole model with them ([`diagnose::diagnose_model`]).
+/// custom terms, from the whole model with them, through the library's diagnose use case
+/// ([`crate::identify::usecase::diagnose_logs`]).
 pub fn run_diagnose(model: &Model, exp: &Experiment, r: &Reporter) -> Result<Diagnosed, String> {
     let exps = std::slice::from_ref(exp);
     let report = |m: &str| r.report(None, m.to_string());
-    let d = if model.custom.is_empty() {
-        diagnose::diagnose(exps, &model.effect_ids(), &report)?
-    } else {
-        diagnose::diagnose_model(exps, model.clone(), &report, &DiagnoseOptions::default())?
-    };
+    // The library's diagnose use case, with the start the command line would take for this
+    // model (`DiagnoseStart::of_model`).
+    let start = crate::identify::usecase::DiagnoseStart::of_model(model);
+    let d = crate::identify::cancel::run(r.token(), 0, || {
+        crate::identify::usecase::diagnose_logs(exps, start, &DiagnoseOptions::default(), &report, None)
+    })
+    .map_err(|_| "cancelled".to_string())?
+    .map_err(|e| error_chain(&e))?
+    .diagnosis;
     let custom: Vec<String> = model.custom.iter().map(|c| c.name.clone()).collect();
-    let mut steps = vec![RmsStep {
-        label: "diagnose: fitted start".into(),
-        effects: d.start_effects.clone(),
-        custom: custom.clone(),
-        rms: rms_array(&d.baseline.heldout_rms),
-        cost: d.baseline.heldout_cost,
-    }];
-    let mut prev: Vec<EffectId> = d.start_effects.clone();
-    for (i, round) in d.rounds.iter().enumerate() {
-        let added: Vec<&str> = round
-            .effects
-            .iter()
-            .filter(|e| !prev.contains(e))
-            .map(|e| e.as_str())
-            .collect();
-        steps.push(RmsStep {
-            label: format!("diagnose round {}: + {}", i + 1, added.join(", ")),
-            effects: round.effects.clone(),
+    // The library's rows: the fitted start, then each effect added, naming what and why.
+    let steps = d
+        .steps()
+        .into_iter()
+        .map(|st| RmsStep {
+            label: st.label,
+            effects: st.effects,
             custom: custom.clone(),
-            rms: rms_array(&round.heldout_rms),
-            cost: round.heldout_cost,
-        });
-        prev = round.effects.clone();
-    }
+            rms: rms_array(&st.heldout_rms),
+            cost: st.heldout_cost,
+        })
+        .collect();
     r.report(None, "replaying the final model");
-    let eval = evaluate(&d.models.1, exp, "diagnose: final model");
+    let eval = crate::identify::cancel::run(r.token(), 0, || {
+        evaluate(&d.models.1, exp, "diagnose: final model replayed")
+    })
+    .map_err(|_| "cancelled".to_string())?;
     Ok(Diagnosed {
         diagnosis: Arc::new(d),
         eval,
@@ -216,11 +251,33 @@ pub struct Workbench {
     pub error: Option<String>,
     /// A notice (e.g. what a job finished).
     pub notice: Option<String>,
+    /// The clock jobs are timed by (the app's).
+    pub clock: Arc<dyn Clock>,
+    /// Wall time of the last finished job of each kind on each log, s: the estimate of the next.
+    last_wall: std::collections::BTreeMap<(String, String), f64>,
     load_job: Option<Job<Result<Loaded, String>>>,
     eval_job: Option<Job<Evaluated>>,
-    fit_job: Option<Job<Fitted>>,
+    fit_job: Option<Job<Result<Fitted, String>>>,
     diag_job: Option<Job<Result<Diagnosed, String>>>,
     rerun: Option<String>,
+}
+
+/// A running job as the status bar shows it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Running {
+    /// What it is ("fit", "diagnose", …).
+    pub title: String,
+    /// Its last report.
+    pub progress: super::jobs::Progress,
+    /// Time since it started, s (the app's clock).
+    pub elapsed_s: f64,
+    /// Time it should still take, s: from its fraction done, or the last run of the same job on
+    /// the same log; None when neither is known.
+    pub remaining_s: Option<f64>,
+    /// Whether it can be cancelled (fit, diagnose).
+    pub cancellable: bool,
+    /// Whether cancel was asked for.
+    pub cancelling: bool,
 }
 
 /// What changed after [`Workbench::poll`], for the simulation thread.
@@ -230,6 +287,8 @@ pub struct Changes {
     pub loaded: Option<Arc<Log>>,
     /// A new prediction for the replayed log.
     pub prediction: Option<Arc<Prediction>>,
+    /// A diagnosis finished.
+    pub diagnosed: bool,
 }
 
 impl Workbench {
@@ -252,6 +311,8 @@ impl Workbench {
             diagnosis: None,
             error: None,
             notice: None,
+            clock: Arc::new(SystemClock::new()),
+            last_wall: Default::default(),
             load_job: None,
             eval_job: None,
             fit_job: None,
@@ -289,7 +350,7 @@ impl Workbench {
             return;
         }
         self.error = None;
-        match Job::spawn("load log", move |_| load(&p)) {
+        match Job::spawn("load log", self.clock.now(), move |_| load(&p)) {
             Ok(j) => self.load_job = Some(j),
             Err(e) => self.error = Some(e),
         }
@@ -342,7 +403,7 @@ impl Workbench {
         }
         self.error = None;
         let (exp, label) = (l.exp.clone(), label.to_string());
-        match Job::spawn("replay", move |r| {
+        match Job::spawn("replay", self.clock.now(), move |r| {
             r.report(None, format!("replaying {} samples", exp.t.len()));
             evaluate(&m, &exp, &label)
         }) {
@@ -374,7 +435,7 @@ impl Workbench {
             _ => "fit".to_string(),
         };
         let (exp, scope) = (l.exp.clone(), self.fit_scope);
-        match Job::spawn("fit", move |r| run_fit(&m, &exp, scope, &label, r)) {
+        match Job::spawn("fit", self.clock.now(), move |r| run_fit(&m, &exp, scope, &label, r)) {
             Ok(j) => self.fit_job = Some(j),
             Err(e) => self.error = Some(e),
         }
@@ -390,7 +451,7 @@ impl Workbench {
         let Some(l) = &self.loaded else { return };
         self.error = None;
         let exp = l.exp.clone();
-        match Job::spawn("diagnose", move |r| run_diagnose(&m, &exp, r)) {
+        match Job::spawn("diagnose", self.clock.now(), move |r| run_diagnose(&m, &exp, r)) {
             Ok(j) => self.diag_job = Some(j),
             Err(e) => self.error = Some(e),
         }
@@ -407,12 +468,14 @@ impl Workbench {
             return;
         }
         // The output rule (data::output::Policy): an existing file is refused, never replaced
-        // (the app has no --force); the folder is made and tried first.
-        if let Err(e) = crate::data::output::Policy::default().file(&path) {
+        // (the app has no --force), so neither the model it started from nor any other file is
+        // written over; the folder is made and tried first. Written as `crowntwin fit` writes.
+        let policy = crate::data::output::Policy::default();
+        if let Err(e) = policy.file(&path) {
             self.error = Some(e.to_string());
             return;
         }
-        match m.save(&path) {
+        match crate::identify::usecase::save_fitted(&m, &policy, &path) {
             Ok(()) => {
                 self.error = None;
                 self.notice = Some(format!(
@@ -439,21 +502,60 @@ impl Workbench {
         }
     }
 
-    /// The running jobs' titles and progress.
-    pub fn running(&self) -> Vec<(String, super::jobs::Progress)> {
+    fn log_name(&self) -> String {
+        self.loaded.as_ref().map(|l| l.log.source.clone()).unwrap_or_default()
+    }
+
+    /// The running jobs: what each is doing, since when, how long it should still take.
+    pub fn running(&self) -> Vec<Running> {
+        let now = self.clock.now();
+        let log = self.log_name();
         let mut v = Vec::new();
         macro_rules! peek {
-            ($j:expr) => {
+            ($j:expr, $cancel:expr) => {
                 if let Some(j) = &$j {
-                    v.push((j.title.clone(), j.progress()));
+                    let progress = j.progress();
+                    let elapsed_s = now.saturating_sub(j.started).as_secs_f64();
+                    let remaining_s = match progress.fraction {
+                        Some(f) if f >= 0.05 && f < 1.0 => Some(elapsed_s * (1.0 - f) / f),
+                        _ => self
+                            .last_wall
+                            .get(&(j.title.clone(), log.clone()))
+                            .map(|w| (w - elapsed_s).max(0.0)),
+                    };
+                    v.push(Running {
+                        title: j.title.clone(),
+                        progress,
+                        elapsed_s,
+                        remaining_s,
+                        cancellable: $cancel,
+                        cancelling: j.cancelling(),
+                    });
                 }
             };
         }
-        peek!(self.load_job);
-        peek!(self.eval_job);
-        peek!(self.fit_job);
-        peek!(self.diag_job);
+        peek!(self.load_job, false);
+        peek!(self.eval_job, false);
+        peek!(self.fit_job, true);
+        peek!(self.diag_job, true);
         v
+    }
+
+    /// Cancels the running fit and diagnosis (they stop at their next replay step, the model
+    /// and the history unchanged).
+    pub fn cancel(&mut self) {
+        if let Some(j) = &self.fit_job {
+            j.cancel();
+        }
+        if let Some(j) = &self.diag_job {
+            j.cancel();
+        }
+    }
+
+    fn finished(&mut self, title: &str, started: std::time::Duration) {
+        let wall = self.clock.now().saturating_sub(started).as_secs_f64();
+        let key = (title.to_string(), self.log_name());
+        self.last_wall.insert(key, wall);
     }
 
     /// Whether a fit or diagnosis is running.
@@ -507,15 +609,38 @@ impl Workbench {
             }
         }
         if let Some(j) = &self.fit_job {
+            let started = j.started;
             match j.poll() {
                 Poll::Running(_) => {}
-                Poll::Done(f) => {
+                Poll::Done(Err(e)) => {
                     self.fit_job = None;
+                    if e == "cancelled" {
+                        self.notice = Some("fit cancelled; the model is unchanged".into());
+                    } else {
+                        self.error = Some(e);
+                    }
+                }
+                Poll::Done(Ok(f)) => {
+                    self.fit_job = None;
+                    self.finished("fit", started);
                     self.model = f.eval.model.clone();
                     self.editor.write_back(&f.eval.model, &f.fit.estimates);
                     ch.prediction = Some(f.eval.pred.clone());
                     self.history.push(f.eval.step.clone());
-                    self.notice = Some(format!("fit: {} iterations", f.fit.iterations));
+                    let on_bound = f.fit.estimates.iter().filter(|e| e.at_bound).count();
+                    self.notice = Some(format!(
+                        "fit: {}{}",
+                        crate::identify::explain::plural(f.fit.iterations, "iteration", "iterations"),
+                        if on_bound > 0 {
+                            format!(
+                                "; {} on {} bound (see the estimates)",
+                                crate::identify::explain::plural(on_bound, "parameter", "parameters"),
+                                if on_bound == 1 { "its" } else { "their" }
+                            )
+                        } else {
+                            String::new()
+                        }
+                    ));
                     self.eval = Some(f.eval);
                     self.fit = Some(f.fit);
                 }
@@ -526,10 +651,17 @@ impl Workbench {
             }
         }
         if let Some(j) = &self.diag_job {
+            let started = j.started;
             match j.poll() {
                 Poll::Running(_) => {}
+                Poll::Done(Err(e)) if e == "cancelled" => {
+                    self.diag_job = None;
+                    self.notice = Some("diagnosis cancelled; the model is unchanged".into());
+                }
                 Poll::Done(Ok(d)) => {
                     self.diag_job = None;
+                    self.finished("diagnose", started);
+                    ch.diagnosed = true;
                     self.model = d.eval.model.clone();
                     self.editor.write_back(&d.eval.model, &d.diagnosis.final_fit.estimates);
                     ch.prediction = Some(d.eval.pred.clone());

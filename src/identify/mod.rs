@@ -2,9 +2,11 @@
 //! parameters, and find the physical effect a model is missing. No GUI.
 
 pub mod bench;
+pub mod cancel;
 pub mod diagnose;
 pub mod discover;
 pub mod evidence;
+pub mod explain;
 pub mod fit;
 pub mod init;
 pub mod learned;

@@ -7,11 +7,9 @@
 //! ([`crate::identify::evidence::Power`]). The report's folder follows the output rule
 //! ([`crate::data::output::Policy`]).
 
-use super::fmt_rms;
 use crate::data::LoadError;
 use crate::data::output::{OutputError, Policy};
 use crate::identify::diagnose::{self, DiagnoseError, DiagnoseOptions, Diagnosis};
-use crate::identify::discover::Unexplained;
 use crate::identify::replay::Experiment;
 use crate::identify::report::{self, ReportError};
 use crate::sim::effects::{self, EffectId};
@@ -140,142 +138,13 @@ pub fn diagnose_files(
     Ok(d)
 }
 
-fn names(v: &[EffectId]) -> String {
-    v.iter().map(|e| e.as_str()).collect::<Vec<_>>().join(", ")
-}
-
 impl fmt::Display for Diagnosed {
-    /// The report written, then the diagnosis ([`Diagnosis`]'s text view).
+    /// The report written, then the diagnosis ([`Diagnosis`]'s text view,
+    /// [`crate::identify::explain`], the same text the HMI's evidence view reads).
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         if let Some(file) = &self.report {
             writeln!(f, "wrote {file}")?;
         }
-        write!(f, "{}", self.diagnosis)
-    }
-}
-
-impl fmt::Display for Diagnosis {
-    /// The start, the baseline, every round's candidates ranked, the evidence for each effect
-    /// added, the verdict and the final model.
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let d = self;
-        writeln!(f, "start: {}", names(&d.start_effects))?;
-        writeln!(f, "baseline held-out RMS: {}", fmt_rms(&d.baseline.heldout_rms))?;
-        for (i, r) in d.rounds.iter().enumerate() {
-            writeln!(
-                f,
-                "round {}: model [{}], held-out cost {:.3}",
-                i + 1,
-                names(&r.effects),
-                r.heldout_cost
-            )?;
-            for c in &r.candidates {
-                writeln!(
-                    f,
-                    "  {:<22} cost {:>8.3}  gain {:>6.1} %  per channel {:>6.1} %  t {:>6.1}  {}  {}",
-                    c.effect.as_str(),
-                    c.heldout_cost,
-                    100.0 * c.gain,
-                    100.0 * c.channel_gain,
-                    c.t_stat,
-                    if c.significant { "real" } else { "-" },
-                    fmt_rms(&c.heldout_rms)
-                )?;
-            }
-        }
-        for ev in &d.evidence {
-            writeln!(f, "evidence for {} ({}):", ev.effect, ev.signature)?;
-            for m in ev.metrics.iter().take(3) {
-                writeln!(
-                    f,
-                    "  {:<60} {:>10.4} -> {:>10.4} ({:.0} % removed)",
-                    m.name,
-                    m.before,
-                    m.after,
-                    100.0 * m.removed
-                )?;
-            }
-        }
-        // An empty verdict means "nothing of at least the size the test can see" only where
-        // the blocks had the power to see it.
-        let power = &d.verdict.power;
-        if power.sufficient {
-            writeln!(f, "missing: [{}]", names(&d.verdict.missing))?;
-            if d.verdict.missing.is_empty() {
-                writeln!(f, "  ({})", power.describe())?;
-            }
-        } else {
-            writeln!(
-                f,
-                "missing: not enough data to tell (found: [{}]); {}",
-                names(&d.verdict.missing),
-                power.describe()
-            )?;
-        }
-        if let Some(u) = &d.verdict.unexplained {
-            if !u.structured && !power.sufficient {
-                writeln!(f, "unexplained: not enough data to tell whether structure remains")?;
-            } else {
-                write!(f, "{u}")?;
-            }
-        }
-        writeln!(
-            f,
-            "final model: [{}], held-out RMS: {}",
-            names(&d.verdict.final_effects),
-            fmt_rms(&d.verdict.final_heldout_rms)
-        )?;
-        writeln!(f, "wall time {:.1} s", d.wall_seconds)
-    }
-}
-
-impl fmt::Display for Unexplained {
-    /// The unexplained part of a verdict, in words: whether structure remains, the terms tried
-    /// outside the vocabulary and the one proposed.
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let u = self;
-        if !u.structured {
-            return writeln!(f, "unexplained: nothing structured remains beyond the sensors' noise");
-        }
-        writeln!(f, "residual structure: {}", u.signature)?;
-        for t in &u.tried {
-            writeln!(
-                f,
-                "  term {} {:<26} screened {:>8.3}  gain {:>7}  t {:>6}  {}",
-                t.step,
-                t.name,
-                t.screened_gain,
-                t.gain.map_or("-".into(), |g| format!("{:.1} %", 100.0 * g)),
-                t.t_stat.map_or("-".into(), |t| format!("{t:.1}")),
-                if t.significant { "real" } else { "" }
-            )?;
-        }
-        if !u.significant {
-            return writeln!(
-                f,
-                "unexplained: structured, but no term outside the vocabulary removes it on held-out data"
-            );
-        }
-        for p in &u.terms {
-            let params: Vec<String> = p
-                .params
-                .iter()
-                .map(|(k, v)| format!("{k} = {v:.4} ± {:.4}", p.std_err.get(k).copied().unwrap_or(f64::NAN)))
-                .collect();
-            writeln!(
-                f,
-                "unexplained: significant; proposed {} term {}: {}  [{}]  (gain {:.0} %, t {:.1})",
-                p.kind,
-                p.name,
-                p.expression,
-                params.join(", "),
-                100.0 * p.gain,
-                p.t_stat
-            )?;
-        }
-        if let Some(p) = &u.proposal {
-            writeln!(f, "with the proposal, held-out RMS: {}", fmt_rms(&p.heldout_rms))?;
-        }
-        Ok(())
+        writeln!(f, "{}", self.diagnosis)
     }
 }

@@ -232,15 +232,11 @@ pub fn fit_files(
 }
 
 impl fmt::Display for FittedModel {
-    /// Each estimate with its standard error, the warnings, the held-out RMS per channel, the
-    /// iterations, the wall time and the file written.
+    /// Each estimate with its standard error (flagged when it ended on its bound), the
+    /// warnings, the held-out RMS per channel, the iterations, the wall time and the file
+    /// written.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        for e in &self.fit.estimates {
-            writeln!(f, "{:<32} {:>12.5e} ± {:<10.2e} {}", e.name, e.value, e.std_err, e.unit)?;
-        }
-        for w in &self.fit.warnings {
-            writeln!(f, "warning: {w}")?;
-        }
+        write!(f, "{}", crate::identify::explain::EstimatesText(&self.fit))?;
         for (k, r) in self.heldout_rms_array().iter().enumerate() {
             writeln!(f, "held-out RMS {:<18} {:.4}", out_name(k), r)?;
         }

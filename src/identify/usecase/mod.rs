@@ -58,11 +58,3 @@ pub fn check_divergence(model: &str, exps: &[Experiment], preds: &[Prediction]) 
     }
     Ok(())
 }
-
-/// Held-out RMS per channel as `name value` pairs, comma-separated.
-pub(crate) fn fmt_rms(m: &std::collections::BTreeMap<String, f64>) -> String {
-    m.iter()
-        .map(|(k, v)| format!("{k} {v:.4}"))
-        .collect::<Vec<_>>()
-        .join(", ")
-}
