@@ -388,3 +388,28 @@ fn an_armed_write_needs_the_confirmation_and_reaches_the_rig() {
     });
     assert!(s.mirror.is_some());
 }
+
+#[test]
+fn a_peer_that_never_sends_is_said_on_screen_within_seconds() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let cfg = udp_bridge_config(dir.path(), free_udp_port());
+    let mut h = harness(app(ManualClock::new(), false));
+    connect(&mut h, &cfg);
+    // Nobody sends: within a few seconds of real time the link says so, as `crowntwin bridge`
+    // does on stderr, instead of "connecting" for ever.
+    let s = wait(&mut h, "the quiet notice", |s| {
+        s.mirror.as_ref().is_some_and(|m| m.quiet.is_some())
+    });
+    let m = s.mirror.as_ref().unwrap_or_else(|| panic!("no mirror"));
+    assert_eq!(m.link, LinkState::Connecting);
+    let text = m.link_text();
+    assert!(
+        text.contains("no frame for") && text.contains("none received yet"),
+        "{text}"
+    );
+    h.run_steps(2);
+    assert!(
+        h.query_all_by_label_contains("none received yet").next().is_some(),
+        "the notice is not on screen"
+    );
+}

@@ -153,7 +153,7 @@ impl CrownApp {
     pub(super) fn mirror_controls(&mut self, ui: &mut egui::Ui, m: &MirrorStatus) {
         section(ui, "Live rig");
         ui.label(
-            RichText::new(format!("Link: {}", m.link.label()))
+            RichText::new(format!("Link: {}", m.link_text()))
                 .color(link_colour(&m.link))
                 .strong(),
         );

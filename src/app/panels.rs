@@ -83,7 +83,7 @@ impl CrownApp {
             ui.separator();
             if let Some(m) = &snap.mirror {
                 let c = if m.link == LinkState::Connected { GREEN } else { AMBER };
-                ui.label(RichText::new(format!("LIVE RIG: {}", m.link.label())).color(c).strong());
+                ui.label(RichText::new(format!("LIVE RIG: {}", m.link_text())).color(c).strong());
                 ui.label(format!("rig t {:.2} s · {} frames", snap.t_s, m.frames));
             } else {
                 let state = if snap.paused {

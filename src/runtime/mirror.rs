@@ -22,7 +22,7 @@ use super::trends::{AlarmKind, Alarms, TrendPoint, Trends, measured_view, stroke
 use crate::bridge::arm::{ArmSwitch, WritePath};
 use crate::bridge::config::BridgeConfig;
 use crate::bridge::record::{McapRecorder, RecorderConfig};
-use crate::bridge::run::open_source;
+use crate::bridge::run::{QUIET_NOTICE, open_source, quiet_message};
 use crate::bridge::{BridgeStats, Frame, FrameSource, Pull, StopFlag};
 use crate::data::channels::{N, Sample, ix};
 use crate::identify::replay::REPLAY_STEP_S;
@@ -53,6 +53,8 @@ enum Feed {
     Frame(Frame, BridgeStats),
     /// A write's outcome, and the writes refused so far.
     Wrote(String, u64),
+    /// A live peer is quiet: the bridge's own notice (how long, reconnects, last problem).
+    Quiet(String),
     Ended,
     Failed(String),
 }
@@ -102,6 +104,11 @@ fn reader(cfg_path: PathBuf, stop: StopFlag, feed: SyncSender<Feed>, writes: Rec
     // Where the write leaves: each request is decided when it is sent, on the latest frame
     // this thread received and the arming at that moment.
     let mut path = WritePath::new(arm);
+    // A quiet live peer is said as `crowntwin bridge` says it (bridge::run::quiet_message),
+    // after QUIET_NOTICE and then every second while it stays quiet.
+    let mut last_frame = std::time::Instant::now();
+    let mut last_notice: Option<std::time::Instant> = None;
+    let mut frames = 0u64;
     loop {
         let mut notes = Vec::new();
         while let Ok(w) = writes.try_recv() {
@@ -127,14 +134,25 @@ fn reader(cfg_path: PathBuf, stop: StopFlag, feed: SyncSender<Feed>, writes: Rec
         let msg = match source.next_within(WRITE_POLL) {
             Ok(Pull::Frame(f)) => {
                 path.observe(&f);
+                frames += 1;
+                last_frame = std::time::Instant::now();
+                last_notice = None;
                 Feed::Frame(f, source.stats())
             }
-            Ok(Pull::Quiet) => continue,
+            Ok(Pull::Quiet) => {
+                let quiet = last_frame.elapsed();
+                let due = last_notice.is_none_or(|t| t.elapsed() >= Duration::from_secs(1));
+                if !source.is_live() || quiet < QUIET_NOTICE || !due {
+                    continue;
+                }
+                last_notice = Some(std::time::Instant::now());
+                Feed::Quiet(quiet_message(&*source, quiet, frames))
+            }
             Ok(Pull::End) if stop.is_stopped() => return,
             Ok(Pull::End) => Feed::Ended,
             Err(e) => Feed::Failed(e.to_string()),
         };
-        let last = !matches!(msg, Feed::Frame(..));
+        let last = !matches!(msg, Feed::Frame(..) | Feed::Quiet(..));
         if feed.send(msg).is_err() || last {
             return;
         }
@@ -189,6 +207,7 @@ impl Mirror {
                 record_note: None,
                 write_note: None,
                 writes_refused: 0,
+                quiet: None,
             },
             record_cfg: RecorderConfig::default(),
             recorder: None,
@@ -235,6 +254,7 @@ impl Mirror {
                     self.status.write_note = Some(note);
                     self.status.writes_refused = refused;
                 }
+                Feed::Quiet(note) => self.status.quiet = Some(note),
                 Feed::Ended => self.status.link = LinkState::Ended,
                 Feed::Failed(e) => self.status.link = LinkState::Failed(e),
             }
@@ -260,6 +280,7 @@ impl Mirror {
     fn frame(&mut self, f: Frame, stats: BridgeStats) {
         self.status.frames += 1;
         self.status.stats = stats;
+        self.status.quiet = None;
         self.last_frame_clock = Some(self.clock.now());
         if matches!(self.status.link, LinkState::Connecting | LinkState::Reconnecting) {
             self.status.link = LinkState::Connected;

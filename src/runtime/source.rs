@@ -225,6 +225,19 @@ pub struct MirrorStatus {
     pub write_note: Option<String>,
     /// Writes the bridge's writer refused so far (decided when each was to leave).
     pub writes_refused: u64,
+    /// While a live peer sends nothing: how long, the reconnects and the last problem, as
+    /// `crowntwin bridge` says it (cleared by the next frame).
+    pub quiet: Option<String>,
+}
+
+impl MirrorStatus {
+    /// The link for the HMI: its state, and while the peer is quiet, the notice.
+    pub fn link_text(&self) -> String {
+        match &self.quiet {
+            Some(q) => format!("{} — {q}", self.link.label()),
+            None => self.link.label(),
+        }
+    }
 }
 
 /// Called after every PLC cycle of the live twin (instrumentation and tests).
