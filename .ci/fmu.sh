@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The FMU of the plant through FMPy (docs/fmu-and-python.md): builds the FMU's shared library in
-# the same target folder (only crowntwin and crowntwin-fmu compile), exports FMUs of a model
+# the same target folder, with the Python extension in the same cargo invocation (one set of
+# features for the dependencies both share, so .ci/python.sh only links the wheel), exports FMUs of a model
 # with custom effects (a force and a sensor term) and of a scene's model, and checks them with
 # tests/python/fmu_check.py: FMPy's validation, every output at every step against crowntwin's
 # own plant on a rig log and on a scene run (1e-9 relative), Table 7.2's passive figures
@@ -10,7 +11,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_INCREMENTAL=0
 bin=${CROWNTWIN_BIN:?set CROWNTWIN_BIN to the crowntwin binary}
-cargo build --release -p crowntwin-fmu
+cargo build --release -p crowntwin-fmu -p crowntwin-py
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 venv=${CROWNTWIN_PY_VENV:-$work/venv}

@@ -42,6 +42,9 @@ python3 .ci/check_mcap.py "$out/run.mcap"
 # The FMU of the plant (FMI 2.0 co-simulation) through FMPy, installed in a venv: validation,
 # crowntwin's own plant to 1e-9 at every step, Table 7.2 passive, the C ABI on bad calls.
 bash .ci/fmu.sh
+# The Python package: `pip install ./python` on the build fmu.sh just made (only the extension
+# compiles), in a venv, and tests/python/test_package.py against the binary.
+bash .ci/python.sh
 # The CI sweep through a Ray head on loopback against the local engine (Ray installed in a venv).
 bash .ci/sweep_ray.sh
 bash .ci/gui_smoke.sh

@@ -168,6 +168,7 @@ fn scalar_variable(v: &Variable) -> String {
         Causality::Input => ("input", "continuous"),
         Causality::Output => ("output", "continuous"),
         Causality::Parameter => ("parameter", "fixed"),
+        Causality::TunableParameter => ("parameter", "tunable"),
     };
     let mut attrs = String::new();
     let has_start = v.causality != Causality::Output;

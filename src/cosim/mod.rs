@@ -45,9 +45,12 @@
 //! Every parameter of the model file (`core.mass`, `lugre.fc`, a custom effect's
 //! `<name>.<parameter>`), SI, with the vocabulary's bounds and descriptions; the set-up
 //! (`setup.air_pressure`, `setup.stroke`: the state the plant starts from, at rest on the
-//! platform's heave input and the rack input at initialisation) and `internal_step`. They are
-//! `fixed` in FMI's terms: set before initialisation ends (or after a reset), because the
-//! plant derives its constants and its starting equilibrium from them.
+//! platform's heave input and the rack input at initialisation) and `internal_step`. The
+//! effects' and custom terms' parameters are `tunable` in FMI's terms: set between two
+//! communication steps, they apply from the next internal step on with the plant's state kept
+//! ([`Plant::retune`]; a sensor term keeps its lag). The core's, the equalizer's area, the
+//! set-up and `internal_step` are `fixed`: set before initialisation ends (or after a reset),
+//! because the plant derives its constants and its starting equilibrium from them.
 //!
 //! # Errors
 //! A value out of bounds, a non-finite input, a call in the wrong state, a diverging plant:
@@ -86,6 +89,8 @@ pub enum Causality {
     Output,
     /// Fixed parameter.
     Parameter,
+    /// Tunable parameter: also settable between communication steps.
+    TunableParameter,
 }
 
 /// One scalar variable of the interface.
@@ -556,10 +561,15 @@ impl CoSim {
                 (_, Some(s)) => format!("{} (source: {})", s.description, s.source),
                 _ => String::new(),
             };
+            let causality = if tunable(r) {
+                Causality::TunableParameter
+            } else {
+                Causality::Parameter
+            };
             let mut x = real(
                 vr::MODEL0 + i as u32,
                 &info.name,
-                Causality::Parameter,
+                causality,
                 fmi_unit(&info.unit),
                 model.get(r).unwrap_or(f64::NAN),
                 &description,
@@ -656,15 +666,32 @@ impl CoSim {
             _ => {
                 let p = self.model_param(r)?;
                 let name = self.model.param_name(p);
-                self.settable(&name)?;
+                if !tunable(p) {
+                    self.settable(&name)?;
+                }
                 // Model::set checks finiteness and bounds and names the parameter.
-                self.model.set(p, v).map_err(|message| CoSimError::BadValue {
+                let mut m = self.model.clone();
+                m.set(p, v).map_err(|message| CoSimError::BadValue {
                     name: name.clone(),
                     message: message
                         .strip_prefix(&format!("{name}: "))
                         .unwrap_or(&message)
                         .to_string(),
-                })
+                })?;
+                // Running: the plant and the sensor terms take the value from the next step
+                // on, their state kept (Plant::retune).
+                if let Some(run) = self.running.as_mut() {
+                    let mut plant = run.plant.clone();
+                    let mut terms = run.terms.clone();
+                    plant
+                        .retune(&m)
+                        .and_then(|_| terms.retune(&m.custom))
+                        .map_err(|e| CoSimError::State(format!("{name}: {e}")))?;
+                    run.plant = plant;
+                    run.terms = terms;
+                }
+                self.model = m;
+                Ok(())
             }
         }
     }
@@ -965,6 +992,17 @@ fn lerp_outputs(a: &Outputs, b: &Outputs, w: f64) -> Outputs {
         bristle_m: l(a.bristle_m, b.bristle_m),
         stuck: n.stuck,
         end_stop: n.end_stop,
+    }
+}
+
+/// Whether a model parameter may change between communication steps: an effect's (but the
+/// equalizer's area, which with the core fixes the cylinder volume) or a custom term's. The
+/// core's define the equilibrium the plant starts from ([`Plant::retune`]).
+pub fn tunable(p: ParamRef) -> bool {
+    match p.section {
+        Section::Core => false,
+        Section::Effect(e) => e != crate::sim::effects::EffectId::Equalizer,
+        Section::Custom(_) => true,
     }
 }
 

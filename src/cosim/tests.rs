@@ -195,3 +195,118 @@ fn the_description_lists_every_variable_once_with_its_unit() {
     assert_eq!(describe::guid(&text), describe::guid(&text));
     assert_ne!(describe::guid(&text), describe::guid(&(text.clone() + " ")));
 }
+
+/// Steps `cs` (initialised at 0) through `n` communication steps of 10 ms on a 0.1 m heave,
+/// from step `k0`, calling `between(cs, k)` before each; the stroke and hookload after each.
+fn drive(cs: &mut CoSim, k0: usize, n: usize, mut between: impl FnMut(&mut CoSim, usize)) -> Vec<[f64; 2]> {
+    let h = 0.01;
+    (k0..k0 + n)
+        .map(|k| {
+            between(cs, k);
+            let t = k as f64 * h;
+            cs.set_real(vr::HEAVE, 0.1 * (0.6 * t).sin()).unwrap();
+            cs.set_real(vr::HEAVE_VEL, 0.06 * (0.6 * t).cos()).unwrap();
+            cs.do_step(t, h).unwrap();
+            let (ch, _) = cs.outputs();
+            [ch[0], ch[4]]
+        })
+        .collect()
+}
+
+fn var(m: &Model, name: &str) -> Variable {
+    CoSim::variables(m).into_iter().find(|v| v.name == name).unwrap()
+}
+
+#[test]
+fn effect_and_custom_parameters_are_tunable_the_core_fixed() {
+    let m = thesis();
+    let vars = CoSim::variables(&m);
+    let tunable: Vec<&str> = vars
+        .iter()
+        .filter(|v| v.causality == Causality::TunableParameter)
+        .map(|v| v.name.as_str())
+        .collect();
+    assert!(
+        tunable.contains(&"lugre.fc") && tunable.contains(&"orifice.ko"),
+        "{tunable:?}"
+    );
+    assert!(
+        tunable
+            .iter()
+            .all(|n| !n.starts_with("core.") && !n.starts_with("equalizer."))
+    );
+    for n in ["core.mass", "equalizer.area", "setup.air_pressure", "internal_step"] {
+        assert_eq!(var(&m, n).causality, Causality::Parameter, "{n}");
+    }
+    let xml = describe::model_description(&m, &m.to_toml());
+    assert!(xml.contains("name=\"lugre.fc\"") && xml.contains("variability=\"tunable\""));
+}
+
+#[test]
+fn a_tunable_parameter_set_to_its_own_value_changes_nothing() {
+    // Plant::retune keeps the whole state: the same value again is the same run, to the bit.
+    let m = thesis();
+    let fc = var(&m, "lugre.fc");
+    let mut a = CoSim::new(&m);
+    let mut b = CoSim::new(&m);
+    a.initialize(0.0).unwrap();
+    b.initialize(0.0).unwrap();
+    let v = a.get_real(fc.vr).unwrap();
+    let ya = drive(&mut a, 0, 300, |cs, k| {
+        if k % 50 == 25 {
+            cs.set_real(fc.vr, v).unwrap();
+        }
+    });
+    let yb = drive(&mut b, 0, 300, |_, _| {});
+    assert_eq!(ya, yb);
+}
+
+#[test]
+fn a_tunable_parameter_changed_between_steps_acts_from_there_on() {
+    let m = thesis();
+    let fc = var(&m, "lugre.fc");
+    let mut base = CoSim::new(&m);
+    let mut changed = CoSim::new(&m);
+    base.initialize(0.0).unwrap();
+    changed.initialize(0.0).unwrap();
+    let v = base.get_real(fc.vr).unwrap();
+    let yb = drive(&mut base, 0, 400, |_, _| {});
+    let yc = drive(&mut changed, 0, 400, |cs, k| {
+        if k == 200 {
+            cs.set_real(fc.vr, 3.0 * v).unwrap();
+        }
+    });
+    assert_eq!(yb[..200], yc[..200], "no effect before the change");
+    assert_eq!(changed.get_real(fc.vr).unwrap(), 3.0 * v);
+    assert_eq!(
+        changed.model().get(changed.model().param_ref("lugre.fc").unwrap()),
+        Some(3.0 * v)
+    );
+    // The stroke is continuous across the change and leaves the old run after it.
+    let jump = (yc[200][0] - yb[200][0]).abs();
+    let apart = yb[200..]
+        .iter()
+        .zip(&yc[200..])
+        .map(|(a, b)| (a[0] - b[0]).abs())
+        .fold(0.0, f64::max);
+    assert!(apart > 1e-5 && jump < apart, "{jump} {apart}");
+    // A value out of bounds between steps: refused, the old one kept, the run goes on.
+    let e = changed.set_real(fc.vr, -1.0).unwrap_err().to_string();
+    assert!(e.starts_with("lugre.fc:") && e.contains("outside"), "{e}");
+    assert_eq!(changed.get_real(fc.vr).unwrap(), 3.0 * v);
+    drive(&mut changed, 400, 10, |_, _| {});
+    // A reset takes the model file's value back.
+    changed.reset();
+    assert_eq!(changed.get_real(fc.vr).unwrap(), v);
+}
+
+#[test]
+fn retune_refuses_a_model_with_other_effects() {
+    let m = thesis();
+    let mut p = Plant::new(&m, &RigSetup::default(), REPLAY_STEP_S);
+    let mut other = m.clone();
+    other.remove_effect(crate::sim::effects::EffectId::Lugre);
+    let e = p.retune(&other).unwrap_err();
+    assert!(e.contains("lugre"), "{e}");
+    assert!(p.retune(&m).is_ok());
+}

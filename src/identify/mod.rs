@@ -37,13 +37,22 @@ pub const RIG_KEYS: [&str; 2] = ["rig", "drill_string"];
 pub fn load_experiments_noted(
     paths: &[impl AsRef<Path>],
 ) -> Result<(Vec<Experiment>, Vec<String>), crate::data::LoadError> {
-    let mut exps = Vec::with_capacity(paths.len());
+    prepare_experiments(paths.iter().map(|p| load_replayable(p.as_ref())))
+}
+
+/// [`load_experiments_noted`] of logs already read (or the error of reading each), in order:
+/// the same rules for logs that come from files and logs built in memory (the caller has
+/// checked them with [`crate::data::check_replayable`]). Each log is dropped once prepared.
+pub fn prepare_experiments(
+    logs: impl IntoIterator<Item = Result<crate::data::csvlog::Log, crate::data::LoadError>>,
+) -> Result<(Vec<Experiment>, Vec<String>), crate::data::LoadError> {
+    let mut exps = Vec::new();
     // (content hash, file, metadata) of each log read: a 64-bit SipHash of every sample's bits,
     // so two different logs collide with odds of 2^-64 (the logs themselves are not kept twice).
     let mut seen: Vec<(u64, String, Vec<(String, String)>)> = Vec::new();
     let mut notes = Vec::new();
-    for p in paths {
-        let log = load_replayable(p.as_ref())?;
+    for log in logs {
+        let log = log?;
         let h = content_hash(&log);
         if let Some((_, first, _)) = seen.iter().find(|(k, ..)| *k == h) {
             return Err(crate::data::LoadError::SameLog {

@@ -493,6 +493,69 @@ impl Plant {
         p
     }
 
+    /// Takes the effect and custom-term parameter values of `model` — the model this plant was
+    /// compiled from, with the same effects and custom terms, some of their values changed —
+    /// from the next step on, keeping the state (stroke, pressures, gas, bristles, time): a
+    /// parameter changed between two steps, as an FMU's tunable parameter or a controller's
+    /// retuning changes it. The core (masses, areas, volumes, the gas law's exponent) and the
+    /// set-up stay those the plant started from: they define its equilibrium at rest and the
+    /// pretension the string carries (docs/rig.md §3), which a step change cannot redefine.
+    /// `Err` names what differs when `model` has other effects or custom terms.
+    pub fn retune(&mut self, model: &Model) -> Result<(), String> {
+        // The effects a plant holds as optional laws: the model must hold the same ones.
+        let held = [
+            (EffectId::CoulombFriction, self.coulomb_fc.is_some()),
+            (EffectId::Stribeck, self.stribeck.is_some()),
+            (EffectId::Lugre, self.lugre.is_some()),
+            (EffectId::PressureFriction, self.kp.is_some()),
+            (EffectId::AccumulatorFriction, self.acc.is_some()),
+            (EffectId::Orifice, self.orifice.is_some()),
+            (EffectId::GasHeatTransfer, self.heat_tau.is_some()),
+            (EffectId::StringCompliance, self.string.is_some()),
+            (EffectId::FrictionDrift, self.drift_rate.is_some()),
+        ];
+        if let Some((e, h)) = held.iter().find(|(e, h)| model.effects.contains_key(e) != *h) {
+            return Err(if *h {
+                format!("the plant holds effect '{e}', the model does not")
+            } else {
+                format!("the plant was compiled without effect '{e}'")
+            });
+        }
+        let (forces, flows) = match &self.custom {
+            Some(c) => (c.forces.len(), c.flows.len()),
+            None => (0, 0),
+        };
+        let n_forces = model.custom.iter().filter(|c| c.kind == CustomKind::Force).count();
+        let n_flows = model.custom.iter().filter(|c| c.kind == CustomKind::Flow).count();
+        if (n_forces, n_flows) != (forces, flows) {
+            return Err(format!(
+                "the plant was compiled with {forces} custom force and {flows} flow terms, the model has {n_forces} and {n_flows}"
+            ));
+        }
+        let eff = |e: EffectId| model.effects.get(&e).map(|v| v.as_slice());
+        self.coulomb_fc = eff(EffectId::CoulombFriction).map(|v| v[0]);
+        self.stribeck = eff(EffectId::Stribeck).map(Stribeck::new);
+        self.lugre = eff(EffectId::Lugre).map(Lugre::new);
+        self.kv = eff(EffectId::ViscousFriction).map_or(0.0, |v| v[0]);
+        self.kp = eff(EffectId::PressureFriction).map(|v| v[0]);
+        self.drift_rate = eff(EffectId::FrictionDrift).map(|v| v[0]);
+        self.acc = eff(EffectId::AccumulatorFriction).map(|v| AccumulatorFriction { dp_pa: v[0] });
+        self.orifice = eff(EffectId::Orifice).map(|v| Orifice { ko: v[0] });
+        self.heat_tau = eff(EffectId::GasHeatTransfer).map(|v| v[0]);
+        self.heat_decay = eff(EffectId::GasHeatTransfer).map_or(1.0, |v| (-self.h / v[0]).exp());
+        self.string = eff(EffectId::StringCompliance).map(|v| (v[0], v[1]));
+        if let Some(c) = self.custom.as_mut() {
+            let pick =
+                |k: CustomKind| -> Vec<CustomEffect> { model.custom.iter().filter(|c| c.kind == k).cloned().collect() };
+            c.forces = pick(CustomKind::Force);
+            c.flows = pick(CustomKind::Flow);
+        }
+        // The LuGre level cached for the last step's velocity belongs to the old parameters.
+        self.st.lvl = f64::NAN;
+        self.st.lvl_extra = f64::NAN;
+        Ok(())
+    }
+
     /// Compiles a model as [`Plant::new`], stepped by `scheme`.
     pub fn with_scheme(model: &Model, setup: &RigSetup, h: f64, scheme: Scheme) -> Plant {
         let mut p = Plant::new(model, setup, h);

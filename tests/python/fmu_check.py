@@ -14,6 +14,12 @@
                                            bad parameter, a non-finite input, a diverging plant:
                                            fmi2Error with a message to the logger, no crash, the
                                            instance usable after fmi2Reset.
+    fmu_check.py tunable FMU SENSOR FORCE  the model's tunable parameters changed between steps
+                                           (SENSOR a sensor term's offset, FORCE a force term's
+                                           coefficient): declared tunable, the core fixed; a
+                                           change has no effect before it and the effect of a run
+                                           with that value after it; a bad value is fmi2Error and
+                                           the instance goes on with the old one.
 """
 
 import json
@@ -275,6 +281,94 @@ def api(fmu):
     print("api: ok")
 
 
+def tunable(fmu, sensor, force):
+    md, unzipdir, vars = load(fmu)
+    vr = {n: v.valueReference for n, v in vars.items()}
+    for name in (sensor, force):
+        v = vars[name]
+        assert (v.causality, v.variability) == ("parameter", "tunable"), (name, v.causality, v.variability)
+    for name in ("core.mass", "setup.air_pressure", "internal_step"):
+        assert vars[name].variability == "fixed", (name, vars[name].variability)
+    outs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
+    names = [v.name for v in md.modelVariables if v.causality == "output"]
+    truth = [k for k, n in enumerate(names) if n.startswith("truth.")]
+    logged = Logged()
+    h, n0, n1 = 0.01, 100, 300
+
+    def trace(name, changes=(), start_values=()):
+        """Outputs after every step; `changes`: (step, variable, value) set before that step."""
+        s = slave(md, unzipdir, name, logged)
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        for var, value in start_values:
+            s.setReal([vr[var]], [value])
+        s.exitInitializationMode()
+        rows, t = [], 0.0
+        for k in range(n1):
+            for at, var, value in changes:
+                if at == k:
+                    s.setReal([vr[var]], [value])
+            s.setReal([vr["heave_m"], vr["heave_vel_mps"]], [0.1 * math.sin(t), 0.1 * math.cos(t)])
+            s.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+            t += h
+            rows.append(s.getReal(outs))
+        s.terminate()
+        s.freeInstance()
+        return np.array(rows)
+
+    def close(a, b):
+        scale = np.maximum(np.maximum(np.abs(a), np.abs(b)), 1e-6)
+        return float(np.max(np.abs(a - b) / scale))
+
+    base = trace("base")
+    # A sensor term's offset: the plant untouched, the readings those of a run with the new
+    # offset once the term's lag has forgotten the old one (1 s: 100 lags of 10 ms).
+    off = float(vars[sensor].start)
+    new = off + 40.0
+    changed = trace("sensor", [(n0, sensor, new)])
+    fresh = trace("sensor_fresh", start_values=[(sensor, new)])
+    assert np.array_equal(changed[:n0], base[:n0]), "no effect before the change"
+    assert np.array_equal(changed[:, truth], base[:, truth]), "a sensor term leaves the plant as it was"
+    late = n0 + 100
+    d = close(changed[late:], fresh[late:])
+    print("%s %s -> %g at t = %g s: from t = %g s the outputs of a run with it, to %.2g relative" % (sensor, off, new, n0 * h, late * h, d))
+    if not d <= REL:
+        sys.exit("%s changed between steps: %.3g relative from a run with that value" % (sensor, d))
+    if not close(changed[n0 + 1 :], base[n0 + 1 :]) > 1e-6:
+        sys.exit("%s changed between steps had no effect" % sensor)
+    # A force term's coefficient: the state goes on from where it was (no effect before, the
+    # trajectory leaves the old one after).
+    k0 = float(vars[force].start)
+    heavy = trace("force", [(n0, force, 10 * k0)])
+    assert np.array_equal(heavy[:n0], base[:n0]), "no effect before the change"
+    stroke = names.index("gt001_stroke_m")
+    jump = abs(heavy[n0, stroke] - base[n0, stroke])
+    after = np.max(np.abs(heavy[n0:, stroke] - base[n0:, stroke]))
+    print("%s x10 at t = %g s: stroke continuous (%.2g m in the first step), %.3g m apart after" % (force, n0 * h, jump, after))
+    if not (after > 1e-5 and jump < after):
+        sys.exit("%s changed between steps: stroke %.3g m apart, first step %.3g m" % (force, after, jump))
+    # A bad value between steps: fmi2Error naming it, the old value kept, the instance goes on.
+    s = slave(md, unzipdir, "bad", logged)
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    t = 0.0
+    for k in range(n1):
+        if k == n0:
+            hi = vars[sensor].max
+            bad = float(hi) * 2 + 1 if hi is not None else float("nan")
+            expect_error("%s = %g between steps" % (sensor, bad), lambda: s.setReal([vr[sensor]], [bad]), logged, sensor)
+            assert s.getReal([vr[sensor]]) == [off]
+            expect_error("core.mass between steps", lambda: s.setReal([vr["core.mass"]], [300.0]), logged, "core.mass")
+        s.setReal([vr["heave_m"], vr["heave_vel_mps"]], [0.1 * math.sin(t), 0.1 * math.cos(t)])
+        s.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        t += h
+    assert s.getReal(outs) == list(base[-1]), "after a refused value the instance runs on as before"
+    s.terminate()
+    s.freeInstance()
+    print("tunable: ok")
+
+
 if __name__ == "__main__":
     cmd = sys.argv[1]
     if cmd == "exact":
@@ -283,5 +377,7 @@ if __name__ == "__main__":
         passive(sys.argv[2], sys.argv[3], sys.argv[4], float(sys.argv[5]))
     elif cmd == "api":
         api(sys.argv[2])
+    elif cmd == "tunable":
+        tunable(*sys.argv[2:5])
     else:
         sys.exit(__doc__)

@@ -1010,6 +1010,20 @@ impl SensorTerms {
         SensorTerms { terms }
     }
 
+    /// Takes the parameter values of the sensor terms of `custom` (the effects these terms
+    /// were made from, values changed), keeping each term's lag state. `Err` when `custom`
+    /// lacks one of the terms.
+    pub fn retune(&mut self, custom: &[CustomEffect]) -> Result<(), String> {
+        for t in &mut self.terms {
+            let e = custom
+                .iter()
+                .find(|e| e.name == t.effect.name && e.kind == t.effect.kind)
+                .ok_or_else(|| format!("the model has no sensor term '{}'", t.effect.name))?;
+            t.effect = e.clone();
+        }
+        Ok(())
+    }
+
     /// Whether there are none (the readings are the truth).
     pub fn is_empty(&self) -> bool {
         self.terms.is_empty()
