@@ -17,7 +17,8 @@
 //! - [`sweep`]: sweeps and fleet diagnoses, on this machine's cores or a Ray cluster.
 //! - [`cosim`]: the plant behind an FMI 2.0 co-simulation interface (variables, stepping,
 //!   `modelDescription.xml`, the `.fmu` archive, reference traces); the C ABI is `fmu/`.
-//! - [`render`]: wgpu 3D view of the rig, drawn into any texture view (window or off-screen).
+//! - `render` (feature `render`, on by default and with `gui`): wgpu 3D view of the rig, drawn
+//!   into any texture view (window or off-screen); it draws `sim::view::RigView` and computes no physics.
 //! - `app` (feature `gui`, on by default): the egui HMI, drawing and editing only; it runs the
 //!   runtime's simulation thread.
 
@@ -28,6 +29,7 @@
 #[cfg(feature = "gui")]
 pub mod app;
 pub mod bridge;
+pub mod clock;
 pub mod control;
 pub mod cosim;
 pub mod data;
@@ -35,6 +37,7 @@ pub mod dsp;
 pub mod headless;
 pub mod identify;
 pub mod plots;
+#[cfg(feature = "render")]
 pub mod render;
 pub mod runtime;
 pub mod scene;

@@ -489,7 +489,8 @@ fn cmd_bridge(config: &Path, record: Option<&Path>, arm: bool, force: bool) -> R
 }
 
 fn cmd_rig_sim(config: &Path) -> Result<()> {
-    use crowntwin::bridge::{config::RigSimConfig, run::rig_sim_source, run::run_rig_sim};
+    use crowntwin::bridge::{config::RigSimConfig, run::run_rig_sim};
+    use crowntwin::runtime::plant_source::rig_sim_source;
     let cfg = RigSimConfig::load(config)?;
     let stop = stop_on_ctrl_c()?;
     let source = rig_sim_source(&cfg)?;

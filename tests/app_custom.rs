@@ -10,7 +10,7 @@
 mod common;
 use common::{root, thesis};
 use crowntwin::app::{AppConfig, CrownApp, Tab};
-use crowntwin::runtime::clock::ManualClock;
+use crowntwin::clock::ManualClock;
 use crowntwin::scene::Scene;
 use crowntwin::sim::model::Model;
 use eframe::egui;

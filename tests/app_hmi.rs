@@ -5,9 +5,9 @@
 #![cfg(feature = "gui")]
 
 use crowntwin::app::{AppConfig, CrownApp, Tab};
+use crowntwin::clock::ManualClock;
 use crowntwin::control::Mode;
 use crowntwin::data::channels::ix;
-use crowntwin::runtime::clock::ManualClock;
 use crowntwin::runtime::source::SourceKind;
 use crowntwin::runtime::thread::Snapshot;
 use crowntwin::scene::{Scene, WaveSection};

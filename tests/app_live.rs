@@ -9,15 +9,15 @@
 
 use crowntwin::app::{AppConfig, CrownApp};
 use crowntwin::bridge::config::{RigSimConfig, RigSimUdpConfig};
-use crowntwin::bridge::plant::PlantSource;
 use crowntwin::bridge::record::read_recording;
 use crowntwin::bridge::run::RigSim;
 use crowntwin::bridge::udp::UdpSenderConfig;
 use crowntwin::bridge::{Frame, FrameSource, StopFlag, VecSource};
+use crowntwin::clock::ManualClock;
 use crowntwin::identify::replay::REPLAY_STEP_S;
 use crowntwin::identify::stream::StreamReplay;
-use crowntwin::runtime::clock::ManualClock;
 use crowntwin::runtime::mirror::LinkState;
+use crowntwin::runtime::plant_source::PlantSource;
 use crowntwin::runtime::source::SourceKind;
 use crowntwin::runtime::thread::Snapshot;
 use crowntwin::runtime::trends::AlarmKind;

@@ -4,8 +4,8 @@
 #![cfg(feature = "gui")]
 
 use crowntwin::app::{AppConfig, CrownApp};
+use crowntwin::clock::ManualClock;
 use crowntwin::control::{ControllerSection, Mode};
-use crowntwin::runtime::clock::ManualClock;
 use crowntwin::runtime::thread::{Command, RigSettings, SimHandle, SimOptions, Snapshot};
 use crowntwin::scene::Scene;
 use crowntwin::sim::effects::EffectId;

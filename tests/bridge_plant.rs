@@ -6,11 +6,12 @@ mod bridge_common;
 
 use bridge_common::tmp;
 use crowntwin::bridge::config::{BridgeConfig, RigSimConfig};
-use crowntwin::bridge::plant::PlantSource;
 use crowntwin::bridge::record::read_recording;
-use crowntwin::bridge::run::{RigSim, rig_sim_source, run_bridge_with};
+use crowntwin::bridge::run::{RigSim, run_bridge_with};
 use crowntwin::bridge::udp::{UdpSource, UdpSourceConfig};
 use crowntwin::bridge::{FrameSource, Mode, RigSimSource, StopFlag};
+use crowntwin::runtime::plant_source::PlantSource;
+use crowntwin::runtime::plant_source::rig_sim_source;
 
 /// 2 s of wave 2 at 6 bar in follow mode: 1000 PLC cycles of 2 ms.
 const SCENE: &str = "[scene]\nname = \"served\"\nduration_s = 2.0\n[rig]\nair_pressure_bar = 6.0\n[wave]\nkind = \"wave2\"\nramp_s = 1.0\n[control]\nmode = \"follow\"\n";

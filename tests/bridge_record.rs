@@ -8,10 +8,10 @@ use std::time::Duration;
 
 use bridge_common::*;
 use crowntwin::bridge::bench::synthetic_frame;
-use crowntwin::bridge::clock::{Clock, ManualClock};
 use crowntwin::bridge::record::{McapRecorder, McapSource, RecorderConfig, read_recording};
 use crowntwin::bridge::replay::{CsvSource, Paced};
 use crowntwin::bridge::{CHANNELS, Frame, FrameSource, Mode, StopFlag};
+use crowntwin::clock::{Clock, ManualClock};
 
 fn frames(n: u64) -> Vec<Frame> {
     (0..n)

@@ -112,7 +112,7 @@ fn live_mirror_floor(with_drive: bool, secs: f64) -> ([f64; 2], [f64; 2], f64) {
     let cfg = crowntwin::bridge::RigSimConfig::load(root.join("scenes/bridge/rig-sim-plant.toml"))
         .unwrap_or_else(|e| panic!("{e}"));
     let scene = crowntwin::scene::Scene::load(&cfg.plant.scene).unwrap_or_else(|e| panic!("{e}"));
-    let mut src = crowntwin::bridge::plant::PlantSource::new(&scene).unwrap_or_else(|e| panic!("{e}"));
+    let mut src = crowntwin::runtime::plant_source::PlantSource::new(&scene).unwrap_or_else(|e| panic!("{e}"));
     let model = scene.model.clone();
     let mut s = if with_drive {
         StreamReplay::with_drive(model, REPLAY_STEP_S)

@@ -125,6 +125,7 @@ fn pinion_hubs_and_legs_follow_the_stroke() {
 /// twin's hub angle θ (eq. 3.40 from θ0 at stroke 0) and its equalizer travel x_eq (eq. 3.16
 /// integrated, as the plant integrates it).
 #[test]
+#[cfg(feature = "render")]
 fn the_rendered_hubs_and_equalizer_are_the_twins_over_the_whole_stroke() {
     use crowntwin::data::channels::ix;
     let model = Model::parse(crowntwin::scene::THESIS_MODEL, "thesis").unwrap();

@@ -4,6 +4,8 @@
 //!
 //! Needs a software renderer (Mesa llvmpipe on GL is on a fresh machine).
 
+#![cfg(feature = "render")]
+
 mod common;
 use common::root;
 use crowntwin::render::rig::crown_block_centre;

@@ -8,6 +8,8 @@
 //!
 //! Without any adapter these tests FAIL, unless `CROWNTWIN_SKIP_GPU_TESTS=1` is set.
 
+#![cfg(feature = "render")]
+
 use crowntwin::render::hud::hud_panel_rect;
 use crowntwin::render::rig::{BIG_FORCE_M_PER_N, CROWN_BASE_Z, CROWN_HALF, CROWN_HEIGHT, hook_point_local};
 use crowntwin::render::{OffscreenRenderer, OrbitCamera, RgbaImage, RigView};

@@ -5,10 +5,10 @@
 //! on two worker threads (CI has two cores).
 
 use crowntwin::bridge::FrameSource;
-use crowntwin::bridge::plant::PlantSource;
+use crowntwin::clock::ManualClock;
 use crowntwin::data::csvlog::Log;
 use crowntwin::data::mcap_io::ExtraTopic;
-use crowntwin::runtime::clock::ManualClock;
+use crowntwin::runtime::plant_source::PlantSource;
 use crowntwin::runtime::thread::{SimHandle, SimOptions};
 use crowntwin::runtime::{self, PlcLog, RunOutput};
 use crowntwin::scene::Scene;

@@ -27,8 +27,8 @@ mod status;
 pub mod view3d;
 pub mod workbench;
 
+use crate::clock::{self, Clock};
 use crate::control::ControllerSection;
-use crate::runtime::clock::{self, Clock};
 use crate::runtime::source::{CycleProbe, SourceKind};
 use crate::runtime::thread::{Command, RigSettings, SimError, SimHandle, SimOptions, Snapshot};
 use crate::scene::Scene;

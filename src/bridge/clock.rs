@@ -1,12 +1,8 @@
-//! The rig↔PC clock-offset estimator and the wall-clock stamp; the clocks themselves are the
-//! runtime's ([`crate::runtime::clock`]).
+//! The rig↔PC clock-offset estimator and the wall-clock stamp; the clocks themselves are
+//! [`crate::clock`]'s.
 
 use std::collections::VecDeque;
 use std::time::{SystemTime, UNIX_EPOCH};
-
-/// The crate's one clock trait and its clocks (real and mocked), as the bridge's replay paces
-/// with them.
-pub use crate::runtime::clock::{Clock, ManualClock, SystemClock};
 
 /// Wall-clock time in ns since the UNIX epoch (0 if the system clock is before 1970).
 pub fn unix_now_ns() -> i64 {

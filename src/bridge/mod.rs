@@ -38,7 +38,6 @@ pub mod config;
 pub mod datagram;
 #[cfg(feature = "bridge")]
 pub mod opcua;
-pub mod plant;
 pub mod record;
 pub mod replay;
 pub mod run;
@@ -48,6 +47,7 @@ pub mod udp;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
+use crate::control::{self, safety::Alarm};
 pub use config::{BridgeConfig, RigSimConfig, RigSimSource, SourceConfig};
 pub use run::{ArmGuard, BridgeSummary, RigSimSummary, run_bridge, run_rig_sim};
 
@@ -208,7 +208,7 @@ pub enum BridgeError {
     /// The simulated plant a rig simulator serves cannot go on (it diverged, or a sensor term
     /// read a non-finite value): it stops instead of serving NaNs.
     #[error("simulated plant: {0}")]
-    Plant(#[from] crate::runtime::Fault),
+    Plant(Box<dyn std::error::Error + Send + Sync>),
     /// A live source delivered no frame in the whole run.
     #[error(
         "no frame from {peer} in {waited_s:.1} s ({reconnects} reconnects, {peer_timeouts} peer timeouts){}",
@@ -465,6 +465,53 @@ impl StatsCounters {
             clock_offset_us: l(&self.clock_offset_us) as i64,
             foreign: l(&self.foreign),
             resyncs: l(&self.resyncs),
+        }
+    }
+}
+
+/// Alarm bit of a PLC instability trip ([`Alarm::Instability`]).
+pub const ALARM_INSTABILITY: u32 = 1 << 0;
+/// Alarm bit of a PLC saturation trip ([`Alarm::Saturation`]).
+pub const ALARM_SATURATION: u32 = 1 << 1;
+/// Alarm bit of a PLC stroke-end trip ([`Alarm::StrokeEnd`]).
+pub const ALARM_STROKE_END: u32 = 1 << 2;
+/// Alarm bit of a non-finite measurement trip ([`Alarm::NonFinite`]).
+pub const ALARM_NON_FINITE: u32 = 1 << 3;
+
+/// The alarm word of a PLC's alarms (each kind one bit; they latch, as the PLC's trips do).
+pub fn alarm_bits(alarms: &[Alarm]) -> u32 {
+    alarms.iter().fold(0, |w, a| {
+        w | match a {
+            Alarm::Instability { .. } => ALARM_INSTABILITY,
+            Alarm::Saturation { .. } => ALARM_SATURATION,
+            Alarm::StrokeEnd { .. } => ALARM_STROKE_END,
+            Alarm::NonFinite { .. } => ALARM_NON_FINITE,
+        }
+    })
+}
+
+/// The rig's modes are the thesis's four of the crate's one [`control::Mode`].
+impl From<Mode> for control::Mode {
+    fn from(m: Mode) -> control::Mode {
+        match m {
+            Mode::Follow => control::Mode::Follow,
+            Mode::Fb => control::Mode::Fb,
+            Mode::Ff => control::Mode::Ff,
+            Mode::Ffb => control::Mode::Ffb,
+        }
+    }
+}
+
+/// A mode the rig's PLC has (the bridge's checked subset), or the mode back when it has not.
+impl TryFrom<control::Mode> for Mode {
+    type Error = control::Mode;
+    fn try_from(m: control::Mode) -> Result<Mode, control::Mode> {
+        match m {
+            control::Mode::Follow => Ok(Mode::Follow),
+            control::Mode::Fb => Ok(Mode::Fb),
+            control::Mode::Ff => Ok(Mode::Ff),
+            control::Mode::Ffb => Ok(Mode::Ffb),
+            other => Err(other),
         }
     }
 }

@@ -16,8 +16,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
 
-use super::clock::{Clock, SystemClock};
 use super::{BridgeError, BridgeStats, CHANNELS, Frame, FrameSource, Mode, N_CHANNELS, StopFlag};
+use crate::clock::{Clock, SystemClock};
 
 /// Streams a rig-log CSV file as frames.
 pub struct CsvSource {
@@ -250,7 +250,7 @@ impl<S: FrameSource> Paced<S> {
         Self::with_clock(inner, speed, Arc::new(SystemClock::new()), stop)
     }
 
-    /// Pace `inner` with any clock (tests pass a [`super::clock::ManualClock`]).
+    /// Pace `inner` with any clock (tests pass a [`crate::clock::ManualClock`]).
     pub fn with_clock(inner: S, speed: f64, clock: Arc<dyn Clock>, stop: StopFlag) -> Result<Self, BridgeError> {
         if speed.is_nan() || speed <= 0.0 {
             return Err(BridgeError::Config {
@@ -325,7 +325,7 @@ impl<S: FrameSource> FrameSource for Paced<S> {
 mod tests {
     use super::*;
     use crate::bridge::VecSource;
-    use crate::bridge::clock::ManualClock;
+    use crate::clock::ManualClock;
 
     fn at(t: f64) -> Frame {
         Frame {

@@ -5,7 +5,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use super::clock::unix_now_ns;
-use super::config::{BridgeConfig, ReplayConfig, RigSimConfig, RigSimSource, SourceConfig};
+use super::config::{BridgeConfig, ReplayConfig, RigSimConfig, SourceConfig};
 use super::record::{McapRecorder, RecordSummary};
 use super::replay::{Paced, open_log};
 use super::udp::{UdpSender, UdpSource};
@@ -215,24 +215,8 @@ pub fn run_bridge_recording(
     })
 }
 
-/// The source a rig-simulator config names: its `[replay]` log (repeating if asked) or the
-/// plant running its `[plant]` scene. Unpaced: [`RigSim::start`] paces it.
-pub fn rig_sim_source(cfg: &RigSimConfig) -> Result<Box<dyn FrameSource>, BridgeError> {
-    match cfg.source {
-        RigSimSource::Replay => replay_source(&cfg.replay),
-        RigSimSource::Plant => {
-            if cfg.plant.scene.as_os_str().is_empty() {
-                return Err(BridgeError::Config {
-                    path: "[plant]".into(),
-                    message: "source = \"plant\" needs [plant] scene = \"path/to/scene.toml\"".into(),
-                });
-            }
-            Ok(Box::new(super::plant::PlantSource::load(&cfg.plant.scene)?))
-        }
-    }
-}
-
-fn replay_source(cfg: &ReplayConfig) -> Result<Box<dyn FrameSource>, BridgeError> {
+/// The source of a rig simulator's `[replay]`: its log, repeating if asked (unpaced).
+pub fn replay_source(cfg: &ReplayConfig) -> Result<Box<dyn FrameSource>, BridgeError> {
     let first = open_log(&cfg.path)?;
     if cfg.repeat {
         Ok(Box::new(Repeat {

@@ -7,7 +7,9 @@
 
 use super::outputs::{OutputError, RunWriter};
 use crate::data::output::{OutputError as PolicyError, Policy};
+#[cfg(feature = "render")]
 use crate::render::playback::FramesError;
+#[cfg(feature = "render")]
 use crate::render::{OffscreenRenderer, OrbitCamera, RenderError};
 use crate::runtime::{self, MAX_KEPT_DURATION_S, Recording, Rig, RunError, Summary};
 use crate::scene::Scene;
@@ -99,12 +101,20 @@ pub enum RunToDirError {
     #[error("{0}")]
     Plots(String),
     /// The off-screen renderer could not start or draw.
+    #[cfg(feature = "render")]
     #[error(transparent)]
     Render(#[from] RenderError),
     /// A frame could not be rendered or written.
+    #[cfg(feature = "render")]
     #[error(transparent)]
     Frames(#[from] FramesError),
+    /// Frames or stills were asked of a build without the 3D view.
+    #[error("{NO_RENDER}")]
+    NoRenderer,
 }
+
+/// What a build without the `render` feature says when asked for the 3D view.
+pub const NO_RENDER: &str = "the 3D view is not available: crowntwin was built without the `render` feature";
 
 /// What a run into a folder did: its figures and every file it wrote.
 #[derive(Debug, Clone, Serialize)]
@@ -168,17 +178,7 @@ pub fn run_to_dir(scene: &Scene, req: &RunRequest, mut progress: impl FnMut(f64)
             written.extend(files);
         }
         if let Some(f) = &req.frames {
-            let mut renderer = OffscreenRenderer::new()?;
-            let files = crate::render::playback::write_frames(
-                &mut renderer,
-                &rec.log,
-                Some(&rec.truth),
-                &OrbitCamera::default(),
-                f.size,
-                f.fps,
-                &f.dir,
-            )?;
-            written.push(format!("{} frames in {}", files.len(), f.dir.display()));
+            written.push(write_frames(rec, f)?);
         }
     }
     Ok(RunReport {
@@ -187,6 +187,27 @@ pub fn run_to_dir(scene: &Scene, req: &RunRequest, mut progress: impl FnMut(f64)
         ramp_s: scene.ramp_s,
         written,
     })
+}
+
+/// Renders the kept run into `f.dir`, one PNG per frame; says what it wrote.
+#[cfg(feature = "render")]
+fn write_frames(rec: &Recording, f: &FramesRequest) -> Result<String, RunToDirError> {
+    let mut renderer = OffscreenRenderer::new()?;
+    let files = crate::render::playback::write_frames(
+        &mut renderer,
+        &rec.log,
+        Some(&rec.truth),
+        &OrbitCamera::default(),
+        f.size,
+        f.fps,
+        &f.dir,
+    )?;
+    Ok(format!("{} frames in {}", files.len(), f.dir.display()))
+}
+
+#[cfg(not(feature = "render"))]
+fn write_frames(_: &Recording, _: &FramesRequest) -> Result<String, RunToDirError> {
+    Err(RunToDirError::NoRenderer)
 }
 
 impl fmt::Display for RunReport {
@@ -256,8 +277,12 @@ pub enum StillError {
     #[error(transparent)]
     Run(#[from] RunError),
     /// The off-screen renderer could not start or draw.
+    #[cfg(feature = "render")]
     #[error(transparent)]
     Render(#[from] RenderError),
+    /// A still was asked of a build without the 3D view.
+    #[error("{NO_RENDER}")]
+    NoRenderer,
     /// The PNG file is refused by the output rule or cannot be written.
     #[error(transparent)]
     Output(#[from] PolicyError),
@@ -295,9 +320,25 @@ pub fn render_still(scene: &Scene, t: f64, out: &Path, force: bool, (w, h): (u32
     if t > duration_s {
         return Err(StillError::AfterEnd { t, duration_s });
     }
+    if !cfg!(feature = "render") {
+        return Err(StillError::NoRenderer);
+    }
     let mut scene = scene.clone();
     scene.file.scene.duration_s = (t + 0.05).min(duration_s);
     let result = runtime::run_scene(&scene, |_| {})?;
+    draw_still(&scene, &result, t, out, &policy, (w, h))
+}
+
+/// Draws the still at `t` of a run and writes it.
+#[cfg(feature = "render")]
+fn draw_still(
+    scene: &Scene,
+    result: &runtime::RunOutput,
+    t: f64,
+    out: &Path,
+    policy: &Policy,
+    (w, h): (u32, u32),
+) -> Result<Still, StillError> {
     let view = crate::render::playback::view_at(&result.log, Some(&result.truth), t);
     let mut renderer = OffscreenRenderer::new()?;
     let png = renderer.render_png(&view, &OrbitCamera::default(), w, h)?;
@@ -311,6 +352,18 @@ pub fn render_still(scene: &Scene, t: f64, out: &Path, force: bool, (w, h): (u32
         size: (w, h),
         adapter: renderer.adapter_info().name.clone(),
     })
+}
+
+#[cfg(not(feature = "render"))]
+fn draw_still(
+    _: &Scene,
+    _: &runtime::RunOutput,
+    _: f64,
+    _: &Path,
+    _: &Policy,
+    _: (u32, u32),
+) -> Result<Still, StillError> {
+    Err(StillError::NoRenderer)
 }
 
 impl fmt::Display for Still {

@@ -15,7 +15,6 @@
 //! client reconnects with backoff), never the UI and never the simulation thread. The link
 //! shows *disconnected, reconnecting* when no frame came for [`PEER_QUIET`] of the app's clock.
 
-use super::clock::Clock;
 use super::source::{Advance, Source, SourceCommand, SourceKind};
 pub use super::source::{LinkState, MirrorStatus, ResidualRms, RigWrite, WriteRequest};
 use super::trends::{AlarmKind, Alarms, TrendPoint, Trends, measured_view, stroke_end_alarm};
@@ -24,6 +23,7 @@ use crate::bridge::config::BridgeConfig;
 use crate::bridge::record::{McapRecorder, RecorderConfig};
 use crate::bridge::run::{QUIET_NOTICE, open_source, quiet_message};
 use crate::bridge::{BridgeStats, Frame, FrameSource, Pull, StopFlag};
+use crate::clock::Clock;
 use crate::data::channels::{N, Sample, ix};
 use crate::identify::replay::REPLAY_STEP_S;
 use crate::identify::stream::{StreamPoint, StreamReplay};

@@ -8,16 +8,15 @@
 //!   player, and the live rig mirrored through the bridge ([`mirror`]).
 //! - [`thread`]: the simulation thread: commands in, snapshots out, an injected [`Clock`].
 //! - [`trends`]: trends, statistics and alarms the HMI shows.
-//! - [`clock`]: clocks, real and mocked.
 //!
 //! Callers: `crowntwin run` and the tables ([`crate::headless`]), the app's live twin
 //! (`crate::app` on [`thread::SimHandle`]), the rig simulator's plant source
-//! ([`crate::bridge::plant`]) and batch runners, all through [`Rig`].
+//! ([`plant_source`]) and batch runners, all through [`Rig`].
 
 #![warn(missing_docs)]
 
-pub mod clock;
 pub mod mirror;
+pub mod plant_source;
 pub mod record;
 pub mod rig;
 pub mod run;
@@ -25,7 +24,7 @@ pub mod source;
 pub mod thread;
 pub mod trends;
 
-pub use clock::Clock;
+pub use crate::clock::Clock;
 pub use record::{LoggedRow, PlcLog, Recorder, Recording, RowSampler};
 pub use rig::{Fault, PlcCycle, Rig, RunError, build_plc, build_plc_with, design, drive_params, rig_setup};
 pub use run::{

@@ -9,7 +9,7 @@
 //!
 //! This is the one place a plant is stepped with a controller: `crowntwin run`
 //! ([`super::run_scene`]), the app's live twin ([`super::thread`]) and the rig simulator's plant
-//! source (`bridge::plant`) all step a [`Rig`].
+//! source (`runtime::plant_source`) all step a [`Rig`].
 
 use crate::control::{self, Measurements, Plc, PlcOutput};
 use crate::data::channels::{Sample, ix};

@@ -16,14 +16,14 @@
 //! the scene's controller at its cycle with its design model, its wave and its plant, and the
 //! operator's edits are edits of the scene's own sections ([`RigSettings`],
 //! [`ControllerSection`]). Pacing reads a [`Clock`]: sim time advances by `speed × Δclock`, so
-//! with a [`super::clock::ManualClock`] every run takes exactly the same steps.
+//! with a [`crate::clock::ManualClock`] every run takes exactly the same steps.
 
-use super::clock::Clock;
 use super::mirror::{Mirror, MirrorStatus, WriteRequest};
 use super::record::Recording;
 use super::rig::RunError;
 use super::source::{Advance, CycleProbe, LiveTwin, LogPlayer, ReplayStatus, Source, SourceCommand, SourceKind};
 use super::trends::{Alarms, RunStats, Trends};
+use crate::clock::Clock;
 use crate::control::{ControllerSection, PlcOutput};
 use crate::data::channels::Sample;
 use crate::data::csvlog::Log;

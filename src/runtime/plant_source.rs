@@ -5,38 +5,20 @@
 //! at the scene's step, the scene's PLC program at its cycle ([`crate::runtime::Rig`]) — and
 //! every PLC cycle becomes one [`Frame`] with the rig log's tags and units: one datagram per
 //! OB34 scan, as the real PLC sends them. The frames come out as fast as they are asked for;
-//! [`super::RigSim`] paces them to real time × speed like a replay.
+//! [`crate::bridge::run::RigSim`] paces them to real time × speed like a replay.
+//!
+//! The source lives here, above the bridge: the bridge is transport (it serves any
+//! [`FrameSource`]), the runtime composes the rig.
 
 use std::path::Path;
 
-use super::{BridgeError, Frame, FrameSource, Mode, N_CHANNELS};
+use super::Rig;
+use crate::bridge::config::{RigSimConfig, RigSimSource};
+use crate::bridge::{BridgeError, Frame, FrameSource, Mode, N_CHANNELS, alarm_bits};
+use crate::control::Plc;
 use crate::control::friction::FeedForwardKind;
-use crate::control::safety::Alarm;
-use crate::control::{self, Plc};
-use crate::runtime::Rig;
 use crate::scene::Scene;
 use crate::sim::multibody::PlantKind;
-
-/// Alarm bit of a PLC instability trip ([`Alarm::Instability`]).
-pub const ALARM_INSTABILITY: u32 = 1 << 0;
-/// Alarm bit of a PLC saturation trip ([`Alarm::Saturation`]).
-pub const ALARM_SATURATION: u32 = 1 << 1;
-/// Alarm bit of a PLC stroke-end trip ([`Alarm::StrokeEnd`]).
-pub const ALARM_STROKE_END: u32 = 1 << 2;
-/// Alarm bit of a non-finite measurement trip ([`Alarm::NonFinite`]).
-pub const ALARM_NON_FINITE: u32 = 1 << 3;
-
-/// The alarm word of a PLC's alarms (each kind one bit; they latch, as the PLC's trips do).
-pub fn alarm_bits(alarms: &[Alarm]) -> u32 {
-    alarms.iter().fold(0, |w, a| {
-        w | match a {
-            Alarm::Instability { .. } => ALARM_INSTABILITY,
-            Alarm::Saturation { .. } => ALARM_SATURATION,
-            Alarm::StrokeEnd { .. } => ALARM_STROKE_END,
-            Alarm::NonFinite { .. } => ALARM_NON_FINITE,
-        }
-    })
-}
 
 /// Serves a scene's simulated rig, one frame per PLC cycle, until the scene's duration.
 pub struct PlantSource {
@@ -73,32 +55,6 @@ impl PlantSource {
     }
 }
 
-/// The rig's modes are the thesis's four of the crate's one [`control::Mode`].
-impl From<Mode> for control::Mode {
-    fn from(m: Mode) -> control::Mode {
-        match m {
-            Mode::Follow => control::Mode::Follow,
-            Mode::Fb => control::Mode::Fb,
-            Mode::Ff => control::Mode::Ff,
-            Mode::Ffb => control::Mode::Ffb,
-        }
-    }
-}
-
-/// A mode the rig's PLC has (the bridge's checked subset), or the mode back when it has not.
-impl TryFrom<control::Mode> for Mode {
-    type Error = control::Mode;
-    fn try_from(m: control::Mode) -> Result<Mode, control::Mode> {
-        match m {
-            control::Mode::Follow => Ok(Mode::Follow),
-            control::Mode::Fb => Ok(Mode::Fb),
-            control::Mode::Ff => Ok(Mode::Ff),
-            control::Mode::Ffb => Ok(Mode::Ffb),
-            other => Err(other),
-        }
-    }
-}
-
 /// The log's control mode of a PLC program: its own when the rig has it, otherwise by what it
 /// runs (feedback and/or feed-forward).
 fn plc_mode(plc: &Plc) -> Mode {
@@ -118,7 +74,7 @@ impl FrameSource for PlantSource {
     fn next(&mut self) -> Result<Option<Frame>, BridgeError> {
         let c = self.rig.next_cycle();
         if let Some(f) = self.rig.fault() {
-            return Err(f.into());
+            return Err(BridgeError::Plant(Box::new(f)));
         }
         if c.t_s > self.end_s + 1e-9 {
             return Ok(None);
@@ -137,5 +93,22 @@ impl FrameSource for PlantSource {
 
     fn describe(&self) -> String {
         format!("plant of scene {} ({} frames)", self.name, self.frames)
+    }
+}
+
+/// The source a rig-simulator config names: its `[replay]` log (repeating if asked) or the
+/// plant running its `[plant]` scene. Unpaced: [`crate::bridge::run::RigSim::start`] paces it.
+pub fn rig_sim_source(cfg: &RigSimConfig) -> Result<Box<dyn FrameSource>, BridgeError> {
+    match cfg.source {
+        RigSimSource::Replay => crate::bridge::run::replay_source(&cfg.replay),
+        RigSimSource::Plant => {
+            if cfg.plant.scene.as_os_str().is_empty() {
+                return Err(BridgeError::Config {
+                    path: "[plant]".into(),
+                    message: "source = \"plant\" needs [plant] scene = \"path/to/scene.toml\"".into(),
+                });
+            }
+            Ok(Box::new(PlantSource::load(&cfg.plant.scene)?))
+        }
     }
 }
