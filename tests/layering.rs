@@ -107,7 +107,10 @@ fn no_module_imports_one_of_its_own_layer_or_above() {
     let mut unplaced = BTreeSet::new();
     for f in &files {
         let rel = f.strip_prefix(&src).unwrap_or(f);
-        let first = rel.components().next().map(|c| c.as_os_str().to_string_lossy().into_owned());
+        let first = rel
+            .components()
+            .next()
+            .map(|c| c.as_os_str().to_string_lossy().into_owned());
         let own = first.unwrap_or_default().trim_end_matches(".rs").to_string();
         if own == "lib" || BINARY.contains(&own.as_str()) {
             continue;
@@ -156,7 +159,10 @@ fn the_import_reader_sees_every_form() {
         named_modules("use crate::{data::channels::N, sim::{plant, model}};"),
         ["data", "sim"]
     );
-    assert_eq!(named_modules("    let x = crate::runtime::Rig::new(); // crate::app"), ["runtime"]);
+    assert_eq!(
+        named_modules("    let x = crate::runtime::Rig::new(); // crate::app"),
+        ["runtime"]
+    );
     assert!(named_modules("//! see [`crate::app`]").is_empty());
     assert!(named_modules("use other_crate::x;").is_empty());
 }

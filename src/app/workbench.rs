@@ -6,11 +6,11 @@
 
 use super::custom_editor::{CustomEditor, describe_change};
 use super::jobs::{Job, Poll, Reporter};
+use crate::clock::{Clock, SystemClock};
 use crate::data::csvlog::Log;
 use crate::identify::diagnose::{ChannelRms, DiagnoseOptions, Diagnosis};
 use crate::identify::fit::{self, FitOptions, FitResult};
 use crate::identify::replay::{Experiment, Prediction, REPLAY_STEP_S, out_name, simulate};
-use crate::runtime::clock::{Clock, SystemClock};
 use crate::sim::effects::EffectId;
 use crate::sim::model::{Model, Section};
 use std::path::{Path, PathBuf};
