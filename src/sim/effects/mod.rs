@@ -15,6 +15,7 @@ pub mod gas_heat_transfer;
 pub mod lugre;
 pub mod orifice;
 pub mod pressure_friction;
+pub mod state;
 pub mod stribeck;
 pub mod string_compliance;
 pub mod table;

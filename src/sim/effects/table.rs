@@ -8,7 +8,7 @@
 //! kind = "force"                        # force | flow | sensor, as an expression term
 //! description = "drag on extension only"
 //! [custom.table]
-//! over = ["v"]                          # one or two states (custom::STATE_VARS, or dp = p2 − p1)
+//! over = ["v"]                          # one or two states (state::STATE_VARS, or dp = p2 − p1)
 //! interpolation = "linear"              # linear | cubic
 //! unit = "N"                            # unit of the values (N, m^3/s, or the channel's)
 //! grid = { v = [-0.3, -0.05, 0.0, 0.05, 0.3] }   # strictly increasing, SI unless grid_units
@@ -37,7 +37,7 @@
 
 use crate::sim::expr::{self, Dimension};
 
-/// The derived state a table may read besides `custom::STATE_VARS`: the pressure difference
+/// The derived state a table may read besides `state::STATE_VARS`: the pressure difference
 /// across the accumulator line, p2 − p1, Pa.
 pub const DP: &str = "dp";
 /// Index used for [`DP`] (past the state values).
@@ -67,7 +67,7 @@ impl Interpolation {
 pub struct Axis {
     /// The state's name (`s`, `v`, `p2`, `x`, `dp`, …).
     pub state: String,
-    /// Index into the state values (custom::var), or the derived `dp`.
+    /// Index into the state values (state::var), or the derived `dp`.
     index: usize,
     /// Grid points, SI, strictly increasing.
     pub grid: Vec<f64>,
@@ -80,8 +80,8 @@ pub struct Axis {
 impl Axis {
     /// The state's value in `vars`.
     #[inline]
-    fn read(&self, vars: &[f64; super::custom::var::N]) -> f64 {
-        use super::custom::var;
+    fn read(&self, vars: &[f64; super::state::var::N]) -> f64 {
+        use super::state::var;
         if self.index == DP_INDEX {
             vars[var::P2] - vars[var::P1]
         } else {
@@ -217,7 +217,7 @@ impl Table {
 
     /// The table's value at the state `vars`, its grid values read through `slots` from `params`.
     #[inline]
-    pub fn eval(&self, vars: &[f64; super::custom::var::N], params: &[f64]) -> f64 {
+    pub fn eval(&self, vars: &[f64; super::state::var::N], params: &[f64]) -> f64 {
         let x0 = self.axes[0].read(vars);
         let (w0, n0) = self.axes[0].weights(x0, self.interpolation);
         if self.axes.len() == 1 {
@@ -267,7 +267,7 @@ pub struct TableSpec {
 /// Builds an axis over a named state (checked against the states a term of this kind reads).
 /// `truth` is the dimension of a sensor term's `x` (None for forces and flows).
 pub fn axis(state: &str, grid: Vec<f64>, unit: Option<&str>, truth: Option<Dimension>) -> Result<Axis, String> {
-    use super::custom::STATE_VARS;
+    use super::state::STATE_VARS;
     let sensor = truth.is_some();
     let (index, dim) = if state == DP {
         (DP_INDEX, Dimension::PRESSURE)
