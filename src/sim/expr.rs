@@ -445,8 +445,11 @@ fn lex(src: &str) -> Result<Vec<(Tok, usize)>, (String, usize)> {
             i += close + 1;
             continue;
         }
-        let two = if i + 1 < b.len() { &src[i..i + 2] } else { "" };
-        let op2 = ["<=", ">=", "==", "!=", "&&", "||", "**"].iter().find(|o| **o == two);
+        // Bytes, not a `str` slice: the character here may be wider than one byte.
+        let two = b.get(i..i + 2).unwrap_or(&[]);
+        let op2 = ["<=", ">=", "==", "!=", "&&", "||", "**"]
+            .iter()
+            .find(|o| o.as_bytes() == two);
         if let Some(o) = op2 {
             out.push((Tok::Op(if *o == "**" { "^" } else { o }), start));
             i += 2;
@@ -1574,5 +1577,20 @@ mod tests {
             })
             .expect("spawn");
         assert_eq!(h.join().expect("no overflow"), (true, true, true, true));
+    }
+
+    #[test]
+    fn a_character_wider_than_a_byte_is_named_not_sliced() {
+        let (vars, params) = syms();
+        for text in [
+            "\u{fffd}\u{fffd} 0.5[m]",
+            "s \u{2212} 1[m]",
+            "k\u{b7}v",
+            "s + \u{1f30a}",
+            "é",
+        ] {
+            let e = compile(text, &vars, &params).expect_err(text).to_string();
+            assert!(e.contains("unexpected character"), "{text}: {e}");
+        }
     }
 }
