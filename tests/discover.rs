@@ -539,3 +539,102 @@ fn every_case_hides_a_visible_term() {
     }
     assert!(weak.is_empty(), "{weak:?}");
 }
+
+// ---- A readable term from a learned shape (identify::sparse) ----
+
+mod readable {
+    use crowntwin::identify::sparse::{self, Axis, Points};
+    use crowntwin::sim::effects::custom::{CustomKind, var};
+
+    fn points_1d(state: &str, unit: &str, factor: f64, lo: f64, hi: f64, mut f: impl FnMut(f64) -> f64) -> Points {
+        let n = 121;
+        let z: Vec<f64> = (0..n).map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64).collect();
+        Points {
+            axes: vec![Axis {
+                state: state.into(),
+                unit: unit.into(),
+                factor,
+                lo,
+                hi,
+            }],
+            spacing: vec![(hi - lo) / (n - 1) as f64],
+            y: z.iter().map(|x| f(*x)).collect(),
+            w: vec![1.0; n],
+            z: z.iter().map(|x| vec![*x]).collect(),
+            i0: (0..n).collect(),
+            n0: n,
+        }
+    }
+
+    /// The term compiled as a force and evaluated by the custom-effect engine at `x[k] = z`.
+    fn force_at(t: &sparse::Term, k: usize, z: f64) -> f64 {
+        let e = sparse::effect("readable", CustomKind::Force, "test", t).expect("the term compiles");
+        let mut x = [0.0; var::N];
+        x[k] = z;
+        e.eval(&x)
+    }
+
+    #[test]
+    fn a_damping_on_extension_only_is_a_hinge_at_zero() {
+        let f = |v: f64| -1200.0 * v.max(0.0);
+        let p = points_1d("v", "m/s", 1.0, -0.3, 0.3, f);
+        let t = sparse::regress(&p).expect("a term");
+        assert!(t.atoms.len() <= 2, "{:?}", t.atoms);
+        assert!(t.atoms.iter().any(|a| a.starts_with("max(v / ")), "{:?}", t.atoms);
+        assert!(t.explained > 0.999, "{} {:?}", t.explained, t.atoms);
+        for v in [-0.25, -0.02, 0.05, 0.28] {
+            let got = force_at(&t, var::V, v);
+            assert!(
+                (got - f(v)).abs() < 5.0,
+                "at {v} m/s: {got} N, truth {} N ({:?})",
+                f(v),
+                t.atoms
+            );
+        }
+    }
+
+    #[test]
+    fn a_friction_periodic_along_the_rod_is_a_sinusoid() {
+        let f = |s: f64| 40.0 * (2.0 * std::f64::consts::PI * s / 0.12).sin();
+        let p = points_1d("s", "m", 1.0, 0.2, 0.8, f);
+        let t = sparse::regress(&p).expect("a term");
+        assert!(t.atoms.len() <= 3, "{:?}", t.atoms);
+        assert!(
+            t.atoms.iter().any(|a| a.starts_with("sin(2 * pi * s / ")),
+            "{:?}",
+            t.atoms
+        );
+        assert!(t.explained > 0.95, "{} {:?}", t.explained, t.atoms);
+    }
+
+    #[test]
+    fn a_valve_that_opens_above_a_pressure_is_a_hinge() {
+        // A flow of 2e-10 m³/(s·Pa) above 6.1 bar, as N for the force engine's check.
+        let f = |p: f64| 2e-10 * (p - 6.1e5).max(0.0) * 1e6;
+        let p = points_1d("p2", "bar", 1e5, 5.5e5, 6.5e5, f);
+        let t = sparse::regress(&p).expect("a term");
+        assert!(t.atoms.len() <= 3, "{:?}", t.atoms);
+        assert!(t.explained > 0.99, "{} {:?}", t.explained, t.atoms);
+        for p2 in [5.7e5, 6.3e5, 6.45e5] {
+            let got = force_at(&t, var::P2, p2);
+            assert!(
+                (got - f(p2)).abs() < 0.05 * 8.0,
+                "at {p2} Pa: {got}, truth {} ({:?})",
+                f(p2),
+                t.atoms
+            );
+        }
+    }
+
+    #[test]
+    fn noise_alone_gives_no_term_that_carries_it() {
+        let mut s = 12345u64;
+        let p = points_1d("v", "m/s", 1.0, -0.3, 0.3, |_| {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((s >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 10.0
+        });
+        if let Some(t) = sparse::regress(&p) {
+            assert!(t.explained < 0.5, "{} {:?}", t.explained, t.atoms);
+        }
+    }
+}

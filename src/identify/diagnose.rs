@@ -323,6 +323,9 @@ pub struct DiagnoseOptions {
     /// After the vocabulary's search, test the residual for structure and search for a term
     /// outside the vocabulary (`identify::discover`).
     pub discover: bool,
+    /// Within discovery, also learn the missing term as a function through the replay when no
+    /// template removes the structure (`identify::learned`).
+    pub learn: bool,
     /// How each round's candidates are refitted.
     pub search: Search,
     /// How every fit keeps its steps within the trust region and the bounds.
@@ -362,6 +365,7 @@ impl Default for DiagnoseOptions {
         DiagnoseOptions {
             jacobian: JacobianUpdate::default(),
             discover: true,
+            learn: true,
             search: Search::Screened,
             trust_region: TrustRegion::Box,
         }
@@ -375,6 +379,7 @@ impl DiagnoseOptions {
         DiagnoseOptions {
             jacobian: JacobianUpdate::Full,
             discover: true,
+            learn: false,
             search: Search::Exhaustive,
             trust_region: TrustRegion::Scaled,
         }
@@ -543,7 +548,7 @@ pub fn diagnose_model(
                 cost: cur.cost,
                 blocks: &cur.blocks,
                 screened,
-                learn: false,
+                learn: dopts.learn,
             },
             &opts,
             progress,

@@ -28,10 +28,19 @@
 //!    L1-penalised regression over a fixed dictionary; the held-out block test is the guard
 //!    against adding what only fits noise).
 //!
-//! `significant` in the verdict means both that the residual is structured and that a term
-//! outside the vocabulary removes a real share of it: a structure that no physical term can
-//! reduce on held-out data is the replay's own limit (the 15 ms log of a force with faster
-//! content, see docs/replay.md), reported as a signature but not as missing physics.
+//! 6. **Learned functions.** When no template removes the structure (or some is left), the
+//!    missing term is learned as a function of the rig's state through the replay
+//!    (`learned`: its identifiable part, what the vocabulary cannot make) and tested the same way;
+//!    its shape is in `shapes`.
+//!
+//! `significant` in the verdict means that the residual is structured, that a term outside the
+//! vocabulary (a template or a learned function) removes a real share of it on held-out data,
+//! and that what it removes exceeds, in at least one channel, what a complete model's replay
+//! leaves there ([`REPLAY_FLOOR`], calibrated on complete-model logs): a structure that no
+//! physical term can reduce on held-out data, or that a term reduces only as far as a complete
+//! model does, is the replay's own limit (the 15 ms log of a force with faster content, see
+//! docs/replay.md; the stroke through the softer string), reported as a signature but not as
+//! missing physics.
 //!
 //! Nothing reads names or metadata: the inputs are the logs' samples and the fitted model.
 
@@ -41,7 +50,10 @@ use crate::identify::learned;
 use crate::identify::propose::{self, Context};
 use crate::identify::replay::{Experiment, Prediction, SENSOR_SCALE, out_name};
 use crate::identify::shape::Shape;
-use crate::identify::significance::{ChannelRms, MIN_RELATIVE_GAIN, SCREEN_MARGIN, T_CRIT, block_costs, t_stat};
+use crate::identify::significance::{
+    ChannelRms, MIN_RELATIVE_GAIN, REPLAY_FLOOR, SCREEN_MARGIN, T_CRIT, block_costs, t_stat,
+};
+use crate::identify::sparse;
 use crate::identify::structure::{self, Map, Segment, Structure};
 use crate::sim::effects::custom::{CustomEffect, CustomKind};
 use crate::sim::model::{Model, ParamRef, Section};
@@ -168,9 +180,7 @@ pub struct Current<'a> {
     /// gain with a margin (`diagnose::Search::Screened`; see [`discover`]).
     pub screened: bool,
     /// Also learn the missing term as a function through the replay (`learned`) when no
-    /// template removes the structure. Off in `diagnose`'s default: on the pressure-friction
-    /// demo (a rig log) a learned f(s, v) of ≈ 1 500 N, traded against the fitted mass, passed
-    /// the held-out test (gain 28 %, t 12.7), a false alarm that a guard must remove first.
+    /// template removes the structure (on in `diagnose`'s default).
     pub learn: bool,
 }
 
@@ -425,7 +435,12 @@ fn test_against(base_rms: &[f64; 5], base_cost: f64, base_blocks: &[f64], cand: 
         .map(|&k| 1.0 - (cand.rms[k] / base_rms[k]).powi(2))
         .sum::<f64>()
         / present.len().max(1) as f64;
-    let sig = t >= T_CRIT && (gain >= MIN_RELATIVE_GAIN || channel_gain >= MIN_RELATIVE_GAIN);
+    // Beyond what a complete model's replay leaves ([`REPLAY_FLOOR`]) in at least one channel.
+    let beyond = present.iter().any(|&k| {
+        let removed = (base_rms[k].powi(2) - cand.rms[k].powi(2)) / SENSOR_SCALE[k].powi(2);
+        removed >= REPLAY_FLOOR[k]
+    });
+    let sig = t >= T_CRIT && (gain >= MIN_RELATIVE_GAIN || channel_gain >= MIN_RELATIVE_GAIN) && beyond;
     (gain, channel_gain, t, sig)
 }
 
@@ -612,13 +627,26 @@ pub fn discover(
     let mut learned_terms: Vec<(usize, Vec<Vec<f64>>)> = Vec::new();
     if cur.learn && (accepted.is_empty() || st_now.significant) {
         let step = accepted.len() + 1;
-        if let Some((scored, l, test)) = learn(exps, &base, opts, step, &mut out, progress) {
-            if test.3 {
-                progress(&format!("adding the learned term {}", l.family.name));
-                let c = scored.fit.model.custom.len() - 1;
-                accepted.push((c, test.0, test.1, test.2));
-                learned_terms.push((c, l.cov));
-                base = scored;
+        if let Some((scored, l, test)) = learn(exps, &base, opts, step, &mut out, progress)
+            && test.3
+        {
+            match readable(exps, &base, &l, test, opts, step, &mut out, progress) {
+                Some((sc, t)) => {
+                    let c = sc.fit.model.custom.len() - 1;
+                    progress(&format!(
+                        "adding the readable term {}: {}",
+                        sc.fit.model.custom[c].name, sc.fit.model.custom[c].expression
+                    ));
+                    accepted.push((c, t.0, t.1, t.2));
+                    base = sc;
+                }
+                None => {
+                    progress(&format!("adding the learned term {}", l.family.name));
+                    let c = scored.fit.model.custom.len() - 1;
+                    accepted.push((c, test.0, test.1, test.2));
+                    learned_terms.push((c, l.cov));
+                    base = scored;
+                }
             }
         }
     }
@@ -766,4 +794,67 @@ fn learn(
         out.shapes.push(sh);
     }
     fitted.into_iter().next()
+}
+
+/// Share of the learned table's held-out gain a readable term must keep to replace it.
+pub const READABLE_KEEP: f64 = 0.8;
+
+/// A readable term from the learned function's shape (`sparse`): the expression the sparse
+/// regression finds, added to `base` in place of the table and refitted inside the replay with
+/// the vocabulary's parameters, kept when it passes the held-out test and keeps
+/// [`READABLE_KEEP`] of the table's held-out gain. Records it in `out.tried`.
+#[allow(clippy::too_many_arguments)]
+fn readable(
+    exps: &[Experiment],
+    base: &Scored,
+    l: &learned::Learned,
+    table: (f64, f64, f64, bool),
+    opts: &FitOptions,
+    step: usize,
+    out: &mut Unexplained,
+    progress: &(dyn Fn(&str) + Sync),
+) -> Option<(Scored, (f64, f64, f64, bool))> {
+    let pts = sparse::points(&l.shape)?;
+    let term = sparse::regress(&pts)?;
+    let name = format!("{}_term", l.family.name.trim_start_matches("learned_"));
+    let e = sparse::effect(
+        &name,
+        l.family.kind.clone(),
+        &format!("{}: a compact form of the learned function", l.family.description),
+        &term,
+    )?;
+    progress(&format!(
+        "the learned function {} in {} atoms ({:.0} % of its variation): {}",
+        l.family.name,
+        term.atoms.len(),
+        100.0 * term.explained,
+        e.expression
+    ));
+    let mut m = base.fit.model.clone();
+    m.custom.push(e);
+    let mut o = opts.clone();
+    o.params = fit::default_params(&m);
+    o.max_iter = 12;
+    o.jacobian = SEARCH_JACOBIAN;
+    let sc = score(fit::fit(&m, exps, &o, |_, _| {}), exps, &o);
+    let t = test_against(&base.rms, base.cost, &base.blocks, &sc);
+    let keeps = t.0 >= READABLE_KEEP * table.0 || t.1 >= READABLE_KEEP * table.1;
+    progress(&format!(
+        "{name}: held-out gain {:.1} % (channels {:.1} %), t {:.2}; the table's {:.1} % ({:.1} %)",
+        100.0 * t.0,
+        100.0 * t.1,
+        t.2,
+        100.0 * table.0,
+        100.0 * table.1
+    ));
+    out.tried.push(Tried {
+        step,
+        name: name.clone(),
+        kind: l.family.kind.as_str().to_string(),
+        screened_gain: term.explained,
+        gain: Some(t.0),
+        t_stat: Some(t.2),
+        significant: t.3 && keeps,
+    });
+    (t.3 && keeps).then_some((sc, t))
 }

@@ -33,6 +33,28 @@
 //! iterations through the replay (the same J, the true residual, a step halved while the
 //! penalised cost rises): [`CHORD_ITER`] replays.
 //!
+//! # Identifiable terms
+//! A table can do what the vocabulary already does: a constant force over the stroke is what a
+//! change of the fitted mass does to the static load, a force linear in v is the viscous
+//! friction, an odd step in v the Coulomb level, a constant reading error a sensor offset. Left
+//! in, such directions of the values are fitted against the vocabulary's parameters through a
+//! near-null direction of the joint problem: the pair (table, parameter) moves far along it
+//! at almost no cost, noise decides where, and the table grows large while the function it adds
+//! beyond the vocabulary is small (on a rig log, a learned f(s, v) of ≈ 1 500 N traded against
+//! the mass passed the held-out test). The table is therefore restricted to what the vocabulary
+//! cannot make, judged by the replay itself rather than by a list of forms per axis (which
+//! would have to know every vocabulary effect and what it does through the string and the
+//! hydraulics): with A the table's columns and P_V the projection onto the span of the
+//! vocabulary's columns, the directions u of the values with
+//! Aᵀ(I − P_V)A u = μ AᵀA u are the generalised eigenvectors, μ ∈ [0, 1] the share of the
+//! direction's effect on the channels that no vocabulary parameter can make. Directions with
+//! μ < [`MU_MIN`] (three quarters or more of their effect is the vocabulary's) are removed; the
+//! rest are the coordinates the fit moves (θ = Uφ). The vocabulary's parameters still join the
+//! fit, so a direction partly theirs is shared as least squares shares it. What the shape then
+//! shows is the part of the missing function the vocabulary cannot take: for a damping on
+//! extension only, c·max(v, 0) = c·v/2 + c·|v|/2, the viscous friction takes c/2 and the table
+//! the even part.
+//!
 //! # Choosing the smoothness, and which family
 //! λ is chosen by block cross-validation on the linearised system, as the structure test does:
 //! the training part is cut into 5 s blocks, the fit on the odd blocks is scored on the even
@@ -62,6 +84,9 @@ use rayon::prelude::*;
 pub const KEEP: usize = 2;
 /// Chord iterations through the replay.
 pub const CHORD_ITER: usize = 4;
+/// The share of a direction of a table's values whose replay response the vocabulary's own
+/// parameters cannot make, below which the direction is the vocabulary's (see the module doc).
+pub const MU_MIN: f64 = 0.25;
 /// λ = 10^k · tr(JᵀJ)/tr(DᵀD) for k in this range.
 const LOG_LAMBDA: std::ops::RangeInclusive<i32> = -6..=2;
 
@@ -337,6 +362,196 @@ fn roughness(f: &Family) -> Vec<Vec<(usize, f64)>> {
     rows
 }
 
+/// Column `j` of the identifiable coordinates: Σ_a cols_a · U[a][j].
+fn combine(cols: &[Vec<f64>], basis: &[Vec<f64>], j: usize) -> Vec<f64> {
+    let n = cols.iter().map(|c| c.len()).max().unwrap_or(0);
+    let mut out = vec![0.0; n];
+    for (c, u) in cols.iter().zip(basis) {
+        if u[j] != 0.0 {
+            for (o, x) in out.iter_mut().zip(c) {
+                *o += u[j] * x;
+            }
+        }
+    }
+    out
+}
+
+/// An orthonormal basis of the span of `cols` (modified Gram–Schmidt, twice; columns whose
+/// remainder is below 1e-8 of their norm are dependent and dropped).
+fn orthonormal(cols: &[&[f64]]) -> Vec<Vec<f64>> {
+    let mut q: Vec<Vec<f64>> = Vec::new();
+    for c in cols {
+        let n0 = c.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if n0 == 0.0 || !n0.is_finite() {
+            continue;
+        }
+        let mut v: Vec<f64> = c.to_vec();
+        for _ in 0..2 {
+            for b in &q {
+                let d: f64 = v.iter().zip(b).map(|(x, y)| x * y).sum();
+                for (x, y) in v.iter_mut().zip(b) {
+                    *x -= d * y;
+                }
+            }
+        }
+        let n = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if n > 1e-8 * n0 {
+            v.iter_mut().for_each(|x| *x /= n);
+            q.push(v);
+        }
+    }
+    q
+}
+
+/// Eigen-decomposition of a symmetric matrix by cyclic Jacobi rotations: (values, vectors as
+/// columns of the returned matrix).
+fn symmetric_eigen(a: &[Vec<f64>]) -> (Vec<f64>, Vec<Vec<f64>>) {
+    let n = a.len();
+    let mut m = a.to_vec();
+    let mut v = vec![vec![0.0; n]; n];
+    for (i, row) in v.iter_mut().enumerate() {
+        row[i] = 1.0;
+    }
+    for _ in 0..100 {
+        let off: f64 = (0..n)
+            .flat_map(|i| (0..n).filter(move |&j| j != i).map(move |j| (i, j)))
+            .map(|(i, j)| m[i][j] * m[i][j])
+            .sum();
+        let diag: f64 = (0..n).map(|i| m[i][i] * m[i][i]).sum();
+        if off <= 1e-24 * diag.max(1e-300) {
+            break;
+        }
+        for p in 0..n {
+            for q in p + 1..n {
+                if m[p][q].abs() < 1e-300 {
+                    continue;
+                }
+                let theta = (m[q][q] - m[p][p]) / (2.0 * m[p][q]);
+                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                let t = if theta == 0.0 { 1.0 } else { t };
+                let c = 1.0 / (t * t + 1.0).sqrt();
+                let sn = t * c;
+                for k in 0..n {
+                    let (mkp, mkq) = (m[k][p], m[k][q]);
+                    m[k][p] = c * mkp - sn * mkq;
+                    m[k][q] = sn * mkp + c * mkq;
+                }
+                for k in 0..n {
+                    let (mpk, mqk) = (m[p][k], m[q][k]);
+                    m[p][k] = c * mpk - sn * mqk;
+                    m[q][k] = sn * mpk + c * mqk;
+                }
+                for row in v.iter_mut() {
+                    let (vp, vq) = (row[p], row[q]);
+                    row[p] = c * vp - sn * vq;
+                    row[q] = sn * vp + c * vq;
+                }
+            }
+        }
+    }
+    ((0..n).map(|i| m[i][i]).collect(), v)
+}
+
+/// The identifiable coordinates of a table's values (see the module doc, "Identifiable
+/// terms"): with A the table's unit-norm columns (the values no sample moves left out), V the
+/// vocabulary's and P_V the projection onto their span, the directions u of the values solve
+/// Aᵀ(I − P_V)A u = μ AᵀA u; μ is the share of the direction's replay response that the
+/// vocabulary cannot make. The directions with μ ≥ [`MU_MIN`] are kept, scaled so that uᵀAᵀAu = 1;
+/// the returned U (values × kept) maps φ to the values' scaled coordinates θ = Uφ.
+fn identifiable(cols: &[Vec<f64>], norms: &[f64], vocab: &[&[f64]]) -> Option<Vec<Vec<f64>>> {
+    let active: Vec<usize> = (0..cols.len())
+        .filter(|&a| norms[a] > 0.0 && norms[a].is_finite())
+        .collect();
+    let na = active.len();
+    if na == 0 {
+        return None;
+    }
+    let q = orthonormal(vocab);
+    let mut m = vec![vec![0.0; na]; na];
+    for i in 0..na {
+        for j in 0..=i {
+            let v: f64 = cols[active[i]].iter().zip(&cols[active[j]]).map(|(x, y)| x * y).sum();
+            m[i][j] = v;
+            m[j][i] = v;
+        }
+    }
+    let proj: Vec<Vec<f64>> = q
+        .iter()
+        .map(|b| {
+            active
+                .iter()
+                .map(|&a| b.iter().zip(&cols[a]).map(|(x, y)| x * y).sum())
+                .collect()
+        })
+        .collect();
+    let mut mp = m.clone();
+    for i in 0..na {
+        for j in 0..na {
+            mp[i][j] -= proj.iter().map(|r| r[i] * r[j]).sum::<f64>();
+        }
+    }
+    // M = LLᵀ (a small ridge: neighbouring values' columns are nearly alike), C = L⁻¹ Mp L⁻ᵀ.
+    let mut l = vec![vec![0.0; na]; na];
+    for i in 0..na {
+        for j in 0..=i {
+            let mut s = m[i][j] + if i == j { 1e-9 } else { 0.0 };
+            for k in 0..j {
+                s -= l[i][k] * l[j][k];
+            }
+            if i == j {
+                if s <= 0.0 || !s.is_finite() {
+                    return None;
+                }
+                l[i][i] = s.sqrt();
+            } else {
+                l[i][j] = s / l[j][j];
+            }
+        }
+    }
+    // X = L⁻¹ Mp (forward substitution per column), C = L⁻¹ Xᵀ.
+    let lower = |b: &[f64]| -> Vec<f64> {
+        let mut y = vec![0.0; na];
+        for i in 0..na {
+            let s: f64 = (0..i).map(|k| l[i][k] * y[k]).sum();
+            y[i] = (b[i] - s) / l[i][i];
+        }
+        y
+    };
+    let x: Vec<Vec<f64>> = (0..na)
+        .map(|j| lower(&(0..na).map(|i| mp[i][j]).collect::<Vec<_>>()))
+        .collect();
+    // x[j] = column j of L⁻¹Mp; C = L⁻¹ (L⁻¹Mp)ᵀ.
+    let cc: Vec<Vec<f64>> = (0..na)
+        .map(|i| lower(&(0..na).map(|j| x[j][i]).collect::<Vec<_>>()))
+        .collect();
+    let mut c = vec![vec![0.0; na]; na];
+    for i in 0..na {
+        for j in 0..na {
+            c[i][j] = 0.5 * (cc[i][j] + cc[j][i]);
+        }
+    }
+    let (mu, w) = symmetric_eigen(&c);
+    let keep: Vec<usize> = (0..na).filter(|&i| mu[i] >= MU_MIN).collect();
+    // u = L⁻ᵀ w (back substitution).
+    let upper = |b: &[f64]| -> Vec<f64> {
+        let mut y = vec![0.0; na];
+        for i in (0..na).rev() {
+            let s: f64 = (i + 1..na).map(|k| l[k][i] * y[k]).sum();
+            y[i] = (b[i] - s) / l[i][i];
+        }
+        y
+    };
+    let mut u = vec![vec![0.0; keep.len()]; cols.len()];
+    for (j, &e) in keep.iter().enumerate() {
+        let we: Vec<f64> = (0..na).map(|i| w[i][e]).collect();
+        let ue = upper(&we);
+        for (i, &a) in active.iter().enumerate() {
+            u[a][j] = ue[i];
+        }
+    }
+    Some(u)
+}
+
 /// Cholesky solve of a symmetric positive definite system (None if not positive definite).
 fn solve_spd(a: &[Vec<f64>], b: &[f64]) -> Option<Vec<f64>> {
     let n = b.len();
@@ -495,7 +710,10 @@ pub struct Screened {
     pub cv_gain: (f64, f64),
     /// The chosen λ (in the scaled coordinates).
     pub lambda: f64,
+    /// The columns of the identifiable coordinates φ (unit norm).
     cols: Vec<Vec<f64>>,
+    /// θ = Uφ: the scaled values (value = θ / norm) of each identifiable coordinate.
+    basis: Vec<Vec<f64>>,
     norms: Vec<f64>,
     pen: Vec<Vec<f64>>,
 }
@@ -654,26 +872,47 @@ pub fn screen(
                     }
                 })
                 .collect();
-            let pt = cols.len();
-            let all: Vec<&[f64]> = cols.iter().map(|c| c.as_slice()).chain(vref.iter().copied()).collect();
+            // The identifiable part of the table (see the module doc): directions of its values
+            // whose replay response the vocabulary's own parameters cannot make.
+            let basis = identifiable(&cols, &norms, &vref)?;
+            let pt = basis.first().map_or(0, |r| r.len());
+            if pt == 0 {
+                return None;
+            }
+            let tcols: Vec<Vec<f64>> = (0..pt).map(|j| combine(&cols, &basis, j)).collect();
+            drop(cols);
+            let all: Vec<&[f64]> = tcols.iter().map(|c| c.as_slice()).chain(vref.iter().copied()).collect();
             let p = all.len();
             let st = stats(&all, r0, &rows);
-            // The penalty in the scaled coordinates (value = θ / norm), the vocabulary unpenalised.
+            // The penalty on the values' scaled coordinates (value = θ / norm), then on the
+            // identifiable coordinates φ (θ = Uφ): UᵀPU; the vocabulary unpenalised.
             let t = e.table()?;
-            let mut pen = vec![vec![0.0; p]; p];
+            let nv = norms.len();
+            let mut pen_t = vec![vec![0.0; nv]; nv];
             for row in roughness(&fam) {
                 for &(a, wa) in &row {
                     for &(b, wb) in &row {
                         let (sa, sb) = (t.slots[a], t.slots[b]);
                         let (na, nb) = (norms[sa].max(1e-300), norms[sb].max(1e-300));
-                        pen[sa][sb] += wa * wb / (na * nb);
+                        if norms[sa] > 0.0 && norms[sb] > 0.0 {
+                            pen_t[sa][sb] += wa * wb / (na * nb);
+                        }
                     }
                 }
             }
-            // Values no sample moves (norm 0) are held by a unit ridge.
-            for a in 0..pt {
-                if norms[a] == 0.0 {
-                    pen[a][a] += 1.0;
+            let mut pen = vec![vec![0.0; p]; p];
+            for i in 0..pt {
+                for j in 0..pt {
+                    let mut q = 0.0;
+                    for a in 0..nv {
+                        if basis[a][i] == 0.0 {
+                            continue;
+                        }
+                        for c in 0..nv {
+                            q += basis[a][i] * pen_t[a][c] * basis[c][j];
+                        }
+                    }
+                    pen[i][j] = q;
                 }
             }
             let g = sum_over(&st.g[0], p);
@@ -696,7 +935,8 @@ pub fn screen(
                 effect: e,
                 cv_gain: (overall, channel),
                 lambda,
-                cols,
+                cols: tcols,
+                basis,
                 norms,
                 pen,
             })
@@ -768,8 +1008,9 @@ pub fn fit_through_replay(
     // θ (scaled coordinates) → the model: value c_a = θ_a / norm_a; vocabulary x = x0 + θ/norm.
     let apply = |th: &[f64]| -> Model {
         let mut m = model.clone();
-        for a in 0..pt {
-            let v = if s.norms[a] > 0.0 { th[a] / s.norms[a] } else { 0.0 };
+        for a in 0..s.norms.len() {
+            let ta: f64 = (0..pt).map(|j| s.basis[a][j] * th[j]).sum();
+            let v = if s.norms[a] > 0.0 { ta / s.norms[a] } else { 0.0 };
             let info = &m.custom[ci].params[a];
             let v = v.clamp(info.min, info.max);
             let _ = m.set(
@@ -877,22 +1118,33 @@ pub fn fit_through_replay(
         }
         out
     });
+    // Back to the values: cov(c) = D⁻¹U cov(φ) UᵀD⁻¹, D the columns' norms.
+    let nv = s.norms.len();
     let cov: Vec<Vec<f64>> = match cov_th {
-        Some(ct) => (0..pt)
-            .map(|a| {
-                (0..pt)
-                    .map(|c| {
-                        let (na, nc) = (s.norms[a], s.norms[c]);
-                        if na > 0.0 && nc > 0.0 {
-                            ct[a][c] / (na * nc)
-                        } else {
-                            0.0
-                        }
-                    })
-                    .collect()
-            })
-            .collect(),
-        None => vec![vec![0.0; pt]; pt],
+        Some(ct) => {
+            let uc: Vec<Vec<f64>> = (0..nv)
+                .map(|a| {
+                    (0..pt)
+                        .map(|j| (0..pt).map(|i| s.basis[a][i] * ct[i][j]).sum())
+                        .collect()
+                })
+                .collect();
+            (0..nv)
+                .map(|a| {
+                    (0..nv)
+                        .map(|c| {
+                            let (na, nc) = (s.norms[a], s.norms[c]);
+                            if na > 0.0 && nc > 0.0 {
+                                (0..pt).map(|j| uc[a][j] * s.basis[c][j]).sum::<f64>() / (na * nc)
+                            } else {
+                                0.0
+                            }
+                        })
+                        .collect()
+                })
+                .collect()
+        }
+        None => vec![vec![0.0; nv]; nv],
     };
     let mut visits = sample_states(exps);
     if let CustomKind::Sensor { channel, .. } = &s.family.kind

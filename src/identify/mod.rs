@@ -16,6 +16,7 @@ pub mod replay;
 pub mod report;
 pub mod shape;
 pub mod significance;
+pub mod sparse;
 pub mod stream;
 pub mod structure;
 pub mod usecase;

@@ -22,6 +22,21 @@ pub const BLOCK_S: f64 = 5.0;
 /// Gauss–Newton model predicts less than `MIN_RELATIVE_GAIN / SCREEN_MARGIN` of training gain.
 pub const SCREEN_MARGIN: f64 = 3.0;
 
+/// What the replay of a complete model leaves on held-out data, per channel (in the order of
+/// `replay::out_name`: WT002, PT001, PT002, GT001, WT003), as a mean square over the channel's
+/// sensor scale²: a term outside the vocabulary is missing physics only when it removes more
+/// than this from at least one channel. Calibrated on two kinds of logs whose model is taken
+/// as complete (docs/discovery-proof.md): the synthetic calibration set of
+/// tests/cases/calibration.toml (both strings, passive and closed-loop, regular and JONSWAP
+/// seas, 120–600 s), whose largest structured component is ≤ 0.20 in every channel but GT001
+/// on the softer string, where it reaches 2.15 (the stroke's replay through a string of
+/// 8e4 N/m); and the published rig demos (tests/diagnose_demos.rs), where the vocabulary's
+/// final model leaves the hookload 1.2–1.5 times its noise, structured by the stroke and the
+/// direction, and a learned force removes 0.3–0.5 of it per channel — the rig's own limit of
+/// the model, not physics a user is to be told is missing. 1.0 in every channel (3.0 in
+/// GT001) is twice the largest of each.
+pub const REPLAY_FLOOR: [f64; 5] = [1.0, 1.0, 1.0, 3.0, 1.0];
+
 /// Held-out RMS per output channel, keyed by channel name (log units).
 pub type ChannelRms = BTreeMap<String, f64>;
 
