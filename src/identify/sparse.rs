@@ -6,7 +6,8 @@
 //! Over each axis z of the shape (its visited range [lo, hi], centre m, half-width h; m = 0 for
 //! the stroke rate, whose sign matters), every atom is dimensionless, so its coefficient carries
 //! the term's unit (N, m³/s, or the channel's unit) and reads as a size:
-//! - powers u, u², u³ of u = (z − m)/h; for the stroke rate also |u|;
+//! - powers u, u², u³ of u = (z − m)/h; for the stroke rate first the two directions
+//!   max(v/h, 0) and min(v/h, 0) (v and |v| are their sum and difference);
 //! - hinges max((z − c)/h, 0) and min((z − c)/h, 0) — a damping on one direction only, a valve
 //!   that opens past a pressure, a clipping —, over [`CENTRES`] centres c across the range (and
 //!   c = 0 on the stroke rate);
@@ -28,10 +29,13 @@
 //! the support stops changing. τ is chosen by held-out error: the points are cut into
 //! [`FOLDS`]·2 contiguous stretches along the first axis, alternating between folds, each fold's
 //! error scored by the fit on the others; the largest τ whose held-out error is within 5 % of the
-//! smallest wins (the sparsest among the equally good). Atoms are first screened to the
-//! [`SCREEN`] most correlated with the values (a dictionary of hundreds of nearly alike bumps
+//! smallest wins (the sparsest among the equally good), among the thresholds whose fit on every
+//! point holds at most [`MAX_ATOMS`] atoms. Atoms are first screened to the
+//! [`SCREEN`] (at most half the points) most correlated with the values (a dictionary of hundreds of nearly alike bumps
 //! would make the first ridge fit the slowest step without changing its winners). A result of
-//! more than [`MAX_ATOMS`] atoms is not a readable term and none is returned.
+//! more than [`MAX_ATOMS`] atoms is not a readable term and none is returned. The chosen atoms'
+//! centres, widths and wavelengths are then refined off the grid (a search around each, the
+//! coefficients refitted at every trial), and the coefficients are those of the refined atoms.
 //!
 //! The expression is only a proposal: its coefficients start at the regression's values and
 //! are refitted inside the replay with the vocabulary (`discover`), and it replaces the table
@@ -112,7 +116,6 @@ fn num(x: f64) -> String {
 #[derive(Debug, Clone, PartialEq)]
 enum Simple {
     Pow(i32),
-    Abs,
     Pos(f64),
     Neg(f64),
     Step(f64, f64),
@@ -127,7 +130,6 @@ impl Simple {
         let u = (z - m) / h;
         match *self {
             Simple::Pow(k) => u.powi(k),
-            Simple::Abs => u.abs(),
             Simple::Pos(c) => ((z - c) / h).max(0.0),
             Simple::Neg(c) => ((z - c) / h).min(0.0),
             Simple::Step(c, w) => ((z - c) / w).tanh(),
@@ -153,7 +155,6 @@ impl Simple {
         match *self {
             Simple::Pow(1) => format!("({u})"),
             Simple::Pow(k) => format!("({u})^{k}"),
-            Simple::Abs => format!("abs({u})"),
             Simple::Pos(c) => format!("max({} / {}, 0)", shifted(c), a.lit(h)),
             Simple::Neg(c) => format!("min({} / {}, 0)", shifted(c), a.lit(h)),
             Simple::Step(c, w) => format!("tanh({} / {})", shifted(c), a.lit(w)),
@@ -188,16 +189,17 @@ impl Atom {
 fn simple_atoms(a: &Axis, spacing: f64) -> Vec<Simple> {
     let (lo, hi, h) = (a.lo, a.hi, a.half());
     let span = hi - lo;
-    let mut out = vec![Simple::Pow(1), Simple::Pow(2), Simple::Pow(3)];
+    let mut out = Vec::new();
     let mut centres: Vec<f64> = (0..CENTRES)
         .map(|i| lo + span * (i as f64 + 1.0) / (CENTRES as f64 + 1.0))
         .collect();
-    if a.state == "v" {
-        out.push(Simple::Abs);
-        if lo < 0.0 && hi > 0.0 {
-            centres.push(0.0);
-        }
+    if a.state == "v" && lo < 0.0 && hi > 0.0 {
+        // The two directions first: v itself, |v| and the hinges at 0 are their combinations.
+        out.push(Simple::Pos(0.0));
+        out.push(Simple::Neg(0.0));
+        centres.retain(|c| c.abs() > 1e-6 * span);
     }
+    out.extend([Simple::Pow(1), Simple::Pow(2), Simple::Pow(3)]);
     for &c in &centres {
         out.push(Simple::Pos(c));
         out.push(Simple::Neg(c));
@@ -506,14 +508,34 @@ pub fn regress(p: &Points) -> Option<Term> {
     let constant = cols.iter().position(|c| c.0.0.is_empty());
     let mut order: Vec<usize> = (0..cols.len()).filter(|&j| Some(j) != constant).collect();
     order.sort_by(|&a, &b| corr(&cols[b].1).total_cmp(&corr(&cols[a].1)));
-    order.truncate(SCREEN);
+    // At most half as many atoms as points: more would span every set of values.
+    order.truncate(SCREEN.min(np / 2));
     if let Some(c) = constant {
-        order.insert(0, c);
+        order.push(c);
     }
+    // In the dictionary's order (the simpler atoms first), an atom that the earlier ones already
+    // make (v = max(v, 0) + min(v, 0); its remainder after them below 1e-6 of its norm) is left
+    // out: the regression would spread a coefficient over the alike.
+    order.sort_unstable();
+    let mut basis: Vec<Vec<f64>> = Vec::new();
     let mut picked = Vec::with_capacity(order.len());
     for &j in &order {
+        let mut r: Vec<f64> = cols[j].1.iter().zip(&p.w).map(|(x, w)| x * w.sqrt()).collect();
+        for _ in 0..2 {
+            for b in &basis {
+                let d: f64 = r.iter().zip(b).map(|(x, y)| x * y).sum();
+                r.iter_mut().zip(b).for_each(|(x, y)| *x -= d * y);
+            }
+        }
+        let n = r.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if n < 1e-6 {
+            continue;
+        }
+        r.iter_mut().for_each(|x| *x /= n);
+        basis.push(r);
         picked.push(std::mem::replace(&mut cols[j], (Atom(Vec::new()), Vec::new(), 0.0)));
     }
+    drop(basis);
     let cols = picked;
     let x: Vec<Vec<f64>> = cols.iter().map(|c| c.1.clone()).collect();
     let fold_of = |i: usize| (p.i0[i] * 2 * FOLDS / p.n0.max(1)) % FOLDS;
@@ -542,23 +564,153 @@ pub fn regress(p: &Points) -> Option<Term> {
                 .sum()
         })
         .collect();
-    let best = scores.iter().copied().fold(f64::INFINITY, f64::min);
+    // Only thresholds whose fit on every point is a readable term compete.
+    let full: Vec<Vec<usize>> = taus.iter().map(|&tau| stlsq(&x, &p.y, &p.w, &all, tau).0).collect();
+    let readable = |k: usize| !full[k].is_empty() && full[k].len() <= MAX_ATOMS;
+    let best = (0..taus.len())
+        .filter(|&k| readable(k))
+        .map(|k| scores[k])
+        .fold(f64::INFINITY, f64::min);
     if !best.is_finite() {
         return None;
     }
-    let k = (0..taus.len()).rev().find(|&k| scores[k] <= 1.05 * best)?;
-    let (sup, c) = stlsq(&x, &p.y, &p.w, &all, taus[k]);
-    if sup.is_empty() || sup.len() > MAX_ATOMS {
-        return None;
-    }
+    let k = (0..taus.len())
+        .rev()
+        .find(|&k| readable(k) && scores[k] <= 1.05 * best)?;
+    let sup = full[k].clone();
+    let mut atoms: Vec<Atom> = sup.iter().map(|&j| cols[j].0.clone()).collect();
+    let (coefs, left) = refine(p, &mut atoms)?;
     let total: f64 = (0..np).map(|i| p.w[i] * (p.y[i] - ybar).powi(2)).sum();
-    let left = sse(&all, &sup, &c);
     Some(Term {
-        atoms: sup.iter().map(|&j| cols[j].0.expr(&p.axes)).collect(),
-        coefs: sup.iter().zip(&c).map(|(&j, cj)| cj / cols[j].2).collect(),
+        atoms: atoms.iter().map(|a| a.expr(&p.axes)).collect(),
+        coefs,
         explained: if total > 0.0 { 1.0 - left / total } else { 0.0 },
         tau: taus[k],
     })
+}
+
+/// Weighted least squares of the points on the atoms (unscaled): coefficients and the
+/// weighted sum of squares left.
+fn fit_atoms(p: &Points, atoms: &[Atom]) -> Option<(Vec<f64>, f64)> {
+    let cols: Vec<Vec<f64>> = atoms
+        .iter()
+        .map(|a| p.z.iter().map(|z| a.eval(&p.axes, z)).collect())
+        .collect();
+    let rows: Vec<usize> = (0..p.y.len()).collect();
+    let sup: Vec<usize> = (0..cols.len()).collect();
+    let c = ridge(&cols, &p.y, &p.w, &rows, &sup)?;
+    let left = rows
+        .iter()
+        .map(|&i| {
+            let f: f64 = c.iter().zip(&cols).map(|(cj, col)| cj * col[i]).sum();
+            p.w[i] * (p.y[i] - f).powi(2)
+        })
+        .sum();
+    Some((c, left))
+}
+
+/// The chosen atoms' centres, widths and wavelengths refined off the dictionary's grid (two
+/// passes of a search around each, the others held; a sine and a cosine of one wavelength move
+/// together): the grid's spacing would otherwise leave a periodic term out of phase over a
+/// few periods. Returns the coefficients and the weighted sum of squares left.
+fn refine(p: &Points, atoms: &mut [Atom]) -> Option<(Vec<f64>, f64)> {
+    let mut best = fit_atoms(p, atoms)?;
+    for _ in 0..2 {
+        for i in 0..atoms.len() {
+            for cand in variants(p, &atoms[i]) {
+                let mut trial = atoms.to_vec();
+                let old = trial[i].clone();
+                for t in trial.iter_mut() {
+                    if *t == old || partner(t, &old) {
+                        *t = moved(t, &old, &cand);
+                    }
+                }
+                if let Some(f) = fit_atoms(p, &trial)
+                    && f.1 < best.1
+                {
+                    best = f;
+                    atoms.clone_from_slice(&trial);
+                }
+            }
+        }
+    }
+    Some(best)
+}
+
+/// Whether `t` is the sine (cosine) partner of the cosine (sine) `a` of the same wavelength.
+fn partner(t: &Atom, a: &Atom) -> bool {
+    match (t.0.as_slice(), a.0.as_slice()) {
+        ([(i, Simple::Sin(l))], [(j, Simple::Cos(m))]) | ([(i, Simple::Cos(l))], [(j, Simple::Sin(m))]) => {
+            i == j && l == m
+        }
+        _ => false,
+    }
+}
+
+/// `t` with the parameters `cand` gives its partner or itself in place of `old`'s.
+fn moved(t: &Atom, old: &Atom, cand: &Atom) -> Atom {
+    if t == old {
+        return cand.clone();
+    }
+    let l = cand.0.iter().find_map(|(_, s)| match s {
+        Simple::Sin(l) | Simple::Cos(l) => Some(*l),
+        _ => None,
+    });
+    match (t.0.as_slice(), l) {
+        ([(i, Simple::Sin(_))], Some(l)) => Atom(vec![(*i, Simple::Sin(l))]),
+        ([(i, Simple::Cos(_))], Some(l)) => Atom(vec![(*i, Simple::Cos(l))]),
+        _ => t.clone(),
+    }
+}
+
+/// The neighbours of an atom's parameters that `refine` tries.
+fn variants(p: &Points, a: &Atom) -> Vec<Atom> {
+    let mut out = Vec::new();
+    for (q, (ax, s)) in a.0.iter().enumerate() {
+        let axis = &p.axes[*ax];
+        let step = (axis.hi - axis.lo) / (CENTRES as f64 + 1.0);
+        let mut put = |n: Simple| {
+            let mut b = a.clone();
+            b.0[q].1 = n;
+            out.push(b);
+        };
+        match *s {
+            Simple::Sin(l) | Simple::Cos(l) => {
+                for k in -15..=15 {
+                    let f = 1.0 + 0.01 * k as f64;
+                    put(if matches!(s, Simple::Sin(_)) {
+                        Simple::Sin(l * f)
+                    } else {
+                        Simple::Cos(l * f)
+                    });
+                }
+            }
+            Simple::Step(c, w) | Simple::Bump(c, w) => {
+                for k in -5..=5 {
+                    for f in [0.7, 0.85, 1.0, 1.2, 1.4] {
+                        let (c2, w2) = (c + 0.2 * step * k as f64, w * f);
+                        put(if matches!(s, Simple::Step(..)) {
+                            Simple::Step(c2, w2)
+                        } else {
+                            Simple::Bump(c2, w2)
+                        });
+                    }
+                }
+            }
+            Simple::Pos(c) | Simple::Neg(c) if c != 0.0 => {
+                for k in -10..=10 {
+                    let c2 = c + 0.1 * step * k as f64;
+                    put(if matches!(s, Simple::Pos(_)) {
+                        Simple::Pos(c2)
+                    } else {
+                        Simple::Neg(c2)
+                    });
+                }
+            }
+            _ => {}
+        }
+    }
+    out
 }
 
 /// The unit a term's coefficients are written in, by kind.
