@@ -32,9 +32,9 @@ pub const SCREEN_MARGIN: f64 = 3.0;
 /// on the softer string, where it reaches 2.15 (the stroke's replay through a string of
 /// 8e4 N/m); and the published rig demos (tests/diagnose_demos.rs), where the vocabulary's
 /// final model leaves the hookload 1.2–1.5 times its noise, structured by the stroke and the
-/// direction, and a learned force removes 0.3–0.5 of it per channel — the rig's own limit of
-/// the model, not physics a user is to be told is missing. 1.0 in every channel (3.0 in
-/// GT001) is twice the largest of each.
+/// direction, and a learned f(s, v) removes 1.4 of it summed over the five channels (held-out
+/// gain 22 %, t 13.9) — the rig's own limit of the model, not physics a user is to be told is
+/// missing; with 1.0 in every channel (3.0 in GT001) neither demo alarms.
 pub const REPLAY_FLOOR: [f64; 5] = [1.0, 1.0, 1.0, 3.0, 1.0];
 
 /// Held-out RMS per output channel, keyed by channel name (log units).
