@@ -1031,14 +1031,17 @@ fn emit(n: &Node, out: &mut Vec<Op>) -> Option<()> {
         }
         Node::Bin(o, a, b) => {
             emit(a, out)?;
-            // Integer powers by repeated multiplication (exact and fast): `v^2`, `x^3`.
-            if *o == "^" {
-                if let Some(Op::Const(k)) = compile_node(b).and_then(|p| if p.len() == 1 { Some(p[0]) } else { None }) {
-                    if k.fract() == 0.0 && k.abs() <= 16.0 {
-                        out.push(Op::Powi(k as i32));
-                        return Some(());
-                    }
-                }
+            // Integer powers by repeated multiplication (exact and fast): `v^2`, `x^3`. The
+            // exponent is a literal here when it is constant (`compile` folds the tree first);
+            // compiling it a second time to find out would double the work at every level of a
+            // power tower (`a^b^c^…`: 2^n).
+            if *o == "^"
+                && let Node::Num(k) = **b
+                && k.fract() == 0.0
+                && k.abs() <= 16.0
+            {
+                out.push(Op::Powi(k as i32));
+                return Some(());
             }
             emit(b, out)?;
             out.push(match *o {
@@ -1577,6 +1580,19 @@ mod tests {
             })
             .expect("spawn");
         assert_eq!(h.join().expect("no overflow"), (true, true, true, true));
+    }
+
+    #[test]
+    fn a_tower_of_powers_compiles_in_linear_time() {
+        // Each level's constant overflows, so nothing folds: the tower reaches the compiler
+        // whole. 30 levels (within the 32 stack slots a program may use) would take 2^30
+        // steps if each compiled its exponent twice.
+        let (vars, params) = syms();
+        let tower = vec!["6666"; 30].join("^");
+        let p = compile(&tower, &vars, &params).expect("a number");
+        assert!(p.eval(&[0.0; 4], &[0.0; 4]).is_infinite());
+        let p = compile("s^2 * v^(1+2)", &vars, &params).expect("powers");
+        assert_eq!(p.eval(&[3.0, 2.0, 0.0, 0.0], &[0.0; 4]), 72.0);
     }
 
     #[test]
