@@ -6,7 +6,8 @@
 # tests/python/fmu_check.py: FMPy's validation, every output at every step against crowntwin's
 # own plant on a rig log and on a scene run (1e-9 relative), Table 7.2's passive figures
 # through fmpy.simulate_fmu, and the C ABI's behaviour on bad calls (two instances, reset,
-# states, bad parameter, non-finite input, diverging plant).
+# states, bad parameter, non-finite input, diverging plant), and the tunable parameters changed
+# between steps.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_INCREMENTAL=0
@@ -46,6 +47,7 @@ TOML
   --reference ../shared/data/rig/april/passive_wave3_7bar.csv --seconds 40
 "$py" $check exact "$work/custom.fmu" "$work" custom
 "$py" $check api "$work/custom.fmu"
+"$py" $check tunable "$work/custom.fmu" hook_cell.offset scored_rod.k
 
 # A scene's model (rubber hose preset) against `crowntwin run`'s plant on that scene.
 "$bin" fmu --scene scenes/thesis/follow_wave2_6bar_rubber.toml --out "$work/rubber.fmu" \

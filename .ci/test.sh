@@ -40,10 +40,12 @@ out=$(mktemp -d)
 "$CROWNTWIN_BIN" run scenes/thesis/follow_wave1_6bar_steel.toml --out "$out" >/dev/null
 python3 .ci/check_mcap.py "$out/run.mcap"
 # The FMU of the plant (FMI 2.0 co-simulation) through FMPy, installed in a venv: validation,
-# crowntwin's own plant to 1e-9 at every step, Table 7.2 passive, the C ABI on bad calls.
+# crowntwin's own plant to 1e-9 at every step, Table 7.2 passive, the C ABI on bad calls, the
+# tunable parameters changed between steps.
 bash .ci/fmu.sh
 # The Python package: `pip install ./python` on the build fmu.sh just made (only the extension
-# compiles), in a venv, and tests/python/test_package.py against the binary.
+# compiles), in a venv, tests/python/test_package.py against the binary, and the notebook
+# examples/mission.ipynb executed headless.
 bash .ci/python.sh
 # The CI sweep through a Ray head on loopback against the local engine (Ray installed in a venv).
 bash .ci/sweep_ray.sh

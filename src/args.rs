@@ -224,6 +224,9 @@ pub enum Cmd {
         /// Seconds of the reference from its start.
         #[arg(long, default_value_t = 60.0)]
         seconds: f64,
+        /// Write over an existing FMU (and reference files); never over an input.
+        #[arg(long)]
+        force: bool,
     },
     /// Mirror live rig data (OPC UA, UDP) or a replayed log, and record it to MCAP.
     Bridge {

@@ -297,7 +297,15 @@ fn real_main() -> Result<()> {
             out,
             reference,
             seconds,
-        }) => cmd_fmu(model.as_deref(), scene.as_deref(), &out, reference.as_deref(), seconds),
+            force,
+        }) => cmd_fmu(
+            model.as_deref(),
+            scene.as_deref(),
+            &out,
+            reference.as_deref(),
+            seconds,
+            force,
+        ),
         Some(Cmd::Sweep {
             spec,
             out,
@@ -514,15 +522,53 @@ fn cmd_fmu(
     out: &Path,
     reference: Option<&Path>,
     seconds: f64,
+    force: bool,
 ) -> Result<()> {
     use crowntwin::cosim::{package, trace};
-    let text = match (model, scene) {
+    // The one output rule: the FMU and the reference files never onto an input (the model, the
+    // scenes and the files they read, the reference log), never over a file without --force,
+    // each written atomically; checked before the work.
+    let mut policy = data::output::Policy::new(model.into_iter().chain(scene).chain(reference), force);
+    let scene_model = match scene {
+        Some(s) => {
+            let sc = Scene::load(s)?;
+            for f in sc.input_files() {
+                policy.add_input(&f);
+            }
+            Some(sc.model.to_toml())
+        }
+        None => None,
+    };
+    let text = match (model, scene_model) {
         (Some(m), _) => std::fs::read_to_string(m).with_context(|| format!("{}: cannot read", m.display()))?,
-        (None, Some(s)) => Scene::load(s)?.model.to_toml(),
+        (None, Some(t)) => t,
         (None, None) => bail!("give --model or --scene"),
     };
+    let ref_scene = match reference {
+        Some(r) if r.extension().is_some_and(|e| e == "toml") => {
+            let sc = Scene::load(r)?;
+            for f in sc.input_files() {
+                policy.add_input(&f);
+            }
+            Some(sc)
+        }
+        _ => None,
+    };
+    let dir = out
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let stem = out
+        .file_stem()
+        .map_or("rig".into(), |s| s.to_string_lossy().into_owned());
+    policy.file(out)?;
+    if reference.is_some() {
+        for name in trace::file_names(&stem) {
+            policy.file(&dir.join(name))?;
+        }
+    }
     let lib = package::locate_library()?;
-    let m = package::write_fmu(&text, &lib, out)?;
+    let m = package::write_fmu(&text, &lib, out, &policy)?;
     say!(
         "{}: FMU of model {} ({} variables)",
         out.display(),
@@ -530,20 +576,11 @@ fn cmd_fmu(
         crowntwin::cosim::CoSim::variables(&m).len()
     );
     if let Some(src) = reference {
-        let tr = if src.extension().is_some_and(|e| e == "toml") {
-            trace::of_scene(&Scene::load(src)?, &m, seconds)?
-        } else {
-            trace::of_log(&m, &data::load_log(src)?, seconds)?
+        let tr = match &ref_scene {
+            Some(sc) => trace::of_scene(sc, &m, seconds)?,
+            None => trace::of_log(&m, &data::load_log(src)?, seconds)?,
         };
-        let dir = out
-            .parent()
-            .filter(|d| !d.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
-        let stem = out
-            .file_stem()
-            .map_or("rig".into(), |s| s.to_string_lossy().into_owned());
-        tr.write(dir, &stem)
-            .with_context(|| format!("{}: cannot write the reference", dir.display()))?;
+        tr.write(dir, &stem, &policy)?;
         say!(
             "{}/{stem}_in.csv, _ref.csv, _par.json: {} rows of {}",
             dir.display(),

@@ -1116,6 +1116,7 @@ fn every_writer_follows_one_output_rule() {
             &model,
         ),
         ("render", vec![&"render", &scene], Some("--out"), true, &scene),
+        ("fmu", vec![&"fmu", &"--model", &model], Some("--out"), true, &model),
         ("run", vec![&"run", &scene], Some("--out"), false, &inp),
         (
             "table",

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
@@ -37,6 +38,7 @@ __all__ = [
     "Model",
     "CustomEffect",
     "Run",
+    "SceneRun",
     "Replay",
     "load_log",
     "log_from_arrays",
@@ -44,6 +46,10 @@ __all__ = [
     "run_scene",
     "simulate",
     "replay",
+    "compare",
+    "fit",
+    "diagnose",
+    "Result",
     "version",
 ]
 
@@ -481,3 +487,68 @@ def replay(model: Union[Model, PathLike], logs: Any) -> List[Replay]:
     """Each log replayed through ``model`` without fitting (the heave command and WT001 in,
     the hookload, pressures, stroke and WOB out), as ``compare`` replays it."""
     return [Replay(d) for d in _native.replay(_model_arg(model), _logs_arg(logs))]
+
+
+class Result(dict):
+    """A result as ``--json`` prints it (a dict), with the model it produced as ``.model``
+    (and a diagnosis's fitted starting model as ``.start_model``)."""
+
+    model: Optional[Model] = None
+    start_model: Optional[Model] = None
+
+
+def _result(text: str, notes: Sequence[str] = (), model=None, start_model=None) -> Result:
+    for n in notes:
+        warnings.warn(n, stacklevel=3)
+    r = Result(json.loads(text))
+    if model is not None:
+        r.model = Model._wrap(model)
+    if start_model is not None:
+        r.start_model = Model._wrap(start_model)
+    return r
+
+
+def compare(logs: Any, model: Union[Model, PathLike]) -> Result:
+    """Replays ``logs`` (paths, ``Log`` objects or DataFrames) through ``model`` without
+    fitting and measures where it fails: ``crowntwin compare --json``'s structure (model,
+    logs, metrics per experiment and pooled, per segment, channel and regime)."""
+    text, notes = _native.compare(_model_arg(model), _logs_arg(logs))
+    return _result(text, notes)
+
+
+def fit(
+    logs: Any,
+    model: Union[Model, PathLike],
+    params: Optional[Sequence[str]] = None,
+    custom_only: bool = False,
+) -> Result:
+    """Fits ``model``'s parameters to ``logs``: those named in ``params`` from the model's
+    values, or (default) its identifiable ones from a first guess out of the logs, or with
+    ``custom_only`` its custom terms'. ``crowntwin fit --json``'s structure (estimates with
+    standard errors, correlation, warnings, held-out RMS); the fitted model as ``.model``.
+    A fit that diverges on a log or has no finite held-out error raises SimulationError."""
+    text, m, notes = _native.fit(
+        _model_arg(model), _logs_arg(logs), list(params) if params is not None else None, custom_only
+    )
+    return _result(text, notes, m)
+
+
+def diagnose(
+    logs: Any,
+    effects: Optional[Iterable[str]] = None,
+    model: Union[Model, PathLike, None] = None,
+    discover: bool = True,
+) -> Result:
+    """Finds the effect a model is missing, from the effect ids ``effects`` (values guessed
+    from the logs) or from ``model`` as it is; ``discover=False`` leaves out the search for
+    physics outside the vocabulary. ``crowntwin diagnose --json``'s structure (baseline,
+    candidates, rounds, evidence, verdict with the unexplained part and its proposal and
+    ``model_toml``, final fit); the final model as ``.model``, the fitted start as
+    ``.start_model``."""
+    text, start, final, notes = _native.diagnose(
+        _logs_arg(logs),
+        list(effects) if effects is not None else None,
+        _model_arg(model) if model is not None else None,
+        discover,
+    )
+    return _result(text, notes, final, start)

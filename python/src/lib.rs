@@ -28,6 +28,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 use std::time::Duration;
 
+mod usecases;
+
 pyo3::create_exception!(
     crowntwin,
     CrowntwinError,
@@ -288,8 +290,8 @@ impl<'a, 'py> FromPyObject<'a, 'py> for LogArg {
 }
 
 /// Logs prepared for replay, as `compare`, `fit` and `diagnose` load files: each replayable,
-/// the same log never twice.
-fn experiments(logs: Vec<LogArg>) -> PyResult<Vec<Experiment>> {
+/// the same log never twice; with the notes a user must see (logs of different rigs).
+fn experiments_noted(logs: Vec<LogArg>) -> PyResult<(Vec<Experiment>, Vec<String>)> {
     if logs.is_empty() {
         return Err(PyValueError::new_err("no logs given"));
     }
@@ -297,9 +299,7 @@ fn experiments(logs: Vec<LogArg>) -> PyResult<Vec<Experiment>> {
         LogArg::Path(p) => data::load_replayable(&p),
         LogArg::Arrays(log) => data::check_replayable(&log).map(|_| log),
     });
-    crowntwin::identify::prepare_experiments(loaded)
-        .map(|(e, _)| e)
-        .map_err(|e| log_err(&e))
+    crowntwin::identify::prepare_experiments(loaded).map_err(|e| log_err(&e))
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -740,7 +740,7 @@ struct Interrupted;
 fn replay<'py>(py: Python<'py>, model: &Bound<'py, PyAny>, logs: Vec<LogArg>) -> PyResult<Bound<'py, PyList>> {
     let model = model_of(model)?;
     let preds = interruptible(py, move |_stop| {
-        let exps = experiments(logs)?;
+        let (exps, _) = experiments_noted(logs)?;
         let opts = FitOptions::for_model(&model);
         let preds = fit::predict_all(&model, &exps, &opts);
         Ok((exps, preds))
@@ -790,6 +790,9 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run_scene, m)?)?;
     m.add_function(wrap_pyfunction!(replay, m)?)?;
     m.add_function(wrap_pyfunction!(version, m)?)?;
+    m.add_function(wrap_pyfunction!(usecases::compare, m)?)?;
+    m.add_function(wrap_pyfunction!(usecases::fit, m)?)?;
+    m.add_function(wrap_pyfunction!(usecases::diagnose, m)?)?;
     m.add("N_CHANNELS", N)?;
     Ok(())
 }

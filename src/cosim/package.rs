@@ -12,7 +12,6 @@
 
 use super::describe::{MODEL_IDENTIFIER, model_description};
 use crate::sim::model::Model;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// The model file's name in the FMU's `resources/`.
@@ -32,6 +31,9 @@ pub enum PackageError {
         /// The paths tried.
         tried: String,
     },
+    /// The output is refused by the output rule or cannot be written.
+    #[error(transparent)]
+    Output(#[from] crate::data::output::OutputError),
     /// Reading or writing a file.
     #[error("{path}: {source}")]
     Io {
@@ -86,35 +88,26 @@ pub fn locate_library() -> Result<PathBuf, PackageError> {
     })
 }
 
-/// Writes the FMU of the model file text `model_text` to `out` with the shared library
-/// `library`; returns the model. The description is made from the text as the FMU's library
-/// will read it back from its resources, so both see the same variables.
-pub fn write_fmu(model_text: &str, library: &Path, out: &Path) -> Result<Model, PackageError> {
+/// Packs the FMU of `model_text` with the shared library `library` into `out` under the
+/// output rule (`policy`: never onto an input, never over an existing file without
+/// `--force`; written to a temporary sibling and renamed, so a failed write leaves no broken
+/// FMU). Returns the model. The description is made from the text as the FMU's library will
+/// read it back from its resources, so both see the same variables.
+pub fn write_fmu(
+    model_text: &str,
+    library: &Path,
+    out: &Path,
+    policy: &crate::data::output::Policy,
+) -> Result<Model, PackageError> {
     let model = Model::parse(model_text, RESOURCE_MODEL)?;
     let so = std::fs::read(library).map_err(io(library))?;
     let xml = model_description(&model, model_text);
-    let text = model_text;
     let entries: Vec<(String, &[u8])> = vec![
         ("modelDescription.xml".into(), xml.as_bytes()),
         (format!("binaries/linux64/{MODEL_IDENTIFIER}.so"), &so),
-        (format!("resources/{RESOURCE_MODEL}"), text.as_bytes()),
+        (format!("resources/{RESOURCE_MODEL}"), model_text.as_bytes()),
     ];
-    let bytes = zip_stored(&entries);
-    // A temporary file beside the target and a rename: a failed write leaves no broken FMU.
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(io(dir))?;
-    }
-    let tmp = out.with_extension("fmu.tmp");
-    let write = || -> std::io::Result<()> {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(&bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, out)
-    };
-    write().map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        io(out)(e)
-    })?;
+    policy.write(out, &zip_stored(&entries))?;
     Ok(model)
 }
 

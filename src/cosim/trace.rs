@@ -19,7 +19,6 @@ use crate::scene::Scene;
 use crate::sim::model::Model;
 use crate::sim::plant::Outputs;
 use crate::sim::waves::WaveSampler;
-use std::io::Write;
 use std::path::Path;
 
 /// Names of the input columns (the FMU's inputs).
@@ -187,24 +186,29 @@ pub fn of_scene(scene: &Scene, model: &Model, seconds: f64) -> Result<Trace, cra
     Ok(tr)
 }
 
+/// Names of the three files of a trace written with the stem `stem` ([`Trace::files`]).
+pub fn file_names(stem: &str) -> [String; 3] {
+    [
+        format!("{stem}_in.csv"),
+        format!("{stem}_ref.csv"),
+        format!("{stem}_par.json"),
+    ]
+}
+
 impl Trace {
-    /// Writes `<stem>_in.csv`, `<stem>_ref.csv` and `<stem>_par.json` in `dir`.
-    pub fn write(&self, dir: &Path, stem: &str) -> std::io::Result<()> {
-        std::fs::create_dir_all(dir)?;
-        let mut f = std::io::BufWriter::new(std::fs::File::create(dir.join(format!("{stem}_in.csv")))?);
-        writeln!(f, "time,{}", INPUT_NAMES.join(","))?;
+    /// The three files of the trace ([`file_names`]: `<stem>_in.csv`, `<stem>_ref.csv`,
+    /// `<stem>_par.json`): names and contents.
+    pub fn files(&self, stem: &str) -> Vec<(String, Vec<u8>)> {
+        let mut inp = format!("time,{}\n", INPUT_NAMES.join(","));
         for (t, r) in self.t.iter().zip(&self.inputs) {
             let cols: Vec<String> = r.iter().map(|x| format!("{x:e}")).collect();
-            writeln!(f, "{t:e},{}", cols.join(","))?;
+            inp.push_str(&format!("{t:e},{}\n", cols.join(",")));
         }
-        f.flush()?;
-        let mut f = std::io::BufWriter::new(std::fs::File::create(dir.join(format!("{stem}_ref.csv")))?);
-        writeln!(f, "time,{}", output_names().join(","))?;
+        let mut out = format!("time,{}\n", output_names().join(","));
         for (t, r) in self.t.iter().zip(&self.outputs) {
             let cols: Vec<String> = r.iter().map(|x| format!("{x:e}")).collect();
-            writeln!(f, "{t:e},{}", cols.join(","))?;
+            out.push_str(&format!("{t:e},{}\n", cols.join(",")));
         }
-        f.flush()?;
         let params: serde_json::Map<String, serde_json::Value> = self
             .params
             .iter()
@@ -214,9 +218,22 @@ impl Trace {
         j.insert("parameters".into(), params.into());
         j.insert("diverged".into(), serde_json::json!(self.diverged));
         j.insert("ramp_s".into(), serde_json::json!(self.ramp_s));
-        std::fs::write(
-            dir.join(format!("{stem}_par.json")),
-            serde_json::to_string_pretty(&serde_json::Value::Object(j)).unwrap_or_default(),
-        )
+        let par = serde_json::to_string_pretty(&serde_json::Value::Object(j)).unwrap_or_default();
+        let [a, b, c] = file_names(stem);
+        vec![(a, inp.into_bytes()), (b, out.into_bytes()), (c, par.into_bytes())]
+    }
+
+    /// Writes [`Trace::files`] into `dir` under the output rule (`policy`: never onto an
+    /// input, never over an existing file without `--force`, each file atomically).
+    pub fn write(
+        &self,
+        dir: &Path,
+        stem: &str,
+        policy: &crate::data::output::Policy,
+    ) -> Result<(), crate::data::output::OutputError> {
+        for (name, bytes) in self.files(stem) {
+            policy.write(&dir.join(name), &bytes)?;
+        }
+        Ok(())
     }
 }

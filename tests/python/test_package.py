@@ -326,3 +326,75 @@ def test_ctrl_c_interrupts(tmp_path):
             ct.run_scene(scene, seconds=3600)
     finally:
         timer.cancel()
+
+
+# ---------------------------------------------------------------------------------------------
+# compare, fit, diagnose: the structures --json prints
+
+
+def _drop(x, keys=("wall_seconds",)):
+    """The structure without the wall times (which differ between two runs)."""
+    if isinstance(x, dict):
+        return {k: _drop(v, keys) for k, v in x.items() if k not in keys}
+    if isinstance(x, list):
+        return [_drop(v, keys) for v in x]
+    return x
+
+
+REL_LOGS = ["../shared/data/rig/april/passive_wave2_6bar.csv", "../shared/data/rig/april/passive_wave1_7bar.csv"]
+REL_MODEL = "scenes/models/thesis.toml"
+
+
+def test_compare_is_the_cli_json(monkeypatch):
+    monkeypatch.chdir(ROOT)
+    want = json.loads(cli("compare", *REL_LOGS, "--model", REL_MODEL, "--json"))
+    got = ct.compare(REL_LOGS, REL_MODEL)
+    assert got == want
+    # The same logs as arrays and the same model as an object: the same metrics.
+    again = ct.compare([ct.load_log(p) for p in REL_LOGS], ct.Model.load(REL_MODEL))
+    assert again["metrics"] == want["metrics"]
+    assert again["logs"] == want["logs"]
+
+
+def test_fit_is_the_cli_json(tmp_path, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    out = tmp_path / "fitted.toml"
+    want = json.loads(cli("fit", REL_LOGS[0], "--model", REL_MODEL, "--params", "core.mass,lugre.fc", "--out", out, "--json"))
+    got = ct.fit(REL_LOGS[0], REL_MODEL, params=["core.mass", "lugre.fc"])
+    assert _drop(got) == _drop(want)
+    assert got.model.to_toml() == out.read_text()
+    assert got.model["core.mass"] == next(e["value"] for e in got["fit"]["estimates"] if e["name"] == "core.mass")
+    with pytest.raises(ct.ModelError, match="nope"):
+        ct.fit(REL_LOGS[0], REL_MODEL, params=["core.nope"])
+
+
+def test_diagnose_is_the_cli_json(monkeypatch):
+    monkeypatch.chdir(ROOT)
+    logs = sorted(str(p.relative_to(ROOT.parent).as_posix()) for p in (DATA / "diagnosis" / "demo_hysteresis").glob("*.csv"))
+    logs = ["../" + p for p in logs]
+    effects = "coulomb_friction,viscous_friction,orifice,equalizer,string_compliance"
+    want = json.loads(cli("diagnose", *logs, "--effects", effects, "--json"))
+    got = ct.diagnose(logs, effects=effects.split(","))
+    assert _drop(got) == _drop(want)
+    assert got["verdict"]["missing"] == ["lugre"]
+    for key in ("verdict", "candidates", "evidence", "final_fit", "baseline"):
+        assert key in got
+    u = got["verdict"]["unexplained"]
+    assert {"significant", "structured", "signature", "proposal", "model_toml"} <= set(u)
+    assert "lugre" in got.model.effects and got.start_model.effects == effects.split(",")
+    with pytest.raises(ct.ModelError, match="no_such_effect"):
+        ct.diagnose(logs, effects=["no_such_effect"])
+
+
+def test_use_cases_refuse_bad_input(tmp_path):
+    # 8 s of a log: too short for the block test, the library's thin-evidence refusal.
+    short = ct.load_log(APRIL / "passive_wave2_6bar.csv").slice(0.0, 8.0)
+    with pytest.raises(ct.CrowntwinError, match="not enough data"):
+        ct.diagnose(short, effects=["coulomb_friction"])
+    with pytest.raises(ct.LogError, match="nope.csv"):
+        ct.compare([tmp_path / "nope.csv"], THESIS)
+    with pytest.raises(ct.ModelError, match="nope.toml"):
+        ct.compare([APRIL / "passive_wave2_6bar.csv"], tmp_path / "nope.toml")
+    log = ct.load_log(APRIL / "passive_wave2_6bar.csv")
+    with pytest.raises(ct.LogError, match="same"):
+        ct.compare([log, APRIL / "passive_wave2_6bar.csv"], THESIS)
