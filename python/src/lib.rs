@@ -7,13 +7,15 @@
 //! same serde_json text, which the package turns into Python objects with `json.loads`.
 //!
 //! Long calls run on a worker thread with the GIL released; the calling thread checks for
-//! signals every [`POLL`] and, on Ctrl-C, raises `KeyboardInterrupt` at once. Work that
-//! checks a cancel flag (the simulations stepped here) stops at its next step.
+//! signals every [`POLL`] and, on Ctrl-C, raises `KeyboardInterrupt` at once. The work stops
+//! too: the simulations stepped here at their next step, the library's replays (compare, fit,
+//! diagnose) through its cancel token within a replay step.
 
 use crowntwin::cosim::{CoSim, Config, InputMode, OUTPUT_CHANNELS, vr};
 use crowntwin::data::channels::{self, CHANNELS, N, TIME};
 use crowntwin::data::csvlog::{Log, REQUIRED};
 use crowntwin::data::{self, MAX_ABS_VALUE, MAX_TIME_S};
+use crowntwin::identify::cancel;
 use crowntwin::identify::fit::{self, FitOptions};
 use crowntwin::identify::replay::{Experiment, OUT_CHANNELS};
 use crowntwin::runtime::record::TRUTH_FIELDS;
@@ -82,13 +84,25 @@ fn model_err(e: impl std::fmt::Display) -> PyErr {
     ModelError::new_err(e.to_string())
 }
 
-/// A flag the worker's loop reads: raised when the caller was interrupted.
+/// Raised when the caller was interrupted: a flag the loops stepped here read, and the
+/// library's cancel token, which stops a replay within its step (identify::cancel).
 #[derive(Clone, Default)]
-struct Stop(Arc<AtomicBool>);
+struct Stop(Arc<AtomicBool>, cancel::Token);
 
 impl Stop {
     fn raised(&self) -> bool {
         self.0.load(Ordering::Relaxed)
+    }
+
+    fn raise(&self) {
+        self.0.store(true, Ordering::Relaxed);
+        self.1.cancel();
+    }
+
+    /// Runs library work that replays logs (predictions, fits, diagnoses) so that the token
+    /// stops it: `KeyboardInterrupt` when it did.
+    fn run<R: Send>(&self, work: impl FnOnce() -> R + Send) -> PyResult<R> {
+        cancel::run(&self.1, 0, work).map_err(|_| interrupted())
     }
 }
 
@@ -125,7 +139,7 @@ fn interruptible<T: Send + 'static>(
                 }
                 Err(mpsc::RecvTimeoutError::Timeout) => {
                     if let Err(e) = Python::attach(|py| py.check_signals()) {
-                        stop.0.store(true, Ordering::Relaxed);
+                        stop.raise();
                         return Err(e);
                     }
                 }
@@ -739,10 +753,10 @@ struct Interrupted;
 #[pyfunction]
 fn replay<'py>(py: Python<'py>, model: &Bound<'py, PyAny>, logs: Vec<LogArg>) -> PyResult<Bound<'py, PyList>> {
     let model = model_of(model)?;
-    let preds = interruptible(py, move |_stop| {
+    let preds = interruptible(py, move |stop| {
         let (exps, _) = experiments_noted(logs)?;
         let opts = FitOptions::for_model(&model);
-        let preds = fit::predict_all(&model, &exps, &opts);
+        let preds = stop.run(|| fit::predict_all(&model, &exps, &opts))?;
         Ok((exps, preds))
     })?;
     let (exps, preds) = preds;

@@ -48,9 +48,11 @@ fn diagnose_err(e: DiagnoseRunError) -> PyErr {
 #[pyfunction]
 pub fn compare(py: Python<'_>, model: &Bound<'_, PyAny>, logs: Vec<LogArg>) -> PyResult<(String, Vec<String>)> {
     let (model, file) = super::model_and_file(model)?;
-    interruptible(py, move |_| {
+    interruptible(py, move |stop| {
         let (exps, notes) = experiments_noted(logs)?;
-        let mut c = usecase::compare(&model, file.as_deref(), &exps, None).map_err(compare_err)?;
+        let mut c = stop
+            .run(|| usecase::compare(&model, file.as_deref(), &exps, None))?
+            .map_err(compare_err)?;
         c.notes = notes.clone();
         Ok((json(&c)?, notes))
     })
@@ -76,9 +78,11 @@ pub fn fit(
         (None, true) => FitParams::CustomTerms,
         (None, false) => FitParams::Identifiable,
     };
-    interruptible(py, move |_| {
+    interruptible(py, move |stop| {
         let (exps, notes) = experiments_noted(logs)?;
-        let mut f = usecase::fit_model(&model, &exps, &which, |_, _| {}).map_err(fit_err)?;
+        let mut f = stop
+            .run(|| usecase::fit_model(&model, &exps, &which, |_, _| {}))?
+            .map_err(fit_err)?;
         f.notes = notes.clone();
         Ok((
             json(&f)?,
@@ -111,9 +115,11 @@ pub fn diagnose(
         discover,
         ..Default::default()
     };
-    interruptible(py, move |_| {
+    interruptible(py, move |stop| {
         let (exps, notes) = experiments_noted(logs)?;
-        let mut d = usecase::diagnose_logs(&exps, start, &opts, &|_| {}, None).map_err(diagnose_err)?;
+        let mut d = stop
+            .run(|| usecase::diagnose_logs(&exps, start, &opts, &|_| {}, None))?
+            .map_err(diagnose_err)?;
         d.notes = notes.clone();
         let (a, b) = d.diagnosis.models.clone();
         Ok((json(&d)?, PyModel { model: a }, PyModel { model: b }, notes))

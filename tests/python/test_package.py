@@ -317,15 +317,24 @@ def test_long_calls_release_the_gil(tmp_path):
     assert len(inside) >= 2
 
 
-def test_ctrl_c_interrupts(tmp_path):
-    scene = short_scene(tmp_path, 3600)
-    timer = threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT))
+def interrupted_after(seconds, call):
+    timer = threading.Timer(seconds, lambda: os.kill(os.getpid(), signal.SIGINT))
     timer.start()
     try:
         with pytest.raises(KeyboardInterrupt):
-            ct.run_scene(scene, seconds=3600)
+            call()
     finally:
         timer.cancel()
+
+
+def test_ctrl_c_interrupts(tmp_path):
+    # An hour of simulated rig and a diagnosis: neither ends within the half second.
+    scene = short_scene(tmp_path, 3600)
+    interrupted_after(0.5, lambda: ct.run_scene(scene, seconds=3600))
+    logs = sorted((DATA / "diagnosis" / "demo_hysteresis").glob("*.csv"))
+    interrupted_after(0.5, lambda: ct.diagnose(logs, effects=["coulomb_friction"]))
+    # The package is usable after an interrupt.
+    assert len(ct.load_log(APRIL / "passive_wave1_6bar.csv")) > 0
 
 
 # ---------------------------------------------------------------------------------------------
