@@ -10,9 +10,10 @@
 #
 # Each target starts from its seeds in fuzz/corpus/<target> (copied: the run's findings stay
 # in a temporary folder) and runs for CROWNTWIN_FUZZ_SECS seconds (default 8) each: the datagram,
-# tag map, CSV, MCAP and scene/model parsers (40 s in all). The expression/unit and sweep-spec
-# targets are built with the rest but run only when named in CROWNTWIN_FUZZ_TARGETS (they have
-# not yet had the longer seeded run the others passed before joining CI's list). A crash fails
+# tag map, CSV, MCAP, scene/model, expression/unit and sweep-spec parsers (56 s in all);
+# CROWNTWIN_FUZZ_TARGETS names a subset. Each passed `CROWNTWIN_FUZZ_SECS=150` with the default
+# seed before it joined the list (the expression target's 150 s found a panic on a wide character
+# and an exponential compile of a tower of powers: both fixed, both inputs in its corpus). A crash fails
 # CI and leaves its input in $CARGO_TARGET_DIR/fuzz/artifacts.
 #
 # The mutations follow a fixed seed (CROWNTWIN_FUZZ_SEED, default 1): CI's short run is then
@@ -30,7 +31,7 @@ tdir=${CARGO_TARGET_DIR:-$PWD/target}/fuzz
 [ -e fuzz/Cargo.lock ] || cp Cargo.lock fuzz/Cargo.lock
 RUSTC_WRAPPER="$PWD/fuzz/rustc-sancov.sh" cargo build --release --manifest-path fuzz/Cargo.toml --target-dir "$tdir" --bins
 mkdir -p "$tdir/artifacts"
-for t in ${CROWNTWIN_FUZZ_TARGETS:-datagram tagmap csvlog mcap scene}; do
+for t in ${CROWNTWIN_FUZZ_TARGETS:-datagram tagmap csvlog mcap scene expr sweepspec}; do
   work=$(mktemp -d)
   cp -r "fuzz/corpus/$t/." "$work/" 2>/dev/null || true
   "$tdir/release/$t" "$work" -max_total_time="$secs" -seed="$seed" -rss_limit_mb=2048 -timeout=10 \

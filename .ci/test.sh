@@ -27,9 +27,9 @@ cargo test --release --no-fail-fast --lib --bins --benches "${others[@]}"
 # stack): the library and the binary build without the default features.
 cargo check --release --no-default-features --lib --bins
 # Coverage-guided fuzzing (libFuzzer on stable Rust) of the datagram, tag map, CSV and MCAP
-# readers, scene and model TOML (expressions/units and sweep specs built, run on request): 8 s a target,
-# after a build of its own (about
-# 760 CPU-seconds cold: every dependency once more, in $CARGO_TARGET_DIR/fuzz). .ci/fuzz.sh says
+# readers, scene and model TOML, expressions/units and sweep specs: 8 s a target, after a build
+# of its own (the library's dependencies without the GUI and the 3D view once more, in
+# $CARGO_TARGET_DIR/fuzz). .ci/fuzz.sh says
 # how and what. CROWNTWIN_FUZZ=0 leaves it out.
 if [ "${CROWNTWIN_FUZZ:-1}" != 0 ]; then bash .ci/fuzz.sh; fi
 # The binary that `cargo test` just built. (A separate `cargo build` would rebuild the egui
