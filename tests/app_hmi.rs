@@ -314,6 +314,7 @@ fn fit_runs_in_the_background_and_adds_a_step_to_the_history() {
 fn demo_diagnosis() -> crowntwin::identify::diagnose::Diagnosis {
     use crowntwin::identify::diagnose::*;
     use crowntwin::identify::discover::{Tried, Unexplained};
+    use crowntwin::identify::shape::{Shape, ShapeAxis};
     use crowntwin::identify::structure::{ChannelStructure, Group, GroupTest, Map, Structure};
     use crowntwin::sim::effects::EffectId as E;
     let rms = |h: f64, pa: f64, pf: f64| -> ChannelRms {
@@ -424,7 +425,33 @@ fn demo_diagnosis() -> crowntwin::identify::diagnose::Diagnosis {
                     t_stat: None,
                     significant: false,
                 }],
-                shapes: vec![],
+                // A learned damping on extension only, the logs never at the fastest
+                // retraction: the curve breaks there instead of extrapolating.
+                shapes: vec![{
+                    let v: Vec<f64> = (0..9).map(|i| -0.2 + 0.05 * i as f64).collect();
+                    let visited: Vec<bool> = (0..9).map(|i| i > 0).collect();
+                    let on = |i: usize, x: f64| visited[i].then_some(x);
+                    Shape {
+                        term: "learned_f_v".into(),
+                        kind: "force".into(),
+                        channel: None,
+                        quantity: "force on the crown block, up +".into(),
+                        unit: "N".into(),
+                        axes: vec![ShapeAxis {
+                            state: "v".into(),
+                            label: "stroke rate (extending +)".into(),
+                            unit: "m/s".into(),
+                            points: v.clone(),
+                        }],
+                        value: v.iter().enumerate().map(|(i, x)| on(i, -1000.0 * x.max(0.0))).collect(),
+                        band: (0..9).map(|i| on(i, 12.0)).collect(),
+                        visited,
+                        words: "opposes extension only, about 1000 N per m/s; retraction about 0".into(),
+                        gain: 0.31,
+                        t_stat: 5.2,
+                        significant: true,
+                    }
+                }],
                 summary: "structured, but no term outside the vocabulary removes it on held-out data".into(),
                 structure,
                 map: Some(("pt002_fluid_bar".into(), map(1.0))),
@@ -494,6 +521,11 @@ fn the_evidence_view_shows_each_round_and_its_show_me_names_the_regime() {
     assert!(
         h.query_by_label_contains("structured, but no term outside the vocabulary removes it")
             .is_some()
+    );
+    assert!(
+        h.query_by_label_contains("learned_f_v (force term): opposes extension only")
+            .is_some(),
+        "the learned shape is said"
     );
     h.get_all_by_label("Show me")
         .next()

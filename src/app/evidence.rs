@@ -1,7 +1,8 @@
 //! The diagnosis's evidence view: every round's candidates ranked (gain, t, held-out RMS per
 //! channel), the outcome and why, the added effect's evidence in words and figures, the
 //! residual's structure and its map over stroke × stroke rate before and after, the unexplained
-//! verdict with the proposed terms. Every sentence is [`crate::identify::explain`]'s (the text
+//! verdict with the proposed terms and the learned shapes of the missing term (a curve with its
+//! ±1σ band over the range the logs visited, nothing drawn where they never went). Every sentence is [`crate::identify::explain`]'s (the text
 //! `crowntwin diagnose` prints); this module only lays it out. Each piece of evidence has a
 //! *Show me* button that gives the regime it speaks of ([`ShowMe`]) for the trends and the x-y
 //! plot.
@@ -9,6 +10,7 @@
 use crate::identify::diagnose::{Candidate, Diagnosis};
 use crate::identify::discover::Unexplained;
 use crate::identify::explain::{Outcome, Regime, RmsText, names, num, unit_of, why};
+use crate::identify::shape::Shape;
 use crate::identify::structure::Map;
 use eframe::egui::{self, Color32, RichText};
 
@@ -249,6 +251,7 @@ fn unexplained_ui(ui: &mut egui::Ui, u: &Unexplained, out: &mut Option<ShowMe>) 
                 });
         });
     }
+    shapes_ui(ui, &u.shapes);
     for p in &u.terms {
         ui.add_space(4.0);
         ui.label(RichText::new(format!("Proposed {} term {}", p.kind, p.name)).strong());
@@ -263,6 +266,93 @@ fn unexplained_ui(ui: &mut egui::Ui, u: &Unexplained, out: &mut Option<ShowMe>) 
             p.t_stat,
             RmsText(&p.heldout_rms)
         ));
+    }
+}
+
+/// Colours of a shape's curves (one per point of its first axis).
+const CURVES: [Color32; 6] = [
+    Color32::from_rgb(0x60, 0xd0, 0x90),
+    Color32::from_rgb(0xff, 0x9f, 0x40),
+    Color32::from_rgb(0x6a, 0xa8, 0xff),
+    Color32::from_rgb(0xe0, 0x6a, 0xd0),
+    Color32::from_rgb(0xe8, 0xe0, 0x60),
+    Color32::from_rgb(0xa0, 0xa0, 0xa0),
+];
+
+/// The learned functions: per shape its sentence, its figures, and a plot of the value with
+/// its ±1σ band against the last axis (one curve per point of the first axis for a function of
+/// two states). Points the logs never visited break the curve: nothing is extrapolated.
+fn shapes_ui(ui: &mut egui::Ui, shapes: &[Shape]) {
+    if shapes.is_empty() {
+        return;
+    }
+    ui.add_space(6.0);
+    ui.label(RichText::new("Learned shape of the missing term").strong());
+    for (k, sh) in shapes.iter().enumerate() {
+        ui.label(format!("{} ({} term): {}", sh.term, sh.kind, plain(&sh.words)));
+        ui.label(
+            RichText::new(format!(
+                "{} in {}; held-out gain {:.0} %, t {:.1}{}",
+                plain(&sh.quantity),
+                sh.unit,
+                100.0 * sh.gain,
+                sh.t_stat,
+                if sh.significant { "" } else { " (not significant)" }
+            ))
+            .color(WEAK),
+        );
+        let Some(x) = sh.axes.last() else { continue };
+        let n = x.points.len();
+        let rows = if sh.axes.len() == 2 { sh.axes[0].points.len() } else { 1 };
+        egui_plot::Plot::new(("learned-shape", k))
+            .height(150.0)
+            .width(ui.available_width().min(520.0))
+            .x_axis_label(format!("{} [{}]", x.label, x.unit))
+            .y_axis_label(sh.unit.clone())
+            .legend(egui_plot::Legend::default())
+            .allow_scroll(false)
+            .allow_drag(false)
+            .allow_zoom(false)
+            .show(ui, |p| {
+                for r in 0..rows {
+                    let name = match sh.axes.first() {
+                        Some(a) if rows > 1 => format!("{} = {} {}", a.state, num(a.points[r]), a.unit),
+                        _ => sh.term.clone(),
+                    };
+                    let colour = CURVES[r % CURVES.len()];
+                    let at = |j: usize, s: f64| {
+                        let i = r * n + j;
+                        let v = sh.value.get(i).copied().flatten()?;
+                        let b = sh.band.get(i).copied().flatten().unwrap_or(0.0);
+                        sh.visited
+                            .get(i)
+                            .copied()
+                            .unwrap_or(false)
+                            .then_some([x.points[j], v + s * b])
+                    };
+                    for (s, width) in [(0.0, 2.0), (1.0, 0.7), (-1.0, 0.7)] {
+                        // One line per visited run of points.
+                        let mut run: Vec<[f64; 2]> = Vec::new();
+                        for j in 0..=n {
+                            match (j < n).then(|| at(j, s)).flatten() {
+                                Some(pt) => run.push(pt),
+                                None if run.is_empty() => {}
+                                None => {
+                                    let label = if s == 0.0 { name.clone() } else { String::new() };
+                                    p.line(
+                                        egui_plot::Line::new(
+                                            label,
+                                            egui_plot::PlotPoints::new(std::mem::take(&mut run)),
+                                        )
+                                        .color(colour)
+                                        .width(width),
+                                    );
+                                }
+                            }
+                        }
+                    }
+                }
+            });
     }
 }
 
