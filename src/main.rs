@@ -540,7 +540,7 @@ fn cmd_fmu(
         None => None,
     };
     let text = match (model, scene_model) {
-        (Some(m), _) => std::fs::read_to_string(m).with_context(|| format!("{}: cannot read", m.display()))?,
+        (Some(m), _) => crowntwin::data::input::read_text(m)?,
         (None, Some(t)) => t,
         (None, None) => bail!("give --model or --scene"),
     };

@@ -918,6 +918,7 @@ fn endless_and_special_sources_are_refused_by_path_for_every_reader() {
         .expect("cfg");
         let out = d.path().join("out");
         let fit_out = d.path().join("fit.toml");
+        let fmu_out = d.path().join("rig.fmu");
         let cases: Vec<Vec<&dyn AsRefOs>> = vec![
             vec![&"compare", bad, &"--model", &tm],
             vec![&"compare", &sl, &"--model", bad],
@@ -932,6 +933,7 @@ fn endless_and_special_sources_are_refused_by_path_for_every_reader() {
             vec![&"bridge", &"--config", &opc],
             vec![&"rig-sim", &"--config", bad],
             vec![&"sweep", bad, &"--out", &out],
+            vec![&"fmu", &"--model", bad, &"--out", &fmu_out],
         ];
         for c in &cases {
             let o = run(c, d.path());

@@ -281,9 +281,11 @@ pub unsafe extern "C" fn fmi2Instantiate(
             Err(m) => return fail(&m),
         };
         let path = dir.join(RESOURCE_MODEL);
-        let model_text = match std::fs::read_to_string(&path) {
+        // Bounded, a regular file only (crowntwin::data::input): the resources folder is the
+        // importer's to unpack.
+        let model_text = match crowntwin::data::input::read_text(&path) {
             Ok(t) => t,
-            Err(e) => return fail(&format!("{}: cannot read: {e}", path.display())),
+            Err(e) => return fail(&e.to_string()),
         };
         let expected = guid(&model_text);
         if let Some(g) = text(fmu_guid).filter(|g| *g != expected) {
