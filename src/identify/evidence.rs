@@ -20,7 +20,7 @@
 
 use crate::identify::fit::{FitOptions, split_of};
 use crate::identify::replay::{Experiment, out_name};
-use crate::identify::significance::{BLOCK_S, MIN_RELATIVE_GAIN, T_CRIT};
+use crate::identify::significance::{BLOCK_S, MIN_RELATIVE_GAIN, T_CRIT, heldout_block_ranges};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -91,21 +91,7 @@ pub fn check_fit(exps: &[Experiment], opts: &FitOptions) -> Result<(), NotEnough
 /// Held-out blocks the diagnosis's test will have (the rule of `significance::block_costs`: blocks
 /// of [`BLOCK_S`] with at least 20 samples, from the split to the end of each log).
 pub fn heldout_blocks(exps: &[Experiment], opts: &FitOptions) -> usize {
-    let mut n = 0;
-    for exp in exps {
-        let sp = split_of(exp, opts);
-        let mut i = sp.split;
-        while i < sp.end {
-            let t_end = exp.t[i] + BLOCK_S;
-            let j = exp.t.partition_point(|&t| t < t_end).min(sp.end);
-            if j - i < 20 {
-                break;
-            }
-            n += 1;
-            i = j;
-        }
-    }
-    n
+    exps.iter().map(|e| heldout_block_ranges(e, opts).len()).sum()
 }
 
 /// A diagnosis can run: [`check_fit`] and at least [`MIN_BLOCKS`] held-out blocks.

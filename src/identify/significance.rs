@@ -40,18 +40,29 @@ pub const REPLAY_FLOOR: [f64; 5] = [1.0, 1.0, 1.0, 3.0, 1.0];
 /// Held-out RMS per output channel, keyed by channel name (log units).
 pub type ChannelRms = BTreeMap<String, f64>;
 
+/// The held-out blocks of a log, as sample ranges `i..j`: [`BLOCK_S`] each from the split to
+/// the end, stopping at the first with fewer than 20 samples.
+pub(crate) fn heldout_block_ranges(exp: &Experiment, opts: &FitOptions) -> Vec<(usize, usize)> {
+    let sp = split_of(exp, opts);
+    let mut out = Vec::new();
+    let mut i = sp.split;
+    while i < sp.end {
+        let t_end = exp.t[i] + BLOCK_S;
+        let j = exp.t.partition_point(|&t| t < t_end).min(sp.end);
+        if j - i < 20 {
+            break;
+        }
+        out.push((i, j));
+        i = j;
+    }
+    out
+}
+
 /// Held-out squared normalised residuals summed over channels, per 5 s block.
 pub(crate) fn block_costs(exps: &[Experiment], preds: &[Prediction], opts: &FitOptions) -> Vec<f64> {
     let mut blocks = Vec::new();
     for (exp, pred) in exps.iter().zip(preds) {
-        let sp = split_of(exp, opts);
-        let mut i = sp.split;
-        while i < sp.end {
-            let t_end = exp.t[i] + BLOCK_S;
-            let j = exp.t.partition_point(|&t| t < t_end).min(sp.end);
-            if j - i < 20 {
-                break;
-            }
+        for (i, j) in heldout_block_ranges(exp, opts) {
             let (mut s, mut n) = (0.0, 0usize);
             for (k, meas) in exp.measured.iter().enumerate() {
                 let Some(meas) = meas else { continue };
@@ -66,7 +77,6 @@ pub(crate) fn block_costs(exps: &[Experiment], preds: &[Prediction], opts: &FitO
                 }
             }
             blocks.push(s / n.max(1) as f64);
-            i = j;
         }
     }
     blocks
