@@ -1095,7 +1095,8 @@ fn normal_equations(jac: &[Vec<f64>], r: &[f64]) -> (Vec<Vec<f64>>, Vec<f64>) {
 }
 
 /// Cholesky solve of a symmetric positive definite system.
-fn solve_spd(a: &[Vec<f64>], b: &[f64]) -> Option<Vec<f64>> {
+/// Cholesky solve of a symmetric positive definite system (None if it is not).
+pub(crate) fn solve_spd(a: &[Vec<f64>], b: &[f64]) -> Option<Vec<f64>> {
     let l = cholesky(a)?;
     let n = b.len();
     let mut y = vec![0.0; n];
@@ -1128,7 +1129,8 @@ fn cholesky(a: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
     Some(l)
 }
 
-fn invert_spd(a: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
+/// Inverse of a symmetric positive definite matrix, column by column through [`solve_spd`].
+pub(crate) fn invert_spd(a: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
     let n = a.len();
     let mut inv = vec![vec![0.0; n]; n];
     for j in 0..n {

@@ -552,51 +552,14 @@ fn identifiable(cols: &[Vec<f64>], norms: &[f64], vocab: &[&[f64]]) -> Option<Ve
     Some(u)
 }
 
-/// Cholesky solve of a symmetric positive definite system (None if not positive definite).
+/// [`fit::solve_spd`], refusing a solution that overflowed.
 fn solve_spd(a: &[Vec<f64>], b: &[f64]) -> Option<Vec<f64>> {
-    let n = b.len();
-    let mut l = vec![vec![0.0; n]; n];
-    for i in 0..n {
-        for j in 0..=i {
-            let mut s = a[i][j];
-            for k in 0..j {
-                s -= l[i][k] * l[j][k];
-            }
-            if i == j {
-                if s <= 0.0 || !s.is_finite() {
-                    return None;
-                }
-                l[i][i] = s.sqrt();
-            } else {
-                l[i][j] = s / l[j][j];
-            }
-        }
-    }
-    let mut y = vec![0.0; n];
-    for i in 0..n {
-        let s: f64 = (0..i).map(|k| l[i][k] * y[k]).sum();
-        y[i] = (b[i] - s) / l[i][i];
-    }
-    let mut x = vec![0.0; n];
-    for i in (0..n).rev() {
-        let s: f64 = (i + 1..n).map(|k| l[k][i] * x[k]).sum();
-        x[i] = (y[i] - s) / l[i][i];
-    }
-    x.iter().all(|v| v.is_finite()).then_some(x)
+    crate::identify::fit::solve_spd(a, b).filter(|x| x.iter().all(|v| v.is_finite()))
 }
 
+/// [`fit::invert_spd`], refusing an inverse that overflowed.
 fn inverse(a: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
-    let n = a.len();
-    let mut inv = vec![vec![0.0; n]; n];
-    for j in 0..n {
-        let mut e = vec![0.0; n];
-        e[j] = 1.0;
-        let c = solve_spd(a, &e)?;
-        for i in 0..n {
-            inv[i][j] = c[i];
-        }
-    }
-    Some(inv)
+    crate::identify::fit::invert_spd(a).filter(|m| m.iter().flatten().all(|v| v.is_finite()))
 }
 
 /// Sufficient statistics of the linearised problem per fold (block parity) and channel:

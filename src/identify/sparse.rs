@@ -258,37 +258,10 @@ fn dictionary(axes: &[Axis], spacing: &[f64]) -> Vec<Atom> {
     out
 }
 
-/// Cholesky solve of A x = b (A symmetric positive definite).
+/// Cholesky solve of A x = b (A symmetric positive definite; [`crate::identify::fit::solve_spd`]),
+/// refusing a solution that overflowed.
 fn solve(a: &[Vec<f64>], b: &[f64]) -> Option<Vec<f64>> {
-    let n = b.len();
-    let mut l = vec![vec![0.0; n]; n];
-    for i in 0..n {
-        for j in 0..=i {
-            let mut s = a[i][j];
-            for k in 0..j {
-                s -= l[i][k] * l[j][k];
-            }
-            if i == j {
-                if s <= 0.0 || !s.is_finite() {
-                    return None;
-                }
-                l[i][i] = s.sqrt();
-            } else {
-                l[i][j] = s / l[j][j];
-            }
-        }
-    }
-    let mut y = vec![0.0; n];
-    for i in 0..n {
-        let s: f64 = (0..i).map(|k| l[i][k] * y[k]).sum();
-        y[i] = (b[i] - s) / l[i][i];
-    }
-    let mut x = vec![0.0; n];
-    for i in (0..n).rev() {
-        let s: f64 = (i + 1..n).map(|k| l[k][i] * x[k]).sum();
-        x[i] = (y[i] - s) / l[i][i];
-    }
-    x.iter().all(|v| v.is_finite()).then_some(x)
+    crate::identify::fit::solve_spd(a, b).filter(|x| x.iter().all(|v| v.is_finite()))
 }
 
 /// Weighted ridge least squares on the columns `support` of `x` over the rows `rows`.
