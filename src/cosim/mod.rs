@@ -337,24 +337,7 @@ pub fn channel_values(o: &Outputs) -> [f64; 7] {
     ]
 }
 
-/// The `/sim/truth` fields of plant outputs `o` with the drive's force `drive_n` (the
-/// recording's order and units).
-pub fn truth_values(o: &Outputs, drive_n: f64) -> [f64; TRUTH_FIELDS.len()] {
-    [
-        o.hook_n,
-        o.friction_n,
-        o.lift_n,
-        o.eq_force_n,
-        o.stroke_rate_mps,
-        o.crown_m,
-        o.p_acc_pa * 1e-5,
-        o.gas_volume_m3,
-        o.gas_temp_k,
-        o.bristle_m,
-        if o.stuck { 1.0 } else { 0.0 },
-        drive_n,
-    ]
-}
+pub use crate::runtime::record::truth_values;
 
 /// Applies a model's sensor terms to the channel values at time `t` (truth `o`, platform
 /// velocity `heave_vel`).

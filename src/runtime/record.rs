@@ -63,6 +63,12 @@ fn control_row(c: &PlcOutput) -> [f64; CONTROL_FIELDS.len()] {
 }
 
 fn truth_row(o: &Outputs, d: &DriveOutput) -> [f64; TRUTH_FIELDS.len()] {
+    truth_values(o, d.force_n)
+}
+
+/// The `/sim/truth` fields ([`TRUTH_FIELDS`], in their order and units) of plant outputs `o`
+/// with the drive's force `drive_n`.
+pub fn truth_values(o: &Outputs, drive_n: f64) -> [f64; TRUTH_FIELDS.len()] {
     [
         o.hook_n,
         o.friction_n,
@@ -75,7 +81,7 @@ fn truth_row(o: &Outputs, d: &DriveOutput) -> [f64; TRUTH_FIELDS.len()] {
         o.gas_temp_k,
         o.bristle_m,
         if o.stuck { 1.0 } else { 0.0 },
-        d.force_n,
+        drive_n,
     ]
 }
 
