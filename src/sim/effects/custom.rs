@@ -30,6 +30,19 @@ use crate::sim::expr::{self, Dimension, ExprError, Program, Symbol};
 
 pub use super::state::{STATE_VARS, StateVar, var};
 
+/// The string under `k` of a `[[custom]]` table named `name` (None when absent).
+fn string_key(t: &toml::Table, name: &str, k: &str) -> Result<Option<String>, CustomError> {
+    match t.get(k) {
+        None => Ok(None),
+        Some(toml::Value::String(s)) => Ok(Some(s.clone())),
+        Some(_) => Err(CustomError::Key {
+            name: name.to_string(),
+            key: k.to_string(),
+            message: "must be a string".into(),
+        }),
+    }
+}
+
 /// Where a custom effect acts.
 #[derive(Debug, Clone, PartialEq)]
 pub enum CustomKind {
@@ -421,13 +434,7 @@ impl CustomEffect {
             key: key.to_string(),
             message,
         };
-        let get_str = |k: &str| -> Result<Option<String>, CustomError> {
-            match t.get(k) {
-                None => Ok(None),
-                Some(toml::Value::String(s)) => Ok(Some(s.clone())),
-                Some(_) => Err(key_err(k, "must be a string".into())),
-            }
-        };
+        let get_str = |k: &str| string_key(t, &name, k);
         for k in t.keys() {
             if ![
                 "name",
@@ -507,13 +514,7 @@ impl CustomEffect {
             key: key.to_string(),
             message,
         };
-        let get_str = |k: &str| -> Result<Option<String>, CustomError> {
-            match t.get(k) {
-                None => Ok(None),
-                Some(toml::Value::String(s)) => Ok(Some(s.clone())),
-                Some(_) => Err(key_err(k, "must be a string".into())),
-            }
-        };
+        let get_str = |k: &str| string_key(t, name, k);
         for k in ["expression", "params", "lag"] {
             if t.contains_key(k) {
                 return Err(key_err(
