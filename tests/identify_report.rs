@@ -5,7 +5,8 @@ use crowntwin::identify::diagnose::{Baseline, Candidate, Diagnosis, Evidence, Ro
 use crowntwin::identify::fit::{Estimate, FitResult};
 use crowntwin::identify::load_experiments;
 use crowntwin::identify::replay::Experiment;
-use crowntwin::identify::report::{compare_report, diagnosis_report};
+use crowntwin::identify::report::{compare_report, diagnosis_models, diagnosis_report};
+use crowntwin::identify::usecase::replay_for_report;
 use crowntwin::sim::effects::EffectId;
 use crowntwin::sim::model::Model;
 use std::collections::BTreeMap;
@@ -281,7 +282,11 @@ fn diagnosis_report_shows_ranking_evidence_and_parameters() {
         models: (before, after),
     };
     let dir = tempfile::tempdir().unwrap();
-    let path = diagnosis_report(&d, &exps, dir.path()).unwrap();
+    let replays = diagnosis_models(&d)
+        .into_iter()
+        .map(|m| replay_for_report(m, &exps))
+        .collect();
+    let path = diagnosis_report(&d, &exps, replays, dir.path()).unwrap();
     let html_path = PathBuf::from(&path);
     assert!(check_images(&html_path) >= 10);
     let html = std::fs::read_to_string(&html_path).unwrap();
@@ -314,7 +319,8 @@ fn compare_report_for_one_model() {
     let exps = vec![short_experiment(40.0)];
     let model = Model::load(Path::new(MODEL)).unwrap();
     let dir = tempfile::tempdir().unwrap();
-    let path = compare_report(&model, &exps, &dir.path().join("nested/out")).unwrap();
+    let replay = replay_for_report(&model, &exps);
+    let path = compare_report(&model, &exps, replay, &dir.path().join("nested/out")).unwrap();
     assert!(path.ends_with("report.html"));
     assert!(check_images(Path::new(&path)) >= 10);
 }

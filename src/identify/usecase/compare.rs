@@ -99,7 +99,15 @@ pub fn compare(
         return Err(CompareError::HeldoutNotFinite { model: label });
     }
     let report = match report_dir {
-        Some(dir) => Some(report::write_compare_report(model, exps, preds, m.clone(), dir)?),
+        Some(dir) => Some(report::compare_report(
+            model,
+            exps,
+            report::Replay {
+                preds,
+                metrics: m.clone(),
+            },
+            dir,
+        )?),
         None => None,
     };
     Ok(Comparison {

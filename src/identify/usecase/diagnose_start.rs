@@ -14,6 +14,7 @@ use crate::identify::replay::Experiment;
 use crate::identify::report::{self, ReportError};
 use crate::sim::effects::{self, EffectId};
 use crate::sim::model::{Model, ModelError};
+use rayon::prelude::*;
 use serde::Serialize;
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -105,7 +106,13 @@ pub fn diagnose_logs(
         DiagnoseStart::Effects(ids) => diagnose::diagnose_with(exps, &ids, progress, opts)?,
     };
     let report = match report_dir {
-        Some(dir) => Some(report::diagnosis_report(&diagnosis, exps, dir)?),
+        Some(dir) => {
+            let replays = report::diagnosis_models(&diagnosis)
+                .par_iter()
+                .map(|m| super::replay_for_report(m, exps))
+                .collect();
+            Some(report::diagnosis_report(&diagnosis, exps, replays, dir)?)
+        }
         None => None,
     };
     Ok(Diagnosed {

@@ -17,8 +17,21 @@ pub use compare::{CompareError, Comparison, ModelInfo, compare, compare_files};
 pub use diagnose_start::{DiagnoseRunError, DiagnoseStart, Diagnosed, diagnose_files, diagnose_logs};
 pub use fit_model::{FitError, FitParams, FittedModel, fit_files, fit_model, save_fitted};
 
+use crate::identify::fit::{self, FitOptions};
+use crate::identify::metrics::{self, MetricsOptions};
 use crate::identify::replay::{Experiment, Prediction};
+use crate::identify::report::Replay;
+use crate::sim::model::Model;
 use crate::sim::plant::Diverged;
+
+/// What a report shows of `model` on `exps` ([`Replay`]): its prediction over each whole log and
+/// their metrics, with the model's default fit options (the split every report states).
+pub fn replay_for_report(model: &Model, exps: &[Experiment]) -> Replay {
+    let opts = FitOptions::for_model(model);
+    let preds = fit::predict_all(model, exps, &opts);
+    let metrics = metrics::analyse(exps, &preds, &opts, &MetricsOptions::default());
+    Replay { preds, metrics }
+}
 
 /// A model whose replay of a log stopped short: the log, the time and the cause.
 #[derive(Debug, Clone, thiserror::Error)]

@@ -1,275 +1,19 @@
-//! Self-contained HTML reports with PNG figures for `diagnose` and `compare`.
-//!
-//! A report is a folder: `report.html` (inline CSS, no scripts, no network) and the PNG
-//! figures it references by relative path, written beside it, plus `metrics.json` with every
-//! number behind the figures. Figures, per log: measured vs model overlays (a 40 s window of
-//! the held-out part and the whole log), the residual against time, stroke rate (the
-//! velocity-reversal loop), stroke and fluid pressure, residual spectra (Hann), whiteness
-//! (autocorrelation with the 99 % band) and the cross-correlation of the residual with the
-//! inputs and states. A diagnosis report shows the fitted starting model ("before") and the
-//! final model ("after") side by side, the candidate ranking of every round, the evidence
-//! for each effect added and the final parameters with standard errors and correlations.
+//! The report page's sections: the logs, the split, the error tables of every model shown, a
+//! diagnosis's rounds, evidence, unexplained structure and learned shapes, the fit's and the
+//! model's parameters.
 
+use super::Variant;
 use crate::identify::diagnose::{Candidate, Diagnosis};
 use crate::identify::discover::Unexplained;
-use crate::identify::fit::{self, FitOptions, FitResult, split_of};
-use crate::identify::init::stroke_rate;
-use crate::identify::metrics::{self, Metrics, MetricsOptions, SegmentMetrics};
-use crate::identify::replay::{Experiment, Prediction, out_name};
+use crate::identify::fit::{FitOptions, FitResult};
+use crate::identify::metrics::{Metrics, SegmentMetrics};
+use crate::identify::replay::{Experiment, out_name};
 use crate::identify::structure::Map;
-use crate::plots::{self, Panel};
 use crate::sim::model::Model;
-use plotters::style::RGBColor;
-use rayon::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;
 
-/// Length of the held-out overlay window, s.
-pub const WINDOW_S: f64 = 40.0;
-
-const BLACK: RGBColor = RGBColor(20, 20, 20);
-const GREY: RGBColor = RGBColor(150, 150, 150);
-const BEFORE: RGBColor = RGBColor(230, 120, 20);
-const AFTER: RGBColor = RGBColor(31, 119, 180);
-const PROPOSAL: RGBColor = RGBColor(44, 160, 44);
-
-/// One model shown in a report.
-struct Variant<'a> {
-    label: String,
-    color: RGBColor,
-    model: &'a Model,
-    preds: Vec<Prediction>,
-    metrics: Metrics,
-}
-
-impl<'a> Variant<'a> {
-    fn new(label: String, color: RGBColor, model: &'a Model, exps: &[Experiment]) -> Variant<'a> {
-        let opts = FitOptions::for_model(model);
-        let preds = fit::predict_all(model, exps, &opts);
-        let metrics = metrics::analyse(exps, &preds, &opts, &MetricsOptions::default());
-        Variant {
-            label,
-            color,
-            model,
-            preds,
-            metrics,
-        }
-    }
-}
-
-/// Problems writing a report.
-#[derive(Debug, thiserror::Error)]
-pub enum ReportError {
-    /// A file or folder cannot be written.
-    #[error("{}: {source}", path.display())]
-    Io {
-        /// The file or folder.
-        path: std::path::PathBuf,
-        /// The cause.
-        source: std::io::Error,
-    },
-    /// A figure cannot be drawn.
-    #[error("{}: {message}", path.display())]
-    Figure {
-        /// The figure's file.
-        path: std::path::PathBuf,
-        /// What the plotting backend said.
-        message: String,
-    },
-    /// The metrics cannot be serialised.
-    #[error("metrics.json: {0}")]
-    Json(#[from] serde_json::Error),
-}
-
-/// Writes `report.html` for a diagnosis into `dir`; returns the report's path.
-pub fn diagnosis_report(d: &Diagnosis, exps: &[Experiment], dir: &Path) -> Result<String, ReportError> {
-    let names = |v: &[crate::sim::effects::EffectId]| v.iter().map(|e| e.as_str()).collect::<Vec<_>>().join(", ");
-    let variants = if d.verdict.missing.is_empty() {
-        vec![Variant::new("fitted model".into(), AFTER, &d.models.1, exps)]
-    } else {
-        let (a, b) = rayon::join(
-            || Variant::new("before (start, fitted)".into(), BEFORE, &d.models.0, exps),
-            || {
-                Variant::new(
-                    format!("after (+ {})", names(&d.verdict.missing)),
-                    AFTER,
-                    &d.models.1,
-                    exps,
-                )
-            },
-        );
-        vec![a, b]
-    };
-    let mut variants = variants;
-    if let Some(m) = d.verdict.unexplained.as_ref().and_then(|u| u.model.as_ref()) {
-        let terms: Vec<&str> = m.custom.iter().map(|c| c.name.as_str()).collect();
-        variants.push(Variant::new(
-            format!("with the proposal (+ {})", terms.join(", ")),
-            PROPOSAL,
-            m,
-            exps,
-        ));
-    }
-    let mut body = String::new();
-    let _ = write!(
-        body,
-        "<h1>crowntwin diagnosis</h1>{}<div class=\"verdict\"><b>Missing:</b> {}<br><b>Final model:</b> {}<br>\
-         <b>Started from:</b> {}<br>Wall time {:.1} s.</div>",
-        logs_html(exps),
-        if !d.verdict.power.sufficient {
-            format!("not enough data to tell — {}", esc(&d.verdict.power.describe()))
-        } else if d.verdict.missing.is_empty() {
-            format!(
-                "nothing — no candidate effect gave a real held-out improvement; {}",
-                esc(&d.verdict.power.describe())
-            )
-        } else {
-            esc(&names(&d.verdict.missing))
-        },
-        esc(&names(&d.verdict.final_effects)),
-        esc(&names(&d.start_effects)),
-        d.wall_seconds
-    );
-    body.push_str(&split_html());
-    body.push_str(&errors_html(&variants));
-    body.push_str(&rounds_html(d));
-    body.push_str(&evidence_html(d));
-    if let Some(u) = &d.verdict.unexplained {
-        body.push_str(&unexplained_html(u));
-    }
-    body.push_str("<h2>Final parameters</h2>");
-    body.push_str(&fit_html(&d.final_fit));
-    finish(
-        &variants,
-        exps,
-        dir,
-        "crowntwin diagnosis",
-        body,
-        serde_json::json!({ "diagnosis": d }),
-    )
-}
-
-/// Replays the logs through `model` (no fitting) and writes its `report.html` into `dir`;
-/// returns the report's path.
-pub fn compare_report(model: &Model, exps: &[Experiment], dir: &Path) -> Result<String, ReportError> {
-    let v = Variant::new("model".into(), AFTER, model, exps);
-    compare_body(vec![v], exps, dir)
-}
-
-/// [`compare_report`] from predictions and metrics already computed (by `fit::predict_all`
-/// and [`metrics::analyse`] with `FitOptions::for_model(model)`), so the CLI replays once.
-pub fn write_compare_report(
-    model: &Model,
-    exps: &[Experiment],
-    preds: Vec<Prediction>,
-    metrics: Metrics,
-    dir: &Path,
-) -> Result<String, ReportError> {
-    let v = Variant {
-        label: "model".into(),
-        color: AFTER,
-        model,
-        preds,
-        metrics,
-    };
-    compare_body(vec![v], exps, dir)
-}
-
-fn model_label(model: &Model) -> String {
-    let effects: Vec<&str> = model.effect_ids().iter().map(|e| e.as_str()).collect();
-    format!("{} [{}]", model.name, effects.join(", "))
-}
-
-fn compare_body(variants: Vec<Variant>, exps: &[Experiment], dir: &Path) -> Result<String, ReportError> {
-    let mut body = String::new();
-    let _ = write!(body, "<h1>crowntwin compare</h1>{}", logs_html(exps));
-    let _ = write!(
-        body,
-        "<p><b>Model:</b> {} (replayed, not fitted).</p>",
-        esc(&model_label(variants[0].model))
-    );
-    body.push_str(&split_html());
-    body.push_str(&errors_html(&variants));
-    body.push_str("<h2>Model parameters</h2>");
-    body.push_str(&model_params_html(variants[0].model));
-    let json = serde_json::json!({ "model": model_label(variants[0].model), "metrics": &variants[0].metrics });
-    finish(&variants, exps, dir, "crowntwin compare", body, json)
-}
-
-fn finish(
-    variants: &[Variant],
-    exps: &[Experiment],
-    dir: &Path,
-    title: &str,
-    mut body: String,
-    json: serde_json::Value,
-) -> Result<String, ReportError> {
-    std::fs::create_dir_all(dir).map_err(|source| ReportError::Io {
-        path: dir.to_path_buf(),
-        source,
-    })?;
-    let jobs = figure_jobs(variants, exps);
-    let rendered: Vec<Result<(), ReportError>> = jobs
-        .par_iter()
-        .map(|j| {
-            let p = dir.join(&j.file);
-            let panels: Vec<Panel> = j
-                .panels
-                .iter()
-                .map(|op| Panel {
-                    ylabel: op.ylabel.clone(),
-                    series: op
-                        .series
-                        .iter()
-                        .map(|s| (s.name.as_str(), s.x.as_slice(), s.y.as_slice(), s.color, s.points))
-                        .collect(),
-                })
-                .collect();
-            plots::stacked(&p, &j.title, &j.xlabel, &panels, j.panel_h).map_err(|message| ReportError::Figure {
-                path: p.clone(),
-                message,
-            })
-        })
-        .collect();
-    for r in rendered {
-        r?;
-    }
-    body.push_str("<h2>Figures</h2>");
-    let mut current = usize::MAX;
-    for j in &jobs {
-        if j.log != current {
-            current = j.log;
-            let _ = write!(body, "<h3>Log {}: {}</h3>", j.log + 1, esc(&short(&exps[j.log].name)));
-        }
-        let _ = write!(
-            body,
-            "<figure><img src=\"{f}\" alt=\"{c}\"><figcaption>{c}</figcaption></figure>",
-            f = esc(&j.file),
-            c = esc(&j.caption)
-        );
-    }
-    let html = format!(
-        "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{}</title><style>{CSS}</style></head>\
-         <body>{body}<footer>Written by crowntwin {}. Residual = measured − model. Figures are PNG files beside this page; \
-         every number is in metrics.json.</footer></body></html>\n",
-        esc(title),
-        env!("CARGO_PKG_VERSION")
-    );
-    let p = dir.join("report.html");
-    crate::data::output::write_bytes(&p, html.as_bytes(), true).map_err(|e| ReportError::Io {
-        path: p.clone(),
-        source: std::io::Error::other(e.to_string()),
-    })?;
-    let jp = dir.join("metrics.json");
-    let text = serde_json::to_string(&json)?;
-    crate::data::output::write_bytes(&jp, text.as_bytes(), true).map_err(|e| ReportError::Io {
-        path: jp.clone(),
-        source: std::io::Error::other(e.to_string()),
-    })?;
-    Ok(p.display().to_string())
-}
-
-const CSS: &str = "body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}\
+pub(super) const CSS: &str = "body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}\
 h1{font-size:1.6em}h2{border-bottom:1px solid #ccc;margin-top:2em}h3{margin-top:1.5em}\
 table{border-collapse:collapse;margin:0.6em 0;font-size:0.85em}th,td{border:1px solid #ccc;padding:3px 7px;text-align:right}\
 th{background:#f0f0f0}td.l,th.l{text-align:left}tr.added td{background:#e6f4ea;font-weight:bold}\
@@ -278,14 +22,14 @@ td.hi{background:#f8d0d0;font-weight:bold}td.ok{color:#176b2c}td.bad{color:#a11}
 figure{margin:1em 0}img{max-width:100%;border:1px solid #ddd}figcaption{font-size:0.85em;color:#555}\
 .warn{color:#a11}footer{margin-top:3em;font-size:0.8em;color:#777}";
 
-fn esc(s: &str) -> String {
+pub(super) fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")
         .replace('"', "&quot;")
 }
 
-fn short(name: &str) -> String {
+pub(super) fn short(name: &str) -> String {
     Path::new(name)
         .file_name()
         .map(|f| f.to_string_lossy().into_owned())
@@ -308,7 +52,7 @@ fn num(x: f64) -> String {
     format!("{x:.digits$}")
 }
 
-fn logs_html(exps: &[Experiment]) -> String {
+pub(super) fn logs_html(exps: &[Experiment]) -> String {
     let mut s = String::from("<p><b>Logs:</b></p><ul>");
     for (i, e) in exps.iter().enumerate() {
         let dur = e.t.last().copied().unwrap_or(0.0) - e.t.first().copied().unwrap_or(0.0);
@@ -325,7 +69,7 @@ fn logs_html(exps: &[Experiment]) -> String {
     s
 }
 
-fn split_html() -> String {
+pub(super) fn split_html() -> String {
     let o = FitOptions::for_model(&Model::default());
     format!(
         "<p>Every figure is on the <b>held-out</b> part of each log (the last {:.0} % by time) unless it says \
@@ -400,7 +144,7 @@ fn seg_table(variants: &[Variant], seg: impl Fn(&Metrics) -> Option<&SegmentMetr
     s
 }
 
-fn errors_html(variants: &[Variant]) -> String {
+pub(super) fn errors_html(variants: &[Variant]) -> String {
     let mut s = String::from("<h2>Where the model fails</h2><h3>Held-out error per output channel (all logs)</h3>");
     s.push_str(&seg_table(variants, |m| m.pooled_segment("heldout")));
     s.push_str("<h3>Training part</h3>");
@@ -547,7 +291,7 @@ fn candidate_row(c: &Candidate, channels: &[String], added: bool) -> (Vec<String
     (r, added)
 }
 
-fn rounds_html(d: &Diagnosis) -> String {
+pub(super) fn rounds_html(d: &Diagnosis) -> String {
     let mut s = String::from(
         "<h2>Candidate ranking</h2><p>Each effect the model lacks, added and refitted, ranked by normalised held-out \
          cost (every output channel over its sensor scale). gain = share of the baseline's cost removed; per channel = \
@@ -607,7 +351,7 @@ fn rounds_html(d: &Diagnosis) -> String {
     s
 }
 
-fn evidence_html(d: &Diagnosis) -> String {
+pub(super) fn evidence_html(d: &Diagnosis) -> String {
     if d.evidence.is_empty() {
         return "<h2>Evidence</h2><p>No effect was added.</p>".into();
     }
@@ -646,7 +390,7 @@ fn evidence_html(d: &Diagnosis) -> String {
 
 /// What the vocabulary leaves: the structure test per channel, the residual map over stroke ×
 /// stroke rate (before and after the proposal), the terms tried and the proposal.
-fn unexplained_html(u: &Unexplained) -> String {
+pub(super) fn unexplained_html(u: &Unexplained) -> String {
     let mut s = String::from("<h2>What the vocabulary cannot name</h2>");
     if !u.structured {
         s.push_str(
@@ -944,7 +688,7 @@ fn map_html(before: &Map, after: Option<&Map>) -> String {
 
 /// Parameter table with standard errors, the correlation matrix (|r| > 0.95 highlighted) and
 /// the fit's warnings.
-fn fit_html(f: &FitResult) -> String {
+pub(super) fn fit_html(f: &FitResult) -> String {
     let head = ["parameter", "value", "std. error", "rel. error", "unit", "at bound"].map(String::from);
     let rows: Vec<Vec<String>> = f
         .estimates
@@ -1016,7 +760,7 @@ fn fit_html(f: &FitResult) -> String {
     s
 }
 
-fn model_params_html(m: &Model) -> String {
+pub(super) fn model_params_html(m: &Model) -> String {
     let head = ["parameter", "value", "unit"].map(String::from);
     let rows: Vec<Vec<String>> = m
         .params()
@@ -1044,332 +788,4 @@ fn model_params_html(m: &Model) -> String {
         s.push_str(&table(&head, &rows));
     }
     s
-}
-
-/// A series owning its data.
-struct Line {
-    name: String,
-    x: Vec<f64>,
-    y: Vec<f64>,
-    color: RGBColor,
-    points: bool,
-}
-
-/// A panel owning its series.
-struct OwnedPanel {
-    ylabel: String,
-    series: Vec<Line>,
-}
-
-/// A figure to render.
-struct Job {
-    log: usize,
-    file: String,
-    title: String,
-    caption: String,
-    xlabel: String,
-    panels: Vec<OwnedPanel>,
-    panel_h: u32,
-}
-
-fn line(name: &str, x: Vec<f64>, y: Vec<f64>, color: RGBColor, points: bool) -> Line {
-    Line {
-        name: name.to_string(),
-        x,
-        y,
-        color,
-        points,
-    }
-}
-
-/// A vertical marker from the panel's lowest to its highest value at x.
-fn marker(name: &str, x: f64, series: &[Line]) -> Line {
-    let ys = series.iter().flat_map(|s| s.y.iter()).filter(|v| v.is_finite());
-    let (lo, hi) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |a, &v| (a.0.min(v), a.1.max(v)));
-    line(name, vec![x, x], vec![lo, hi], GREY, false)
-}
-
-fn figure_jobs(variants: &[Variant], exps: &[Experiment]) -> Vec<Job> {
-    let mut jobs = Vec::new();
-    for (li, exp) in exps.iter().enumerate() {
-        let tag = format!("log{}", li + 1);
-        let nm = short(&exp.name);
-        let opts = FitOptions::for_model(variants[0].model);
-        let sp = split_of(exp, &opts);
-        let usable = |v: &Variant| v.preds.get(li).map_or(0, |p| p.len.min(exp.t.len()));
-        let ks: Vec<usize> = (0..5).filter(|&k| exp.measured[k].is_some()).collect();
-        let t_split = exp.t.get(sp.split).copied().unwrap_or(f64::NAN);
-        let v_rate = stroke_rate(exp);
-        let ylabel = |k: usize| format!("{} [{}]", out_name(k), metrics::out_unit(k));
-        let rlabel = |k: usize| format!("residual {} [{}]", out_name(k), metrics::out_unit(k));
-
-        // Overlays.
-        let overlay = |a: usize, b: usize, file: &str, what: &str| -> Job {
-            let panels = ks
-                .iter()
-                .map(|&k| {
-                    let meas = exp.measured[k].as_deref().unwrap_or(&[]);
-                    let mut series = vec![line(
-                        "measured",
-                        exp.t[a..b].to_vec(),
-                        meas[a..b].to_vec(),
-                        BLACK,
-                        false,
-                    )];
-                    for v in variants {
-                        let u = usable(v).min(b);
-                        if let Some(p) = v.preds.get(li) {
-                            let lo = a.min(u);
-                            series.push(line(
-                                &v.label,
-                                exp.t[lo..u].to_vec(),
-                                p.out[k][lo..u].to_vec(),
-                                v.color,
-                                false,
-                            ));
-                        }
-                    }
-                    OwnedPanel {
-                        ylabel: ylabel(k),
-                        series,
-                    }
-                })
-                .collect();
-            Job {
-                log: li,
-                file: format!("{tag}_{file}.png"),
-                title: format!("{nm}: measured vs model, {what}"),
-                caption: format!("Measured (black) and model outputs, {what}."),
-                xlabel: "time [s]".into(),
-                panels,
-                panel_h: 200,
-            }
-        };
-        let w_end = exp.index_at(t_split + WINDOW_S).min(sp.end);
-        jobs.push(overlay(
-            sp.split,
-            w_end,
-            "overlay_heldout",
-            &format!("first {WINDOW_S:.0} s of the held-out part"),
-        ));
-        jobs.push(overlay(0, exp.t.len(), "overlay_whole", "whole log"));
-
-        // Residual against time, the whole log, split marked.
-        let residual = |v: &Variant, k: usize, a: usize, b: usize| -> Vec<f64> {
-            let meas = exp.measured[k].as_deref().unwrap_or(&[]);
-            let u = usable(v).min(b);
-            match v.preds.get(li) {
-                Some(p) => (a..b)
-                    .map(|i| if i < u { meas[i] - p.out[k][i] } else { f64::NAN })
-                    .collect(),
-                None => vec![f64::NAN; b.saturating_sub(a)],
-            }
-        };
-        let panels = ks
-            .iter()
-            .map(|&k| {
-                let mut series: Vec<Line> = variants
-                    .iter()
-                    .map(|v| line(&v.label, exp.t.clone(), residual(v, k, 0, exp.t.len()), v.color, false))
-                    .collect();
-                series.push(marker("training | held-out", t_split, &series));
-                OwnedPanel {
-                    ylabel: rlabel(k),
-                    series,
-                }
-            })
-            .collect();
-        jobs.push(Job {
-            log: li,
-            file: format!("{tag}_residual_time.png"),
-            title: format!("{nm}: residual (measured − model) against time"),
-            caption: "Residual against time over the whole log; the grey line marks the start of the held-out part. \
-                      A residual that grows or shrinks through the run points at friction drift."
-                .into(),
-            xlabel: "time [s]".into(),
-            panels,
-            panel_h: 180,
-        });
-
-        // Residual against stroke rate, stroke and pressure (held-out points + binned means).
-        let against = |x: &[f64], bin: usize, file: &str, xlabel: &str, caption: &str| -> Job {
-            let panels = ks
-                .iter()
-                .map(|&k| {
-                    let mut series = Vec::new();
-                    for v in variants {
-                        let e = residual(v, k, sp.split, sp.end);
-                        series.push(line(&v.label, x[sp.split..sp.end].to_vec(), e, v.color, true));
-                    }
-                    for (vi, v) in variants.iter().enumerate() {
-                        let ca = v
-                            .metrics
-                            .experiments
-                            .get(li)
-                            .and_then(|e| e.residuals.as_ref())
-                            .and_then(|r| r.channels.iter().find(|c| c.channel == out_name(k)));
-                        if let Some(b) = ca.and_then(|c| c.binned.get(bin)) {
-                            let dark = RGBColor(v.color.0 / 2, v.color.1 / 2, v.color.2 / 2);
-                            let name = format!("binned mean, {}", v.label);
-                            series.push(line(&name, b.centers.clone(), b.mean.clone(), dark, false));
-                            // ± one standard deviation for the last model (the final one).
-                            if vi + 1 == variants.len() {
-                                for sign in [-1.0, 1.0] {
-                                    let y = b.mean.iter().zip(&b.std).map(|(m, s)| m + sign * s).collect();
-                                    let name = if sign > 0.0 { "± std" } else { "" };
-                                    series.push(line(name, b.centers.clone(), y, GREY, false));
-                                }
-                            }
-                        }
-                    }
-                    OwnedPanel {
-                        ylabel: rlabel(k),
-                        series,
-                    }
-                })
-                .collect();
-            Job {
-                log: li,
-                file: format!("{tag}_{file}.png"),
-                title: format!("{nm}: held-out residual against {xlabel}"),
-                caption: caption.to_string(),
-                xlabel: xlabel.to_string(),
-                panels,
-                panel_h: 180,
-            }
-        };
-        jobs.push(against(
-            &v_rate,
-            0,
-            "residual_velocity",
-            "stroke rate [m/s]",
-            "Held-out residual against stroke rate (from the heave command), with binned means (dark lines) ± one standard deviation (grey, final model). A jump at v = 0 \
-             is missing Coulomb friction; a loop near v = 0 is presliding hysteresis (LuGre); a straight slope is viscous \
-             friction; a parabola-like v·|v| shape is the orifice.",
-        ));
-        if let Some(s) = &exp.measured[3] {
-            jobs.push(against(
-                s,
-                1,
-                "residual_stroke",
-                "stroke [m]",
-                "Held-out residual against the measured stroke: a smooth function of stroke is the equalizer; a loop is gas \
-                 heat transfer.",
-            ));
-        }
-        if let Some(p) = &exp.measured[2] {
-            jobs.push(against(
-                p,
-                2,
-                "residual_pressure",
-                "fluid pressure PT002 [bar]",
-                "Held-out residual against the measured fluid pressure: a slope is pressure-dependent friction.",
-            ));
-        }
-
-        // Spectra, whiteness, cross-correlations from the metrics.
-        let analysis = |v: &Variant, k: usize| {
-            v.metrics
-                .experiments
-                .get(li)
-                .and_then(|e| e.residuals.as_ref())
-                .and_then(|r| r.channels.iter().find(|c| c.channel == out_name(k)))
-                .cloned()
-        };
-        let panels = ks
-            .iter()
-            .map(|&k| {
-                let series = variants
-                    .iter()
-                    .filter_map(|v| {
-                        let c = analysis(v, k)?;
-                        let keep: Vec<usize> = (0..c.spectrum.freqs_hz.len())
-                            .filter(|&i| c.spectrum.freqs_hz[i] > 0.0)
-                            .collect();
-                        let f = keep.iter().map(|&i| c.spectrum.freqs_hz[i]).collect();
-                        let db = keep
-                            .iter()
-                            .map(|&i| 20.0 * c.spectrum.amps[i].max(1e-12).log10())
-                            .collect();
-                        Some(line(&v.label, f, db, v.color, false))
-                    })
-                    .collect();
-                OwnedPanel {
-                    ylabel: format!("{} [dB {}]", out_name(k), metrics::out_unit(k)),
-                    series,
-                }
-            })
-            .collect();
-        jobs.push(Job {
-            log: li,
-            file: format!("{tag}_spectrum.png"),
-            title: format!("{nm}: held-out residual amplitude spectrum, Hann window (Fig. 7.6)"),
-            caption: "Residual spectra: wave harmonics below 1 Hz; a peak near 9 Hz (steel) or 3 Hz (rubber) is the string's \
-                      ringing the model lacks."
-                .into(),
-            xlabel: "frequency [Hz]".into(),
-            panels,
-            panel_h: 170,
-        });
-        let corr_panels =
-            |pick: &dyn Fn(&metrics::ChannelAnalysis) -> Option<metrics::Correlation>| -> Vec<OwnedPanel> {
-                ks.iter()
-                    .map(|&k| {
-                        let mut series = Vec::new();
-                        let mut band = None;
-                        for v in variants {
-                            if let Some(c) = analysis(v, k).and_then(|a| pick(&a)) {
-                                band = Some((
-                                    c.band,
-                                    c.lags_s.first().copied().unwrap_or(0.0),
-                                    c.lags_s.last().copied().unwrap_or(1.0),
-                                ));
-                                series.push(line(&v.label, c.lags_s, c.r, v.color, false));
-                            }
-                        }
-                        if let Some((b, l0, l1)) = band {
-                            series.push(line("99 % band", vec![l0, l1], vec![b, b], GREY, false));
-                            series.push(line("", vec![l0, l1], vec![-b, -b], GREY, false));
-                        }
-                        OwnedPanel {
-                            ylabel: format!("r, {}", out_name(k)),
-                            series,
-                        }
-                    })
-                    .collect()
-            };
-        jobs.push(Job {
-            log: li,
-            file: format!("{tag}_whiteness.png"),
-            title: format!("{nm}: residual autocorrelation (held-out) with the 99 % band"),
-            caption:
-                "Whiteness test as MATLAB resid: a white residual stays inside ±2.58/√N at about 99 % of the lags."
-                    .into(),
-            xlabel: "lag [s]".into(),
-            panels: corr_panels(&|a| Some(a.autocorrelation.clone())),
-            panel_h: 160,
-        });
-        let signals: Vec<String> = variants
-            .iter()
-            .find_map(|v| v.metrics.experiments.get(li).and_then(|e| e.residuals.as_ref()))
-            .and_then(|r| r.channels.first())
-            .map(|c| c.cross.iter().map(|x| x.with.clone()).collect())
-            .unwrap_or_default();
-        for sig in signals {
-            let s2 = sig.clone();
-            jobs.push(Job {
-                log: li,
-                file: format!("{tag}_cross_{sig}.png"),
-                title: format!("{nm}: cross-correlation of the residual with {sig} (held-out)"),
-                caption: format!(
-                    "Cross-correlation of each residual at t + τ with {sig} at t, 99 % band. Correlation outside the band means \
-                     the residual still depends on {sig}: the model misses how it responds to it."
-                ),
-                xlabel: "lag τ [s]".into(),
-                panels: corr_panels(&move |a| a.cross.iter().find(|c| c.with == s2).cloned()),
-                panel_h: 160,
-            });
-        }
-    }
-    jobs
 }
