@@ -6,7 +6,6 @@ mod common;
 use common::{Timeline, diagnose_options, shared_data};
 use crowntwin::identify::bench::describe_work;
 use crowntwin::identify::diagnose::diagnose_with;
-use crowntwin::identify::fit::WORK;
 use crowntwin::identify::load_experiments;
 use crowntwin::sim::effects::{EffectId, parse_list};
 
@@ -15,17 +14,11 @@ fn check(folder: &str, start: &str, expected: EffectId) {
     let mut logs: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
     logs.sort();
     let exps = load_experiments(&logs).unwrap();
-    let work = WORK.snapshot();
+    let opts = diagnose_options();
     let timeline = Timeline::new();
-    let d = diagnose_with(
-        &exps,
-        &parse_list(start).unwrap(),
-        &|m| timeline.mark(m),
-        &diagnose_options(),
-    )
-    .unwrap();
+    let d = diagnose_with(&exps, &parse_list(start).unwrap(), &|m| timeline.mark(m), &opts).unwrap();
     let phases = timeline.phases();
-    let work = WORK.snapshot().since(&work);
+    let work = opts.work.snapshot();
     assert_eq!(
         d.candidates[0].effect,
         expected,

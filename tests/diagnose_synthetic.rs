@@ -9,7 +9,6 @@ mod common;
 use common::{Timeline, diagnose_options, make_log, root};
 use crowntwin::identify::bench::describe_work;
 use crowntwin::identify::diagnose::diagnose_with;
-use crowntwin::identify::fit::WORK;
 use crowntwin::identify::replay::Experiment;
 use crowntwin::sim::effects::EffectId;
 use crowntwin::sim::model::{Model, ParamRef};
@@ -84,11 +83,11 @@ fn run_case(hidden: Option<EffectId>, waves: &[(&str, f64, f64)]) -> Outcome {
         .enumerate()
         .map(|(i, (w, bar, secs))| Experiment::from_log(&make_log(&truth, w, *bar, *secs, 11 + i as u64)).unwrap())
         .collect();
-    let work = WORK.snapshot();
+    let opts = diagnose_options();
     let timeline = Timeline::new();
-    let d = diagnose_with(&exps, &start, &|m| timeline.mark(m), &diagnose_options()).unwrap();
+    let d = diagnose_with(&exps, &start, &|m| timeline.mark(m), &opts).unwrap();
     let phases = timeline.phases();
-    let work = WORK.snapshot().since(&work);
+    let work = opts.work.snapshot();
     // Hidden physics of the vocabulary, or none: no alarm of physics nobody coded.
     let u = d.verdict.unexplained.as_ref().expect("discovery runs by default");
     assert!(!u.significant, "false alarm: {} {:?}", u.signature, u.proposal);

@@ -3,11 +3,16 @@
 //! method that changes the answer shows it. For the fit the previous method is a
 //! finite-difference Jacobian at every Levenberg–Marquardt iteration, the new one
 //! Broyden-updated Jacobians; for the diagnosis the previous method is
-//! [`DiagnoseOptions::previous`] (that Jacobian and every candidate refitted in full), the new
+//! [`previous_diagnose`] (that Jacobian and every candidate refitted in full), the new
 //! one the default (Broyden and the screened search, `diagnose::Search::Screened`).
+//!
+//! The previous methods are kept in the library for these ratios only, and nothing else uses
+//! them by default: the finite-difference Jacobian at every iteration (`JacobianUpdate::Full`),
+//! the step scaled as a whole to the trust region (`TrustRegion::Scaled`) and every candidate
+//! refitted from its neutral start (`diagnose::Search::Exhaustive`).
 
 use crate::identify::diagnose::{self, DiagnoseError, DiagnoseOptions};
-use crate::identify::fit::{self, FitOptions, JacobianUpdate, WORK, WorkCount};
+use crate::identify::fit::{self, FitOptions, JacobianUpdate, Work, WorkCount};
 use crate::identify::init::initial_guess;
 use crate::identify::replay::Experiment;
 use crate::sim::effects::EffectId;
@@ -17,6 +22,20 @@ use std::time::Instant;
 /// The default method: a finite-difference Jacobian every fifth
 /// iteration, Broyden in between.
 pub const NEW_JACOBIAN: JacobianUpdate = JacobianUpdate::Broyden { refresh: 5 };
+
+/// The baseline of `crowntwin bench diagnose`: a finite-difference Jacobian at every
+/// Levenberg–Marquardt iteration, every candidate refitted in full, steps scaled to the trust
+/// region, discovery without the learned search.
+pub fn previous_diagnose() -> DiagnoseOptions {
+    DiagnoseOptions {
+        jacobian: JacobianUpdate::Full,
+        discover: true,
+        learn: false,
+        search: diagnose::Search::Exhaustive,
+        trust_region: fit::TrustRegion::Scaled,
+        work: Work::default(),
+    }
+}
 
 /// One method's runs.
 #[derive(Debug, Clone)]
@@ -59,12 +78,13 @@ impl Comparison {
 /// `crowntwin fit`'s work on `exps` from `model`: starting values from the data, the fit of
 /// the model's default parameters, held-out figures. Returns (wall s, work, outcome).
 fn fit_once(model: &Model, exps: &[Experiment], jacobian: JacobianUpdate) -> (f64, WorkCount, String) {
-    let before = WORK.snapshot();
+    let work = Work::default();
     let t = Instant::now();
     let mut m = model.clone();
     initial_guess(&mut m, exps);
     let opts = FitOptions {
         jacobian,
+        work: work.clone(),
         ..FitOptions::for_model(&m)
     };
     let res = fit::fit(&m, exps, &opts, |_, _| {});
@@ -80,12 +100,12 @@ fn fit_once(model: &Model, exps: &[Experiment], jacobian: JacobianUpdate) -> (f6
         rms[3] * 1e3,
         rms[4]
     );
-    (wall, WORK.snapshot().since(&before), outcome)
+    (wall, work.snapshot(), outcome)
 }
 
 /// Runs `once` for both methods (`methods`: old, new, with their names) `repeat` times,
 /// alternating.
-fn compare<M: Copy, E>(
+fn compare<M: Clone, E>(
     repeat: usize,
     methods: [(M, String); 2],
     mut once: impl FnMut(M) -> Result<(f64, WorkCount, String), E>,
@@ -106,7 +126,7 @@ fn compare<M: Copy, E>(
         .collect();
     for _ in 0..repeat.max(1) {
         for (m, r) in runs.iter_mut() {
-            let (wall, work, outcome) = once(*m)?;
+            let (wall, work, outcome) = once(m.clone())?;
             r.walls.push(wall);
             r.work = work;
             r.outcome = outcome;
@@ -133,7 +153,7 @@ pub fn bench_fit(model: &Model, exps: &[Experiment], repeat: usize) -> Compariso
 pub fn bench_diagnose(exps: &[Experiment], start: &[EffectId], repeat: usize) -> Result<Comparison, DiagnoseError> {
     let methods = [
         (
-            DiagnoseOptions::previous(),
+            previous_diagnose(),
             "previous: Full Jacobians, every candidate refitted, steps scaled to the trust region".to_string(),
         ),
         (
@@ -142,11 +162,15 @@ pub fn bench_diagnose(exps: &[Experiment], start: &[EffectId], repeat: usize) ->
         ),
     ];
     compare(repeat, methods, |dopts| {
-        let before = WORK.snapshot();
+        let work = Work::default();
+        let dopts = DiagnoseOptions {
+            work: work.clone(),
+            ..dopts
+        };
         let t = Instant::now();
         let d = diagnose::diagnose_with(exps, start, &|_| {}, &dopts)?;
         let wall = t.elapsed().as_secs_f64();
-        Ok((wall, WORK.snapshot().since(&before), outcome_of(&d)))
+        Ok((wall, work.snapshot(), outcome_of(&d)))
     })
 }
 

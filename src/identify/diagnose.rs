@@ -316,7 +316,7 @@ fn score(fit: FitResult, exps: &[Experiment], opts: &FitOptions) -> Fitted {
 }
 
 /// How the diagnosis runs its fits.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone)]
 pub struct DiagnoseOptions {
     /// The Jacobian of every fit (see [`JacobianUpdate`]).
     pub jacobian: JacobianUpdate,
@@ -330,13 +330,15 @@ pub struct DiagnoseOptions {
     pub search: Search,
     /// How every fit keeps its steps within the trust region and the bounds.
     pub trust_region: TrustRegion,
+    /// Where every fit of the diagnosis counts its work ([`crate::identify::fit::Work`]).
+    pub work: crate::identify::fit::Work,
 }
 
 /// How a round refits its candidates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Search {
     /// Every candidate from its neutral start, refitted to the iteration limit or the stall
-    /// test (the slower method, kept as `crowntwin bench diagnose`'s baseline).
+    /// test, the slower previous method (see `identify::bench`).
     Exhaustive,
     /// The same ranking and test, cheaper, see [`round_screened`]: warm starts from
     /// the previous round, the baseline's Jacobian columns computed once per round and shared
@@ -358,7 +360,7 @@ pub enum Search {
 /// coulomb_friction — and Broyden's update changed verdicts because of it. With the box, Broyden
 /// and finite differences at every iteration give the same verdicts on the sweep (120–150 s and
 /// 300 s logs) and both demos; Broyden's sweep took 216 s against 236 s at 300 s, 100.9 against
-/// 105.3 s at 120–150 s. The previous method is [`DiagnoseOptions::previous`]; `crowntwin bench diagnose`
+/// 105.3 s at 120–150 s. The previous method is `identify::bench::previous_diagnose`; `crowntwin bench diagnose`
 /// runs both (docs/performance.md).
 impl Default for DiagnoseOptions {
     fn default() -> Self {
@@ -368,20 +370,7 @@ impl Default for DiagnoseOptions {
             learn: true,
             search: Search::Screened,
             trust_region: TrustRegion::Box,
-        }
-    }
-}
-
-impl DiagnoseOptions {
-    /// The baseline of `crowntwin bench diagnose`: a finite-difference Jacobian at every
-    /// Levenberg–Marquardt iteration and every candidate refitted in full.
-    pub fn previous() -> DiagnoseOptions {
-        DiagnoseOptions {
-            jacobian: JacobianUpdate::Full,
-            discover: true,
-            learn: false,
-            search: Search::Exhaustive,
-            trust_region: TrustRegion::Scaled,
+            work: Default::default(),
         }
     }
 }
@@ -434,6 +423,7 @@ pub fn diagnose_model(
         predicted_tol: if screened { PREDICTED_TOL } else { 0.0 },
         progress_tol: if screened { PROGRESS_TOL } else { 0.0 },
         trust_region: dopts.trust_region,
+        work: dopts.work.clone(),
         ..o
     };
     let opts = tune(FitOptions::for_model(&model));

@@ -112,7 +112,7 @@ impl Timeline {
 pub fn diagnose_options() -> crowntwin::identify::diagnose::DiagnoseOptions {
     use crowntwin::identify::diagnose::DiagnoseOptions;
     match std::env::var("DIAGNOSE_METHOD").as_deref() {
-        Ok("previous") => DiagnoseOptions::previous(),
+        Ok("previous") => crowntwin::identify::bench::previous_diagnose(),
         Ok("full") => DiagnoseOptions {
             jacobian: crowntwin::identify::fit::JacobianUpdate::Full,
             ..DiagnoseOptions::default()

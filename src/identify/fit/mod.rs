@@ -30,7 +30,7 @@ pub use objective::{
     Split, channel_sums, gains, heldout_rms, predict_all, residual_layout, residuals_into, split_of, training_residuals,
 };
 pub use solver::{evaluate, fit, fit_with, gauss_newton_prediction, scan_start, scan_start_residuals, shared_columns};
-pub use work::{WORK, Work, WorkCount};
+pub use work::{Work, WorkCount};
 
 use crate::identify::replay::REPLAY_STEP_S;
 use crate::sim::effects::EffectId;
@@ -69,6 +69,9 @@ pub struct FitOptions {
     pub give_up: Option<GiveUp>,
     /// How a step is kept within the trust region and the bounds.
     pub trust_region: TrustRegion,
+    /// Where the fit counts its replays and their time, by purpose (a fresh [`Work`] from
+    /// [`FitOptions::for_model`]; options that share one count together).
+    pub work: Work,
 }
 
 /// How a Levenberg–Marquardt step is kept within MAX_STEP per coordinate and the bounds.
@@ -81,7 +84,7 @@ pub enum TrustRegion {
     #[default]
     Box,
     /// The whole step scaled down until no coordinate moves more than MAX_STEP, then clamped
-    /// to the bounds (kept as the baseline of `crowntwin bench diagnose`).
+    /// to the bounds, the previous method (see `identify::bench`).
     Scaled,
 }
 
@@ -157,8 +160,8 @@ pub enum FitEnd {
 /// How Levenberg–Marquardt gets its Jacobian at each iteration.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum JacobianUpdate {
-    /// Forward differences at every iteration (one replay of every log per parameter): the
-    /// previous default, kept for the benchmarks' ratio.
+    /// Forward differences at every iteration (one replay of every log per parameter), the
+    /// previous default (see `identify::bench`).
     Full,
     /// Forward differences at the first iteration and every `refresh`-th after, Broyden's
     /// rank-one update (the secant condition J·Δθ = Δr of the step just taken) in between.
@@ -177,7 +180,7 @@ pub enum JacobianUpdate {
 /// fifth iteration. With the default plant scheme its held-out figures on the April
 /// log are `Full`'s to the printed precision (`crowntwin bench fit`: hookload 7.24 N, PT001
 /// 3.87 mbar, PT002 10.09 mbar, stroke 0.062 mm, WOB 7.19 N) at 102 replays instead of 229. The
-/// diagnosis keeps `Full` (see `diagnose::DiagnoseOptions`).
+/// diagnosis takes the same default (see `diagnose::DiagnoseOptions`).
 impl Default for JacobianUpdate {
     fn default() -> Self {
         JacobianUpdate::Broyden { refresh: 5 }
@@ -198,6 +201,7 @@ impl FitOptions {
             progress_tol: 0.0,
             give_up: None,
             trust_region: TrustRegion::default(),
+            work: Work::default(),
         }
     }
 }

@@ -3,7 +3,6 @@
 //! whole-log predictions and held-out RMS of a model.
 
 use super::FitOptions;
-use super::work::WORK;
 use crate::identify::replay::{Experiment, OUT_CHANNELS, Prediction, SENSOR_SCALE, simulate};
 use crate::sim::model::Model;
 use rayon::prelude::*;
@@ -112,7 +111,7 @@ pub fn predict_all(model: &Model, exps: &[Experiment], opts: &FitOptions) -> Vec
         .par_iter()
         .map(|e| simulate(model, e, e.t.len(), opts.step_s))
         .collect();
-    WORK.predict.add(t);
+    opts.work.0.predict.add(t);
     p
 }
 

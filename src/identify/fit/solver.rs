@@ -6,7 +6,7 @@
 use super::linalg::{normal_equations, solve_spd};
 use super::objective::{cost, residual_layout};
 use super::stats::finish;
-use super::work::{WORK, counted_residuals};
+use super::work::counted_residuals;
 use super::{FitEnd, FitOptions, FitResult, JacobianUpdate, PROGRESS_WINDOW, SharedColumns, TrustRegion, scanned};
 use crate::identify::replay::Experiment;
 use crate::sim::model::{Model, ParamRef};
@@ -31,7 +31,7 @@ pub fn scan_start_residuals(
     params: &[ParamRef],
 ) -> (Model, Vec<f64>) {
     let mut best = model.clone();
-    let mut best_r = counted_residuals(&WORK.scan, &best, exps, opts);
+    let mut best_r = counted_residuals(&opts.work.0.scan, &best, exps, opts);
     let mut best_cost = cost(&best_r);
     for &p in params.iter().filter(|p| scanned(model, **p)) {
         let Some(x0) = best.get(p) else { continue };
@@ -56,7 +56,7 @@ pub fn scan_start_residuals(
             .map(|&v| {
                 let mut m = best.clone();
                 let _ = m.set(p, v);
-                let r = counted_residuals(&WORK.scan, &m, exps, opts);
+                let r = counted_residuals(&opts.work.0.scan, &m, exps, opts);
                 (cost(&r), m, r)
             })
             .collect();
@@ -163,7 +163,7 @@ pub fn shared_columns(
             let (step, dir) = fd_step(c, th);
             let mut m = model.clone();
             let _ = m.set(p, c.to_x(th + dir * step).clamp(info.min, info.max));
-            let rj = counted_residuals(&WORK.jacobian, &m, exps, opts);
+            let rj = counted_residuals(&opts.work.0.jacobian, &m, exps, opts);
             let scale = dir * step * c.dx_dtheta(x);
             (rj.len() == r.len()).then(|| (p, r.iter().zip(&rj).map(|(a, b)| (b - a) / scale).collect()))
         })
@@ -266,7 +266,7 @@ pub fn fit_with(
         .map(|(p, c)| c.to_theta(model.get(*p).unwrap_or(0.0)))
         .collect();
     let mut cur = apply(model, &params, &coords, &theta);
-    let mut r = counted_residuals(&WORK.trial, &cur, exps, opts);
+    let mut r = counted_residuals(&opts.work.0.trial, &cur, exps, opts);
     let nr = r.len().max(1);
     let mut c0 = cost(&r);
     let mut lambda = 0.1;
@@ -286,7 +286,7 @@ pub fn fit_with(
         let (step, dir) = fd_step(coords[j], th[j]);
         th[j] += dir * step;
         let m = apply(model, &params, &coords, &th);
-        let rj = counted_residuals(&WORK.jacobian, &m, exps, opts);
+        let rj = counted_residuals(&opts.work.0.jacobian, &m, exps, opts);
         r.iter().zip(&rj).map(|(a, b)| (b - a) / (dir * step)).collect()
     };
     // Forward-difference Jacobian, columns in parallel.
@@ -359,7 +359,7 @@ pub fn fit_with(
                 .map(|((t, d), c)| (t + d).clamp(c.lo, c.hi))
                 .collect();
             let m = apply(model, &params, &coords, &trial);
-            let rt = counted_residuals(&WORK.trial, &m, exps, opts);
+            let rt = counted_residuals(&opts.work.0.trial, &m, exps, opts);
             let ct = cost(&rt);
             if ct.is_finite() && ct < c0 {
                 let rel = (c0 - ct) / c0.max(1e-300);
