@@ -397,9 +397,14 @@ fn names(v: &[EffectId]) -> String {
     }
 }
 
+/// How close to the control's floor the vocabulary's model of an absorbed case must come.
+const ABSORBED_WITHIN: f64 = 1.1;
+
 /// Each selected case: `significant`, the vocabulary effect the start lacks named (and no other),
 /// and the final model cutting the all-channel held-out error by 30 %, or by 60 % of its excess
 /// over the control's floor; the control (same logs without the hidden term) raises no alarm.
+/// A case marked `absorbed` (a hidden term the vocabulary makes on its logs) must raise no alarm
+/// and the vocabulary's model must come within 10 % of the floor.
 #[test]
 fn proof_cases() {
     let mut rows = Vec::new();
@@ -408,13 +413,25 @@ fn proof_cases() {
         let o = proof_run(c);
         let want: Vec<EffectId> = c.also_missing.into_iter().collect();
         let mut why = Vec::new();
-        if !o.significant {
+        if c.absorbed {
+            // The vocabulary makes the hidden term: its model reaches the floor, and nothing
+            // outside it may be proposed.
+            if o.significant {
+                why.push(format!("absorbed, yet significant: {}", o.proposal));
+            }
+            if o.before > ABSORBED_WITHIN * o.floor {
+                why.push(format!(
+                    "marked absorbed, yet the vocabulary leaves {:.2} over a floor of {:.2}",
+                    o.before, o.floor
+                ));
+            }
+        } else if !o.significant {
             why.push("not significant".to_string());
         }
         if o.missing != want {
             why.push(format!("missing {:?}, truth {:?}", o.missing, want));
         }
-        if !o.cuts_enough() {
+        if !c.absorbed && !o.cuts_enough() {
             why.push(format!(
                 "held-out {:.2} -> {:.2} (floor {:.2})",
                 o.before, o.after, o.floor
@@ -624,6 +641,94 @@ mod readable {
                 t.atoms
             );
         }
+    }
+
+    /// The points of a learned table's grid (as `learned` places them: few, unevenly spaced).
+    fn points_on(state: &str, unit: &str, factor: f64, grid: &[f64], f: impl Fn(f64) -> f64) -> Points {
+        let n = grid.len();
+        let (lo, hi) = (grid[0], grid[n - 1]);
+        Points {
+            axes: vec![Axis {
+                state: state.into(),
+                unit: unit.into(),
+                factor,
+                lo,
+                hi,
+            }],
+            spacing: vec![(hi - lo) / (n - 1) as f64],
+            y: grid.iter().map(|x| f(*x)).collect(),
+            w: vec![1.0; n],
+            z: grid.iter().map(|x| vec![*x]).collect(),
+            i0: (0..n).collect(),
+            n0: n,
+        }
+    }
+
+    /// The stroke-rate grid of the learned f(v) over ±0.25 m/s.
+    fn v_grid() -> Vec<f64> {
+        [-1.0, -0.55, -0.25, -0.08, 0.0, 0.08, 0.25, 0.55, 1.0]
+            .iter()
+            .map(|x| x * 0.25)
+            .collect()
+    }
+
+    #[test]
+    fn a_one_way_damping_on_the_learned_grid_is_one_hinge() {
+        let f = |v: f64| -1200.0 * v.max(0.0);
+        let t = sparse::regress(&points_on("v", "m/s", 1.0, &v_grid(), f)).expect("a term");
+        assert!(t.atoms.len() <= 2, "{:?}", t.atoms);
+        assert!(
+            t.atoms
+                .iter()
+                .any(|a| a.starts_with("max(v / ") || a.starts_with("abs(v / ")),
+            "{:?}",
+            t.atoms
+        );
+        for v in [-0.2, 0.1, 0.22] {
+            let got = force_at(&t, var::V, v);
+            assert!(
+                (got - f(v)).abs() < 10.0,
+                "at {v} m/s: {got} N, truth {} N ({:?})",
+                f(v),
+                t.atoms
+            );
+        }
+    }
+
+    #[test]
+    fn the_even_part_of_a_one_way_damping_is_abs_v() {
+        // What the table holds of −1200·max(v, 0) once the viscous friction took its odd half.
+        let f = |v: f64| -600.0 * v.abs() + 40.0;
+        let t = sparse::regress(&points_on("v", "m/s", 1.0, &v_grid(), f)).expect("a term");
+        assert!(t.atoms.len() <= 2, "{:?}", t.atoms);
+        assert!(t.atoms.iter().any(|a| a.starts_with("abs(v / ")), "{:?}", t.atoms);
+        assert!(t.explained > 0.999, "{} {:?}", t.explained, t.atoms);
+    }
+
+    #[test]
+    fn a_dry_friction_is_a_sign() {
+        let f = |v: f64| -45.0 * (v / 0.002).tanh();
+        let t = sparse::regress(&points_1d("v", "m/s", 1.0, -0.25, 0.25, f)).expect("a term");
+        assert!(t.atoms.len() <= 2, "{:?}", t.atoms);
+        assert!(t.atoms.iter().any(|a| a.starts_with("tanh(v / ")), "{:?}", t.atoms);
+        assert!(t.explained > 0.99, "{} {:?}", t.explained, t.atoms);
+    }
+
+    #[test]
+    fn a_transmitter_that_clips_is_one_hinge_on_its_map() {
+        // y − x of a reading min(x, 6.25 bar) over the truth's range, on a sensor map's 9 points.
+        let grid: Vec<f64> = (0..9).map(|i| 5.6e5 + 1.0e5 * i as f64 / 8.0).collect();
+        let f = |x: f64| (6.25e5 - x).min(0.0);
+        let t = sparse::regress(&points_on("x", "bar", 1e5, &grid, f)).expect("a term");
+        assert!(t.atoms.len() <= 2, "{:?}", t.atoms);
+        assert!(
+            t.atoms
+                .iter()
+                .any(|a| a.starts_with("max((x - ") || a.starts_with("min((x - ")),
+            "{:?}",
+            t.atoms
+        );
+        assert!(t.explained > 0.99, "{} {:?}", t.explained, t.atoms);
     }
 
     #[test]

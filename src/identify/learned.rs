@@ -10,7 +10,11 @@
 //!   f(s, v) (12 points along the stroke × 4 in the stroke rate: retracting fast/slow,
 //!   extending slow/fast — a friction along the rod by direction), f(p2), f(hook), f(t);
 //! - a flow into the cylinder node q(p2), q(v);
-//! - a sensor map per measured channel, y = x + g(x) (7 points over the channel's range).
+//! - a sensor map per measured channel, y = x + g(x) ([`SENSOR_POINTS`] points over the range of
+//!   the readings and of the model's values of the channel: the map's argument is the truth,
+//!   whose range is wider than the readings' where a transmitter clips or compresses — a map
+//!   over the readings alone would hold its edge value over the clipped part and could not
+//!   bend there). Its visits are the model's values too.
 //!
 //! A table is an honest basis here: its coefficients are values of the function, so bounds,
 //! a roughness penalty and the uncertainty band read directly, it is a model-file term the user
@@ -82,6 +86,8 @@ use rayon::prelude::*;
 
 /// Families fitted through the replay after the cross-validated screen.
 pub const KEEP: usize = 2;
+/// Points of a sensor map over the channel's range (its columns cost no replay).
+pub const SENSOR_POINTS: usize = 9;
 /// Chord iterations through the replay.
 pub const CHORD_ITER: usize = 4;
 /// The share of a direction of a table's values whose replay response the vocabulary's own
@@ -194,8 +200,20 @@ fn even(a: f64, b: f64, n: usize) -> Vec<f64> {
     (0..n).map(|i| a + (b - a) * i as f64 / (n - 1) as f64).collect()
 }
 
-/// The families over the range the logs visit (see the module doc).
-pub fn families(exps: &[Experiment], states: &[[f64; var::N]]) -> Vec<Family> {
+/// The model's value of channel `k` at every sample of the logs (SI; NaN past a prediction's
+/// end), in the order of [`sample_states`]: the truth `x` a sensor map reads.
+pub fn predicted_channel(exps: &[Experiment], preds: &[Prediction], k: usize) -> Vec<f64> {
+    let si = if out_name(k).ends_with("_bar") { 1e5 } else { 1.0 };
+    exps.iter()
+        .zip(preds)
+        .flat_map(|(e, p)| (0..e.t.len()).map(move |i| if i < p.len { p.out[k][i] * si } else { f64::NAN }))
+        .collect()
+}
+
+/// The families over the range the logs visit (see the module doc). `truth[k]` is the model's
+/// value of channel k at every sample ([`predicted_channel`]): a sensor map is a function of the
+/// truth, whose range is wider than the readings' where the sensor compresses or clips.
+pub fn families(exps: &[Experiment], states: &[[f64; var::N]], truth: &[Vec<f64>]) -> Vec<Family> {
     let col = |k: usize| states.iter().map(|s| s[k]).collect::<Vec<f64>>();
     let mut f = Vec::new();
     let force = |name: &str, axes: Vec<(String, Vec<f64>)>, smooth: Vec<bool>, what: &str| Family {
@@ -279,14 +297,20 @@ pub fn families(exps: &[Experiment], states: &[[f64; var::N]]) -> Vec<Family> {
             .filter_map(|e| e.measured[k].as_ref())
             .flat_map(|m| m.iter().map(|x| x * si))
             .collect();
-        if let Some((a, b)) = quantiles(vals, 0.01, 0.99) {
+        let range = quantiles(vals, 0.01, 0.99);
+        let model = truth.get(k).and_then(|t| quantiles(t.clone(), 0.01, 0.99));
+        let range = match (range, model) {
+            (Some((a, b)), Some((c, d))) => Some((a.min(c), b.max(d))),
+            (r, m) => r.or(m),
+        };
+        if let Some((a, b)) = range {
             f.push(Family {
                 name: format!("learned_{}", name.to_ascii_lowercase()),
                 kind: CustomKind::Sensor {
                     channel: name.to_string(),
                     lag: None,
                 },
-                axes: vec![("x".into(), even(a, b, 7))],
+                axes: vec![("x".into(), even(a, b, SENSOR_POINTS))],
                 smooth: vec![true],
                 size: 2.0 * SENSOR_SCALE[k] * si,
                 description: format!("learned reading error of {name} over its range (reading − truth)"),
@@ -774,7 +798,8 @@ pub fn screen(
     progress: &(dyn Fn(&str) + Sync),
 ) -> Vec<Screened> {
     let states = sample_states(exps);
-    let fams = families(exps, &states);
+    let truth: Vec<Vec<f64>> = (0..5).map(|k| predicted_channel(exps, preds, k)).collect();
+    let fams = families(exps, &states, &truth);
     let rows = rows(exps, preds, opts);
     if rows.channel.len() != r0.len() {
         return Vec::new();
@@ -1113,16 +1138,14 @@ pub fn fit_through_replay(
     if let CustomKind::Sensor { channel, .. } = &s.family.kind
         && let Some(k) = (0..5).find(|&k| out_name(k) == channel)
     {
-        let si = if channel.ends_with("_bar") { 1e5 } else { 1.0 };
-        let meas: Vec<f64> = exps
+        // The map reads the truth: the fitted model's value of the channel, where measured.
+        let preds = fit::predict_all(&fitted, exps, opts);
+        let truth = predicted_channel(exps, &preds, k);
+        let measured = exps
             .iter()
-            .flat_map(|e| match &e.measured[k] {
-                Some(m) => m.iter().map(|x| x * si).collect::<Vec<f64>>(),
-                None => vec![f64::NAN; e.t.len()],
-            })
-            .collect();
-        for (st, x) in visits.iter_mut().zip(meas) {
-            st[var::X] = x;
+            .flat_map(|e| (0..e.t.len()).map(move |_| e.measured[k].is_some()));
+        for ((st, x), m) in visits.iter_mut().zip(truth).zip(measured) {
+            st[var::X] = if m { x } else { f64::NAN };
         }
     }
     let shape = shape::of_table(&fitted.custom[ci], Some(&cov), &Visits { states: &visits })?;

@@ -6,8 +6,9 @@
 //! Over each axis z of the shape (its visited range [lo, hi], centre m, half-width h; m = 0 for
 //! the stroke rate, whose sign matters), every atom is dimensionless, so its coefficient carries
 //! the term's unit (N, m³/s, or the channel's unit) and reads as a size:
-//! - powers u, u², u³ of u = (z − m)/h; for the stroke rate first the two directions
-//!   max(v/h, 0) and min(v/h, 0) (v and |v| are their sum and difference);
+//! - powers u, u², u³ of u = (z − m)/h; for the stroke rate first the laws of a seal: the two
+//!   directions max(v/h, 0) and min(v/h, 0), |v|/h, the smoothed sign tanh(v/w) (a dry
+//!   friction) and a notch exp(−(v/w)²) at v = 0;
 //! - hinges max((z − c)/h, 0) and min((z − c)/h, 0) — a damping on one direction only, a valve
 //!   that opens past a pressure, a clipping —, over [`CENTRES`] centres c across the range (and
 //!   c = 0 on the stroke rate);
@@ -26,13 +27,19 @@
 //! at a tenth of the median so that a few tight points cannot decide alone), the columns scaled
 //! to unit weighted norm. Sequentially thresholded least squares: a ridge-regularised fit,
 //! every atom whose contribution is below τ·‖y‖ dropped, the rest refitted, ten times or until
-//! the support stops changing. τ is chosen by held-out error: the points are cut into
-//! [`FOLDS`]·2 contiguous stretches along the first axis, alternating between folds, each fold's
-//! error scored by the fit on the others; the largest τ whose held-out error is within 5 % of the
-//! smallest wins (the sparsest among the equally good), among the thresholds whose fit on every
-//! point holds at most [`MAX_ATOMS`] atoms. Atoms are first screened to the
-//! [`SCREEN`] (at most half the points) most correlated with the values (a dictionary of hundreds of nearly alike bumps
-//! would make the first ridge fit the slowest step without changing its winners). A result of
+//! the support stops changing. τ is chosen by held-out error with the one-standard-error rule:
+//! the points are cut into [`FOLDS`]·2 contiguous stretches along the first axis, alternating
+//! between folds, each fold's error scored by the fit on the others; among the thresholds whose
+//! fit on every point holds at most [`MAX_ATOMS`] atoms, the one with the smallest held-out error
+//! sets a bar one standard error (over the folds) above it, and the expression with the fewest
+//! atoms within the bar wins, then the least complex (the data cannot tell it from the best,
+//! and it is the one a reader can check). Atoms are first screened to the [`SCREEN`] (at most
+//! half the points) most correlated with the values, the correlation weighed down by
+//! [`COMPLEXITY_WEIGHT`] per step of the atom's complexity (a line, a direction or |v| 1; a
+//! square, a sign or a hinge 2; a cube, a step or a bump at a level 3; a periodic term 4), so
+//! that a physical law is not crowded out by a cosine that follows a few points as well; a
+//! dictionary of hundreds of nearly alike bumps would make the first ridge fit the slowest step
+//! without changing its winners. A result of
 //! more than [`MAX_ATOMS`] atoms is not a readable term and none is returned. The chosen atoms'
 //! centres, widths and wavelengths are then refined off the grid (a search around each, the
 //! coefficients refitted at every trial), and the coefficients are those of the refined atoms.
@@ -55,6 +62,9 @@ pub const FOLDS: usize = 4;
 pub const SCREEN: usize = 160;
 /// Most atoms a readable term holds.
 pub const MAX_ATOMS: usize = 5;
+/// The share of an atom's correlation with the values taken off per step of its complexity in
+/// the screen's ranking.
+pub const COMPLEXITY_WEIGHT: f64 = 0.05;
 
 /// One axis of the function: its state's name in expressions, the unit its literals are
 /// written in, the factor of that unit to SI, and its visited range (SI).
@@ -118,6 +128,7 @@ enum Simple {
     Pow(i32),
     Pos(f64),
     Neg(f64),
+    Abs,
     Step(f64, f64),
     Bump(f64, f64),
     Sin(f64),
@@ -132,6 +143,7 @@ impl Simple {
             Simple::Pow(k) => u.powi(k),
             Simple::Pos(c) => ((z - c) / h).max(0.0),
             Simple::Neg(c) => ((z - c) / h).min(0.0),
+            Simple::Abs => (z / h).abs(),
             Simple::Step(c, w) => ((z - c) / w).tanh(),
             Simple::Bump(c, w) => (-((z - c) / w).powi(2)).exp(),
             Simple::Sin(l) => (2.0 * std::f64::consts::PI * z / l).sin(),
@@ -157,10 +169,29 @@ impl Simple {
             Simple::Pow(k) => format!("({u})^{k}"),
             Simple::Pos(c) => format!("max({} / {}, 0)", shifted(c), a.lit(h)),
             Simple::Neg(c) => format!("min({} / {}, 0)", shifted(c), a.lit(h)),
+            Simple::Abs => format!("abs({z} / {})", a.lit(h)),
             Simple::Step(c, w) => format!("tanh({} / {})", shifted(c), a.lit(w)),
             Simple::Bump(c, w) => format!("exp(-({} / {})^2)", shifted(c), a.lit(w)),
             Simple::Sin(l) => format!("sin(2 * pi * {z} / {})", a.lit(l)),
             Simple::Cos(l) => format!("cos(2 * pi * {z} / {})", a.lit(l)),
+        }
+    }
+}
+
+impl Simple {
+    /// How hard the atom is to read, by the physical law it states: 1 for a line, a direction
+    /// (max(v, 0), min(v, 0)) or |v|; 2 for a square, a sign-like step at v = 0 (a dry friction)
+    /// or a hinge at a level (a valve opening, a clipping); 3 for a cube, a step or a bump at
+    /// a level; 4 for a periodic term. The regression prefers the simpler of two atoms that
+    /// carry the function as well (see the module doc).
+    fn complexity(&self) -> u32 {
+        match *self {
+            Simple::Pow(1) | Simple::Abs => 1,
+            Simple::Pos(c) | Simple::Neg(c) if c == 0.0 => 1,
+            Simple::Pow(2) | Simple::Pos(_) | Simple::Neg(_) => 2,
+            Simple::Step(c, _) | Simple::Bump(c, _) if c == 0.0 => 2,
+            Simple::Pow(_) | Simple::Step(..) | Simple::Bump(..) => 3,
+            Simple::Sin(_) | Simple::Cos(_) => 4,
         }
     }
 }
@@ -172,6 +203,10 @@ struct Atom(Vec<(usize, Simple)>);
 impl Atom {
     fn eval(&self, axes: &[Axis], z: &[f64]) -> f64 {
         self.0.iter().map(|(a, s)| s.eval(&axes[*a], z[*a])).product()
+    }
+    /// The sum of its factors' complexities (the constant: 0).
+    fn complexity(&self) -> u32 {
+        self.0.iter().map(|(_, s)| s.complexity()).sum()
     }
     fn expr(&self, axes: &[Axis]) -> String {
         if self.0.is_empty() {
@@ -193,10 +228,20 @@ fn simple_atoms(a: &Axis, spacing: f64) -> Vec<Simple> {
     let mut centres: Vec<f64> = (0..CENTRES)
         .map(|i| lo + span * (i as f64 + 1.0) / (CENTRES as f64 + 1.0))
         .collect();
+    let widths = [0.01, 0.04, 0.12, 0.4];
     if a.state == "v" && lo < 0.0 && hi > 0.0 {
-        // The two directions first: v itself, |v| and the hinges at 0 are their combinations.
+        // The laws of a seal in the stroke rate first: the two directions (a damping on one
+        // only), |v| (a damping alike both ways, or the even part of a one-way one), the sign
+        // of v smoothed over a few widths (a dry friction) and a notch at v = 0.
         out.push(Simple::Pos(0.0));
         out.push(Simple::Neg(0.0));
+        out.push(Simple::Abs);
+        for w in widths {
+            out.push(Simple::Step(0.0, w * h));
+        }
+        for w in &widths[..3] {
+            out.push(Simple::Bump(0.0, w * h));
+        }
         centres.retain(|c| c.abs() > 1e-6 * span);
     }
     out.extend([Simple::Pow(1), Simple::Pow(2), Simple::Pow(3)]);
@@ -204,7 +249,6 @@ fn simple_atoms(a: &Axis, spacing: f64) -> Vec<Simple> {
         out.push(Simple::Pos(c));
         out.push(Simple::Neg(c));
     }
-    let widths = [0.01, 0.04, 0.12, 0.4];
     for &c in &centres {
         for w in widths {
             out.push(Simple::Step(c, w * h));
@@ -470,26 +514,32 @@ pub fn regress(p: &Points) -> Option<Term> {
         .collect();
     // The screen: the constant always, then the atoms most correlated with the values.
     let ybar = p.y.iter().zip(&p.w).map(|(y, w)| w * y).sum::<f64>() / p.w.iter().sum::<f64>();
+    // The weighted correlation of the atom's centred column with the centred values: the
+    // constant carries the mean, so an atom that is mostly a mean (|v|, a hinge) is not ranked
+    // down by it.
+    let wsum: f64 = p.w.iter().sum();
     let corr = |c: &[f64]| {
-        c.iter()
-            .zip(&p.y)
-            .zip(&p.w)
-            .map(|((x, y), w)| w * x * (y - ybar))
-            .sum::<f64>()
-            .abs()
+        let xbar = c.iter().zip(&p.w).map(|(x, w)| w * x).sum::<f64>() / wsum;
+        let (mut xy, mut xx) = (0.0, 0.0);
+        for ((x, y), w) in c.iter().zip(&p.y).zip(&p.w) {
+            xy += w * (x - xbar) * (y - ybar);
+            xx += w * (x - xbar) * (x - xbar);
+        }
+        if xx > 1e-24 { (xy / xx.sqrt()).abs() } else { 0.0 }
     };
     let constant = cols.iter().position(|c| c.0.0.is_empty());
+    // The correlation weighed by the atom's complexity (COMPLEXITY_WEIGHT per step): of two
+    // atoms that follow the values alike, the physical law ranks before the cosine.
+    let rank = |j: usize| corr(&cols[j].1) * (1.0 - COMPLEXITY_WEIGHT * cols[j].0.complexity() as f64).max(0.1);
+    let ranks: Vec<f64> = (0..cols.len()).map(rank).collect();
     let mut order: Vec<usize> = (0..cols.len()).filter(|&j| Some(j) != constant).collect();
-    order.sort_by(|&a, &b| corr(&cols[b].1).total_cmp(&corr(&cols[a].1)));
-    // At most half as many atoms as points: more would span every set of values.
-    order.truncate(SCREEN.min(np / 2));
+    order.sort_by(|&a, &b| ranks[b].total_cmp(&ranks[a]).then(a.cmp(&b)));
+    // An atom that the higher-ranked ones already make (v = max(v, 0) + min(v, 0); its
+    // remainder after them below 1e-6 of its norm) is left out, the constant first: the
+    // regression would spread a coefficient over the alike.
     if let Some(c) = constant {
-        order.push(c);
+        order.insert(0, c);
     }
-    // In the dictionary's order (the simpler atoms first), an atom that the earlier ones already
-    // make (v = max(v, 0) + min(v, 0); its remainder after them below 1e-6 of its norm) is left
-    // out: the regression would spread a coefficient over the alike.
-    order.sort_unstable();
     let mut basis: Vec<Vec<f64>> = Vec::new();
     let mut picked = Vec::with_capacity(order.len());
     for &j in &order {
@@ -507,8 +557,13 @@ pub fn regress(p: &Points) -> Option<Term> {
         r.iter_mut().for_each(|x| *x /= n);
         basis.push(r);
         picked.push(std::mem::replace(&mut cols[j], (Atom(Vec::new()), Vec::new(), 0.0)));
+        if picked.len() > SCREEN.min(np / 2) {
+            break;
+        }
     }
     drop(basis);
+    // At most half as many atoms as points: more would span every set of values.
+    picked.truncate(SCREEN.min(np / 2) + usize::from(constant.is_some()));
     let cols = picked;
     let x: Vec<Vec<f64>> = cols.iter().map(|c| c.1.clone()).collect();
     let fold_of = |i: usize| (p.i0[i] * 2 * FOLDS / p.n0.max(1)) % FOLDS;
@@ -521,35 +576,41 @@ pub fn regress(p: &Points) -> Option<Term> {
             })
             .sum()
     };
-    let scores: Vec<f64> = taus
+    // Each threshold's held-out error per fold, then its sum and the sum's standard error.
+    let folds: Vec<Vec<f64>> = taus
         .iter()
         .map(|&tau| {
             (0..FOLDS)
-                .map(|f| {
+                .filter_map(|f| {
                     let train: Vec<usize> = (0..np).filter(|&i| fold_of(i) != f).collect();
                     let test: Vec<usize> = (0..np).filter(|&i| fold_of(i) == f).collect();
                     if test.is_empty() || train.len() < 3 {
-                        return 0.0;
+                        return None;
                     }
                     let (sup, c) = stlsq(&x, &p.y, &p.w, &train, tau);
-                    sse(&test, &sup, &c)
+                    Some(sse(&test, &sup, &c))
                 })
-                .sum()
+                .collect()
         })
         .collect();
+    let scores: Vec<f64> = folds.iter().map(|e| e.iter().sum()).collect();
     // Only thresholds whose fit on every point is a readable term compete.
     let full: Vec<Vec<usize>> = taus.iter().map(|&tau| stlsq(&x, &p.y, &p.w, &all, tau).0).collect();
     let readable = |k: usize| !full[k].is_empty() && full[k].len() <= MAX_ATOMS;
-    let best = (0..taus.len())
+    let kbest = (0..taus.len())
         .filter(|&k| readable(k))
-        .map(|k| scores[k])
-        .fold(f64::INFINITY, f64::min);
-    if !best.is_finite() {
-        return None;
-    }
+        .min_by(|&a, &b| scores[a].total_cmp(&scores[b]))?;
+    let bar = scores[kbest] + one_se(&folds[kbest]);
+    let complexity = |k: usize| full[k].iter().map(|&j| cols[j].0.complexity()).sum::<u32>();
     let k = (0..taus.len())
-        .rev()
-        .find(|&k| readable(k) && scores[k] <= 1.05 * best)?;
+        .filter(|&k| readable(k) && scores[k] <= bar)
+        .min_by(|&a, &b| {
+            full[a]
+                .len()
+                .cmp(&full[b].len())
+                .then(complexity(a).cmp(&complexity(b)))
+                .then(scores[a].total_cmp(&scores[b]))
+        })?;
     let sup = full[k].clone();
     let mut atoms: Vec<Atom> = sup.iter().map(|&j| cols[j].0.clone()).collect();
     let (coefs, left) = refine(p, &mut atoms)?;
@@ -560,6 +621,17 @@ pub fn regress(p: &Points) -> Option<Term> {
         explained: if total > 0.0 { 1.0 - left / total } else { 0.0 },
         tau: taus[k],
     })
+}
+
+/// The standard error of a sum of F per-fold errors: √F times the folds' standard deviation,
+/// √(F/(F−1) · Σ(e_f − ē)²).
+fn one_se(e: &[f64]) -> f64 {
+    let f = e.len() as f64;
+    if e.len() < 2 {
+        return 0.0;
+    }
+    let m = e.iter().sum::<f64>() / f;
+    (f / (f - 1.0) * e.iter().map(|x| (x - m).powi(2)).sum::<f64>()).sqrt()
 }
 
 /// Weighted least squares of the points on the atoms (unscaled): coefficients and the
@@ -659,7 +731,9 @@ fn variants(p: &Points, a: &Atom) -> Vec<Atom> {
                 }
             }
             Simple::Step(c, w) | Simple::Bump(c, w) => {
-                for k in -5..=5 {
+                // A sign or a notch of the stroke rate stays at v = 0; only its width moves.
+                let ks = if c == 0.0 && axis.state == "v" { 0..=0 } else { -5..=5 };
+                for k in ks {
                     for f in [0.7, 0.85, 1.0, 1.2, 1.4] {
                         let (c2, w2) = (c + 0.2 * step * k as f64, w * f);
                         put(if matches!(s, Simple::Step(..)) {

@@ -87,6 +87,10 @@ pub struct Case {
     pub also_missing: Option<EffectId>,
     /// Whether the normal test run takes the case (short logs).
     pub ci: bool,
+    /// Whether the vocabulary makes the hidden term on these logs (its fitted model reaches the
+    /// control's floor): then nothing outside the vocabulary is missing and the diagnosis must
+    /// add nothing.
+    pub absorbed: bool,
     /// The logs.
     pub logs: Vec<LogSpec>,
     /// The hidden terms, `[[custom]]` tables of the model file.
@@ -192,6 +196,7 @@ fn parse_case(path: &Path) -> Result<Case, String> {
         string: string_of(get_str(c, "string")?)?,
         also_missing,
         ci: c.get("ci").and_then(|v| v.as_bool()).unwrap_or(false),
+        absorbed: c.get("absorbed").and_then(|v| v.as_bool()).unwrap_or(false),
         logs: logs_of(&t)?,
         custom: toml::to_string(&only).map_err(|e| e.to_string())?,
     })
