@@ -18,9 +18,14 @@
 //!    [`SCREEN_KEEP`] candidates go on.
 //! 4. **Fit inside the replay.** The kept candidates are fitted (their own parameters, bounded
 //!    Levenberg–Marquardt from the screened step) on the training part and scored on the
-//!    held-out part exactly as a vocabulary effect is (`diagnose`: the block Diebold–Mariano
+//!    held-out part as a vocabulary effect is (`diagnose`: the block Diebold–Mariano
 //!    t ≥ [`T_CRIT`] and a gain of at least [`MIN_RELATIVE_GAIN`] overall or averaged over the
-//!    channels). Only a candidate that passes becomes the proposal.
+//!    channels), or by the same test on one log's blocks alone at the Šidák-adjusted
+//!    [`t_crit_per_log`]: physics outside the vocabulary may act only in a range of operation
+//!    one log visits (a clipping at the top of one log's pressure swing), and then the other
+//!    logs' blocks, unchanged, dilute the pooled t whatever the improvement. The reported t is
+//!    then the per-log t scaled to [`T_CRIT`]'s level. Only a candidate that passes becomes the
+//!    proposal.
 //! 5. **Sparse, stepwise.** The accepted term is refitted with the whole model; if the residual
 //!    is still structured a second term is searched the same way, at most [`MAX_TERMS`]: forward
 //!    stepwise selection with a held-out test at each step is the sparse-regression scheme here
@@ -51,7 +56,8 @@ use crate::identify::propose::{self, Context};
 use crate::identify::replay::{Experiment, Prediction, SENSOR_SCALE, out_name};
 use crate::identify::shape::Shape;
 use crate::identify::significance::{
-    ChannelRms, MIN_RELATIVE_GAIN, REPLAY_FLOOR, SCREEN_MARGIN, T_CRIT, block_costs, t_stat,
+    ChannelRms, MIN_RELATIVE_GAIN, REPLAY_FLOOR, SCREEN_MARGIN, T_CRIT, block_costs, block_counts, t_crit_per_log,
+    t_stat, t_stat_per_log,
 };
 use crate::identify::sparse;
 use crate::identify::structure::{self, Map, Segment, Structure};
@@ -424,8 +430,25 @@ fn rms_map(rms: &[f64; 5], exps: &[Experiment]) -> ChannelRms {
 
 /// The held-out test of `cand` against `base` (as `diagnose` tests a vocabulary effect):
 /// (gain, channel gain, t, significant).
-fn test_against(base_rms: &[f64; 5], base_cost: f64, base_blocks: &[f64], cand: &Scored) -> (f64, f64, f64, bool) {
-    let (mean_d, t) = t_stat(base_blocks, &cand.blocks);
+/// Fewest held-out blocks of a log for its own block test (30 s: a log of 100 s or more).
+pub const PER_LOG_MIN_BLOCKS: usize = 6;
+
+fn test_against(
+    base_rms: &[f64; 5],
+    base_cost: f64,
+    base_blocks: &[f64],
+    counts: &[usize],
+    cand: &Scored,
+) -> (f64, f64, f64, bool) {
+    let (mean_d, pooled) = t_stat(base_blocks, &cand.blocks);
+    // The pooled test, or the test on one log's blocks at the Šidák-adjusted critical value
+    // (a term that acts only where one log goes).
+    let per_log = t_stat_per_log(base_blocks, &cand.blocks, counts, PER_LOG_MIN_BLOCKS);
+    let t = if pooled >= T_CRIT || counts.len() < 2 || per_log < t_crit_per_log(counts.len()) {
+        pooled
+    } else {
+        T_CRIT * per_log / t_crit_per_log(counts.len())
+    };
     let gain = mean_d / base_cost.max(1e-300);
     let present: Vec<usize> = (0..5)
         .filter(|&k| base_rms[k].is_finite() && base_rms[k] > 0.0)
@@ -579,7 +602,7 @@ pub fn discover(
                 o.max_iter = 12;
                 o.jacobian = SEARCH_JACOBIAN;
                 let s = score(fit::fit(m, exps, &o, |_, _| {}), exps, &o);
-                let t = test_against(&base.rms, base.cost, &base.blocks, &s);
+                let t = test_against(&base.rms, base.cost, &base.blocks, &block_counts(exps, opts), &s);
                 (s, t)
             })
             .collect();
@@ -761,7 +784,7 @@ fn learn(
             let l = learned::fit_through_replay(s, &base.fit.model, exps, opts, &r0, &vocab)?;
             let r = fit::training_residuals(&l.model, exps, opts);
             let sc = score(fit::evaluate(&l.model, &r, opts), exps, opts);
-            let t = test_against(&base.rms, base.cost, &base.blocks, &sc);
+            let t = test_against(&base.rms, base.cost, &base.blocks, &block_counts(exps, opts), &sc);
             progress(&format!(
                 "{}: held-out gain {:.1} % (channels {:.1} %), t {:.2}",
                 s.family.name,
@@ -837,7 +860,7 @@ fn readable(
     o.max_iter = 12;
     o.jacobian = SEARCH_JACOBIAN;
     let sc = score(fit::fit(&m, exps, &o, |_, _| {}), exps, &o);
-    let t = test_against(&base.rms, base.cost, &base.blocks, &sc);
+    let t = test_against(&base.rms, base.cost, &base.blocks, &block_counts(exps, opts), &sc);
     let keeps = t.0 >= READABLE_KEEP * table.0 || t.1 >= READABLE_KEEP * table.1;
     progress(&format!(
         "{name}: held-out gain {:.1} % (channels {:.1} %), t {:.2}; the table's {:.1} % ({:.1} %)",

@@ -37,6 +37,62 @@ pub const SCREEN_MARGIN: f64 = 3.0;
 /// missing; with 1.0 in every channel (3.0 in GT001) neither demo alarms.
 pub const REPLAY_FLOOR: [f64; 5] = [1.0, 1.0, 1.0, 3.0, 1.0];
 
+/// The number of held-out blocks of each log ([`heldout_block_ranges`]), in the order of
+/// [`block_costs`]'s blocks.
+pub(crate) fn block_counts(exps: &[Experiment], opts: &FitOptions) -> Vec<usize> {
+    exps.iter().map(|e| heldout_block_ranges(e, opts).len()).collect()
+}
+
+/// The standard normal upper tail 1 − Φ(z) (Abramowitz and Stegun 7.1.26 for erfc, absolute
+/// error below 1.5e-7).
+fn upper_tail(z: f64) -> f64 {
+    let x = z.abs() / std::f64::consts::SQRT_2;
+    let t = 1.0 / (1.0 + 0.327_591_1 * x);
+    let poly =
+        t * (0.254_829_592 + t * (-0.284_496_736 + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+    let erfc = poly * (-x * x).exp();
+    if z >= 0.0 { 0.5 * erfc } else { 1.0 - 0.5 * erfc }
+}
+
+/// The critical t of the block test read on each of `logs` logs apart, so that the largest of
+/// them is accepted as often by chance as one test at [`T_CRIT`] (Šidák: a per-log tail of
+/// 1 − (1 − α)^(1/L), α the tail of [`T_CRIT`]); [`T_CRIT`] for one log. A term that acts in a
+/// range of operation only one log visits (a transmitter that clips at the top of one log's
+/// pressure swing) improves that log's blocks and leaves the others' at zero: the pooled t
+/// is then √(q/(1 − q))·√B for a share q of improved blocks, however large the improvement.
+pub fn t_crit_per_log(logs: usize) -> f64 {
+    if logs <= 1 {
+        return T_CRIT;
+    }
+    let alpha = upper_tail(T_CRIT);
+    let target = 1.0 - (1.0 - alpha).powf(1.0 / logs as f64);
+    let (mut lo, mut hi) = (T_CRIT, T_CRIT + 3.0);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if upper_tail(mid) > target {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// The block test on each log's blocks apart (`counts` blocks each, in order; logs with fewer
+/// than `min_blocks` blocks are not read alone): the largest t.
+pub(crate) fn t_stat_per_log(base: &[f64], cand: &[f64], counts: &[usize], min_blocks: usize) -> f64 {
+    let mut at = 0;
+    let mut best = f64::NEG_INFINITY;
+    for &n in counts {
+        let end = (at + n).min(base.len()).min(cand.len());
+        if end - at.min(end) >= min_blocks {
+            best = best.max(t_stat(&base[at..end], &cand[at..end]).1);
+        }
+        at = end;
+    }
+    best
+}
+
 /// Held-out RMS per output channel, keyed by channel name (log units).
 pub type ChannelRms = BTreeMap<String, f64>;
 
