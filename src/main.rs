@@ -34,9 +34,42 @@ fn show(text: &impl std::fmt::Display, json: Option<&impl serde::Serialize>) -> 
 }
 
 fn main() {
+    #[cfg(all(unix, feature = "gui"))]
+    private_runtime_dir();
     if let Err(e) = real_main() {
         eprintln!("error: {}", error_text(&e));
         std::process::exit(1);
+    }
+}
+
+/// Without a usable `XDG_RUNTIME_DIR` (remote shells, containers, CI), Mesa's Vulkan drivers and
+/// the Wayland client library print "error: XDG_RUNTIME_DIR is invalid or not set in the
+/// environment" several times when the window opens: harmless (the app draws on X11 then), but
+/// it reads as a failure. A private folder of the user's (mode 0700, under the temporary folder)
+/// is set instead, before any thread starts; when even that cannot be made, one line says why
+/// the lines that follow are harmless.
+#[cfg(all(unix, feature = "gui"))]
+fn private_runtime_dir() {
+    use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
+    let usable = |p: &Path| {
+        p.is_absolute() && std::fs::metadata(p).is_ok_and(|m| m.is_dir() && m.permissions().mode() & 0o077 == 0)
+    };
+    if std::env::var_os("XDG_RUNTIME_DIR").is_some_and(|v| usable(Path::new(&v))) {
+        return;
+    }
+    let uid = std::fs::metadata("/proc/self").map(|m| m.uid()).unwrap_or(0);
+    let dir = std::env::temp_dir().join(format!("crowntwin-runtime-{uid}"));
+    let _ = std::fs::DirBuilder::new().mode(0o700).create(&dir);
+    let ours = std::fs::metadata(&dir).is_ok_and(|m| m.uid() == uid);
+    if ours && usable(&dir) {
+        // SAFETY: the first statement of `main`: no other thread exists yet to read the
+        // environment while it changes.
+        unsafe { std::env::set_var("XDG_RUNTIME_DIR", &dir) };
+    } else {
+        eprintln!(
+            "note: XDG_RUNTIME_DIR is not set and {} cannot be used instead; the graphics libraries' \"XDG_RUNTIME_DIR is invalid\" lines below are harmless",
+            dir.display()
+        );
     }
 }
 
@@ -481,17 +514,12 @@ fn cmd_bridge(config: &Path, record: Option<&Path>, arm: bool, force: bool) -> R
     let summary = run_bridge_recording(cfg, source, rec, stop, &mut |frame, stats| {
         if last.elapsed().as_secs_f64() >= 1.0 {
             last = std::time::Instant::now();
-            say!(
-                "t {:.2} s  hookload {:.0} N  {:?}",
-                frame.t_s,
-                frame.hookload_n(),
-                stats
-            );
+            say!("t {:.2} s  hookload {:.0} N  {}", frame.t_s, frame.hookload_n(), stats);
         }
     })?;
-    say!("{} frames; {:?}", summary.frames, summary.stats);
+    say!("{} frames; {}", summary.frames, summary.stats);
     if let Some(r) = summary.recording {
-        say!("recording: {r:?}");
+        say!("recording: {r}");
     }
     Ok(())
 }
@@ -504,7 +532,7 @@ fn cmd_rig_sim(config: &Path) -> Result<()> {
     let source = rig_sim_source(&cfg)?;
     say!("serving {}", source.describe());
     let summary = run_rig_sim(cfg, source, stop)?;
-    say!("{summary:?}");
+    say!("{summary}");
     Ok(())
 }
 

@@ -12,7 +12,7 @@ use crowntwin::runtime::source::SourceKind;
 use crowntwin::runtime::thread::Snapshot;
 use crowntwin::scene::{Scene, WaveSection};
 use crowntwin::sim::drive::{Drive, DriveParams};
-use egui_kittest::kittest::Queryable;
+use egui_kittest::kittest::{NodeT, Queryable};
 use egui_kittest::{Harness, SnapshotOptions};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -103,6 +103,11 @@ fn hmi_commands_reach_the_simulation() {
     press(&mut h, "Apply control");
     let s = settle(&mut h);
     assert_eq!(s.control.mode, Mode::Ff);
+    // The change is marked on the trends where it took effect, named.
+    let marks = &h.state().marks;
+    assert_eq!(marks.len(), 1, "{marks:?}");
+    assert!((marks[0].t_s - 20.0).abs() < 1e-9, "{marks:?}");
+    assert!(marks[0].label.starts_with("mode follow -> ff"), "{marks:?}");
     press(&mut h, "Step");
     let s = settle(&mut h);
     assert!((s.t_s - 20.02).abs() < 1e-9, "one 20 ms step: t = {}", s.t_s);
@@ -129,6 +134,7 @@ fn hmi_commands_reach_the_simulation() {
     assert_eq!(s.setup.rig.air_pressure_bar, 7.0);
     assert!(matches!(s.setup.wave, WaveSection::Wave2 { .. }), "{:?}", s.setup.wave);
     assert_eq!(s.t_s, 0.0, "the twin restarted");
+    assert!(h.state().marks.is_empty(), "the marks went with the old run");
     // PT001 reads the new setting at rest (gauge, bar; transmitter noise 3 mbar).
     press(&mut h, "Step");
     let s = settle(&mut h);
@@ -280,7 +286,7 @@ fn fit_runs_in_the_background_and_adds_a_step_to_the_history() {
     h.get_by_label("Open").click();
     wait_for(&mut h, |a| a.bench.history.len() == 1);
     let before = h.state().bench.history[0].clone();
-    h.get_by_label("Fit").click();
+    press(&mut h, "Fit");
     h.run_steps(1);
     assert!(
         h.state().bench.busy(),
@@ -476,7 +482,7 @@ fn demo_diagnosis() -> crowntwin::identify::diagnose::Diagnosis {
 
 #[test]
 fn the_evidence_view_shows_each_round_and_its_show_me_names_the_regime() {
-    use crowntwin::app::evidence::{ShowMe, evidence_ui};
+    use crowntwin::app::evidence::{Asked, evidence_ui};
     use crowntwin::identify::explain::{NEAR_REVERSAL_MPS, Regime};
     let d = demo_diagnosis();
     // The history rows name what each step added and why.
@@ -508,7 +514,7 @@ fn the_evidence_view_shows_each_round_and_its_show_me_names_the_regime() {
         .with_pixels_per_point(1.0)
         .renderer(egui_kittest::wgpu::WgpuTestRenderer::from_render_state(rs))
         .build_ui_state(
-            |ui, asked: &mut Option<ShowMe>| {
+            |ui, asked: &mut Option<Asked>| {
                 if let Some(s) = evidence_ui(ui, &d) {
                     *asked = Some(s);
                 }
@@ -533,11 +539,335 @@ fn the_evidence_view_shows_each_round_and_its_show_me_names_the_regime() {
         .click();
     h.run_steps(1);
     assert_eq!(
-        h.state().as_ref().map(|s| s.regime),
+        match h.state() {
+            Some(Asked::Show(s)) => Some(s.regime),
+            _ => None,
+        },
         Some(Regime::Moving(NEAR_REVERSAL_MPS)),
         "lugre's evidence is the friction level while sliding"
     );
     h.remove_cursor();
     h.run_steps(1);
     h.snapshot_options("app_evidence", &snapshot_options());
+}
+
+/// The demo diagnosis with an alarm outside the vocabulary and no compact term: the learned
+/// function of stroke and stroke rate proposed as a table term (its model file in
+/// `model_toml`), the logs never at the fastest retraction in the upper stroke.
+fn table_diagnosis() -> (crowntwin::identify::diagnose::Diagnosis, String) {
+    use crowntwin::identify::discover::Proposal;
+    use crowntwin::identify::shape::{Shape, ShapeAxis};
+    let mut d = demo_diagnosis();
+    let (s, v): ([f64; 3], [f64; 5]) = ([0.40, 0.48, 0.56], [-0.1, -0.05, 0.0, 0.05, 0.1]);
+    // Unvisited: the fastest retraction at the two upper strokes.
+    let visited: Vec<bool> = (0..15).map(|k| !(k / 5 >= 1 && k % 5 == 0)).collect();
+    let truth = |i: usize, j: usize| -800.0 * v[j].max(0.0) * (1.0 + s[i]);
+    let values: Vec<f64> = (0..15).map(|k| (truth(k / 5, k % 5) * 10.0).round() / 10.0).collect();
+    let rows: Vec<String> = values.chunks(5).map(|r| format!("{r:?}")).collect();
+    let term = format!(
+        "[[custom]]\nname = \"learned_f_sv\"\nkind = \"force\"\ndescription = \"learned over s and v\"\n[custom.table]\nover = [\"s\", \"v\"]\nunit = \"N\"\ngrid = {{ s = {s:?}, v = {v:?} }}\nvalues = [{}]\n",
+        rows.join(", ")
+    );
+    let base = crowntwin::sim::model::Model::new("demo", &d.verdict.final_effects).unwrap_or_else(|e| panic!("{e}"));
+    let with = crowntwin::sim::model::Model::parse(&format!("{}\n{term}", base.to_toml()), "test")
+        .unwrap_or_else(|e| panic!("{e}"));
+    let model_toml = with.to_toml();
+    let u = d
+        .verdict
+        .unexplained
+        .as_mut()
+        .unwrap_or_else(|| panic!("no unexplained"));
+    u.significant = true;
+    u.summary = "structure beyond what the vocabulary leaves; no compact term found for it, the learned function is proposed as a table term".into();
+    u.terms = vec![Proposal {
+        kind: "force".into(),
+        name: "learned_f_sv".into(),
+        channel: None,
+        expression: with.custom[0].expression.clone(),
+        description: "learned over s and v".into(),
+        params: Default::default(),
+        std_err: Default::default(),
+        heldout_rms: d.verdict.final_heldout_rms.clone(),
+        heldout_cost: 3.0,
+        gain: 0.28,
+        channel_gain: 0.2,
+        t_stat: 4.4,
+        toml: term.clone(),
+    }];
+    u.model_toml = Some(model_toml.clone());
+    u.shapes = vec![Shape {
+        term: "learned_f_sv".into(),
+        kind: "force".into(),
+        channel: None,
+        quantity: "force on the crown block, up +".into(),
+        unit: "N".into(),
+        axes: vec![
+            ShapeAxis {
+                state: "s".into(),
+                label: "stroke".into(),
+                unit: "m".into(),
+                points: s.to_vec(),
+            },
+            ShapeAxis {
+                state: "v".into(),
+                label: "stroke rate (extending +)".into(),
+                unit: "m/s".into(),
+                points: v.to_vec(),
+            },
+        ],
+        value: (0..15).map(|k| visited[k].then_some(values[k])).collect(),
+        band: (0..15).map(|k| visited[k].then_some(6.0)).collect(),
+        visited,
+        words: "opposes extension only, growing with the stroke".into(),
+        gain: 0.28,
+        t_stat: 4.4,
+        significant: true,
+    }];
+    (d, model_toml)
+}
+
+#[test]
+fn a_proposed_table_term_is_drawn_as_a_map_and_accepted_into_the_working_model() {
+    use crowntwin::app::evidence::{Asked, evidence_ui};
+    use crowntwin::app::workbench::{Workbench, load};
+    let (d, model_toml) = table_diagnosis();
+    let rs = render_state();
+    let shown = d.clone();
+    let mut h = Harness::builder()
+        .with_size([900.0, 1300.0])
+        .with_pixels_per_point(1.0)
+        .renderer(egui_kittest::wgpu::WgpuTestRenderer::from_render_state(rs))
+        .build_ui_state(
+            move |ui, asked: &mut Option<Asked>| {
+                if let Some(s) = evidence_ui(ui, &shown) {
+                    *asked = Some(s);
+                }
+            },
+            None,
+        );
+    h.run_steps(2);
+    assert!(
+        h.query_by_label_contains("something outside the vocabulary is missing; proposed learned_f_sv")
+            .is_some()
+    );
+    assert!(
+        h.query_by_label_contains("map over s × v").is_some(),
+        "the 2-D shape has its map"
+    );
+    h.get_by_label("Accept").click();
+    h.run_steps(1);
+    assert_eq!(h.state().as_ref(), Some(&Asked::Accept));
+    h.remove_cursor();
+    h.run_steps(1);
+    h.snapshot_options("app_evidence_table", &snapshot_options());
+
+    // Too few held-out blocks: the verdict says it cannot tell, in words, where it is shown.
+    let mut thin = demo_diagnosis();
+    thin.verdict.power = crowntwin::identify::evidence::Power::of(&[4.0, 9.0], &thin.verdict.final_heldout_rms);
+    if let Some(u) = thin.verdict.unexplained.as_mut() {
+        u.structured = false;
+    }
+    let mut h = Harness::builder()
+        .with_size([760.0, 600.0])
+        .with_pixels_per_point(1.0)
+        .build_ui(move |ui| {
+            evidence_ui(ui, &thin);
+        });
+    h.run_steps(2);
+    assert!(
+        h.query_by_label_contains("Missing: not enough data to tell (found: lugre)")
+            .is_some()
+    );
+    assert!(
+        h.query_by_label_contains("the test could not see a missing effect of any size")
+            .is_some()
+    );
+    assert!(
+        h.query_by_label_contains("Unexplained: not enough data to tell whether structure remains")
+            .is_some()
+    );
+
+    // Accept: the proposal's model file becomes the working model, its table term ticked, a
+    // history row names it, and Fit can start at once.
+    let dir = std::path::Path::new("out/test-app-hmi-accept");
+    std::fs::create_dir_all(dir).unwrap_or_else(|e| panic!("{e}"));
+    let sc = scene(Some(
+        "[scene]\nname = \"short\"\nduration_s = 24.0\n[rig]\nair_pressure_bar = 6.0\n[wave]\nkind = \"wave2\"\nramp_s = 4.0\n[control]\nmode = \"follow\"\n",
+    ));
+    let out = crowntwin::runtime::run_scene(&sc, |_| {}).unwrap_or_else(|e| panic!("{e}"));
+    let log = dir.join("short.csv");
+    out.log.write_csv(&log).unwrap_or_else(|e| panic!("{e}"));
+    let mut bench = Workbench::new(d.models.1.clone(), &[]);
+    bench.loaded = Some(load(&log).unwrap_or_else(|e| panic!("{e}")));
+    bench.diagnosis = Some(Arc::new(d));
+    bench.accept_proposal();
+    assert_eq!(bench.error, None);
+    let t = bench
+        .editor
+        .terms
+        .iter()
+        .find(|t| t.name == "learned_f_sv")
+        .unwrap_or_else(|| panic!("the term is in the editor"));
+    assert!(t.included && t.is_table(), "ticked, as a table term");
+    let under_test = bench.model_under_test().unwrap_or_else(|e| panic!("{e}"));
+    let expected = crowntwin::sim::model::Model::parse(&model_toml, "expected").unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(
+        under_test.to_toml(),
+        expected.to_toml(),
+        "the model under test is the proposal's"
+    );
+    let deadline = Instant::now() + LONG;
+    while bench.history.is_empty() {
+        assert!(Instant::now() < deadline, "no replay row; error {:?}", bench.error);
+        bench.poll();
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert_eq!(bench.history[0].label, "accept learned_f_sv (table) from the diagnosis");
+    assert_eq!(bench.history[0].custom, vec!["learned_f_sv".to_string()]);
+    // An edit of a grid value reaches the model; a value outside the table's grid is refused.
+    let k = bench
+        .editor
+        .terms
+        .iter()
+        .position(|t| t.name == "learned_f_sv")
+        .unwrap_or_else(|| panic!("no term"));
+    bench.editor.terms[k].params[0].value = "-12.5".into();
+    let m = bench.model_under_test().unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(m.custom[0].params[0].value, -12.5);
+    bench.editor.terms[k].params[0].name = "not_a_point".into();
+    let e = bench.model_under_test().err().unwrap_or_default();
+    assert!(e.contains("not a grid point"), "{e}");
+    bench.editor.terms[k].params[0].name = m.custom[0].params[0].name.clone();
+    bench.start_fit();
+    assert_eq!(bench.error, None);
+    assert!(bench.busy(), "Fit starts at once on the accepted model");
+    bench.cancel();
+    while bench.busy() {
+        assert!(Instant::now() < deadline, "the fit did not stop");
+        bench.poll();
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// The README's diagnosis demo done in the HMI as a user does it — both demo logs (one open,
+/// one added to the diagnosis), the README's start set ticked, *Diagnose* pressed, frames drawn
+/// at the app's own pace while the job runs — and by the command line's use case on the same
+/// logs: the same verdict. Prints both wall times (docs/hmi.md quotes them). Ignored: it
+/// diagnoses twice (about 30 s on two cores); run it with
+/// `cargo test --release --test app_hmi -- --ignored --nocapture hmi_diagnosis`.
+#[test]
+#[ignore]
+fn hmi_diagnosis_of_the_readme_demo_matches_the_cli() {
+    use crowntwin::identify::diagnose::DiagnoseOptions;
+    use crowntwin::identify::usecase;
+    use crowntwin::sim::effects::EffectId;
+    let dir = std::path::Path::new("../shared/data/diagnosis/demo_hysteresis");
+    let logs = [dir.join("run_wave2_6bar.csv"), dir.join("run_wave3_6bar.csv")];
+    let start = "coulomb_friction,viscous_friction,orifice,equalizer,string_compliance";
+    let ids = crowntwin::sim::effects::parse_list(start).unwrap_or_else(|e| panic!("{e}"));
+
+    // The HMI, on the wall clock, the renderer the tests use.
+    let rs = render_state();
+    let mut cfg = AppConfig::new(Some(rs.clone()));
+    cfg.log_dirs = vec![];
+    let mut h = harness(
+        CrownApp::new(&scene(None), cfg).unwrap_or_else(|e| panic!("{e}")),
+        rs,
+        [1280.0, 720.0],
+    );
+    h.run_steps(1);
+    h.get_by_label("Model vs measurement").click();
+    h.run_steps(1);
+    h.get_by_label("Log file")
+        .set_text_value_accesskit(&logs[0].display().to_string());
+    h.run_steps(1);
+    h.get_by_label("Open").click();
+    wait_for(&mut h, |a| a.bench.eval.is_some());
+    h.state_mut().bench.add_also(&logs[1].display().to_string());
+    for e in EffectId::ALL {
+        let want = ids.contains(&e);
+        if h.state().bench.model.has(e) != want {
+            h.state_mut().bench.set_effect(e, want);
+        }
+    }
+    wait_for(&mut h, |a| !a.bench.running().iter().any(|r| r.title == "replay"));
+    assert_eq!(h.state().bench.model.effect_ids(), ids, "the README's start set");
+    let t0 = Instant::now();
+    h.get_by_label("Diagnose").click_accesskit();
+    h.run_steps(1);
+    assert!(
+        h.state().bench.busy(),
+        "the diagnosis runs: {:?}",
+        h.state().bench.error
+    );
+    while h.state().bench.busy() {
+        assert!(t0.elapsed() < Duration::from_secs(600), "the diagnosis did not end");
+        // The app's pace while a job runs with the replay paused: four frames a second.
+        std::thread::sleep(Duration::from_millis(250));
+        h.run_steps(1);
+    }
+    let hmi_s = t0.elapsed().as_secs_f64();
+    let hmi = h
+        .state()
+        .bench
+        .diagnosis
+        .clone()
+        .unwrap_or_else(|| panic!("no diagnosis: {:?}", h.state().bench.error));
+
+    // The command line's use case (what `crowntwin diagnose LOG LOG --effects …` calls).
+    let t0 = Instant::now();
+    let cli = usecase::diagnose_files(&logs, start, None, &DiagnoseOptions::default(), &|_| {}, None, false)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .diagnosis;
+    let cli_s = t0.elapsed().as_secs_f64();
+    println!(
+        "README demo diagnosis: HMI {hmi_s:.1} s (library {:.1} s), CLI use case {cli_s:.1} s (library {:.1} s)",
+        hmi.wall_seconds, cli.wall_seconds
+    );
+    assert_eq!(hmi.verdict.missing, cli.verdict.missing);
+    assert_eq!(hmi.verdict.final_effects, cli.verdict.final_effects);
+    for (k, v) in &cli.verdict.final_heldout_rms {
+        let w = hmi.verdict.final_heldout_rms[k];
+        assert!((w - v).abs() <= 1e-9 * v.abs().max(1.0), "{k}: HMI {w} vs CLI {v}");
+    }
+}
+
+#[test]
+fn the_twin_ends_at_the_scene_duration_with_the_figures_of_crowntwin_run() {
+    // The thesis's ffb case cut to 30 s: the HMI's twin runs it to its end and stops there,
+    // and its figures are those `crowntwin run` prints for the same scene.
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut sc = Scene::load(&root.join("scenes/thesis/ffb_wave3_6bar_steel.toml")).unwrap_or_else(|e| panic!("{e}"));
+    sc.file.scene.duration_s = 30.0;
+    let run = crowntwin::runtime::run_scene(&sc, |_| {}).unwrap_or_else(|e| panic!("{e}"));
+    let clock = ManualClock::new();
+    let rs = render_state();
+    let mut h = harness(app(&sc, clock.clone(), Some(rs.clone()), 20.0), rs, [1024.0, 600.0]);
+    // 2 s at 20× would be 40 s: the twin stops at 30 s.
+    clock.advance(Duration::from_secs(2));
+    let s = settle(&mut h);
+    assert!(
+        s.paused && (s.t_s - 30.0).abs() < 1e-9,
+        "t {} paused {}",
+        s.t_s,
+        s.paused
+    );
+    assert!(h.query_by_label_contains("ENDED at 30 s").is_some());
+    assert!(
+        h.get_by_label("Run").accesskit_node().is_disabled(),
+        "Run cannot go past the end"
+    );
+    let want = run.summary.hookload_rms_setpoint_n.unwrap_or(f64::NAN);
+    let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-12);
+    assert!(
+        rel(s.stats.hook_err_rms_n, want) < 1e-9,
+        "RMS about the setpoint: HMI {} vs run {want}",
+        s.stats.hook_err_rms_n
+    );
+    assert!(rel(s.stats.hook_rms_n, run.summary.hookload_rms_n) < 1e-9);
+    assert!(rel(s.stats.hook_mean_n, run.summary.hookload_mean_n) < 1e-9);
+    // A step past the end does nothing; Reset runs the scene again from 0.
+    press(&mut h, "Reset");
+    let s = settle(&mut h);
+    assert!(s.t_s < 1.0, "reset: t {}", s.t_s);
 }

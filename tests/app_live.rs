@@ -23,7 +23,7 @@ use crowntwin::runtime::thread::Snapshot;
 use crowntwin::runtime::trends::AlarmKind;
 use crowntwin::scene::Scene;
 use egui_kittest::Harness;
-use egui_kittest::kittest::Queryable;
+use egui_kittest::kittest::{NodeT, Queryable};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -265,12 +265,22 @@ fn writes_are_refused_unless_armed_and_under_an_alarm() {
     let sim = udp_rig_sim(port, Box::new(VecSource::new(frames_at(0.5, 0, 50))));
     wait(&mut h, "frames", |s| s.mirror.as_ref().is_some_and(|m| m.frames == 50));
     drop(sim);
-    h.get_by_label("Write setpoint").click();
+    // Read-only: the write buttons are disabled (their tooltip names --arm), and the guard
+    // refuses a request all the same.
+    for label in ["Write setpoint", "Write mode"] {
+        assert!(
+            h.get_by_label(label).accesskit_node().is_disabled(),
+            "{label} looks active in read-only mode"
+        );
+    }
+    h.get_by_label("Write setpoint").click_accesskit();
     h.run_steps(2);
     assert!(
         h.query_by_label("Confirm write").is_none(),
         "no confirmation without --arm"
     );
+    h.state_mut()
+        .request_write(crowntwin::runtime::mirror::RigWrite::Setpoint(0.1));
     assert!(h.state().rig.note.as_deref().is_some_and(|n| n.contains("--arm")));
     drop(h);
 
@@ -281,7 +291,7 @@ fn writes_are_refused_unless_armed_and_under_an_alarm() {
     let s = wait(&mut h, "frames", |s| s.mirror.as_ref().is_some_and(|m| m.frames == 50));
     drop(sim);
     assert!(s.alarms.is_active(AlarmKind::StrokeEnd));
-    h.get_by_label("Write setpoint").click();
+    h.get_by_label("Write setpoint").click_accesskit();
     h.run_steps(2);
     assert!(h.query_by_label("Confirm write").is_none());
     assert!(
@@ -294,7 +304,7 @@ fn writes_are_refused_unless_armed_and_under_an_alarm() {
     let sim = udp_rig_sim(port, Box::new(VecSource::new(frames_at(0.5, 0x4, 50))));
     wait(&mut h, "frames", |s| s.mirror.as_ref().is_some_and(|m| m.frames == 100));
     drop(sim);
-    h.get_by_label("Write mode").click();
+    h.get_by_label("Write mode").click_accesskit();
     h.run_steps(2);
     assert!(h.query_by_label("Confirm write").is_none());
     assert!(
@@ -354,7 +364,7 @@ fn an_armed_write_needs_the_confirmation_and_reaches_the_rig() {
     // Armed: the dialog asks; cancelled, nothing is written.
     h.get_by_label("Torque setpoint").set_value_accesskit(0.125);
     h.run_steps(1);
-    h.get_by_label("Write setpoint").click();
+    h.get_by_label("Write setpoint").click_accesskit();
     h.run_steps(2);
     assert!(h.query_by_label("Confirm write").is_some(), "the confirmation dialog");
     h.get_by_label("Cancel").click();
@@ -366,7 +376,7 @@ fn an_armed_write_needs_the_confirmation_and_reaches_the_rig() {
     );
 
     // Confirmed: the rig receives it.
-    h.get_by_label("Write setpoint").click();
+    h.get_by_label("Write setpoint").click_accesskit();
     h.run_steps(2);
     h.get_by_label("Confirm write").click();
     let deadline = Instant::now() + LONG;

@@ -251,8 +251,12 @@ pub struct TermDraft {
     pub expression: String,
     /// Free text.
     pub description: String,
-    /// Parameters, in the order the user keeps them.
+    /// Parameters, in the order the user keeps them (a table term: its grid values).
     pub params: Vec<ParamDraft>,
+    /// A table term's grid and interpolation as the library read them (None: an expression
+    /// term). Its values are `params` (editable, fittable); its grid, states and kind are not
+    /// edited here.
+    pub table: Option<CustomEffect>,
 }
 
 impl TermDraft {
@@ -267,6 +271,7 @@ impl TermDraft {
             expression: "0".into(),
             description: String::new(),
             params: Vec::new(),
+            table: None,
         }
     }
 
@@ -292,7 +297,13 @@ impl TermDraft {
             expression: e.expression.clone(),
             description: e.description.clone(),
             params: e.params.iter().map(ParamDraft::from_param).collect(),
+            table: e.table().is_some().then(|| e.clone()),
         }
+    }
+
+    /// Whether this is a table term (a grid of values, no expression).
+    pub fn is_table(&self) -> bool {
+        self.table.is_some()
     }
 
     /// The library's term for these fields (compiled and checked), or the first error.
@@ -311,6 +322,9 @@ impl TermDraft {
                 format!("params.{}", p.name.trim())
             };
             params.push(p.build().map_err(|m| field(key, m))?);
+        }
+        if let Some(orig) = &self.table {
+            return table_with(orig, name, self.description.trim(), params).map_err(|(key, m)| field(key, m));
         }
         let kind = match self.kind {
             TermKind::Force => CustomKind::Force,
@@ -342,6 +356,50 @@ impl TermDraft {
             params,
         )?)
     }
+}
+
+/// The table term `orig` renamed `name`, with `description` and the grid values `params`
+/// (each named as one of its grid points, in its bounds): a table's grid and states are its
+/// own, so values cannot be added or removed here. The failing key and why otherwise.
+fn table_with(
+    orig: &CustomEffect,
+    name: &str,
+    description: &str,
+    params: Vec<CustomParam>,
+) -> Result<CustomEffect, (String, String)> {
+    if name.is_empty() {
+        return Err(("name".into(), "a term needs a name".into()));
+    }
+    let mut e = orig.clone();
+    e.name = name.to_string();
+    e.description = description.to_string();
+    if params.len() != orig.params.len() {
+        return Err((
+            "table.values".into(),
+            format!(
+                "a table term has one value per grid point ({}); values cannot be added or removed here",
+                orig.params.len()
+            ),
+        ));
+    }
+    for p in params {
+        let key = format!("params.{}", p.name);
+        let Some(slot) = e.params.iter_mut().find(|q| q.name == p.name) else {
+            return Err((key, "is not a grid point of the table".into()));
+        };
+        if p.dim != slot.dim {
+            return Err((
+                key,
+                format!("unit '{}' is not a unit of the table's values ({})", p.unit, slot.unit),
+            ));
+        }
+        if p.min > p.max {
+            return Err((key, "min is above max".into()));
+        }
+        p.check(p.value).map_err(|m| (key, m))?;
+        *slot = p;
+    }
+    Ok(e)
 }
 
 /// The model's custom effects as the editor holds them.

@@ -97,8 +97,14 @@ impl CrownApp {
                             "snake_case",
                         );
                     });
+                    let is_table = t.is_table();
                     ui.horizontal(|ui| {
                         ui.label("Kind");
+                        if is_table {
+                            // A table's values are in the unit of its kind: the kind is the table's.
+                            ui.label(RichText::new(format!("{} (a table term)", t.kind.as_str())).strong());
+                            return;
+                        }
                         egui::ComboBox::from_id_salt(("ct-kind", i))
                             .selected_text(t.kind.as_str())
                             .width(80.0)
@@ -111,7 +117,7 @@ impl CrownApp {
                             .response
                             .accessible_name(format!("{label} kind"));
                     });
-                    if t.kind == TermKind::Sensor {
+                    if t.kind == TermKind::Sensor && !is_table {
                         ui.horizontal(|ui| {
                             ui.label("Channel");
                             egui::ComboBox::from_id_salt(("ct-channel", i))
@@ -138,6 +144,19 @@ impl CrownApp {
                         });
                     }
                     ui.label(RichText::new(t.kind.meaning()).small().weak());
+                    if is_table {
+                        ui.add(
+                            egui::Label::new(RichText::new(t.expression.as_str()).monospace())
+                                .wrap(),
+                        );
+                        ui.label(
+                            RichText::new(
+                                "a grid of values over the states named, interpolated between them and held at the edges; its values are the parameters below",
+                            )
+                            .small()
+                            .weak(),
+                        );
+                    } else {
                     ui.add(
                         egui::TextEdit::multiline(&mut t.expression)
                             .id_salt(("ct-expr", i))
@@ -147,11 +166,16 @@ impl CrownApp {
                             .hint_text("expression, e.g. -a * smooth_sign(v, 1[mm/s])"),
                     )
                     .accessible_name(format!("{label} expression"));
+                    }
                     // The library's verdict, live: the column and a caret under it.
                     match &status {
                         Ok(e) => {
                             ui.label(
-                                RichText::new(format!("ok: {} term, {} parameters", e.kind.as_str(), e.params.len()))
+                                RichText::new(format!(
+                                    "ok: {} term, {}",
+                                    e.kind.as_str(),
+                                    crate::identify::explain::plural(e.params.len(), "parameter", "parameters")
+                                ))
                                     .color(GREEN)
                                     .small(),
                             );
@@ -187,7 +211,8 @@ impl CrownApp {
                                 field(ui, &mut p.unit, 36.0, ("ct-pu", i, k), format!("{pl} unit"), "1");
                                 field(ui, &mut p.min, 38.0, ("ct-pmin", i, k), format!("{pl} min"), "-inf");
                                 field(ui, &mut p.max, 38.0, ("ct-pmax", i, k), format!("{pl} max"), "inf");
-                                if ui
+                                if !is_table
+                                    && ui
                                     .small_button("x")
                                     .accessible_name(format!("remove {pl}"))
                                     .on_hover_text("remove the parameter")
@@ -201,13 +226,20 @@ impl CrownApp {
                     for p in &t.params {
                         if let Some(se) = p.std_err {
                             ui.label(
-                                RichText::new(format!("fitted {} = {} ± {:.3e} {}", p.name, p.value, se, p.unit))
+                                RichText::new(format!(
+                                    "fitted {} = {} ± {} {}",
+                                    p.name,
+                                    p.value,
+                                    crate::identify::explain::num(se),
+                                    crate::identify::explain::unit_text(&p.unit)
+                                ))
                                     .small(),
                             );
                         }
                     }
                     ui.horizontal(|ui| {
-                        if ui
+                        if !is_table
+                            && ui
                             .small_button("+ parameter")
                             .accessible_name(format!("add a parameter to {label}"))
                             .clicked()
@@ -285,7 +317,7 @@ impl CrownApp {
             });
         ui.horizontal(|ui| {
             let l = ui.label("Model file");
-            ui.add(egui::TextEdit::singleline(&mut self.bench.save_path).desired_width(100.0))
+            ui.add(egui::TextEdit::singleline(&mut self.bench.save_path).desired_width(ui.available_width() - 90.0))
                 .labelled_by(l.id);
             if ui
                 .button("Save model")
@@ -297,6 +329,7 @@ impl CrownApp {
                 self.bench.save_model();
             }
         });
+        super::panels::where_it_goes(ui, &self.bench.save_path);
         egui::CollapsingHeader::new("Variables of expressions")
             .id_salt("ct-vars")
             .default_open(false)

@@ -9,7 +9,7 @@
 
 use crate::identify::diagnose::{Candidate, Diagnosis};
 use crate::identify::discover::Unexplained;
-use crate::identify::explain::{Outcome, Regime, RmsText, names, num, unit_of, why};
+use crate::identify::explain::{NOT_ENOUGH_DATA, Outcome, Regime, RmsText, names, num, unit_of, why};
 use crate::identify::shape::Shape;
 use crate::identify::structure::Map;
 use eframe::egui::{self, Color32, RichText};
@@ -23,6 +23,15 @@ pub struct ShowMe {
     pub what: String,
 }
 
+/// What the user asked for in the evidence view.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Asked {
+    /// *Show me*: put the trends and the x-y plot on a regime.
+    Show(ShowMe),
+    /// *Accept*: put the diagnosis's proposed terms (its `model_toml`) into the working model.
+    Accept,
+}
+
 /// The library's text in the glyphs the HMI's fonts have (no arrows, no ∝).
 pub fn plain(s: &str) -> String {
     s.replace('→', "->").replace('∝', "prop. to")
@@ -30,26 +39,38 @@ pub fn plain(s: &str) -> String {
 
 const GOOD: Color32 = Color32::from_rgb(0x60, 0xd0, 0x90);
 const WEAK: Color32 = Color32::from_rgb(0xa0, 0xa0, 0xa0);
+const AMBER: Color32 = Color32::from_rgb(0xff, 0x9f, 0x40);
 
-fn show_me_button(ui: &mut egui::Ui, regime: Regime, what: String, out: &mut Option<ShowMe>) {
+fn show_me_button(ui: &mut egui::Ui, regime: Regime, what: String, out: &mut Option<Asked>) {
     if ui
         .button("Show me")
         .on_hover_text(format!("put the trends and the x-y plot on {regime}"))
         .clicked()
     {
-        *out = Some(ShowMe { regime, what });
+        *out = Some(Asked::Show(ShowMe { regime, what }));
     }
 }
 
-/// The evidence view of `d`; gives what a *Show me* button asked for.
-pub fn evidence_ui(ui: &mut egui::Ui, d: &Diagnosis) -> Option<ShowMe> {
+/// The evidence view of `d`; gives what a *Show me* or *Accept* button asked for.
+pub fn evidence_ui(ui: &mut egui::Ui, d: &Diagnosis) -> Option<Asked> {
     let mut out = None;
-    let verdict = if d.verdict.missing.is_empty() {
-        "Nothing from the vocabulary is missing".to_string()
-    } else {
-        format!("Missing: {}", names(&d.verdict.missing))
+    // "Nothing is missing" holds only where the held-out blocks could have seen an effect.
+    let verdict = match (d.can_tell(), d.verdict.missing.is_empty()) {
+        (true, true) => "Nothing from the vocabulary is missing".to_string(),
+        (true, false) => format!("Missing: {}", names(&d.verdict.missing)),
+        (false, true) => format!("Missing: {NOT_ENOUGH_DATA}"),
+        (false, false) => format!("Missing: {NOT_ENOUGH_DATA} (found: {})", names(&d.verdict.missing)),
     };
     ui.label(RichText::new(verdict).heading());
+    if !d.can_tell() || d.verdict.missing.is_empty() {
+        // What the verdict rests on: the size of effect the test could have seen, or why none.
+        ui.add(
+            egui::Label::new(
+                RichText::new(plain(&d.verdict.power.describe())).color(if d.can_tell() { WEAK } else { AMBER }),
+            )
+            .wrap(),
+        );
+    }
     ui.label(format!(
         "started from [{}]; held-out RMS {} before, {} after",
         names(&d.start_effects),
@@ -122,6 +143,11 @@ pub fn evidence_ui(ui: &mut egui::Ui, d: &Diagnosis) -> Option<ShowMe> {
             });
     }
     match &d.verdict.unexplained {
+        Some(_) if d.unexplained_untold() => {
+            ui.add_space(6.0);
+            ui.label(RichText::new("What the vocabulary leaves").strong());
+            ui.label(RichText::new(format!("Unexplained: {NOT_ENOUGH_DATA} whether structure remains")).color(AMBER));
+        }
         Some(u) => unexplained_ui(ui, u, &mut out),
         None => {
             ui.label(RichText::new("The residual's structure was not tested (discovery off).").color(WEAK));
@@ -169,16 +195,10 @@ fn candidates_grid(ui: &mut egui::Ui, round: usize, cands: &[Candidate]) {
         });
 }
 
-fn unexplained_ui(ui: &mut egui::Ui, u: &Unexplained, out: &mut Option<ShowMe>) {
+fn unexplained_ui(ui: &mut egui::Ui, u: &Unexplained, out: &mut Option<Asked>) {
     ui.add_space(6.0);
     ui.label(RichText::new("What the vocabulary leaves").strong());
-    ui.label(
-        RichText::new(format!("Unexplained: {}", u.verdict())).color(if u.significant {
-            Color32::from_rgb(0xff, 0x9f, 0x40)
-        } else {
-            WEAK
-        }),
-    );
+    ui.label(RichText::new(format!("Unexplained: {}", u.verdict())).color(if u.significant { AMBER } else { WEAK }));
     if !u.structured {
         return;
     }
@@ -259,13 +279,33 @@ fn unexplained_ui(ui: &mut egui::Ui, u: &Unexplained, out: &mut Option<ShowMe>) 
         if !p.description.is_empty() {
             ui.label(plain(&p.description));
         }
-        ui.label(plain(&p.params_text()));
+        let params = p.params_text();
+        if !params.trim().is_empty() {
+            ui.label(plain(&params));
+        }
         ui.label(format!(
             "held-out gain {:.0} %, t {:.1}; with it the held-out RMS is {}",
             100.0 * p.gain,
             p.t_stat,
             RmsText(&p.heldout_rms)
         ));
+    }
+    if u.significant && u.model_toml.is_some() && !u.terms.is_empty() {
+        let names: Vec<&str> = u.terms.iter().map(|p| p.name.as_str()).collect();
+        ui.add_space(4.0);
+        ui.horizontal_wrapped(|ui| {
+            if ui
+                .button("Accept")
+                .on_hover_text(format!(
+                    "load the final model with {} (the diagnosis's model file, as `crowntwin compare --model` reads it) as the working model, the term ticked in Custom effects; Fit then refits it",
+                    names.join(", ")
+                ))
+                .clicked()
+            {
+                *out = Some(Asked::Accept);
+            }
+            ui.label(RichText::new(format!("put {} into the working model", names.join(", "))).color(WEAK));
+        });
     }
 }
 
@@ -294,7 +334,7 @@ fn shapes_ui(ui: &mut egui::Ui, shapes: &[Shape]) {
             RichText::new(format!(
                 "{} in {}; held-out gain {:.0} %, t {:.1}{}",
                 plain(&sh.quantity),
-                sh.unit,
+                crate::identify::explain::unit_text(&sh.unit),
                 100.0 * sh.gain,
                 sh.t_stat,
                 if sh.significant { "" } else { " (not significant)" }
@@ -304,56 +344,212 @@ fn shapes_ui(ui: &mut egui::Ui, shapes: &[Shape]) {
         let Some(x) = sh.axes.last() else { continue };
         let n = x.points.len();
         let rows = if sh.axes.len() == 2 { sh.axes[0].points.len() } else { 1 };
-        egui_plot::Plot::new(("learned-shape", k))
-            .height(150.0)
-            .width(ui.available_width().min(520.0))
-            .x_axis_label(format!("{} [{}]", x.label, x.unit))
-            .y_axis_label(sh.unit.clone())
-            .legend(egui_plot::Legend::default())
-            .allow_scroll(false)
-            .allow_drag(false)
-            .allow_zoom(false)
-            .show(ui, |p| {
-                for r in 0..rows {
-                    let name = match sh.axes.first() {
-                        Some(a) if rows > 1 => format!("{} = {} {}", a.state, num(a.points[r]), a.unit),
-                        _ => sh.term.clone(),
-                    };
-                    let colour = CURVES[r % CURVES.len()];
-                    let at = |j: usize, s: f64| {
-                        let i = r * n + j;
-                        let v = sh.value.get(i).copied().flatten()?;
-                        let b = sh.band.get(i).copied().flatten().unwrap_or(0.0);
-                        sh.visited
-                            .get(i)
-                            .copied()
-                            .unwrap_or(false)
-                            .then_some([x.points[j], v + s * b])
-                    };
-                    for (s, width) in [(0.0, 2.0), (1.0, 0.7), (-1.0, 0.7)] {
-                        // One line per visited run of points.
-                        let mut run: Vec<[f64; 2]> = Vec::new();
-                        for j in 0..=n {
-                            match (j < n).then(|| at(j, s)).flatten() {
-                                Some(pt) => run.push(pt),
-                                None if run.is_empty() => {}
-                                None => {
-                                    let label = if s == 0.0 { name.clone() } else { String::new() };
-                                    p.line(
-                                        egui_plot::Line::new(
-                                            label,
-                                            egui_plot::PlotPoints::new(std::mem::take(&mut run)),
-                                        )
-                                        .color(colour)
-                                        .width(width),
-                                    );
+        // A function of two states: its map beside the curves.
+        let map_w = if sh.axes.len() == 2 {
+            shape_map_width(sh) + 12.0
+        } else {
+            0.0
+        };
+        ui.horizontal_top(|ui| {
+            egui_plot::Plot::new(("learned-shape", k))
+                .height(150.0)
+                .width((ui.available_width() - map_w).clamp(200.0, 520.0))
+                .x_axis_label(format!("{} [{}]", x.label, x.unit))
+                .y_axis_label(crate::identify::explain::unit_text(&sh.unit))
+                .legend(egui_plot::Legend::default())
+                .allow_scroll(false)
+                .allow_drag(false)
+                .allow_zoom(false)
+                .show(ui, |p| {
+                    for r in 0..rows {
+                        let name = match sh.axes.first() {
+                            Some(a) if rows > 1 => format!("{} = {} {}", a.state, short(a.points[r]), a.unit),
+                            _ => sh.term.clone(),
+                        };
+                        let colour = CURVES[r % CURVES.len()];
+                        let at = |j: usize, s: f64| {
+                            let i = r * n + j;
+                            let v = sh.value.get(i).copied().flatten()?;
+                            let b = sh.band.get(i).copied().flatten().unwrap_or(0.0);
+                            sh.visited
+                                .get(i)
+                                .copied()
+                                .unwrap_or(false)
+                                .then_some([x.points[j], v + s * b])
+                        };
+                        for (s, width) in [(0.0, 2.0), (1.0, 0.7), (-1.0, 0.7)] {
+                            // One line per visited run of points.
+                            let mut run: Vec<[f64; 2]> = Vec::new();
+                            for j in 0..=n {
+                                match (j < n).then(|| at(j, s)).flatten() {
+                                    Some(pt) => run.push(pt),
+                                    None if run.is_empty() => {}
+                                    None => {
+                                        let label = if s == 0.0 { name.clone() } else { String::new() };
+                                        p.line(
+                                            egui_plot::Line::new(
+                                                label,
+                                                egui_plot::PlotPoints::new(std::mem::take(&mut run)),
+                                            )
+                                            .color(colour)
+                                            .width(width),
+                                        );
+                                    }
                                 }
                             }
                         }
                     }
-                }
-            });
+                });
+            if sh.axes.len() == 2 {
+                shape_map_ui(ui, sh);
+            }
+        });
     }
+}
+
+/// Cell size of a learned shape's map, px.
+const SHAPE_CELL: f32 = 24.0;
+
+/// A grid coordinate in at most three decimals, trailing zeros dropped ("-0.1", "0.48", "1500").
+fn short(x: f64) -> String {
+    let s = format!("{x:.3}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" { "0".into() } else { s.to_string() }
+}
+/// Room for the first axis's labels left of a shape's map, px.
+const SHAPE_LEFT: f32 = 64.0;
+
+fn shape_map_width(sh: &Shape) -> f32 {
+    SHAPE_LEFT + SHAPE_CELL * sh.axes.last().map_or(0, |a| a.points.len()) as f32
+}
+
+/// A learned function of two states as a map: the first state up, the second to the right,
+/// one cell per grid point, colour = value (blue below zero, red above, on the largest |value|
+/// visited), cells the logs never visited drawn dark and crossed (nothing extrapolated); hover
+/// a cell for its value and band.
+fn shape_map_ui(ui: &mut egui::Ui, sh: &Shape) {
+    let (Some(ya), Some(xa)) = (sh.axes.first(), sh.axes.get(1)) else {
+        return;
+    };
+    let (ny, nx) = (ya.points.len(), xa.points.len());
+    if ny == 0 || nx == 0 || sh.value.len() < ny * nx {
+        return;
+    }
+    let visited = |i: usize| sh.visited.get(i).copied().unwrap_or(false);
+    let value = |i: usize| {
+        sh.value
+            .get(i)
+            .copied()
+            .flatten()
+            .filter(|v| v.is_finite() && visited(i))
+    };
+    let scale = (0..ny * nx).filter_map(value).fold(0.0f64, |a, v| a.max(v.abs()));
+    ui.vertical(|ui| {
+        ui.label(
+            RichText::new(format!(
+                "map over {} × {} ({}: red +, blue −)",
+                ya.state, xa.state, sh.unit
+            ))
+            .color(WEAK),
+        );
+        let size = egui::vec2(shape_map_width(sh), SHAPE_CELL * ny as f32 + 34.0);
+        let (rect, resp) = ui.allocate_exact_size(size, egui::Sense::hover());
+        let p = ui.painter_at(rect);
+        let text = ui.visuals().text_color();
+        let font = egui::FontId::proportional(12.0);
+        let x0 = rect.left() + SHAPE_LEFT;
+        let y_of = |i: usize| rect.top() + SHAPE_CELL * (ny - i) as f32;
+        for i in 0..ny {
+            for j in 0..nx {
+                let r = egui::Rect::from_min_size(
+                    egui::pos2(x0 + SHAPE_CELL * j as f32, y_of(i + 1)),
+                    egui::vec2(SHAPE_CELL - 1.0, SHAPE_CELL - 1.0),
+                );
+                match value(i * nx + j) {
+                    Some(v) => {
+                        p.rect_filled(r, 1.0, diverging(v / scale.max(1e-300)));
+                    }
+                    None => {
+                        p.rect_filled(r, 1.0, Color32::from_gray(28));
+                        let st = egui::Stroke::new(1.0, Color32::from_gray(110));
+                        p.line_segment([r.left_top(), r.right_bottom()], st);
+                        p.line_segment([r.right_top(), r.left_bottom()], st);
+                    }
+                }
+            }
+        }
+        let (y_first, y_last) = (ya.points[0], ya.points[ny - 1]);
+        p.text(
+            egui::pos2(x0 - 4.0, y_of(0)),
+            egui::Align2::RIGHT_BOTTOM,
+            format!("{} {}", short(y_first), ya.unit),
+            font.clone(),
+            text,
+        );
+        p.text(
+            egui::pos2(x0 - 4.0, y_of(ny)),
+            egui::Align2::RIGHT_TOP,
+            format!("{} {}", short(y_last), ya.unit),
+            font.clone(),
+            text,
+        );
+        p.text(
+            egui::pos2(rect.left(), (y_of(0) + y_of(ny)) / 2.0),
+            egui::Align2::LEFT_CENTER,
+            ya.state.as_str(),
+            font.clone(),
+            text,
+        );
+        let y = y_of(0) + 2.0;
+        p.text(
+            egui::pos2(x0, y),
+            egui::Align2::LEFT_TOP,
+            short(xa.points[0]),
+            font.clone(),
+            text,
+        );
+        p.text(
+            egui::pos2(x0 + SHAPE_CELL * nx as f32, y),
+            egui::Align2::RIGHT_TOP,
+            format!("{} {}", short(xa.points[nx - 1]), xa.unit),
+            font.clone(),
+            text,
+        );
+        p.text(
+            egui::pos2(x0 + SHAPE_CELL * nx as f32 / 2.0, y + 15.0),
+            egui::Align2::CENTER_TOP,
+            xa.state.as_str(),
+            font,
+            text,
+        );
+        if let Some(pos) = resp.hover_pos() {
+            let j = ((pos.x - x0) / SHAPE_CELL).floor();
+            let i = ((y_of(0) - pos.y) / SHAPE_CELL).floor();
+            if j >= 0.0 && i >= 0.0 && (j as usize) < nx && (i as usize) < ny {
+                let (i, j) = (i as usize, j as usize);
+                let at = format!(
+                    "{} = {} {}, {} = {} {}",
+                    ya.state,
+                    short(ya.points[i]),
+                    ya.unit,
+                    xa.state,
+                    short(xa.points[j]),
+                    xa.unit
+                );
+                let k = i * nx + j;
+                let what = match value(k) {
+                    Some(v) => format!(
+                        "{} ± {} {}",
+                        num(v),
+                        num(sh.band.get(k).copied().flatten().unwrap_or(0.0)),
+                        sh.unit
+                    ),
+                    None => "not visited by the logs (no value drawn)".to_string(),
+                };
+                resp.on_hover_text(format!("{at}: {what}"));
+            }
+        }
+    });
 }
 
 /// Largest finite |mean| of a map.
@@ -393,7 +589,7 @@ pub fn map_ui(ui: &mut egui::Ui, title: &str, m: &Map, scale: f64) {
         let (rect, resp) = ui.allocate_exact_size(size, egui::Sense::hover());
         let p = ui.painter_at(rect);
         let text = ui.visuals().text_color();
-        let font = egui::FontId::proportional(11.0);
+        let font = egui::FontId::proportional(12.0);
         let x0 = rect.left() + left;
         let y_of = |i: usize| rect.top() + cell * (ns - i) as f32;
         for (i, row) in m.mean.iter().enumerate() {
@@ -480,8 +676,15 @@ impl super::CrownApp {
             ui.set_width(ui.available_width() - 8.0);
             asked = evidence_ui(ui, &d);
         });
-        if let Some(s) = asked {
-            self.show_me(s);
+        match asked {
+            Some(Asked::Show(s)) => self.show_me(s),
+            Some(Asked::Accept) => {
+                self.bench.accept_proposal();
+                if self.bench.error.is_none() {
+                    self.focus = None;
+                }
+            }
+            None => {}
         }
     }
 

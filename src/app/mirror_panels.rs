@@ -10,6 +10,7 @@ use crate::runtime::mirror::{LinkState, MirrorStatus, RigWrite, WriteRequest};
 use crate::runtime::thread::{Command, Snapshot};
 use crate::runtime::trends::{AlarmKind, TrendPoint};
 use eframe::egui::{self, Color32, RichText};
+use std::sync::Arc;
 
 const RED: Color32 = Color32::from_rgb(0xff, 0x50, 0x40);
 const AMBER: Color32 = Color32::from_rgb(0xff, 0xb0, 0x20);
@@ -48,8 +49,9 @@ impl CrownApp {
     }
 
     /// The operator asks for a write: refused now (not armed, an alarm, no rig), or the
-    /// confirmation dialog opens.
-    pub(super) fn request_write(&mut self, w: RigWrite) {
+    /// confirmation dialog opens. The write buttons call it; so can a test, where a disabled
+    /// button cannot be clicked.
+    pub fn request_write(&mut self, w: RigWrite) {
         let snap = self.snap.clone();
         self.observe_rig(&snap);
         let connected = snap.mirror.as_ref().is_some_and(|m| m.link == LinkState::Connected);
@@ -101,7 +103,7 @@ impl CrownApp {
     }
 
     /// Twin or rig, and the bridge config to connect with.
-    pub(super) fn source_section(&mut self, ui: &mut egui::Ui, snap: &Snapshot) {
+    pub(super) fn source_section(&mut self, ui: &mut egui::Ui, snap: &Arc<Snapshot>) {
         section(ui, "Source");
         ui.horizontal(|ui| {
             let mut src = self.rig.source;
@@ -112,10 +114,33 @@ impl CrownApp {
             if src != self.rig.source {
                 self.rig.source = src;
                 if src == LiveSource::Twin && snap.mirror.is_some() {
-                    self.send(Command::GoLive);
+                    self.disconnect(snap);
                 }
             }
         });
+        if let Some(k) = &self.rig.kept {
+            // What happened and what happens next, where the operator is looking.
+            let rig_t = k.t_s;
+            ui.add(
+                egui::Label::new(
+                    RichText::new(format!(
+                        "Disconnected from the rig at rig t {rig_t:.1} s: the trends show its last {:.0} s, kept. The live twin restarted on {} from t = 0; Connect mirrors the rig again.",
+                        self.window_s,
+                        snap.scene
+                    ))
+                    .color(AMBER)
+                    .small(),
+                )
+                .wrap(),
+            );
+            if ui
+                .button("Clear the rig's trends")
+                .on_hover_text("show the twin's trends again")
+                .clicked()
+            {
+                self.rig.kept = None;
+            }
+        }
         if self.rig.source == LiveSource::Twin {
             return;
         }
@@ -134,19 +159,31 @@ impl CrownApp {
                 .on_hover_text("open the bridge source (UDP, OPC UA or replay)")
                 .clicked()
             {
+                self.rig.kept = None;
                 self.send(Command::Connect(self.rig.config.clone().into()));
             }
             if ui
                 .add_enabled(snap.mirror.is_some(), egui::Button::new("Disconnect"))
+                .on_hover_text("stop mirroring: the rig's trends stay on screen, the live twin restarts on its scene")
+                .on_disabled_hover_text("not connected to a rig")
                 .clicked()
             {
-                self.send(Command::GoLive);
-                self.rig.source = LiveSource::Twin;
+                self.disconnect(snap);
             }
         });
         if let Some((_, e)) = &snap.error {
             ui.label(RichText::new(e).color(RED).small());
         }
+    }
+
+    /// Stops mirroring the rig: its last snapshot (trends, counters) is kept on screen, the
+    /// simulation goes back to the live twin.
+    pub fn disconnect(&mut self, snap: &Arc<Snapshot>) {
+        if snap.mirror.is_some() {
+            self.rig.kept = Some(snap.clone());
+        }
+        self.send(Command::GoLive);
+        self.rig.source = LiveSource::Twin;
     }
 
     /// The mirrored rig's state, counters, model, recording and writes.
@@ -178,7 +215,7 @@ impl CrownApp {
                 row("malformed", format!("{}", s.malformed));
                 row("peer timeouts", format!("{}", s.peer_timeouts));
                 row("reconnects", format!("{}", s.reconnects));
-                row("clock offset", format!("{:.3} ms", s.clock_offset_us as f64 * 1e-3));
+                row("clock offset", crate::bridge::clock_offset_words(s.clock_offset_us));
                 row("frames shown", format!("{}", m.frames));
                 if let Some(f) = &m.last_frame {
                     row("rig mode", f.mode.as_str().to_string());
@@ -206,7 +243,11 @@ impl CrownApp {
                 ui.end_row();
                 for (k, r) in m.residuals.iter().enumerate() {
                     ui.label(RichText::new(out_name(k)).small());
-                    ui.label(format!("{:.4} {}", r.rms, RESIDUAL_UNITS[k]));
+                    ui.label(if r.n > 0 && r.rms.is_finite() {
+                        format!("{:.4} {}", r.rms, RESIDUAL_UNITS[k])
+                    } else {
+                        "–".to_string()
+                    });
                     ui.label(format!("{}", r.n));
                     ui.end_row();
                 }
@@ -222,9 +263,10 @@ impl CrownApp {
         section(ui, "Recording");
         ui.horizontal(|ui| {
             let l = ui.label("Recording file");
-            ui.add(egui::TextEdit::singleline(&mut self.rig.record_path).desired_width(150.0))
+            ui.add(egui::TextEdit::singleline(&mut self.rig.record_path).desired_width(ui.available_width()))
                 .labelled_by(l.id);
         });
+        super::panels::where_it_goes(ui, &self.rig.record_path);
         match &m.recording {
             Some((path, n)) => {
                 ui.label(format!("recording {n} frames to {path}"));
@@ -260,6 +302,10 @@ impl CrownApp {
                     .weak(),
             );
         }
+        // Read-only (no --arm): the writes cannot act, and say why. Armed, a write is
+        // requested and the guard decides (an alarm, no link: refused with the reason beside).
+        let blocked: Option<&str> =
+            (!self.rig.guard.armed()).then_some("read-only: start crowntwin gui with --arm to write to the rig");
         ui.horizontal(|ui| {
             let l = ui.label("Torque setpoint");
             ui.add(
@@ -270,7 +316,12 @@ impl CrownApp {
                     .max_decimals(3),
             )
             .labelled_by(l.id);
-            if ui.button("Write setpoint").clicked() {
+            if ui
+                .add_enabled(blocked.is_none(), egui::Button::new("Write setpoint"))
+                .on_disabled_hover_text(blocked.unwrap_or_default())
+                .on_hover_text("write the torque setpoint to the PLC (asks for confirmation)")
+                .clicked()
+            {
                 self.request_write(RigWrite::Setpoint(self.rig.setpoint_nm));
             }
         });
@@ -278,7 +329,12 @@ impl CrownApp {
             for mode in [Mode::Follow, Mode::Fb, Mode::Ff, Mode::Ffb] {
                 ui.radio_value(&mut self.rig.mode, mode, mode.as_str());
             }
-            if ui.button("Write mode").clicked() {
+            if ui
+                .add_enabled(blocked.is_none(), egui::Button::new("Write mode"))
+                .on_disabled_hover_text(blocked.unwrap_or_default())
+                .on_hover_text("write the mode to the PLC (asks for confirmation)")
+                .clicked()
+            {
                 self.request_write(RigWrite::Mode(self.rig.mode));
             }
         });
@@ -373,14 +429,14 @@ impl CrownApp {
                         .map(|p| p.model[k] - measured(p)[k])
                         .filter(|r| r.is_finite())
                         .collect();
-                    let w = if r.is_empty() {
-                        f64::NAN
-                    } else {
-                        (r.iter().map(|x| x * x).sum::<f64>() / r.len() as f64).sqrt()
+                    let w = (!r.is_empty()).then(|| (r.iter().map(|x| x * x).sum::<f64>() / r.len() as f64).sqrt());
+                    let shown = |v: Option<f64>| match v.filter(|v| v.is_finite()) {
+                        Some(v) => format!("{v:.4} {}", RESIDUAL_UNITS[k]),
+                        None => "no samples yet".to_string(),
                     };
                     ui.label(RichText::new(out_name(k)).small());
-                    ui.label(format!("{w:.4} {}", RESIDUAL_UNITS[k]));
-                    ui.label(format!("{:.4} {}", m.residuals[k].rms, RESIDUAL_UNITS[k]));
+                    ui.label(shown(w));
+                    ui.label(shown((m.residuals[k].n > 0).then_some(m.residuals[k].rms)));
                     ui.end_row();
                 }
             });

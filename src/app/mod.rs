@@ -184,7 +184,41 @@ pub struct CrownApp {
     pub centre: Centre,
     /// The regime the evidence's *Show me* put the views on (None: everything).
     pub focus: Option<Focus>,
+    /// The operator's control changes in the live twin's run, marked on its trends.
+    pub marks: Vec<plots::Mark>,
+    /// A control change sent but not yet seen applied: the section and its label.
+    pending_mark: Option<(ControllerSection, String)>,
     snap: Arc<Snapshot>,
+}
+
+/// What changed between two `[controller]` sections, in words ("P 0.45 -> 0.6, Ti 0.2 -> 0.1
+/// s"); "control" when only fields the HMI does not name changed.
+pub fn describe_control(before: &ControllerSection, after: &ControllerSection) -> String {
+    let mut parts = Vec::new();
+    if before.mode != after.mode {
+        parts.push(format!("mode {} -> {}", before.mode.as_str(), after.mode.as_str()));
+    }
+    if before.setpoint_n != after.setpoint_n {
+        let f = |v: Option<f64>| v.map_or("none".to_string(), |x| format!("{x:.0} N"));
+        parts.push(format!("setpoint {} -> {}", f(before.setpoint_n), f(after.setpoint_n)));
+    }
+    if before.p != after.p {
+        parts.push(format!("P {} -> {}", before.p, after.p));
+    }
+    if before.ti_s != after.ti_s {
+        parts.push(format!("Ti {} -> {} s", before.ti_s, after.ti_s));
+    }
+    if before.filter != after.filter {
+        parts.push(format!("filter {:?} -> {:?}", before.filter, after.filter).to_lowercase());
+    }
+    if before.lugre != after.lugre {
+        parts.push("friction estimator".into());
+    }
+    if parts.is_empty() {
+        "control".into()
+    } else {
+        parts.join(", ")
+    }
 }
 
 /// What the live workspace shows.
@@ -216,6 +250,9 @@ pub struct RigPanel {
     pub confirming: Option<crate::runtime::mirror::RigWrite>,
     /// The guard's last verdict (refused, or sent).
     pub note: Option<String>,
+    /// The last snapshot of the rig connection the operator closed: its trends stay on
+    /// screen until cleared or a new connection starts.
+    pub kept: Option<Arc<Snapshot>>,
 }
 
 impl RigPanel {
@@ -233,6 +270,7 @@ impl RigPanel {
             guard: crate::bridge::ArmGuard::new(armed),
             confirming: None,
             note: None,
+            kept: None,
         }
     }
 }
@@ -282,6 +320,8 @@ impl CrownApp {
             rig: rig_panel,
             centre: Centre::Rig3d,
             focus: None,
+            marks: Vec::new(),
+            pending_mark: None,
             snap,
         })
     }
@@ -294,6 +334,29 @@ impl CrownApp {
     /// Sends a command to the simulation (never blocks).
     pub fn send(&mut self, cmd: Command) {
         self.sim.send(cmd);
+    }
+
+    /// Asks the live twin to run `section` from now on, marked on the trends when it is seen
+    /// applied.
+    pub fn apply_control(&mut self, section: ControllerSection) {
+        let label = describe_control(&self.snap.control, &section);
+        self.pending_mark = Some((section.clone(), label));
+        self.send(Command::SetControl(section));
+    }
+
+    /// Marks a pending control change at the first snapshot that runs it; drops the marks of a
+    /// run the twin restarted from (its time went back).
+    fn update_marks(&mut self, snap: &Snapshot) {
+        if snap.source != SourceKind::Live {
+            return;
+        }
+        self.marks.retain(|m| m.t_s <= snap.t_s);
+        if let Some((c, _)) = &self.pending_mark
+            && *c == snap.control
+            && let Some((_, label)) = self.pending_mark.take()
+        {
+            self.marks.push(plots::Mark { t_s: snap.t_s, label });
+        }
     }
 
     /// Switches the workspace (and the simulation's source).
@@ -323,6 +386,9 @@ impl CrownApp {
         }
         self.perf.last_start = Some(start);
         self.perf.frames += 1;
+        if self.perf.frames == 1 {
+            legible_text(ui.ctx());
+        }
 
         let ch = self.bench.poll();
         if ch.diagnosed {
@@ -343,6 +409,7 @@ impl CrownApp {
         self.snap = self.sim.latest();
         let snap = self.snap.clone();
         self.observe_rig(&snap);
+        self.update_marks(&snap);
 
         if self.paint_background {
             let fill = ui.visuals().panel_fill;
@@ -404,7 +471,12 @@ impl CrownApp {
             self.viewport.last_ms = self.clock.now().saturating_sub(t0).as_secs_f64() * 1e3;
         });
 
-        if !snap.paused || self.sim.pending() > 0 {
+        if self.bench.busy() && !snap.paused {
+            // A fit or diagnosis runs while the replay plays: ten frames a second keep the
+            // motion readable; every frame would take the cores the job needs (a software
+            // rasteriser fills each frame on all of them).
+            ui.ctx().request_repaint_after(Duration::from_millis(100));
+        } else if !snap.paused || self.sim.pending() > 0 {
             ui.ctx().request_repaint();
         } else if self.bench.busy() || !self.bench.running().is_empty() {
             // A background job shares the cores with the renderer (a software rasteriser
@@ -417,6 +489,18 @@ impl CrownApp {
         let spent = self.clock.now().saturating_sub(start);
         FramePerf::push(&mut self.perf.ui_ms, spent.as_secs_f64() * 1e3);
     }
+}
+
+/// Smallest text size on screen, points: egui's small text (9 pt) is below what reads on an
+/// operator screen, so the small style is raised to the body's size minus a half point.
+pub const MIN_TEXT_PT: f32 = 12.0;
+
+/// Raises egui's small text to [`MIN_TEXT_PT`] in every theme.
+fn legible_text(ctx: &egui::Context) {
+    ctx.all_styles_mut(|s| {
+        s.text_styles
+            .insert(egui::TextStyle::Small, egui::FontId::proportional(MIN_TEXT_PT));
+    });
 }
 
 /// Options of the native window (`crowntwin gui`).

@@ -64,6 +64,31 @@ fn columns_with<R>(ui: &mut egui::Ui, fractions: &[f32], add: impl FnOnce(&mut [
     out
 }
 
+/// Where a save field writes, under it: an absolute path as it is, a relative one said to be
+/// under the folder the app was started from, the whole path on hover.
+pub(super) fn where_it_goes(ui: &mut egui::Ui, path: &str) {
+    let p = std::path::Path::new(path.trim());
+    if path.trim().is_empty() {
+        return;
+    }
+    let (text, full) = if p.is_absolute() {
+        (format!("writes {}", p.display()), p.to_path_buf())
+    } else {
+        (
+            format!("writes {} under the folder the app started in", p.display()),
+            std::env::current_dir().map_or_else(|_| p.to_path_buf(), |d| d.join(p)),
+        )
+    };
+    ui.add(egui::Label::new(RichText::new(text).small().weak()).wrap())
+        .on_hover_text(full.display().to_string());
+}
+
+/// Whether the live twin stopped at the scene's duration.
+fn live_ended(snap: &Snapshot) -> bool {
+    // The end is the step nearest the duration (`crowntwin run` rounds it so): within half a step.
+    snap.source == SourceKind::Live && snap.paused && snap.t_s >= snap.duration_s - 0.5 * crate::scene::MAX_STEP_S
+}
+
 fn section(ui: &mut egui::Ui, title: &str) {
     ui.add_space(6.0);
     ui.label(RichText::new(title).strong().size(15.0));
@@ -86,12 +111,20 @@ impl CrownApp {
                 ui.label(RichText::new(format!("LIVE RIG: {}", m.link_text())).color(c).strong());
                 ui.label(format!("rig t {:.2} s · {} frames", snap.t_s, m.frames));
             } else {
-                let state = if snap.paused {
+                let state = if live_ended(snap) {
+                    RichText::new(format!("ENDED at {:.0} s", snap.duration_s))
+                        .color(AMBER)
+                        .strong()
+                } else if snap.paused {
                     RichText::new("PAUSED").color(AMBER).strong()
                 } else {
                     RichText::new("RUNNING").color(GREEN).strong()
                 };
-                ui.label(state);
+                ui.label(state).on_hover_text(if live_ended(snap) {
+                    "the scene's duration_s: the twin stops there, as crowntwin run does; Reset runs it again"
+                } else {
+                    "the state of the twin"
+                });
                 ui.label(format!(
                     "t {:.2} s · {:.1}× real time (asked {:.1}×)",
                     snap.t_s, snap.realtime_factor, snap.speed
@@ -117,7 +150,7 @@ impl CrownApp {
         });
     }
 
-    pub(super) fn live_controls(&mut self, ui: &mut egui::Ui, snap: &Snapshot) {
+    pub(super) fn live_controls(&mut self, ui: &mut egui::Ui, snap: &std::sync::Arc<Snapshot>) {
         self.source_section(ui, snap);
         if let Some(m) = &snap.mirror {
             self.mirror_controls(ui, m);
@@ -191,16 +224,17 @@ impl CrownApp {
             .on_hover_text("send mode, setpoint, gains, filter and estimator to the PLC (the scene's [controller])")
             .clicked()
         {
-            self.send(Command::SetControl(self.control_edit.clone()));
+            self.apply_control(self.control_edit.clone());
         }
         if let Some((_, e)) = &snap.error {
             ui.label(RichText::new(e).color(RED).small());
         }
         ui.horizontal(|ui| {
             let l = ui.label("Scene file");
-            ui.add(egui::TextEdit::singleline(&mut self.save_path).desired_width(170.0))
+            ui.add(egui::TextEdit::singleline(&mut self.save_path).desired_width(ui.available_width()))
                 .labelled_by(l.id);
         });
+        where_it_goes(ui, &self.save_path);
         if ui
             .button("Save scene")
             .on_hover_text("write the scene as it runs (rig, wave, tuned controller): `crowntwin run` reproduces it")
@@ -298,12 +332,31 @@ impl CrownApp {
         if r.changed() {
             self.send(Command::SetSpeed(self.speed_edit));
         }
+        let ended = live_ended(snap);
+        if ended {
+            ui.label(
+                RichText::new(format!(
+                    "The scene ended at its duration, {:.0} s (its figures are final, as crowntwin run's); Reset runs it again.",
+                    snap.duration_s
+                ))
+                .color(AMBER),
+            );
+        }
         ui.horizontal(|ui| {
             let label = if snap.paused { "Run" } else { "Pause" };
-            if ui.button(label).clicked() {
+            if ui
+                .add_enabled(!ended, egui::Button::new(label))
+                .on_disabled_hover_text("the scene ended at its duration; Reset runs it again")
+                .clicked()
+            {
                 self.send(Command::SetPaused(!snap.paused));
             }
-            if ui.button("Step").on_hover_text("advance by the step size").clicked() {
+            if ui
+                .add_enabled(!ended, egui::Button::new("Step"))
+                .on_disabled_hover_text("the scene ended at its duration; Reset runs it again")
+                .on_hover_text("advance by the step size")
+                .clicked()
+            {
                 self.send(Command::Step {
                     seconds: self.step_ms * 1e-3,
                 });
@@ -350,6 +403,18 @@ impl CrownApp {
             self.mirror_trends(ui, snap, (t0, t1));
             return;
         }
+        if let Some(kept) = self.rig.kept.clone() {
+            ui.label(
+                RichText::new(format!(
+                    "the rig's trends, kept when it was disconnected at rig t {:.1} s",
+                    kept.t_s
+                ))
+                .color(AMBER),
+            );
+            let w = self.window(&kept);
+            self.mirror_trends(ui, &kept, w);
+            return;
+        }
         let pts = snap.trends.since(t0);
         let follow = !snap.paused;
         let h = ((ui.available_height() - 16.0) / 4.0 - 6.0).max(60.0);
@@ -360,8 +425,9 @@ impl CrownApp {
                 p.setpoint_n
             }));
         }
-        plots::time_plot(ui, "live-hook", "N", h, (t0, t1), follow, hook, None);
-        plots::time_plot(
+        let marks = self.marks.clone();
+        plots::time_plot_marked(ui, "live-hook", "N", h, (t0, t1), follow, hook, None, &marks, true);
+        plots::time_plot_marked(
             ui,
             "live-rack",
             "N",
@@ -372,8 +438,10 @@ impl CrownApp {
                 p.rack_n
             })],
             None,
+            &marks,
+            false,
         );
-        plots::time_plot(
+        plots::time_plot_marked(
             ui,
             "live-pressure",
             "bar",
@@ -385,8 +453,10 @@ impl CrownApp {
                 Series::from_trends("PT002 fluid", colour::FLUID, &pts, |p| p.p_fluid_bar),
             ],
             None,
+            &marks,
+            false,
         );
-        plots::time_plot(
+        plots::time_plot_marked(
             ui,
             "live-stroke",
             "m",
@@ -398,6 +468,8 @@ impl CrownApp {
                 Series::from_trends("heave", colour::HEAVE, &pts, |p| p.heave_m),
             ],
             None,
+            &marks,
+            false,
         );
     }
 
@@ -448,9 +520,13 @@ impl CrownApp {
                     ui.label(v);
                     ui.end_row();
                 };
-                row("window mean", format!("{wm:.0} N"));
-                row("window RMS", format!("{wr:.1} N"));
-                row("window min/max", format!("{wmin:.0}/{wmax:.0} N"));
+                if hooks.is_empty() || !wm.is_finite() {
+                    row("window", "no samples yet".to_string());
+                } else {
+                    row("window mean", format!("{wm:.0} N"));
+                    row("window RMS", format!("{wr:.1} N"));
+                    row("window min/max", format!("{wmin:.0}/{wmax:.0} N"));
+                }
                 let st = &snap.stats;
                 if st.n > 0 {
                     row("mean after ramp", format!("{:.0} N", st.hook_mean_n));
@@ -548,6 +624,7 @@ impl CrownApp {
                 self.bench.open();
             }
         }
+        self.also_logs_ui(ui);
         // Wrapped to the panel's width (the status bar has the running job and the last note).
         if let Some(e) = &self.bench.error {
             ui.add(egui::Label::new(RichText::new(format!("Error: {e}")).color(RED)).wrap());
@@ -624,7 +701,13 @@ impl CrownApp {
                 }
                 if ui
                     .button("Diagnose")
-                    .on_hover_text("find the effect the model is missing")
+                    .on_hover_text(format!(
+                        "find the effect the model is missing, starting from the ticked effects (and custom terms), on the open log{}",
+                        match self.bench.also.len() {
+                            0 => String::new(),
+                            n => format!(" and {}", crate::identify::explain::plural(n, "more", "more")),
+                        }
+                    ))
                     .clicked()
                 {
                     self.bench.start_diagnose();
@@ -659,6 +742,70 @@ impl CrownApp {
                 .suffix(" s")
                 .text("Trend window"),
         );
+    }
+
+    /// The logs *Diagnose* takes besides the open one (`crowntwin diagnose LOG LOG …`).
+    fn also_logs_ui(&mut self, ui: &mut egui::Ui) {
+        ui.label(RichText::new("Diagnose also on").strong());
+        let mut remove = None;
+        for (k, p) in self.bench.also.iter().enumerate() {
+            ui.horizontal(|ui| {
+                let name = p.display().to_string();
+                if ui
+                    .small_button("x")
+                    .accessible_name(format!("remove {name} from the diagnosis"))
+                    .on_hover_text("diagnose without this log")
+                    .clicked()
+                {
+                    remove = Some(k);
+                }
+                ui.add(egui::Label::new(RichText::new(name).small()).truncate())
+                    .on_hover_text(p.display().to_string());
+            });
+        }
+        if let Some(k) = remove {
+            self.bench.also.remove(k);
+        }
+        if self.bench.also.is_empty() {
+            ui.label(
+                RichText::new("only the open log; add more to diagnose them together")
+                    .small()
+                    .weak(),
+            );
+        }
+        let mut pick: Option<String> = None;
+        ui.horizontal(|ui| {
+            if ui
+                .button("Add the typed log")
+                .on_hover_text("diagnose the log in the Log field together with the open one")
+                .clicked()
+            {
+                pick = Some(self.bench.path.clone());
+            }
+            if !self.bench.found.is_empty() {
+                egui::ComboBox::from_id_salt("also-found")
+                    .selected_text("add one found…")
+                    .width(130.0)
+                    .show_ui(ui, |ui| {
+                        for p in &self.bench.found {
+                            let short = p.file_name().map_or(String::new(), |f| f.to_string_lossy().to_string());
+                            let parent = p
+                                .parent()
+                                .and_then(|d| d.file_name())
+                                .map(|d| d.to_string_lossy().to_string())
+                                .unwrap_or_default();
+                            if ui.button(format!("{parent}/{short}")).clicked() {
+                                pick = Some(p.display().to_string());
+                            }
+                        }
+                    })
+                    .response
+                    .accessible_name("add a log found to the diagnosis");
+            }
+        });
+        if let Some(p) = pick {
+            self.bench.add_also(&p);
+        }
     }
 
     pub(super) fn replay_trends(&mut self, ui: &mut egui::Ui, snap: &Snapshot) {
@@ -924,7 +1071,7 @@ impl CrownApp {
                             e.name,
                             crate::identify::explain::num(e.value),
                             crate::identify::explain::num(e.std_err),
-                            e.unit,
+                            crate::identify::explain::unit_text(&e.unit),
                             if e.at_bound { " (on its bound)" } else { "" }
                         ))
                         .small();

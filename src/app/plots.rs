@@ -93,6 +93,18 @@ impl Series {
     }
 }
 
+/// Colour of the operator's change marks.
+const MARK: Color32 = Color32::from_rgb(0xff, 0xd0, 0x40);
+
+/// A change the operator made, marked on the trends at the simulated time it took effect.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mark {
+    /// When it took effect, s (the trends' time).
+    pub t_s: f64,
+    /// What changed ("P 0.45 -> 0.60").
+    pub label: String,
+}
+
 /// A time plot over `[t0, t1]` with linked x axes (`group`), `buckets` points per line.
 #[allow(clippy::too_many_arguments)]
 pub fn time_plot(
@@ -104,6 +116,24 @@ pub fn time_plot(
     follow: bool,
     series: Vec<Series>,
     playhead: Option<f64>,
+) {
+    time_plot_marked(ui, id, unit, height, window, follow, series, playhead, &[], false);
+}
+
+/// [`time_plot`] with the operator's changes as vertical marks, each labelled at the top of
+/// the plot when `labelled` (the first plot of a stack, so the labels are read once).
+#[allow(clippy::too_many_arguments)]
+pub fn time_plot_marked(
+    ui: &mut egui::Ui,
+    id: &str,
+    unit: &str,
+    height: f32,
+    window: (f64, f64),
+    follow: bool,
+    series: Vec<Series>,
+    playhead: Option<f64>,
+    marks: &[Mark],
+    labelled: bool,
 ) {
     // One min/max pair per 6 px: peaks survive, and software rasterisers (llvmpipe) pay per
     // triangle, so fewer segments keep the frame cheap.
@@ -136,6 +166,22 @@ pub fn time_plot(
         if let Some(t) = playhead {
             // Unnamed: not in the legend.
             pui.vline(VLine::new("", t).color(Color32::WHITE).width(1.0));
+        }
+        let top = pui.plot_bounds().max()[1];
+        for m in marks.iter().filter(|m| m.t_s >= window.0 && m.t_s <= window.1) {
+            pui.vline(
+                VLine::new("", m.t_s)
+                    .color(MARK)
+                    .width(1.0)
+                    .style(egui_plot::LineStyle::dashed_loose()),
+            );
+            if labelled {
+                pui.text(
+                    egui_plot::Text::new("", egui_plot::PlotPoint::new(m.t_s, top), format!(" {}", m.label))
+                        .color(MARK)
+                        .anchor(egui::Align2::LEFT_TOP),
+                );
+            }
         }
     });
 }

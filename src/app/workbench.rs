@@ -184,7 +184,14 @@ fn error_chain(e: &dyn std::error::Error) -> String {
 /// custom terms, from the whole model with them, through the library's diagnose use case
 /// ([`crate::identify::usecase::diagnose_logs`]).
 pub fn run_diagnose(model: &Model, exp: &Experiment, r: &Reporter) -> Result<Diagnosed, String> {
-    let exps = std::slice::from_ref(exp);
+    run_diagnose_on(model, std::slice::from_ref(exp), r)
+}
+
+/// [`run_diagnose`] on several logs at once (as `crowntwin diagnose LOG LOG …`): the first is
+/// the one on screen, whose replay of the final model the view shows. History rows of a
+/// diagnosis over several logs say so ("on 2 logs"): their held-out figures are over all of them.
+pub fn run_diagnose_on(model: &Model, exps: &[Experiment], r: &Reporter) -> Result<Diagnosed, String> {
+    let exp = exps.first().ok_or("no log to diagnose")?;
     let report = |m: &str| r.report(None, m.to_string());
     // The library's diagnose use case, with the start the command line would take for this
     // model (`DiagnoseStart::of_model`).
@@ -201,7 +208,11 @@ pub fn run_diagnose(model: &Model, exp: &Experiment, r: &Reporter) -> Result<Dia
         .steps()
         .into_iter()
         .map(|st| RmsStep {
-            label: st.label,
+            label: if exps.len() > 1 {
+                format!("{} (on {} logs)", st.label, exps.len())
+            } else {
+                st.label
+            },
             effects: st.effects,
             custom: custom.clone(),
             rms: rms_array(&st.heldout_rms),
@@ -228,6 +239,9 @@ pub struct Workbench {
     pub found: Vec<PathBuf>,
     /// The loaded log.
     pub loaded: Option<Loaded>,
+    /// More logs *Diagnose* takes besides the loaded one (as `crowntwin diagnose LOG LOG …`),
+    /// read when the diagnosis starts.
+    pub also: Vec<PathBuf>,
     /// The model under test without its custom terms' edits: core and vocabulary effects (its
     /// `custom` is the editor's ticked terms as of the last replay, fit or diagnosis).
     pub model: Model,
@@ -300,6 +314,7 @@ impl Workbench {
             path: String::new(),
             found: find_logs(search),
             loaded: None,
+            also: Vec::new(),
             save_path: format!("out/{}_custom.toml", model.name),
             model,
             editor,
@@ -353,6 +368,22 @@ impl Workbench {
         match Job::spawn("load log", self.clock.now(), move |_| load(&p)) {
             Ok(j) => self.load_job = Some(j),
             Err(e) => self.error = Some(e),
+        }
+    }
+
+    /// Adds the log at `path` to the logs *Diagnose* takes besides the loaded one (refused when
+    /// empty, already there, or not a file).
+    pub fn add_also(&mut self, path: &str) {
+        let p = PathBuf::from(path.trim());
+        if path.trim().is_empty() {
+            self.error = Some("type or pick the path of a rig log to add first".into());
+        } else if !p.is_file() {
+            self.error = Some(format!("{}: no such file", p.display()));
+        } else if self.also.contains(&p) || self.loaded.as_ref().is_some_and(|l| Path::new(&l.log.source) == p) {
+            self.error = Some(format!("{} is already in the diagnosis", p.display()));
+        } else {
+            self.error = None;
+            self.also.push(p);
         }
     }
 
@@ -450,8 +481,25 @@ impl Workbench {
         let Some(m) = self.sync_model("Diagnose") else { return };
         let Some(l) = &self.loaded else { return };
         self.error = None;
-        let exp = l.exp.clone();
-        match Job::spawn("diagnose", self.clock.now(), move |r| run_diagnose(&m, &exp, r)) {
+        let (log, exp, also) = (l.log.clone(), l.exp.clone(), self.also.clone());
+        let job = move |r: &Reporter| {
+            if also.is_empty() {
+                return run_diagnose(&m, &exp, r);
+            }
+            // The library's reading of several logs (a log given twice, logs of different
+            // rigs: refused or noted as `crowntwin diagnose` does).
+            r.report(
+                None,
+                format!(
+                    "reading {}",
+                    crate::identify::explain::plural(also.len(), "more log", "more logs")
+                ),
+            );
+            let logs = std::iter::once(Ok((*log).clone())).chain(also.iter().map(|p| crate::data::load_replayable(p)));
+            let (exps, _notes) = crate::identify::prepare_experiments(logs).map_err(|e| e.to_string())?;
+            run_diagnose_on(&m, &exps, r)
+        };
+        match Job::spawn("diagnose", self.clock.now(), job) {
             Ok(j) => self.diag_job = Some(j),
             Err(e) => self.error = Some(e),
         }
@@ -488,6 +536,66 @@ impl Workbench {
             }
             Err(e) => self.error = Some(e.to_string()),
         }
+    }
+
+    /// Accepts the last diagnosis's proposal: its final model file (`model_toml`: the
+    /// vocabulary's fitted model with the proposed `[[custom]]` or table terms, what `crowntwin
+    /// compare --model` would load) becomes the working model, its terms ticked in the editor
+    /// (a term of the same name replaced, the other terms unticked), and it is replayed; the
+    /// history row names the terms. *Fit* refits it at once. Refused, with why, when there is no
+    /// proposal or a job runs.
+    pub fn accept_proposal(&mut self) {
+        if self.busy() {
+            self.error = Some("Accept refused: a fit or diagnosis is running".into());
+            return;
+        }
+        let Some(u) = self.diagnosis.as_ref().and_then(|d| d.verdict.unexplained.as_ref()) else {
+            self.error = Some("Accept refused: no diagnosis with a proposal".into());
+            return;
+        };
+        let (Some(text), true) = (&u.model_toml, u.significant) else {
+            self.error = Some("Accept refused: the diagnosis proposes no term".into());
+            return;
+        };
+        let proposed: Vec<String> = u.terms.iter().map(|p| p.name.clone()).collect();
+        let m = match Model::parse(text, "the diagnosis's proposed model") {
+            Ok(m) => m,
+            Err(e) => {
+                self.error = Some(format!("Accept refused: {e}"));
+                return;
+            }
+        };
+        for t in &mut self.editor.terms {
+            t.included = false;
+        }
+        for e in &m.custom {
+            let draft = super::custom_editor::TermDraft::from_effect(e, true);
+            match self.editor.terms.iter_mut().find(|t| t.name.trim() == e.name) {
+                Some(t) => *t = draft,
+                None => self.editor.terms.push(draft),
+            }
+        }
+        let mut base = m;
+        base.custom.clear();
+        self.model = base;
+        self.error = None;
+        let kinds: Vec<String> = proposed
+            .iter()
+            .map(|n| {
+                let table = self
+                    .editor
+                    .terms
+                    .iter()
+                    .find(|t| t.name.trim() == n)
+                    .is_some_and(|t| t.is_table());
+                format!("{n}{}", if table { " (table)" } else { "" })
+            })
+            .collect();
+        self.notice = Some(format!(
+            "accepted {} into the working model (ticked in Custom effects); Fit refits it",
+            kinds.join(", ")
+        ));
+        self.replay(&format!("accept {} from the diagnosis", kinds.join(", ")));
     }
 
     /// Adds the `[[custom]]` terms of [`Workbench::import_text`] to the editor, unticked.
@@ -573,6 +681,7 @@ impl Workbench {
                     self.load_job = None;
                     self.notice = Some(format!("loaded {} ({} samples)", l.log.source, l.log.len()));
                     ch.loaded = Some(l.log.clone());
+                    self.also.retain(|p| Path::new(&l.log.source) != p);
                     self.loaded = Some(l);
                     self.eval = None;
                     self.history.clear();
@@ -682,7 +791,7 @@ impl Workbench {
                         let added = self.editor.add_new_terms(&m.custom);
                         if !added.is_empty() {
                             notice.push_str(&format!(
-                                "; something outside the vocabulary: proposed {} (in the editor, tick to include)",
+                                "; something outside the vocabulary: proposed {} (Accept in the evidence puts it into the model; it is also in the editor, unticked)",
                                 added.join(", ")
                             ));
                         }

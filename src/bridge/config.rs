@@ -295,8 +295,16 @@ fn read(path: &Path) -> Result<String, BridgeError> {
     Ok(crate::data::input::read_text(path)?)
 }
 
+/// A config's path: `~/…` under the user's home folder (`$HOME`; the temporary folder without
+/// one), so a shipped config can keep what it writes (certificates) out of the checkout; other
+/// relative paths relative to the config file's folder `base`.
 fn resolve(base: &Path, p: &mut PathBuf) {
-    if !p.as_os_str().is_empty() && p.is_relative() {
+    if let Ok(rest) = p.strip_prefix("~") {
+        let home = std::env::var_os("HOME")
+            .filter(|h| !h.is_empty())
+            .map_or_else(std::env::temp_dir, PathBuf::from);
+        *p = home.join(rest);
+    } else if !p.as_os_str().is_empty() && p.is_relative() {
         *p = base.join(&*p);
     }
 }

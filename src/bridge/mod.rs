@@ -414,6 +414,44 @@ pub struct BridgeStats {
     pub resyncs: u64,
 }
 
+/// Largest |PC − rig| clock offset shown as a number: beyond it the two clocks count from
+/// different origins (the rig's from its start, the PC's from the calendar) and the difference
+/// says nothing about latency.
+pub const MAX_SHOWN_CLOCK_OFFSET_US: i64 = 3_600_000_000;
+
+/// The clock offset in words: milliseconds, or that the clocks have different origins.
+pub fn clock_offset_words(us: i64) -> String {
+    if us.unsigned_abs() <= MAX_SHOWN_CLOCK_OFFSET_US as u64 {
+        format!("{:.3} ms", us as f64 * 1e-3)
+    } else {
+        "not comparable (the rig's clock counts from its own start)".to_string()
+    }
+}
+
+/// The counters in words, as the CLI prints them: what arrived, what was lost or refused
+/// (only the counters that are not zero), the clock offset.
+impl std::fmt::Display for BridgeStats {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} received, {} delivered", self.received, self.delivered)?;
+        for (n, what) in [
+            (self.missing, "lost"),
+            (self.duplicates, "duplicated"),
+            (self.out_of_order, "out of order"),
+            (self.late, "late"),
+            (self.malformed, "malformed"),
+            (self.foreign, "from a foreign address"),
+            (self.resyncs, "sequence resynchronisations"),
+            (self.peer_timeouts, "peer timeouts"),
+            (self.reconnects, "reconnects"),
+        ] {
+            if n > 0 {
+                write!(f, ", {n} {what}")?;
+            }
+        }
+        write!(f, "; clock offset {}", clock_offset_words(self.clock_offset_us))
+    }
+}
+
 /// Shared atomic counters behind [`BridgeStats`], cheap to update from any thread.
 #[derive(Debug, Default)]
 pub struct StatsCounters {

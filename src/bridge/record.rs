@@ -254,6 +254,20 @@ pub struct RecordSummary {
     pub frames: u64,
 }
 
+/// The recording in words: frames and files.
+impl std::fmt::Display for RecordSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let files: Vec<String> = self.files.iter().map(|p| p.display().to_string()).collect();
+        write!(
+            f,
+            "{} frame{} in {}",
+            self.frames,
+            if self.frames == 1 { "" } else { "s" },
+            files.join(", ")
+        )
+    }
+}
+
 impl McapRecorder {
     /// Create `path` — or, when it exists, the next free `NAME.k.mcap` — and write the header,
     /// schema and channels. Roll-over files take free names the same way.

@@ -273,6 +273,17 @@ pub struct RigSimSummary {
     pub opcua_published: u64,
 }
 
+/// What the simulator served, in words.
+impl std::fmt::Display for RigSimSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "served {} frames: {} UDP datagrams sent, {} OPC UA publishes",
+            self.frames, self.udp_sent, self.opcua_published
+        )
+    }
+}
+
 /// A running rig simulator (UDP sender and/or OPC UA server) fed by any frame source.
 pub struct RigSim {
     thread: Option<std::thread::JoinHandle<Result<RigSimSummary, BridgeError>>>,

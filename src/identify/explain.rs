@@ -175,7 +175,23 @@ pub struct Step {
     pub heldout_cost: f64,
 }
 
+/// What the verdict says when the held-out blocks could not have seen a missing effect of any
+/// size ([`crate::identify::evidence::Power`]).
+pub const NOT_ENOUGH_DATA: &str = "not enough data to tell";
+
 impl Diagnosis {
+    /// Whether the logs could tell: the block test had the power to see a missing effect
+    /// (`verdict.power.sufficient`); when not, "nothing missing" means nothing.
+    pub fn can_tell(&self) -> bool {
+        self.verdict.power.sufficient
+    }
+
+    /// Whether the logs are too thin to say if structure remains beyond the vocabulary: the
+    /// residual looks unstructured but the test could not have seen a missing effect.
+    pub fn unexplained_untold(&self) -> bool {
+        !self.can_tell() && self.verdict.unexplained.as_ref().is_some_and(|u| !u.structured)
+    }
+
     /// What round `i` (0-based) decided.
     pub fn outcome(&self, i: usize) -> Outcome<'_> {
         let Some(r) = self.rounds.get(i) else {
@@ -455,6 +471,44 @@ impl fmt::Display for RoundText<'_> {
     }
 }
 
+/// A unit as an engineer writes it, for the screen and the terminal: products with a centre
+/// dot, squares and cubes as superscripts, negative powers as a denominator ("kg*m*s^-1" ->
+/// "kg·m/s", "N*s/m" -> "N·s/m", "m^3/s" -> "m³/s"). Only the text changes: model files keep the
+/// unit as typed (the parser reads `*` and `^`).
+pub fn unit_text(unit: &str) -> String {
+    fn power(base: &str, p: &str) -> String {
+        match p {
+            "1" => base.to_string(),
+            "2" => format!("{base}²"),
+            "3" => format!("{base}³"),
+            _ => format!("{base}^{p}"),
+        }
+    }
+    let u = unit.trim();
+    // A plain product of factors (no quotient, no parentheses): negative powers go below.
+    if !u.contains('/') && !u.contains('(') && u.contains("^-") {
+        let (mut num, mut den) = (Vec::new(), Vec::new());
+        for f in u.split('*') {
+            match f.split_once('^') {
+                Some((b, p)) if p.starts_with('-') => den.push(power(b, &p[1..])),
+                Some((b, p)) => num.push(power(b, p)),
+                None => num.push(f.to_string()),
+            }
+        }
+        let top = if num.is_empty() {
+            "1".to_string()
+        } else {
+            num.join("·")
+        };
+        return match den.len() {
+            0 => top,
+            1 => format!("{top}/{}", den[0]),
+            _ => format!("{top}/({})", den.join("·")),
+        };
+    }
+    u.replace('*', "·").replace("^2", "²").replace("^3", "³")
+}
+
 /// Estimates with standard errors, and a warning for every one that ended on its bound.
 pub struct EstimatesText<'a>(pub &'a FitResult);
 
@@ -467,7 +521,7 @@ impl fmt::Display for EstimatesText<'_> {
                 e.name,
                 e.value,
                 e.std_err,
-                e.unit,
+                unit_text(&e.unit),
                 if e.at_bound { "  (on its bound)" } else { "" }
             )?;
         }
@@ -492,7 +546,7 @@ impl fmt::Display for Diagnosis {
         // An empty verdict means "nothing of at least the size the test can see" only where
         // the blocks had the power to see it (`identify::evidence::Power`).
         let power = &self.verdict.power;
-        if power.sufficient {
+        if self.can_tell() {
             writeln!(f, "missing: [{}]", names(&self.verdict.missing))?;
             if self.verdict.missing.is_empty() {
                 writeln!(f, "  ({})", power.describe())?;
@@ -500,14 +554,14 @@ impl fmt::Display for Diagnosis {
         } else {
             writeln!(
                 f,
-                "missing: not enough data to tell (found: [{}]); {}",
+                "missing: {NOT_ENOUGH_DATA} (found: [{}]); {}",
                 names(&self.verdict.missing),
                 power.describe()
             )?;
         }
         if let Some(u) = &self.verdict.unexplained {
-            if !u.structured && !power.sufficient {
-                writeln!(f, "unexplained: not enough data to tell whether structure remains")?;
+            if self.unexplained_untold() {
+                writeln!(f, "unexplained: {NOT_ENOUGH_DATA} whether structure remains")?;
             } else {
                 write!(f, "{u}")?;
             }
@@ -525,6 +579,17 @@ impl fmt::Display for Diagnosis {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn units_read_as_written_by_hand() {
+        assert_eq!(unit_text("kg*m*s^-1"), "kg·m/s");
+        assert_eq!(unit_text("N*s/m"), "N·s/m");
+        assert_eq!(unit_text("m^3/s"), "m³/s");
+        assert_eq!(unit_text("kg*m^2*s^-2*K^-1"), "kg·m²/(s²·K)");
+        assert_eq!(unit_text("s^-1"), "1/s");
+        assert_eq!(unit_text("N"), "N");
+        assert_eq!(unit_text("m^0.5"), "m^0.5");
+    }
 
     #[test]
     fn every_signature_metric_has_its_regime() {

@@ -263,6 +263,11 @@ pub struct LiveTwin {
     probe: Option<CycleProbe>,
     /// Why the twin stopped (a diverged plant, a failed sensor term), once it did.
     fault: Option<super::rig::Fault>,
+    /// The rows PLC Log would write: the run's figures are counted on them, as `crowntwin run`
+    /// counts its own (`runtime::run`), so the two agree on the same scene.
+    rows: super::record::RowSampler,
+    /// The step the scene ends at (its `duration_s`, rounded to steps as `crowntwin run` does).
+    end_steps: u64,
 }
 
 impl LiveTwin {
@@ -294,6 +299,8 @@ impl LiveTwin {
                 recorder: None,
                 probe: None,
                 fault: None,
+                rows: super::record::RowSampler::new(scene.file.sensors.seed),
+                end_steps: (scene.file.scene.duration_s / scene.file.scene.step_s).round() as u64,
             },
             refused,
         ))
@@ -346,8 +353,10 @@ impl LiveTwin {
         }
         let (t, s, out, o) = (c.t_s, &c.sample, &c.control, &c.outputs);
         let setpoint = out.setpoint_n.is_finite().then_some(out.setpoint_n);
-        if t >= self.rig.ramp_s() {
-            self.stats.add(s.v[ix::HOOK], setpoint);
+        if let Some(row) = self.rows.push(&c)
+            && row.sample.t_s >= self.rig.ramp_s()
+        {
+            self.stats.add(row.sample.v[ix::HOOK], setpoint);
         }
         if self.cycles.is_multiple_of(TREND_EVERY_CYCLES) {
             self.trends.push(
@@ -421,10 +430,12 @@ impl Source for LiveTwin {
     }
 
     fn advance_to(&mut self, to: f64, deadline: Option<Instant>, steps: &AtomicU64) -> Advance {
-        let target = ((to / self.rig.step_s()) + 1e-6).floor().max(0.0) as u64;
+        // The scene ends at its duration (the step `crowntwin run` stops at).
+        let target = (((to / self.rig.step_s()) + 1e-6).floor().max(0.0) as u64).min(self.end_steps);
         let mut n = 0u32;
-        if self.fault.is_some() {
-            // A diverged plant or a failed sensor term stops the twin where it failed.
+        if self.fault.is_some() || self.rig.steps() >= self.end_steps {
+            // A diverged plant or a failed sensor term stops the twin where it failed; the
+            // scene's end stops it there.
             return Advance::Ended;
         }
         while self.rig.steps() < target {
@@ -443,6 +454,9 @@ impl Source for LiveTwin {
             if n.is_multiple_of(256) && deadline.is_some_and(|d| Instant::now() >= d) {
                 return Advance::Deadline;
             }
+        }
+        if self.rig.steps() >= self.end_steps {
+            return Advance::Ended;
         }
         Advance::Reached
     }

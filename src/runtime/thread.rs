@@ -241,6 +241,8 @@ pub struct Snapshot {
     pub note: Option<(u64, String)>,
     /// Scene name.
     pub scene: String,
+    /// The scene's duration, s: the live twin ends (paused) there, as `crowntwin run` does.
+    pub duration_s: f64,
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -540,6 +542,7 @@ impl SimThread {
             error: self.error.clone(),
             note: self.note.clone(),
             scene: self.scene.file.scene.name.clone(),
+            duration_s: self.scene.file.scene.duration_s,
         })
     }
 
@@ -840,5 +843,6 @@ fn empty_snapshot(scene: &Scene, setup: &RigSettings) -> Snapshot {
         error: None,
         note: None,
         scene: scene.file.scene.name.clone(),
+        duration_s: scene.file.scene.duration_s,
     }
 }
