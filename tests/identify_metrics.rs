@@ -199,6 +199,7 @@ fn synthetic() -> (Experiment, Prediction) {
             rack_force_n: 0.0,
             drive_inertia_kg: 0.0,
         },
+        start: crowntwin::identify::replay::Start::Rest,
     };
     let ring: Vec<f64> = t.iter().map(|&t| 20.0 * (TAU * 9.0 * t).sin()).collect();
     let pred = Prediction {

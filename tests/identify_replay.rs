@@ -398,3 +398,170 @@ fn stuck_stroke_shift_is_an_equilibrium() {
         assert!(gas > cyl && gas < 1.5 * cyl, "the cylinders' fluid came from the gas");
     }
 }
+
+// ---- A replay that starts mid-run ----
+
+/// Largest RMS of a cut replay less the whole one over the cut's first seconds, in sensor
+/// scales (`SENSOR_SCALE`). Measured at most 5.6 (the hookload at a reversal on a log whose
+/// friction the model lacks, and on the rubber hose with the drive in the loop, whose rack
+/// observer relearns the gear friction's drift per direction); the start from the mean of the
+/// first 0.3 s reaches 214.
+const CUT_FIRST_BOUND: f64 = 6.0;
+/// ... and over the whole cut: measured at most 1.6; the start from the mean, 38.
+const CUT_WHOLE_BOUND: f64 = 2.0;
+
+/// The log from the first sample at or after `t_cut` on: a recording that begins mid-motion.
+fn cut(log: &Log, t_cut: f64) -> Log {
+    let i = log.t.partition_point(|&t| t < t_cut);
+    let mut c = log.clone();
+    c.t.drain(..i);
+    for col in c.cols.iter_mut().flatten() {
+        col.drain(..i);
+    }
+    c
+}
+
+/// Where to cut a log's run, found in its heave command after `after` s: at speed (the
+/// largest |heave rate| of a wave period), at a reversal (the heave rate's sign change
+/// after it) and half-way between (half the speed, accelerating or braking).
+fn cut_points(exp: &Experiment, after: f64) -> Vec<(&'static str, f64)> {
+    let (t, v) = (&exp.t, &exp.heave_vel);
+    let i0 = exp.index_at(after);
+    let i1 = exp.index_at(after + 12.0).min(t.len() - 1);
+    let fast = (i0..i1)
+        .max_by(|&a, &b| v[a].abs().total_cmp(&v[b].abs()))
+        .expect("samples after the cut's start");
+    let rev = (fast..t.len() - 1)
+        .find(|&i| v[i].signum() != v[i + 1].signum())
+        .expect("a reversal after the fastest sample");
+    let half = (fast..rev).find(|&i| v[i].abs() < 0.5 * v[fast].abs()).unwrap_or(fast);
+    vec![
+        ("at speed", t[fast]),
+        ("half speed", t[half]),
+        ("at a reversal", t[rev]),
+    ]
+}
+
+/// RMS over samples `range` of the cut's prediction less the whole log's on the same samples,
+/// per channel, over its sensor scale (the residuals' normalisation, `SENSOR_SCALE`).
+fn cut_vs_whole(whole: &Prediction, offset: usize, cut: &Prediction, range: std::ops::Range<usize>) -> [f64; 5] {
+    std::array::from_fn(|k| {
+        let scale = crowntwin::identify::replay::SENSOR_SCALE[k];
+        let n = range.len() as f64;
+        (range
+            .clone()
+            .map(|i| ((cut.out[k][i] - whole.out[k][i + offset]) / scale).powi(2))
+            .sum::<f64>()
+            / n)
+            .sqrt()
+    })
+}
+
+/// A log cut mid-run — at speed, half-way to a reversal and at a reversal — replays like the
+/// same interval of the whole log's replay: every channel within the order of its sensor's
+/// noise floor over the cut's first 3 s and over the whole cut (the mid-run start estimated
+/// from the first samples, `Plant::new_in_motion`), on rig logs of both strings, passive and
+/// active, WT001 as the input and the drive in the loop. A start from the mean of the first
+/// 0.3 s of motion misses by two orders of magnitude at first (PT002 to 110 bar) and by
+/// several floors for the rest of the run (the gas mass and the pretension it sets).
+#[test]
+fn a_replay_cut_mid_run_matches_the_whole_one() {
+    use crowntwin::identify::replay::Start;
+    let data = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
+    let steel = Model::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/models/april_fitted.toml"))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let rubber =
+        Model::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/models/may_rubber_fitted.toml"))
+            .unwrap_or_else(|e| panic!("{e}"));
+    let cases = [
+        ("rig/april/passive_wave2_6bar.csv", &steel, false),
+        ("rig/may/ffb_wave3_7bar_steel.csv", &steel, true),
+        ("rig/may/follow_wave2_6bar_rubber.csv", &rubber, true),
+        ("rig/may/ffb_wave2_6bar_rubber.csv", &rubber, false),
+        ("diagnosis/demo_pressure_friction/run_wave2_8bar.csv", &steel, false),
+    ];
+    let first_s = 3.0;
+    let mut worst = [0.0f64; 2];
+    for (file, model, drive) in cases {
+        let log = crowntwin::data::load_log(&data.join(file)).unwrap_or_else(|e| panic!("{e}"));
+        let prepare = |l: &Log| {
+            if drive {
+                Experiment::from_log_with_drive(l)
+            } else {
+                Experiment::from_log(l)
+            }
+            .unwrap_or_else(|e| panic!("{e}"))
+        };
+        let whole = prepare(&log);
+        assert_eq!(whole.start, Start::Rest, "{file} starts at rest");
+        let pw = simulate(model, &whole, whole.t.len(), REPLAY_STEP_S);
+        assert!(!pw.diverged, "{file}: the whole replay diverged");
+        println!(
+            "\n{file} (drive in the loop: {drive}): cut − whole, RMS / sensor scale, first {first_s} s | whole cut"
+        );
+        for (label, t_cut) in cut_points(&whole, 20.0) {
+            let c = prepare(&cut(&log, t_cut));
+            assert!(
+                matches!(c.start, Start::Motion { .. }),
+                "{file} cut at {t_cut} s: {:?}",
+                c.start
+            );
+            let pc = simulate(model, &c, c.t.len(), REPLAY_STEP_S);
+            assert!(!pc.diverged, "{file} cut at {t_cut} s diverged");
+            let offset = whole.index_at(c.t[0]);
+            let n_first = c.index_at(c.t[0] + first_s);
+            let first = cut_vs_whole(&pw, offset, &pc, 0..n_first);
+            let all = cut_vs_whole(&pw, offset, &pc, 0..pc.len);
+            let cell = |x: &[f64; 5]| x.iter().map(|v| format!("{v:>7.2}")).collect::<String>();
+            println!("  {label:<14} t = {t_cut:>7.2} s  {} |{}", cell(&first), cell(&all));
+            // Against the measurements on the cut's samples: the cut's error and the whole's.
+            let err = |p: &Prediction, off: usize| -> [f64; 5] {
+                std::array::from_fn(|k| {
+                    let Some(m) = &whole.measured[k] else { return f64::NAN };
+                    let scale = crowntwin::identify::replay::SENSOR_SCALE[k];
+                    let n = pc.len as f64;
+                    ((0..pc.len)
+                        .map(|i| ((p.out[k][i + off] - m[i + offset]) / scale).powi(2))
+                        .sum::<f64>()
+                        / n)
+                        .sqrt()
+                })
+            };
+            println!(
+                "  {:<14}   error cut {} | whole {}",
+                "",
+                cell(&err(&pc, 0)),
+                cell(&err(&pw, offset))
+            );
+            // The start from the mean of the first 0.3 s, as for a log at rest.
+            let mut rest = c.clone();
+            rest.start = Start::Rest;
+            let n0 = rest.t.iter().take_while(|&&x| x < rest.t[0] + 0.3).count().max(5);
+            let mean = |x: &[f64]| x[..n0].iter().sum::<f64>() / n0 as f64;
+            rest.setup.air_pressure_pa = mean(rest.measured[1].as_deref().unwrap()) * 1e5;
+            rest.setup.stroke_m = mean(rest.measured[3].as_deref().unwrap());
+            rest.setup.heave_m = mean(&rest.heave);
+            rest.setup.rack_force_n = mean(&rest.rack);
+            let pr = simulate(model, &rest, rest.t.len(), REPLAY_STEP_S);
+            if pr.len > n_first {
+                let rf = cut_vs_whole(&pw, offset, &pr, 0..n_first);
+                let ra = cut_vs_whole(&pw, offset, &pr, 0..pr.len);
+                println!("  {:<14}   rest start   {} |{}", "", cell(&rf), cell(&ra));
+            }
+            for (k, (f, a)) in first.iter().zip(&all).enumerate() {
+                worst[0] = worst[0].max(*f);
+                worst[1] = worst[1].max(*a);
+                let ch = crowntwin::identify::replay::out_name(k);
+                assert!(
+                    *f <= CUT_FIRST_BOUND && *a <= CUT_WHOLE_BOUND,
+                    "{file} cut {label} at {t_cut:.2} s: {ch} {f:.2} over the first {first_s} s, {a:.2} over the cut \
+                     (× its sensor scale; bounds {CUT_FIRST_BOUND}, {CUT_WHOLE_BOUND})"
+                );
+            }
+        }
+    }
+    println!(
+        "worst: first {first_s} s {:.2}, whole cut {:.2} × the sensor scale",
+        worst[0], worst[1]
+    );
+}

@@ -68,7 +68,7 @@ pub fn of_log(model: &Model, log: &Log, seconds: f64) -> Result<Trace, crate::da
     let exp = Experiment::from_log(log)?;
     let h = REPLAY_STEP_S;
     let t0 = exp.t_plc[0];
-    let mut st = Stepper::new(model, &exp.setup, h, t0, None, false);
+    let mut st = Stepper::new(model, &exp.setup, h, t0, None, false, None);
     let mut terms = SensorTerms::of(&model.custom);
     let mut tr = Trace {
         params: vec![

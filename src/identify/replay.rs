@@ -46,9 +46,22 @@
 //!   with the encoder's noise floor as its measurement noise), on strings soft enough that the
 //!   stroke can tell where the block sits better than the load cells can tell the force it
 //!   carries (the rubber hose, not the steel rod: the observer's notes and docs/replay.md).
-//! - **Start.** The rig is at rest before the ramp: the starting equilibrium is the mean of
-//!   the first 0.3 s (air pressure, stroke, heave, rack force), with the seals unloaded (the
-//!   bristles undeflected), which is how a crowntwin run starts.
+//! - **Start.** A log that begins at rest (the platform moves less than the encoder's noise
+//!   floor, [`REST_SPAN_M`], over its first 0.3 s: the rig before its ramp, every crowntwin
+//!   run) starts from the mean of the first 0.3 s (air pressure, stroke, heave, rack force),
+//!   the seals unloaded (bristles undeflected), as a run starts ([`Start::Rest`]). A log that
+//!   begins in motion (a bridge recording, a log cut mid-run, the live mirror joining a
+//!   running rig) starts from the state the first samples show ([`Start::Motion`],
+//!   [`estimate_start`]): the values at the first sample's PLC cycle from least-squares lines
+//!   over the first [`START_FIT_S`] (the stroke carried by the smooth heave command, the
+//!   crown block's velocity from the hookload's slope), the model's own steady state for that
+//!   motion for everything the channels do not show (`Plant::new_in_motion`: the gas mass
+//!   that gives the measured pressure at the measured stroke, the orifice's drop for the flow
+//!   the cylinders take, the bristles the stroke rate before the start left, the pretension
+//!   that balances the block with the friction it carries). A mean over 0.3 s of motion
+//!   instead puts the model's stroke centimetres from the first sample's: the first step
+//!   closes the gap through the orifice (PT002 to 110 bar) and rings the string, and the gas
+//!   mass and pretension it sets are off for the whole replay (docs/replay.md measures both).
 //! - **Step.** [`REPLAY_STEP_S`] on a grid through the first sample's PLC cycle, so that with a
 //!   step dividing the PLC cycle every sample falls on a step's end. Nothing depends on the
 //!   step the plant that made the log used.
@@ -58,7 +71,7 @@ use crate::data::csvlog::{Log, LogError};
 use crate::sim::drive::{Drive, DriveParams, rpm_per_mps};
 use crate::sim::effects::custom::SensorTerms;
 use crate::sim::model::Model;
-use crate::sim::plant::{Inputs, Outputs, Plant, RigSetup};
+use crate::sim::plant::{Inputs, Motion, Outputs, Plant, RigSetup};
 use crate::sim::sensors::{SPEED_NOISE_RPM, noise_floor};
 
 /// Output channels compared with the model, in this order.
@@ -88,6 +101,23 @@ pub const HEAVE_SMOOTH_HALF_S: f64 = 0.05;
 pub const EQUILIBRIUM_S: f64 = 0.3;
 /// ... and of at least this many samples.
 pub const EQUILIBRIUM_MIN_SAMPLES: usize = 5;
+
+/// A log whose heave command spans less than this over its first [`EQUILIBRIUM_S`] begins at
+/// rest, m: the encoder's noise floor ([`SENSOR_SCALE`]), so that the rest start's mean lies
+/// within what the stroke can tell of the first sample's.
+pub const REST_SPAN_M: f64 = 2e-4;
+
+/// A mid-run start reads its values off least-squares lines over this many seconds from the
+/// first sample, s: 13 samples at 15 ms take the encoder's 31 µm and the load cells' 4.5 N to
+/// 17 µm and 2.5 N at the window's end, while the rig's motion (wave periods of 8–12 s) bends
+/// a line over 0.2 s by less than a µm of stroke.
+pub const START_FIT_S: f64 = 0.2;
+/// ... and of at least this many samples (else the rest start, [`Start::RestFallback`]).
+pub const START_FIT_MIN_SAMPLES: usize = 5;
+
+/// The platform's neutral heave, m: where a run starts at rest (docs/rig.md §2's waves and the
+/// JONSWAP seas are about it), so where the model's gas volume V0 holds.
+pub const HEAVE_NEUTRAL_M: f64 = 0.0;
 
 /// Time constant of the [`RackObserver`], s: the gear friction drifts over minutes (§6.4), the
 /// load cell's 4.5 N noise averages to ≈ 4.5·√(15 ms / 2τ) ≈ 0.4 N.
@@ -135,8 +165,238 @@ pub struct Experiment {
     /// ([`StrokeObserver`], where it helps: [`StrokeObserver::useful_for`]); set by
     /// [`Experiment::from_log_with_drive`].
     pub stroke_observer: bool,
-    /// Starting equilibrium.
+    /// Starting equilibrium (at rest), or the values at the first sample (in motion).
     pub setup: RigSetup,
+    /// How the replay starts: at rest, or in the motion the first samples show.
+    pub start: Start,
+}
+
+/// How a replay starts (the module's notes, "Start").
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Start {
+    /// The log begins at rest: the equilibrium of its first [`EQUILIBRIUM_S`].
+    Rest,
+    /// The log begins in motion: the state estimated from its first samples.
+    Motion {
+        /// Platform heave velocity at the first sample, m/s (up +).
+        heave_vel_mps: f64,
+        /// Platform heave acceleration, m/s².
+        heave_acc_mps2: f64,
+        /// Hookload slope, N/s (the crown block's velocity on a compliant string, ks·ż_c);
+        /// None when the log has no hookload channel (the block is then taken still).
+        hook_rate_n_per_s: Option<f64>,
+        /// Hookload at the first sample, N: the string's pretension and, through the block's
+        /// balance, the seals' friction; None without a hookload channel (the seals then at
+        /// their law's steady state for the stroke rate, the pretension from the balance).
+        hook_n: Option<f64>,
+    },
+    /// The log begins in motion but its first samples cannot tell the state (too few in the
+    /// first [`START_FIT_S`], or a value not finite): the rest start, with the reason.
+    RestFallback {
+        /// Why.
+        reason: &'static str,
+    },
+}
+
+impl Start {
+    /// What the plant is told of the motion (None: the rest start).
+    pub fn motion(&self) -> Option<Motion> {
+        match *self {
+            Start::Motion {
+                heave_vel_mps,
+                heave_acc_mps2,
+                hook_rate_n_per_s,
+                hook_n,
+            } => Some(Motion {
+                heave_vel_mps,
+                heave_acc_mps2,
+                hook_rate_n_per_s: hook_rate_n_per_s.unwrap_or(f64::NAN),
+                hook_n: hook_n.unwrap_or(f64::NAN),
+                heave_neutral_m: HEAVE_NEUTRAL_M,
+            }),
+            _ => None,
+        }
+    }
+
+    /// One line for a user: how the replay of a log started.
+    pub fn describe(&self) -> String {
+        match self {
+            Start::Rest => "starts at rest (the equilibrium of its first 0.3 s)".to_string(),
+            Start::Motion {
+                heave_vel_mps,
+                hook_rate_n_per_s,
+                ..
+            } => format!(
+                "starts in motion (heave rate {:.1} mm/s): state estimated from the first {:.1} s{}",
+                heave_vel_mps * 1e3,
+                START_FIT_S,
+                if hook_rate_n_per_s.is_none() {
+                    "; no hookload channel: the crown block taken still, the seals at their steady friction"
+                } else {
+                    ""
+                }
+            ),
+            Start::RestFallback { reason } => {
+                format!("starts in motion, but {reason}: replayed from the rest start, which rings at first")
+            }
+        }
+    }
+}
+
+/// How the replay of one log starts, for the outputs of `compare` and `diagnose`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct LogStart {
+    /// The log.
+    pub log: String,
+    /// Its start.
+    pub start: Start,
+    /// The same in words ([`Start::describe`]).
+    pub text: String,
+}
+
+/// The start of each experiment's replay.
+pub fn log_starts(exps: &[Experiment]) -> Vec<LogStart> {
+    exps.iter()
+        .map(|e| LogStart {
+            log: e.name.clone(),
+            start: e.start,
+            text: e.start.describe(),
+        })
+        .collect()
+}
+
+/// One line per log whose replay does not start at rest (nothing for a log at rest).
+pub fn fmt_starts(f: &mut std::fmt::Formatter<'_>, starts: &[LogStart]) -> std::fmt::Result {
+    for s in starts.iter().filter(|s| s.start != Start::Rest) {
+        writeln!(f, "{}: {}", s.log, s.text)?;
+    }
+    Ok(())
+}
+
+/// The first samples of a log or a stream, for [`estimate_start`]: PLC instants, the heave
+/// command raw and smoothed (value and rate, as the replay's input), and the channels read
+/// at the start (log units, `t` the stamps; `hook` None when the log has neither WT002 nor WT003).
+pub(crate) struct FirstSamples<'a> {
+    pub t: &'a [f64],
+    pub t_plc: &'a [f64],
+    pub heave_raw: &'a [f64],
+    pub heave: &'a [f64],
+    pub heave_vel: &'a [f64],
+    pub stroke: &'a [f64],
+    pub p_air: &'a [f64],
+    pub rack: &'a [f64],
+    pub hook: Option<&'a [f64]>,
+}
+
+/// The replay's start from the first samples (the module's notes, "Start"): the rest
+/// equilibrium of the first [`EQUILIBRIUM_S`] when the platform stood still there, else the
+/// values at the first sample's PLC cycle and the motion there. Needs [`equilibrium_samples`]
+/// of them.
+pub(crate) fn estimate_start(f: &FirstSamples) -> (RigSetup, Start) {
+    let n0 = equilibrium_samples(f.t);
+    let t = f.t_plc;
+    let mean = |x: &[f64]| x[..n0].iter().sum::<f64>() / n0 as f64;
+    let rest = RigSetup {
+        air_pressure_pa: mean(f.p_air) * 1e5,
+        stroke_m: mean(f.stroke),
+        heave_m: mean(f.heave),
+        rack_force_n: mean(f.rack),
+        drive_inertia_kg: 0.0,
+    };
+    let (lo, hi) = f.heave_raw[..n0]
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+    if hi - lo <= REST_SPAN_M || !(hi - lo).is_finite() {
+        return (rest, Start::Rest);
+    }
+    let m = start_window(t);
+    if m < START_FIT_MIN_SAMPLES {
+        return (
+            rest,
+            Start::RestFallback {
+                reason: "fewer than 5 samples in its first 0.2 s",
+            },
+        );
+    }
+    let w = ..m;
+    let window_finite = |x: &[f64]| x[w].iter().all(|v| v.is_finite());
+    if ![f.heave, f.heave_vel, f.stroke, f.p_air, f.rack]
+        .iter()
+        .all(|x| window_finite(x))
+    {
+        return (
+            rest,
+            Start::RestFallback {
+                reason: "a value in its first 0.2 s is not finite",
+            },
+        );
+    }
+    // The stroke carried to the first instant by the smooth heave: s + z_p moves only with
+    // the crown block (s = s_n + z_c − z_p, docs/rig.md §3).
+    let carried: Vec<f64> = (0..m).map(|i| f.stroke[i] + f.heave[i]).collect();
+    let (s_plus_z, _) = line_at(&t[w], &carried, t[0]);
+    let (p_air, _) = line_at(&t[w], &f.p_air[w], t[0]);
+    let (rack, _) = line_at(&t[w], &f.rack[w], t[0]);
+    let hook = f.hook.filter(|h| window_finite(h)).map(|h| line_at(&t[w], &h[w], t[0]));
+    // The heave's acceleration from a quadratic over the window (its rate is the smoothed
+    // input's, the one the replay's first step takes).
+    let acc = quadratic_fit(&t[w], &f.heave_raw[w], t[0]).map_or(0.0, |c| 2.0 * c[2]);
+    let setup = RigSetup {
+        air_pressure_pa: p_air * 1e5,
+        stroke_m: s_plus_z - f.heave[0],
+        heave_m: f.heave[0],
+        rack_force_n: rack,
+        drive_inertia_kg: 0.0,
+    };
+    (
+        setup,
+        Start::Motion {
+            heave_vel_mps: f.heave_vel[0],
+            heave_acc_mps2: acc,
+            hook_rate_n_per_s: hook.map(|h| h.1),
+            hook_n: hook.map(|h| h.0),
+        },
+    )
+}
+
+/// Number of samples a mid-run start reads: those within [`START_FIT_S`] of the first.
+pub(crate) fn start_window(t_plc: &[f64]) -> usize {
+    t_plc
+        .first()
+        .map_or(0, |&t0| t_plc.partition_point(|&x| x <= t0 + START_FIT_S + 1e-9))
+}
+
+/// Least-squares line through (t, y) evaluated at `at`: (value, slope).
+fn line_at(t: &[f64], y: &[f64], at: f64) -> (f64, f64) {
+    let n = t.len() as f64;
+    let tm = t.iter().map(|x| x - at).sum::<f64>() / n;
+    let ym = y.iter().sum::<f64>() / n;
+    let (mut sxy, mut sxx) = (0.0, 0.0);
+    for (x, v) in t.iter().zip(y) {
+        let dx = x - at - tm;
+        sxy += dx * (v - ym);
+        sxx += dx * dx;
+    }
+    let b = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+    (ym - b * tm, b)
+}
+
+/// Least-squares quadratic a + b·x + c·x², x = t − `at`: [a, b, c] (None if singular).
+fn quadratic_fit(t: &[f64], y: &[f64], at: f64) -> Option<[f64; 3]> {
+    let mut m = [[0.0f64; 3]; 3];
+    let mut r = [0.0f64; 3];
+    for (x, v) in t.iter().zip(y) {
+        let x = x - at;
+        let p = [1.0, x, x * x];
+        for a in 0..3 {
+            r[a] += p[a] * v;
+            for b in 0..3 {
+                m[a][b] += p[a] * p[b];
+            }
+        }
+    }
+    solve3(m, r)
 }
 
 impl Experiment {
@@ -155,15 +415,17 @@ impl Experiment {
         }
         let t_plc: Vec<f64> = log.t.iter().map(|&t| plc_instant(t)).collect();
         let (heave, heave_vel) = smooth_quadratic(&t_plc, heave_raw, HEAVE_SMOOTH_HALF_S);
-        let n0 = equilibrium_samples(&log.t);
-        let mean = |x: &[f64]| x[..n0].iter().sum::<f64>() / n0 as f64;
-        let setup = RigSetup {
-            air_pressure_pa: mean(p_air) * 1e5,
-            stroke_m: mean(stroke),
-            heave_m: mean(&heave),
-            rack_force_n: mean(&rack),
-            drive_inertia_kg: 0.0,
-        };
+        let (setup, start) = estimate_start(&FirstSamples {
+            t: &log.t,
+            t_plc: &t_plc,
+            heave_raw,
+            heave: &heave,
+            heave_vel: &heave_vel,
+            stroke,
+            p_air,
+            rack: &rack,
+            hook: log.col(ix::HOOK).or(log.col(ix::WOB)),
+        });
         let measured = std::array::from_fn(|k| log.col(OUT_CHANNELS[k]).map(|c| c.to_vec()));
         Ok(Experiment {
             name: log.source.clone(),
@@ -177,6 +439,7 @@ impl Experiment {
             measured,
             stroke_observer: false,
             setup,
+            start,
         })
     }
 
@@ -340,6 +603,19 @@ impl RackObserver {
             n_neg: 0,
             t_last: t0,
         }
+    }
+
+    /// The estimate of the direction the stroke slides in at `stroke_rate_mps` counted as the
+    /// mean of `n` residuals already (a mid-run start's estimate from its first samples), so
+    /// that the next residual is averaged in, not taken whole; nothing at rates the observer
+    /// does not learn at.
+    pub fn primed(mut self, stroke_rate_mps: f64, n: u32) -> RackObserver {
+        if stroke_rate_mps > RACK_OBSERVER_MIN_SPEED_MPS {
+            self.n_pos = n;
+        } else if stroke_rate_mps < -RACK_OBSERVER_MIN_SPEED_MPS {
+            self.n_neg = n;
+        }
+        self
     }
 
     /// Weight of the extending direction at a stroke rate (the drive's smoothing of its
@@ -513,10 +789,23 @@ pub(crate) struct Stepper {
 }
 
 impl Stepper {
-    /// The model at its starting equilibrium at time `t0`; `drive`: the log holds the
-    /// setpoint (the drive runs in the loop), with the speed sensor's noise, rpm RMS.
-    pub fn new(model: &Model, setup: &RigSetup, h: f64, t0: f64, drive: Option<f64>, stroke_obs: bool) -> Stepper {
-        let plant = Plant::new(model, setup, h);
+    /// The model at its start at time `t0`; `drive`: the log holds the setpoint (the drive
+    /// runs in the loop), with the speed sensor's noise, rpm RMS; `motion`: the rig is caught
+    /// in motion ([`Start::motion`]), with the samples of the first [`START_FIT_S`] as
+    /// (PLC instant s, total torque setpoint Nm — NaN without the drive —, WT001 N).
+    pub fn new(
+        model: &Model,
+        setup: &RigSetup,
+        h: f64,
+        t0: f64,
+        drive: Option<f64>,
+        stroke_obs: bool,
+        motion: Option<(Motion, &[(f64, f64, f64)])>,
+    ) -> Stepper {
+        let plant = match &motion {
+            Some((m, _)) => Plant::new_in_motion(model, setup, m, h),
+            None => Plant::new(model, setup, h),
+        };
         let string_ks = plant.string_stiffness();
         let out = *plant.outputs();
         let drive = drive.map(|sigma| {
@@ -525,8 +814,31 @@ impl Stepper {
                 friction_drift_nm: 0.0,
                 ..DriveParams::default()
             };
+            let d = Drive::new(p, 0.0);
             // At rest the drive's force is the rack force of the set-up (no friction at v = 0).
-            (Drive::new(p, 0.0), RackObserver::new(setup.rack_force_n, t0), sigma)
+            // In motion the observer starts with what WT001 holds beyond the drive's force,
+            // averaged over the first samples (each at its logged setpoint, compensation
+            // included, and the stroke rate there, v + z̈_s·(t − t0) with z̈_s ≈ −z̈_p): WT001
+            // reads the drive's force plus m_d·z̈_p, its inertia's reaction to the stroke
+            // acceleration (z̈_c ≈ 0). At a reversal one sample would not do: the logged
+            // compensation switches by 180 N there on the speed sensor's noise (§6.4).
+            let (d0, n0) = match &motion {
+                Some((m, w)) if w.iter().any(|s| s.1.is_finite() && s.2.is_finite()) => {
+                    let lim = d.torque_limit_nm();
+                    let (mut sum, mut n) = (0.0, 0.0);
+                    for &(t, sp, wt001) in w.iter().filter(|s| s.1.is_finite() && s.2.is_finite()) {
+                        let v = out.stroke_rate_mps - m.heave_acc_mps2 * (t - t0);
+                        let friction = d.gear_friction_at(v * rpm_per_mps(&d.p), t);
+                        let force = (d.p.efficiency * sp.clamp(-lim, lim) - friction) * d.p.force_per_torque();
+                        sum += wt001 - setup.drive_inertia_kg * m.heave_acc_mps2 - force;
+                        n += 1.0;
+                    }
+                    (sum / n, n as u32)
+                }
+                _ => (setup.rack_force_n, 0),
+            };
+            let obs = RackObserver::new(d0, t0).primed(out.stroke_rate_mps, n0);
+            (d, obs, sigma)
         });
         Stepper {
             plant,
@@ -674,7 +986,14 @@ pub fn simulate(model: &Model, exp: &Experiment, until: usize, h: f64) -> Predic
     }
     let t0 = exp.t_plc[0];
     let drive = exp.drive_sp.is_some().then_some(exp.speed_noise_rpm);
-    let mut st = Stepper::new(model, &exp.setup, h, t0, drive, exp.stroke_observer);
+    let window: Vec<(f64, f64, f64)> = (0..start_window(&exp.t_plc))
+        .map(|i| {
+            let k = exp.knot(i);
+            (k.t, k.sp + k.comp, k.rack)
+        })
+        .collect();
+    let motion = exp.start.motion().map(|m| (m, window.as_slice()));
+    let mut st = Stepper::new(model, &exp.setup, h, t0, drive, exp.stroke_observer, motion);
     // OUT_CHANNELS[3] is the stroke (GT001), the stroke observer's measurement.
     let stroke_meas = exp.measured[3].as_deref();
     let mut i = 0;

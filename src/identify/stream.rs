@@ -8,23 +8,25 @@
 //! up to 50 ms *after* the one in hand. So the stream model runs behind the newest sample by
 //! that window (plus one sampling interval): a sample is smoothed once a later one more than
 //! 50 ms newer has arrived, and the plant steps up to the newest smoothed sample. Everything
-//! else — the starting equilibrium from the first 0.3 s, the step grid from the first
+//! else — the start from the first samples (the equilibrium of the first 0.3 s at rest, the
+//! state the first samples show in motion: [`super::replay::Start`]), the step grid from the first
 //! sample's PLC cycle, the inputs between samples, the outputs at each sample's PLC cycle —
 //! is the batch code's, so a stream fed a whole log gives the batch prediction
 //! (`tests/identify_stream.rs`).
 //!
-//! The stream restarts (a new equilibrium) when rig time goes backwards (the rig restarted)
-//! or jumps forward by more than [`MAX_GAP_S`] (a lost link: the inputs in between are
-//! unknown).
+//! The stream restarts (a new start from the samples that follow, at rest or in motion) when
+//! rig time goes backwards (the rig restarted) or jumps forward by more than [`MAX_GAP_S`] (a
+//! lost link: the inputs in between are unknown), or when told to ([`StreamReplay::restart`]:
+//! a reconnect joins a rig that kept running, and the model starts again from the motion the
+//! new samples show).
 
 use super::replay::{
-    EQUILIBRIUM_S, HEAVE_SMOOTH_HALF_S, Knot, OUT_CHANNELS, Setpoint, Stepper, equilibrium_samples, plc_instant,
-    quadratic_at,
+    EQUILIBRIUM_S, FirstSamples, HEAVE_SMOOTH_HALF_S, Knot, OUT_CHANNELS, Setpoint, Start, Stepper,
+    equilibrium_samples, estimate_start, plc_instant, quadratic_at, start_window,
 };
 use crate::data::channels::{N, ix};
 use crate::sim::drive::{Drive, DriveParams};
 use crate::sim::model::Model;
-use crate::sim::plant::RigSetup;
 use crate::sim::sensors::SPEED_NOISE_RPM;
 
 /// A forward jump of rig time longer than this restarts the stream, s.
@@ -92,6 +94,8 @@ pub struct StreamReplay {
     lo: usize,
     hi: usize,
     run: Option<Running>,
+    /// How the model started (None before it did).
+    start: Option<Start>,
     diverged: bool,
     restarts: u64,
 }
@@ -130,6 +134,7 @@ impl StreamReplay {
             lo: 0,
             hi: 0,
             run: None,
+            start: None,
             diverged: false,
             restarts: 0,
         }
@@ -150,6 +155,12 @@ impl StreamReplay {
     /// Whether the model is running (its starting equilibrium is known).
     pub fn started(&self) -> bool {
         self.run.is_some()
+    }
+
+    /// How the model started from the stream's first samples: at rest, or in the motion they
+    /// show (None before it started).
+    pub fn start_kind(&self) -> Option<Start> {
+        self.start
     }
 
     /// Whether the model blew up (non-finite state); it stays stopped until a restart.
@@ -256,8 +267,8 @@ impl StreamReplay {
         }
     }
 
-    /// Starts the model once the first 0.3 s (at least 5 samples) are smoothed: the starting
-    /// equilibrium of [`super::replay::Experiment::from_log`].
+    /// Starts the model once the first 0.3 s (at least 5 samples) are smoothed: the start of
+    /// [`super::replay::Experiment::from_log`] (at rest or in motion, [`estimate_start`]).
     fn start(&mut self, out: &mut Vec<StreamPoint>) {
         if self.base != 0 || self.t.is_empty() {
             return;
@@ -271,22 +282,38 @@ impl StreamReplay {
         if self.heave_s.len() < n0 {
             return;
         }
-        let mean = |x: &[f64]| x[..n0].iter().sum::<f64>() / n0 as f64;
         let drive = self.with_drive
             && self.sp[..n0].iter().all(|s| s.controller_nm.is_finite())
             && self.speed[..n0].iter().all(|x| x.is_finite());
-        let setup = RigSetup {
-            air_pressure_pa: mean(&self.p_air) * 1e5,
-            stroke_m: mean(&self.stroke),
-            heave_m: mean(&self.heave_s),
-            rack_force_n: mean(&self.rack),
-            drive_inertia_kg: if drive {
-                DriveParams::default().reflected_inertia_kg()
-            } else {
-                0.0
-            },
+        // The hookload as the batch replay reads it: WT002, or WT003 when the frames lack it.
+        let column = |k: usize| -> Option<Vec<f64>> {
+            let c: Vec<f64> = self.measured.iter().map(|m| m[k]).collect();
+            c.iter().any(|x| x.is_finite()).then_some(c)
         };
+        let hook = column(0).or_else(|| column(4));
+        let (mut setup, start) = estimate_start(&FirstSamples {
+            t: &self.t,
+            t_plc: &self.tp,
+            heave_raw: &self.heave,
+            heave: &self.heave_s,
+            heave_vel: &self.heave_v,
+            stroke: &self.stroke,
+            p_air: &self.p_air,
+            rack: &self.rack,
+            hook: hook.as_deref(),
+        });
+        if drive {
+            setup.drive_inertia_kg = DriveParams::default().reflected_inertia_kg();
+        }
+        self.start = Some(start);
         let tp0 = self.tp[0];
+        let window: Vec<(f64, f64, f64)> = (0..start_window(&self.tp))
+            .map(|i| {
+                let k = self.knot(i, drive);
+                (k.t, k.sp + k.comp, k.rack)
+            })
+            .collect();
+        let motion = start.motion().map(|m| (m, window.as_slice()));
         let st = Stepper::new(
             &self.model,
             &setup,
@@ -294,6 +321,7 @@ impl StreamReplay {
             tp0,
             drive.then_some(SPEED_NOISE_RPM),
             drive,
+            motion,
         );
         let mut run = Running {
             st,

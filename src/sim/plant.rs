@@ -119,6 +119,28 @@ impl Default for RigSetup {
     }
 }
 
+/// What a plant that starts mid-run is told of the motion it is caught in
+/// ([`Plant::new_in_motion`]): a log or a stream that begins while the platform heaves.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Motion {
+    /// Platform heave velocity ż_p at the start, m/s (up +): the replay's own input there.
+    pub heave_vel_mps: f64,
+    /// Platform heave acceleration z̈_p at the start, m/s² (up +).
+    pub heave_acc_mps2: f64,
+    /// Hook tension's rate Ṫ at the start, N/s (NaN: not known). On a compliant string
+    /// Ṫ = ks·ż_c + kd·z̈_c (eq. 3.47), so the crown block moves at ż_c ≈ Ṫ/ks: the load
+    /// cells tell it far better than the encoder's 82 µm steps (a slope of 4.5 N noise over
+    /// 0.2 s is 1.6e-5 m/s on the steel rod). Unknown, the block is taken still (ż_c = 0, the
+    /// rest start's value; on the rod ż_c ≈ 1e-4 m/s at most).
+    pub hook_rate_n_per_s: f64,
+    /// Hook tension T at the start, N (NaN: not known): with it the string's pretension is
+    /// what the load cell reads and the seals carry what balances the block (below).
+    pub hook_n: f64,
+    /// The platform heave at which the model's gas volume V0 holds, m: its neutral, where a
+    /// run starts at rest (the waves of docs/rig.md §2 and the JONSWAP seas are about 0).
+    pub heave_neutral_m: f64,
+}
+
 /// Inputs at the end of a step.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Inputs {
@@ -491,6 +513,176 @@ impl Plant {
             p.out = p.outputs_now(setup.heave_m, setup.air_pressure_pa, setup.rack_force_n);
         }
         p
+    }
+
+    /// Compiles a model for a rig caught in motion at the start: at the set-up's stroke,
+    /// heave, air pressure and rack force (their values at the first instant, not a mean),
+    /// moving as `m` says. Each state is the model's own steady value for that motion, so the
+    /// first steps carry no transient of their own (signs of docs/rig.md §3):
+    ///
+    /// - **Kinematics.** ż_p from `m`; ż_c from the hookload's rate on a compliant string (0
+    ///   on a rigid one, where the stroke follows the platform); v = ż_c − ż_p.
+    /// - **Gas** (eq. 3.26). V0 is the gas volume with the platform at its neutral heave
+    ///   (where every run starts at rest): the stroke there is s_n = s + (z_p − z_n) (the block
+    ///   at its start, z_c = 0), so the gas now holds V_g = V0 + (V_cyl(s) − V_cyl(s_n)) (the fluid the cylinders
+    ///   gave up since is in the accumulator) with
+    ///   V_cyl = A1·s + A2·x_eq(s) (eq. 3.46), and its mass — the polytropic constant
+    ///   p_g·V_g^n, or p_g·V_g/T at ambient temperature with `gas_heat_transfer` — is the one
+    ///   that gives the measured air pressure in that volume. A mass taken at the rest volume
+    ///   instead would be a conserved error: the gas spring's stiffness n·p·A²/V_g off for the
+    ///   whole replay.
+    /// - **Fluid** (eq. 3.34, 3.35, 3.45). The nodes are quasi-static (they relax in ≈ 1e-5 s):
+    ///   the flow through the orifice is what the cylinders take, Qa = −(A1 + A2·k(s))·v
+    ///   (Qa > 0 from the cylinders to the accumulator), p2 − p1 the orifice's drop for it
+    ///   and, with `accumulator_friction`, p1 − p_g the piston's for the same flow.
+    /// - **Seals** (eq. 3.37–3.39). LuGre's bristles are what the stroke rate before the start
+    ///   left them: the bristle equation run over [`MOTION_BRISTLE_PREROLL_S`] along the stroke
+    ///   rate extrapolated back linearly (v − (z̈_c − z̈_p)·τ, z̈_c ≈ 0), from its steady state
+    ///   (through a reversal just before the start this is the presliding the reversal left,
+    ///   not the steady state of either direction); static maps slide at their kinetic level.
+    /// - **String** (eq. 3.47, 3.56). The pretension balances the block at the start with the
+    ///   friction the seals carry: T_pre = p2·(A1 + A2·k) − F_fric − m·g + F_rack − kd·ż_c
+    ///   (+ custom forces), z̈_c ≈ 0, with F_rack the set-up's rack force as WT001 measures it
+    ///   (with the drive's inertia on the stroke, the drive's force less its inertial
+    ///   reaction m_d·(z̈_c − z̈_p): WT001 is between them) — the rest start's balance
+    ///   ([`Plant::new`]) with the motion's forces in it. A pretension without the friction
+    ///   would leave the block Fc/ks off its place for the whole replay (0.3 mm on the steel
+    ///   rod, 4 mm on the rubber hose).
+    pub fn new_in_motion(model: &Model, setup: &RigSetup, m: &Motion, h: f64) -> Plant {
+        let mut p = Plant::new(model, setup, h);
+        let vp = m.heave_vel_mps;
+        let vc = match p.string {
+            Some((ks, _)) if m.hook_rate_n_per_s.is_finite() && ks > 0.0 => m.hook_rate_n_per_s / ks,
+            _ => 0.0,
+        };
+        let v = vc - vp;
+        let s = setup.stroke_m;
+        // Gas: the volume at this stroke, the mass that gives the measured pressure there.
+        let v0 = p.vg_ref;
+        let s_n = (s + (setup.heave_m - m.heave_neutral_m)).clamp(STROKE_MIN, STROKE_MAX);
+        let (vcyl_n, _) = p.cyl_volume_gear(s_n);
+        let vg = (v0 + (p.st.vcyl - vcyl_n)).max(0.1 * v0);
+        let pg_abs = setup.air_pressure_pa + P_ATM_PA;
+        p.pg_ref_abs = if p.heat_tau.is_some() {
+            pg_abs * (vg / v0)
+        } else {
+            pg_abs * (vg / v0).powf(p.n)
+        };
+        let pg = p.gas_pressure(vg, T_AMBIENT);
+        // Fluid: the quasi-static drops for the flow the cylinders take.
+        let area = p.a1 + p.a2 * p.st.gear;
+        let qa = -area * v;
+        let d_orifice = match p.orifice {
+            Some(o) => invert_increasing(|d| o.flow(d).0, qa),
+            None => qa / HARD_PIPE,
+        };
+        let d_piston = p.acc.map_or(0.0, |a| invert_increasing(|d| a.flow(d).0, qa));
+        let p1 = pg + d_piston;
+        let p2 = p1 + d_orifice;
+        // Seals: the bristles the stroke rate before the start left.
+        let extra = p.level_extra(p2, 0.0);
+        let (z, mut friction, lvl) = match p.lugre {
+            Some(lu) => {
+                let a_s = -m.heave_acc_mps2;
+                let n = (MOTION_BRISTLE_PREROLL_S / h).ceil().max(1.0) as usize;
+                let v_at = |k: usize| v - a_s * (n - k) as f64 * h;
+                let v_first = v_at(0);
+                let mut z = v_first.signum() * lu.level(v_first, extra) / lu.sigma0;
+                let mut zd = 0.0;
+                let mut lvl = f64::NAN;
+                for k in 1..=n {
+                    let vk = v_at(k);
+                    lvl = lu.level(vk, extra);
+                    (z, zd) = lu.advance_at_level(z, vk, lvl, h);
+                }
+                (z, lu.sigma0 * z + lu.sigma1 * zd + p.kv * v, lvl)
+            }
+            None => {
+                let f = p
+                    .static_level(v.abs(), extra)
+                    .map_or(0.0, |(kinetic, _)| kinetic * smooth_sign(v, SIGN_EPS));
+                (0.0, f + p.kv * v, f64::NAN)
+            }
+        };
+        let (vcyl, gear) = (p.st.vcyl, p.st.gear);
+        p.st = State {
+            vc,
+            vc_prev: vc,
+            v,
+            vp,
+            p2,
+            p1,
+            vg,
+            temp: T_AMBIENT,
+            pg,
+            z,
+            friction,
+            stuck: v.abs() < SIGN_EPS,
+            lvl,
+            lvl_extra: if lvl.is_finite() { extra } else { f64::NAN },
+            vcyl,
+            gear,
+            f_custom: 0.0,
+            ..p.st
+        };
+        let rack = setup.rack_force_n;
+        let (f_custom, _) = p.custom_terms(rack);
+        p.st.f_custom = f_custom;
+        let kd = p.string.map_or(0.0, |(_, kd)| kd);
+        let lift = p.lift_geared(p2, gear);
+        if m.hook_n.is_finite() {
+            // The hookload known: the seals carry what balances the block at it,
+            // F = p2·(A1 + A2·k) − m·g + F_rack − T (+ custom forces), within what the law
+            // admits. Near a reversal the seals' state is their history's (presliding through
+            // the reversal, stuck and loaded anywhere between ±Fs), which the stroke rate
+            // alone cannot tell and the balance can; sliding, the balance and the law's steady
+            // level agree up to the model's own error.
+            let f_bal = lift - p.mass * GRAVITY + rack - m.hook_n + f_custom;
+            let mut z = p.st.z;
+            friction = p.seals_carrying(f_bal, v, extra, &mut z, friction);
+            p.st.z = z;
+        }
+        p.st.friction = friction;
+        p.t_pre = if m.hook_n.is_finite() && p.string.is_some() {
+            // T = T_pre + ks·z_c + kd·ż_c (eq. 3.47) with z_c = 0 at the start.
+            m.hook_n - kd * vc
+        } else {
+            lift - friction - p.mass * GRAVITY + rack - kd * vc + f_custom
+        };
+        p.out = p.outputs_now(setup.heave_m, pg, rack);
+        p
+    }
+
+    /// The seal friction closest to `f_target` (N, opposing v as the block's balance takes it)
+    /// that the seal law admits at stroke rate `v`, setting the LuGre bristles `z` to carry it;
+    /// `steady`: the law's own value, kept where the law has no state to set.
+    ///
+    /// LuGre (eq. 3.37, 3.38): F = σ0·z + σ1·ż + kv·v with ż = v − |v|·σ0·z/L(v), so
+    /// F − kv·v − σ1·v = σ0·z·(1 − σ1·|v|/L(v)), solved for z and held within the bristles'
+    /// range |σ0·z| ≤ L(0) (the breakaway level: no history deflects them further). Where
+    /// σ1·|v| approaches L(v) the bristles' rate, not their deflection, would carry the force:
+    /// the steady state stays. Static maps: sliding, the kinetic level; stuck (|v| below the
+    /// maps' smoothing), whatever balances up to the breakaway level.
+    fn seals_carrying(&self, f_target: f64, v: f64, extra: f64, z: &mut f64, steady: f64) -> f64 {
+        if !f_target.is_finite() {
+            return steady;
+        }
+        if let Some(lu) = self.lugre {
+            let lvl = lu.level(v, extra);
+            let slope = 1.0 - lu.sigma1 * v.abs() / lvl;
+            if slope < 0.5 {
+                return steady;
+            }
+            let z_max = lu.level(0.0, extra) / lu.sigma0;
+            let zn = ((f_target - self.kv * v - lu.sigma1 * v) / (lu.sigma0 * slope)).clamp(-z_max, z_max);
+            *z = zn;
+            let zd = v - v.abs() * lu.sigma0 * zn / lvl;
+            return lu.sigma0 * zn + lu.sigma1 * zd + self.kv * v;
+        }
+        match self.static_level(v.abs(), extra) {
+            Some((_, breakaway)) if v.abs() < SIGN_EPS => f_target.clamp(-breakaway, breakaway),
+            _ => steady,
+        }
     }
 
     /// Takes the effect and custom-term parameter values of `model` — the model this plant was
@@ -1257,6 +1449,40 @@ impl Plant {
             end_stop: false,
         }
     }
+}
+
+/// How long before a mid-run start [`Plant::new_in_motion`] runs the bristle equation, s:
+/// LuGre forgets its past after a slide of a few Fc/σ0 (≈ 0.2 mm with Table 3.2's levels), which
+/// at the rig's 0.01–0.1 m/s takes 2–20 ms; 0.5 s covers a reversal just before the start at the
+/// waves' 0.2–0.5 m/s² (a slide of 25–60 mm) while the stroke rate is still linear in time there
+/// (a twentieth of the shortest wave period, 9 s).
+pub const MOTION_BRISTLE_PREROLL_S: f64 = 0.5;
+
+/// The x with f(x) = y for an increasing f through f(0) = 0 (a flow law: orifice, piston),
+/// by bracketing and bisection to 1e-12 relative.
+fn invert_increasing(f: impl Fn(f64) -> f64, y: f64) -> f64 {
+    if y == 0.0 || !y.is_finite() {
+        return 0.0;
+    }
+    let (mut lo, mut hi) = (0.0f64, y.signum());
+    let mut n = 0;
+    while (f(hi) - y) * y.signum() < 0.0 && n < 200 {
+        lo = hi;
+        hi *= 2.0;
+        n += 1;
+    }
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if (f(mid) - y) * y.signum() < 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+        if (hi - lo).abs() <= 1e-12 * hi.abs().max(1.0) {
+            break;
+        }
+    }
+    0.5 * (lo + hi)
 }
 
 /// One-sided end stops at the stroke limits: (force, damping coefficient, in contact).

@@ -68,6 +68,8 @@ pub struct Comparison {
     pub model: ModelInfo,
     /// The logs' names.
     pub logs: Vec<String>,
+    /// How each log's replay starts: at rest, or in the motion its first samples show.
+    pub starts: Vec<crate::identify::replay::LogStart>,
     /// Every metric.
     pub metrics: Metrics,
     /// The HTML report written, when one was asked for.
@@ -117,6 +119,7 @@ pub fn compare(
             effects: model.effect_ids().iter().map(|e| e.as_str().to_string()).collect(),
         },
         logs: exps.iter().map(|e| e.name.clone()).collect(),
+        starts: crate::identify::replay::log_starts(exps),
         metrics: m,
         report,
         notes: Vec::new(),
@@ -173,6 +176,7 @@ impl fmt::Display for Comparison {
             self.model.effects.join(", "),
             self.logs.len()
         )?;
+        crate::identify::replay::fmt_starts(f, &self.starts)?;
         for seg in ["heldout", "training"] {
             if let Some(s) = m.pooled_segment(seg) {
                 segment_table(f, s)?;

@@ -83,12 +83,25 @@ pub struct Diagnosed {
     /// What the user must know about the logs diagnosed together (they disagree on the rig,
     /// [`crate::identify::load_experiments_noted`]).
     pub notes: Vec<String>,
+    /// How each log's replay starts: at rest, or in the motion its first samples show.
+    pub starts: Vec<crate::identify::replay::LogStart>,
 }
 
 impl Serialize for Diagnosed {
-    /// The diagnosis (the report's file is in the text view only).
+    /// The diagnosis and how each log's replay starts (the report's file is in the text view
+    /// only).
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        self.diagnosis.serialize(s)
+        #[derive(Serialize)]
+        struct View<'a> {
+            #[serde(flatten)]
+            diagnosis: &'a Diagnosis,
+            starts: &'a [crate::identify::replay::LogStart],
+        }
+        View {
+            diagnosis: &self.diagnosis,
+            starts: &self.starts,
+        }
+        .serialize(s)
     }
 }
 
@@ -119,6 +132,7 @@ pub fn diagnose_logs(
         diagnosis,
         report,
         notes: Vec::new(),
+        starts: crate::identify::replay::log_starts(exps),
     })
 }
 
@@ -152,6 +166,7 @@ impl fmt::Display for Diagnosed {
         if let Some(file) = &self.report {
             writeln!(f, "wrote {file}")?;
         }
+        crate::identify::replay::fmt_starts(f, &self.starts)?;
         writeln!(f, "{}", self.diagnosis)
     }
 }
