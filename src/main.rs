@@ -73,19 +73,10 @@ fn private_runtime_dir() {
     }
 }
 
-/// The error and its causes, each cause once: most of the library's errors already name their
-/// cause in their own message ("{file}: cannot read: {source}"), so a cause whose text is
-/// already there is not repeated.
+/// The error and its causes, each once: the library's errors either print their cause or
+/// return it as their source, never both, so the chain is printed as it is.
 fn error_text(e: &anyhow::Error) -> String {
-    let mut out = e.to_string();
-    for cause in e.chain().skip(1) {
-        let c = cause.to_string();
-        if !out.contains(&c) {
-            out.push_str(": ");
-            out.push_str(&c);
-        }
-    }
-    out
+    format!("{e:#}")
 }
 
 fn load_scene(path: Option<&Path>) -> Result<Scene> {

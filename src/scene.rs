@@ -15,8 +15,10 @@
 //! mode = "follow"
 //! ```
 
+use crate::data::input::InputError;
+use crate::data::output::OutputError;
 use crate::sim::effects::EffectId;
-use crate::sim::model::{Model, ParamRef, Section};
+use crate::sim::model::{Model, ModelError, ParamRef, Section};
 use crate::sim::sensors::SensorConfig;
 use crate::sim::waves::{Irregular, Wave};
 use serde::{Deserialize, Serialize};
@@ -27,14 +29,104 @@ pub const THESIS_MODEL: &str = include_str!("../scenes/models/thesis.toml");
 /// The default scene, embedded (what `crowntwin` runs without a scene).
 pub const DEFAULT_SCENE: &str = include_str!("../scenes/default.toml");
 
-/// Problems with a scene file.
+/// Problems with a scene file, by source; each names the file and prints its cause (none is
+/// returned as a `source`, so an error chain shows each once).
 #[derive(Debug, thiserror::Error)]
-#[error("{file}: {message}")]
-pub struct SceneError {
-    /// The file.
-    pub file: String,
-    /// What is wrong (TOML errors carry line and column).
-    pub message: String,
+pub enum SceneError {
+    /// The file cannot be read (not a regular file, too large, unreadable).
+    #[error("{file}: {}", cause.detail())]
+    Read {
+        /// The scene file.
+        file: String,
+        /// Why.
+        cause: InputError,
+    },
+    /// The TOML does not parse, or a key is unknown or of the wrong type (the parser's message,
+    /// with line and column).
+    #[error("{file}: {cause}")]
+    Toml {
+        /// The scene file.
+        file: String,
+        /// The parser's error.
+        cause: toml::de::Error,
+    },
+    /// A number is outside its range or a setting is impossible (the message names the key and
+    /// the limit).
+    #[error("{file}: {message}")]
+    Range {
+        /// The scene file.
+        file: String,
+        /// The key, its value and the limit.
+        message: String,
+    },
+    /// A model the scene names cannot be loaded.
+    #[error("{file}: {}{cause}", key.map(|k| format!("{k}: ")).unwrap_or_default())]
+    Model {
+        /// The scene file.
+        file: String,
+        /// The key naming the model (`model`, `controller.design_model`); none for the
+        /// embedded thesis model.
+        key: Option<&'static str>,
+        /// Why.
+        cause: ModelError,
+    },
+    /// The drill-string preset cannot be applied to the model.
+    #[error("{file}: {cause}")]
+    Preset {
+        /// The scene file.
+        file: String,
+        /// Why.
+        cause: ModelError,
+    },
+    /// `[controller]` is wrong.
+    #[error("{file}: {cause}")]
+    Controller {
+        /// The scene file.
+        file: String,
+        /// The controller's own check.
+        cause: crate::control::ControlError,
+    },
+    /// `[wave]` cannot be built (its log, its spectrum).
+    #[error("{file}: {message}")]
+    Wave {
+        /// The scene file.
+        file: String,
+        /// Why.
+        message: String,
+    },
+    /// The scene cannot be written: refused by the output rule, or the file system refused.
+    #[error("{file}: {cause}")]
+    Write {
+        /// The file being written.
+        file: String,
+        /// Why.
+        cause: OutputError,
+    },
+    /// The scene cannot be written as TOML.
+    #[error("{file}: {cause}")]
+    Serialize {
+        /// The file being written.
+        file: String,
+        /// The serialiser's error.
+        cause: toml::ser::Error,
+    },
+}
+
+impl SceneError {
+    /// The scene file (or the file being written) the error is about.
+    pub fn file(&self) -> &str {
+        match self {
+            SceneError::Read { file, .. }
+            | SceneError::Toml { file, .. }
+            | SceneError::Range { file, .. }
+            | SceneError::Model { file, .. }
+            | SceneError::Preset { file, .. }
+            | SceneError::Controller { file, .. }
+            | SceneError::Wave { file, .. }
+            | SceneError::Write { file, .. }
+            | SceneError::Serialize { file, .. } => file,
+        }
+    }
 }
 
 /// `[scene]`.
@@ -88,7 +180,7 @@ impl DrillString {
 
     /// `model` with the preset's string stiffness and damping (the one place a preset is
     /// applied); unchanged for [`DrillString::Model`] or a model without a compliant string.
-    pub fn apply(self, model: &Model) -> Result<Model, String> {
+    pub fn apply(self, model: &Model) -> Result<Model, ModelError> {
         let mut m = model.clone();
         if let Some((k, d)) = self.params()
             && m.has(EffectId::StringCompliance)
@@ -265,7 +357,15 @@ impl Scene {
     /// The same scene on another plant model: the drill-string preset is applied to it, and a
     /// design model that was the plant's (no `controller.design_model`) follows it.
     pub fn with_plant_model(&self, model: &Model, model_name: &str) -> Result<Scene, SceneError> {
-        let m = self.file.rig.drill_string.apply(model).map_err(|e| self.error(e))?;
+        let m = self
+            .file
+            .rig
+            .drill_string
+            .apply(model)
+            .map_err(|cause| SceneError::Preset {
+                file: self.source.clone(),
+                cause,
+            })?;
         let mut out = self.clone();
         if self.file.controller.design_model.is_none() {
             out.design_model = m.clone();
@@ -283,9 +383,14 @@ impl Scene {
         let mut f = self.file.clone();
         f.rig = rig.clone();
         f.wave = wave.clone();
-        check_rig(&f).map_err(|e| self.error(e))?;
-        let model = rig.drill_string.apply(&self.base_model).map_err(|e| self.error(e))?;
-        let (w, ramp_s) = wave_of(&f.wave, self.dir.as_deref()).map_err(|e| self.error(e))?;
+        let file = || self.source.clone();
+        check_rig(&f).map_err(|message| SceneError::Range { file: file(), message })?;
+        let model = rig
+            .drill_string
+            .apply(&self.base_model)
+            .map_err(|cause| SceneError::Preset { file: file(), cause })?;
+        let (w, ramp_s) =
+            wave_of(&f.wave, self.dir.as_deref()).map_err(|message| SceneError::Wave { file: file(), message })?;
         let mut out = self.clone();
         if f.controller.design_model.is_none() {
             out.design_model = model.clone();
@@ -300,7 +405,10 @@ impl Scene {
     /// The same scene with another `[controller]` (the operator's tuning), validated as a
     /// scene file's; the design model stays the scene's.
     pub fn with_controller(&self, c: &ControllerSection) -> Result<Scene, SceneError> {
-        c.validate().map_err(|e| self.error(e.to_string()))?;
+        c.validate().map_err(|cause| SceneError::Controller {
+            file: self.source.clone(),
+            cause,
+        })?;
         let mut out = self.clone();
         out.file.controller = c.clone();
         Ok(out)
@@ -313,12 +421,12 @@ impl Scene {
     /// (`crate::data::output::Policy`): neither file may exist yet (the app has no `--force`;
     /// an existing name is refused, never replaced) and each is written atomically.
     pub fn save(&self, path: &Path) -> Result<Vec<PathBuf>, SceneError> {
-        let err = |message: String| SceneError {
+        let err = |cause: OutputError| SceneError::Write {
             file: path.display().to_string(),
-            message,
+            cause,
         };
         let policy = crate::data::output::Policy::new(self.input_files(), false);
-        policy.file(path).map_err(|e| err(e.to_string()))?;
+        policy.file(path).map_err(err)?;
         let absolute = |p: &str| -> Option<String> {
             let full = self.dir.as_deref().map_or_else(|| PathBuf::from(p), |d| d.join(p));
             std::fs::canonicalize(full).ok().map(|c| c.display().to_string())
@@ -330,9 +438,7 @@ impl Scene {
                 Some(a) => f.scene.model = a,
                 None => {
                     let mp = path.with_extension("model.toml");
-                    policy
-                        .write(&mp, self.base_model.to_toml().as_bytes())
-                        .map_err(|e| err(e.to_string()))?;
+                    policy.write(&mp, self.base_model.to_toml().as_bytes()).map_err(err)?;
                     f.scene.model = mp
                         .file_name()
                         .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
@@ -351,8 +457,11 @@ impl Scene {
         {
             *lp = a;
         }
-        let text = toml::to_string(&f).map_err(|e| err(e.to_string()))?;
-        policy.write(path, text.as_bytes()).map_err(|e| err(e.to_string()))?;
+        let text = toml::to_string(&f).map_err(|cause| SceneError::Serialize {
+            file: path.display().to_string(),
+            cause,
+        })?;
+        policy.write(path, text.as_bytes()).map_err(err)?;
         written.push(path.to_path_buf());
         Ok(written)
     }
@@ -379,19 +488,12 @@ impl Scene {
         v
     }
 
-    fn error(&self, message: String) -> SceneError {
-        SceneError {
-            file: self.source.clone(),
-            message,
-        }
-    }
-
     /// Loads a scene file.
     pub fn load(path: &Path) -> Result<Scene, SceneError> {
         let file = path.display().to_string();
-        let text = crate::data::input::read_text(path).map_err(|e| SceneError {
+        let text = crate::data::input::read_text(path).map_err(|cause| SceneError::Read {
             file: file.clone(),
-            message: e.detail(),
+            cause,
         })?;
         Scene::parse(&text, &file, path.parent())
     }
@@ -403,27 +505,32 @@ impl Scene {
 
     /// Parses scene TOML; relative paths resolve against `dir`.
     pub fn parse(text: &str, file: &str, dir: Option<&Path>) -> Result<Scene, SceneError> {
-        let err = |message: String| SceneError {
-            file: file.to_string(),
-            message,
-        };
-        let sf: SceneFile = toml::from_str(text).map_err(|e| err(e.to_string()))?;
+        let f = || file.to_string();
+        let model_err = |key: Option<&'static str>| move |cause| SceneError::Model { file: f(), key, cause };
+        let sf: SceneFile = toml::from_str(text).map_err(|cause| SceneError::Toml { file: f(), cause })?;
         let resolve = |p: &str| -> PathBuf { dir.map_or_else(|| PathBuf::from(p), |d| d.join(p)) };
-        check_bounds(&sf).map_err(err)?;
-        check_rig(&sf).map_err(err)?;
+        let range = |message| SceneError::Range { file: f(), message };
+        check_bounds(&sf).map_err(range)?;
+        check_rig(&sf).map_err(range)?;
         let base_model = if sf.scene.model == "thesis" {
-            Model::parse(THESIS_MODEL, "<embedded thesis model>").map_err(|e| err(e.to_string()))?
+            Model::parse(THESIS_MODEL, "<embedded thesis model>").map_err(model_err(None))?
         } else {
-            Model::load(&resolve(&sf.scene.model)).map_err(|e| err(format!("model: {e}")))?
+            Model::load(&resolve(&sf.scene.model)).map_err(model_err(Some("model")))?
         };
-        let model = sf.rig.drill_string.apply(&base_model).map_err(err)?;
-        sf.controller.validate().map_err(|e| err(e.to_string()))?;
+        let model = sf
+            .rig
+            .drill_string
+            .apply(&base_model)
+            .map_err(|cause| SceneError::Preset { file: f(), cause })?;
+        sf.controller
+            .validate()
+            .map_err(|cause| SceneError::Controller { file: f(), cause })?;
         let design_model = match sf.controller.design_model.as_deref() {
             None => model.clone(),
-            Some("thesis") => Model::parse(THESIS_MODEL, "<embedded thesis model>").map_err(|e| err(e.to_string()))?,
-            Some(p) => Model::load(&resolve(p)).map_err(|e| err(format!("controller.design_model: {e}")))?,
+            Some("thesis") => Model::parse(THESIS_MODEL, "<embedded thesis model>").map_err(model_err(None))?,
+            Some(p) => Model::load(&resolve(p)).map_err(model_err(Some("controller.design_model")))?,
         };
-        let (wave, ramp_s) = wave_of(&sf.wave, dir).map_err(err)?;
+        let (wave, ramp_s) = wave_of(&sf.wave, dir).map_err(|message| SceneError::Wave { file: f(), message })?;
         Ok(Scene {
             file: sf,
             source: file.to_string(),

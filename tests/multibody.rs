@@ -337,7 +337,10 @@ fn unsupported_models_and_set_ups_are_errors() {
     scene.model = rigid;
     let plc = headless::build_plc(&scene).unwrap();
     match headless::run_plant(&scene, plc, PlantKind::Multibody, |_| {}) {
-        Err(RunError::Multibody { scene: name, source }) => {
+        Err(RunError::Multibody {
+            scene: name,
+            cause: source,
+        }) => {
             assert_eq!(name, "follow_wave3_6bar_steel");
             assert_eq!(source, MultibodyError::RigidString);
         }

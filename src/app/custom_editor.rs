@@ -194,7 +194,7 @@ impl DraftError {
     /// The 1-based column of the expression where it fails, when the expression is at fault.
     pub fn column(&self) -> Option<usize> {
         match self {
-            DraftError::Term(CustomError::Expression { source, .. }) => Some(source.column),
+            DraftError::Term(CustomError::Expression { cause: source, .. }) => Some(source.column),
             _ => None,
         }
     }
@@ -203,7 +203,7 @@ impl DraftError {
     /// message.
     pub fn what(&self) -> String {
         match self {
-            DraftError::Term(CustomError::Expression { source, .. }) => source.message.clone(),
+            DraftError::Term(CustomError::Expression { cause: source, .. }) => source.message.clone(),
             e => e.to_string(),
         }
     }

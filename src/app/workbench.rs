@@ -165,16 +165,14 @@ pub fn run_fit(model: &Model, exp: &Experiment, scope: FitScope, label: &str, r:
     Ok(Fitted { fit: fitted.fit, eval })
 }
 
-/// An error and its causes, each once ("the fit did not converge: model … diverges on …").
+/// An error and its causes ("the fit did not converge: model … diverges on …"): the library's
+/// errors print their cause or return it as their source, never both, so each appears once.
 fn error_chain(e: &dyn std::error::Error) -> String {
     let mut out = e.to_string();
     let mut cause = e.source();
     while let Some(c) = cause {
-        let t = c.to_string();
-        if !out.contains(&t) {
-            out.push_str(": ");
-            out.push_str(&t);
-        }
+        out.push_str(": ");
+        out.push_str(&c.to_string());
         cause = c.source();
     }
     out
@@ -391,7 +389,7 @@ impl Workbench {
     pub fn set_effect(&mut self, e: EffectId, on: bool) {
         if on {
             if let Err(msg) = self.model.add_effect(e) {
-                self.error = Some(msg);
+                self.error = Some(msg.to_string());
                 return;
             }
         } else {

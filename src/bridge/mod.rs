@@ -159,13 +159,12 @@ impl Frame {
 #[derive(Debug, thiserror::Error)]
 pub enum BridgeError {
     /// An I/O operation failed.
-    #[error("{context}: {source}")]
+    #[error("{context}: {cause}")]
     Io {
         /// What was being done.
         context: String,
         /// The underlying error.
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A configuration or tag-map file is invalid.
     #[error("config {path}: {message}")]
@@ -187,7 +186,7 @@ pub enum BridgeError {
     },
     /// A datagram could not be decoded.
     #[error("datagram: {0}")]
-    Datagram(#[from] datagram::DecodeError),
+    Datagram(datagram::DecodeError),
     /// An MCAP file could not be written or read.
     #[error("mcap {context}: {message}")]
     Mcap {
@@ -249,12 +248,18 @@ pub enum BridgeError {
     },
 }
 
+impl From<datagram::DecodeError> for BridgeError {
+    fn from(e: datagram::DecodeError) -> Self {
+        BridgeError::Datagram(e)
+    }
+}
+
 impl BridgeError {
     /// Shorthand for an [`BridgeError::Io`] with context.
     pub fn io(context: impl Into<String>, source: std::io::Error) -> Self {
         BridgeError::Io {
             context: context.into(),
-            source,
+            cause: source,
         }
     }
 }

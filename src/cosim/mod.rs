@@ -654,12 +654,14 @@ impl CoSim {
                 }
                 // Model::set checks finiteness and bounds and names the parameter.
                 let mut m = self.model.clone();
-                m.set(p, v).map_err(|message| CoSimError::BadValue {
+                m.set(p, v).map_err(|e| CoSimError::BadValue {
                     name: name.clone(),
-                    message: message
-                        .strip_prefix(&format!("{name}: "))
-                        .unwrap_or(&message)
-                        .to_string(),
+                    // The parameter is named by `name`: the cause alone.
+                    message: match e {
+                        crate::sim::model::ModelError::Value { cause, .. } => cause.to_string(),
+                        crate::sim::model::ModelError::Absent { what, .. } => what,
+                        other => other.to_string(),
+                    },
                 })?;
                 // Running: the plant and the sensor terms take the value from the next step
                 // on, their state kept (Plant::retune).

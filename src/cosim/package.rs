@@ -35,19 +35,19 @@ pub enum PackageError {
     #[error(transparent)]
     Output(#[from] crate::data::output::OutputError),
     /// Reading or writing a file.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: String,
-        /// The cause.
-        source: std::io::Error,
+        /// The cause (printed, not returned as the source).
+        cause: std::io::Error,
     },
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> PackageError + '_ {
     move |source| PackageError::Io {
         path: path.display().to_string(),
-        source,
+        cause: source,
     }
 }
 

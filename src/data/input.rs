@@ -71,13 +71,12 @@ pub enum InputError {
         kind: &'static str,
     },
     /// The file system refused.
-    #[error("{path}: cannot read: {source}")]
+    #[error("{path}: cannot read: {cause}")]
     Io {
         /// The path.
         path: String,
-        /// Cause.
-        #[source]
-        source: io::Error,
+        /// Cause (printed, not returned as the source).
+        cause: io::Error,
     },
 }
 
@@ -92,7 +91,7 @@ impl InputError {
                     human(*limit)
                 )
             }
-            InputError::Io { source, .. } => format!("cannot read: {source}"),
+            InputError::Io { cause, .. } => format!("cannot read: {cause}"),
         }
     }
 }
@@ -168,7 +167,7 @@ pub fn open(path: &Path, kind: Kind) -> Result<Bounded<File>, InputError> {
 /// [`open`] with an explicit bound (tests, and readers with a tighter bound of their own).
 pub fn open_limited(path: &Path, kind: Kind, limit: u64) -> Result<Bounded<File>, InputError> {
     let name = || path.display().to_string();
-    let io_err = |source| InputError::Io { path: name(), source };
+    let io_err = |cause| InputError::Io { path: name(), cause };
     // Look before opening: opening a FIFO blocks until a writer comes.
     let meta = std::fs::metadata(path).map_err(io_err)?;
     if !meta.is_file() {
@@ -227,7 +226,7 @@ pub fn read_error(path: &Path, kind: Kind, e: io::Error) -> InputError {
     } else {
         InputError::Io {
             path: path.display().to_string(),
-            source: e,
+            cause: e,
         }
     }
 }
@@ -247,7 +246,7 @@ pub fn read_limited(path: &Path, kind: Kind, limit: u64) -> Result<Vec<u8>, Inpu
         } else {
             InputError::Io {
                 path: path.display().to_string(),
-                source: e,
+                cause: e,
             }
         }
     })?;
@@ -259,7 +258,7 @@ pub fn read_text(path: &Path) -> Result<String, InputError> {
     let bytes = read(path, Kind::Text)?;
     String::from_utf8(bytes).map_err(|e| InputError::Io {
         path: path.display().to_string(),
-        source: io::Error::new(
+        cause: io::Error::new(
             io::ErrorKind::InvalidData,
             format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to()),
         ),

@@ -33,12 +33,12 @@ const META_NAME: &str = "rig_log";
 #[derive(Debug, thiserror::Error)]
 pub enum McapError {
     /// File-system error.
-    #[error("{file}: {source}")]
+    #[error("{file}: {cause}")]
     Io {
         /// The file.
         file: String,
         /// Cause.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The MCAP library refused.
     #[error("{file}: MCAP: {message}")]
@@ -240,7 +240,7 @@ impl<W: Write + Seek> Recorder<W> {
         self.w
             .into_inner()
             .flush()
-            .map_err(|source| McapError::Io { file, source })
+            .map_err(|cause| McapError::Io { file, cause })
     }
 }
 
@@ -305,8 +305,8 @@ pub fn read_log(path: &Path) -> Result<Log, McapError> {
     let file = path.display().to_string();
     let f = input::open(path, input::Kind::Log)?;
     read_log_from(std::io::BufReader::new(f), &file).map_err(|e| match e {
-        McapError::Io { source, .. } if source.kind() == std::io::ErrorKind::FileTooLarge => {
-            McapError::Input(input::read_error(path, input::Kind::Log, source))
+        McapError::Io { cause, .. } if cause.kind() == std::io::ErrorKind::FileTooLarge => {
+            McapError::Input(input::read_error(path, input::Kind::Log, cause))
         }
         e => e,
     })
@@ -333,7 +333,7 @@ pub fn read_log_from(input: impl Read, file: &str) -> Result<Log, McapError> {
             Err(RecordsError::Io(source)) => {
                 return Err(McapError::Io {
                     file: file.clone(),
-                    source,
+                    cause: source,
                 });
             }
             Err(RecordsError::Mcap(e)) => {

@@ -66,22 +66,21 @@ pub enum OutputError {
         output: String,
     },
     /// The file system refused.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: String,
-        /// Cause.
-        #[source]
-        source: io::Error,
+        /// Cause (printed, not returned as the source).
+        cause: io::Error,
     },
 }
 
 impl OutputError {
     /// Shorthand for an [`OutputError::Io`].
-    pub fn io(path: &Path, source: io::Error) -> OutputError {
+    pub fn io(path: &Path, cause: io::Error) -> OutputError {
         OutputError::Io {
             path: path.display().to_string(),
-            source,
+            cause,
         }
     }
 }

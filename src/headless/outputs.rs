@@ -23,20 +23,20 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
     /// A file or folder cannot be written.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {cause}", path.display())]
     Io {
         /// The file or folder.
         path: PathBuf,
-        /// The cause.
-        source: std::io::Error,
+        /// The cause (printed, not returned as the source).
+        cause: std::io::Error,
     },
     /// The MCAP file cannot be written.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {cause}", path.display())]
     Mcap {
         /// The file.
         path: PathBuf,
-        /// The cause.
-        source: McapError,
+        /// The cause (printed, not returned as the source).
+        cause: McapError,
     },
     /// A file cannot be written (atomically: a temporary file renamed, so a failed run leaves
     /// the previous outputs whole).
@@ -47,13 +47,19 @@ pub enum OutputError {
     Model(#[from] crate::sim::model::ModelError),
     /// The summary cannot be serialised.
     #[error("summary.json: {0}")]
-    Json(#[from] serde_json::Error),
+    Json(serde_json::Error),
+}
+
+impl From<serde_json::Error> for OutputError {
+    fn from(e: serde_json::Error) -> Self {
+        OutputError::Json(e)
+    }
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
     move |source| OutputError::Io {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     }
 }
 
@@ -117,7 +123,7 @@ impl RunWriter {
             let (file, w) = open(&path)?;
             let mcap = |source| OutputError::Mcap {
                 path: path.clone(),
-                source,
+                cause: source,
             };
             let name = path.display().to_string();
             let mut rec = mcap_io::Recorder::new(w, &name, meta).map_err(mcap)?;
@@ -160,7 +166,7 @@ impl RunWriter {
         if let Some(m) = &mut self.mcap {
             let e = |source| OutputError::Mcap {
                 path: m.path.clone(),
-                source,
+                cause: source,
             };
             m.rec.write_sample(t, &r.sample.v).map_err(e)?;
             m.rec.write_topic_row(&mut m.truth, t, &r.truth).map_err(e)?;
@@ -190,7 +196,7 @@ impl RunWriter {
         if let Some(m) = self.mcap {
             m.rec.finish().map_err(|source| OutputError::Mcap {
                 path: m.path.clone(),
-                source,
+                cause: source,
             })?;
             m.file.commit()?;
             written.push(m.path.display().to_string());

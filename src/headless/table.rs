@@ -47,7 +47,7 @@ struct TablesFile {
 pub enum TableError {
     /// The table file cannot be read.
     #[error("scenes/tables.toml: {0}")]
-    Cells(#[from] toml::de::Error),
+    Cells(toml::de::Error),
     /// A cell's scene cannot be loaded.
     #[error(transparent)]
     Scene(#[from] SceneError),
@@ -59,10 +59,22 @@ pub enum TableError {
     Run(#[from] RunError),
     /// The estimator cannot be re-tuned.
     #[error("re-tuning the estimator: {0}")]
-    Tune(#[from] TuneError),
+    Tune(TuneError),
     /// The tables' JSON is refused by the output rule or cannot be written.
     #[error(transparent)]
     Write(#[from] crate::data::output::OutputError),
+}
+
+impl From<toml::de::Error> for TableError {
+    fn from(e: toml::de::Error) -> Self {
+        TableError::Cells(e)
+    }
+}
+
+impl From<TuneError> for TableError {
+    fn from(e: TuneError) -> Self {
+        TableError::Tune(e)
+    }
 }
 
 /// Every cell of Tables 7.1 and 7.2 with the thesis's numbers (§7.2). Table 7.2's "active"

@@ -394,9 +394,9 @@ pub fn diagnose_with(
     if exps.is_empty() {
         return Err(DiagnoseError::NoLogs);
     }
-    let mut model = Model::new("diagnosis", start).map_err(|reason| DiagnoseError::StartModel {
+    let mut model = Model::new("diagnosis", start).map_err(|e| DiagnoseError::StartModel {
         effects: start.to_vec(),
-        reason,
+        reason: e.to_string(),
     })?;
     initial_guess(&mut model, exps);
     diagnose_model(exps, model, progress, dopts)

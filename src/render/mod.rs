@@ -106,5 +106,11 @@ pub enum RenderError {
     Readback(String),
     /// PNG encoding failed.
     #[error("PNG encoding failed: {0}")]
-    Png(#[from] png::EncodingError),
+    Png(png::EncodingError),
+}
+
+impl From<png::EncodingError> for RenderError {
+    fn from(e: png::EncodingError) -> Self {
+        RenderError::Png(e)
+    }
 }

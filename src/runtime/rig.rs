@@ -25,29 +25,29 @@ use crate::sim::waves::WaveSampler;
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
     /// The controller cannot be built from the scene's `[controller]` section.
-    #[error("{scene}: {source}")]
+    #[error("{scene}: {cause}")]
     Controller {
         /// Scene name.
         scene: String,
-        /// The cause.
-        source: control::ControlError,
+        /// The cause (printed, not returned as the source).
+        cause: control::ControlError,
     },
     /// The multibody twin cannot be built for the scene's model or set-up.
-    #[error("{scene}: {source}")]
+    #[error("{scene}: {cause}")]
     Multibody {
         /// Scene name.
         scene: String,
-        /// The cause.
-        source: MultibodyError,
+        /// The cause (printed, not returned as the source).
+        cause: MultibodyError,
     },
     /// The run stopped: the plant's state stopped being finite or a sensor term read a
     /// non-finite value ([`Fault`]).
-    #[error("{scene}: {source}")]
+    #[error("{scene}: {cause}")]
     Fault {
         /// Scene name.
         scene: String,
         /// What went non-finite, when and where.
-        source: Fault,
+        cause: Fault,
     },
     /// A run that keeps every row in memory is longer than it may be.
     #[error(
@@ -62,14 +62,14 @@ pub enum RunError {
         limit_s: f64,
     },
     /// The run's outputs could not be written while it ran (streamed outputs).
-    #[error("{scene}: at t = {t_s:.4} s: {source}")]
+    #[error("{scene}: at t = {t_s:.4} s: {cause}")]
     Output {
         /// Scene name.
         scene: String,
         /// Simulated time of the row that could not be written, s.
         t_s: f64,
-        /// The cause (the writer's own error).
-        source: Box<dyn std::error::Error + Send + Sync>,
+        /// The cause (the writer's own error) (printed, not returned as the source).
+        cause: Box<dyn std::error::Error + Send + Sync>,
     },
 }
 
@@ -111,7 +111,7 @@ pub fn design(scene: &Scene) -> control::Design {
 pub fn build_plc_with(scene: &Scene, section: &control::ControllerSection) -> Result<Plc, RunError> {
     Plc::new(section, &design(scene)).map_err(|source| RunError::Controller {
         scene: scene.file.scene.name.clone(),
-        source,
+        cause: source,
     })
 }
 
@@ -183,7 +183,7 @@ impl Rig {
         let plant =
             Twin::new(kind, &scene.model, &rig_setup(scene, plc.drive()), h).map_err(|source| RunError::Multibody {
                 scene: f.scene.name.clone(),
-                source,
+                cause: source,
             })?;
         Ok(Rig {
             h,

@@ -194,7 +194,7 @@ pub fn run_rig_into(
         if let Some(source) = rig.fault() {
             return Err(RunError::Fault {
                 scene: f.scene.name.clone(),
-                source,
+                cause: source,
             });
         }
         if let Some(c) = cycle {
@@ -211,7 +211,7 @@ pub fn run_rig_into(
                 sink(&row).map_err(|source| RunError::Output {
                     scene: f.scene.name.clone(),
                     t_s: row.sample.t_s,
-                    source,
+                    cause: source,
                 })?;
             }
         }

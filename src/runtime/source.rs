@@ -277,7 +277,7 @@ impl LiveTwin {
     pub fn new(scene: &Scene, kind: PlantKind, history_s: f64) -> Result<(LiveTwin, Option<String>), RunError> {
         let (rig, refused) = match Rig::new(scene, kind) {
             Ok(r) => (r, None),
-            Err(RunError::Multibody { source, .. }) => (
+            Err(RunError::Multibody { cause: source, .. }) => (
                 Rig::new(scene, PlantKind::Reduced)?,
                 Some(format!("multibody plant refused, running the reduced model: {source}")),
             ),

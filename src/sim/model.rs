@@ -114,12 +114,12 @@ pub mod core_ix {
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
     /// The file could not be read.
-    #[error("{file}: cannot read: {source}")]
+    #[error("{file}: cannot read: {cause}")]
     Io {
         /// The file.
         file: String,
-        /// The cause.
-        source: std::io::Error,
+        /// The cause (printed, not returned as the source).
+        cause: std::io::Error,
     },
     /// The file is not a regular file, too large or unreadable.
     #[error(transparent)]
@@ -134,6 +134,38 @@ pub enum ModelError {
         file: String,
         /// Parser message (with line and column).
         message: String,
+    },
+    /// Two effects that cannot be in one model: one supersedes the other.
+    #[error("'{effect}' cannot be combined with '{with}' (lugre supersedes coulomb_friction and stribeck)")]
+    Incompatible {
+        /// The effect refused.
+        effect: EffectId,
+        /// The effect in the model it cannot be combined with.
+        with: EffectId,
+    },
+    /// A parameter name that names no parameter (the message says why and which there are).
+    #[error("'{name}': {message}")]
+    UnknownParam {
+        /// The name as given.
+        name: String,
+        /// Why it names none, with the known ones.
+        message: String,
+    },
+    /// A parameter the model does not hold (its effect or custom term is not in it).
+    #[error("{name}: {what}")]
+    Absent {
+        /// The parameter's dotted name.
+        name: String,
+        /// What the model lacks.
+        what: String,
+    },
+    /// A value a parameter cannot take.
+    #[error("{name}: {cause}")]
+    Value {
+        /// The parameter's dotted name.
+        name: String,
+        /// Why (printed, not returned as the source).
+        cause: crate::sim::params::ValueError,
     },
     /// A key is wrong: unknown, bad unit, out of range, wrong type.
     #[error("{file}: {key}: {message}")]
@@ -196,19 +228,23 @@ impl ParamRef {
 
     /// Parses `core.mass`, `lugre.sigma0` (the vocabulary's parameters; custom ones are
     /// named through [`Model::param_ref`]).
-    pub fn parse(s: &str) -> Result<ParamRef, String> {
+    pub fn parse(s: &str) -> Result<ParamRef, ModelError> {
+        let unknown = |message: String| ModelError::UnknownParam {
+            name: s.to_string(),
+            message,
+        };
         let (sec, key) = s
             .split_once('.')
-            .ok_or_else(|| format!("'{s}': expected section.key, e.g. lugre.fc"))?;
+            .ok_or_else(|| unknown("expected section.key, e.g. lugre.fc".into()))?;
         let (section, specs): (Section, &[ParamSpec]) = if sec == "core" {
             (Section::Core, CORE_PARAMS)
         } else {
-            let e: EffectId = sec.parse()?;
+            let e: EffectId = sec.parse().map_err(unknown)?;
             (Section::Effect(e), e.spec().params)
         };
         let index = specs.iter().position(|p| p.key == key).ok_or_else(|| {
             let keys: Vec<&str> = specs.iter().map(|p| p.key).collect();
-            format!("'{s}': no parameter '{key}' in [{sec}] (known: {})", keys.join(", "))
+            unknown(format!("no parameter '{key}' in [{sec}] (known: {})", keys.join(", ")))
         })?;
         Ok(ParamRef { section, index })
     }
@@ -237,7 +273,7 @@ impl Default for Model {
 
 impl Model {
     /// The core with the given effects, every parameter at its default.
-    pub fn new(name: &str, effects: &[EffectId]) -> Result<Model, String> {
+    pub fn new(name: &str, effects: &[EffectId]) -> Result<Model, ModelError> {
         let mut m = Model {
             name: name.to_string(),
             description: String::new(),
@@ -262,12 +298,9 @@ impl Model {
     }
 
     /// Adds an effect at its defaults; refuses one that a present effect supersedes.
-    pub fn add_effect(&mut self, e: EffectId) -> Result<(), String> {
-        if let Some(other) = self.effects.keys().find(|&&o| !o.compatible_with(e)) {
-            return Err(format!(
-                "'{}' cannot be combined with '{}' (lugre supersedes coulomb_friction and stribeck)",
-                e, other
-            ));
+    pub fn add_effect(&mut self, e: EffectId) -> Result<(), ModelError> {
+        if let Some(&with) = self.effects.keys().find(|&&o| !o.compatible_with(e)) {
+            return Err(ModelError::Incompatible { effect: e, with });
         }
         self.effects.entry(e).or_insert_with(|| e.spec().defaults());
         Ok(())
@@ -328,7 +361,7 @@ impl Model {
 
     /// The parameter a dotted name means: the vocabulary's (`lugre.fc`) or a custom effect's
     /// (`scored_rod.k`).
-    pub fn param_ref(&self, name: &str) -> Result<ParamRef, String> {
+    pub fn param_ref(&self, name: &str) -> Result<ParamRef, ModelError> {
         if let Some((term, key)) = name.split_once('.') {
             if let Some(c) = self.custom.iter().position(|e| e.name == term) {
                 let e = &self.custom[c];
@@ -340,10 +373,13 @@ impl Model {
                     })
                     .ok_or_else(|| {
                         let keys: Vec<&str> = e.params.iter().map(|p| p.name.as_str()).collect();
-                        format!(
-                            "'{name}': custom effect '{term}' has no parameter '{key}' (known: {})",
-                            keys.join(", ")
-                        )
+                        ModelError::UnknownParam {
+                            name: name.to_string(),
+                            message: format!(
+                                "custom effect '{term}' has no parameter '{key}' (known: {})",
+                                keys.join(", ")
+                            ),
+                        }
                     });
             }
         }
@@ -351,20 +387,29 @@ impl Model {
     }
 
     /// Sets a parameter, checking its bounds.
-    pub fn set(&mut self, r: ParamRef, v: f64) -> Result<(), String> {
+    pub fn set(&mut self, r: ParamRef, v: f64) -> Result<(), ModelError> {
         let name = self.param_name(r);
         if let Section::Custom(c) = r.section {
             let p = self
                 .custom
                 .get_mut(c)
                 .and_then(|e| e.params.get_mut(r.index))
-                .ok_or_else(|| format!("{name}: the model has no such custom parameter"))?;
-            p.check(v).map_err(|m| format!("{name}: {m}"))?;
+                .ok_or_else(|| ModelError::Absent {
+                    name: name.clone(),
+                    what: "the model has no such custom parameter".into(),
+                })?;
+            p.check(v).map_err(|cause| ModelError::Value { name, cause })?;
             p.value = v;
             return Ok(());
         }
-        let spec = r.spec().ok_or_else(|| format!("{name}: no such parameter"))?;
-        spec.check(v).map_err(|m| format!("{name}: {m}"))?;
+        let spec = r.spec().ok_or_else(|| ModelError::Absent {
+            name: name.clone(),
+            what: "no such parameter".into(),
+        })?;
+        spec.check(v).map_err(|cause| ModelError::Value {
+            name: name.clone(),
+            cause,
+        })?;
         let slot = match r.section {
             Section::Core => self.core.get_mut(r.index),
             Section::Effect(e) => self.effects.get_mut(&e).and_then(|vals| vals.get_mut(r.index)),
@@ -375,10 +420,10 @@ impl Model {
                 *s = v;
                 Ok(())
             }
-            None => Err(format!(
-                "{name}: the model has no effect '{}'",
-                name.split('.').next().unwrap_or("")
-            )),
+            None => Err(ModelError::Absent {
+                what: format!("the model has no effect '{}'", name.split('.').next().unwrap_or("")),
+                name,
+            }),
         }
     }
 
@@ -454,10 +499,12 @@ impl Model {
         }
         effects.sort();
         effects.dedup();
-        let mut model = Model::new(&name, &[]).map_err(|m| key_err("model.effects", m))?;
+        let mut model = Model::new(&name, &[]).map_err(|m| key_err("model.effects", m.to_string()))?;
         model.description = description;
         for &e in &effects {
-            model.add_effect(e).map_err(|m| key_err("model.effects", m))?;
+            model
+                .add_effect(e)
+                .map_err(|m| key_err("model.effects", m.to_string()))?;
         }
 
         match table.get("custom") {
@@ -511,10 +558,10 @@ impl Model {
                 })?;
                 let spec = &specs[index];
                 let si = value_to_si(v, spec).map_err(|m| key_err(&dotted, m))?;
-                spec.check(si).map_err(|m| key_err(&dotted, m))?;
+                spec.check(si).map_err(|m| key_err(&dotted, m.to_string()))?;
                 model
                     .set(ParamRef { section: sec, index }, si)
-                    .map_err(|m| key_err(&dotted, m))?;
+                    .map_err(|m| key_err(&dotted, m.to_string()))?;
             }
         }
         Ok(model)

@@ -101,6 +101,41 @@ impl Dim {
     }
 }
 
+/// A value a parameter cannot take.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ValueError {
+    /// Not a finite number.
+    #[error("value {value} is not a finite number")]
+    NotFinite {
+        /// The value.
+        value: f64,
+    },
+    /// Outside the parameter's bounds (all in `unit`).
+    #[error("value {value} {unit} is outside the allowed range [{min}, {max}] {unit}")]
+    OutOfRange {
+        /// The value.
+        value: f64,
+        /// Lower bound.
+        min: f64,
+        /// Upper bound.
+        max: f64,
+        /// The unit of the three.
+        unit: String,
+    },
+    /// Outside a custom parameter's bounds (all in the unit its file gives).
+    #[error("value {value} {unit} is outside [{min}, {max}] {unit}")]
+    Outside {
+        /// The value.
+        value: f64,
+        /// Lower bound.
+        min: f64,
+        /// Upper bound.
+        max: f64,
+        /// The file's unit of the three.
+        unit: String,
+    },
+}
+
 /// Description of one parameter.
 #[derive(Debug, Clone, Copy)]
 pub struct ParamSpec {
@@ -127,18 +162,17 @@ impl ParamSpec {
     }
 
     /// Checks a value against the bounds.
-    pub fn check(&self, v: f64) -> Result<(), String> {
+    pub fn check(&self, v: f64) -> Result<(), ValueError> {
         if !v.is_finite() {
-            return Err(format!("value {v} is not a finite number"));
+            return Err(ValueError::NotFinite { value: v });
         }
         if v < self.min || v > self.max {
-            return Err(format!(
-                "value {v} {} is outside the allowed range [{}, {}] {}",
-                self.unit(),
-                self.min,
-                self.max,
-                self.unit()
-            ));
+            return Err(ValueError::OutOfRange {
+                value: v,
+                min: self.min,
+                max: self.max,
+                unit: self.unit().to_string(),
+            });
         }
         Ok(())
     }

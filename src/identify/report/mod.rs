@@ -78,12 +78,12 @@ impl<'a> Variant<'a> {
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
     /// A file or folder cannot be written.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {cause}", path.display())]
     Io {
         /// The file or folder.
         path: std::path::PathBuf,
         /// The cause.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A figure cannot be drawn.
     #[error("{}: {message}", path.display())]
@@ -95,7 +95,7 @@ pub enum ReportError {
     },
     /// The metrics cannot be serialised.
     #[error("metrics.json: {0}")]
-    Json(#[from] serde_json::Error),
+    Json(serde_json::Error),
     /// The replays given are not one per model the report shows.
     #[error("the report shows {expected} models and was given the replays of {given}")]
     Replays {
@@ -104,6 +104,12 @@ pub enum ReportError {
         /// Replays given.
         given: usize,
     },
+}
+
+impl From<serde_json::Error> for ReportError {
+    fn from(e: serde_json::Error) -> Self {
+        ReportError::Json(e)
+    }
 }
 
 /// The models a diagnosis report shows, in order: the fitted start ("before") and the final
@@ -229,9 +235,9 @@ fn finish(
     mut body: String,
     json: serde_json::Value,
 ) -> Result<String, ReportError> {
-    std::fs::create_dir_all(dir).map_err(|source| ReportError::Io {
+    std::fs::create_dir_all(dir).map_err(|cause| ReportError::Io {
         path: dir.to_path_buf(),
-        source,
+        cause,
     })?;
     let jobs = figure_jobs(variants, exps);
     let rendered: Vec<Result<(), ReportError>> = jobs
@@ -283,13 +289,13 @@ fn finish(
     let p = dir.join("report.html");
     crate::data::output::write_bytes(&p, html.as_bytes(), true).map_err(|e| ReportError::Io {
         path: p.clone(),
-        source: std::io::Error::other(e.to_string()),
+        cause: std::io::Error::other(e.to_string()),
     })?;
     let jp = dir.join("metrics.json");
     let text = serde_json::to_string(&json)?;
     crate::data::output::write_bytes(&jp, text.as_bytes(), true).map_err(|e| ReportError::Io {
         path: jp.clone(),
-        source: std::io::Error::other(e.to_string()),
+        cause: std::io::Error::other(e.to_string()),
     })?;
     Ok(p.display().to_string())
 }

@@ -148,7 +148,7 @@ fn select(model: &Model, which: &FitParams) -> Result<(Vec<ParamRef>, bool), Fit
                 .iter()
                 .map(|p| model.param_ref(p))
                 .collect::<Result<_, _>>()
-                .map_err(FitError::Param)?,
+                .map_err(|e: ModelError| FitError::Param(e.to_string()))?,
             false,
         )),
         FitParams::CustomTerms => Ok((

@@ -101,19 +101,18 @@ pub struct CustomParam {
 
 impl CustomParam {
     /// Checks a value (SI) against the bounds.
-    pub fn check(&self, v: f64) -> Result<(), String> {
+    pub fn check(&self, v: f64) -> Result<(), crate::sim::params::ValueError> {
+        use crate::sim::params::ValueError;
         if !v.is_finite() {
-            return Err(format!("value {v} is not a finite number"));
+            return Err(ValueError::NotFinite { value: v });
         }
         if v < self.min || v > self.max {
-            return Err(format!(
-                "value {} {} is outside [{}, {}] {}",
-                v / self.factor,
-                self.unit,
-                self.min / self.factor,
-                self.max / self.factor,
-                self.unit
-            ));
+            return Err(ValueError::Outside {
+                value: v / self.factor,
+                min: self.min / self.factor,
+                max: self.max / self.factor,
+                unit: self.unit.clone(),
+            });
         }
         Ok(())
     }
@@ -170,12 +169,12 @@ pub enum CustomError {
         message: String,
     },
     /// The expression does not compile.
-    #[error("custom effect '{name}': expression: {source}")]
+    #[error("custom effect '{name}': expression: {cause}")]
     Expression {
         /// The effect's name.
         name: String,
         /// What and where.
-        source: ExprError,
+        cause: ExprError,
     },
 }
 
@@ -262,7 +261,7 @@ impl CustomEffect {
                 return Err(key_err(&format!("params.{}", p.name), "min is above max".into()));
             }
             p.check(p.value)
-                .map_err(|m| key_err(&format!("params.{}", p.name), m))?;
+                .map_err(|m| key_err(&format!("params.{}", p.name), m.to_string()))?;
         }
         if let CustomKind::Sensor { lag: Some(l), .. } = &kind {
             let p = params
@@ -307,7 +306,7 @@ impl CustomEffect {
             } else {
                 CustomError::Expression {
                     name: name.to_string(),
-                    source,
+                    cause: source,
                 }
             }
         })?;
@@ -388,7 +387,7 @@ impl CustomEffect {
         params.sort_by(|a, b| a.name.cmp(&b.name));
         for p in &params {
             p.check(p.value)
-                .map_err(|m| key_err(&format!("table.values ({})", p.name), m))?;
+                .map_err(|m| key_err(&format!("table.values ({})", p.name), m.to_string()))?;
         }
         let slots = names
             .iter()
