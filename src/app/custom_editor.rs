@@ -396,7 +396,7 @@ fn table_with(
         if p.min > p.max {
             return Err((key, "min is above max".into()));
         }
-        p.check(p.value).map_err(|m| (key, m))?;
+        p.check(p.value).map_err(|m| (key, m.to_string()))?;
         *slot = p;
     }
     Ok(e)
