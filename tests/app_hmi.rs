@@ -755,6 +755,17 @@ fn a_proposed_table_term_is_drawn_as_a_map_and_accepted_into_the_working_model()
 /// logs: the same verdict. Prints both wall times (docs/hmi.md quotes them). Ignored: it
 /// diagnoses twice (about 30 s on two cores); run it with
 /// `cargo test --release --test app_hmi -- --ignored --nocapture hmi_diagnosis`.
+/// The process's CPU time (user + system), s, from /proc (Linux; None elsewhere): beside the
+/// wall time it tells the work done from the waiting on a loaded machine.
+fn cpu_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let after = stat.rsplit_once(')')?.1;
+    let f: Vec<&str> = after.split_whitespace().collect();
+    let ticks = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    // USER_HZ is 100 on every Linux this runs on.
+    Some(ticks / 100.0)
+}
+
 #[test]
 #[ignore]
 fn hmi_diagnosis_of_the_readme_demo_matches_the_cli() {
@@ -784,15 +795,19 @@ fn hmi_diagnosis_of_the_readme_demo_matches_the_cli() {
     h.get_by_label("Open").click();
     wait_for(&mut h, |a| a.bench.eval.is_some());
     h.state_mut().bench.add_also(&logs[1].display().to_string());
-    for e in EffectId::ALL {
-        let want = ids.contains(&e);
-        if h.state().bench.model.has(e) != want {
-            h.state_mut().bench.set_effect(e, want);
+    // As a user does it: untick what is not in the start set (lugre), then tick what is
+    // (coulomb_friction; the two frictions exclude each other).
+    for want in [false, true] {
+        for e in EffectId::ALL {
+            if ids.contains(&e) == want && h.state().bench.model.has(e) != want {
+                h.state_mut().bench.set_effect(e, want);
+            }
         }
     }
+    assert_eq!(h.state().bench.error, None);
     wait_for(&mut h, |a| !a.bench.running().iter().any(|r| r.title == "replay"));
     assert_eq!(h.state().bench.model.effect_ids(), ids, "the README's start set");
-    let t0 = Instant::now();
+    let (t0, c0) = (Instant::now(), cpu_s());
     h.get_by_label("Diagnose").click_accesskit();
     h.run_steps(1);
     assert!(
@@ -807,6 +822,7 @@ fn hmi_diagnosis_of_the_readme_demo_matches_the_cli() {
         h.run_steps(1);
     }
     let hmi_s = t0.elapsed().as_secs_f64();
+    let hmi_cpu = cpu_s().zip(c0).map(|(b, a)| b - a);
     let hmi = h
         .state()
         .bench
@@ -815,14 +831,19 @@ fn hmi_diagnosis_of_the_readme_demo_matches_the_cli() {
         .unwrap_or_else(|| panic!("no diagnosis: {:?}", h.state().bench.error));
 
     // The command line's use case (what `crowntwin diagnose LOG LOG --effects …` calls).
-    let t0 = Instant::now();
+    let (t0, c0) = (Instant::now(), cpu_s());
     let cli = usecase::diagnose_files(&logs, start, None, &DiagnoseOptions::default(), &|_| {}, None, false)
         .unwrap_or_else(|e| panic!("{e}"))
         .diagnosis;
     let cli_s = t0.elapsed().as_secs_f64();
+    let cli_cpu = cpu_s().zip(c0).map(|(b, a)| b - a);
+    let cpu = |c: Option<f64>| c.map_or("unknown".into(), |c| format!("{c:.1} s"));
     println!(
-        "README demo diagnosis: HMI {hmi_s:.1} s (library {:.1} s), CLI use case {cli_s:.1} s (library {:.1} s)",
-        hmi.wall_seconds, cli.wall_seconds
+        "README demo diagnosis: HMI wall {hmi_s:.1} s (library {:.1} s), CPU {}; CLI use case wall {cli_s:.1} s (library {:.1} s), CPU {}",
+        hmi.wall_seconds,
+        cpu(hmi_cpu),
+        cli.wall_seconds,
+        cpu(cli_cpu)
     );
     assert_eq!(hmi.verdict.missing, cli.verdict.missing);
     assert_eq!(hmi.verdict.final_effects, cli.verdict.final_effects);

@@ -237,6 +237,33 @@ fn live_mode_mirrors_the_rig_sim_and_runs_the_model_beside_it() {
     let got = read_recording(&rec).unwrap_or_else(|e| panic!("{e}"));
     assert!(got.complete, "{:?}", got.error);
     assert_eq!(got.frames, again, "the recording holds what the rig sent, nothing else");
+
+    // Disconnect: the rig's trends stay on screen, labelled, and the screen says what happens
+    // next; clearing them shows the twin's.
+    h.get_by_label("Disconnect").click_accesskit();
+    wait(&mut h, "the live twin back", |s| s.mirror.is_none());
+    let kept = h
+        .state()
+        .rig
+        .kept
+        .clone()
+        .unwrap_or_else(|| panic!("the rig's trends were dropped"));
+    assert_eq!(kept.mirror.as_ref().and_then(|m| m.last_frame), Some(again[499]));
+    assert!(
+        !kept.trends.since(f64::NEG_INFINITY).is_empty(),
+        "the kept trends hold the rig's samples"
+    );
+    assert!(
+        h.query_by_label_contains("Disconnected from the rig at rig t")
+            .is_some()
+    );
+    assert!(
+        h.query_by_label_contains("the rig's trends, kept when it was disconnected")
+            .is_some()
+    );
+    h.get_by_label("Clear the rig's trends").click_accesskit();
+    h.run_steps(2);
+    assert!(h.state().rig.kept.is_none());
 }
 
 fn frames_at(stroke_m: f64, alarms: u32, n: usize) -> Vec<Frame> {

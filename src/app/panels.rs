@@ -1050,14 +1050,19 @@ impl CrownApp {
             let ui = &mut cols[2];
             plots::history_plot(ui, (h * 0.55).max(60.0), &self.bench.history);
             if let Some(d) = &self.bench.diagnosis {
-                use crate::identify::explain::names;
-                let verdict = if d.verdict.missing.is_empty() {
-                    "nothing missing from the vocabulary".to_string()
-                } else {
-                    format!("missing: {}", names(&d.verdict.missing))
+                use crate::identify::explain::{NOT_ENOUGH_DATA, names};
+                let verdict = match (d.can_tell(), d.verdict.missing.is_empty()) {
+                    (true, true) => "nothing missing from the vocabulary".to_string(),
+                    (true, false) => format!("missing: {}", names(&d.verdict.missing)),
+                    (false, true) => format!("missing: {NOT_ENOUGH_DATA}"),
+                    (false, false) => format!("missing: {NOT_ENOUGH_DATA} (found: {})", names(&d.verdict.missing)),
                 };
                 ui.label(RichText::new(verdict).strong());
-                if let Some(u) = &d.verdict.unexplained {
+                if d.unexplained_untold() {
+                    ui.label(
+                        RichText::new(format!("unexplained: {NOT_ENOUGH_DATA} whether structure remains")).small(),
+                    );
+                } else if let Some(u) = &d.verdict.unexplained {
                     ui.label(RichText::new(format!("unexplained: {}", u.verdict())).small());
                 }
                 if ui.small_button("Diagnosis evidence").clicked() {

@@ -93,6 +93,33 @@ impl Series {
     }
 }
 
+/// Grid steps of 1, 2 and 5 times a power of ten (egui_plot's default has powers of ten only,
+/// so a short plot spanning less than a decade labels only its 0 tick): the smallest of them at
+/// or above the smallest step the plot can show, and two coarser steps, each a multiple of the
+/// one before (1-2-10, 2-10-20, 5-10-50), so the marks of a coarser step fall on the finer.
+pub fn step_125(min_step: f64) -> [f64; 3] {
+    let min_step = if min_step.is_finite() && min_step > 0.0 {
+        min_step
+    } else {
+        1.0
+    };
+    let p = 10f64.powf(min_step.log10().floor());
+    let m = [1.0, 2.0, 5.0, 10.0]
+        .into_iter()
+        .find(|m| m * p >= min_step * (1.0 - 1e-12))
+        .unwrap_or(10.0);
+    let a = m * p;
+    match m as u32 {
+        2 => [a, 5.0 * a, 10.0 * a],
+        5 => [a, 2.0 * a, 10.0 * a],
+        _ => [a, 2.0 * a, 10.0 * a],
+    }
+}
+
+fn grid_125(input: egui_plot::GridInput) -> Vec<egui_plot::GridMark> {
+    (egui_plot::uniform_grid_spacer(|i: egui_plot::GridInput| step_125(i.base_step_size)))(input)
+}
+
 /// Colour of the operator's change marks.
 const MARK: Color32 = Color32::from_rgb(0xff, 0xd0, 0x40);
 
@@ -143,6 +170,7 @@ pub fn time_plot_marked(
         .legend(legend())
         .y_axis_label(unit)
         .y_axis_min_width(46.0)
+        .y_grid_spacer(grid_125)
         .show_background(false)
         .link_axis(egui::Id::unique("crowntwin-time"), [true, false])
         .link_cursor(egui::Id::unique("crowntwin-time"), [true, false])
@@ -194,6 +222,7 @@ pub fn xy_plot(ui: &mut egui::Ui, id: &str, height: f32, series: Vec<Series>) {
         .x_axis_label("stroke rate (mm/s)")
         .y_axis_label("N")
         .y_axis_min_width(46.0)
+        .y_grid_spacer(grid_125)
         .show_background(false)
         .show(ui, |pui| {
             for s in series {
@@ -238,6 +267,7 @@ pub fn history_plot(ui: &mut egui::Ui, height: f32, history: &[RmsStep]) {
         .x_axis_label("step")
         .y_axis_label("% max")
         .y_axis_min_width(46.0)
+        .y_grid_spacer(grid_125)
         .show_background(false)
         .include_y(0.0)
         .include_y(100.0)
@@ -259,6 +289,20 @@ pub fn history_plot(ui: &mut egui::Ui, height: f32, history: &[RmsStep]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn grid_steps_are_one_two_five_each_a_multiple_of_the_finer() {
+        let close = |a: [f64; 3], b: [f64; 3]| a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-12 * y.abs());
+        assert!(close(step_125(0.013), [0.02, 0.1, 0.2]), "{:?}", step_125(0.013));
+        assert!(close(step_125(0.03), [0.05, 0.1, 0.5]), "{:?}", step_125(0.03));
+        assert!(close(step_125(0.1), [0.1, 0.2, 1.0]), "{:?}", step_125(0.1));
+        assert!(
+            close(step_125(700.0), [1000.0, 2000.0, 10000.0]),
+            "{:?}",
+            step_125(700.0)
+        );
+        assert!(close(step_125(f64::NAN), [1.0, 2.0, 10.0]));
+    }
 
     #[test]
     fn minmax_keeps_the_peaks() {

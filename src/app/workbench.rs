@@ -775,10 +775,15 @@ impl Workbench {
                     self.history.extend(d.steps);
                     self.history.push(d.eval.step.clone());
                     let missing: Vec<&str> = d.diagnosis.verdict.missing.iter().map(|e| e.as_str()).collect();
-                    let mut notice = if missing.is_empty() {
-                        "diagnose: no missing effect found".to_string()
-                    } else {
-                        format!("diagnose: missing {}", missing.join(", "))
+                    let not_enough = crate::identify::explain::NOT_ENOUGH_DATA;
+                    let mut notice = match (d.diagnosis.can_tell(), missing.is_empty()) {
+                        (true, true) => "diagnose: no missing effect found".to_string(),
+                        (true, false) => format!("diagnose: missing {}", missing.join(", ")),
+                        (false, true) => format!("diagnose: {not_enough} what is missing (give longer or more logs)"),
+                        (false, false) => format!(
+                            "diagnose: {not_enough} what is missing; found {} anyway",
+                            missing.join(", ")
+                        ),
                     };
                     // A term outside the vocabulary it proposes goes into the editor, unticked:
                     // tick it and Fit to see its step in the history.
