@@ -102,14 +102,9 @@ impl Mode {
         }
     }
 
-    /// The log's spelling (`follow`, `fb`, `ff`, `ffb`).
+    /// The log's spelling (`follow`, `fb`, `ff`, `ffb`): the crate's one [`control::Mode`]'s.
     pub fn as_str(self) -> &'static str {
-        match self {
-            Mode::Follow => "follow",
-            Mode::Fb => "fb",
-            Mode::Ff => "ff",
-            Mode::Ffb => "ffb",
-        }
+        control::Mode::from(self).as_str()
     }
 
     /// Parse the log's spelling.

@@ -32,7 +32,7 @@ pub use objective::{
 pub use solver::{evaluate, fit, fit_with, gauss_newton_prediction, scan_start, scan_start_residuals, shared_columns};
 pub use work::{Work, WorkCount};
 
-use crate::identify::replay::REPLAY_STEP_S;
+use crate::identify::replay::{OUT_CHANNELS, REPLAY_STEP_S};
 use crate::sim::effects::EffectId;
 use crate::sim::model::{Model, ParamRef, Section, core_ix};
 use serde::Serialize;
@@ -110,7 +110,7 @@ pub struct SharedColumns {
 #[derive(Debug, Clone)]
 pub struct GiveUp {
     /// Baseline training sum of squares per output channel.
-    pub base: [f64; 5],
+    pub base: [f64; OUT_CHANNELS.len()],
     /// Least gain worth finishing the fit for (fraction).
     pub min_gain: f64,
 }
@@ -141,7 +141,7 @@ impl GiveUp {
     }
 
     /// [`GiveUp::abandons`] from the predicted residual's channel sums of squares.
-    pub fn abandons_sums(&self, sums: &[f64; 5]) -> bool {
+    pub fn abandons_sums(&self, sums: &[f64; OUT_CHANNELS.len()]) -> bool {
         let (overall, channel) = gains(&self.base, sums);
         overall < self.min_gain && channel < self.min_gain
     }

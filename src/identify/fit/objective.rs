@@ -84,8 +84,8 @@ pub fn residual_layout(exps: &[Experiment], opts: &FitOptions) -> Vec<(usize, us
 }
 
 /// Sum of squared residuals per output channel of a training residual vector.
-pub fn channel_sums(layout: &[(usize, usize, usize)], r: &[f64]) -> [f64; 5] {
-    let mut s = [0.0; 5];
+pub fn channel_sums(layout: &[(usize, usize, usize)], r: &[f64]) -> [f64; OUT_CHANNELS.len()] {
+    let mut s = [0.0; OUT_CHANNELS.len()];
     for &(k, a, b) in layout {
         s[k] += r.get(a..b).map_or(0.0, |x| x.iter().map(|v| v * v).sum::<f64>());
     }
@@ -94,8 +94,10 @@ pub fn channel_sums(layout: &[(usize, usize, usize)], r: &[f64]) -> [f64; 5] {
 
 /// The two gains of `sums` over a baseline's `base` (channel sums of squares): overall, and
 /// averaged over the channels the baseline has.
-pub fn gains(base: &[f64; 5], sums: &[f64; 5]) -> (f64, f64) {
-    let present: Vec<usize> = (0..5).filter(|&k| base[k] > 0.0 && base[k].is_finite()).collect();
+pub fn gains(base: &[f64; OUT_CHANNELS.len()], sums: &[f64; OUT_CHANNELS.len()]) -> (f64, f64) {
+    let present: Vec<usize> = (0..OUT_CHANNELS.len())
+        .filter(|&k| base[k] > 0.0 && base[k].is_finite())
+        .collect();
     let tb: f64 = present.iter().map(|&k| base[k]).sum();
     let ts: f64 = present.iter().map(|&k| sums[k]).sum();
     let overall = if tb > 0.0 { 1.0 - ts / tb } else { 0.0 };
@@ -117,9 +119,9 @@ pub fn predict_all(model: &Model, exps: &[Experiment], opts: &FitOptions) -> Vec
 
 /// Held-out RMS per output channel (log units) and the normalised held-out cost (mean of
 /// squared normalised residuals over every channel), from whole-log predictions.
-pub fn heldout_rms(exps: &[Experiment], preds: &[Prediction], opts: &FitOptions) -> ([f64; 5], f64) {
-    let mut se = [0.0; 5];
-    let mut n = [0usize; 5];
+pub fn heldout_rms(exps: &[Experiment], preds: &[Prediction], opts: &FitOptions) -> ([f64; OUT_CHANNELS.len()], f64) {
+    let mut se = [0.0; OUT_CHANNELS.len()];
+    let mut n = [0usize; OUT_CHANNELS.len()];
     for (exp, pred) in exps.iter().zip(preds) {
         let sp = split_of(exp, opts);
         for (k, meas) in exp.measured.iter().enumerate() {
@@ -135,15 +137,14 @@ pub fn heldout_rms(exps: &[Experiment], preds: &[Prediction], opts: &FitOptions)
             }
         }
     }
-    let rms: [f64; 5] = std::array::from_fn(|k| {
+    let rms: [f64; OUT_CHANNELS.len()] = std::array::from_fn(|k| {
         if n[k] > 0 {
             (se[k] / n[k] as f64).sqrt()
         } else {
             f64::NAN
         }
     });
-    let present: Vec<usize> = (0..5).filter(|&k| n[k] > 0).collect();
+    let present: Vec<usize> = (0..OUT_CHANNELS.len()).filter(|&k| n[k] > 0).collect();
     let norm = present.iter().map(|&k| (rms[k] / SENSOR_SCALE[k]).powi(2)).sum::<f64>() / present.len().max(1) as f64;
-    let _ = OUT_CHANNELS;
     (rms, norm)
 }

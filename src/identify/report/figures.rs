@@ -7,7 +7,7 @@ use super::{BLACK, GREY, Variant, WINDOW_S};
 use crate::identify::fit::{FitOptions, split_of};
 use crate::identify::init::stroke_rate;
 use crate::identify::metrics;
-use crate::identify::replay::{Experiment, out_name};
+use crate::identify::replay::{Experiment, OUT_CHANNELS, out_name};
 use plotters::style::RGBColor;
 
 /// A series owning its data.
@@ -61,7 +61,7 @@ pub(super) fn figure_jobs(variants: &[Variant], exps: &[Experiment]) -> Vec<Job>
         let opts = FitOptions::for_model(variants[0].model);
         let sp = split_of(exp, &opts);
         let usable = |v: &Variant| v.preds.get(li).map_or(0, |p| p.len.min(exp.t.len()));
-        let ks: Vec<usize> = (0..5).filter(|&k| exp.measured[k].is_some()).collect();
+        let ks: Vec<usize> = (0..OUT_CHANNELS.len()).filter(|&k| exp.measured[k].is_some()).collect();
         let t_split = exp.t.get(sp.split).copied().unwrap_or(f64::NAN);
         let v_rate = stroke_rate(exp);
         let ylabel = |k: usize| format!("{} [{}]", out_name(k), metrics::out_unit(k));

@@ -7,7 +7,7 @@ use crate::identify::diagnose::{Candidate, Diagnosis};
 use crate::identify::discover::Unexplained;
 use crate::identify::fit::{FitOptions, FitResult};
 use crate::identify::metrics::{Metrics, SegmentMetrics};
-use crate::identify::replay::{Experiment, out_name};
+use crate::identify::replay::{Experiment, OUT_CHANNELS, out_name};
 use crate::identify::structure::Map;
 use crate::sim::model::Model;
 use std::fmt::Write as _;
@@ -83,7 +83,7 @@ pub(super) fn split_html() -> String {
 
 /// The keys of a per-channel map in output-channel order (hookload first).
 fn ordered<V>(m: &std::collections::BTreeMap<String, V>) -> Vec<String> {
-    (0..5)
+    (0..OUT_CHANNELS.len())
         .map(out_name)
         .filter(|n| m.contains_key(*n))
         .map(String::from)
