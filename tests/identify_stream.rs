@@ -178,3 +178,62 @@ fn the_live_mirror_against_the_twins_own_plant() {
         "{drive:?} vs WT001 {wt001:?}"
     );
 }
+
+/// A reconnect to a rig that kept running (the link lost for a second, `StreamReplay::restart`
+/// as the live mirror calls it): the model starts again from the motion the new samples show
+/// (`Start::Motion`) and predicts the rest of the run as the uninterrupted stream does — every
+/// channel within a sensor scale of it (RMS of the difference over `SENSOR_SCALE`), where the
+/// start from the mean of the first 0.3 s of motion left PT001 off for the whole run.
+#[test]
+fn a_reconnect_starts_the_model_again_from_the_motion_it_joins() {
+    use crowntwin::identify::replay::{SENSOR_SCALE, Start};
+    let log = rig_log();
+    let model = Model::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenes/models/april_fitted.toml"))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let n = log.t.partition_point(|&t| t < log.t[0] + 90.0);
+    let mut whole = StreamReplay::with_drive(model.clone(), REPLAY_STEP_S);
+    let reference = feed(&mut whole, &log, n);
+    let (lost, back) = (
+        log.t.partition_point(|&t| t < 40.0),
+        log.t.partition_point(|&t| t < 41.0),
+    );
+    let mut s = StreamReplay::with_drive(model, REPLAY_STEP_S);
+    let mut got = Vec::new();
+    for i in (0..lost).chain(back..n) {
+        if i == back {
+            s.restart();
+        }
+        s.push(log.t[i], &row(&log, i), &mut got);
+    }
+    assert_eq!(s.restarts(), 1);
+    assert!(
+        matches!(s.start_kind(), Some(Start::Motion { .. })),
+        "{:?}",
+        s.start_kind()
+    );
+    let after: Vec<&StreamPoint> = got.iter().filter(|p| p.t_s >= 41.0 && p.model[0].is_finite()).collect();
+    assert!(after.len() > 2000, "{} samples after the reconnect", after.len());
+    let by_t = |t: f64| {
+        reference
+            .iter()
+            .find(|p| p.t_s == t)
+            .expect("the sample in the reference")
+    };
+    for k in 0..OUT_CHANNELS.len() {
+        let rms = (after
+            .iter()
+            .map(|p| ((p.model[k] - by_t(p.t_s).model[k]) / SENSOR_SCALE[k]).powi(2))
+            .sum::<f64>()
+            / after.len() as f64)
+            .sqrt();
+        println!(
+            "{}: reconnected − uninterrupted {rms:.2} × its sensor scale",
+            replay::out_name(k)
+        );
+        assert!(
+            rms <= 2.0,
+            "{}: {rms:.2} × its sensor scale after the reconnect",
+            replay::out_name(k)
+        );
+    }
+}

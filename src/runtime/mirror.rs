@@ -278,6 +278,11 @@ impl Mirror {
     }
 
     fn frame(&mut self, f: Frame, stats: BridgeStats) {
+        // A frame after the bridge reconnected, or after the link went quiet: the rig may have
+        // run on meanwhile, so the model starts again from the samples that follow (in the
+        // motion they show, `identify::replay::Start`) instead of bridging the gap.
+        let rejoined = self.status.frames > 0
+            && (stats.reconnects > self.status.stats.reconnects || self.status.link == LinkState::Reconnecting);
         self.status.frames += 1;
         self.status.stats = stats;
         self.status.quiet = None;
@@ -311,6 +316,9 @@ impl Mirror {
         self.arm
             .set_twin_alarm(AlarmKind::ALL.iter().any(|k| self.alarms.is_active(*k)));
         self.status.last_frame = Some(f);
+        if rejoined && self.model.started() {
+            self.restart_model();
+        }
         let restarts = self.model.restarts();
         self.pending.push_back(f);
         self.points.clear();
@@ -406,7 +414,9 @@ impl Mirror {
         });
     }
 
-    /// Restarts the model from the next samples' equilibrium.
+    /// Restarts the model from the next samples (at rest or in the motion they show); the app
+    /// calls it on a reconnect, and so does the mirror itself when frames come back after the
+    /// bridge reconnected or the link went quiet.
     pub fn restart_model(&mut self) {
         self.model.restart();
         self.status.residuals = [ResidualRms::default(); 5];
