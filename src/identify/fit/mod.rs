@@ -19,6 +19,7 @@
 //! [`stats`] (standard errors, correlations and the identifiability warnings of a fit's end),
 //! [`linalg`] (normal equations, Cholesky) and [`work`] (what the fits cost, counted).
 
+mod coord;
 mod linalg;
 mod objective;
 mod solver;

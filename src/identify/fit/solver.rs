@@ -3,6 +3,7 @@
 //! update of the Jacobian, the Gauss–Newton predictions of the screen, and the coarse scans
 //! before a fit.
 
+use super::coord::Coord;
 use super::linalg::{normal_equations, solve_spd};
 use super::objective::{cost, residual_layout};
 use super::stats::finish;
@@ -69,47 +70,6 @@ pub fn scan_start_residuals(
         }
     }
     (best, best_r)
-}
-
-/// Parameter map between SI values and the optimiser's coordinates.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct Coord {
-    log: bool,
-    scale: f64,
-    lo: f64,
-    hi: f64,
-}
-
-impl Coord {
-    fn new(s: &crate::sim::model::ParamInfo, x0: f64) -> Coord {
-        let log = s.min > 0.0 && s.max.is_finite() && s.max / s.min > 20.0;
-        if log {
-            Coord {
-                log,
-                scale: 1.0,
-                lo: s.min.ln(),
-                hi: s.max.ln(),
-            }
-        } else {
-            let scale = (x0.abs()).max(s.typical).max(1e-12);
-            Coord {
-                log,
-                scale,
-                lo: s.min / scale,
-                hi: s.max / scale,
-            }
-        }
-    }
-    fn to_theta(self, x: f64) -> f64 {
-        if self.log { x.max(1e-300).ln() } else { x / self.scale }
-    }
-    pub(super) fn to_x(self, th: f64) -> f64 {
-        let th = th.clamp(self.lo, self.hi);
-        if self.log { th.exp() } else { th * self.scale }
-    }
-    pub(super) fn dx_dtheta(self, x: f64) -> f64 {
-        if self.log { x } else { self.scale }
-    }
 }
 
 fn apply(model: &Model, params: &[ParamRef], coords: &[Coord], theta: &[f64]) -> Model {

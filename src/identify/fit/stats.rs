@@ -2,9 +2,9 @@
 //! autocorrelation, the correlation matrix, and the warnings for parameters the data cannot
 //! identify (at a bound, relative standard error above 50 %, correlation above 0.95).
 
+use super::coord::Coord;
 use super::linalg::{invert_spd, normal_equations};
 use super::objective::cost;
-use super::solver::Coord;
 use super::{Estimate, FitResult};
 use crate::sim::model::{Model, ParamRef};
 
