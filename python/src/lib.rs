@@ -381,7 +381,7 @@ impl PyModel {
             .iter()
             .map(|e| e.parse())
             .collect::<Result<Vec<_>, String>>()
-            .map_err(ModelError::new_err)?;
+            .map_err(model_err)?;
         Model::new(name, &ids).map(|model| PyModel { model }).map_err(model_err)
     }
 
@@ -441,7 +441,7 @@ impl PyModel {
 
     /// A parameter's value, SI (`core.mass`, `lugre.fc`, `<custom>.<parameter>`).
     fn get(&self, name: &str) -> PyResult<f64> {
-        let r = self.model.param_ref(name).map_err(ModelError::new_err)?;
+        let r = self.model.param_ref(name).map_err(model_err)?;
         self.model
             .get(r)
             .ok_or_else(|| ModelError::new_err(format!("{name}: not in the model")))
@@ -449,19 +449,19 @@ impl PyModel {
 
     /// Sets a parameter (SI); refused out of its bounds or not finite.
     fn set(&mut self, name: &str, value: f64) -> PyResult<()> {
-        let r = self.model.param_ref(name).map_err(ModelError::new_err)?;
-        self.model.set(r, value).map_err(ModelError::new_err)
+        let r = self.model.param_ref(name).map_err(model_err)?;
+        self.model.set(r, value).map_err(model_err)
     }
 
     /// Adds an effect of the vocabulary at its defaults.
     fn add_effect(&mut self, id: &str) -> PyResult<()> {
-        let e = id.parse().map_err(ModelError::new_err)?;
-        self.model.add_effect(e).map_err(ModelError::new_err)
+        let e = id.parse().map_err(model_err)?;
+        self.model.add_effect(e).map_err(model_err)
     }
 
     /// Removes an effect of the vocabulary.
     fn remove_effect(&mut self, id: &str) -> PyResult<()> {
-        let e = id.parse().map_err(ModelError::new_err)?;
+        let e = id.parse().map_err(model_err)?;
         self.model.remove_effect(e);
         Ok(())
     }
