@@ -515,23 +515,11 @@ fn identifiable(cols: &[Vec<f64>], norms: &[f64], vocab: &[&[f64]]) -> Option<Ve
         }
     }
     // M = LLᵀ (a small ridge: neighbouring values' columns are nearly alike), C = L⁻¹ Mp L⁻ᵀ.
-    let mut l = vec![vec![0.0; na]; na];
-    for i in 0..na {
-        for j in 0..=i {
-            let mut s = m[i][j] + if i == j { 1e-9 } else { 0.0 };
-            for k in 0..j {
-                s -= l[i][k] * l[j][k];
-            }
-            if i == j {
-                if s <= 0.0 || !s.is_finite() {
-                    return None;
-                }
-                l[i][i] = s.sqrt();
-            } else {
-                l[i][j] = s / l[j][j];
-            }
-        }
+    let mut ridged = m.clone();
+    for (i, row) in ridged.iter_mut().enumerate() {
+        row[i] += 1e-9;
     }
+    let l = fit::cholesky(&ridged)?;
     // X = L⁻¹ Mp (forward substitution per column), C = L⁻¹ Xᵀ.
     let lower = |b: &[f64]| -> Vec<f64> {
         let mut y = vec![0.0; na];

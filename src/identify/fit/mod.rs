@@ -26,7 +26,7 @@ mod solver;
 mod stats;
 mod work;
 
-pub(crate) use linalg::{invert_spd, solve_spd};
+pub(crate) use linalg::{cholesky, invert_spd, solve_spd};
 pub use objective::{
     Split, channel_sums, gains, heldout_rms, predict_all, residual_layout, residuals_into, split_of, training_residuals,
 };
