@@ -608,13 +608,7 @@ impl CrownApp {
                 .show_ui(ui, |ui| {
                     for p in &self.bench.found {
                         let name = p.display().to_string();
-                        let short = p.file_name().map_or(name.clone(), |f| f.to_string_lossy().to_string());
-                        let parent = p
-                            .parent()
-                            .and_then(|d| d.file_name())
-                            .map(|d| d.to_string_lossy().to_string())
-                            .unwrap_or_default();
-                        if ui.button(format!("{parent}/{short}")).clicked() {
+                        if ui.button(log_label(p)).clicked() {
                             pick = Some(name);
                         }
                     }
@@ -788,13 +782,7 @@ impl CrownApp {
                     .width(130.0)
                     .show_ui(ui, |ui| {
                         for p in &self.bench.found {
-                            let short = p.file_name().map_or(String::new(), |f| f.to_string_lossy().to_string());
-                            let parent = p
-                                .parent()
-                                .and_then(|d| d.file_name())
-                                .map(|d| d.to_string_lossy().to_string())
-                                .unwrap_or_default();
-                            if ui.button(format!("{parent}/{short}")).clicked() {
+                            if ui.button(log_label(p)).clicked() {
                                 pick = Some(p.display().to_string());
                             }
                         }
@@ -1107,4 +1095,14 @@ fn wave_ramp(w: &WaveSection) -> f64 {
         | WaveSection::Jonswap { ramp_s, .. } => *ramp_s,
         WaveSection::Still | WaveSection::Log { .. } => 10.0,
     }
+}
+
+/// A found log as the pickers list it: its folder and file name (`demo_hysteresis/run.csv`).
+fn log_label(p: &std::path::Path) -> String {
+    let name = |q: Option<&std::ffi::OsStr>| q.map(|f| f.to_string_lossy().to_string()).unwrap_or_default();
+    format!(
+        "{}/{}",
+        name(p.parent().and_then(|d| d.file_name())),
+        name(p.file_name())
+    )
 }
