@@ -155,69 +155,270 @@ pub const MAX_UNIT_LEN: usize = 256;
 /// can overflow, whatever the expression.
 pub const MAX_EXPR_LEN: usize = 4096;
 
-/// Named units with their factor to SI and dimension.
-const UNITS: &[(&str, f64, Dimension)] = &[
-    ("1", 1.0, Dimension::ONE),
-    ("-", 1.0, Dimension::ONE),
-    ("rad", 1.0, Dimension::ONE),
-    ("deg", std::f64::consts::PI / 180.0, Dimension::ONE),
-    ("kg", 1.0, Dimension::MASS),
-    ("g", 1e-3, Dimension::MASS),
-    ("m", 1.0, Dimension::LENGTH),
-    ("cm", 1e-2, Dimension::LENGTH),
-    ("mm", 1e-3, Dimension::LENGTH),
-    ("um", 1e-6, Dimension::LENGTH),
-    ("s", 1.0, Dimension::TIME),
-    ("ms", 1e-3, Dimension::TIME),
-    ("min", 60.0, Dimension::TIME),
-    ("h", 3600.0, Dimension::TIME),
-    ("Hz", 1.0, Dimension([0, 0, -2, 0])),
-    ("K", 1.0, Dimension::TEMPERATURE),
-    ("N", 1.0, Dimension::FORCE),
-    ("kN", 1e3, Dimension::FORCE),
-    ("MN", 1e6, Dimension::FORCE),
-    ("Pa", 1.0, Dimension::PRESSURE),
-    ("kPa", 1e3, Dimension::PRESSURE),
-    ("MPa", 1e6, Dimension::PRESSURE),
-    ("bar", 1e5, Dimension::PRESSURE),
-    ("mbar", 1e2, Dimension::PRESSURE),
-    ("L", 1e-3, Dimension::VOLUME),
-    ("l", 1e-3, Dimension::VOLUME),
-    ("J", 1.0, Dimension([2, 4, -4, 0])),
-    ("W", 1.0, Dimension([2, 4, -6, 0])),
+/// A named unit: its spelling, factor to SI, dimension, and whether it measures an angle.
+struct NamedUnit {
+    name: &'static str,
+    factor: f64,
+    dim: Dimension,
+    /// `rad`, `deg`: dimensionless like a ratio, but not to be read as one (see [`Unit::angle`]).
+    angle: bool,
+}
+
+const fn named(name: &'static str, factor: f64, dim: Dimension) -> NamedUnit {
+    NamedUnit {
+        name,
+        factor,
+        dim,
+        angle: false,
+    }
+}
+
+/// The one table of named units: custom effects' expressions and tables, and every parameter
+/// of a model file ([`crate::sim::params::Dim::to_si`]), read units through it. Compound units
+/// (`N*s/m`, `m^3/(s*Pa^0.5)`, `kN/m`) are built from these by the grammar of [`parse_unit`].
+const UNITS: &[NamedUnit] = &[
+    named("1", 1.0, Dimension::ONE),
+    named("-", 1.0, Dimension::ONE),
+    NamedUnit {
+        name: "rad",
+        factor: 1.0,
+        dim: Dimension::ONE,
+        angle: true,
+    },
+    NamedUnit {
+        name: "deg",
+        factor: std::f64::consts::PI / 180.0,
+        dim: Dimension::ONE,
+        angle: true,
+    },
+    named("kg", 1.0, Dimension::MASS),
+    named("g", 1e-3, Dimension::MASS),
+    named("m", 1.0, Dimension::LENGTH),
+    named("cm", 1e-2, Dimension::LENGTH),
+    named("mm", 1e-3, Dimension::LENGTH),
+    named("um", 1e-6, Dimension::LENGTH),
+    named("s", 1.0, Dimension::TIME),
+    named("ms", 1e-3, Dimension::TIME),
+    named("min", 60.0, Dimension::TIME),
+    named("h", 3600.0, Dimension::TIME),
+    named("Hz", 1.0, Dimension([0, 0, -2, 0])),
+    named("K", 1.0, Dimension::TEMPERATURE),
+    named("N", 1.0, Dimension::FORCE),
+    named("kN", 1e3, Dimension::FORCE),
+    named("MN", 1e6, Dimension::FORCE),
+    named("Pa", 1.0, Dimension::PRESSURE),
+    named("kPa", 1e3, Dimension::PRESSURE),
+    named("MPa", 1e6, Dimension::PRESSURE),
+    named("bar", 1e5, Dimension::PRESSURE),
+    named("mbar", 1e2, Dimension::PRESSURE),
+    named("L", 1e-3, Dimension::VOLUME),
+    named("l", 1e-3, Dimension::VOLUME),
+    named("J", 1.0, Dimension([2, 4, -4, 0])),
+    named("W", 1.0, Dimension([2, 4, -6, 0])),
 ];
 
-/// Parses a unit such as `N`, `N*s/m`, `m^3/(s*Pa^0.5)`, `bar`, `1`: its factor to SI and its
-/// dimension.
-pub fn parse_unit(text: &str) -> Result<(f64, Dimension), String> {
-    let toks: Vec<char> = text.chars().collect();
-    if toks.len() > MAX_UNIT_LEN {
-        return Err(format!(
-            "unit '{}...': {} characters, more than the {MAX_UNIT_LEN} a unit may have",
-            toks[..16].iter().collect::<String>(),
-            toks.len()
-        ));
-    }
-    let mut p = UnitParser {
-        t: &toks,
-        i: 0,
-        text,
-        nest: 0,
+/// The spellings of [`UNITS`], comma-separated (for messages).
+fn known_units() -> String {
+    UNITS.iter().map(|u| u.name).collect::<Vec<_>>().join(", ")
+}
+
+/// A unit that does not parse, is not of the dimension a parameter needs, or a value that is
+/// not a number with a unit. Each variant names the text and, where it applies, the column
+/// (1-based, in the unit's text).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum UnitError {
+    /// More than [`MAX_UNIT_LEN`] characters.
+    #[error("unit '{head}...': {len} characters, more than the {MAX_UNIT_LEN} a unit may have")]
+    TooLong {
+        /// The first characters.
+        head: String,
+        /// Its length, characters.
+        len: usize,
+    },
+    /// A character where none may be.
+    #[error("unit '{text}': unexpected '{found}' at column {column}")]
+    Unexpected {
+        /// The unit.
+        text: String,
+        /// The character.
+        found: char,
+        /// Its column.
+        column: usize,
+    },
+    /// An operator with no unit after it (`N/`).
+    #[error("unit '{text}': a unit is missing at column {column}")]
+    Missing {
+        /// The unit.
+        text: String,
+        /// Where one was expected.
+        column: usize,
+    },
+    /// A name that is no unit (nor two units written together, like `Ns`).
+    #[error("unit '{text}': unknown unit '{name}' at column {column} (known: {known})", known = known_units())]
+    Unknown {
+        /// The unit.
+        text: String,
+        /// The name.
+        name: String,
+        /// Its column.
+        column: usize,
+    },
+    /// A product or quotient whose dimension has an exponent beyond ±[`MAX_EXPONENT`].
+    #[error("unit '{text}': an exponent beyond ±{MAX_EXPONENT} at column {column}")]
+    ExponentRange {
+        /// The unit.
+        text: String,
+        /// Where.
+        column: usize,
+    },
+    /// An exponent after `^` that is not a number.
+    #[error("unit '{text}': bad exponent '{exponent}' at column {column}")]
+    BadExponent {
+        /// The unit.
+        text: String,
+        /// The exponent as written.
+        exponent: String,
+        /// Its column.
+        column: usize,
+    },
+    /// A power (`^p`, `sqrt`) that leaves a dimension with other than half-integer exponents or
+    /// one beyond ±[`MAX_EXPONENT`].
+    #[error("unit '{text}': exponent {power} gives a fractional dimension or one beyond ±{MAX_EXPONENT}")]
+    BadPower {
+        /// The unit.
+        text: String,
+        /// The power.
+        power: f64,
+    },
+    /// Parentheses nested deeper than [`MAX_UNIT_NESTING`].
+    #[error("unit '{text}': parentheses nest deeper than {MAX_UNIT_NESTING} levels at column {column}")]
+    TooDeep {
+        /// The unit.
+        text: String,
+        /// The column of the parenthesis.
+        column: usize,
+    },
+    /// A `(` never closed.
+    #[error("unit '{text}': missing ')' at column {column}")]
+    MissingParen {
+        /// The unit.
+        text: String,
+        /// Where it was expected.
+        column: usize,
+    },
+    /// A unit that parses but is not of the dimension wanted.
+    #[error("unit '{text}' has the dimension {found}, not {expected} (e.g. {examples})", examples = .examples.join(", "))]
+    Mismatch {
+        /// The unit.
+        text: String,
+        /// Its dimension.
+        found: Dimension,
+        /// What was wanted, in words with its SI unit (`a pressure (Pa)`).
+        expected: String,
+        /// Units of the wanted dimension.
+        examples: &'static [&'static str],
+    },
+    /// An angle unit given to a plain ratio: dimensionless both, but `"2 deg"` for an exponent
+    /// would silently mean 0.035.
+    #[error("unit '{text}' is an angle, and this parameter is a plain ratio (write no unit, or 1)")]
+    AngleForRatio {
+        /// The unit.
+        text: String,
+    },
+    /// A unit that does not parse where a parameter of a known dimension wanted one.
+    #[error("{cause}; expected {expected} (e.g. {examples})", examples = .examples.join(", "))]
+    NotParsed {
+        /// Why it does not parse (printed, not returned as the source).
+        cause: Box<UnitError>,
+        /// What was wanted, in words with its SI unit.
+        expected: String,
+        /// Units of the wanted dimension.
+        examples: &'static [&'static str],
+    },
+    /// A string value that does not start with a number.
+    #[error("'{text}' is not a number with a unit (e.g. \"6 bar\")")]
+    NotANumber {
+        /// The value as written.
+        text: String,
+    },
+    /// A value that is neither a number nor a string.
+    #[error("expected a number in {si_unit} or a string with a unit")]
+    WrongType {
+        /// The parameter's SI unit.
+        si_unit: &'static str,
+    },
+    /// A `"number unit"` value whose unit is wrong.
+    #[error("'{value}': {cause}")]
+    InValue {
+        /// The value as written.
+        value: String,
+        /// What is wrong with its unit, which names the dimension wanted (printed, not
+        /// returned as the source).
+        cause: Box<UnitError>,
+    },
+}
+
+/// A parsed unit: factor to SI, dimension, and whether an angle unit is in it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Unit {
+    /// Factor to SI (`bar` → 1e5).
+    pub factor: f64,
+    /// Dimension.
+    pub dim: Dimension,
+    /// Whether `rad` or `deg` appears in it. Angles are dimensionless here (as in `sin(x)`),
+    /// so this is what tells an angle from a ratio.
+    pub angle: bool,
+}
+
+impl Unit {
+    const ONE: Unit = Unit {
+        factor: 1.0,
+        dim: Dimension::ONE,
+        angle: false,
     };
-    p.skip_ws();
-    if p.i >= toks.len() {
-        return Ok((1.0, Dimension::ONE));
+
+    /// Parses a unit (see [`parse_unit`]).
+    pub fn parse(text: &str) -> Result<Unit, UnitError> {
+        let toks: Vec<char> = text.chars().collect();
+        if toks.len() > MAX_UNIT_LEN {
+            return Err(UnitError::TooLong {
+                head: toks[..16].iter().collect(),
+                len: toks.len(),
+            });
+        }
+        let mut p = UnitParser {
+            t: &toks,
+            i: 0,
+            text,
+            nest: 0,
+        };
+        p.skip_ws();
+        if p.i >= toks.len() {
+            return Ok(Unit::ONE);
+        }
+        let r = p.product()?;
+        p.skip_ws();
+        if p.i < toks.len() {
+            return Err(UnitError::Unexpected {
+                text: text.to_string(),
+                found: toks[p.i],
+                column: p.i + 1,
+            });
+        }
+        Ok(r)
     }
-    let r = p.product()?;
-    p.skip_ws();
-    if p.i < toks.len() {
-        return Err(format!(
-            "unit '{text}': unexpected '{}' at column {}",
-            toks[p.i],
-            p.i + 1
-        ));
-    }
-    Ok(r)
+}
+
+/// Parses a unit: its factor to SI and its dimension.
+///
+/// Grammar: named units ([`UNITS`]: `N`, `bar`, `mm`, ...), joined by `*`, `.`, `·` or a space
+/// (product) and `/` (quotient, left to right: `m3/s/sqrt(Pa)` is m³·s⁻¹·Pa^−½); `^p` powers
+/// (`p` a number; the dimension must keep half-integer exponents); parentheses; `sqrt(...)`;
+/// `m2`, `m3` (a name and a digit 2 or 3) for powers; two named units written together where the
+/// pair is not itself a name (`Ns` = N·s, `kNs`; `ms` stays the millisecond). The empty text,
+/// `1` and `-` are dimensionless.
+pub fn parse_unit(text: &str) -> Result<(f64, Dimension), UnitError> {
+    Unit::parse(text).map(|u| (u.factor, u.dim))
 }
 
 struct UnitParser<'a> {
@@ -235,46 +436,58 @@ impl UnitParser<'_> {
         }
     }
 
-    fn product(&mut self) -> Result<(f64, Dimension), String> {
-        let (mut f, mut d) = self.power()?;
+    fn product(&mut self) -> Result<Unit, UnitError> {
+        let mut u = self.power()?;
         loop {
             self.skip_ws();
-            match self.t.get(self.i) {
+            let mul = match self.t.get(self.i) {
                 Some('*') | Some('.') | Some('·') => {
                     self.i += 1;
-                    let (g, e) = self.power()?;
-                    f *= g;
-                    d = self.checked(d.checked_mul(e))?;
+                    true
                 }
                 Some('/') => {
                     self.i += 1;
-                    let (g, e) = self.power()?;
-                    f /= g;
-                    d = self.checked(d.checked_div(e))?;
+                    false
                 }
                 // "N s/m": a space between two units multiplies.
-                Some(c) if c.is_alphabetic() && self.i > 0 && self.t[self.i - 1] == ' ' => {
-                    let (g, e) = self.power()?;
-                    f *= g;
-                    d = self.checked(d.checked_mul(e))?;
-                }
-                _ => return Ok((f, d)),
-            }
+                Some(c) if (c.is_alphabetic() || *c == '(') && self.i > 0 && self.t[self.i - 1] == ' ' => true,
+                _ => return Ok(u),
+            };
+            let v = self.power()?;
+            let d = if mul {
+                u.dim.checked_mul(v.dim)
+            } else {
+                u.dim.checked_div(v.dim)
+            };
+            u = Unit {
+                factor: if mul { u.factor * v.factor } else { u.factor / v.factor },
+                dim: self.checked(d)?,
+                angle: u.angle || v.angle,
+            };
         }
     }
 
-    fn checked(&self, d: Option<Dimension>) -> Result<Dimension, String> {
-        d.ok_or_else(|| {
-            format!(
-                "unit '{}': an exponent beyond ±{MAX_EXPONENT} at column {}",
-                self.text,
-                self.i.min(self.t.len())
-            )
+    fn checked(&self, d: Option<Dimension>) -> Result<Dimension, UnitError> {
+        d.ok_or_else(|| UnitError::ExponentRange {
+            text: self.text.to_string(),
+            column: self.i.min(self.t.len()),
         })
     }
 
-    fn power(&mut self) -> Result<(f64, Dimension), String> {
-        let (f, d) = self.atom()?;
+    fn raise(&self, u: Unit, p: f64) -> Result<Unit, UnitError> {
+        let dim = u.dim.powf(p).ok_or_else(|| UnitError::BadPower {
+            text: self.text.to_string(),
+            power: p,
+        })?;
+        Ok(Unit {
+            factor: u.factor.powf(p),
+            dim,
+            angle: u.angle,
+        })
+    }
+
+    fn power(&mut self) -> Result<Unit, UnitError> {
+        let u = self.atom()?;
         self.skip_ws();
         if self.t.get(self.i) == Some(&'^') {
             self.i += 1;
@@ -284,41 +497,43 @@ impl UnitParser<'_> {
                 self.i += 1;
             }
             let s: String = self.t[start..self.i].iter().collect();
-            let p: f64 = s
-                .parse()
-                .map_err(|_| format!("unit '{}': bad exponent '{s}' at column {}", self.text, start + 1))?;
-            let dp = d.powf(p).ok_or_else(|| {
-                format!(
-                    "unit '{}': exponent {p} gives a fractional dimension or one beyond ±{MAX_EXPONENT}",
-                    self.text
-                )
+            let p: f64 = s.parse().map_err(|_| UnitError::BadExponent {
+                text: self.text.to_string(),
+                exponent: s.clone(),
+                column: start + 1,
             })?;
-            return Ok((f.powf(p), dp));
+            return self.raise(u, p);
         }
-        Ok((f, d))
+        Ok(u)
     }
 
-    fn atom(&mut self) -> Result<(f64, Dimension), String> {
+    fn group(&mut self) -> Result<Unit, UnitError> {
+        if self.nest >= MAX_UNIT_NESTING {
+            return Err(UnitError::TooDeep {
+                text: self.text.to_string(),
+                column: self.i + 1,
+            });
+        }
+        self.i += 1;
+        self.nest += 1;
+        let r = self.product();
+        self.nest -= 1;
+        let r = r?;
+        self.skip_ws();
+        if self.t.get(self.i) != Some(&')') {
+            return Err(UnitError::MissingParen {
+                text: self.text.to_string(),
+                column: self.i + 1,
+            });
+        }
+        self.i += 1;
+        Ok(r)
+    }
+
+    fn atom(&mut self) -> Result<Unit, UnitError> {
         self.skip_ws();
         if self.t.get(self.i) == Some(&'(') {
-            if self.nest >= MAX_UNIT_NESTING {
-                return Err(format!(
-                    "unit '{}': parentheses nest deeper than {MAX_UNIT_NESTING} levels at column {}",
-                    self.text,
-                    self.i + 1
-                ));
-            }
-            self.i += 1;
-            self.nest += 1;
-            let r = self.product();
-            self.nest -= 1;
-            let r = r?;
-            self.skip_ws();
-            if self.t.get(self.i) != Some(&')') {
-                return Err(format!("unit '{}': missing ')'", self.text));
-            }
-            self.i += 1;
-            return Ok(r);
+            return self.group();
         }
         let start = self.i;
         while self.i < self.t.len() && (self.t[self.i].is_alphanumeric() || self.t[self.i] == '-') {
@@ -332,27 +547,62 @@ impl UnitParser<'_> {
             }
         }
         let name: String = self.t[start..self.i].iter().collect();
-        // "m3", "m2": shorthand for a power.
-        if let Some((base, exp)) = split_trailing_digit(&name) {
-            if let Some((_, f, d)) = UNITS.iter().find(|(n, _, _)| *n == base) {
-                let dp = d.powf(exp).unwrap_or(*d);
-                return Ok((f.powf(exp), dp));
-            }
+        if name.is_empty() {
+            return Err(UnitError::Missing {
+                text: self.text.to_string(),
+                column: start + 1,
+            });
         }
-        UNITS
-            .iter()
-            .find(|(n, _, _)| *n == name)
-            .map(|(_, f, d)| (*f, *d))
-            .ok_or_else(|| {
-                let known: Vec<&str> = UNITS.iter().map(|(n, _, _)| *n).collect();
-                format!(
-                    "unit '{}': unknown unit '{name}' at column {} (known: {})",
-                    self.text,
-                    start + 1,
-                    known.join(", ")
-                )
-            })
+        if name == "sqrt" {
+            let save = self.i;
+            self.skip_ws();
+            if self.t.get(self.i) == Some(&'(') {
+                let inner = self.group()?;
+                return self.raise(inner, 0.5);
+            }
+            self.i = save;
+        }
+        if let Some(u) = lookup(&name) {
+            return Ok(u);
+        }
+        // Two units written together ("Ns", "kNs"), if exactly one split makes two.
+        let mut splits = name
+            .char_indices()
+            .skip(1)
+            .filter_map(|(k, _)| Some((lookup(&name[..k])?, lookup(&name[k..])?)));
+        if let (Some((a, b)), None) = (splits.next(), splits.next()) {
+            let dim = self.checked(a.dim.checked_mul(b.dim))?;
+            return Ok(Unit {
+                factor: a.factor * b.factor,
+                dim,
+                angle: a.angle || b.angle,
+            });
+        }
+        Err(UnitError::Unknown {
+            text: self.text.to_string(),
+            name,
+            column: start + 1,
+        })
     }
+}
+
+/// A named unit, or a named unit with a trailing 2 or 3 (`m3`: m³).
+fn lookup(name: &str) -> Option<Unit> {
+    let of = |n: &NamedUnit| Unit {
+        factor: n.factor,
+        dim: n.dim,
+        angle: n.angle,
+    };
+    if let Some(n) = UNITS.iter().find(|n| n.name == name) {
+        return Some(of(n));
+    }
+    let (base, exp) = split_trailing_digit(name)?;
+    let n = UNITS.iter().find(|n| n.name == base)?;
+    Some(Unit {
+        factor: n.factor.powf(exp),
+        dim: n.dim.powf(exp)?,
+        angle: n.angle,
+    })
 }
 
 fn split_trailing_digit(name: &str) -> Option<(&str, f64)> {
@@ -765,7 +1015,7 @@ impl Parser<'_> {
             Tok::Num(v) => {
                 if let Tok::Unit(a, b) = self.peek() {
                     self.bump();
-                    let (f, d) = parse_unit(&self.src[a..b]).map_err(|e| (e, a))?;
+                    let (f, d) = parse_unit(&self.src[a..b]).map_err(|e| (e.to_string(), a))?;
                     return Ok((Node::Num(v * f), Ty::Num(d)));
                 }
                 Ok((Node::Num(v), if v == 0.0 { Ty::Zero } else { Ty::Num(Dimension::ONE) }))
@@ -1522,7 +1772,7 @@ mod tests {
         assert_eq!(parse_unit("m3").unwrap().1, Dimension::VOLUME);
         assert_eq!(parse_unit("1").unwrap().1, Dimension::ONE);
         assert!(parse_unit("N/").is_err());
-        assert!(parse_unit("parsec").unwrap_err().contains("unknown unit"));
+        assert!(parse_unit("parsec").unwrap_err().to_string().contains("unknown unit"));
     }
 
     proptest::proptest! {

@@ -16,6 +16,7 @@
 
 use crate::sim::effects::EffectId;
 use crate::sim::effects::custom::CustomEffect;
+use crate::sim::expr::UnitError;
 use crate::sim::params::{Dim, ParamSpec};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -167,7 +168,18 @@ pub enum ModelError {
         /// Why (printed, not returned as the source).
         cause: crate::sim::params::ValueError,
     },
-    /// A key is wrong: unknown, bad unit, out of range, wrong type.
+    /// A parameter's value is not a number in its SI unit nor a number with a unit of its
+    /// dimension.
+    #[error("{file}: {key}: {cause}")]
+    Unit {
+        /// The file.
+        file: String,
+        /// Dotted key (`lugre.fc`).
+        key: String,
+        /// What is wrong with the value (printed, not returned as the source).
+        cause: UnitError,
+    },
+    /// A key is wrong: unknown, out of range, wrong type.
     #[error("{file}: {key}: {message}")]
     Key {
         /// The file.
@@ -557,7 +569,11 @@ impl Model {
                     )
                 })?;
                 let spec = &specs[index];
-                let si = value_to_si(v, spec).map_err(|m| key_err(&dotted, m))?;
+                let si = value_to_si(v, spec).map_err(|cause| ModelError::Unit {
+                    file: file.to_string(),
+                    key: dotted.clone(),
+                    cause,
+                })?;
                 spec.check(si).map_err(|m| key_err(&dotted, m.to_string()))?;
                 model
                     .set(ParamRef { section: sec, index }, si)
@@ -614,7 +630,7 @@ fn toml_str(s: &str) -> String {
 }
 
 /// Converts a TOML value (number, or "number unit" string) to SI for a spec.
-pub fn value_to_si(v: &toml::Value, spec: &ParamSpec) -> Result<f64, String> {
+pub fn value_to_si(v: &toml::Value, spec: &ParamSpec) -> Result<f64, UnitError> {
     match v {
         toml::Value::Float(f) => Ok(*f),
         toml::Value::Integer(i) => Ok(*i as f64),
@@ -627,12 +643,13 @@ pub fn value_to_si(v: &toml::Value, spec: &ParamSpec) -> Result<f64, String> {
             let x: f64 = num
                 .trim()
                 .parse()
-                .map_err(|_| format!("'{s}' is not a number with a unit (e.g. \"6 bar\")"))?;
-            spec.dim
-                .to_si(x, unit)
-                .map_err(|m| format!("'{s}': {m}; SI unit is {}", spec.unit()))
+                .map_err(|_| UnitError::NotANumber { text: s.to_string() })?;
+            spec.dim.to_si(x, unit).map_err(|cause| UnitError::InValue {
+                value: s.to_string(),
+                cause: Box::new(cause),
+            })
         }
-        _ => Err(format!("expected a number in {} or a string with a unit", spec.unit())),
+        _ => Err(UnitError::WrongType { si_unit: spec.unit() }),
     }
 }
 

@@ -686,7 +686,7 @@ fn param_from_toml(name: &str, v: &toml::Value) -> Result<CustomParam, String> {
         }
         _ => return Err("expected a number, \"value unit\" or { value, unit, min, max }".into()),
     };
-    let (factor, dim) = expr::parse_unit(if unit.is_empty() { "1" } else { &unit })?;
+    let (factor, dim) = expr::parse_unit(if unit.is_empty() { "1" } else { &unit }).map_err(|e| e.to_string())?;
     Ok(CustomParam {
         name: name.to_string(),
         value: value * factor,

@@ -291,7 +291,7 @@ pub fn axis(state: &str, grid: Vec<f64>, unit: Option<&str>, truth: Option<Dimen
     };
     let (factor, unit) = match unit {
         Some(u) => {
-            let (f, d) = expr::parse_unit(u)?;
+            let (f, d) = expr::parse_unit(u).map_err(|e| e.to_string())?;
             if d != dim {
                 return Err(format!("unit '{u}' is not a unit of {state}"));
             }
@@ -401,7 +401,7 @@ pub fn from_toml(t: &toml::Table, want: Dimension, truth: Option<Dimension>) -> 
         Some(toml::Value::String(u)) => u.clone(),
         Some(_) => return Err(err("unit", "must be a string".into())),
     };
-    let (factor, dim) = expr::parse_unit(&unit).map_err(|m| err("unit", m))?;
+    let (factor, dim) = expr::parse_unit(&unit).map_err(|m| err("unit", m.to_string()))?;
     if dim != want {
         return Err(err("unit", format!("'{unit}' is not a unit of this kind's values")));
     }
