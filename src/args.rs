@@ -28,8 +28,8 @@ pub enum Cmd {
         #[arg(long, default_value_t = 1.0)]
         speed: f64,
         /// Window size, WxH logical pixels.
-        #[arg(long, default_value = "1280x720")]
-        size: String,
+        #[arg(long, default_value = "1280x720", value_parser = parse_size)]
+        size: (u32, u32),
         /// Close the window after this many seconds (smoke tests).
         #[arg(long)]
         exit_after: Option<f64>,
@@ -74,8 +74,8 @@ pub enum Cmd {
         #[arg(long, default_value_t = 25.0)]
         fps: f64,
         /// Frame size for --frames, WxH pixels.
-        #[arg(long, default_value = "1280x720")]
-        size: String,
+        #[arg(long, default_value = "1280x720", value_parser = parse_size)]
+        size: (u32, u32),
         /// Run the thesis's Tables 7.1 and 7.2 (scenes/thesis/*) instead of one scene.
         #[arg(long)]
         table: bool,
@@ -113,8 +113,8 @@ pub enum Cmd {
         #[arg(long)]
         force: bool,
         /// Image size, WxH pixels.
-        #[arg(long, default_value = "1280x720")]
-        size: String,
+        #[arg(long, default_value = "1280x720", value_parser = parse_size)]
+        size: (u32, u32),
     },
     /// Tune the LuGre friction estimator on a passive (follow) log as the thesis did (§7.2): fit
     /// it, on the velocity the PLC will use, to the shape of the hookload; prints the
@@ -319,4 +319,17 @@ pub enum Cmd {
         #[arg(long, default_value = "../shared/data")]
         data: PathBuf,
     },
+}
+
+/// `--size WxH`: each side 200–8192 pixels.
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("--size {s}: expected WxH, e.g. 1280x720"))?;
+    let w: u32 = w.trim().parse().map_err(|e| format!("--size {s}: bad width ({e})"))?;
+    let h: u32 = h.trim().parse().map_err(|e| format!("--size {s}: bad height ({e})"))?;
+    if !(200..=8192).contains(&w) || !(200..=8192).contains(&h) {
+        return Err(format!("--size {s}: each side must be 200–8192 pixels"));
+    }
+    Ok((w, h))
 }

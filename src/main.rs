@@ -3,16 +3,16 @@
 
 mod args;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use args::{Cli, Cmd};
 use clap::Parser;
 use crowntwin::control::velocity::VelocitySource;
 use crowntwin::data;
-use crowntwin::headless::{self, BenchTarget, FramesRequest, PlantKind, RunRequest};
+use crowntwin::headless::{self, FramesRequest, RunRequest};
 use crowntwin::identify::usecase::{self, FitParams};
 use crowntwin::scene::Scene;
 use std::io::IsTerminal;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Prints a line to stdout, ignoring a closed pipe (`crowntwin ... | head` must not panic).
 macro_rules! say {
@@ -92,12 +92,12 @@ fn real_main() -> Result<()> {
         #[cfg(feature = "gui")]
         None if std::env::var_os("DISPLAY").is_none_or(|d| d.is_empty()) => {
             eprintln!("no display (DISPLAY is not set): running the default scene headless, as `crowntwin run`");
-            cmd_run(None, RunRequest::new(default_run_folder()))
+            cmd_run(None, RunRequest::new(headless::default_run_folder()))
         }
         #[cfg(feature = "gui")]
         None => cmd_gui(None, crowntwin::app::GuiOptions::default()),
         #[cfg(not(feature = "gui"))]
-        None => cmd_run(None, RunRequest::new(default_run_folder())),
+        None => cmd_run(None, RunRequest::new(headless::default_run_folder())),
         #[cfg(feature = "gui")]
         Some(Cmd::Gui {
             scene,
@@ -111,21 +111,8 @@ fn real_main() -> Result<()> {
             arm,
             force,
         }) => {
-            let (w, h) = parse_size(&size)?;
-            // The window's files (written when it closes) are checked now, under the output rule.
-            let mut inputs: Vec<PathBuf> = log.iter().chain(bridge.iter()).cloned().collect();
-            if let Some(s) = &scene {
-                inputs.push(s.clone());
-                if let Ok(sc) = Scene::load(s) {
-                    inputs.extend(sc.input_files());
-                }
-            }
-            let policy = data::output::Policy::new(&inputs, force);
-            for p in screenshot.iter().chain(perf.iter()) {
-                policy.file(p)?;
-            }
             let opts = crowntwin::app::GuiOptions {
-                size: (w as f32, h as f32),
+                size: (size.0 as f32, size.1 as f32),
                 speed,
                 exit_after,
                 screenshot,
@@ -134,6 +121,7 @@ fn real_main() -> Result<()> {
                 bridge,
                 armed: arm,
             };
+            opts.validate(scene.as_deref(), force)?;
             cmd_gui(scene.as_deref(), opts)
         }
         Some(Cmd::Run {
@@ -147,24 +135,16 @@ fn real_main() -> Result<()> {
             plant,
             ..
         }) => {
-            if plant != PlantKind::Reduced {
-                bail!(
-                    "--table runs the reduced plant; --plant {} takes one scene",
-                    plant.as_str()
-                );
-            }
-            let model = model.unwrap_or_else(|| headless::TableOptions::default_model(&scenes));
-            let policy = data::output::Policy::new([&model], force);
-            policy.folder(&out)?;
-            let report = headless::run_table(&headless::TableOptions {
+            let w = headless::run_table_to(&headless::TableRequest {
                 model,
                 scenes,
                 rig,
                 retune,
+                out,
+                force,
+                plant,
             })?;
-            say!("{}", report.text().trim_end());
-            say!("wrote {}", report.write_json(&out, &policy)?.display());
-            Ok(())
+            show(&w, None::<&()>)
         }
         Some(Cmd::Run {
             scene,
@@ -177,17 +157,7 @@ fn real_main() -> Result<()> {
             plant,
             ..
         }) => {
-            let frames = match frames {
-                Some(_) if !(fps.is_finite() && fps > 0.0) => {
-                    bail!("--fps {fps}: must be a positive number of frames per second")
-                }
-                Some(dir) => Some(FramesRequest {
-                    dir,
-                    fps,
-                    size: parse_size(&size)?,
-                }),
-                None => None,
-            };
+            let frames = frames.map(|dir| FramesRequest { dir, fps, size });
             cmd_run(
                 scene.as_deref(),
                 RunRequest {
@@ -207,10 +177,7 @@ fn real_main() -> Result<()> {
             size,
         }) => {
             let scene = load_scene(scene.as_deref())?;
-            say!(
-                "{}",
-                headless::render_still(&scene, time, &out, force, parse_size(&size)?)?
-            );
+            say!("{}", headless::render_still(&scene, time, &out, force, size)?);
             Ok(())
         }
         Some(Cmd::Convert { input, output, force }) => cmd_convert(&input, &output, force),
@@ -219,7 +186,12 @@ fn real_main() -> Result<()> {
             record,
             arm,
             force,
-        }) => cmd_bridge(&config, record.as_deref(), arm, force),
+        }) => cmd_bridge(&crowntwin::bridge::run::MirrorRequest {
+            config,
+            record,
+            arm,
+            force,
+        }),
         Some(Cmd::RigSim { config }) => cmd_rig_sim(&config),
         Some(Cmd::TuneFf { log, source, ramp }) => cmd_tune_ff(&log, source, ramp),
         Some(Cmd::Bench {
@@ -230,20 +202,6 @@ fn real_main() -> Result<()> {
             scene,
             data,
         }) => {
-            // Sizes from arguments are bounded before anything is allocated or looped on (the
-            // bridge bench bounds its own duration and rate).
-            if let Some(s) = seconds
-                && !matches!(what, BenchTarget::Bridge)
-                && !(s > 0.0 && s <= crowntwin::runtime::MAX_KEPT_DURATION_S)
-            {
-                bail!(
-                    "--seconds {s}: must be in (0, {:e}] simulated seconds",
-                    crowntwin::runtime::MAX_KEPT_DURATION_S
-                );
-            }
-            if !(1..=1000).contains(&repeat) {
-                bail!("--repeat {repeat}: must be 1..=1000");
-            }
             let opts = headless::BenchOptions {
                 seconds,
                 rate_hz: rate,
@@ -322,14 +280,18 @@ fn real_main() -> Result<()> {
             reference,
             seconds,
             force,
-        }) => cmd_fmu(
-            model.as_deref(),
-            scene.as_deref(),
-            &out,
-            reference.as_deref(),
-            seconds,
-            force,
-        ),
+        }) => {
+            let e = crowntwin::cosim::export::export_fmu(&crowntwin::cosim::export::ExportRequest {
+                model,
+                scene,
+                out,
+                reference,
+                seconds,
+                force,
+            })?;
+            show(&e, None::<&()>)?;
+            Ok(e.complete()?)
+        }
         Some(Cmd::Sweep {
             spec,
             out,
@@ -356,19 +318,7 @@ fn real_main() -> Result<()> {
                 progress,
                 ray,
             };
-            let o = crowntwin::sweep::run(&spec, &opts)?;
-            for (p, why) in &o.replaced {
-                say!("row file {} could not be read ({why}); its cell ran again", p.display());
-            }
-            say!(
-                "{} cells: {} run now in {:.1} s, {} already done, {} with errors; wrote {}",
-                o.cells,
-                o.ran,
-                o.run_wall_s,
-                o.reused,
-                o.errors,
-                o.report
-            );
+            say!("{}", crowntwin::sweep::run(&spec, &opts)?);
             Ok(())
         }
         Some(Cmd::SweepCell { cells, ids }) => {
@@ -385,42 +335,10 @@ fn print_notes(notes: &[String]) {
     }
 }
 
-/// The bare command's run folder: `out/run`, or the first free `out/run.1`, `out/run.2`, ...
-/// (a repeated `cargo run` never writes over an earlier run).
-fn default_run_folder() -> PathBuf {
-    let base = Path::new("out/run");
-    let free = |p: &Path| std::fs::read_dir(p).map_or(true, |mut d| d.next().is_none());
-    if free(base) {
-        return base.to_path_buf();
-    }
-    (1u32..10_000)
-        .map(|k| PathBuf::from(format!("out/run.{k}")))
-        .find(|p| free(p))
-        .unwrap_or_else(|| base.to_path_buf())
-}
-
-fn parse_size(s: &str) -> Result<(u32, u32)> {
-    let (w, h) = s
-        .split_once(['x', 'X'])
-        .with_context(|| format!("--size {s}: expected WxH, e.g. 1280x720"))?;
-    let w: u32 = w.trim().parse().with_context(|| format!("--size {s}: bad width"))?;
-    let h: u32 = h.trim().parse().with_context(|| format!("--size {s}: bad height"))?;
-    if !(200..=8192).contains(&w) || !(200..=8192).contains(&h) {
-        bail!("--size {s}: each side must be 200–8192 pixels");
-    }
-    Ok((w, h))
-}
-
 #[cfg(feature = "gui")]
 fn cmd_gui(scene_path: Option<&Path>, opts: crowntwin::app::GuiOptions) -> Result<()> {
-    if opts.speed.is_nan() || opts.speed <= 0.0 {
-        bail!("--speed must be a positive number (0.1–20)");
-    }
-    if (opts.screenshot.is_some() || opts.perf.is_some()) && opts.exit_after.is_none() {
-        bail!("--screenshot and --perf are written when the window closes: give --exit-after SECONDS");
-    }
     if std::env::var_os("DISPLAY").is_none_or(|d| d.is_empty()) {
-        bail!("no display: DISPLAY is not set (on a machine without a screen: xvfb-run -a crowntwin gui ...)");
+        anyhow::bail!("no display: DISPLAY is not set (on a machine without a screen: xvfb-run -a crowntwin gui ...)");
     }
     crowntwin::app::run_native(load_scene(scene_path)?, opts)
 }
@@ -479,39 +397,10 @@ fn stop_on_ctrl_c() -> Result<crowntwin::bridge::StopFlag> {
     Ok(stop)
 }
 
-fn cmd_bridge(config: &Path, record: Option<&Path>, arm: bool, force: bool) -> Result<()> {
-    use crowntwin::bridge::record::McapRecorder;
-    use crowntwin::bridge::{config::BridgeConfig, run::open_source, run::run_bridge_recording};
-    let mut cfg = BridgeConfig::load(config)?;
-    cfg.armed |= arm;
-    // The recording never replaces the config, the tag map or the replayed log (checked before
-    // the source is opened, so nothing is read from a file about to be replaced).
-    let policy = data::output::Policy::new(std::iter::once(config.to_path_buf()).chain(cfg.input_files()), force);
-    if let Some(p) = record {
-        policy.file_numbered(p)?;
-    }
+fn cmd_bridge(req: &crowntwin::bridge::run::MirrorRequest) -> Result<()> {
     let stop = stop_on_ctrl_c()?;
-    let source = open_source(&cfg, stop.clone())?;
-    // The bound address (a port given as 0 shows the one the system chose).
-    say!("mirroring {}", source.describe());
-    let rec = match record {
-        Some(p) => Some(McapRecorder::create_under(p, cfg.record.clone(), &policy)?),
-        None => None,
-    };
-    if let Some(f) = rec.as_ref().and_then(|r| r.files().first()) {
-        say!("recording to {}", f.display());
-    }
-    let mut last = std::time::Instant::now();
-    let summary = run_bridge_recording(cfg, source, rec, stop, &mut |frame, stats| {
-        if last.elapsed().as_secs_f64() >= 1.0 {
-            last = std::time::Instant::now();
-            say!("t {:.2} s  hookload {:.0} N  {}", frame.t_s, frame.hookload_n(), stats);
-        }
-    })?;
-    say!("{} frames; {}", summary.frames, summary.stats);
-    if let Some(r) = summary.recording {
-        say!("recording: {r}");
-    }
+    let summary = crowntwin::bridge::run::mirror(req, stop, &mut |status| say!("{status}"))?;
+    say!("{summary}");
     Ok(())
 }
 
@@ -533,82 +422,4 @@ fn cmd_tune_ff(log_path: &Path, source: VelocitySource, ramp: f64) -> Result<()>
     let result = tune::tune_estimator(&log, source, Default::default(), &LugreParams::default(), ramp)?;
     let log = log_path.display().to_string();
     show(&tune::Tuned { log, source, result }, None::<&()>)
-}
-
-fn cmd_fmu(
-    model: Option<&Path>,
-    scene: Option<&Path>,
-    out: &Path,
-    reference: Option<&Path>,
-    seconds: f64,
-    force: bool,
-) -> Result<()> {
-    use crowntwin::cosim::{package, trace};
-    // The one output rule: the FMU and the reference files never onto an input (the model, the
-    // scenes and the files they read, the reference log), never over a file without --force,
-    // each written atomically; checked before the work.
-    let mut policy = data::output::Policy::new(model.into_iter().chain(scene).chain(reference), force);
-    let scene_model = match scene {
-        Some(s) => {
-            let sc = Scene::load(s)?;
-            for f in sc.input_files() {
-                policy.add_input(&f);
-            }
-            Some(sc.model.to_toml())
-        }
-        None => None,
-    };
-    let text = match (model, scene_model) {
-        (Some(m), _) => crowntwin::data::input::read_text(m)?,
-        (None, Some(t)) => t,
-        (None, None) => bail!("give --model or --scene"),
-    };
-    let ref_scene = match reference {
-        Some(r) if r.extension().is_some_and(|e| e == "toml") => {
-            let sc = Scene::load(r)?;
-            for f in sc.input_files() {
-                policy.add_input(&f);
-            }
-            Some(sc)
-        }
-        _ => None,
-    };
-    let dir = out
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let stem = out
-        .file_stem()
-        .map_or("rig".into(), |s| s.to_string_lossy().into_owned());
-    policy.file(out)?;
-    if reference.is_some() {
-        for name in trace::file_names(&stem) {
-            policy.file(&dir.join(name))?;
-        }
-    }
-    let lib = package::locate_library()?;
-    let m = package::write_fmu(&text, &lib, out, &policy)?;
-    say!(
-        "{}: FMU of model {} ({} variables)",
-        out.display(),
-        m.name,
-        crowntwin::cosim::CoSim::variables(&m).len()
-    );
-    if let Some(src) = reference {
-        let tr = match &ref_scene {
-            Some(sc) => trace::of_scene(sc, &m, seconds)?,
-            None => trace::of_log(&m, &data::load_log(src)?, seconds)?,
-        };
-        tr.write(dir, &stem, &policy)?;
-        say!(
-            "{}/{stem}_in.csv, _ref.csv, _par.json: {} rows of {}",
-            dir.display(),
-            tr.t.len(),
-            src.display()
-        );
-        if let Some(d) = &tr.diverged {
-            bail!("the reference stops early: {d}");
-        }
-    }
-    Ok(())
 }

@@ -539,6 +539,33 @@ impl Default for GuiOptions {
     }
 }
 
+impl GuiOptions {
+    /// The command line's checks before the window opens: the files written when it closes
+    /// (`--screenshot`, `--perf`) under the output rule (never one of the window's inputs: the
+    /// scene `scene` and the files it reads, the log, the bridge config; an existing file only
+    /// with `force`), a positive speed, and those files only with `--exit-after`.
+    pub fn validate(&self, scene: Option<&std::path::Path>, force: bool) -> anyhow::Result<()> {
+        let mut inputs: Vec<PathBuf> = self.open_log.iter().chain(self.bridge.iter()).cloned().collect();
+        if let Some(s) = scene {
+            inputs.push(s.to_path_buf());
+            if let Ok(sc) = Scene::load(s) {
+                inputs.extend(sc.input_files());
+            }
+        }
+        let policy = crate::data::output::Policy::new(&inputs, force);
+        for p in self.screenshot.iter().chain(self.perf.iter()) {
+            policy.file(p)?;
+        }
+        if self.speed.is_nan() || self.speed <= 0.0 {
+            anyhow::bail!("--speed must be a positive number (0.1–20)");
+        }
+        if (self.screenshot.is_some() || self.perf.is_some()) && self.exit_after.is_none() {
+            anyhow::bail!("--screenshot and --perf are written when the window closes: give --exit-after SECONDS");
+        }
+        Ok(())
+    }
+}
+
 /// Figures written by `--perf`.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct PerfReport {

@@ -1,4 +1,4 @@
-//! Entry points: [`run_bridge`] (`crowntwin bridge`), [`run_rig_sim`] / [`RigSim`]
+//! Entry points: [`mirror`] (`crowntwin bridge`) over [`run_bridge`], [`run_rig_sim`] / [`RigSim`]
 //! (`crowntwin rig-sim`), and the arming guard for writes to the rig.
 
 use std::path::Path;
@@ -212,6 +212,97 @@ pub fn run_bridge_recording(
         frames,
         stats,
         recording,
+    })
+}
+
+/// What `crowntwin bridge` is asked: a config file, where to record, and the command line's
+/// `--arm` and `--force`.
+#[derive(Debug, Clone)]
+pub struct MirrorRequest {
+    /// The bridge configuration file.
+    pub config: std::path::PathBuf,
+    /// Record to this MCAP file (an existing one is kept and the next free `NAME.k.mcap` taken,
+    /// unless `force`).
+    pub record: Option<std::path::PathBuf>,
+    /// Allow writes to the rig (or the config's `armed`).
+    pub arm: bool,
+    /// Replace an existing recording file.
+    pub force: bool,
+}
+
+/// What a bridge run reports while it runs ([`mirror`]): its text view is the line the
+/// command line prints.
+#[derive(Debug)]
+pub enum MirrorStatus<'a> {
+    /// The source is open: its description (a port given as 0 shows the one the system chose).
+    Mirroring(String),
+    /// The recording's first file.
+    RecordingTo(&'a Path),
+    /// The latest frame and the source's counters, at most once a second.
+    Frame(&'a Frame, &'a BridgeStats),
+}
+
+impl std::fmt::Display for MirrorStatus<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            MirrorStatus::Mirroring(s) => write!(f, "mirroring {s}"),
+            MirrorStatus::RecordingTo(p) => write!(f, "recording to {}", p.display()),
+            MirrorStatus::Frame(frame, stats) => {
+                write!(
+                    f,
+                    "t {:.2} s  hookload {:.0} N  {}",
+                    frame.t_s,
+                    frame.hookload_n(),
+                    stats
+                )
+            }
+        }
+    }
+}
+
+/// What a bridge run did, in words: the frames and counters, then the recording.
+impl std::fmt::Display for BridgeSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} frames; {}", self.frames, self.stats)?;
+        if let Some(r) = &self.recording {
+            write!(f, "\nrecording: {r}")?;
+        }
+        Ok(())
+    }
+}
+
+/// `crowntwin bridge`: loads the config, checks the recording under the output rule (never
+/// the config, the tag map or the replayed log; checked before the source is opened, so
+/// nothing is read from a file about to be replaced), opens the source and the recording and
+/// runs [`run_bridge_recording`] until the source ends or `stop` is raised. `status` hears the
+/// source, the recording's file and, at most once a second, the latest frame.
+pub fn mirror(
+    req: &MirrorRequest,
+    stop: StopFlag,
+    status: &mut dyn FnMut(&MirrorStatus<'_>),
+) -> Result<BridgeSummary, BridgeError> {
+    let mut cfg = BridgeConfig::load(&req.config)?;
+    cfg.armed |= req.arm;
+    let policy =
+        crate::data::output::Policy::new(std::iter::once(req.config.clone()).chain(cfg.input_files()), req.force);
+    if let Some(p) = &req.record {
+        policy.file_numbered(p)?;
+    }
+    let source = open_source(&cfg, stop.clone())?;
+    status(&MirrorStatus::Mirroring(source.describe()));
+    let rec = match &req.record {
+        Some(p) => Some(McapRecorder::create_under(p, cfg.record.clone(), &policy)?),
+        None => None,
+    };
+    if let Some(f) = rec.as_ref().and_then(|r| r.files().first()) {
+        status(&MirrorStatus::RecordingTo(f));
+    }
+    let mut last = Instant::now();
+    run_bridge_recording(cfg, source, rec, stop, &mut |frame, stats| {
+        if last.elapsed().as_secs_f64() >= 1.0 {
+            last = Instant::now();
+            status(&MirrorStatus::Frame(frame, stats));
+        }
     })
 }
 

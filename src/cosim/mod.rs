@@ -58,6 +58,7 @@
 //! diverged plant stays failed until [`CoSim::reset`].
 
 pub mod describe;
+pub mod export;
 pub mod package;
 pub mod trace;
 

@@ -2,7 +2,7 @@
 //! cycle time in the loop, and the bridge's UDP path (`crowntwin bench`).
 
 use crate::bridge::BridgeError;
-use crate::runtime::RunError;
+use crate::runtime::{MAX_KEPT_DURATION_S, RunError};
 use crate::scene::{Scene, SceneError, THESIS_MODEL};
 use crate::sim::bench::time_twin;
 use crate::sim::model::{Model, ModelError};
@@ -52,6 +52,12 @@ pub enum BenchError {
     /// `--seconds` is not a positive number.
     #[error("--seconds {0}: must be a positive number")]
     Seconds(f64),
+    /// `--seconds` of a simulated run is out of range.
+    #[error("--seconds {0}: must be in (0, {MAX_KEPT_DURATION_S:e}] simulated seconds")]
+    SimSeconds(f64),
+    /// `--repeat` is out of range.
+    #[error("--repeat {0}: must be 1..={MAX_REPEAT}")]
+    Repeat(usize),
     /// The thesis model cannot be read.
     #[error(transparent)]
     Model(#[from] ModelError),
@@ -75,8 +81,30 @@ pub enum BenchError {
     },
 }
 
-/// Runs a benchmark; returns its one-line report.
+/// Most repetitions of a benchmark.
+pub const MAX_REPEAT: usize = 1000;
+
+impl BenchOptions {
+    /// Bounds the sizes taken from arguments before anything is allocated or looped on: the
+    /// simulated seconds of a plant run (the bridge bench bounds its own duration and rate) and
+    /// the repetitions.
+    pub fn check(&self, target: BenchTarget) -> Result<(), BenchError> {
+        if let Some(s) = self.seconds
+            && !matches!(target, BenchTarget::Bridge)
+            && !(s > 0.0 && s <= MAX_KEPT_DURATION_S)
+        {
+            return Err(BenchError::SimSeconds(s));
+        }
+        if !(1..=MAX_REPEAT).contains(&self.repeat) {
+            return Err(BenchError::Repeat(self.repeat));
+        }
+        Ok(())
+    }
+}
+
+/// Runs a benchmark ([`BenchOptions::check`] first); returns its one-line report.
 pub fn run_bench(target: BenchTarget, opts: &BenchOptions) -> Result<String, BenchError> {
+    opts.check(target)?;
     if let Some(s) = opts.seconds
         && !(s.is_finite() && s > 0.0)
     {

@@ -16,10 +16,14 @@ pub mod to_dir;
 
 pub use crate::runtime::{PlcCycle, RunError, RunOutput, Summary};
 pub use crate::sim::multibody::PlantKind;
-pub use bench::{BenchError, BenchOptions, BenchTarget, percentiles, run_bench};
+pub use bench::{BenchError, BenchOptions, BenchTarget, MAX_REPEAT, percentiles, run_bench};
 pub use outputs::{OutputError, RunWriter, topics_csv, write_outputs};
 pub use run::{build_plc, run_plant, run_timed, try_run};
 pub use table::{
-    TableCell, TableError, TableOptions, TableReport, TableRow, log_table_figure, run_table, table_figure, thesis_table,
+    TableCell, TableError, TableOptions, TableReport, TableRequest, TableRow, TableWritten, log_table_figure,
+    run_table, run_table_to, table_figure, thesis_table,
 };
-pub use to_dir::{FramesRequest, RunReport, RunRequest, RunToDirError, Still, StillError, render_still, run_to_dir};
+pub use to_dir::{
+    FramesRequest, RunReport, RunRequest, RunToDirError, Still, StillError, default_run_folder, render_still,
+    run_to_dir,
+};

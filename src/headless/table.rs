@@ -11,6 +11,7 @@ use crate::dsp;
 use crate::runtime::{RunError, Summary, run_scene};
 use crate::scene::{Scene, SceneError};
 use crate::sim::model::{Model, ModelError};
+use crate::sim::multibody::PlantKind;
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -63,6 +64,9 @@ pub enum TableError {
     /// The tables' JSON is refused by the output rule or cannot be written.
     #[error(transparent)]
     Write(#[from] crate::data::output::OutputError),
+    /// The tables were asked of another plant than the reduced one.
+    #[error("--table runs the reduced plant; --plant {} takes one scene", .0.as_str())]
+    Plant(PlantKind),
 }
 
 impl From<toml::de::Error> for TableError {
@@ -208,6 +212,65 @@ pub fn run_table(opts: &TableOptions) -> Result<TableReport, TableError> {
         retuned,
         rows,
     })
+}
+
+/// What `crowntwin run --table` is asked: the tables' options, where to write `table.json`,
+/// and the plant (only the reduced one runs the tables).
+#[derive(Debug, Clone)]
+pub struct TableRequest {
+    /// Plant model file; [`TableOptions::default_model`] of the scenes' folder if `None`.
+    pub model: Option<PathBuf>,
+    /// Folder of the cells' scenes.
+    pub scenes: PathBuf,
+    /// Folder of the May rig logs.
+    pub rig: PathBuf,
+    /// Re-tune the estimator on the plant's passive run ([`TableOptions::retune`]).
+    pub retune: bool,
+    /// Output folder of `table.json` (new or empty, or any with `force`; never holding the model).
+    pub out: PathBuf,
+    /// Write into an existing non-empty folder.
+    pub force: bool,
+    /// The plant asked for.
+    pub plant: PlantKind,
+}
+
+/// The tables run and written: the text view is the tables, then the file written.
+#[derive(Debug, Clone)]
+pub struct TableWritten {
+    /// The tables.
+    pub report: TableReport,
+    /// The `table.json` written.
+    pub json: PathBuf,
+}
+
+impl std::fmt::Display for TableWritten {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(f, "{}", self.report.text().trim_end())?;
+        writeln!(f, "wrote {}", self.json.display())
+    }
+}
+
+/// `crowntwin run --table`: checks the plant and the output folder under the output rule
+/// (never the folder of the plant model, an existing non-empty one only with `force`) before
+/// the runs, runs the tables ([`run_table`]) and writes `table.json`.
+pub fn run_table_to(req: &TableRequest) -> Result<TableWritten, TableError> {
+    if req.plant != PlantKind::Reduced {
+        return Err(TableError::Plant(req.plant));
+    }
+    let model = req
+        .model
+        .clone()
+        .unwrap_or_else(|| TableOptions::default_model(&req.scenes));
+    let policy = crate::data::output::Policy::new([&model], req.force);
+    policy.folder(&req.out)?;
+    let report = run_table(&TableOptions {
+        model,
+        scenes: req.scenes.clone(),
+        rig: req.rig.clone(),
+        retune: req.retune,
+    })?;
+    let json = report.write_json(&req.out, &policy)?;
+    Ok(TableWritten { report, json })
 }
 
 /// The table figure of a rig log, when the log is there and readable.

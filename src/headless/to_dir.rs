@@ -64,6 +64,21 @@ impl RunRequest {
     }
 }
 
+/// The run folder of the bare `crowntwin` command: `out/run` (under the working directory, as
+/// `crowntwin run`'s default `--out`), or the first free `out/run.1`, `out/run.2`, ... (a
+/// repeated run never writes over an earlier one). A folder is free when it is missing or empty.
+pub fn default_run_folder() -> PathBuf {
+    let base = Path::new("out/run");
+    let free = |p: &Path| std::fs::read_dir(p).map_or(true, |mut d| d.next().is_none());
+    if free(base) {
+        return base.to_path_buf();
+    }
+    (1u32..10_000)
+        .map(|k| PathBuf::from(format!("out/run.{k}")))
+        .find(|p| free(p))
+        .unwrap_or_else(|| base.to_path_buf())
+}
+
 /// Why a run into a folder stopped.
 #[derive(Debug, thiserror::Error)]
 pub enum RunToDirError {

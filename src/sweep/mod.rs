@@ -145,6 +145,25 @@ pub struct Outcome {
     pub report: String,
 }
 
+/// What a sweep did, in words: a line per row file that could not be read, then the counts
+/// and the report page.
+impl std::fmt::Display for Outcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        for (p, why) in &self.replaced {
+            writeln!(
+                f,
+                "row file {} could not be read ({why}); its cell ran again",
+                p.display()
+            )?;
+        }
+        write!(
+            f,
+            "{} cells: {} run now in {:.1} s, {} already done, {} with errors; wrote {}",
+            self.cells, self.ran, self.run_wall_s, self.reused, self.errors, self.report
+        )
+    }
+}
+
 impl From<crate::data::input::InputError> for SweepError {
     fn from(e: crate::data::input::InputError) -> Self {
         let path = match &e {
