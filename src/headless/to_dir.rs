@@ -149,17 +149,18 @@ pub struct RunReport {
 /// [`MAX_KEPT_DURATION_S`]). `progress` is called with the fraction done now and then.
 pub fn run_to_dir(scene: &Scene, req: &RunRequest, mut progress: impl FnMut(f64)) -> Result<RunReport, RunToDirError> {
     let duration_s = scene.file.scene.duration_s;
-    let policy = Policy::new(scene.input_files(), req.force);
-    policy.folder(&req.out)?;
     if let Some(f) = &req.frames {
-        policy.folder(&f.dir)?;
-    }
-    if let Some(f) = &req.frames {
-        // Every frame is rendered and written: bound the count before the run.
+        // Every frame is rendered and written: bound the count before the outputs are tried
+        // and the run starts.
         let n = duration_s * f.fps;
         if !(f.fps > 0.0 && f.fps <= MAX_FPS && n <= MAX_FRAMES) {
             return Err(RunToDirError::FrameCount { fps: f.fps, frames: n });
         }
+    }
+    let policy = Policy::new(scene.input_files(), req.force);
+    policy.folder(&req.out)?;
+    if let Some(f) = &req.frames {
+        policy.folder(&f.dir)?;
     }
     let plots = req.plots || scene.file.output.plots;
     let keep = plots || req.frames.is_some();
