@@ -19,6 +19,7 @@ use crate::data::input::InputError;
 use crate::data::output::OutputError;
 use crate::sim::effects::EffectId;
 use crate::sim::model::{Model, ModelError, ParamRef, Section};
+use crate::sim::params::BoundError;
 use crate::sim::sensors::SensorConfig;
 use crate::sim::waves::{Irregular, Wave};
 use serde::{Deserialize, Serialize};
@@ -50,14 +51,28 @@ pub enum SceneError {
         /// The parser's error.
         cause: toml::de::Error,
     },
-    /// A number is outside its range or a setting is impossible (the message names the key and
-    /// the limit).
-    #[error("{file}: {message}")]
+    /// A key the section does not have (a typo, or a setting of another section).
+    #[error("{file}: line {line}: unknown key '{key}' in {section} (allowed: {})", allowed.join(", "))]
+    UnknownKey {
+        /// The scene file.
+        file: String,
+        /// The key as written.
+        key: String,
+        /// The section it is in (`[controller.safety]`, or `the top level`).
+        section: String,
+        /// 1-based line of the key (of the section's header for `[wave]`, whose keys depend
+        /// on its kind).
+        line: usize,
+        /// The keys the section has.
+        allowed: Vec<String>,
+    },
+    /// A number is outside its range (the error names the key and the limit).
+    #[error("{file}: {cause}")]
     Range {
         /// The scene file.
         file: String,
-        /// The key, its value and the limit.
-        message: String,
+        /// The key, its value and the limit (printed, not returned as the source).
+        cause: BoundError,
     },
     /// A model the scene names cannot be loaded.
     #[error("{file}: {}{cause}", key.map(|k| format!("{k}: ")).unwrap_or_default())]
@@ -86,13 +101,13 @@ pub enum SceneError {
         /// The controller's own check.
         cause: crate::control::ControlError,
     },
-    /// `[wave]` cannot be built (its log, its spectrum).
-    #[error("{file}: {message}")]
+    /// `[wave]` cannot be built (its log).
+    #[error("{file}: {cause}")]
     Wave {
         /// The scene file.
         file: String,
-        /// Why.
-        message: String,
+        /// Why (printed, not returned as the source).
+        cause: WaveError,
     },
     /// The scene cannot be written: refused by the output rule, or the file system refused.
     #[error("{file}: {cause}")]
@@ -118,6 +133,7 @@ impl SceneError {
         match self {
             SceneError::Read { file, .. }
             | SceneError::Toml { file, .. }
+            | SceneError::UnknownKey { file, .. }
             | SceneError::Range { file, .. }
             | SceneError::Model { file, .. }
             | SceneError::Preset { file, .. }
@@ -384,13 +400,13 @@ impl Scene {
         f.rig = rig.clone();
         f.wave = wave.clone();
         let file = || self.source.clone();
-        check_rig(&f).map_err(|message| SceneError::Range { file: file(), message })?;
+        check_rig(&f).map_err(|cause| SceneError::Range { file: file(), cause })?;
         let model = rig
             .drill_string
             .apply(&self.base_model)
             .map_err(|cause| SceneError::Preset { file: file(), cause })?;
         let (w, ramp_s) =
-            wave_of(&f.wave, self.dir.as_deref()).map_err(|message| SceneError::Wave { file: file(), message })?;
+            wave_of(&f.wave, self.dir.as_deref()).map_err(|cause| SceneError::Wave { file: file(), cause })?;
         let mut out = self.clone();
         if f.controller.design_model.is_none() {
             out.design_model = model.clone();
@@ -507,9 +523,18 @@ impl Scene {
     pub fn parse(text: &str, file: &str, dir: Option<&Path>) -> Result<Scene, SceneError> {
         let f = || file.to_string();
         let model_err = |key: Option<&'static str>| move |cause| SceneError::Model { file: f(), key, cause };
-        let sf: SceneFile = toml::from_str(text).map_err(|cause| SceneError::Toml { file: f(), cause })?;
+        let sf: SceneFile = toml::from_str(text).map_err(|cause| match unknown_key(text, &cause) {
+            Some((key, section, line, allowed)) => SceneError::UnknownKey {
+                file: f(),
+                key,
+                section,
+                line,
+                allowed,
+            },
+            None => SceneError::Toml { file: f(), cause },
+        })?;
         let resolve = |p: &str| -> PathBuf { dir.map_or_else(|| PathBuf::from(p), |d| d.join(p)) };
-        let range = |message| SceneError::Range { file: f(), message };
+        let range = |cause| SceneError::Range { file: f(), cause };
         check_bounds(&sf).map_err(range)?;
         check_rig(&sf).map_err(range)?;
         let base_model = if sf.scene.model == "thesis" {
@@ -530,7 +555,7 @@ impl Scene {
             Some("thesis") => Model::parse(THESIS_MODEL, "<embedded thesis model>").map_err(model_err(None))?,
             Some(p) => Model::load(&resolve(p)).map_err(model_err(Some("controller.design_model")))?,
         };
-        let (wave, ramp_s) = wave_of(&sf.wave, dir).map_err(|message| SceneError::Wave { file: f(), message })?;
+        let (wave, ramp_s) = wave_of(&sf.wave, dir).map_err(|cause| SceneError::Wave { file: f(), cause })?;
         Ok(Scene {
             file: sf,
             source: file.to_string(),
@@ -544,19 +569,62 @@ impl Scene {
     }
 }
 
+/// An unknown key in the parser's error: the key, the section (from the table header above
+/// it), its line and the keys allowed. None for any other parse error.
+fn unknown_key(text: &str, e: &toml::de::Error) -> Option<(String, String, usize, Vec<String>)> {
+    // serde's wording: "unknown field `k`, expected one of `a`, `b`" / "expected `a`" /
+    // "there are no fields".
+    let rest = e.message().strip_prefix("unknown field `")?;
+    let (key, expected) = rest.split_once('`')?;
+    let allowed = expected.split('`').skip(1).step_by(2).map(str::to_string).collect();
+    let at = e.span()?.start.min(text.len());
+    let line = text[..at].matches('\n').count() + 1;
+    // The header at or above the error's line (for `[wave]` the error points at the header).
+    let end = text[at..].find('\n').map_or(text.len(), |k| at + k);
+    let section = text[..end]
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('['))
+        .map(|l| l.split(']').next().unwrap_or(l).trim_start_matches('[').trim())
+        .map_or_else(|| "the top level".to_string(), |s| format!("[{s}]"));
+    Some((key.to_string(), section, line, allowed))
+}
+
+/// Why `[wave]` cannot give a heave signal.
+#[derive(Debug, thiserror::Error)]
+pub enum WaveError {
+    /// The wave's log cannot be read, or its heave channel has a gap or a missing value.
+    #[error("wave log: {cause}")]
+    Log {
+        /// Why (printed, not returned as the source).
+        cause: crate::data::LoadError,
+    },
+    /// The wave's log has no heave channel.
+    #[error("wave log: {cause}")]
+    NoHeave {
+        /// The log's error naming the channel.
+        cause: crate::data::csvlog::LogError,
+    },
+    /// A parameter of the sea state is out of its range.
+    #[error(transparent)]
+    Bound(#[from] BoundError),
+}
+
 /// The `[rig]` section's bounds.
-fn check_rig(sf: &SceneFile) -> Result<(), String> {
+fn check_rig(sf: &SceneFile) -> Result<(), BoundError> {
     if !(0.0..=25.0).contains(&sf.rig.air_pressure_bar) {
-        return Err(format!(
-            "rig.air_pressure_bar = {} is outside [0, 25] bar (the transmitters' range)",
-            sf.rig.air_pressure_bar
+        return Err(BoundError::new(
+            "rig.air_pressure_bar",
+            sf.rig.air_pressure_bar,
+            "[0, 25] bar (the transmitters' range)",
         ));
     }
     if !(0.0..=crate::sim::rig::STROKE_M).contains(&sf.rig.stroke_m) {
-        return Err(format!(
-            "rig.stroke_m = {} is outside the stroke [0, {}] m",
+        return Err(BoundError::new(
+            "rig.stroke_m",
             sf.rig.stroke_m,
-            crate::sim::rig::STROKE_M
+            format!("the stroke [0, {}] m", crate::sim::rig::STROKE_M),
         ));
     }
     Ok(())
@@ -574,25 +642,27 @@ pub const MAX_STEP_S: f64 = 0.01;
 
 /// Bounds on every number of a scene that sizes a loop, an allocation or a filter, checked
 /// before anything is built from them. The message names the field and the limit.
-pub fn check_bounds(sf: &SceneFile) -> Result<(), String> {
+pub fn check_bounds(sf: &SceneFile) -> Result<(), BoundError> {
     let h = &sf.scene;
     if !(h.duration_s > 0.0 && h.duration_s <= MAX_DURATION_S) {
-        return Err(format!(
-            "scene.duration_s = {} must be in (0, {MAX_DURATION_S:e}] s",
-            h.duration_s
+        return Err(BoundError::new(
+            "scene.duration_s",
+            h.duration_s,
+            format!("(0, {MAX_DURATION_S:e}] s"),
         ));
     }
     if !(MIN_STEP_S..=MAX_STEP_S).contains(&h.step_s) {
-        return Err(format!(
-            "scene.step_s = {} must be in [{MIN_STEP_S:e}, {MAX_STEP_S}] s",
-            h.step_s
+        return Err(BoundError::new(
+            "scene.step_s",
+            h.step_s,
+            format!("[{MIN_STEP_S:e}, {MAX_STEP_S}] s"),
         ));
     }
-    let ramp = |r: f64| -> Result<(), String> {
+    let ramp = |r: f64| -> Result<(), BoundError> {
         if (0.0..=3600.0).contains(&r) {
             Ok(())
         } else {
-            Err(format!("wave.ramp_s = {r} must be in [0, 3600] s"))
+            Err(BoundError::new("wave.ramp_s", r, "[0, 3600] s"))
         }
     };
     match &sf.wave {
@@ -604,12 +674,14 @@ pub fn check_bounds(sf: &SceneFile) -> Result<(), String> {
             ramp_s,
         } => {
             if !(amplitude_m.is_finite() && amplitude_m.abs() <= 1.0) {
-                return Err(format!(
-                    "wave.amplitude_m = {amplitude_m} must be within ±1 m (model scale)"
+                return Err(BoundError::new(
+                    "wave.amplitude_m",
+                    amplitude_m,
+                    "[-1, 1] m (model scale)",
                 ));
             }
             if !(0.0..=20.0).contains(freq_hz) {
-                return Err(format!("wave.freq_hz = {freq_hz} must be in [0, 20] Hz"));
+                return Err(BoundError::new("wave.freq_hz", freq_hz, "[0, 20] Hz"));
             }
             ramp(*ramp_s)?;
         }
@@ -626,7 +698,7 @@ pub fn check_bounds(sf: &SceneFile) -> Result<(), String> {
         }
     }
     let c = &sf.controller;
-    crate::control::safety::check_params(&c.safety).map_err(|e| format!("controller.safety.{e}"))?;
+    crate::control::safety::check_params(&c.safety).map_err(|e| e.within("controller.safety"))?;
     let sc = &c.schedule;
     for (name, v, lo, hi) in [
         ("ident_window_s", sc.ident_window_s, 1e-3, 10.0),
@@ -634,26 +706,27 @@ pub fn check_bounds(sf: &SceneFile) -> Result<(), String> {
         ("probe_s", sc.probe_s, 0.0, MAX_DURATION_S),
     ] {
         if !(lo..=hi).contains(&v) {
-            return Err(format!("controller.schedule.{name} = {v} must be in [{lo}, {hi}] s"));
+            return Err(BoundError::new(name, v, format!("[{lo}, {hi}] s")).within("controller.schedule"));
         }
     }
     if !(1..=10_000).contains(&sc.ident_memory) {
-        return Err(format!(
-            "controller.schedule.ident_memory = {} must be in 1..=10000",
-            sc.ident_memory
+        return Err(BoundError::new(
+            "controller.schedule.ident_memory",
+            sc.ident_memory,
+            "1..=10000",
         ));
     }
     // The MRU's high-pass period (sim::sensors::Mru): 0 or NaN gives NaN heave channels.
     let mru = sf.sensors.mru_period_s;
     if !(1.0..=1e4).contains(&mru) {
-        return Err(format!("sensors.mru_period_s = {mru} must be in [1, 10000] s"));
+        return Err(BoundError::new("sensors.mru_period_s", mru, "[1, 10000] s"));
     }
     Ok(())
 }
 
 /// The heave input of a `[wave]` section and its start-up ramp, s; a log's path resolves
 /// against `dir`.
-fn wave_of(wave: &WaveSection, dir: Option<&Path>) -> Result<(Wave, f64), String> {
+fn wave_of(wave: &WaveSection, dir: Option<&Path>) -> Result<(Wave, f64), WaveError> {
     Ok(match wave {
         WaveSection::Still => (Wave::Still, 0.0),
         WaveSection::Wave1 { ramp_s } => (Wave::Wave1, *ramp_s),
@@ -678,9 +751,7 @@ fn wave_of(wave: &WaveSection, dir: Option<&Path>) -> Result<(Wave, f64), String
             components,
             ramp_s,
         } => {
-            if !(*hs_full_m > 0.0 && *tp_s > 0.0) {
-                return Err("wave: hs_full_m and tp_s must be positive".into());
-            }
+            crate::sim::waves::check_jonswap(*hs_full_m, *tp_s, *gamma, *components)?;
             (
                 Wave::Irregular(Irregular::jonswap(*hs_full_m, *tp_s, *gamma, *components, *seed)),
                 *ramp_s,
@@ -688,13 +759,13 @@ fn wave_of(wave: &WaveSection, dir: Option<&Path>) -> Result<(Wave, f64), String
         }
         WaveSection::Log { path } => {
             let p = dir.map_or_else(|| PathBuf::from(path), |d| d.join(path));
-            let log = crate::data::load_log(&p).map_err(|e| format!("wave log: {e}"))?;
+            let log = crate::data::load_log(&p).map_err(|cause| WaveError::Log { cause })?;
             let z = log
                 .require(crate::data::channels::ix::HEAVE)
-                .map_err(|e| e.to_string())?
+                .map_err(|cause| WaveError::NoHeave { cause })?
                 .to_vec();
             crate::data::check_channels(&log, &[crate::data::channels::ix::HEAVE])
-                .map_err(|e| format!("wave log: {e}"))?;
+                .map_err(|cause| WaveError::Log { cause })?;
             (Wave::Log { t: log.t.clone(), z }, 10.0)
         }
     })
@@ -752,5 +823,43 @@ mod bound_tests {
             .unwrap_or_default();
         assert!(e.contains("ident_window_s"), "{e}");
         assert!(Scene::parse(&scene("", "kind = \"wave1\""), "s.toml", None).is_ok());
+    }
+
+    #[test]
+    fn an_unknown_key_names_itself_its_section_its_line_and_the_keys_allowed() {
+        let text = scene("", "kind = \"wave1\"") + "[controller]\nmode = \"follow\"\n[controller.safety]\nhold = 1.0\n";
+        let e = Scene::parse(&text, "s.toml", None).err().expect("refused");
+        let SceneError::UnknownKey {
+            key,
+            section,
+            line,
+            allowed,
+            ..
+        } = &e
+        else {
+            panic!("{e:?}")
+        };
+        assert_eq!((key.as_str(), section.as_str()), ("hold", "[controller.safety]"));
+        assert_eq!(*line, text.lines().position(|l| l.starts_with("hold")).unwrap() + 1);
+        assert!(allowed.iter().any(|k| k == "hold_s"), "{allowed:?}");
+        let m = e.to_string();
+        assert!(
+            m.contains("s.toml") && m.contains("'hold'") && m.contains("hold_s"),
+            "{m}"
+        );
+        // A wave's keys depend on its kind: the section is still named.
+        let e = Scene::parse(&scene("", "kind = \"wave1\"\nrampx = 3.0"), "s.toml", None)
+            .err()
+            .expect("refused");
+        assert!(
+            matches!(&e, SceneError::UnknownKey { key, section, allowed, .. }
+                if key == "rampx" && section == "[wave]" && allowed == &["ramp_s".to_string()]),
+            "{e:?}"
+        );
+        // Not a key: the parser's own message.
+        let e = Scene::parse(&scene("", "kind = \"wave9\""), "s.toml", None)
+            .err()
+            .expect("refused");
+        assert!(matches!(e, SceneError::Toml { .. }), "{e:?}");
     }
 }

@@ -61,16 +61,15 @@ pyo3::create_exception!(
 /// How often a waiting call looks for Ctrl-C.
 const POLL: Duration = Duration::from_millis(50);
 
-/// The error's message and its causes, as the command line prints them (`a: b: c`).
+/// The error's message and its causes, as the command line prints them (`a: b: c`): the
+/// library's errors print their cause or return it as their source, never both, so each cause
+/// appears once.
 fn message(e: &dyn std::error::Error) -> String {
     let mut s = e.to_string();
     let mut src = e.source();
     while let Some(c) = src {
-        let m = c.to_string();
-        if !s.contains(&m) {
-            s.push_str(": ");
-            s.push_str(&m);
-        }
+        s.push_str(": ");
+        s.push_str(&c.to_string());
         src = c.source();
     }
     s
@@ -379,8 +378,8 @@ impl PyModel {
     fn new(name: &str, effects: Vec<String>) -> PyResult<PyModel> {
         let ids = effects
             .iter()
-            .map(|e| e.parse())
-            .collect::<Result<Vec<_>, String>>()
+            .map(|e| e.parse::<crowntwin::sim::effects::EffectId>())
+            .collect::<Result<Vec<_>, _>>()
             .map_err(model_err)?;
         Model::new(name, &ids).map(|model| PyModel { model }).map_err(model_err)
     }

@@ -24,6 +24,7 @@
 //!   zero and a non-finite command is replaced by zero force — the drive's safe state.
 
 use crate::control::Measurements;
+use crate::sim::params::BoundError;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -82,9 +83,9 @@ impl Default for SafetyParams {
     }
 }
 
-/// Checks that every safety setting is a finite number in its range; the error starts with the
-/// field's name.
-pub fn check_params(p: &SafetyParams) -> Result<(), String> {
+/// Checks that every safety setting is a finite number in its range; the error names the
+/// field (its key within `[controller.safety]`).
+pub fn check_params(p: &SafetyParams) -> Result<(), BoundError> {
     let fields = [
         ("force_limit_N", p.force_limit_n, 0.0, 1e5),
         ("rate_limit_N_per_s", p.rate_limit_n_per_s, 0.0, 1e9),
@@ -101,7 +102,7 @@ pub fn check_params(p: &SafetyParams) -> Result<(), String> {
     ];
     for (name, v, lo, hi) in fields {
         if !(lo..=hi).contains(&v) {
-            return Err(format!("{name} = {v} must be in [{lo}, {hi}]"));
+            return Err(BoundError::new(name, v, format!("[{lo}, {hi}]")));
         }
     }
     Ok(())

@@ -40,7 +40,7 @@ pub const PREDICTED_TOL: f64 = 1e-4;
 /// than this fraction of the cost together ([`Search::Screened`]; see `fit::fit_with`).
 pub const PROGRESS_TOL: f64 = 1e-3;
 /// Why a diagnosis cannot run.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, thiserror::Error)]
 pub enum DiagnoseError {
     /// No log was given.
     #[error("no logs to diagnose")]
@@ -49,19 +49,28 @@ pub enum DiagnoseError {
     #[error(transparent)]
     NotEnoughData(#[from] crate::identify::evidence::NotEnoughData),
     /// The starting effects do not make a model (e.g. two seal laws that exclude each other).
-    #[error("the starting effects {effects:?} do not make a model: {reason}")]
+    #[error("the starting effects {effects:?} do not make a model")]
     StartModel {
         /// The starting effects as given.
         effects: Vec<EffectId>,
         /// What the model builder said.
-        reason: String,
+        #[source]
+        source: crate::sim::model::ModelError,
     },
 }
 
-/// For callers that still report errors as text (the app's background jobs).
+/// For callers that still report errors as text (the app's background jobs): the error and
+/// its causes, each once.
 impl From<DiagnoseError> for String {
     fn from(e: DiagnoseError) -> String {
-        e.to_string()
+        let mut out = e.to_string();
+        let mut cause = std::error::Error::source(&e);
+        while let Some(c) = cause {
+            out.push_str(": ");
+            out.push_str(&c.to_string());
+            cause = c.source();
+        }
+        out
     }
 }
 
@@ -394,9 +403,9 @@ pub fn diagnose_with(
     if exps.is_empty() {
         return Err(DiagnoseError::NoLogs);
     }
-    let mut model = Model::new("diagnosis", start).map_err(|e| DiagnoseError::StartModel {
+    let mut model = Model::new("diagnosis", start).map_err(|source| DiagnoseError::StartModel {
         effects: start.to_vec(),
-        reason: e.to_string(),
+        source,
     })?;
     initial_guess(&mut model, exps);
     diagnose_model(exps, model, progress, dopts)

@@ -14,8 +14,8 @@
 //! Unknown sections, effect ids or keys, bad units and out-of-bound values are errors that
 //! name the file, the key and the allowed range.
 
-use crate::sim::effects::EffectId;
 use crate::sim::effects::custom::CustomEffect;
+use crate::sim::effects::{EffectId, UnknownEffect};
 use crate::sim::expr::UnitError;
 use crate::sim::params::{Dim, ParamSpec};
 use std::collections::BTreeMap;
@@ -251,7 +251,7 @@ impl ParamRef {
         let (section, specs): (Section, &[ParamSpec]) = if sec == "core" {
             (Section::Core, CORE_PARAMS)
         } else {
-            let e: EffectId = sec.parse().map_err(unknown)?;
+            let e: EffectId = sec.parse().map_err(|e: UnknownEffect| unknown(e.to_string()))?;
             (Section::Effect(e), e.spec().params)
         };
         let index = specs.iter().position(|p| p.key == key).ok_or_else(|| {
@@ -498,7 +498,10 @@ impl Model {
                         let s = item
                             .as_str()
                             .ok_or_else(|| key_err("model.effects", "must be a list of effect id strings".into()))?;
-                        effects.push(s.parse::<EffectId>().map_err(|m| key_err("model.effects", m))?);
+                        effects.push(
+                            s.parse::<EffectId>()
+                                .map_err(|m| key_err("model.effects", m.to_string()))?,
+                        );
                     }
                 }
                 _ => {
@@ -550,7 +553,9 @@ impl Model {
             let (sec, specs): (Section, &[ParamSpec]) = if section == "core" {
                 (Section::Core, CORE_PARAMS)
             } else {
-                let e: EffectId = section.parse().map_err(|m| key_err(section, m))?;
+                let e: EffectId = section
+                    .parse()
+                    .map_err(|m: UnknownEffect| key_err(section, m.to_string()))?;
                 if !model.has(e) {
                     return Err(key_err(
                         section,

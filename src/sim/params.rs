@@ -158,6 +158,36 @@ impl Dim {
     }
 }
 
+/// A setting outside its range: the key, the value and the range allowed (scene files, sea
+/// states, safety limits).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{key} = {value} must be in {allowed}")]
+pub struct BoundError {
+    /// Dotted key (`wave.tp_s`).
+    pub key: String,
+    /// The value as written.
+    pub value: String,
+    /// The range allowed, with its unit and, where it helps, why (`[1, 60] s`).
+    pub allowed: String,
+}
+
+impl BoundError {
+    /// `key = value` is outside `allowed`.
+    pub fn new(key: impl Into<String>, value: impl fmt::Display, allowed: impl Into<String>) -> BoundError {
+        BoundError {
+            key: key.into(),
+            value: value.to_string(),
+            allowed: allowed.into(),
+        }
+    }
+
+    /// The same error with its key inside `section` (`controller.safety` + `hold_s`).
+    pub fn within(mut self, section: &str) -> BoundError {
+        self.key = format!("{section}.{}", self.key);
+        self
+    }
+}
+
 /// A value a parameter cannot take.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ValueError {

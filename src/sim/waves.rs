@@ -3,6 +3,7 @@
 //! start-up ramp (smootherstep over `ramp_s`, as the rig logs show: half amplitude at half
 //! the ramp).
 
+use crate::sim::params::BoundError;
 use crate::sim::rng::Rng;
 use std::f64::consts::TAU;
 
@@ -15,18 +16,18 @@ pub const MAX_COMPONENTS: usize = 10_000;
 /// Checks JONSWAP parameters before [`Irregular::jonswap`] sizes anything from them:
 /// `hs_full_m` in (0, 30] m, `tp_s` in [1, 60] s, `gamma` in [1, 20] (DNV-RP-C205 §3.5.5 gives
 /// 1–7), `n` in 1..=[`MAX_COMPONENTS`]. The error names the field and the limit.
-pub fn check_jonswap(hs_full_m: f64, tp_s: f64, gamma: f64, n: usize) -> Result<(), String> {
+pub fn check_jonswap(hs_full_m: f64, tp_s: f64, gamma: f64, n: usize) -> Result<(), BoundError> {
     if !(hs_full_m > 0.0 && hs_full_m <= 30.0) {
-        return Err(format!("wave.hs_full_m = {hs_full_m} must be in (0, 30] m"));
+        return Err(BoundError::new("wave.hs_full_m", hs_full_m, "(0, 30] m"));
     }
     if !(1.0..=60.0).contains(&tp_s) {
-        return Err(format!("wave.tp_s = {tp_s} must be in [1, 60] s"));
+        return Err(BoundError::new("wave.tp_s", tp_s, "[1, 60] s"));
     }
     if !(1.0..=20.0).contains(&gamma) {
-        return Err(format!("wave.gamma = {gamma} must be in [1, 20]"));
+        return Err(BoundError::new("wave.gamma", gamma, "[1, 20]"));
     }
     if !(1..=MAX_COMPONENTS).contains(&n) {
-        return Err(format!("wave.components = {n} must be in 1..={MAX_COMPONENTS}"));
+        return Err(BoundError::new("wave.components", n, format!("1..={MAX_COMPONENTS}")));
     }
     Ok(())
 }

@@ -126,7 +126,7 @@ pub fn write_fleet_plan(manifest_path: &Path, text: &str, cells_dir: &Path) -> R
         }
         crate::sim::effects::parse_list(&g.effects.join(",")).map_err(|e| SweepError::Spec {
             what: format!("rig {}", g.name),
-            message: e,
+            message: e.to_string(),
         })?;
         let mut logs = Vec::new();
         for l in &g.logs {
@@ -203,7 +203,7 @@ pub fn diagnose_group(path: &Path) -> Result<DiagnosisMetrics, SweepError> {
     };
     let g: GroupCell = toml::from_str(&text).map_err(|e| bad(e.to_string()))?;
     let dir = path.parent().unwrap_or(Path::new("."));
-    let start = crate::sim::effects::parse_list(&g.effects.join(",")).map_err(bad)?;
+    let start = crate::sim::effects::parse_list(&g.effects.join(",")).map_err(|e| bad(e.to_string()))?;
     let logs: Vec<PathBuf> = g.logs.iter().map(|l| dir.join(l)).collect();
     let exps = crate::identify::load_experiments(&logs).map_err(|e| bad(e.to_string()))?;
     let d = crate::identify::diagnose::diagnose(&exps, &start, &|_| {}).map_err(|e| bad(e.to_string()))?;

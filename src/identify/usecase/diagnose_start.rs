@@ -23,8 +23,8 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 pub enum DiagnoseRunError {
     /// The starting effects do not parse.
-    #[error("{0}")]
-    Effects(String),
+    #[error(transparent)]
+    Effects(#[from] crate::sim::effects::UnknownEffect),
     /// The starting model file cannot be used.
     #[error(transparent)]
     Model(#[from] ModelError),

@@ -45,8 +45,8 @@ pub enum FitParams {
 #[derive(Debug, thiserror::Error)]
 pub enum FitError {
     /// A parameter name does not name a parameter of the model.
-    #[error("{0}")]
-    Param(String),
+    #[error(transparent)]
+    Param(ModelError),
     /// A log cannot be read or prepared for replay.
     #[error(transparent)]
     Load(#[from] LoadError),
@@ -148,7 +148,7 @@ fn select(model: &Model, which: &FitParams) -> Result<(Vec<ParamRef>, bool), Fit
                 .iter()
                 .map(|p| model.param_ref(p))
                 .collect::<Result<_, _>>()
-                .map_err(|e: ModelError| FitError::Param(e.to_string()))?,
+                .map_err(FitError::Param)?,
             false,
         )),
         FitParams::CustomTerms => Ok((

@@ -147,13 +147,27 @@ impl fmt::Display for EffectId {
     }
 }
 
+/// A name that is no effect id of the registry.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown effect id '{id}' (known: {})", known.join(", "))]
+pub struct UnknownEffect {
+    /// The name as given.
+    pub id: String,
+    /// The registry's ids.
+    pub known: Vec<&'static str>,
+}
+
 impl FromStr for EffectId {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        EffectId::ALL.iter().copied().find(|e| e.as_str() == s).ok_or_else(|| {
-            let known: Vec<&str> = EffectId::ALL.iter().map(|e| e.as_str()).collect();
-            format!("unknown effect id '{s}' (known: {})", known.join(", "))
-        })
+    type Err = UnknownEffect;
+    fn from_str(s: &str) -> Result<Self, UnknownEffect> {
+        EffectId::ALL
+            .iter()
+            .copied()
+            .find(|e| e.as_str() == s)
+            .ok_or_else(|| UnknownEffect {
+                id: s.to_string(),
+                known: EffectId::ALL.iter().map(|e| e.as_str()).collect(),
+            })
     }
 }
 
@@ -171,7 +185,7 @@ impl<'de> serde::Deserialize<'de> for EffectId {
 }
 
 /// Parses a comma-separated list of effect ids (`lugre,orifice`), sorted and deduplicated.
-pub fn parse_list(s: &str) -> Result<Vec<EffectId>, String> {
+pub fn parse_list(s: &str) -> Result<Vec<EffectId>, UnknownEffect> {
     let mut v = Vec::new();
     for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
         v.push(part.parse::<EffectId>()?);
