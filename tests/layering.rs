@@ -14,6 +14,10 @@
 //!
 //! That the simulation builds without the 3D view and the HMI (features `render`, `gui`) is
 //! checked by building without them (`cargo check --no-default-features --lib --bins`, in CI).
+//!
+//! The same binary reads the repository's references to its own documents: every relative link
+//! in README.md and docs/*.md reaches a file and heading that exist, and every `docs/NAME.md`
+//! and `docs/rig.md §N` a file cites names a document and a section that exist.
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -165,4 +169,227 @@ fn the_import_reader_sees_every_form() {
     );
     assert!(named_modules("//! see [`crate::app`]").is_empty());
     assert!(named_modules("use other_crate::x;").is_empty());
+}
+
+// The repository's references to its own documents.
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The markdown documents whose links a reader follows: README.md and docs/*.md.
+fn documents() -> Vec<PathBuf> {
+    let mut out = vec![root().join("README.md")];
+    let docs = root().join("docs");
+    for e in std::fs::read_dir(&docs).unwrap_or_else(|e| panic!("{}: {e}", docs.display())) {
+        let p = e.unwrap_or_else(|e| panic!("{e}")).path();
+        if p.extension().is_some_and(|x| x == "md") {
+            out.push(p);
+        }
+    }
+    out.sort();
+    out
+}
+
+/// A heading's anchor as GitHub renders it: lower case, every character that is not a letter,
+/// digit, `_`, `-` or space dropped, spaces made hyphens (so `## §7 The rig log` is
+/// `#7-the-rig-log`). Markdown code spans and emphasis marks are dropped with the punctuation.
+fn anchor(heading: &str) -> String {
+    heading
+        .trim()
+        .to_lowercase()
+        .chars()
+        .filter(|c| c.is_alphanumeric() || *c == '_' || *c == '-' || *c == ' ')
+        .map(|c| if c == ' ' { '-' } else { c })
+        .collect()
+}
+
+/// The anchors of a markdown text's headings (outside code blocks); a repeated heading gets
+/// `-1`, `-2`, ... as on GitHub.
+fn anchors(text: &str) -> BTreeSet<String> {
+    let mut out = BTreeSet::new();
+    let mut fenced = false;
+    for line in text.lines() {
+        if line.trim_start().starts_with("```") {
+            fenced = !fenced;
+            continue;
+        }
+        if fenced {
+            continue;
+        }
+        let hashes = line.chars().take_while(|&c| c == '#').count();
+        if (1..=6).contains(&hashes) && line[hashes..].starts_with(' ') {
+            let base = anchor(&line[hashes..]);
+            let mut a = base.clone();
+            let mut n = 0;
+            while out.contains(&a) {
+                n += 1;
+                a = format!("{base}-{n}");
+            }
+            out.insert(a);
+        }
+    }
+    out
+}
+
+/// The targets of a markdown text's inline links `[text](target)` outside code blocks and
+/// code spans, with their line numbers.
+fn link_targets(text: &str) -> Vec<(usize, String)> {
+    let mut out = Vec::new();
+    let mut fenced = false;
+    for (n, line) in text.lines().enumerate() {
+        if line.trim_start().starts_with("```") {
+            fenced = !fenced;
+            continue;
+        }
+        if fenced {
+            continue;
+        }
+        // Code spans out: what is inside backticks is not a link.
+        let prose: String = line.split('`').step_by(2).collect::<Vec<_>>().join(" ");
+        let mut rest = prose.as_str();
+        while let Some(i) = rest.find("](") {
+            rest = &rest[i + 2..];
+            let Some(end) = rest.find(')') else { break };
+            let target = rest[..end].split_whitespace().next().unwrap_or("");
+            out.push((n + 1, target.to_string()));
+            rest = &rest[end..];
+        }
+    }
+    out
+}
+
+#[test]
+fn every_relative_link_in_the_documents_reaches_a_file_and_heading() {
+    let mut dead = Vec::new();
+    let mut checked = 0;
+    for doc in documents() {
+        let text = std::fs::read_to_string(&doc).unwrap_or_else(|e| panic!("{}: {e}", doc.display()));
+        let rel = doc.strip_prefix(root()).unwrap_or(&doc).display().to_string();
+        for (line, target) in link_targets(&text) {
+            if target.contains("://") || target.starts_with("mailto:") || target.is_empty() {
+                continue;
+            }
+            checked += 1;
+            let (file, fragment) = match target.split_once('#') {
+                Some((f, a)) => (f, Some(a)),
+                None => (target.as_str(), None),
+            };
+            let path = if file.is_empty() {
+                doc.clone()
+            } else {
+                doc.parent().unwrap_or(Path::new(".")).join(file)
+            };
+            if !path.exists() {
+                dead.push(format!("{rel}:{line}: `{target}`: no file {}", path.display()));
+                continue;
+            }
+            if let Some(a) = fragment {
+                let heads = std::fs::read_to_string(&path).map(|t| anchors(&t)).unwrap_or_default();
+                if !heads.contains(a) {
+                    dead.push(format!("{rel}:{line}: `{target}`: no heading with anchor #{a}"));
+                }
+            }
+        }
+    }
+    assert!(checked > 0, "no relative link found: the link reader is broken");
+    assert!(dead.is_empty(), "dead relative links:\n{}", dead.join("\n"));
+}
+
+fn text_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for e in entries.flatten() {
+        let p = e.path();
+        let name = p
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        if p.is_dir() {
+            if !matches!(name.as_str(), "target" | "out" | "corpus" | "snapshots" | "__pycache__") {
+                text_files(&p, out);
+            }
+        } else if ["rs", "md", "toml", "py", "sh", "ipynb", "h", "c"]
+            .iter()
+            .any(|x| p.extension().is_some_and(|e| e == *x))
+            || name == "run"
+        {
+            out.push(p);
+        }
+    }
+}
+
+#[test]
+fn every_cited_document_and_section_exists() {
+    let rig = std::fs::read_to_string(root().join("docs/rig.md")).expect("docs/rig.md");
+    let sections: BTreeSet<String> = rig
+        .lines()
+        .filter(|l| l.starts_with("## §"))
+        .filter_map(|l| l["## §".len()..].split_whitespace().next().map(str::to_string))
+        .collect();
+    assert!(
+        sections.contains("3"),
+        "docs/rig.md's numbered sections not found: {sections:?}"
+    );
+    let mut files = vec![root().join("README.md"), root().join("Cargo.toml")];
+    for d in [
+        "docs", "src", "tests", "benches", "scenes", "python", "fmu", "fuzz", "examples", ".ci",
+    ] {
+        text_files(&root().join(d), &mut files);
+    }
+    let mut wrong = BTreeSet::new();
+    for f in &files {
+        let rel = f.strip_prefix(root()).unwrap_or(f).display().to_string();
+        if rel == "tests/layering.rs" {
+            continue; // this file's own examples
+        }
+        let Ok(text) = std::fs::read_to_string(f) else { continue };
+        for (n, line) in text.lines().enumerate() {
+            let mut rest = line;
+            while let Some(i) = rest.find("docs/") {
+                rest = &rest[i + "docs/".len()..];
+                let name: String = rest
+                    .chars()
+                    .take_while(|c| c.is_alphanumeric() || *c == '-' || *c == '_' || *c == '.')
+                    .collect();
+                let Some(stem) = name.find(".md").map(|i| &name[..i]) else {
+                    continue; // a folder or a file of another kind
+                };
+                let doc = format!("{stem}.md");
+                if !root().join("docs").join(&doc).is_file() {
+                    wrong.insert(format!("{rel}:{}: docs/{doc} does not exist", n + 1));
+                    continue;
+                }
+                let after = &rest[doc.len()..];
+                if doc == "rig.md" {
+                    if let Some(s) = after.strip_prefix(" §") {
+                        let sec: String = s.chars().take_while(|c| c.is_ascii_digit()).collect();
+                        if !sec.is_empty() && !sections.contains(&sec) {
+                            wrong.insert(format!("{rel}:{}: docs/rig.md has no §{sec}", n + 1));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "citations of documents that do not exist:\n{}",
+        wrong.into_iter().collect::<Vec<_>>().join("\n")
+    );
+}
+
+#[test]
+fn the_link_reader_sees_links_and_headings_as_github_does() {
+    assert_eq!(anchor(" §7 The rig log"), "7-the-rig-log");
+    assert_eq!(
+        anchor(" The README's diagnosis demo in the app"),
+        "the-readmes-diagnosis-demo-in-the-app"
+    );
+    assert_eq!(anchor(" `compare`: per channel"), "compare-per-channel");
+    let a = anchors("# A\n```\n# not a heading\n```\n## A\n#no\n");
+    assert_eq!(a.into_iter().collect::<Vec<_>>(), ["a", "a-1"]);
+    assert_eq!(
+        link_targets("see [x](docs/a.md#b) and `[y](not)` and [z](c.md \"t\")"),
+        [(1, "docs/a.md#b".to_string()), (1, "c.md".to_string())]
+    );
 }
