@@ -297,7 +297,8 @@ pub enum Cmd {
         /// What to measure: `plant` (reduced model, wave 3, 300 s, 6 bar, thesis model),
         /// `multibody` (the multibody twin's real-time factor against the reduced model's), `diagnose`
         /// (two April logs, thesis model as start), `fit` (one 120 s April log, thesis model;
-        /// plant, diagnose and fit report the previous method beside the new one), `mpc` (the MPC's PLC cycle time in the loop,
+        /// plant, diagnose and fit report the baseline method beside the default), `custom` (a
+        /// custom force term against the same law built in), `mpc` (the MPC's PLC cycle time in the loop,
         /// scenes/beyond/mpc_wave3_6bar_steel.toml) or `bridge` (UDP datagrams over loopback:
         /// loss and one-way latency at --rate for --seconds).
         #[arg(value_enum, default_value_t = BenchTarget::Plant)]

@@ -18,9 +18,9 @@ pub enum BenchTarget {
     Plant,
     /// The multibody twin's real-time factor against the reduced model's.
     Multibody,
-    /// The diagnosis on two April logs, the thesis model as the start (old and new method).
+    /// The diagnosis on two April logs, the thesis model as the start (the baseline method and the default).
     Diagnose,
-    /// A fit of the thesis model on one April log (old and new method).
+    /// A fit of the thesis model on one April log (the baseline method and the default).
     Fit,
     /// A custom force term against the same law built in (the thesis model's viscous friction).
     Custom,

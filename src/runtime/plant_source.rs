@@ -92,7 +92,10 @@ impl FrameSource for PlantSource {
     }
 
     fn describe(&self) -> String {
-        format!("plant of scene {} ({} frames)", self.name, self.frames)
+        match self.frames {
+            0 => format!("plant of scene {} ({} s)", self.name, self.end_s),
+            n => format!("plant of scene {} ({} s, {n} frames served)", self.name, self.end_s),
+        }
     }
 }
 
