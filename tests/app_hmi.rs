@@ -1,6 +1,8 @@
 //! The real HMI, driven by accessibility labels with egui_kittest, its clock mocked: commands
-//! reach the simulation thread, a bad log shows an error, and two small image snapshots
-//! (`tests/snapshots/`, `UPDATE_SNAPSHOTS=1 cargo test` to renew).
+//! reach the simulation thread, a bad log shows an error, the Workbench's fit and save keep
+//! the command line's rules (a diverging start refused, the starting model file never written
+//! over), and two small image snapshots (`tests/snapshots/`, `UPDATE_SNAPSHOTS=1 cargo test` to
+//! renew).
 
 #![cfg(feature = "gui")]
 
@@ -891,4 +893,108 @@ fn the_twin_ends_at_the_scene_duration_with_the_figures_of_crowntwin_run() {
     press(&mut h, "Reset");
     let s = settle(&mut h);
     assert!(s.t_s < 1.0, "reset: t {}", s.t_s);
+}
+
+/// The Workbench's fit obeys `crowntwin fit`'s rules on a start that diverges: the thesis
+/// model with a custom force that is finite until 1.5 s into the log and the log of a
+/// logarithm of a negative after (docs/rig.md §6: a term that goes non-finite stops the
+/// plant). The command line refuses (an error exit, the divergence named, no fitted file, the
+/// starting model file untouched); the Workbench's *Fit* on the same model and log is refused
+/// too, saying why, its working model unchanged. A save through the HMI never replaces the
+/// starting model file (the output rule without `--force`).
+#[test]
+fn the_workbench_fit_refuses_a_diverging_start_as_the_cli_does_and_never_saves_over_the_start() {
+    use crowntwin::app::workbench::{Workbench, load};
+    use crowntwin::sim::model::Model;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let d = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let log = root.join("../shared/data/rig/may/follow_wave2_6bar_steel.csv");
+    let thesis = std::fs::read_to_string(root.join("scenes/models/thesis.toml")).unwrap_or_else(|e| panic!("{e}"));
+    let start = d.path().join("start.toml");
+    let text = format!(
+        "{thesis}\n[[custom]]\nname = \"bad_force\"\nkind = \"force\"\nexpression = \"1[N] * ln(1.5 - t / 1[s])\"\n"
+    );
+    std::fs::write(&start, &text).unwrap_or_else(|e| panic!("{e}"));
+    let before = std::fs::read(&start).unwrap_or_else(|e| panic!("{e}"));
+
+    // The command line.
+    let fitted = d.path().join("fitted.toml");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_crowntwin"))
+        .arg("fit")
+        .arg(&log)
+        .arg("--model")
+        .arg(&start)
+        .arg("--out")
+        .arg(&fitted)
+        .stdin(std::process::Stdio::null())
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let cli_err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(
+        o.status.code().is_some_and(|c| c != 0 && c != 101),
+        "the CLI refuses, without a panic: {o:?}"
+    );
+    assert!(
+        cli_err.contains("diverge") && cli_err.contains("bad_force"),
+        "{cli_err}"
+    );
+    assert!(!fitted.exists(), "no fitted model is written");
+    assert_eq!(
+        std::fs::read(&start).ok(),
+        Some(before.clone()),
+        "the start file is untouched"
+    );
+
+    // The Workbench, on the same model and log.
+    let model = Model::load(&start).unwrap_or_else(|e| panic!("{e}"));
+    let mut bench = Workbench::new(model.clone(), &[]);
+    bench.loaded = Some(load(&log).unwrap_or_else(|e| panic!("{e}")));
+    bench.start_fit();
+    assert_eq!(bench.error, None);
+    assert!(bench.busy(), "the fit starts");
+    let deadline = Instant::now() + LONG;
+    while bench.busy() {
+        assert!(Instant::now() < deadline, "the fit did not end");
+        bench.poll();
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let hmi_err = bench.error.clone().unwrap_or_default();
+    assert!(
+        hmi_err.starts_with("Fit refused") && hmi_err.contains("diverge") && hmi_err.contains("bad_force"),
+        "the HMI refuses, naming the cause: {hmi_err:?} (the CLI said {cli_err:?})"
+    );
+    // The same cause, word for word: the term, the time and the state where it failed.
+    let cause = cli_err
+        .split_once("custom effect")
+        .map(|(_, c)| c.trim_end())
+        .unwrap_or_else(|| panic!("the CLI names the term: {cli_err}"));
+    assert!(hmi_err.contains(cause), "HMI {hmi_err:?} vs CLI {cli_err:?}");
+    assert!(bench.fit.is_none(), "no fit is kept");
+    assert_eq!(bench.model.to_toml(), model.to_toml(), "the working model is unchanged");
+
+    // A save onto the starting model file is refused and leaves it as it was; a new file is
+    // written with the working model, and a second save there is refused too.
+    bench.save_path = start.display().to_string();
+    bench.save_model();
+    let e = bench.error.clone().unwrap_or_default();
+    assert!(e.contains("exists"), "{e:?}");
+    assert_eq!(std::fs::read(&start).ok(), Some(before), "the start file is untouched");
+    let saved = d.path().join("saved.toml");
+    bench.save_path = saved.display().to_string();
+    bench.save_model();
+    assert_eq!(bench.error, None);
+    let back = Model::load(&saved).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(
+        back.to_toml(),
+        model.to_toml(),
+        "the saved file holds the working model"
+    );
+    let first = std::fs::read(&saved).unwrap_or_else(|e| panic!("{e}"));
+    bench.save_model();
+    assert!(
+        bench.error.as_deref().is_some_and(|e| e.contains("exists")),
+        "{:?}",
+        bench.error
+    );
+    assert_eq!(std::fs::read(&saved).ok(), Some(first));
 }
