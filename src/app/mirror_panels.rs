@@ -5,7 +5,7 @@ use super::plots::{self, Series, colour};
 use super::{CrownApp, LiveSource};
 use crate::bridge::Mode;
 use crate::bridge::run::MAX_TORQUE_SP_NM;
-use crate::identify::replay::out_name;
+use crate::identify::replay::{N_OUT, out_name};
 use crate::runtime::mirror::{LinkState, MirrorStatus, RigWrite, WriteRequest};
 use crate::runtime::thread::{Command, Snapshot};
 use crate::runtime::trends::{AlarmKind, TrendPoint};
@@ -17,7 +17,7 @@ const AMBER: Color32 = Color32::from_rgb(0xff, 0xb0, 0x20);
 const GREEN: Color32 = Color32::from_rgb(0x40, 0xd0, 0x60);
 
 /// Units of the residual channels ([`crate::identify::replay::OUT_CHANNELS`] order).
-const RESIDUAL_UNITS: [&str; 5] = ["N", "bar", "bar", "m", "N"];
+const RESIDUAL_UNITS: [&str; N_OUT] = ["N", "bar", "bar", "m", "N"];
 
 /// The colour of a link state.
 fn link_colour(l: &LinkState) -> Color32 {

@@ -6,7 +6,7 @@ use super::{CrownApp, FramePerf, LiveSource, Tab};
 use crate::control::Mode;
 use crate::control::config::FilterKind;
 use crate::data::channels::ix;
-use crate::identify::replay::out_name;
+use crate::identify::replay::{N_OUT, out_name};
 use crate::runtime::mirror::LinkState;
 use crate::runtime::source::SourceKind;
 use crate::runtime::thread::{Command, Snapshot};
@@ -973,7 +973,7 @@ impl CrownApp {
             let ui = &mut cols[1];
             ui.label(RichText::new("Held-out RMS of each step").strong());
             // The channels some step has, in the units an engineer reads them in.
-            const SHOWN: [(&str, &str, f64, usize); 5] = [
+            const SHOWN: [(&str, &str, f64, usize); N_OUT] = [
                 ("WT002", "N", 1.0, 1),
                 ("PT001", "mbar", 1e3, 1),
                 ("PT002", "mbar", 1e3, 1),
@@ -981,7 +981,7 @@ impl CrownApp {
                 ("WT003", "N", 1.0, 1),
             ];
             let small = |t: String| RichText::new(t).small();
-            let present: Vec<usize> = (0..5)
+            let present: Vec<usize> = (0..N_OUT)
                 .filter(|&k| self.bench.history.iter().any(|s| s.rms[k].is_finite()))
                 .collect();
             egui::ScrollArea::both()

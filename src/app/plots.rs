@@ -2,6 +2,7 @@
 //! x-y plot of hookload and friction against stroke rate (§6.4), the RMS history.
 
 use super::workbench::RmsStep;
+use crate::identify::replay::N_OUT;
 use crate::runtime::trends::TrendPoint;
 use eframe::egui::{self, Color32};
 use egui_plot::{Legend, Line, Plot, PlotPoints, VLine};
@@ -234,7 +235,7 @@ pub fn xy_plot(ui: &mut egui::Ui, id: &str, height: f32, series: Vec<Series>) {
 
 /// Colours of the held-out RMS history's channels, in `identify::replay::OUT_CHANNELS` order
 /// (the grid's column headers wear them: the plot needs no legend).
-pub const HISTORY_COLOURS: [Color32; 5] = [colour::HOOK, colour::AIR, colour::FLUID, colour::STROKE, colour::HEAVE];
+pub const HISTORY_COLOURS: [Color32; N_OUT] = [colour::HOOK, colour::AIR, colour::FLUID, colour::STROKE, colour::HEAVE];
 
 /// The held-out RMS of each step, per channel, as a percentage of the channel's largest in the
 /// history (so channels of different units share one axis and the step where a term is ticked
@@ -243,7 +244,7 @@ pub const HISTORY_COLOURS: [Color32; 5] = [colour::HOOK, colour::AIR, colour::FL
 pub fn history_plot(ui: &mut egui::Ui, height: f32, history: &[RmsStep]) {
     use crate::identify::replay::out_name;
     let colours = HISTORY_COLOURS;
-    let lines: Vec<(String, Color32, Vec<[f64; 2]>)> = (0..5)
+    let lines: Vec<(String, Color32, Vec<[f64; 2]>)> = (0..N_OUT)
         .filter_map(|k| {
             let top = history
                 .iter()

@@ -10,7 +10,7 @@ use crate::clock::{Clock, SystemClock};
 use crate::data::csvlog::Log;
 use crate::identify::diagnose::{ChannelRms, DiagnoseOptions, Diagnosis};
 use crate::identify::fit::{self, FitOptions, FitResult};
-use crate::identify::replay::{Experiment, Prediction, REPLAY_STEP_S, out_name, simulate};
+use crate::identify::replay::{Experiment, N_OUT, Prediction, REPLAY_STEP_S, out_name, simulate};
 use crate::sim::effects::EffectId;
 use crate::sim::model::{Model, Section};
 use std::path::{Path, PathBuf};
@@ -28,7 +28,7 @@ pub struct RmsStep {
     pub custom: Vec<String>,
     /// Held-out RMS per output channel in `identify::replay::OUT_CHANNELS` order (log units;
     /// NaN where the log lacks the channel).
-    pub rms: [f64; 5],
+    pub rms: [f64; N_OUT],
     /// Normalised held-out cost (mean squared residual in sensor-noise units).
     pub cost: f64,
 }
@@ -71,7 +71,7 @@ pub struct Diagnosed {
     pub steps: Vec<RmsStep>,
 }
 
-fn rms_array(m: &ChannelRms) -> [f64; 5] {
+fn rms_array(m: &ChannelRms) -> [f64; N_OUT] {
     std::array::from_fn(|k| m.get(out_name(k)).copied().unwrap_or(f64::NAN))
 }
 

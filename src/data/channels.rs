@@ -120,8 +120,12 @@ pub mod ix {
     pub const TORQUE_SP: usize = 10;
 }
 
-/// Model outputs compared with measurements (docs/rig.md §7: the outputs to compare).
+/// Model outputs compared with measurements (docs/rig.md §7: the outputs to compare), in the
+/// order every per-output array follows (`identify::replay::OUT_CHANNELS`).
 pub const OUTPUTS: [usize; 5] = [ix::HOOK, ix::P_AIR, ix::P_FLUID, ix::STROKE, ix::WOB];
+
+/// How many outputs are compared ([`OUTPUTS`]): the length of every per-output array.
+pub const N_OUT: usize = OUTPUTS.len();
 
 /// Index of a channel by name.
 pub fn index_of(name: &str) -> Option<usize> {

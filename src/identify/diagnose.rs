@@ -22,7 +22,7 @@
 
 use crate::identify::fit::{self, FitOptions, FitResult, JacobianUpdate, TrustRegion, split_of};
 use crate::identify::init::{initial_guess, stroke_rate};
-use crate::identify::replay::{Experiment, Prediction, out_name};
+use crate::identify::replay::{Experiment, N_OUT, Prediction, out_name};
 pub use crate::identify::significance::{BLOCK_S, ChannelRms, MIN_RELATIVE_GAIN, SCREEN_MARGIN, T_CRIT};
 pub(crate) use crate::identify::significance::{block_costs, t_stat};
 use crate::sim::effects::EffectId;
@@ -187,8 +187,8 @@ pub struct Diagnosis {
     pub models: (Model, Model),
 }
 
-fn rms_map(rms: &[f64; 5], exps: &[Experiment]) -> ChannelRms {
-    (0..5)
+fn rms_map(rms: &[f64; N_OUT], exps: &[Experiment]) -> ChannelRms {
+    (0..N_OUT)
         .filter(|&k| exps.iter().any(|e| e.measured[k].is_some()))
         .map(|k| (out_name(k).to_string(), rms[k]))
         .collect()
@@ -302,7 +302,7 @@ fn candidate_params(m: &Model, e: EffectId) -> Vec<crate::sim::model::ParamRef> 
 struct Fitted {
     fit: FitResult,
     preds: Vec<Prediction>,
-    rms: [f64; 5],
+    rms: [f64; N_OUT],
     cost: f64,
     blocks: Vec<f64>,
 }
@@ -621,7 +621,9 @@ fn prepare(
 fn candidate_of(p: &Prepared, f: Fitted, cur: &Fitted, exps: &[Experiment]) -> (Candidate, Fitted) {
     let (mean_d, t) = t_stat(&cur.blocks, &f.blocks);
     let gain = mean_d / cur.cost.max(1e-300);
-    let present: Vec<usize> = (0..5).filter(|&k| cur.rms[k].is_finite() && cur.rms[k] > 0.0).collect();
+    let present: Vec<usize> = (0..N_OUT)
+        .filter(|&k| cur.rms[k].is_finite() && cur.rms[k] > 0.0)
+        .collect();
     let channel_gain = present
         .iter()
         .map(|&k| 1.0 - (f.rms[k] / cur.rms[k]).powi(2))

@@ -53,7 +53,7 @@ use crate::identify::fit::{self, FitOptions, JacobianUpdate, split_of};
 use crate::identify::init::stroke_rate;
 use crate::identify::learned;
 use crate::identify::propose::{self, Context};
-use crate::identify::replay::{Experiment, Prediction, SENSOR_SCALE, out_name};
+use crate::identify::replay::{Experiment, N_OUT, Prediction, SENSOR_SCALE, out_name};
 use crate::identify::shape::Shape;
 use crate::identify::significance::{
     ChannelRms, MIN_RELATIVE_GAIN, REPLAY_FLOOR, SCREEN_MARGIN, T_CRIT, block_costs, block_counts, t_crit_per_log,
@@ -177,7 +177,7 @@ pub struct Current<'a> {
     /// Its whole-log predictions.
     pub preds: &'a [Prediction],
     /// Held-out RMS per channel.
-    pub rms: [f64; 5],
+    pub rms: [f64; N_OUT],
     /// Normalised held-out cost.
     pub cost: f64,
     /// Held-out block costs.
@@ -204,7 +204,7 @@ pub fn segments(exps: &[Experiment], preds: &[Prediction], opts: &FitOptions) ->
                 None if i < pred.len => pred.out[k][i],
                 None => f64::NAN,
             };
-            let residual = (0..5)
+            let residual = (0..N_OUT)
                 .map(|k| {
                     range
                         .clone()
@@ -227,7 +227,7 @@ pub fn segments(exps: &[Experiment], preds: &[Prediction], opts: &FitOptions) ->
 }
 
 fn names() -> Vec<&'static str> {
-    (0..5).map(out_name).collect()
+    (0..N_OUT).map(out_name).collect()
 }
 
 /// The operating range the data show.
@@ -299,7 +299,7 @@ fn screen(
     exps: &[Experiment],
     opts: &FitOptions,
     layout: &[(usize, usize, usize)],
-) -> (f64, Model, [f64; 5]) {
+) -> (f64, Model, [f64; N_OUT]) {
     let mut m = base.clone();
     m.custom.push(cand.clone());
     let c = m.custom.len() - 1;
@@ -403,7 +403,7 @@ fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
 struct Scored {
     fit: fit::FitResult,
     preds: Vec<Prediction>,
-    rms: [f64; 5],
+    rms: [f64; N_OUT],
     cost: f64,
     blocks: Vec<f64>,
 }
@@ -421,8 +421,8 @@ fn score(fit: fit::FitResult, exps: &[Experiment], opts: &FitOptions) -> Scored 
     }
 }
 
-fn rms_map(rms: &[f64; 5], exps: &[Experiment]) -> ChannelRms {
-    (0..5)
+fn rms_map(rms: &[f64; N_OUT], exps: &[Experiment]) -> ChannelRms {
+    (0..N_OUT)
         .filter(|&k| exps.iter().any(|e| e.measured[k].is_some()))
         .map(|k| (out_name(k).to_string(), rms[k]))
         .collect()
@@ -434,7 +434,7 @@ fn rms_map(rms: &[f64; 5], exps: &[Experiment]) -> ChannelRms {
 pub const PER_LOG_MIN_BLOCKS: usize = 6;
 
 fn test_against(
-    base_rms: &[f64; 5],
+    base_rms: &[f64; N_OUT],
     base_cost: f64,
     base_blocks: &[f64],
     counts: &[usize],
@@ -450,7 +450,7 @@ fn test_against(
         T_CRIT * per_log / t_crit_per_log(counts.len())
     };
     let gain = mean_d / base_cost.max(1e-300);
-    let present: Vec<usize> = (0..5)
+    let present: Vec<usize> = (0..N_OUT)
         .filter(|&k| base_rms[k].is_finite() && base_rms[k] > 0.0)
         .collect();
     let channel_gain = present
@@ -569,7 +569,7 @@ pub fn discover(
             base: fit::channel_sums(&layout, &r0),
             min_gain: MIN_RELATIVE_GAIN / SCREEN_MARGIN,
         };
-        let mut screened: Vec<(f64, Model, &CustomEffect, [f64; 5])> = cands
+        let mut screened: Vec<(f64, Model, &CustomEffect, [f64; N_OUT])> = cands
             .par_iter()
             .map(|c| {
                 let (g, m, sums) = screen(&base.fit.model, c, &r0, exps, opts, &layout);

@@ -19,7 +19,7 @@
 //!   (r² − a² = (1 − g)·r²). That RMS is the size the report states.
 
 use crate::identify::fit::{FitOptions, split_of};
-use crate::identify::replay::{Experiment, out_name};
+use crate::identify::replay::{Experiment, N_OUT, out_name};
 use crate::identify::significance::{BLOCK_S, MIN_RELATIVE_GAIN, T_CRIT, heldout_block_ranges};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -168,7 +168,7 @@ impl Power {
                 self.blocks, self.block_s, self.max_t
             );
         }
-        let sizes: Vec<String> = (0..5)
+        let sizes: Vec<String> = (0..N_OUT)
             .map(out_name)
             .filter_map(|c| self.detectable_rms.get(c).map(|r| format!("{c} {r:.4}")))
             .collect();

@@ -75,7 +75,7 @@
 
 use crate::identify::fit::{self, FitOptions, split_of};
 use crate::identify::init::stroke_rate;
-use crate::identify::replay::{Experiment, Prediction, SENSOR_SCALE, out_name};
+use crate::identify::replay::{Experiment, N_OUT, Prediction, SENSOR_SCALE, out_name};
 use crate::identify::shape::{self, Shape, Visits};
 use crate::identify::significance::{BLOCK_S, MIN_RELATIVE_GAIN, SCREEN_MARGIN};
 use crate::sim::effects::custom::{CustomEffect, CustomKind, var};
@@ -286,7 +286,7 @@ pub fn families(exps: &[Experiment], states: &[[f64; var::N]], truth: &[Vec<f64>
             "a function of time in the run",
         ));
     }
-    for k in 0..5 {
+    for k in 0..N_OUT {
         if !exps.iter().any(|e| e.measured[k].is_some()) {
             continue;
         }
@@ -577,9 +577,9 @@ fn inverse(a: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
 /// Sufficient statistics of the linearised problem per fold (block parity) and channel:
 /// JᵀJ, Jᵀr and rᵀr, columns scaled to unit norm.
 struct Stats {
-    g: [[Vec<Vec<f64>>; 5]; 2],
-    b: [[Vec<f64>; 5]; 2],
-    s: [[f64; 5]; 2],
+    g: [[Vec<Vec<f64>>; N_OUT]; 2],
+    b: [[Vec<f64>; N_OUT]; 2],
+    s: [[f64; N_OUT]; 2],
 }
 
 fn stats(cols: &[&[f64]], r: &[f64], rows: &Rows) -> Stats {
@@ -587,7 +587,7 @@ fn stats(cols: &[&[f64]], r: &[f64], rows: &Rows) -> Stats {
     let mut st = Stats {
         g: std::array::from_fn(|_| std::array::from_fn(|_| vec![vec![0.0; p]; p])),
         b: std::array::from_fn(|_| std::array::from_fn(|_| vec![0.0; p])),
-        s: [[0.0; 5]; 2],
+        s: [[0.0; N_OUT]; 2],
     };
     let mut j = vec![0.0; p];
     for i in 0..r.len() {
@@ -609,7 +609,7 @@ fn stats(cols: &[&[f64]], r: &[f64], rows: &Rows) -> Stats {
         }
     }
     for f in 0..2 {
-        for k in 0..5 {
+        for k in 0..N_OUT {
             for a in 0..p {
                 for c in 0..a {
                     st.g[f][k][c][a] = st.g[f][k][a][c];
@@ -660,15 +660,15 @@ fn ss(g: &[Vec<f64>], b: &[f64], s: f64, th: &[f64]) -> f64 {
 }
 
 /// Two-fold cross-validated sums of squares per channel of the penalised fit at λ.
-fn cv(st: &Stats, pen: &[Vec<f64>], lambda: f64) -> Option<[f64; 5]> {
+fn cv(st: &Stats, pen: &[Vec<f64>], lambda: f64) -> Option<[f64; N_OUT]> {
     let p = pen.len();
-    let mut out = [0.0; 5];
+    let mut out = [0.0; N_OUT];
     for f in 0..2 {
         let g = sum_over(&st.g[f], p);
         let b: Vec<f64> = (0..p).map(|a| st.b[f].iter().map(|v| v[a]).sum()).collect();
         let th = penalised(&g, &b, pen, lambda)?;
         let o = 1 - f;
-        for k in 0..5 {
+        for k in 0..N_OUT {
             out[k] += ss(&st.g[o][k], &st.b[o][k], st.s[o][k], &th);
         }
     }
@@ -721,7 +721,7 @@ fn value_columns(
     if let CustomKind::Sensor { channel, .. } = &fam.kind {
         // The map acts on its channel's prediction only: y = x + Σ w_k(x) c_k, so its column
         // is w_k(x) over the channel's scale on that channel's rows, 0 elsewhere.
-        let Some(k) = (0..5).find(|&k| out_name(k) == channel) else {
+        let Some(k) = (0..N_OUT).find(|&k| out_name(k) == channel) else {
             return Vec::new();
         };
         let si = if channel.ends_with("_bar") { 1e5 } else { 1.0 };
@@ -786,7 +786,7 @@ pub fn screen(
     progress: &(dyn Fn(&str) + Sync),
 ) -> Vec<Screened> {
     let states = sample_states(exps);
-    let truth: Vec<Vec<f64>> = (0..5).map(|k| predicted_channel(exps, preds, k)).collect();
+    let truth: Vec<Vec<f64>> = (0..N_OUT).map(|k| predicted_channel(exps, preds, k)).collect();
     let fams = families(exps, &states, &truth);
     let rows = rows(exps, preds, opts);
     if rows.channel.len() != r0.len() {
@@ -816,9 +816,9 @@ pub fn screen(
     let vstats = stats(&vref, r0, &rows);
     let zero = vec![vec![0.0; vref.len()]; vref.len()];
     let base_ss = cv(&vstats, &zero, 0.0).unwrap_or_else(|| {
-        let mut s = [0.0; 5];
+        let mut s = [0.0; N_OUT];
         for f in 0..2 {
-            for k in 0..5 {
+            for k in 0..N_OUT {
                 s[k] += vstats.s[f][k];
             }
         }
@@ -902,7 +902,7 @@ pub fn screen(
                 })
                 .min_by(|a, b| a.1.iter().sum::<f64>().total_cmp(&b.1.iter().sum::<f64>()))?;
             let tb: f64 = base_ss.iter().sum();
-            let present: Vec<usize> = (0..5).filter(|&k| base_ss[k] > 0.0).collect();
+            let present: Vec<usize> = (0..N_OUT).filter(|&k| base_ss[k] > 0.0).collect();
             let overall = 1.0 - best.iter().sum::<f64>() / tb.max(1e-300);
             let channel =
                 present.iter().map(|&k| 1.0 - best[k] / base_ss[k]).sum::<f64>() / present.len().max(1) as f64;
@@ -1124,7 +1124,7 @@ pub fn fit_through_replay(
     };
     let mut visits = sample_states(exps);
     if let CustomKind::Sensor { channel, .. } = &s.family.kind
-        && let Some(k) = (0..5).find(|&k| out_name(k) == channel)
+        && let Some(k) = (0..N_OUT).find(|&k| out_name(k) == channel)
     {
         // The map reads the truth: the fitted model's value of the channel, where measured.
         let preds = fit::predict_all(&fitted, exps, opts);

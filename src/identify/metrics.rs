@@ -30,7 +30,7 @@ use crate::data::channels::CHANNELS;
 use crate::dsp;
 use crate::identify::fit::{FitOptions, split_of};
 use crate::identify::init::stroke_rate;
-use crate::identify::replay::{Experiment, OUT_CHANNELS, Prediction, out_name};
+use crate::identify::replay::{Experiment, N_OUT, OUT_CHANNELS, Prediction, out_name};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -375,7 +375,7 @@ type InRegime<'p> = &'p dyn Fn(&Ctx, usize, (usize, usize)) -> bool;
 
 fn stats_of(ctxs: &[Ctx], sel: &Selection) -> BTreeMap<String, ErrorStats> {
     let mut out = BTreeMap::new();
-    for k in 0..5 {
+    for k in 0..N_OUT {
         if !ctxs.iter().any(|c| c.exp.measured[k].is_some()) {
             continue;
         }
@@ -669,7 +669,7 @@ fn residual_analysis(c: &Ctx, opts: &FitOptions, mo: &MetricsOptions) -> Option<
     let max_lag = ((mo.max_lag_s / dt).round() as usize).max(1);
     let mut channels = Vec::new();
     let mut n_uni = 0;
-    for k in 0..5 {
+    for k in 0..N_OUT {
         if c.exp.measured[k].is_none() {
             continue;
         }

@@ -74,8 +74,11 @@ use crate::sim::model::Model;
 use crate::sim::plant::{Inputs, Motion, Outputs, Plant, RigSetup};
 use crate::sim::sensors::{SPEED_NOISE_RPM, noise_floor};
 
-/// Output channels compared with the model, in this order.
-pub const OUT_CHANNELS: [usize; 5] = [ix::HOOK, ix::P_AIR, ix::P_FLUID, ix::STROKE, ix::WOB];
+/// Output channels compared with the model, in this order ([`crate::data::channels::OUTPUTS`]).
+pub const OUT_CHANNELS: [usize; N_OUT] = crate::data::channels::OUTPUTS;
+
+/// How many output channels are compared ([`OUT_CHANNELS`]).
+pub use crate::data::channels::N_OUT;
 
 /// Fixed scale of each output's sensor, in log units (the normalisation of residuals): the
 /// sensor's noise floor, what it can tell apart. Load cells 5 N (4.6 N RMS at rest in the
@@ -84,7 +87,7 @@ pub const OUT_CHANNELS: [usize; 5] = [ix::HOOK, ix::P_AIR, ix::P_FLUID, ix::STRO
 /// sensor's noise weighs the same in every channel, so effects that show mainly in the
 /// pressures (accumulator friction, heat transfer, the orifice) or in the stroke (string
 /// compliance) are not drowned by the hookload.
-pub const SENSOR_SCALE: [f64; 5] = [5.0, 0.005, 0.005, 0.0002, 5.0];
+pub const SENSOR_SCALE: [f64; N_OUT] = [5.0, 0.005, 0.005, 0.0002, 5.0];
 
 /// Integration step used for replay and fitting, s: 2 ms keeps the hookload within 1 N of a
 /// step-halved reference (tests/integration.rs) at half the cost of 1 ms, and divides the
@@ -160,7 +163,7 @@ pub struct Experiment {
     /// eq. 6.1 at the logged, noisy speed, zero inside ±5 rpm, to the last digit: §6.4).
     pub speed_noise_rpm: f64,
     /// Measured outputs (log units) in [`OUT_CHANNELS`] order; None where the log lacks one.
-    pub measured: [Option<Vec<f64>>; 5],
+    pub measured: [Option<Vec<f64>>; N_OUT],
     /// Whether the replay keeps the seals' stick position on the measured stroke
     /// ([`StrokeObserver`], where it helps: [`StrokeObserver::useful_for`]); set by
     /// [`Experiment::from_log_with_drive`].
@@ -557,7 +560,7 @@ pub(crate) struct Knot {
 #[derive(Debug, Clone, Default)]
 pub struct Prediction {
     /// Outputs in [`OUT_CHANNELS`] order, log units.
-    pub out: [Vec<f64>; 5],
+    pub out: [Vec<f64>; N_OUT],
     /// Stroke rate, m/s.
     pub stroke_rate: Vec<f64>,
     /// Seal friction, N.
@@ -921,7 +924,7 @@ impl Stepper {
     /// read given that truth; `at` is then called at increasing `t` (a lag's state moves on).
     /// A term that reads a non-finite value makes the prediction NaN there (the replay then
     /// reports divergence).
-    pub fn at(&mut self, t: f64) -> ([f64; 5], f64, f64) {
+    pub fn at(&mut self, t: f64) -> ([f64; N_OUT], f64, f64) {
         let w = if self.t_cur > self.t_prev {
             ((t - self.t_prev) / (self.t_cur - self.t_prev)).clamp(0.0, 1.0)
         } else {
@@ -937,7 +940,7 @@ impl Stepper {
             let mut vars = o.custom_vars(0.0);
             vars[crate::sim::effects::custom::var::T] = t;
             if self.terms.apply(&mut vars, &mut values).is_err() {
-                return ([f64::NAN; 5], rate, friction);
+                return ([f64::NAN; N_OUT], rate, friction);
             }
             for (k, &c) in OUT_CHANNELS.iter().enumerate() {
                 out[k] = values[c];
@@ -1187,7 +1190,7 @@ pub fn hermite_at(t: &[f64], y: &[f64], d: &[f64], seg: usize, x: f64) -> (f64, 
 
 /// The model's outputs in [`OUT_CHANNELS`] order (log units), stroke rate and friction,
 /// interpolated a fraction `w` of the way from outputs `a` to `b`.
-pub(crate) fn interpolate(a: &Outputs, b: &Outputs, w: f64) -> ([f64; 5], f64, f64) {
+pub(crate) fn interpolate(a: &Outputs, b: &Outputs, w: f64) -> ([f64; N_OUT], f64, f64) {
     let l = |x: f64, y: f64| x + w * (y - x);
     (
         [
@@ -1202,7 +1205,7 @@ pub(crate) fn interpolate(a: &Outputs, b: &Outputs, w: f64) -> ([f64; 5], f64, f
     )
 }
 
-fn push(pred: &mut Prediction, (out, rate, friction): ([f64; 5], f64, f64)) {
+fn push(pred: &mut Prediction, (out, rate, friction): ([f64; N_OUT], f64, f64)) {
     for (v, x) in pred.out.iter_mut().zip(out) {
         v.push(x);
     }

@@ -9,7 +9,7 @@
 //! practical effect size of [`MIN_RELATIVE_GAIN`] (the argument is in `diagnose`'s module doc).
 
 use crate::identify::fit::{FitOptions, split_of};
-use crate::identify::replay::{Experiment, Prediction, SENSOR_SCALE};
+use crate::identify::replay::{Experiment, N_OUT, Prediction, SENSOR_SCALE};
 use std::collections::BTreeMap;
 
 /// Smallest held-out improvement worth an effect, as a fraction of the baseline's cost.
@@ -35,7 +35,7 @@ pub const SCREEN_MARGIN: f64 = 3.0;
 /// direction, and a learned f(s, v) removes 1.4 of it summed over the five channels (held-out
 /// gain 22 %, t 13.9) — the rig's own limit of the model, not physics a user is to be told is
 /// missing; with 1.0 in every channel (3.0 in GT001) neither demo alarms.
-pub const REPLAY_FLOOR: [f64; 5] = [1.0, 1.0, 1.0, 3.0, 1.0];
+pub const REPLAY_FLOOR: [f64; N_OUT] = [1.0, 1.0, 1.0, 3.0, 1.0];
 
 /// The number of held-out blocks of each log ([`heldout_block_ranges`]), in the order of
 /// [`block_costs`]'s blocks.

@@ -21,7 +21,7 @@
 //! new samples show).
 
 use super::replay::{
-    EQUILIBRIUM_S, FirstSamples, HEAVE_SMOOTH_HALF_S, Knot, OUT_CHANNELS, Setpoint, Start, Stepper,
+    EQUILIBRIUM_S, FirstSamples, HEAVE_SMOOTH_HALF_S, Knot, N_OUT, OUT_CHANNELS, Setpoint, Start, Stepper,
     equilibrium_samples, estimate_start, plc_instant, quadratic_at, start_window,
 };
 use crate::data::channels::{N, ix};
@@ -41,9 +41,9 @@ pub struct StreamPoint {
     /// Rig time, s.
     pub t_s: f64,
     /// Measured outputs in [`OUT_CHANNELS`] order, log units.
-    pub measured: [f64; 5],
+    pub measured: [f64; N_OUT],
     /// The model's outputs at the same time; NaN after the model diverged.
-    pub model: [f64; 5],
+    pub model: [f64; N_OUT],
     /// The model's stroke rate, m/s (NaN after divergence).
     pub stroke_rate_mps: f64,
     /// The model's seal friction, N (NaN after divergence).
@@ -86,7 +86,7 @@ pub struct StreamReplay {
     speed: Vec<f64>,
     p_air: Vec<f64>,
     stroke: Vec<f64>,
-    measured: Vec<[f64; 5]>,
+    measured: Vec<[f64; N_OUT]>,
     /// Smoothed heave and its rate for buffer indices `0..heave_s.len()`.
     heave_s: Vec<f64>,
     heave_v: Vec<f64>,
@@ -378,8 +378,8 @@ impl StreamReplay {
     }
 
     /// Sample `g` with the model's outputs, stroke rate and friction (None: no model).
-    fn point(&self, g: usize, model: Option<([f64; 5], f64, f64)>) -> StreamPoint {
-        let (model, stroke_rate_mps, friction_n) = model.unwrap_or(([f64::NAN; 5], f64::NAN, f64::NAN));
+    fn point(&self, g: usize, model: Option<([f64; N_OUT], f64, f64)>) -> StreamPoint {
+        let (model, stroke_rate_mps, friction_n) = model.unwrap_or(([f64::NAN; N_OUT], f64::NAN, f64::NAN));
         StreamPoint {
             t_s: self.t_at(g),
             measured: self.measured[g - self.base],

@@ -25,7 +25,7 @@ use crate::bridge::run::{QUIET_NOTICE, open_source, quiet_message};
 use crate::bridge::{BridgeStats, Frame, FrameSource, Pull, StopFlag};
 use crate::clock::Clock;
 use crate::data::channels::{N, Sample, ix};
-use crate::identify::replay::REPLAY_STEP_S;
+use crate::identify::replay::{N_OUT, REPLAY_STEP_S};
 use crate::identify::stream::{StreamPoint, StreamReplay};
 use crate::sim::drive::rpm_per_mps;
 use crate::sim::model::Model;
@@ -201,7 +201,7 @@ impl Mirror {
                 model_diverged: false,
                 model_t_s: None,
                 model_restarts: 0,
-                residuals: [ResidualRms::default(); 5],
+                residuals: [ResidualRms::default(); N_OUT],
                 last_point: None,
                 recording: None,
                 record_note: None,
@@ -419,7 +419,7 @@ impl Mirror {
     /// bridge reconnected or the link went quiet.
     pub fn restart_model(&mut self) {
         self.model.restart();
-        self.status.residuals = [ResidualRms::default(); 5];
+        self.status.residuals = [ResidualRms::default(); N_OUT];
         self.pending.clear();
     }
 

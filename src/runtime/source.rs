@@ -13,7 +13,7 @@ use crate::bridge::{BridgeStats, Frame};
 use crate::control::{Plc, PlcOutput};
 use crate::data::channels::{N, Sample, ix};
 use crate::data::csvlog::Log;
-use crate::identify::replay::Prediction;
+use crate::identify::replay::{N_OUT, Prediction};
 use crate::identify::stream::StreamPoint;
 use crate::scene::Scene;
 use crate::sim::drive::rpm_per_mps;
@@ -214,7 +214,7 @@ pub struct MirrorStatus {
     pub model_restarts: u64,
     /// Running RMS of model − measured since the model started, in the order of
     /// [`crate::identify::replay::OUT_CHANNELS`].
-    pub residuals: [ResidualRms; 5],
+    pub residuals: [ResidualRms; N_OUT],
     /// The latest evaluated sample (measured and model).
     pub last_point: Option<StreamPoint>,
     /// Recording: file and frames written.
@@ -372,7 +372,7 @@ impl LiveTwin {
                     friction_n: o.friction_n,
                     setpoint_n: setpoint.unwrap_or(f64::NAN),
                     torque_sp_nm: out.torque_sp_nm,
-                    model: [f64::NAN; 5],
+                    model: [f64::NAN; N_OUT],
                 },
                 self.history_s,
             );

@@ -2,6 +2,7 @@
 //! view of measured channels. Pure data, no GUI.
 
 use crate::data::channels::ix;
+use crate::identify::replay::N_OUT;
 use crate::sim::view::{OPERATING_STROKE_M, RigView};
 use std::collections::VecDeque;
 use std::sync::Arc;
@@ -127,7 +128,7 @@ pub struct TrendPoint {
     pub torque_sp_nm: f64,
     /// The model beside a mirrored rig, outputs in the order of
     /// [`crate::identify::replay::OUT_CHANNELS`] (NaN for the live twin, which is the model).
-    pub model: [f64; 5],
+    pub model: [f64; N_OUT],
 }
 
 /// Trend history: sealed chunks shared by `Arc` between snapshots, and the open tail.

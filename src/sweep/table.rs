@@ -4,6 +4,7 @@
 use super::SweepError;
 use super::cell::Row;
 use super::plan::{CellKind, Plan, write_atomic};
+use crate::identify::replay::N_OUT;
 use serde_json::{Map, Value};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -28,7 +29,7 @@ pub const METRICS: [&str; 15] = [
 ];
 
 /// The output channels a diagnosis reports held-out errors for (docs/rig.md §7's outputs).
-pub const DIAGNOSIS_CHANNELS: [&str; 5] = [
+pub const DIAGNOSIS_CHANNELS: [&str; N_OUT] = [
     "wt002_hook_N",
     "wt003_wob_N",
     "pt001_air_bar",

@@ -462,6 +462,7 @@ fn broyden_update(jac: &mut [Vec<f64>], th0: &[f64], th1: &[f64], r0: &[f64], r1
 mod tests {
     use super::*;
     use crate::identify::fit::{GiveUp, channel_sums, gains};
+    use crate::identify::replay::N_OUT;
 
     fn free_coord() -> Coord {
         Coord {
@@ -528,7 +529,7 @@ mod tests {
         (r0, g, h)
     }
 
-    fn predicted_gain(r0: &[f64], col: &[f64], layout: &[(usize, usize, usize)], base: &[f64; 5]) -> (f64, f64) {
+    fn predicted_gain(r0: &[f64], col: &[f64], layout: &[(usize, usize, usize)], base: &[f64; N_OUT]) -> (f64, f64) {
         let jac = vec![col.to_vec()];
         let (jtj, jtr) = normal_equations(&jac, r0);
         let p = gauss_newton_residual(&jac, r0, &jtj, &jtr).expect("regular");

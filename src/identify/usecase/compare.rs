@@ -12,7 +12,7 @@ use crate::data::LoadError;
 use crate::data::output::{OutputError, Policy};
 use crate::identify::evidence::{self, NotEnoughData};
 use crate::identify::metrics::{self, Metrics, MetricsOptions, SegmentMetrics};
-use crate::identify::replay::{Experiment, out_name};
+use crate::identify::replay::{Experiment, N_OUT, out_name};
 use crate::identify::report::{self, ReportError};
 use crate::identify::{fit, load_experiments_noted};
 use crate::sim::model::{Model, ModelError};
@@ -152,7 +152,7 @@ fn segment_table(f: &mut fmt::Formatter<'_>, s: &SegmentMetrics) -> fmt::Result 
         "  {:<18} {:>12} {:>8} {:>12} {:>12}",
         "channel", "RMS", "fit %", "bias", "max |e|"
     )?;
-    for ch in (0..5).map(out_name) {
+    for ch in (0..N_OUT).map(out_name) {
         if let Some(e) = s.channels.get(ch) {
             writeln!(
                 f,
@@ -184,7 +184,10 @@ impl fmt::Display for Comparison {
         }
         if let Some(h) = m.pooled_segment("heldout") {
             writeln!(f, "held-out by regime, RMS (fit %):")?;
-            let chans: Vec<&str> = (0..5).map(out_name).filter(|c| h.channels.contains_key(*c)).collect();
+            let chans: Vec<&str> = (0..N_OUT)
+                .map(out_name)
+                .filter(|c| h.channels.contains_key(*c))
+                .collect();
             let mut head = format!("  {:<30} {:>7}", "regime", "samples");
             for ch in &chans {
                 head.push_str(&format!(" {ch:>22}"));

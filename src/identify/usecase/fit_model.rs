@@ -19,7 +19,7 @@ use crate::data::LoadError;
 use crate::data::output::{OutputError, Policy};
 use crate::identify::evidence::{self, NotEnoughData};
 use crate::identify::fit::{self, FitOptions, FitResult};
-use crate::identify::replay::{Experiment, OUT_CHANNELS, Prediction, out_name};
+use crate::identify::replay::{Experiment, N_OUT, OUT_CHANNELS, Prediction, out_name};
 use crate::identify::{init, load_experiments_noted};
 use crate::sim::model::{Model, ModelError, ParamRef, Section};
 use serde::Serialize;
@@ -73,7 +73,7 @@ pub enum FitError {
     #[error("the fitted model diverges on these logs (held-out RMS {rms:?}){}", not_written(out))]
     HeldoutNotFinite {
         /// Held-out RMS per output channel ([`OUT_CHANNELS`] order).
-        rms: [f64; 5],
+        rms: [f64; N_OUT],
         /// The file the fitted model was for, not written.
         out: Option<PathBuf>,
     },
@@ -131,7 +131,7 @@ pub struct FittedModel {
 
 impl FittedModel {
     /// Held-out RMS per output channel in [`OUT_CHANNELS`] order.
-    pub fn heldout_rms_array(&self) -> [f64; 5] {
+    pub fn heldout_rms_array(&self) -> [f64; N_OUT] {
         std::array::from_fn(|k| self.heldout_rms.get(out_name(k)).copied().unwrap_or(f64::NAN))
     }
 }
