@@ -5,7 +5,7 @@ use crate::data::channels::ix;
 use crate::data::csvlog::Log;
 use crate::dsp;
 use plotters::prelude::*;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Once;
 
 static FONT: Once = Once::new();
@@ -21,15 +21,58 @@ pub fn register_font() {
     });
 }
 
-fn err<E: std::fmt::Display>(p: &Path) -> impl FnOnce(E) -> String + '_ {
-    move |e| format!("{}: {e}", p.display())
+/// A figure that cannot be drawn or written; each names its file.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// The plotting backend refused to draw (its error type is generic over the backend: its
+    /// text is kept).
+    #[error("{}: {message}", file.display())]
+    Draw {
+        /// The figure's file.
+        file: PathBuf,
+        /// What the backend said.
+        message: String,
+    },
+    /// The PNG cannot be encoded or written.
+    #[error("{}: {cause}", file.display())]
+    Png {
+        /// The figure's file.
+        file: PathBuf,
+        /// The encoder's error (printed, not returned as the source).
+        cause: png::EncodingError,
+    },
+    /// The file cannot be created or put in place (the error names it).
+    #[error(transparent)]
+    Output(#[from] crate::data::output::OutputError),
+    /// The log lacks a channel the figure shows.
+    #[error(transparent)]
+    Log(#[from] crate::data::csvlog::LogError),
+}
+
+/// A drawing error of the backend, for the figure at `p`.
+pub fn draw_err<E: std::fmt::Display>(p: &Path) -> impl FnOnce(E) -> PlotError + '_ {
+    move |e| PlotError::Draw {
+        file: p.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+fn err<E: std::fmt::Display>(p: &Path) -> impl FnOnce(E) -> PlotError + '_ {
+    draw_err(p)
+}
+
+fn png_err(p: &Path) -> impl FnOnce(png::EncodingError) -> PlotError + '_ {
+    move |cause| PlotError::Png {
+        file: p.to_path_buf(),
+        cause,
+    }
 }
 
 /// One series of a figure: name, x values, y values, colour, drawn as points (else a line).
 pub type Series<'a> = (&'a str, &'a [f64], &'a [f64], RGBColor, bool);
 
 /// An x–y figure of one or more series.
-pub fn xy(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Series]) -> Result<(), String> {
+pub fn xy(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Series]) -> Result<(), PlotError> {
     register_font();
     let root = BitMapBackend::new(path, (900, 520)).into_drawing_area();
     root.fill(&WHITE).map_err(err(path))?;
@@ -99,10 +142,10 @@ pub fn xy(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[Series
 }
 
 /// The figures of a run (or any rig log) into `dir`; returns the files written.
-pub fn run_figures(log: &Log, dir: &Path, title: &str, t_from: f64) -> Result<Vec<String>, String> {
-    let hook = log.require(ix::HOOK).map_err(|e| e.to_string())?;
-    let heave = log.require(ix::HEAVE).map_err(|e| e.to_string())?;
-    let stroke = log.require(ix::STROKE).map_err(|e| e.to_string())?;
+pub fn run_figures(log: &Log, dir: &Path, title: &str, t_from: f64) -> Result<Vec<String>, PlotError> {
+    let hook = log.require(ix::HOOK)?;
+    let heave = log.require(ix::HEAVE)?;
+    let stroke = log.require(ix::STROKE)?;
     let sel: Vec<usize> = (0..log.len()).filter(|&i| log.t[i] >= t_from).collect();
     let pick = |c: &[f64]| sel.iter().map(|&i| c[i]).collect::<Vec<f64>>();
     let t = pick(&log.t);
@@ -194,7 +237,7 @@ fn finite_range<'a>(pairs: impl Iterator<Item = (&'a f64, &'a f64)>) -> (f64, f6
 /// `panel_h` pixels high; points are drawn half transparent so dense clouds stay readable.
 /// The legend is drawn in the top panel only; a series with an empty name has no entry.
 /// The PNG is compressed (plotters' own encoder writes it nearly raw).
-pub fn stacked(path: &Path, title: &str, xlabel: &str, panels: &[Panel], panel_h: u32) -> Result<(), String> {
+pub fn stacked(path: &Path, title: &str, xlabel: &str, panels: &[Panel], panel_h: u32) -> Result<(), PlotError> {
     register_font();
     let n = panels.len().max(1) as u32;
     let (w, h) = (960u32, 44 + panel_h * n);
@@ -280,17 +323,20 @@ pub fn stacked(path: &Path, title: &str, xlabel: &str, panels: &[Panel], panel_h
 
 /// Writes an RGB buffer as a compressed PNG, atomically (a temporary sibling renamed over
 /// `path`: `crate::data::output::AtomicFile`).
-pub fn write_png(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<(), String> {
-    let mut out = crate::data::output::AtomicFile::create(path).map_err(|e| e.to_string())?;
+pub fn write_png(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<(), PlotError> {
+    let mut out = crate::data::output::AtomicFile::create(path)?;
     {
-        let file = out.file().try_clone().map_err(err(path))?;
+        let file = out
+            .file()
+            .try_clone()
+            .map_err(|e| png_err(path)(png::EncodingError::IoError(e)))?;
         let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
         enc.set_compression(png::Compression::Balanced);
-        let mut writer = enc.write_header().map_err(err(path))?;
-        writer.write_image_data(rgb).map_err(err(path))?;
-        writer.finish().map_err(err(path))?;
+        let mut writer = enc.write_header().map_err(png_err(path))?;
+        writer.write_image_data(rgb).map_err(png_err(path))?;
+        writer.finish().map_err(png_err(path))?;
     }
-    out.commit().map_err(|e| e.to_string())
+    Ok(out.commit()?)
 }

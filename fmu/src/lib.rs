@@ -171,7 +171,9 @@ fn with(c: fmi2Component, what: &str, f: impl FnOnce(&mut Instance) -> fmi2Statu
 fn status(inst: &mut Instance, what: &str, r: Result<(), CoSimError>) -> fmi2Status {
     match r {
         Ok(()) => fmi2OK,
-        Err(e @ (CoSimError::Diverged(_) | CoSimError::Sensor(_))) => inst.fail(&format!("{what}: {e}")),
+        Err(e @ (CoSimError::Diverged(_) | CoSimError::Sensor(_) | CoSimError::Reading { .. })) => {
+            inst.fail(&format!("{what}: {e}"))
+        }
         Err(e) => inst.refuse(&format!("{what}: {e}")),
     }
 }

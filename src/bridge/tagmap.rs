@@ -48,30 +48,78 @@ pub enum NodeRef {
     Opaque(u16, String),
 }
 
+/// A node id that is not of the OPC UA string form: the text and what is wrong.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum NodeIdError {
+    /// `ns=` without `;<id>`.
+    #[error("{text:?}: expected ns=<index>;<id>")]
+    NoId {
+        /// The node id as written.
+        text: String,
+    },
+    /// A namespace index that is not a u16.
+    #[error("{text:?}: namespace {ns:?} is not a u16")]
+    Namespace {
+        /// The node id as written.
+        text: String,
+        /// The namespace as written.
+        ns: String,
+    },
+    /// No `i=`, `s=`, `g=` or `b=`.
+    #[error("{text:?}: expected i=, s=, g= or b=")]
+    NoKind {
+        /// The node id as written.
+        text: String,
+    },
+    /// A numeric id that is not a u32.
+    #[error("{text:?}: numeric id {id:?} is not a u32")]
+    Numeric {
+        /// The node id as written.
+        text: String,
+        /// The id as written.
+        id: String,
+    },
+    /// A guid that is not 8-4-4-4-12 hex digits.
+    #[error("{text:?}: bad guid")]
+    Guid {
+        /// The node id as written.
+        text: String,
+    },
+    /// An unknown kind, or an empty string or opaque id.
+    #[error("{text:?}: expected i=, s=, g= or b= with an id")]
+    Kind {
+        /// The node id as written.
+        text: String,
+    },
+}
+
 impl NodeRef {
     /// Parse the OPC UA string form.
-    pub fn parse(s: &str) -> Result<NodeRef, String> {
+    pub fn parse(s: &str) -> Result<NodeRef, NodeIdError> {
         let s = s.trim();
+        let text = || s.to_string();
         let (ns, rest) = match s.strip_prefix("ns=") {
             Some(r) => {
-                let (n, rest) = r
-                    .split_once(';')
-                    .ok_or_else(|| format!("{s:?}: expected ns=<index>;<id>"))?;
-                let ns = n
-                    .parse::<u16>()
-                    .map_err(|_| format!("{s:?}: namespace {n:?} is not a u16"))?;
+                let (n, rest) = r.split_once(';').ok_or_else(|| NodeIdError::NoId { text: text() })?;
+                let ns = n.parse::<u16>().map_err(|_| NodeIdError::Namespace {
+                    text: text(),
+                    ns: n.to_string(),
+                })?;
                 (ns, rest)
             }
             None => (0, s),
         };
         let (kind, id) = rest
             .split_once('=')
-            .ok_or_else(|| format!("{s:?}: expected i=, s=, g= or b="))?;
+            .ok_or_else(|| NodeIdError::NoKind { text: text() })?;
         match kind {
             "i" => id
                 .parse::<u32>()
                 .map(|i| NodeRef::Numeric(ns, i))
-                .map_err(|_| format!("{s:?}: numeric id {id:?} is not a u32")),
+                .map_err(|_| NodeIdError::Numeric {
+                    text: text(),
+                    id: id.to_string(),
+                }),
             "s" if !id.is_empty() => Ok(NodeRef::String(ns, id.to_string())),
             "g" => {
                 let groups: Vec<&str> = id.split('-').collect();
@@ -84,11 +132,11 @@ impl NodeRef {
                 if ok {
                     Ok(NodeRef::Guid(ns, id.to_string()))
                 } else {
-                    Err(format!("{s:?}: bad guid"))
+                    Err(NodeIdError::Guid { text: text() })
                 }
             }
             "b" if !id.is_empty() => Ok(NodeRef::Opaque(ns, id.to_string())),
-            _ => Err(format!("{s:?}: expected i=, s=, g= or b= with an id")),
+            _ => Err(NodeIdError::Kind { text: text() }),
         }
     }
 }

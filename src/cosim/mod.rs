@@ -66,9 +66,10 @@ use crate::data::channels::{self, CHANNELS, ix};
 use crate::identify::replay::REPLAY_STEP_S;
 use crate::runtime::record::TRUTH_FIELDS;
 use crate::sim::drive::{Drive, DriveOutput, DriveParams, rpm_per_mps};
-use crate::sim::effects::custom::SensorTerms;
+use crate::sim::effects::custom::{SensorFault, SensorTerms};
 use crate::sim::model::{Model, ParamRef, Section};
-use crate::sim::plant::{Diverged, Inputs, Outputs, Plant, RigSetup};
+use crate::sim::params::ValueError;
+use crate::sim::plant::{Diverged, Inputs, Outputs, Plant, RetuneError, RigSetup};
 
 /// FMI 2.0 base types the interface uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -207,7 +208,25 @@ pub enum CoSimError {
     Diverged(Diverged),
     /// A sensor term of the model read a non-finite value.
     #[error("sensor term: {0}; the instance needs a reset")]
-    Sensor(String),
+    Sensor(SensorFault),
+    /// An output channel is not finite after the sensor terms.
+    #[error("sensor term: {channel} reads {value} at t = {t} s; the instance needs a reset")]
+    Reading {
+        /// The channel.
+        channel: &'static str,
+        /// Its value.
+        value: f64,
+        /// Time, s.
+        t: f64,
+    },
+    /// A model parameter changed while running that the running plant cannot take.
+    #[error("{name}: {cause}")]
+    Retune {
+        /// The parameter.
+        name: String,
+        /// Why (printed, not returned as the source).
+        cause: RetuneError,
+    },
 }
 
 /// Parameters of the set-up and the stepping (beyond the model's).
@@ -348,7 +367,7 @@ pub fn apply_sensor_terms(
     t: f64,
     heave_vel: f64,
     values: &mut [f64; 7],
-) -> Result<(), String> {
+) -> Result<(), SensorFault> {
     if terms.is_empty() {
         return Ok(());
     }
@@ -391,9 +410,9 @@ impl CoSim {
     /// Sets the configuration (before initialisation).
     pub fn set_config(&mut self, c: Config) -> Result<(), CoSimError> {
         self.settable("the configuration")?;
-        check_step(c.internal_step_s).map_err(|message| CoSimError::BadValue {
+        check_step(c.internal_step_s).map_err(|e| CoSimError::BadValue {
             name: "internal_step".into(),
-            message,
+            message: e.to_string(),
         })?;
         self.config = c;
         Ok(())
@@ -672,7 +691,10 @@ impl CoSim {
                     plant
                         .retune(&m)
                         .and_then(|_| terms.retune(&m.custom))
-                        .map_err(|e| CoSimError::State(format!("{name}: {e}")))?;
+                        .map_err(|cause| CoSimError::Retune {
+                            name: name.clone(),
+                            cause,
+                        })?;
                     run.plant = plant;
                     run.terms = terms;
                 }
@@ -942,10 +964,11 @@ impl Running {
         let mut ch = channel_values(&o);
         apply_sensor_terms(&mut self.terms, &o, self.t, heave_vel, &mut ch).map_err(CoSimError::Sensor)?;
         if let Some(k) = ch.iter().position(|x| !x.is_finite()) {
-            return Err(CoSimError::Sensor(format!(
-                "{} reads {} at t = {} s",
-                CHANNELS[OUTPUT_CHANNELS[k]].name, ch[k], self.t
-            )));
+            return Err(CoSimError::Reading {
+                channel: CHANNELS[OUTPUT_CHANNELS[k]].name,
+                value: ch[k],
+                t: self.t,
+            });
         }
         self.channels = ch;
         self.truth = truth_values(&o, drive);
@@ -992,12 +1015,19 @@ pub fn tunable(p: ParamRef) -> bool {
     }
 }
 
-fn check_step(h: f64) -> Result<(), String> {
+fn check_step(h: f64) -> Result<(), ValueError> {
     let (lo, hi) = INTERNAL_STEP_RANGE;
-    if h.is_finite() && (lo..=hi).contains(&h) {
+    if !h.is_finite() {
+        Err(ValueError::NotFinite { value: h })
+    } else if (lo..=hi).contains(&h) {
         Ok(())
     } else {
-        Err(format!("value {h} is outside [{lo}, {hi}] s"))
+        Err(ValueError::OutOfRange {
+            value: h,
+            min: lo,
+            max: hi,
+            unit: "s".into(),
+        })
     }
 }
 

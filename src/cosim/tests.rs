@@ -307,6 +307,12 @@ fn retune_refuses_a_model_with_other_effects() {
     let mut other = m.clone();
     other.remove_effect(crate::sim::effects::EffectId::Lugre);
     let e = p.retune(&other).unwrap_err();
-    assert!(e.contains("lugre"), "{e}");
+    assert_eq!(
+        e,
+        crate::sim::plant::RetuneError::EffectMissing {
+            effect: crate::sim::effects::EffectId::Lugre
+        }
+    );
+    assert!(e.to_string().contains("lugre"), "{e}");
     assert!(p.retune(&m).is_ok());
 }

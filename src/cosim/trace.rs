@@ -16,6 +16,7 @@ use crate::identify::replay::{Experiment, REPLAY_STEP_S, Stepper};
 use crate::runtime::record::TRUTH_FIELDS;
 use crate::runtime::rig::Rig;
 use crate::scene::Scene;
+use crate::sim::effects::custom::SensorFault;
 use crate::sim::model::Model;
 use crate::sim::plant::Outputs;
 use crate::sim::waves::WaveSampler;
@@ -56,7 +57,13 @@ pub fn output_names() -> Vec<String> {
         .collect()
 }
 
-fn output_row(terms: &mut SensorTerms, o: &Outputs, t: f64, heave_vel: f64, drive_n: f64) -> Result<Vec<f64>, String> {
+fn output_row(
+    terms: &mut SensorTerms,
+    o: &Outputs,
+    t: f64,
+    heave_vel: f64,
+    drive_n: f64,
+) -> Result<Vec<f64>, SensorFault> {
     let mut ch = channel_values(o);
     apply_sensor_terms(terms, o, t, heave_vel, &mut ch)?;
     Ok(ch.iter().copied().chain(truth_values(o, drive_n)).collect())
@@ -87,7 +94,7 @@ pub fn of_log(model: &Model, log: &Log, seconds: f64) -> Result<Trace, crate::da
     match output_row(&mut terms, &st.cur, t0, 0.0, st.cur.rack_force_n) {
         Ok(r) => tr.outputs.push(r),
         Err(e) => {
-            tr.diverged = Some(e);
+            tr.diverged = Some(e.to_string());
             return Ok(tr);
         }
     }
@@ -114,7 +121,7 @@ pub fn of_log(model: &Model, log: &Log, seconds: f64) -> Result<Trace, crate::da
             }
             Err(e) => {
                 tr.outputs.push(vec![f64::NAN; 7 + TRUTH_FIELDS.len()]);
-                tr.diverged = Some(e);
+                tr.diverged = Some(e.to_string());
                 break;
             }
         }
@@ -154,7 +161,7 @@ pub fn of_scene(scene: &Scene, model: &Model, seconds: f64) -> Result<Trace, cra
     match output_row(&mut terms, &o0, 0.0, 0.0, 0.0) {
         Ok(r) => tr.outputs.push(r),
         Err(e) => {
-            tr.diverged = Some(e);
+            tr.diverged = Some(e.to_string());
             return Ok(tr);
         }
     }
@@ -174,7 +181,7 @@ pub fn of_scene(scene: &Scene, model: &Model, seconds: f64) -> Result<Trace, cra
             Ok(r) => tr.outputs.push(r),
             Err(e) => {
                 tr.outputs.push(vec![f64::NAN; 7 + TRUTH_FIELDS.len()]);
-                tr.diverged = Some(e);
+                tr.diverged = Some(e.to_string());
                 break;
             }
         }

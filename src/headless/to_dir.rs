@@ -113,8 +113,8 @@ pub enum RunToDirError {
     #[error(transparent)]
     Refused(#[from] PolicyError),
     /// A figure could not be drawn or written.
-    #[error("{0}")]
-    Plots(String),
+    #[error(transparent)]
+    Plots(crate::plots::PlotError),
     /// The off-screen renderer could not start or draw.
     #[cfg(feature = "render")]
     #[error(transparent)]

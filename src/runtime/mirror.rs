@@ -159,6 +159,14 @@ fn reader(cfg_path: PathBuf, stop: StopFlag, feed: SyncSender<Feed>, writes: Rec
     }
 }
 
+/// The bridge's reader thread could not be started.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot start the bridge thread: {cause}")]
+pub struct MirrorStartError {
+    /// The operating system's refusal (printed, not returned as the source).
+    pub cause: std::io::Error,
+}
+
 impl Mirror {
     /// Starts reading the bridge config at `config` (on a new thread) with `model` beside it;
     /// writes leave through that thread, decided on `arm` when they are sent.
@@ -168,7 +176,7 @@ impl Mirror {
         clock: std::sync::Arc<dyn Clock>,
         history_s: f64,
         arm: ArmSwitch,
-    ) -> Result<Mirror, String> {
+    ) -> Result<Mirror, MirrorStartError> {
         let (feed_tx, feed_rx) = std::sync::mpsc::sync_channel(FEED_QUEUE);
         let (write_tx, write_rx) = std::sync::mpsc::sync_channel(4);
         let stop = StopFlag::new();
@@ -180,7 +188,7 @@ impl Mirror {
                 let arm = arm.clone();
                 move || reader(path, stop2, feed_tx, write_rx, arm)
             })
-            .map_err(|e| format!("cannot start the bridge thread: {e}"))?;
+            .map_err(|cause| MirrorStartError { cause })?;
         let drive = super::rig::drive_params();
         Ok(Mirror {
             feed: Some(feed_rx),

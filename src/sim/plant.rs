@@ -50,6 +50,41 @@ use crate::sim::effects::stribeck::Stribeck;
 use crate::sim::effects::{EffectId, equalizer, smooth_sign};
 use crate::sim::model::{GRAVITY, Model, P_ATM_PA, core_ix};
 
+/// Why a running plant (or its sensor terms) cannot take a model's values: the model is not
+/// the one it was compiled from.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum RetuneError {
+    /// The plant holds an effect the model does not.
+    #[error("the plant holds effect '{effect}', the model does not")]
+    EffectMissing {
+        /// The effect.
+        effect: EffectId,
+    },
+    /// The model holds an effect the plant was compiled without.
+    #[error("the plant was compiled without effect '{effect}'")]
+    EffectAdded {
+        /// The effect.
+        effect: EffectId,
+    },
+    /// Other numbers of custom force and flow terms.
+    #[error(
+        "the plant was compiled with {} custom force and {} flow terms, the model has {} and {}",
+        plant.0, plant.1, model.0, model.1
+    )]
+    CustomTerms {
+        /// The plant's (forces, flows).
+        plant: (usize, usize),
+        /// The model's (forces, flows).
+        model: (usize, usize),
+    },
+    /// A sensor term of the plant's model that the model lacks.
+    #[error("the model has no sensor term '{name}'")]
+    NoSensorTerm {
+        /// The term's name.
+        name: String,
+    },
+}
+
 /// Default integration step of a scene run, s: half the PLC's OB34 cycle of 2 ms. With the
 /// default [`Scheme::Trapezoid`] the hookload error against a 31.25 µs reference is 0.012 N
 /// here and 0.038 N at 2 ms (`tests/integration.rs`), where the replay and the fit step. The
@@ -693,7 +728,7 @@ impl Plant {
     /// set-up stay those the plant started from: they define its equilibrium at rest and the
     /// pretension the string carries (docs/rig.md §3), which a step change cannot redefine.
     /// `Err` names what differs when `model` has other effects or custom terms.
-    pub fn retune(&mut self, model: &Model) -> Result<(), String> {
+    pub fn retune(&mut self, model: &Model) -> Result<(), RetuneError> {
         // The effects a plant holds as optional laws: the model must hold the same ones.
         let held = [
             (EffectId::CoulombFriction, self.coulomb_fc.is_some()),
@@ -708,9 +743,9 @@ impl Plant {
         ];
         if let Some((e, h)) = held.iter().find(|(e, h)| model.effects.contains_key(e) != *h) {
             return Err(if *h {
-                format!("the plant holds effect '{e}', the model does not")
+                RetuneError::EffectMissing { effect: *e }
             } else {
-                format!("the plant was compiled without effect '{e}'")
+                RetuneError::EffectAdded { effect: *e }
             });
         }
         let (forces, flows) = match &self.custom {
@@ -720,9 +755,10 @@ impl Plant {
         let n_forces = model.custom.iter().filter(|c| c.kind == CustomKind::Force).count();
         let n_flows = model.custom.iter().filter(|c| c.kind == CustomKind::Flow).count();
         if (n_forces, n_flows) != (forces, flows) {
-            return Err(format!(
-                "the plant was compiled with {forces} custom force and {flows} flow terms, the model has {n_forces} and {n_flows}"
-            ));
+            return Err(RetuneError::CustomTerms {
+                plant: (forces, flows),
+                model: (n_forces, n_flows),
+            });
         }
         let eff = |e: EffectId| model.effects.get(&e).map(|v| v.as_slice());
         self.coulomb_fc = eff(EffectId::CoulombFriction).map(|v| v[0]);

@@ -237,7 +237,7 @@ impl Sensors {
             let mut vars = tr.vars;
             vars[crate::sim::effects::custom::var::T] = tr.t_s;
             if let Err(e) = self.terms.apply(&mut vars, &mut x) {
-                self.fault.get_or_insert(e);
+                self.fault.get_or_insert(e.to_string());
             }
         }
         let s = x[ix::STROKE] + self.noise(ENCODER_NOISE_M);

@@ -48,6 +48,9 @@ pub enum SweepError {
         /// The cause.
         message: String,
     },
+    /// A figure of the report cannot be drawn or written (the error names its file).
+    #[error(transparent)]
+    Plot(crate::plots::PlotError),
     /// The Ray driver cannot be started or failed.
     #[error("ray engine: {0}")]
     Ray(String),
@@ -82,13 +85,23 @@ pub enum Engine {
     Ray,
 }
 
+/// An engine name that is neither `local` nor `ray`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown engine {name:?} (local, ray)")]
+pub struct UnknownEngine {
+    /// The name as given.
+    pub name: String,
+}
+
 impl std::str::FromStr for Engine {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Engine, String> {
+    type Err = UnknownEngine;
+    fn from_str(s: &str) -> Result<Engine, UnknownEngine> {
         match s {
             "local" => Ok(Engine::Local),
             "ray" => Ok(Engine::Ray),
-            other => Err(format!("unknown engine {other:?} (local, ray)")),
+            other => Err(UnknownEngine {
+                name: other.to_string(),
+            }),
         }
     }
 }

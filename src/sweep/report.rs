@@ -62,9 +62,9 @@ fn heat_map(
     tp: &[f64],
     grid: &BTreeMap<(usize, usize), f64>,
     limit: f64,
-) -> Result<(), String> {
+) -> Result<(), crate::plots::PlotError> {
     crate::plots::register_font();
-    let e = |x: &dyn std::fmt::Display| format!("{}: {x}", path.display());
+    let e = |x: &dyn std::fmt::Display| crate::plots::draw_err(path)(x);
     let root = BitMapBackend::new(path, (560, 440)).into_drawing_area();
     root.fill(&WHITE).map_err(|x| e(&x))?;
     let (nx, ny) = (tp.len() as i32, hs.len() as i32);
@@ -297,10 +297,7 @@ pub fn write_report(plan: &Plan, recs: &[Option<Map<String, Value>>], dir: &Path
                     &grid,
                     lim,
                 )
-                .map_err(|m| SweepError::Io {
-                    path: dir.join(&file),
-                    message: m,
-                })?;
+                .map_err(SweepError::Plot)?;
                 let ok = grid.values().filter(|v| **v <= lim).count();
                 let _ = write!(
                     body,

@@ -85,14 +85,9 @@ pub enum ReportError {
         /// The cause.
         cause: std::io::Error,
     },
-    /// A figure cannot be drawn.
-    #[error("{}: {message}", path.display())]
-    Figure {
-        /// The figure's file.
-        path: std::path::PathBuf,
-        /// What the plotting backend said.
-        message: String,
-    },
+    /// A figure cannot be drawn or written (the error names its file).
+    #[error(transparent)]
+    Figure(crate::plots::PlotError),
     /// The metrics cannot be serialised.
     #[error("metrics.json: {0}")]
     Json(serde_json::Error),
@@ -256,10 +251,7 @@ fn finish(
                         .collect(),
                 })
                 .collect();
-            plots::stacked(&p, &j.title, &j.xlabel, &panels, j.panel_h).map_err(|message| ReportError::Figure {
-                path: p.clone(),
-                message,
-            })
+            plots::stacked(&p, &j.title, &j.xlabel, &panels, j.panel_h).map_err(ReportError::Figure)
         })
         .collect();
     for r in rendered {

@@ -27,6 +27,7 @@
 
 use crate::sim::effects::table::{self, Table, TableSpec};
 use crate::sim::expr::{self, Dimension, ExprError, Program, Symbol};
+use crate::sim::plant::RetuneError;
 
 pub use super::state::{STATE_VARS, StateVar, var};
 
@@ -861,6 +862,23 @@ fn si_factor(channel: usize) -> f64 {
     }
 }
 
+/// A sensor term that gave a non-finite reading: the term, its expression, the reading, the
+/// time and the true value it read.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("custom effect '{name}' ({expression}) read {reading} at t = {t:.4} s from a true value of {truth}")]
+pub struct SensorFault {
+    /// The custom effect's name.
+    pub name: String,
+    /// Its expression.
+    pub expression: String,
+    /// The reading it gave.
+    pub reading: f64,
+    /// Time, s.
+    pub t: f64,
+    /// The true value, SI.
+    pub truth: f64,
+}
+
 impl SensorTerms {
     /// The sensor terms among a model's custom effects (`Model::custom`), in file order.
     pub fn of(custom: &[CustomEffect]) -> SensorTerms {
@@ -881,12 +899,14 @@ impl SensorTerms {
     /// Takes the parameter values of the sensor terms of `custom` (the effects these terms
     /// were made from, values changed), keeping each term's lag state. `Err` when `custom`
     /// lacks one of the terms.
-    pub fn retune(&mut self, custom: &[CustomEffect]) -> Result<(), String> {
+    pub fn retune(&mut self, custom: &[CustomEffect]) -> Result<(), RetuneError> {
         for t in &mut self.terms {
             let e = custom
                 .iter()
                 .find(|e| e.name == t.effect.name && e.kind == t.effect.kind)
-                .ok_or_else(|| format!("the model has no sensor term '{}'", t.effect.name))?;
+                .ok_or_else(|| RetuneError::NoSensorTerm {
+                    name: t.effect.name.clone(),
+                })?;
             t.effect = e.clone();
         }
         Ok(())
@@ -902,7 +922,7 @@ impl SensorTerms {
     /// first's reading). `vars` holds the state; its `x` is set per term. A lag is the exact
     /// first-order response over the time since the last call, y' = x + (y − x)·e^(−Δt/τ).
     /// Returns the first term that gave a non-finite reading.
-    pub fn apply(&mut self, vars: &mut [f64; var::N], values: &mut [f64]) -> Result<(), String> {
+    pub fn apply(&mut self, vars: &mut [f64; var::N], values: &mut [f64]) -> Result<(), SensorFault> {
         let t = vars[var::T];
         for term in &mut self.terms {
             let Some(slot) = values.get_mut(term.channel) else {
@@ -921,12 +941,13 @@ impl SensorTerms {
                 }
             }
             if !y.is_finite() {
-                return Err(format!(
-                    "custom effect '{}' ({}) read {y} at t = {t:.4} s from a true value of {}",
-                    term.effect.name,
-                    term.effect.expression,
-                    vars[var::X]
-                ));
+                return Err(SensorFault {
+                    name: term.effect.name.clone(),
+                    expression: term.effect.expression.clone(),
+                    reading: y,
+                    t,
+                    truth: vars[var::X],
+                });
             }
             term.last = Some((y, t));
             *slot = y / f;

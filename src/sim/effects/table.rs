@@ -35,7 +35,7 @@
 //! Σ w_k(state)·c_k, which is what lets a fit treat the values as parameters and an uncertainty
 //! propagate as wᵀ C w. Outside the grid the edge value is held (no extrapolation of a slope).
 
-use crate::sim::expr::{self, Dimension};
+use crate::sim::expr::{self, Dimension, UnitError};
 
 /// The derived state a table may read besides `state::STATE_VARS`: the pressure difference
 /// across the accumulator line, p2 − p1, Pa.
@@ -264,9 +264,60 @@ pub struct TableSpec {
     pub max: f64,
 }
 
+/// Why an axis of a table cannot be built; each names the state.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AxisError {
+    /// `x` outside a sensor term.
+    #[error("'x' (the true channel value) exists only in sensor terms")]
+    TruthOutsideSensor,
+    /// A name that is no state a term reads.
+    #[error("unknown state '{state}' (known: {})", known.join(", "))]
+    UnknownState {
+        /// The name as given.
+        state: String,
+        /// The states a term of this kind reads.
+        known: Vec<&'static str>,
+    },
+    /// The grid's unit does not parse (printed, not returned as the source).
+    #[error("{0}")]
+    Unit(UnitError),
+    /// The grid's unit is not of the state's dimension.
+    #[error("unit '{unit}' is not a unit of {state}")]
+    WrongUnit {
+        /// The unit.
+        unit: String,
+        /// The state.
+        state: String,
+    },
+    /// Fewer than two grid points.
+    #[error("the grid of {state} needs at least two points (it has {points})")]
+    TooFewPoints {
+        /// The state.
+        state: String,
+        /// The points given.
+        points: usize,
+    },
+    /// A grid point that is not a finite number.
+    #[error("point {point} of the grid of {state} is not a finite number")]
+    NotFinite {
+        /// The state.
+        state: String,
+        /// 1-based point.
+        point: usize,
+    },
+    /// A grid that does not increase.
+    #[error("the grid of {state} must be strictly increasing (point {} is not above point {point})", point + 1)]
+    NotIncreasing {
+        /// The state.
+        state: String,
+        /// 1-based point the next one is not above.
+        point: usize,
+    },
+}
+
 /// Builds an axis over a named state (checked against the states a term of this kind reads).
 /// `truth` is the dimension of a sensor term's `x` (None for forces and flows).
-pub fn axis(state: &str, grid: Vec<f64>, unit: Option<&str>, truth: Option<Dimension>) -> Result<Axis, String> {
+pub fn axis(state: &str, grid: Vec<f64>, unit: Option<&str>, truth: Option<Dimension>) -> Result<Axis, AxisError> {
     use super::state::STATE_VARS;
     let sensor = truth.is_some();
     let (index, dim) = if state == DP {
@@ -275,46 +326,54 @@ pub fn axis(state: &str, grid: Vec<f64>, unit: Option<&str>, truth: Option<Dimen
         match STATE_VARS.iter().position(|v| v.name == state) {
             Some(i) if STATE_VARS[i].name == "x" => match truth {
                 Some(d) => (i, d),
-                None => return Err("'x' (the true channel value) exists only in sensor terms".into()),
+                None => return Err(AxisError::TruthOutsideSensor),
             },
             Some(i) => (i, STATE_VARS[i].dim),
             None => {
-                let known: Vec<&str> = STATE_VARS
+                let known: Vec<&'static str> = STATE_VARS
                     .iter()
                     .map(|v| v.name)
                     .filter(|n| sensor || *n != "x")
                     .chain([DP])
                     .collect();
-                return Err(format!("unknown state '{state}' (known: {})", known.join(", ")));
+                return Err(AxisError::UnknownState {
+                    state: state.to_string(),
+                    known,
+                });
             }
         }
     };
     let (factor, unit) = match unit {
         Some(u) => {
-            let (f, d) = expr::parse_unit(u).map_err(|e| e.to_string())?;
+            let (f, d) = expr::parse_unit(u).map_err(AxisError::Unit)?;
             if d != dim {
-                return Err(format!("unit '{u}' is not a unit of {state}"));
+                return Err(AxisError::WrongUnit {
+                    unit: u.to_string(),
+                    state: state.to_string(),
+                });
             }
             (f, u.to_string())
         }
         None => (1.0, String::new()),
     };
-    if grid.is_empty() {
-        return Err(format!("the grid of {state} is empty"));
-    }
     if grid.len() < 2 {
-        return Err(format!("the grid of {state} needs at least two points"));
+        return Err(AxisError::TooFewPoints {
+            state: state.to_string(),
+            points: grid.len(),
+        });
     }
     let grid: Vec<f64> = grid.into_iter().map(|g| g * factor).collect();
     if let Some(k) = grid.iter().position(|g| !g.is_finite()) {
-        return Err(format!("point {} of the grid of {state} is not a finite number", k + 1));
+        return Err(AxisError::NotFinite {
+            state: state.to_string(),
+            point: k + 1,
+        });
     }
     if let Some(k) = grid.windows(2).position(|w| w[1] <= w[0]) {
-        return Err(format!(
-            "the grid of {state} must be strictly increasing (point {} is not above point {})",
-            k + 2,
-            k + 1
-        ));
+        return Err(AxisError::NotIncreasing {
+            state: state.to_string(),
+            point: k + 1,
+        });
     }
     Ok(Axis {
         state: state.to_string(),
@@ -434,7 +493,7 @@ pub fn from_toml(t: &toml::Table, want: Dimension, truth: Option<Dimension>) -> 
             Some(toml::Value::String(u)) => Some(u.as_str()),
             Some(_) => return Err(err(&format!("grid_units.{s}"), "must be a unit string".into())),
         };
-        axes.push(axis(s, pts, u, truth).map_err(|m| err(&format!("grid.{s}"), m))?);
+        axes.push(axis(s, pts, u, truth).map_err(|m| err(&format!("grid.{s}"), m.to_string()))?);
     }
     let shape: Vec<usize> = axes.iter().map(|a| a.grid.len()).collect();
     let raw = t.get("values").ok_or_else(|| err("values", "missing".into()))?;

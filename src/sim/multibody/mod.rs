@@ -136,13 +136,23 @@ impl PlantKind {
     }
 }
 
+/// A plant name that is neither `reduced` nor `multibody`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown plant '{name}' (known: reduced, multibody)")]
+pub struct UnknownPlant {
+    /// The name as given.
+    pub name: String,
+}
+
 impl std::str::FromStr for PlantKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = UnknownPlant;
+    fn from_str(s: &str) -> Result<Self, UnknownPlant> {
         match s {
             "reduced" => Ok(PlantKind::Reduced),
             "multibody" => Ok(PlantKind::Multibody),
-            other => Err(format!("unknown plant '{other}' (known: reduced, multibody)")),
+            other => Err(UnknownPlant {
+                name: other.to_string(),
+            }),
         }
     }
 }
