@@ -37,7 +37,9 @@ fn main() {
     #[cfg(all(unix, feature = "gui"))]
     private_runtime_dir();
     if let Err(e) = real_main() {
-        eprintln!("error: {}", error_text(&e));
+        // The error and its causes, each once: the library's errors either print their cause
+        // or return it as their source, never both, so the chain is printed as it is.
+        eprintln!("error: {e:#}");
         std::process::exit(1);
     }
 }
@@ -71,12 +73,6 @@ fn private_runtime_dir() {
             dir.display()
         );
     }
-}
-
-/// The error and its causes, each once: the library's errors either print their cause or
-/// return it as their source, never both, so the chain is printed as it is.
-fn error_text(e: &anyhow::Error) -> String {
-    format!("{e:#}")
 }
 
 fn load_scene(path: Option<&Path>) -> Result<Scene> {
@@ -220,16 +216,12 @@ fn real_main() -> Result<()> {
             force,
             json,
         }) => {
-            let pb = progress_bar(crowntwin::identify::fit::MAX_ITER as u64);
+            let pb = Progress::new(crowntwin::identify::fit::MAX_ITER as u64);
             let fitted = usecase::fit_files(&logs, &model, &FitParams::Named(params), &out, force, |it, c| {
-                if let Some(pb) = &pb {
-                    pb.set_position(it as u64);
-                    pb.set_message(format!("cost {c:.4}"));
-                }
+                pb.at(it as u64);
+                pb.say(&format!("cost {c:.4}"));
             });
-            if let Some(pb) = &pb {
-                pb.finish_and_clear();
-            }
+            drop(pb);
             let fitted = fitted?;
             print_notes(&fitted.notes);
             show(&fitted, json.then_some(&fitted))
@@ -243,21 +235,14 @@ fn real_main() -> Result<()> {
             out,
             force,
         }) => {
-            let pb = progress_bar(0);
-            let report = |m: &str| {
-                if let Some(pb) = &pb {
-                    pb.set_message(m.to_string());
-                    pb.tick();
-                }
-            };
+            let pb = Progress::new(0);
+            let report = |m: &str| pb.say(m);
             let opts = crowntwin::identify::diagnose::DiagnoseOptions {
                 discover: !no_discover,
                 ..Default::default()
             };
             let d = usecase::diagnose_files(&logs, &effects, model.as_deref(), &opts, &report, out.as_deref(), force);
-            if let Some(pb) = &pb {
-                pb.finish_and_clear();
-            }
+            drop(pb);
             let d = d?;
             print_notes(&d.notes);
             show(&d, json.then_some(&d))
@@ -343,31 +328,48 @@ fn cmd_gui(scene_path: Option<&Path>, opts: crowntwin::app::GuiOptions) -> Resul
     crowntwin::app::run_native(load_scene(scene_path)?, opts)
 }
 
-fn progress_bar(len: u64) -> Option<indicatif::ProgressBar> {
-    if !std::io::stderr().is_terminal() {
-        return None;
+/// A progress bar on stderr when it is a terminal (nothing otherwise), cleared when dropped.
+struct Progress(Option<indicatif::ProgressBar>);
+
+impl Progress {
+    fn new(len: u64) -> Progress {
+        Progress(std::io::stderr().is_terminal().then(|| {
+            let pb = indicatif::ProgressBar::new(len);
+            if let Ok(style) =
+                indicatif::ProgressStyle::with_template("{spinner} {msg} [{bar:40}] {percent}% eta {eta}")
+            {
+                pb.set_style(style.progress_chars("=> "));
+            }
+            pb
+        }))
     }
-    let pb = indicatif::ProgressBar::new(len);
-    if let Ok(style) = indicatif::ProgressStyle::with_template("{spinner} {msg} [{bar:40}] {percent}% eta {eta}") {
-        pb.set_style(style.progress_chars("=> "));
+    fn at(&self, pos: u64) {
+        if let Some(pb) = &self.0 {
+            pb.set_position(pos);
+        }
     }
-    Some(pb)
+    fn say(&self, message: &str) {
+        if let Some(pb) = &self.0 {
+            pb.set_message(message.to_string());
+            pb.tick();
+        }
+    }
+}
+
+impl Drop for Progress {
+    fn drop(&mut self) {
+        if let Some(pb) = &self.0 {
+            pb.finish_and_clear();
+        }
+    }
 }
 
 fn cmd_run(scene_path: Option<&Path>, req: RunRequest) -> Result<()> {
     let scene = load_scene(scene_path)?;
-    let pb = progress_bar(1000);
-    if let Some(pb) = &pb {
-        pb.set_message(scene.file.scene.name.clone());
-    }
-    let report = headless::run_to_dir(&scene, &req, |f| {
-        if let Some(pb) = &pb {
-            pb.set_position((f * 1000.0) as u64);
-        }
-    });
-    if let Some(pb) = &pb {
-        pb.finish_and_clear();
-    }
+    let pb = Progress::new(1000);
+    pb.say(&scene.file.scene.name);
+    let report = headless::run_to_dir(&scene, &req, |f| pb.at((f * 1000.0) as u64));
+    drop(pb);
     show(&report?, None::<&()>)
 }
 
