@@ -220,3 +220,80 @@ fn hidden_string_compliance_is_found() {
     let missing = run_case(Some(EffectId::StringCompliance), &[(W2, 6.0, 90.0), (SEA, 6.0, 120.0)]).missing;
     assert_eq!(missing.first(), Some(&EffectId::StringCompliance), "{missing:?}");
 }
+
+/// Each effect's candidate start (its spec's `ident.candidate_start`), where it claims to leave
+/// the base model's behaviour — neutral values, or values taken from the static seal laws it
+/// replaces — does: tried as the diagnosis tries it on the thesis model with the static seal
+/// laws in place of lugre (less the effect itself), it moves no output of a 40 s synthetic log
+/// by more than `TOL` sensor scales (RMS), while viscous friction at its default slope moves the
+/// hookload by many (the measure sees a term of the size a diagnosis looks for).
+#[test]
+fn candidate_starts_leave_the_base_prediction() {
+    use crowntwin::identify::diagnose::candidates_for;
+    use crowntwin::identify::init::candidate_start;
+    use crowntwin::identify::replay::{REPLAY_STEP_S, SENSOR_SCALE, simulate};
+    use crowntwin::sim::effects::CandidateStart;
+    const TOL: f64 = 0.5;
+
+    let mut base = thesis();
+    base.remove_effect(EffectId::Lugre);
+    base.add_effect(EffectId::CoulombFriction).unwrap();
+    set(&mut base, "coulomb_friction.fc", 260.0);
+    base.add_effect(EffectId::Stribeck).unwrap();
+    set(&mut base, "stribeck.excess", 150.0);
+    set(&mut base, "stribeck.vl", 0.004);
+    let exp = Experiment::from_log(&make_log(&base, W2, 6.0, 40.0, 5)).unwrap();
+    let from = exp.index_at(exp.t[0] + 2.0);
+    // RMS difference of the two models' predictions per output, in sensor scales.
+    let deviation = |a: &Model, b: &Model| -> [f64; 5] {
+        let (pa, pb) = (
+            simulate(a, &exp, usize::MAX, REPLAY_STEP_S),
+            simulate(b, &exp, usize::MAX, REPLAY_STEP_S),
+        );
+        assert!(!pa.diverged && !pb.diverged);
+        std::array::from_fn(|k| {
+            let n = pa.len.min(pb.len);
+            let ss: f64 = (from..n)
+                .map(|i| ((pa.out[k][i] - pb.out[k][i]) / SENSOR_SCALE[k]).powi(2))
+                .sum();
+            (ss / (n - from) as f64).sqrt()
+        })
+    };
+
+    let mut tried = Vec::new();
+    for e in EffectId::ALL {
+        if !matches!(
+            e.spec().ident.candidate_start,
+            CandidateStart::Neutral(_) | CandidateStart::FromBase(_)
+        ) {
+            continue;
+        }
+        let mut b = base.clone();
+        b.remove_effect(e);
+        let (_, replaces) = candidates_for(&b)
+            .into_iter()
+            .find(|c| c.0 == e)
+            .unwrap_or_else(|| panic!("{e} is not offered to a model without it"));
+        let mut m = b.clone();
+        for r in &replaces {
+            m.remove_effect(*r);
+        }
+        m.add_effect(e).unwrap();
+        candidate_start(&mut m, &b, e, std::slice::from_ref(&exp));
+        let d = deviation(&b, &m);
+        eprintln!("{e} (replacing {replaces:?}): {d:.3?} sensor scales");
+        assert!(
+            d.iter().all(|&x| x < TOL),
+            "{e}'s candidate start moves the prediction by {d:.3?} sensor scales"
+        );
+        tried.push(e);
+    }
+    assert!(tried.contains(&EffectId::Lugre) && tried.len() >= 8, "{tried:?}");
+
+    let mut viscous = base.clone();
+    viscous.remove_effect(EffectId::ViscousFriction);
+    let mut with_default = viscous.clone();
+    with_default.add_effect(EffectId::ViscousFriction).unwrap();
+    let d = deviation(&viscous, &with_default);
+    assert!(d[0] > 10.0 * TOL, "viscous friction at its default slope: {d:.3?}");
+}

@@ -21,7 +21,7 @@
 //! the best does not beat significantly is taken (parsimony).
 
 use crate::identify::fit::{self, FitOptions, FitResult, JacobianUpdate, TrustRegion, split_of};
-use crate::identify::init::{initial_guess, stroke_rate};
+use crate::identify::init::{candidate_start, initial_guess, stroke_rate};
 use crate::identify::replay::{Experiment, N_OUT, Prediction, out_name};
 pub use crate::identify::significance::{BLOCK_S, ChannelRms, MIN_RELATIVE_GAIN, SCREEN_MARGIN, T_CRIT};
 pub(crate) use crate::identify::significance::{block_costs, t_stat};
@@ -194,80 +194,38 @@ fn rms_map(rms: &[f64; N_OUT], exps: &[Experiment]) -> ChannelRms {
         .collect()
 }
 
-/// Candidates for a model: effects it lacks, with lugre replacing coulomb_friction/stribeck
-/// and coulomb_friction/stribeck not offered beside lugre.
+/// Candidates for a model: effects it lacks and may hold, each with the effects it replaces
+/// there (its spec's `ident.replaces` the model holds: lugre replaces coulomb_friction/stribeck);
+/// an effect a present one supersedes is not offered (coulomb_friction/stribeck beside lugre).
 pub fn candidates_for(model: &Model) -> Vec<(EffectId, Vec<EffectId>)> {
     let mut v = Vec::new();
     for e in EffectId::ALL {
         if model.has(e) {
             continue;
         }
-        if e == EffectId::Lugre {
-            let replaces: Vec<EffectId> = [EffectId::CoulombFriction, EffectId::Stribeck]
-                .into_iter()
-                .filter(|r| model.has(*r))
-                .collect();
+        let replaces: Vec<EffectId> = e
+            .spec()
+            .ident
+            .replaces
+            .iter()
+            .copied()
+            .filter(|r| model.has(*r))
+            .collect();
+        if model
+            .effects
+            .keys()
+            .filter(|o| !replaces.contains(o))
+            .all(|&o| o.compatible_with(e))
+        {
             v.push((e, replaces));
-        } else if model.effects.keys().all(|&o| o.compatible_with(e)) {
-            v.push((e, Vec::new()));
         }
     }
     v
 }
 
-/// Sets a new effect's parameters to values at which the model behaves as `base` did:
-/// no viscous slope, no pressure or drift term, no piston split, an orifice wide open, an
-/// adiabatic gas, a near-rigid string, stiff bristles at the Coulomb level it replaces.
-fn neutral_start(m: &mut Model, base: &Model, e: EffectId, exps: &[Experiment]) {
-    let set = |m: &mut Model, name: &str, v: f64| {
-        if let Ok(r) = ParamRef::parse(name)
-            && let Some(s) = r.spec()
-        {
-            let _ = m.set(r, v.clamp(s.min, s.max));
-        }
-    };
-    let base_get = |name: &str| ParamRef::parse(name).ok().and_then(|r| base.get(r));
-    match e {
-        EffectId::ViscousFriction => set(m, "viscous_friction.kv", 0.0),
-        EffectId::PressureFriction => set(m, "pressure_friction.kp", 0.0),
-        EffectId::FrictionDrift => set(m, "friction_drift.rate", 0.0),
-        EffectId::AccumulatorFriction => set(m, "accumulator_friction.dp", 0.0),
-        EffectId::Stribeck => set(m, "stribeck.excess", 0.0),
-        EffectId::Orifice => set(m, "orifice.ko", 3e-4),
-        EffectId::GasHeatTransfer => set(m, "gas_heat_transfer.tau", 1e4),
-        EffectId::StringCompliance => {
-            set(m, "string_compliance.stiffness", 1e7);
-            set(m, "string_compliance.damping", 2e3);
-        }
-        EffectId::CoulombFriction => seal_from_data(m, exps, e),
-        EffectId::Lugre => {
-            if let Some(fc) = base_get("coulomb_friction.fc") {
-                let excess = base_get("stribeck.excess").unwrap_or(0.0);
-                set(m, "lugre.fc", fc);
-                set(m, "lugre.fs", fc + excess);
-                set(m, "lugre.sigma0", 1e7);
-                if let Some(vl) = base_get("stribeck.vl") {
-                    set(m, "lugre.vs", vl);
-                }
-            } else {
-                seal_from_data(m, exps, e);
-            }
-        }
-        EffectId::Equalizer => {}
-    }
-}
-
-/// A seal law added where the model has none starts from the friction level read off the
-/// measurements (the quasi-static balance of `init`).
-fn seal_from_data(m: &mut Model, exps: &[Experiment], e: EffectId) {
-    let mut fresh = m.clone();
-    initial_guess(&mut fresh, exps);
-    if let Some(v) = fresh.effects.get(&e) {
-        m.effects.insert(e, v.clone());
-    }
-}
-
-/// The parameters refitted with a candidate effect `e` in model `m`.
+/// The parameters refitted with a candidate effect `e` in model `m`: its own fitted ones, the
+/// mass and gas volume, and those of the other effects' parameters that trade off against a
+/// new term (their specs' `ident.refit_beside_candidate`).
 fn candidate_params(m: &Model, e: EffectId) -> Vec<crate::sim::model::ParamRef> {
     use crate::sim::model::{ParamRef, Section, core_ix};
     let mut v = fit::effect_params(e);
@@ -279,20 +237,8 @@ fn candidate_params(m: &Model, e: EffectId) -> Vec<crate::sim::model::ParamRef> 
         section: Section::Core,
         index: core_ix::GAS_VOLUME,
     });
-    for other in [
-        EffectId::Lugre,
-        EffectId::CoulombFriction,
-        EffectId::Stribeck,
-        EffectId::ViscousFriction,
-        EffectId::Orifice,
-    ] {
-        if other != e && m.has(other) {
-            v.extend(
-                fit::effect_params(other)
-                    .into_iter()
-                    .filter(|p| !matches!(m.param_name(*p).as_str(), "lugre.sigma0" | "lugre.vs" | "stribeck.vl")),
-            );
-        }
+    for &other in m.effects.keys().filter(|&&o| o != e) {
+        v.extend(fit::effect_keys(other, other.spec().ident.refit_beside_candidate));
     }
     v.sort();
     v.dedup();
@@ -602,7 +548,7 @@ fn prepare(
     // neutral values (the baseline's behaviour), so the refit can only improve on the
     // baseline; scans then look for its level.
     let _ = m.add_effect(e);
-    neutral_start(&mut m, base, e, exps);
+    candidate_start(&mut m, base, e, exps);
     // Refit the new effect with the parameters it trades off against (levels of the seal law,
     // viscous slope, mass, gas volume, orifice); the accepted candidate is refitted in full as
     // the next round's baseline.

@@ -4,7 +4,7 @@
 //! experience, §3.3) and make fits short.
 
 use crate::identify::replay::Experiment;
-use crate::sim::effects::{EffectId, equalizer};
+use crate::sim::effects::{CandidateStart, DataQuantity, EffectId, equalizer};
 use crate::sim::model::{GRAVITY, Model, P_ATM_PA, ParamRef, Section, core_ix};
 
 fn set(model: &mut Model, section: Section, key: &str, v: f64) {
@@ -122,18 +122,67 @@ pub fn initial_guess(model: &mut Model, exps: &[Experiment]) {
         }
     }
     let det = s11 * s22 - s12 * s12;
+    let (mut level, mut slope, mut ko) = (None, None, None);
     if s11 > 100.0 && det.abs() > 1e-12 {
-        let level = (b1 * s22 - b2 * s12) / det;
-        let kv = (s11 * b2 - s12 * b1) / det;
-        let level = level.max(10.0);
-        set(model, Section::Effect(EffectId::CoulombFriction), "fc", level);
-        set(model, Section::Effect(EffectId::Lugre), "fc", level);
-        set(model, Section::Effect(EffectId::Lugre), "fs", level * 1.1);
-        set(model, Section::Effect(EffectId::ViscousFriction), "kv", kv);
+        level = Some(((b1 * s22 - b2 * s12) / det).max(10.0));
+        slope = Some((s11 * b2 - s12 * b1) / det);
     }
     if sq > 0.0 && sdp > 0.0 {
         // Δp = c·Q|Q| with c = 1/ko².
-        let c = sdp / sq;
-        set(model, Section::Effect(EffectId::Orifice), "ko", (1.0 / c).sqrt());
+        ko = Some((1.0 / (sdp / sq)).sqrt());
+    }
+    // Each effect of the model names which of these seeds which of its parameters.
+    let effects: Vec<EffectId> = model.effects.keys().copied().collect();
+    for e in effects {
+        for d in e.spec().ident.from_data {
+            let q = match d.quantity {
+                DataQuantity::SealLevel => level,
+                DataQuantity::ViscousSlope => slope,
+                DataQuantity::OrificeConstant => ko,
+            };
+            if let Some(q) = q {
+                set(model, Section::Effect(e), d.key, d.factor * q);
+            }
+        }
+    }
+}
+
+/// Sets a candidate effect `e`, just added to `m` (a copy of `base`, less the effects `e`
+/// replaces), where its spec's `ident.candidate_start` says: at values where the model behaves
+/// as `base` did, from `base`'s parameters, or from the measurements.
+pub fn candidate_start(m: &mut Model, base: &Model, e: EffectId, exps: &[Experiment]) {
+    let spec = e.spec();
+    let set_all = |m: &mut Model, values: &[(&str, f64)]| {
+        for &(key, v) in values {
+            set(m, Section::Effect(e), key, v);
+        }
+    };
+    match spec.ident.candidate_start {
+        CandidateStart::Neutral(values) => set_all(m, values),
+        CandidateStart::FromData => seal_from_data(m, exps, e),
+        CandidateStart::FromBase(start) => {
+            let base_value = |o: EffectId, key: &str| {
+                let index = o.spec().param_index(key)?;
+                base.get(ParamRef {
+                    section: Section::Effect(o),
+                    index,
+                })
+            };
+            match start(&base_value) {
+                Some(values) => set_all(m, &values),
+                None => seal_from_data(m, exps, e),
+            }
+        }
+        CandidateStart::Defaults => {}
+    }
+}
+
+/// An effect started from the measurements: its values from [`initial_guess`] on a copy of
+/// the model (the rest of the model as it was).
+fn seal_from_data(m: &mut Model, exps: &[Experiment], e: EffectId) {
+    let mut fresh = m.clone();
+    initial_guess(&mut fresh, exps);
+    if let Some(v) = fresh.effects.get(&e) {
+        m.effects.insert(e, v.clone());
     }
 }

@@ -239,22 +239,13 @@ pub fn default_params(model: &Model) -> Vec<ParamRef> {
     v
 }
 
-/// The fitted parameters of one effect.
+/// The fitted parameters of one effect (its spec's `ident.fitted`, in that order).
 pub fn effect_params(e: EffectId) -> Vec<ParamRef> {
-    let keys: &[&str] = match e {
-        EffectId::CoulombFriction => &["fc"],
-        EffectId::Stribeck => &["excess", "vl"],
-        EffectId::Lugre => &["sigma0", "fc", "fs", "vs"],
-        EffectId::ViscousFriction => &["kv"],
-        EffectId::PressureFriction => &["kp"],
-        EffectId::AccumulatorFriction => &["dp"],
-        EffectId::Orifice => &["ko"],
-        EffectId::GasHeatTransfer => &["tau"],
-        // The hub geometry is measured (§2.2); its area would only trade off against the mass.
-        EffectId::Equalizer => &[],
-        EffectId::StringCompliance => &["stiffness", "damping"],
-        EffectId::FrictionDrift => &["rate"],
-    };
+    effect_keys(e, e.spec().ident.fitted)
+}
+
+/// Parameters of effect `e` named by `keys`, in that order.
+pub(crate) fn effect_keys(e: EffectId, keys: &[&str]) -> Vec<ParamRef> {
     keys.iter()
         .filter_map(|k| {
             e.spec().param_index(k).map(|index| ParamRef {
@@ -266,24 +257,13 @@ pub fn effect_params(e: EffectId) -> Vec<ParamRef> {
 }
 
 /// Parameters whose cost is far from quadratic over their range (a sliding/presliding
-/// switch, a time constant): before Levenberg–Marquardt each is scanned coarsely.
-pub fn scanned(model: &Model, r: ParamRef) -> bool {
-    let name = model.param_name(r);
-    matches!(
-        name.as_str(),
-        "lugre.sigma0"
-            | "lugre.vs"
-            | "stribeck.vl"
-            | "gas_heat_transfer.tau"
-            | "string_compliance.damping"
-            | "string_compliance.stiffness"
-            | "orifice.ko"
-            | "accumulator_friction.dp"
-            | "viscous_friction.kv"
-            | "pressure_friction.kp"
-            | "friction_drift.rate"
-            | "stribeck.excess"
-    )
+/// switch, a time constant): before Levenberg–Marquardt each is scanned coarsely (an effect's
+/// spec's `ident.scanned`).
+pub fn scanned(r: ParamRef) -> bool {
+    match (r.section, r.spec()) {
+        (Section::Effect(e), Some(s)) => e.spec().ident.scanned.contains(&s.key),
+        _ => false,
+    }
 }
 
 /// One estimated parameter.

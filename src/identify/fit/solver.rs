@@ -34,7 +34,7 @@ pub fn scan_start_residuals(
     let mut best = model.clone();
     let mut best_r = counted_residuals(&opts.work.0.scan, &best, exps, opts);
     let mut best_cost = cost(&best_r);
-    for &p in params.iter().filter(|p| scanned(model, **p)) {
+    for &p in params.iter().filter(|p| scanned(**p)) {
         let Some(x0) = best.get(p) else { continue };
         let Some(s) = best.param_info(p) else { continue };
         let trials: Vec<f64> = if x0 == 0.0 || x0 <= s.min {

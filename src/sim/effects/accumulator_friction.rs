@@ -9,7 +9,7 @@
 //! Without this effect p1 = p_air. Missing, it leaves the air (PT001) and fluid (PT002)
 //! pressures split by a direction-dependent step, and extra hookload steps.
 
-use super::{EffectId, EffectSpec};
+use super::{CandidateStart, EffectId, EffectSpec, IdentSpec};
 use crate::sim::params::{Dim, ParamSpec};
 
 /// Parameters, in order.
@@ -31,6 +31,15 @@ pub static SPEC: EffectSpec = EffectSpec {
     params: PARAMS,
     states: &["p1 (accumulator fluid pressure, separate from the air)"],
     supersedes: &[],
+    ident: IdentSpec {
+        fitted: &["dp"],
+        scanned: &["dp"],
+        refit_beside_candidate: &[],
+        from_data: &[],
+        // No split between the piston's two sides.
+        candidate_start: CandidateStart::Neutral(&[("dp", 0.0)]),
+        replaces: &[],
+    },
 };
 
 /// Conductance of the sliding piston, m³/(s·Pa): 1 mbar beyond the breakaway split carries

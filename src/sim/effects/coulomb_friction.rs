@@ -5,7 +5,7 @@
 //! of 2·Fc in hookload at every velocity reversal. With a compliant string the plant
 //! integrates it as a set-valued stick/slip law (see `plant.rs`), so sticking is exact.
 
-use super::{EffectId, EffectSpec};
+use super::{CandidateStart, DataQuantity, EffectId, EffectSpec, FromData, IdentSpec};
 use crate::sim::params::{Dim, ParamSpec};
 
 /// Parameters, in order.
@@ -27,4 +27,17 @@ pub static SPEC: EffectSpec = EffectSpec {
     params: PARAMS,
     states: &[],
     supersedes: &[],
+    ident: IdentSpec {
+        fitted: &["fc"],
+        scanned: &[],
+        refit_beside_candidate: &["fc"],
+        from_data: &[FromData {
+            key: "fc",
+            quantity: DataQuantity::SealLevel,
+            factor: 1.0,
+        }],
+        // Added where the model has no seal law: its level from the measurements.
+        candidate_start: CandidateStart::FromData,
+        replaces: &[],
+    },
 };

@@ -11,7 +11,7 @@
 //! and this integral differ by < 6 % of the equalizer's flow. Missing, it leaves a hookload
 //! error that is a smooth function of stroke.
 
-use super::{EffectId, EffectSpec};
+use super::{EffectId, EffectSpec, IdentSpec};
 use crate::sim::params::{Dim, ParamSpec};
 
 /// Parameters, in order.
@@ -33,6 +33,8 @@ pub static SPEC: EffectSpec = EffectSpec {
     params: PARAMS,
     states: &[],
     supersedes: &[],
+    // The hub geometry is measured (§2.2); its area would only trade off against the mass.
+    ident: IdentSpec::MEASURED,
 };
 
 /// Stroke range over which the hub polynomials hold, m (the main stroke, 1.27 m).

@@ -3,7 +3,7 @@
 //! of the seal law (as `pressure_friction` does), t from the start of the run. Missing, it
 //! leaves a residual that grows or shrinks through the run.
 
-use super::{EffectId, EffectSpec};
+use super::{CandidateStart, EffectId, EffectSpec, IdentSpec};
 use crate::sim::params::{Dim, ParamSpec};
 
 /// Parameters, in order.
@@ -25,4 +25,13 @@ pub static SPEC: EffectSpec = EffectSpec {
     params: PARAMS,
     states: &[],
     supersedes: &[],
+    ident: IdentSpec {
+        fitted: &["rate"],
+        scanned: &["rate"],
+        refit_beside_candidate: &[],
+        from_data: &[],
+        // No drift.
+        candidate_start: CandidateStart::Neutral(&[("rate", 0.0)]),
+        replaces: &[],
+    },
 };

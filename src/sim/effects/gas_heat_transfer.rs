@@ -7,7 +7,7 @@
 //! and isothermal (τ → 0). Missing, it leaves a pressure-versus-stroke loop and a slow
 //! pressure drift after a stroke change.
 
-use super::{EffectId, EffectSpec};
+use super::{CandidateStart, EffectId, EffectSpec, IdentSpec};
 use crate::sim::params::{Dim, ParamSpec};
 
 /// Parameters, in order.
@@ -29,4 +29,13 @@ pub static SPEC: EffectSpec = EffectSpec {
     params: PARAMS,
     states: &["gas.temperature"],
     supersedes: &[],
+    ident: IdentSpec {
+        fitted: &["tau"],
+        scanned: &["tau"],
+        refit_beside_candidate: &[],
+        from_data: &[],
+        // A time constant far beyond a wave period: the gas nearly adiabatic.
+        candidate_start: CandidateStart::Neutral(&[("tau", 1e4)]),
+        replaces: &[],
+    },
 };

@@ -8,7 +8,7 @@
 //! supersedes `coulomb_friction` and `stribeck` (it contains the Stribeck curve). For a
 //! constant v over a step the bristle equation is linear in z and is integrated exactly.
 
-use super::{EffectId, EffectSpec};
+use super::{BaseValues, CandidateStart, DataQuantity, EffectId, EffectSpec, FromData, IdentSpec};
 use crate::sim::params::{Dim, ParamSpec};
 
 /// Parameters, in order.
@@ -68,7 +68,45 @@ pub static SPEC: EffectSpec = EffectSpec {
     params: PARAMS,
     states: &["lugre.z"],
     supersedes: &[EffectId::CoulombFriction, EffectId::Stribeck],
+    ident: IdentSpec {
+        fitted: &["sigma0", "fc", "fs", "vs"],
+        scanned: &["sigma0", "vs"],
+        refit_beside_candidate: &["fc", "fs"],
+        from_data: &[
+            FromData {
+                key: "fc",
+                quantity: DataQuantity::SealLevel,
+                factor: 1.0,
+            },
+            FromData {
+                key: "fs",
+                quantity: DataQuantity::SealLevel,
+                factor: 1.1,
+            },
+        ],
+        candidate_start: CandidateStart::FromBase(start_from_static_laws),
+        replaces: &[EffectId::CoulombFriction, EffectId::Stribeck],
+    },
 };
+
+/// Bristle stiffness σ0 at which a diagnosis starts `lugre` in place of the static laws, N/m:
+/// a presliding range Fc/σ0 of a few hundredths of a millimetre, so the bristles act as the
+/// Coulomb law did.
+pub const STIFF_BRISTLES: f64 = 1e7;
+
+/// Where a diagnosis starts `lugre` in place of `coulomb_friction` (and `stribeck`) of a base
+/// model: the same sliding level Fc, the same breakaway level Fs = Fc + (Fs − Fc) and Stribeck
+/// velocity (eq. 3.19 and eq. 3.39 share them), stiff bristles. None where the base has no
+/// Coulomb level (the start then comes from the measurements).
+pub fn start_from_static_laws(base: BaseValues<'_>) -> Option<Vec<(&'static str, f64)>> {
+    let fc = base(EffectId::CoulombFriction, "fc")?;
+    let excess = base(EffectId::Stribeck, "excess").unwrap_or(0.0);
+    let mut v = vec![("fc", fc), ("fs", fc + excess), ("sigma0", STIFF_BRISTLES)];
+    if let Some(vl) = base(EffectId::Stribeck, "vl") {
+        v.push(("vs", vl));
+    }
+    Some(v)
+}
 
 /// The LuGre law.
 #[derive(Debug, Clone, Copy)]
@@ -134,5 +172,31 @@ impl Lugre {
             z_inf + (z - z_inf) * (-a * h).exp()
         };
         (z_new, (z_new - z) / h)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// In place of the static laws, lugre takes their sliding level, their breakaway level
+    /// Fc + (Fs − Fc) and their Stribeck velocity; a base without a Coulomb level gives no start.
+    #[test]
+    fn start_from_static_laws_keeps_their_levels() {
+        let base = |e: EffectId, k: &str| match (e, k) {
+            (EffectId::CoulombFriction, "fc") => Some(260.0),
+            (EffectId::Stribeck, "excess") => Some(150.0),
+            (EffectId::Stribeck, "vl") => Some(0.004),
+            _ => None,
+        };
+        let v = start_from_static_laws(&base).unwrap();
+        assert_eq!(
+            v,
+            vec![("fc", 260.0), ("fs", 410.0), ("sigma0", STIFF_BRISTLES), ("vs", 0.004)]
+        );
+        let coulomb_only = |e: EffectId, k: &str| base(e, k).filter(|_| e == EffectId::CoulombFriction);
+        let v = start_from_static_laws(&coulomb_only).unwrap();
+        assert_eq!(v, vec![("fc", 260.0), ("fs", 260.0), ("sigma0", STIFF_BRISTLES)]);
+        assert!(start_from_static_laws(&|_, _| None).is_none());
     }
 }

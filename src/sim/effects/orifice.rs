@@ -7,7 +7,7 @@
 //! |Δp| ≫ Δp_lin and linear below. Without this effect the two nodes are one (hard piping).
 //! Missing, it leaves PT002 − PT001 ∝ v·|v| and an extra velocity-squared hookload term.
 
-use super::{EffectId, EffectSpec};
+use super::{CandidateStart, DataQuantity, EffectId, EffectSpec, FromData, IdentSpec};
 use crate::sim::params::{Dim, ParamSpec};
 
 /// Parameters, in order.
@@ -29,6 +29,19 @@ pub static SPEC: EffectSpec = EffectSpec {
     params: PARAMS,
     states: &["p2 (cylinder node pressure, separate from the accumulator)"],
     supersedes: &[],
+    ident: IdentSpec {
+        fitted: &["ko"],
+        scanned: &["ko"],
+        refit_beside_candidate: &["ko"],
+        from_data: &[FromData {
+            key: "ko",
+            quantity: DataQuantity::OrificeConstant,
+            factor: 1.0,
+        }],
+        // Wide open: the two nodes nearly one, as in hard piping.
+        candidate_start: CandidateStart::Neutral(&[("ko", 3e-4)]),
+        replaces: &[],
+    },
 };
 
 /// Pressure below which the orifice law is linearised, Pa (0.2 mbar: far below the 14-bit

@@ -6,7 +6,7 @@
 //! neither it acts as a Coulomb term of its own. Missing, it leaves a friction level that
 //! differs between runs at different pressure, and within a run with the stroke.
 
-use super::{EffectId, EffectSpec};
+use super::{CandidateStart, EffectId, EffectSpec, IdentSpec};
 use crate::sim::params::{Dim, ParamSpec};
 
 /// Parameters, in order.
@@ -28,4 +28,13 @@ pub static SPEC: EffectSpec = EffectSpec {
     params: PARAMS,
     states: &[],
     supersedes: &[],
+    ident: IdentSpec {
+        fitted: &["kp"],
+        scanned: &["kp"],
+        refit_beside_candidate: &[],
+        from_data: &[],
+        // No pressure term.
+        candidate_start: CandidateStart::Neutral(&[("kp", 0.0)]),
+        replaces: &[],
+    },
 };

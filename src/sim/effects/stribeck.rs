@@ -4,7 +4,7 @@
 //! effects `viscous_friction` and `pressure_friction`). This effect is the (Fs − Fc) term; its
 //! sign follows the friction's. Missing, it leaves overshoot spikes right after reversals.
 
-use super::{EffectId, EffectSpec};
+use super::{CandidateStart, EffectId, EffectSpec, IdentSpec};
 use crate::sim::params::{Dim, ParamSpec};
 
 /// Parameters, in order.
@@ -46,6 +46,15 @@ pub static SPEC: EffectSpec = EffectSpec {
     params: PARAMS,
     states: &[],
     supersedes: &[],
+    ident: IdentSpec {
+        fitted: &["excess", "vl"],
+        scanned: &["excess", "vl"],
+        refit_beside_candidate: &["excess"],
+        from_data: &[],
+        // No breakaway excess: the Coulomb level alone.
+        candidate_start: CandidateStart::Neutral(&[("excess", 0.0)]),
+        replaces: &[],
+    },
 };
 
 /// The Stribeck excess law.

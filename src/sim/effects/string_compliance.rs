@@ -10,7 +10,7 @@
 //! Missing, it leaves ringing after slips (≈ 9 Hz steel, ≈ 3 Hz rubber) and a lag between
 //! WT002 and stroke.
 
-use super::{EffectId, EffectSpec};
+use super::{CandidateStart, EffectId, EffectSpec, IdentSpec};
 use crate::sim::params::{Dim, ParamSpec};
 
 /// Parameters, in order.
@@ -43,4 +43,13 @@ pub static SPEC: EffectSpec = EffectSpec {
     params: PARAMS,
     states: &["crown.z", "crown.v"],
     supersedes: &[],
+    ident: IdentSpec {
+        fitted: &["stiffness", "damping"],
+        scanned: &["stiffness", "damping"],
+        refit_beside_candidate: &[],
+        from_data: &[],
+        // A near-rigid string.
+        candidate_start: CandidateStart::Neutral(&[("stiffness", 1e7), ("damping", 2e3)]),
+        replaces: &[],
+    },
 };

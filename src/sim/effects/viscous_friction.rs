@@ -1,7 +1,7 @@
 //! `viscous_friction`: force proportional to the stroke rate, F = kv·v (σ2 of eq. 3.37,
 //! kv of eq. 3.19). Opposes v. Missing, it leaves a residual proportional to velocity.
 
-use super::{EffectId, EffectSpec};
+use super::{CandidateStart, DataQuantity, EffectId, EffectSpec, FromData, IdentSpec};
 use crate::sim::params::{Dim, ParamSpec};
 
 /// Parameters, in order.
@@ -23,4 +23,17 @@ pub static SPEC: EffectSpec = EffectSpec {
     params: PARAMS,
     states: &[],
     supersedes: &[],
+    ident: IdentSpec {
+        fitted: &["kv"],
+        scanned: &["kv"],
+        refit_beside_candidate: &["kv"],
+        from_data: &[FromData {
+            key: "kv",
+            quantity: DataQuantity::ViscousSlope,
+            factor: 1.0,
+        }],
+        // No viscous slope.
+        candidate_start: CandidateStart::Neutral(&[("kv", 0.0)]),
+        replaces: &[],
+    },
 };
