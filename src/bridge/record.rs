@@ -172,14 +172,31 @@ pub fn decode_frame_json(data: &[u8]) -> Result<Frame, BridgeError> {
     decode_frame_json_inner(data).map_err(|m| mcap_err("frame json", m))
 }
 
-fn decode_frame_json_inner(data: &[u8]) -> Result<Frame, String> {
-    let v: Value = serde_json::from_slice(data).map_err(|e| e.to_string())?;
-    let o = v.as_object().ok_or("frame is not a JSON object")?;
-    let num = |k: &str| -> Result<f64, String> {
+/// A frame message that is not a frame.
+#[derive(Debug, thiserror::Error)]
+enum FrameError {
+    #[error("{0}")]
+    Json(serde_json::Error),
+    #[error("frame is not a JSON object")]
+    NotObject,
+    #[error("{0} is not a number")]
+    NotNumber(String),
+    #[error("{0} missing")]
+    Missing(String),
+    #[error("mode missing or unknown")]
+    Mode,
+    #[error("alarms missing or out of range")]
+    Alarms,
+}
+
+fn decode_frame_json_inner(data: &[u8]) -> Result<Frame, FrameError> {
+    let v: Value = serde_json::from_slice(data).map_err(FrameError::Json)?;
+    let o = v.as_object().ok_or(FrameError::NotObject)?;
+    let num = |k: &str| -> Result<f64, FrameError> {
         match o.get(k) {
             Some(Value::Null) => Ok(f64::NAN),
-            Some(x) => x.as_f64().ok_or(format!("{k} is not a number")),
-            None => Err(format!("{k} missing")),
+            Some(x) => x.as_f64().ok_or_else(|| FrameError::NotNumber(k.to_string())),
+            None => Err(FrameError::Missing(k.to_string())),
         }
     };
     let t_s = num("t_s")?;
@@ -191,12 +208,12 @@ fn decode_frame_json_inner(data: &[u8]) -> Result<Frame, String> {
         .get("mode")
         .and_then(Value::as_str)
         .and_then(Mode::parse)
-        .ok_or("mode missing or unknown")?;
+        .ok_or(FrameError::Mode)?;
     let alarms = o
         .get("alarms")
         .and_then(Value::as_u64)
         .and_then(|a| u32::try_from(a).ok())
-        .ok_or("alarms missing or out of range")?;
+        .ok_or(FrameError::Alarms)?;
     Ok(Frame {
         t_s,
         values,

@@ -709,6 +709,24 @@ mod tests {
             e.contains("f.toml") && e.contains("lugre.fc") && e.contains("kg"),
             "{e}"
         );
+        // The cause is typed: the value, the unit and the dimension wanted.
+        let bad = "[model]\neffects=[\"lugre\"]\n[lugre]\nfc = \"3 kg\"\n";
+        match Model::parse(bad, "f.toml").unwrap_err() {
+            ModelError::Unit {
+                key,
+                cause: UnitError::InValue { value, cause, .. },
+                ..
+            } => {
+                assert_eq!((key.as_str(), value.as_str()), ("lugre.fc", "3 kg"));
+                assert!(matches!(*cause, UnitError::Mismatch { .. }), "{cause:?}");
+            }
+            e => panic!("{e:?}"),
+        }
+        // A unit of the grammar beyond any former list: kN*s/m for a damping.
+        let ok = "[model]\neffects=[\"viscous_friction\"]\n[viscous_friction]\nkv = \"1.2 kN*s/m\"\n";
+        let m = Model::parse(ok, "f.toml").unwrap();
+        let c = m.param_ref("viscous_friction.kv").unwrap();
+        assert!((m.get(c).unwrap() - 1200.0).abs() < 1e-9);
         let bad = "[model]\neffects=[\"lugre\"]\n[lugre]\nfc = 1e9\n";
         let e = Model::parse(bad, "f.toml").unwrap_err().to_string();
         assert!(e.contains("lugre.fc") && e.contains("[0, 3000]"), "{e}");

@@ -270,18 +270,38 @@ fn get_path<'a>(t: &'a Table, key: &str) -> Option<&'a Value> {
     Some(cur)
 }
 
+/// A dotted key a sweep cannot set in its scene.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum KeyPathError {
+    /// An empty part (`a..b`, `.a`).
+    #[error("`{key}` is not a dotted key")]
+    NotDotted {
+        /// The key.
+        key: String,
+    },
+    /// A part that names a value, not a table.
+    #[error("`{key}`: `{part}` is not a table in the scene")]
+    NotATable {
+        /// The key.
+        key: String,
+        /// The part.
+        part: String,
+    },
+}
+
 /// Sets a dotted key, creating tables on the way.
-fn set_path(t: &mut Table, key: &str, v: Value) -> Result<(), String> {
+fn set_path(t: &mut Table, key: &str, v: Value) -> Result<(), KeyPathError> {
     let parts: Vec<&str> = key.split('.').collect();
     if parts.iter().any(|p| p.is_empty()) {
-        return Err(format!("`{key}` is not a dotted key"));
+        return Err(KeyPathError::NotDotted { key: key.to_string() });
     }
     let mut cur = t;
     for p in &parts[..parts.len() - 1] {
         let e = cur.entry(p.to_string()).or_insert_with(|| Value::Table(Table::new()));
-        cur = e
-            .as_table_mut()
-            .ok_or_else(|| format!("`{key}`: `{p}` is not a table in the scene"))?;
+        cur = e.as_table_mut().ok_or_else(|| KeyPathError::NotATable {
+            key: key.to_string(),
+            part: p.to_string(),
+        })?;
     }
     cur.insert(parts[parts.len() - 1].to_string(), v);
     Ok(())
@@ -364,7 +384,7 @@ impl Spec {
         let base_dir = base_path.parent().map_or_else(|| PathBuf::from("."), Path::to_path_buf);
         for key in PATH_KEYS {
             if let Some(v) = get_path(&base, key).map(|v| absolute(v, &base_dir)) {
-                set_path(&mut base, key, v).map_err(bad)?;
+                set_path(&mut base, key, v).map_err(|e| bad(e.to_string()))?;
             }
         }
         let mut names = std::collections::BTreeSet::new();
@@ -546,7 +566,7 @@ impl Spec {
         if let Some(d) = self.file.sweep.duration_s {
             set_path(&mut base, "scene.duration_s", Value::Float(d)).map_err(|m| SweepError::Spec {
                 what: "sweep.duration_s".into(),
-                message: m,
+                message: m.to_string(),
             })?;
         }
         // Start from one cell: the base; each axis multiplies the list.
@@ -610,7 +630,7 @@ impl Spec {
                     let written = if is_path { absolute(v, &self.dir) } else { v.clone() };
                     set_path(&mut cell.scene, &a.key, written).map_err(|m| SweepError::Spec {
                         what: format!("axis {}", a.key),
-                        message: m,
+                        message: m.to_string(),
                     })?;
                     cell.axes.push((a.key.clone(), v.clone()));
                     next.push(cell);

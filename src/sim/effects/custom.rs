@@ -464,7 +464,7 @@ impl CustomEffect {
             None => {}
             Some(toml::Value::Table(p)) => {
                 for (k, v) in p {
-                    params.push(param_from_toml(k, v).map_err(|m| key_err(&format!("params.{k}"), m))?);
+                    params.push(param_from_toml(k, v).map_err(|m| key_err(&format!("params.{k}"), m.to_string()))?);
                 }
             }
             Some(_) => return Err(key_err("params", "must be a table".into())),
@@ -646,13 +646,48 @@ impl CustomEffect {
     }
 }
 
+/// A custom effect's parameter that cannot be read.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParamError {
+    /// `value`, `min` or `max` is not a number.
+    #[error("{what} must be a number")]
+    NotNumber {
+        /// Which.
+        what: &'static str,
+    },
+    /// A string value that does not start with a number.
+    #[error("'{text}' is not a number with a unit (e.g. \"80 N\")")]
+    NotANumber {
+        /// The value as written.
+        text: String,
+    },
+    /// A key of the table form other than value, unit, min, max.
+    #[error("unknown key '{key}' (expected value, unit, min, max)")]
+    UnknownKey {
+        /// The key.
+        key: String,
+    },
+    /// The table form without `value`.
+    #[error("missing value")]
+    MissingValue,
+    /// `unit` is not a string.
+    #[error("unit must be a string")]
+    UnitNotString,
+    /// Neither a number, a string nor a table.
+    #[error("expected a number, \"value unit\" or {{ value, unit, min, max }}")]
+    WrongType,
+    /// The unit does not parse (printed, not returned as the source).
+    #[error("{0}")]
+    Unit(expr::UnitError),
+}
+
 /// One parameter: `"80 N"`, a bare number (dimensionless), or `{ value, unit, min, max }`.
-fn param_from_toml(name: &str, v: &toml::Value) -> Result<CustomParam, String> {
-    let number = |v: &toml::Value, what: &str| -> Result<f64, String> {
+fn param_from_toml(name: &str, v: &toml::Value) -> Result<CustomParam, ParamError> {
+    let number = |v: &toml::Value, what: &'static str| -> Result<f64, ParamError> {
         match v {
             toml::Value::Float(f) => Ok(*f),
             toml::Value::Integer(i) => Ok(*i as f64),
-            _ => Err(format!("{what} must be a number")),
+            _ => Err(ParamError::NotNumber { what }),
         }
     };
     let (value, unit, min, max) = match v {
@@ -666,28 +701,28 @@ fn param_from_toml(name: &str, v: &toml::Value) -> Result<CustomParam, String> {
             let x: f64 = num
                 .trim()
                 .parse()
-                .map_err(|_| format!("'{s}' is not a number with a unit (e.g. \"80 N\")"))?;
+                .map_err(|_| ParamError::NotANumber { text: s.to_string() })?;
             (x, unit.trim().to_string(), None, None)
         }
         toml::Value::Table(t) => {
             for k in t.keys() {
                 if !["value", "unit", "min", "max"].contains(&k.as_str()) {
-                    return Err(format!("unknown key '{k}' (expected value, unit, min, max)"));
+                    return Err(ParamError::UnknownKey { key: k.clone() });
                 }
             }
-            let value = number(t.get("value").ok_or("missing value")?, "value")?;
+            let value = number(t.get("value").ok_or(ParamError::MissingValue)?, "value")?;
             let unit = match t.get("unit") {
                 None => "1".to_string(),
                 Some(toml::Value::String(u)) => u.clone(),
-                Some(_) => return Err("unit must be a string".into()),
+                Some(_) => return Err(ParamError::UnitNotString),
             };
             let min = t.get("min").map(|m| number(m, "min")).transpose()?;
             let max = t.get("max").map(|m| number(m, "max")).transpose()?;
             (value, unit, min, max)
         }
-        _ => return Err("expected a number, \"value unit\" or { value, unit, min, max }".into()),
+        _ => return Err(ParamError::WrongType),
     };
-    let (factor, dim) = expr::parse_unit(if unit.is_empty() { "1" } else { &unit }).map_err(|e| e.to_string())?;
+    let (factor, dim) = expr::parse_unit(if unit.is_empty() { "1" } else { &unit }).map_err(ParamError::Unit)?;
     Ok(CustomParam {
         name: name.to_string(),
         value: value * factor,
