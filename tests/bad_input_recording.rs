@@ -311,10 +311,10 @@ fn a_disk_that_refuses_stops_the_recording_not_the_mirror() {
 }
 
 /// CRC-valid datagrams from the peer's address carrying a
-/// time of 1e300 s, channels of ±1e300 or ±inf. They used to be recorded, and one such message
-/// made the whole recording unreadable (`convert`: "t_s = 1e300 is beyond ±1e7 s"). Now the
-/// decoder refuses them where they are read (counted as malformed), every genuine frame around
-/// them is recorded, and the recording converts.
+/// time of 1e300 s, channels of ±1e300 or ±inf. Recorded, one such message would make the whole
+/// recording unreadable (`convert`: "t_s = 1e300 is beyond ±1e7 s"): the decoder refuses them
+/// where they are read (counted as malformed), every genuine frame around them is recorded, and
+/// the recording converts.
 #[test]
 fn crafted_datagrams_with_absurd_times_or_values_never_spoil_the_recording() {
     use crowntwin::bridge::datagram::{Datagram, encode};

@@ -293,8 +293,8 @@ fn active_rubber_wave2() {
     check(thesis_scene("ffb_wave2_6bar_rubber", 120.0));
 }
 
-/// After slow reversals on this sea the replay's seals used to stick 60–370 µm off the plant's
-/// (3.2 × the stroke's noise); the stroke observer keeps them on the measured stroke.
+/// Without the stroke observer the replay's seals stick 60–370 µm off the plant's after slow
+/// reversals on this sea (3.2 × the stroke's noise); the observer keeps them on the measured stroke.
 #[test]
 fn passive_rubber_jonswap() {
     check(jonswap("follow_wave2_6bar_rubber", 1.5, 10.0, 4));
