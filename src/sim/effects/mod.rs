@@ -146,7 +146,8 @@ pub type BaseValues<'a> = &'a dyn Fn(EffectId, &str) -> Option<f64>;
 #[derive(Debug, Clone, Copy)]
 pub enum CandidateStart {
     /// These (key, value) pairs, at which the effect leaves the model's behaviour as it was
-    /// (its other parameters at their defaults).
+    /// (its other parameters at their defaults) wherever the stroke slides; around a reversal
+    /// a term with dynamics of its own may still differ (tests/diagnose_synthetic.rs).
     Neutral(&'static [(&'static str, f64)]),
     /// Its starting values read off the measurements (`from_data`): a seal law added where
     /// the model has none.

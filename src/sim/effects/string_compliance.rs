@@ -48,7 +48,8 @@ pub static SPEC: EffectSpec = EffectSpec {
         scanned: &["stiffness", "damping"],
         refit_beside_candidate: &[],
         from_data: &[],
-        // A near-rigid string.
+        // A near-rigid string (ζ ≈ 0.02 at ≈ 34 Hz with the moving mass: it rings lightly after
+        // a slip, where the rigid string cannot).
         candidate_start: CandidateStart::Neutral(&[("stiffness", 1e7), ("damping", 2e3)]),
         replaces: &[],
     },
