@@ -29,9 +29,10 @@
 //!   §1, GT001). The crown block's underside is at height
 //!   [`crate::sim::kinematics::CROWN_BASE_Z_M`] + s above the top plate, in the platform frame.
 //!   The operating point is s = 0.5 m ([`RigView::default`]).
-//! - `crown_m` is the crown block height in the lab frame (z_c of docs/rig.md §3); it is shown as a
-//!   readout only: the drawing places the crown block from the platform pose and the stroke so the
-//!   picture cannot disagree with the encoder reading.
+//! - `crown_m` is the crown block height in the lab frame
+//!   ([`crate::sim::kinematics::crown_height`]); it is shown as a readout only: the drawing places
+//!   the crown block from the platform pose and the stroke so the picture cannot disagree with the
+//!   encoder reading.
 //! - Forces use the signs of the crown-block equation of docs/rig.md §3,
 //!   `m·z̈_c = p2·A1 + f_eq − F_fric − m·g − T + F_rack`:
 //!   `lift_n` = p2·A1 + f_eq (up when positive), `friction_n` = F_fric (positive opposes a

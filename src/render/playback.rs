@@ -40,11 +40,12 @@ pub fn view_at(log: &Log, truth: Option<&ExtraTopic>, t: f64) -> RigView {
     };
     let heave = value(ix::HEAVE).unwrap_or(0.0);
     let stroke = value(ix::STROKE).unwrap_or(OPERATING_STROKE_M);
+    // The crown block's height in the lab frame comes from the pose (kinematics::crown_height);
+    // the truth topic's `crown_m` is the plant's z_c, a displacement from the start, not a height.
     let posed = RigView::default().posed(heave, stroke);
     RigView {
         roll_rad: 0.0,
         pitch_rad: 0.0,
-        crown_m: field("crown_m").unwrap_or(posed.crown_m),
         lift_n: field("lift_N").unwrap_or(0.0),
         friction_n: field("friction_N").unwrap_or(0.0),
         rack_n: value(ix::RACK).unwrap_or(0.0),
@@ -162,5 +163,20 @@ mod tests {
         let v1 = view_at(&log, Some(&truth), 0.02);
         assert_eq!((v0.friction_n, v0.stuck), (120.0, true));
         assert_eq!((v1.friction_n, v1.stuck), (-80.0, false));
+    }
+
+    #[test]
+    fn the_crown_readout_is_the_lab_height_not_the_plants_displacement() {
+        use crate::sim::kinematics;
+        let mut log = log_with(&[0.5, 0.7]);
+        log.cols[ix::HEAVE].as_mut().unwrap()[1] = 0.03;
+        let truth = ExtraTopic {
+            topic: "/sim/truth".into(),
+            fields: vec![("crown_m".into(), "m".into())],
+            rows: vec![(0.0, vec![0.0]), (0.015, vec![0.004])],
+        };
+        let v = view_at(&log, Some(&truth), 0.02);
+        assert_eq!(v.crown_m, kinematics::crown_height(0.03, 0.7));
+        assert!(v.crown_m > kinematics::CROWN_BASE_Z_M);
     }
 }
