@@ -50,40 +50,7 @@ use crate::sim::effects::stribeck::Stribeck;
 use crate::sim::effects::{EffectId, equalizer, smooth_sign};
 use crate::sim::model::{GRAVITY, Model, P_ATM_PA, core_ix};
 
-/// Why a running plant (or its sensor terms) cannot take a model's values: the model is not
-/// the one it was compiled from.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum RetuneError {
-    /// The plant holds an effect the model does not.
-    #[error("the plant holds effect '{effect}', the model does not")]
-    EffectMissing {
-        /// The effect.
-        effect: EffectId,
-    },
-    /// The model holds an effect the plant was compiled without.
-    #[error("the plant was compiled without effect '{effect}'")]
-    EffectAdded {
-        /// The effect.
-        effect: EffectId,
-    },
-    /// Other numbers of custom force and flow terms.
-    #[error(
-        "the plant was compiled with {} custom force and {} flow terms, the model has {} and {}",
-        plant.0, plant.1, model.0, model.1
-    )]
-    CustomTerms {
-        /// The plant's (forces, flows).
-        plant: (usize, usize),
-        /// The model's (forces, flows).
-        model: (usize, usize),
-    },
-    /// A sensor term of the plant's model that the model lacks.
-    #[error("the model has no sensor term '{name}'")]
-    NoSensorTerm {
-        /// The term's name.
-        name: String,
-    },
-}
+pub use crate::sim::effects::RetuneError;
 
 /// Default integration step of a scene run, s: half the PLC's OB34 cycle of 2 ms. With the
 /// default [`Scheme::Trapezoid`] the hookload error against a 31.25 µs reference is 0.012 N

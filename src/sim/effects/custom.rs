@@ -25,9 +25,9 @@
 //!
 //! Parameters are SI inside; bounds are given in the parameter's own unit.
 
+use crate::sim::effects::RetuneError;
 use crate::sim::effects::table::{self, Table, TableSpec};
 use crate::sim::expr::{self, Dimension, ExprError, Program, Symbol};
-use crate::sim::plant::RetuneError;
 
 pub use super::state::{STATE_VARS, StateVar, var};
 

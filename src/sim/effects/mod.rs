@@ -274,6 +274,41 @@ impl<'de> serde::Deserialize<'de> for EffectId {
     }
 }
 
+/// Why a running plant (or its sensor terms) cannot take a model's values: the model is not
+/// the one it was compiled from.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum RetuneError {
+    /// The plant holds an effect the model does not.
+    #[error("the plant holds effect '{effect}', the model does not")]
+    EffectMissing {
+        /// The effect.
+        effect: EffectId,
+    },
+    /// The model holds an effect the plant was compiled without.
+    #[error("the plant was compiled without effect '{effect}'")]
+    EffectAdded {
+        /// The effect.
+        effect: EffectId,
+    },
+    /// Other numbers of custom force and flow terms.
+    #[error(
+        "the plant was compiled with {} custom force and {} flow terms, the model has {} and {}",
+        plant.0, plant.1, model.0, model.1
+    )]
+    CustomTerms {
+        /// The plant's (forces, flows).
+        plant: (usize, usize),
+        /// The model's (forces, flows).
+        model: (usize, usize),
+    },
+    /// A sensor term of the plant's model that the model lacks.
+    #[error("the model has no sensor term '{name}'")]
+    NoSensorTerm {
+        /// The term's name.
+        name: String,
+    },
+}
+
 /// Parses a comma-separated list of effect ids (`lugre,orifice`), sorted and deduplicated.
 pub fn parse_list(s: &str) -> Result<Vec<EffectId>, UnknownEffect> {
     let mut v = Vec::new();
