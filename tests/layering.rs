@@ -12,6 +12,9 @@
 //! 6. `headless`, `app` — scripted runs to files; the HMI
 //! 7. `cosim`, `sweep` — the FMU's plant; sweeps and fleets
 //!
+//! Inside one top-level module, no two files import each other either (through `crate::` or
+//! `super::` paths; a child using its parent's items is not a circle).
+//!
 //! That the simulation builds without the 3D view and the HMI (features `render`, `gui`) is
 //! checked by building without them (`cargo check --no-default-features --lib --bins`, in CI).
 //!
@@ -169,6 +172,219 @@ fn the_import_reader_sees_every_form() {
     );
     assert!(named_modules("//! see [`crate::app`]").is_empty());
     assert!(named_modules("use other_crate::x;").is_empty());
+}
+
+/// The paths a line of code names through `crate::` or `super::` (groups expanded:
+/// `crate::sim::{plant, model::Model}` is `sim::plant` and `sim::model::Model`), each as its
+/// segments, `super` resolved against `own` (the file's module path); comments left out.
+fn named_paths(line: &str, own: &[String]) -> Vec<Vec<String>> {
+    let code = line.trim_start();
+    if code.starts_with("//") {
+        return vec![];
+    }
+    let code: Vec<char> = code.split(" //").next().unwrap_or(code).chars().collect();
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < code.len() {
+        let at = |k: &str| code[i..].iter().take(k.len()).copied().eq(k.chars());
+        let before_ok = i == 0 || !(code[i - 1].is_alphanumeric() || code[i - 1] == '_' || code[i - 1] == ':');
+        if before_ok && at("crate::") {
+            i += "crate::".len();
+            i = read_path(&code, i, Vec::new(), &mut out);
+        } else if before_ok && at("super::") {
+            let mut base: Vec<String> = own.to_vec();
+            while code[i..].iter().take(7).copied().eq("super::".chars()) {
+                base.pop();
+                i += 7;
+            }
+            i = read_path(&code, i, base, &mut out);
+        } else {
+            i += 1;
+        }
+    }
+    out
+}
+
+/// Reads `a::b::{c, d::e}` from `code[i..]` onto `prefix`, pushing each full path; returns the
+/// index after it.
+fn read_path(code: &[char], mut i: usize, mut prefix: Vec<String>, out: &mut Vec<Vec<String>>) -> usize {
+    loop {
+        let start = i;
+        while i < code.len() && (code[i].is_alphanumeric() || code[i] == '_') {
+            i += 1;
+        }
+        if i > start {
+            prefix.push(code[start..i].iter().collect());
+        }
+        if i + 2 < code.len() + 1 && code[i..].starts_with(&[':', ':']) {
+            i += 2;
+            if code.get(i) == Some(&'{') {
+                i += 1;
+                loop {
+                    while code.get(i).is_some_and(|c| c.is_whitespace() || *c == ',') {
+                        i += 1;
+                    }
+                    match code.get(i) {
+                        None => return i,
+                        Some('}') => return i + 1,
+                        _ => {}
+                    }
+                    let before = i;
+                    i = read_path(code, i, prefix.clone(), out);
+                    if i == before {
+                        i += 1;
+                    }
+                }
+            }
+            continue;
+        }
+        if !prefix.is_empty() {
+            out.push(prefix);
+        }
+        return i;
+    }
+}
+
+/// The module path of a file under `src/`: `sim/effects/custom.rs` is `sim::effects::custom`,
+/// `sim/effects/mod.rs` is `sim::effects`.
+fn module_path(rel: &Path) -> Vec<String> {
+    let mut v: Vec<String> = rel
+        .components()
+        .map(|c| c.as_os_str().to_string_lossy().into_owned())
+        .collect();
+    if let Some(last) = v.pop() {
+        let stem = last.trim_end_matches(".rs").to_string();
+        if stem != "mod" {
+            v.push(stem);
+        }
+    }
+    v
+}
+
+/// Circles of imports between the files of one top-level module (the layers above see only
+/// top-level modules): `files` is each file's module path and text. A file naming its own
+/// ancestor or descendant (a child using its parent's items, a parent re-exporting a child's)
+/// is not an arrow here, nor is a name in a file's unit tests. Each circle is returned as the
+/// modules on it.
+fn import_circles(files: &[(Vec<String>, String)]) -> Vec<Vec<String>> {
+    use std::collections::BTreeMap;
+    let modules: BTreeSet<Vec<String>> = files.iter().map(|(m, _)| m.clone()).collect();
+    let mut arrows: BTreeMap<Vec<String>, BTreeSet<Vec<String>>> = BTreeMap::new();
+    for (own, text) in files {
+        // A file's unit tests (from `#[cfg(test)]` on) may use any sibling.
+        for line in text.lines().take_while(|l| l.trim() != "#[cfg(test)]") {
+            for path in named_paths(line, own) {
+                let Some(target) = (1..=path.len())
+                    .rev()
+                    .map(|k| path[..k].to_vec())
+                    .find(|p| modules.contains(p))
+                else {
+                    continue;
+                };
+                let related = target.starts_with(own) || own.starts_with(&target);
+                if !related && target.first() == own.first() {
+                    arrows.entry(own.clone()).or_default().insert(target);
+                }
+            }
+        }
+    }
+    // Depth-first search; a grey node met again closes a circle.
+    fn visit(
+        n: &Vec<String>,
+        arrows: &BTreeMap<Vec<String>, BTreeSet<Vec<String>>>,
+        state: &mut BTreeMap<Vec<String>, u8>,
+        stack: &mut Vec<Vec<String>>,
+        circles: &mut Vec<Vec<String>>,
+    ) {
+        state.insert(n.clone(), 1);
+        stack.push(n.clone());
+        for m in arrows.get(n).into_iter().flatten() {
+            match state.get(m).copied().unwrap_or(0) {
+                0 => visit(m, arrows, state, stack, circles),
+                1 => {
+                    let from = stack.iter().position(|x| x == m).unwrap_or(0);
+                    circles.push(stack[from..].iter().map(|p| p.join("::")).collect());
+                }
+                _ => {}
+            }
+        }
+        stack.pop();
+        state.insert(n.clone(), 2);
+    }
+    let mut state = BTreeMap::new();
+    let mut circles = Vec::new();
+    for n in arrows.keys() {
+        if !state.contains_key(n) {
+            visit(n, &arrows, &mut state, &mut Vec::new(), &mut circles);
+        }
+    }
+    circles
+}
+
+#[test]
+fn no_two_files_of_a_module_import_each_other() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut paths = Vec::new();
+    rust_files(&src, &mut paths);
+    paths.sort();
+    let files: Vec<(Vec<String>, String)> = paths
+        .iter()
+        .map(|f| {
+            let rel = f.strip_prefix(&src).unwrap_or(f);
+            let text = std::fs::read_to_string(f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+            (module_path(rel), text)
+        })
+        .collect();
+    let circles = import_circles(&files);
+    assert!(
+        circles.is_empty(),
+        "files that import each other (move what both need below both):\n{}",
+        circles.iter().map(|c| c.join(" → ")).collect::<Vec<_>>().join("\n")
+    );
+}
+
+#[test]
+fn the_circle_reader_finds_a_circle_and_ignores_parents() {
+    let m = |s: &str| s.split("::").map(String::from).collect::<Vec<_>>();
+    assert_eq!(
+        named_paths(
+            "use crate::sim::{plant::Plant, effects::{custom, lugre::Lugre}};",
+            &m("x")
+        ),
+        [
+            m("sim::plant::Plant"),
+            m("sim::effects::custom"),
+            m("sim::effects::lugre::Lugre")
+        ]
+    );
+    assert_eq!(
+        named_paths("use super::super::model::Model;", &m("sim::effects::custom")),
+        [m("sim::model::Model")]
+    );
+    assert!(named_paths("// use crate::sim::plant;", &m("x")).is_empty());
+    let tree = |custom: &str| {
+        vec![
+            (m("sim"), "pub mod plant; pub mod effects;".to_string()),
+            (
+                m("sim::plant"),
+                "use crate::sim::effects::custom::Term;\nuse crate::sim::effects::X;".to_string(),
+            ),
+            (
+                m("sim::effects"),
+                "pub mod custom;\npub use crate::sim::effects::custom::Term;".to_string(),
+            ),
+            (m("sim::effects::custom"), custom.to_string()),
+        ]
+    };
+    // A child naming its parent and a parent re-exporting its child are no circle, nor is a
+    // sibling named in unit tests.
+    assert!(import_circles(&tree("use crate::sim::effects::X;")).is_empty());
+    assert!(import_circles(&tree("#[cfg(test)]\nmod tests { use crate::sim::plant::P; }")).is_empty());
+    // Two siblings naming each other are.
+    let c = import_circles(&tree("use crate::sim::plant::RetuneError;"));
+    assert_eq!(c, [vec!["sim::effects::custom".to_string(), "sim::plant".to_string()]]);
+    let c = import_circles(&tree("use super::super::plant::RetuneError;"));
+    assert_eq!(c.len(), 1);
 }
 
 // The repository's references to its own documents.
